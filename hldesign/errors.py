@@ -29,3 +29,7 @@ class SolverError(HLDesignError, RuntimeError):
 
 class OutputExistsError(HLDesignError, FileExistsError):
     """Refusing to overwrite an existing file or directory."""
+
+
+class ResourceLimitError(HLDesignError, MemoryError):
+    """Work that would exceed the time or memory budget (names the estimate and the knob)."""
