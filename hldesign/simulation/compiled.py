@@ -4,17 +4,35 @@ CasADi generates C for the step Function ``(x, U, p) -> (x_next, dropped)`` and
 for the output Function ``(x, u, p) -> y``; a small hand-written driver loops
 over the horizon in C and is called once through :mod:`ctypes`.  (A
 ``mapaccum`` of an ``external`` runs the same arithmetic ~30x slower because
-of per-call bookkeeping.)  Shared libraries are cached on disk, keyed by a hash
-of the generated source and the compiler flags, so a second run of the same
-model structure does not recompile.  Without a C compiler the same Functions
-run in the CasADi virtual machine (``mapaccum`` / ``map``).
+of per-call bookkeeping.)  Without a C compiler the same Functions run in the
+CasADi virtual machine (``mapaccum`` / ``map``).
+
+The on-disk cache is shared by every process of the machine (sweep workers,
+parallel test runs, several users of one home directory), so a library is
+published only complete and checked:
+
+* the cache key hashes the generated source, the compiler flags, the
+  compiler's path and ``--version`` and the platform (machine, system);
+* one compile per key at a time: a :class:`filelock.FileLock` next to the
+  library; a process that waited for it finds the library and loads it;
+* the source and the library are written under unique temporary names,
+  the library is loaded and its symbols are checked, and only then is it
+  renamed (atomically) to its cache name;
+* a cached library that cannot be loaded or lacks a symbol is rebuilt.
+
+Compiler failures raise :class:`CompileError` (an
+:class:`~hldesign.errors.SolverError`, i.e. one line on the command line);
+:class:`Simulator` falls back to the virtual machine instead.
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
+import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -24,10 +42,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["Simulator", "cache_dir", "compile_cached", "have_compiler"]
+from hldesign.errors import SolverError
+
+__all__ = ["CompileError", "Simulator", "cache_dir", "cache_key", "compile_cached",
+           "have_compiler"]
+
+log = logging.getLogger(__name__)
 
 _FLAGS = ("-O2", "-fno-math-errno")
-
+#: Longest wait for another process's compile of the same library [s].
+LOCK_TIMEOUT_S = 600.0
 _DRIVER = r"""
 #include <string.h>
 int hl_run(const casadi_real* x0, const casadi_real* U, const casadi_real* p, long long N,
@@ -60,6 +84,10 @@ int hl_outputs(const casadi_real* X, const casadi_real* U, const casadi_real* p,
 """
 
 
+class CompileError(SolverError):
+    """A C compiler failed or produced a library that cannot be used."""
+
+
 def cache_dir() -> Path:
     """Directory of compiled model code (``$HLDESIGN_CACHE`` or ``~/.cache/hldesign/jit``)."""
     root = os.environ.get("HLDESIGN_CACHE") or os.path.join(
@@ -75,37 +103,123 @@ def have_compiler() -> str | None:
     return None
 
 
-def compile_cached(source: str, prefix: str, cc: str | None = None,
-                   flags=_FLAGS) -> Path:
-    """Compile C ``source`` to a shared library in the cache (once per source and flags).
+@functools.lru_cache(maxsize=8)
+def _compiler_version(cc: str) -> str:
+    """First line of ``cc --version`` (empty if the compiler does not say)."""
+    try:
+        proc = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    lines = (proc.stdout or proc.stderr).strip().splitlines()
+    return lines[0] if lines else ""
 
-    Returns the library path.  Raises :class:`OSError` if the cache folder cannot be
-    written and :class:`RuntimeError` if the compiler fails.
+
+def cache_key(source: str, cc: str, flags=_FLAGS) -> str:
+    """Hash of source, flags, compiler (path and version) and platform (24 hex digits)."""
+    parts = [source, " ".join(flags), cc, _compiler_version(cc), platform.machine(),
+             platform.system()]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
+
+
+def _check_library(path: Path, symbols) -> str | None:
+    """Why the library at ``path`` is unusable (cannot load, missing symbol), or ``None``."""
+    try:
+        handle = ctypes.CDLL(str(path))
+    except OSError as exc:
+        return f"cannot load {path.name}: {exc}"
+    missing = [s for s in symbols if not hasattr(handle, s)]
+    return f"{path.name} lacks symbol(s) {', '.join(missing)}" if missing else None
+
+
+def _build(cc: str, flags, source: str, folder: Path, lib: Path, symbols) -> None:
+    """Compile ``source`` under temporary names, check it, rename it to ``lib``."""
+    fd, src_name = tempfile.mkstemp(prefix=f".{lib.stem}.", suffix=".c", dir=folder)
+    src = Path(src_name)
+    tmp_lib = src.with_suffix(".so")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(source)
+        cmd = [cc, *flags, "-shared", "-fPIC", str(src), "-o", str(tmp_lib), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+        except OSError as exc:
+            raise CompileError(f"cannot run the C compiler {cc}: {exc}") from exc
+        if proc.returncode != 0:
+            first = (proc.stderr.strip().splitlines() or ["(no message)"])[0]
+            raise CompileError(f"C compilation of {lib.name} with {cc} failed: {first[:300]}")
+        why = _check_library(tmp_lib, symbols)
+        if why is not None:
+            raise CompileError(f"the C compiler {cc} produced an unusable library: {why}")
+        os.replace(src, lib.with_suffix(".c"))
+        os.replace(tmp_lib, lib)
+    finally:
+        src.unlink(missing_ok=True)
+        tmp_lib.unlink(missing_ok=True)
+
+
+def compile_cached(source: str, prefix: str, cc: str | None = None,
+                   flags=_FLAGS, symbols=()) -> Path:
+    """Compile C ``source`` to a shared library in the cache (once per key).
+
+    Safe when many processes ask for the same library at once: exactly one
+    compiles (under a file lock), the others wait and load its result.
+
+    Parameters
+    ----------
+    source : str
+        C source code.
+    prefix : str
+        File-name prefix in the cache.
+    cc : str, optional
+        C compiler (default :func:`have_compiler`).
+    flags : sequence of str
+        Compiler flags (part of the key).
+    symbols : sequence of str
+        Functions the library must export; checked before it is published
+        and when a cached library is reused.
+
+    Returns
+    -------
+    pathlib.Path
+        The library in :func:`cache_dir`.
+
+    Raises
+    ------
+    CompileError
+        No compiler, the compiler failed, its library lacks a symbol, or the
+        lock was not released within :data:`LOCK_TIMEOUT_S`.
+    OSError
+        The cache folder cannot be created or written.
     """
+    from filelock import FileLock, Timeout
+
     cc = cc or have_compiler()
     if cc is None:
-        raise RuntimeError("no C compiler found")
-    key = hashlib.sha256((source + " ".join(flags) + cc).encode()).hexdigest()[:24]
+        raise CompileError("no C compiler found (set $CC or install gcc/clang)")
+    key = cache_key(source, cc, flags)
     folder = cache_dir()
     lib = folder / f"{prefix}_{key}.so"
-    if lib.exists():
+    if lib.exists() and _check_library(lib, symbols) is None:
         return lib
     folder.mkdir(parents=True, exist_ok=True)
-    src = folder / f"{prefix}_{key}.c"
-    src.write_text(source)
-    tmp_lib = folder / f".{prefix}_{key}.{os.getpid()}.so"
-    proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(tmp_lib), "-lm"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"compilation failed: {proc.stderr.strip()[:300]}")
-    os.replace(tmp_lib, lib)
+    lock = FileLock(str(folder / f"{prefix}_{key}.lock"), timeout=LOCK_TIMEOUT_S)
+    try:
+        with lock:
+            if lib.exists():
+                why = _check_library(lib, symbols)
+                if why is None:
+                    return lib
+                log.warning("rebuilding cached library: %s", why)
+            log.info("compiling %s with %s", lib.name, cc)
+            _build(cc, tuple(flags), source, folder, lib, symbols)
+    except Timeout:
+        raise CompileError(f"waited {LOCK_TIMEOUT_S:g} s for the compile lock "
+                           f"{lock.lock_file}; remove it if no compiler is running") from None
     return lib
 
 
-def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
-    cc = have_compiler()
-    if cc is None:
-        return None, "no C compiler found"
+def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
+    """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
@@ -113,7 +227,7 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
         cg.add(out)
         cg.generate(tmp + os.sep)
         source = Path(tmp, "hlsim.c").read_text()
-    source += _DRIVER % {
+    return source + _DRIVER % {
         "step": step.name(), "out": out.name(), "nx": nx, "nU": nU, "nd": max(nd, 1),
         "nu": nu, "ny": max(ny, 1),
         "step_w": max(step.sz_w(), 1), "step_iw": max(step.sz_iw(), 1),
@@ -121,10 +235,17 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
     }
+
+
+def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
+    cc = have_compiler()
+    if cc is None:
+        return None, "no C compiler found"
+    source = _generate(step, out, nx, nU, nd, nu, ny)
     try:
-        lib = compile_cached(source, "hlsim", cc)
+        lib = compile_cached(source, "hlsim", cc, symbols=("hl_run", "hl_outputs"))
         handle = ctypes.CDLL(str(lib))
-    except (OSError, RuntimeError) as exc:  # unwritable cache, failed build, bad library
+    except (OSError, CompileError) as exc:  # unwritable cache, failed build, bad library
         return None, str(exc)
     ptr = ctypes.POINTER(ctypes.c_double)
     for name, n in (("hl_run", 6), ("hl_outputs", 5)):
@@ -170,6 +291,8 @@ class Simulator:
                 self.backend = "compiled-c"
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
+            else:
+                log.info("running uncompiled (%s)", why)
 
     def run(self, x0, U, p):
         """Integrate; ``U`` is ``(nU, N)``. Returns states ``(nx, N)`` after each step, dropped."""
@@ -181,7 +304,8 @@ class Simulator:
             x0c = np.ascontiguousarray(x0, dtype=float)
             pc = np.ascontiguousarray(p, dtype=float)
             if self._lib.hl_run(_ptr(x0c), _ptr(Uc), _ptr(pc), N, _ptr(X), _ptr(D)):
-                raise RuntimeError("compiled step function reported an evaluation error")
+                raise SolverError("the compiled step function reported an evaluation error "
+                                  "(NaN or failed operation in the model)")
             return X.T, D[:, : self.nd].T
         Xs, Ds = self.step.mapaccum(N)(x0, U, p)
         return np.asarray(Xs), np.asarray(Ds).reshape(self.nd, N)
@@ -195,6 +319,6 @@ class Simulator:
             Y = np.empty((M, max(self.ny, 1)))
             pc = np.ascontiguousarray(p, dtype=float)
             if self._lib.hl_outputs(_ptr(Xc), _ptr(Uc), _ptr(pc), M, _ptr(Y)):
-                raise RuntimeError("compiled output function reported an evaluation error")
+                raise SolverError("the compiled output function reported an evaluation error")
             return Y[:, : self.ny].T
         return np.asarray(self.outputs_fn.map(M)(X, U0, p))
