@@ -9,11 +9,25 @@ through :func:`make_executor`:
 * ``"dask"`` — a ``dask.distributed`` client: a :class:`~distributed.LocalCluster`
   with one worker per core by default, or an existing scheduler given by
   its address (``tcp://host:8786``), which is how a batch system set up with
-  dask-jobqueue is used.
+  dask-jobqueue is used (see ``docs/sweep.md``).
 
 Tasks are ``fn(item)`` with ``fn`` a module-level (picklable) function.
 Workers keep expensive objects (built and compiled models) between tasks with
-:func:`worker_cache`.  BLAS is pinned to one thread in worker processes.
+:func:`worker_cache`.  BLAS / OpenMP pools are pinned to one thread in worker
+processes (the variables are in the workers' environment before they start,
+so OpenBLAS reads them when numpy loads).
+
+Robustness
+----------
+* At most ``in_flight`` tasks are submitted at a time (default four per
+  worker), so a million-task sweep does not build a million futures.
+* A worker process that dies (killed, out of memory, lost node) does not lose
+  its task: Dask reschedules it on another worker; the ``"processes"`` pool is
+  restarted and the unfinished tasks are resubmitted (at most
+  ``max_restarts`` times).  Every item is yielded exactly once.
+* ``KeyboardInterrupt`` (Ctrl-C) cancels every pending task; ``close()``
+  stops worker pools this executor started within seconds.
+* An unreachable scheduler is a one-line :class:`~hldesign.errors.ParameterError`.
 
 Examples
 --------
@@ -25,13 +39,18 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import signal
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from hldesign.errors import ParameterError
+from hldesign.errors import HLDesignError, ParameterError
 
-__all__ = ["Executor", "make_executor", "worker_cache", "EXECUTOR_KINDS"]
+__all__ = ["EXECUTOR_KINDS", "ExecutionError", "Executor", "make_executor", "worker_cache"]
+
+log = logging.getLogger(__name__)
 
 EXECUTOR_KINDS = ("serial", "processes", "dask")
 
@@ -39,7 +58,16 @@ EXECUTOR_KINDS = ("serial", "processes", "dask")
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                      "MKL_NUM_THREADS": "1"}
 
+KILLED_LIMIT_TEXT = "distributed.scheduler.allowed-failures + 1"
+
+#: Seconds to wait for a Dask scheduler before giving up.
+CONNECT_TIMEOUT_S = 10.0
+
 _WORKER_CACHE: dict = {}
+
+
+class ExecutionError(HLDesignError, RuntimeError):
+    """Workers kept dying: a task was lost more often than the executor retries."""
 
 
 def worker_cache(key, factory: Callable[[], Any]):
@@ -51,6 +79,10 @@ def worker_cache(key, factory: Callable[[], Any]):
         Identifies the object (e.g. model options and parameter-set name).
     factory : callable
         Builds the object when it is not cached yet.
+
+    Notes
+    -----
+    The cache holds the 32 most recently built objects per process.
     """
     try:
         return _WORKER_CACHE[key]
@@ -62,7 +94,53 @@ def worker_cache(key, factory: Callable[[], Any]):
 
 
 def _pin_threads() -> None:
+    """Initializer of ``"processes"`` workers: one BLAS thread, Ctrl-C left to the parent."""
     os.environ.update(SINGLE_THREAD_ENV)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _getpid(_=None) -> int:
+    return os.getpid()
+
+
+@contextlib.contextmanager
+def _single_thread_environ():
+    """Set :data:`SINGLE_THREAD_ENV` in this process while children are spawned."""
+    old = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    os.environ.update(SINGLE_THREAD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _process_pool(n: int):
+    """A spawn ``ProcessPoolExecutor`` whose ``n`` workers started with one BLAS thread."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with _single_thread_environ():
+        pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                                      initializer=_pin_threads)
+        # start every worker now, while the environment is pinned
+        list(pool.map(_getpid, range(n)))
+    return pool
+
+
+def _kill_pool(pool) -> None:
+    """Stop a process pool now: cancel queued work, terminate its workers."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout=5)
 
 
 class Executor:
@@ -74,42 +152,119 @@ class Executor:
         ``"serial"``, ``"processes"`` or ``"dask"``.
     workers : int
         Number of workers (1 for serial).
+    in_flight : int
+        Most tasks submitted at a time.
+    max_restarts : int
+        How often a broken ``"processes"`` pool is restarted in one run.
     """
 
-    def __init__(self, kind: str, workers: int, backend=None, owned=()):
+    def __init__(self, kind: str, workers: int, backend=None, owned=(),
+                 in_flight: int | None = None, max_restarts: int = 3):
         self.kind = kind
         self.workers = workers
         self._backend = backend
         self._owned = list(owned)
+        self.in_flight = in_flight or max(4 * workers, 8)
+        self.max_restarts = max_restarts
 
     # -- running ------------------------------------------------------------------
     def as_completed(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, Any]]:
-        """Yield ``(index, fn(items[index]))`` as tasks finish (any order)."""
-        items = list(items)
+        """Yield ``(index, fn(items[index]))`` as tasks finish (any order).
+
+        Each index is yielded exactly once, also when worker processes die
+        on the way.  An exception raised by ``fn`` is re-raised here (the
+        remaining tasks are cancelled).
+        """
         if self.kind == "serial":
             for i, item in enumerate(items):
                 yield i, fn(item)
             return
         if self.kind == "processes":
-            import concurrent.futures as cf
-
-            futures = {self._backend.submit(fn, item): i for i, item in enumerate(items)}
-            try:
-                for fut in cf.as_completed(futures):
-                    yield futures[fut], fut.result()
-            finally:
-                for fut in futures:
-                    fut.cancel()
+            yield from self._as_completed_processes(fn, items)
             return
-        from distributed import as_completed
+        yield from self._as_completed_dask(fn, items)
 
-        futures = self._backend.map(fn, items, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
+    def _as_completed_processes(self, fn, items):
+        import concurrent.futures as cf
+        from concurrent.futures.process import BrokenProcessPool
+
+        source = iter(enumerate(items))
+        pending: dict = {}          # future -> (index, item)
+        lost: list = []             # (index, item) to resubmit after a restart
+        restarts = 0
+
+        def fill():
+            while len(pending) < self.in_flight:
+                nxt = lost.pop() if lost else next(source, None)
+                if nxt is None:
+                    return
+                pending[self._backend.submit(fn, nxt[1])] = nxt
+
         try:
-            for fut in as_completed(futures):
-                yield index[fut.key], fut.result()
+            fill()
+            while pending:
+                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    i, item = pending.pop(fut)
+                    try:
+                        value = fut.result()
+                    except BrokenProcessPool:
+                        lost.append((i, item))
+                        continue
+                    yield i, value
+                if lost:
+                    restarts += 1
+                    lost.extend(pending.values())
+                    pending.clear()
+                    self._restart_pool(restarts)
+                fill()
         finally:
-            self._backend.cancel(futures)
+            for fut in pending:
+                fut.cancel()
+
+    def _restart_pool(self, restarts: int) -> None:
+        if restarts > self.max_restarts:
+            raise ExecutionError(f"worker processes died {restarts} times; giving up "
+                                 f"(a task may crash its worker or exhaust memory)")
+        log.warning("a worker process died; restarting the pool (%d of at most %d)",
+                    restarts, self.max_restarts)
+        old = self._backend
+        _kill_pool(old)
+        self._backend = _process_pool(self.workers)
+        self._owned = [self._backend if o is old else o for o in self._owned]
+
+    def _as_completed_dask(self, fn, items):
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        source = iter(enumerate(items))
+        live: dict = {}             # key -> (index, future)
+        stream = as_completed(loop=self._backend.loop)
+
+        def submit_one() -> None:
+            nxt = next(source, None)
+            if nxt is not None:
+                fut = self._backend.submit(fn, nxt[1], pure=False)
+                live[fut.key] = (nxt[0], fut)
+                stream.add(fut)
+
+        try:
+            for _ in range(self.in_flight):
+                submit_one()
+            for fut in stream:
+                try:
+                    value = fut.result()
+                except KilledWorker as exc:
+                    raise ExecutionError(
+                        f"task {live[fut.key][0]} was running on {KILLED_LIMIT_TEXT} workers "
+                        f"that died ({str(exc)[:200]})") from None
+                i, _ = live.pop(fut.key)
+                yield i, value
+                submit_one()
+        finally:
+            if live:
+                with contextlib.suppress(Exception):
+                    self._backend.cancel([f for _, f in live.values()])
 
     def map(self, fn: Callable, items: Iterable, progress: Callable | None = None) -> list:
         """Return ``[fn(item) for item in items]`` in order.
@@ -131,12 +286,23 @@ class Executor:
                 progress(done, len(items))
         return out
 
+    def worker_pids(self) -> list[int]:
+        """Process ids of the workers (this process for ``"serial"``)."""
+        if self.kind == "serial":
+            return [os.getpid()]
+        if self.kind == "processes":
+            return sorted(p.pid for p in (self._backend._processes or {}).values())
+        return sorted(self._backend.run(_getpid).values())
+
     # -- lifetime -----------------------------------------------------------------
     def close(self) -> None:
-        """Shut down worker pools this executor started."""
+        """Shut down worker pools this executor started (within a few seconds)."""
         for obj in reversed(self._owned):
             try:
-                obj.shutdown(cancel_futures=True) if hasattr(obj, "shutdown") else obj.close()
+                if hasattr(obj, "shutdown"):
+                    _kill_pool(obj)
+                else:
+                    obj.close(timeout=5)
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
         self._owned.clear()
@@ -151,8 +317,37 @@ class Executor:
         return f"Executor(kind={self.kind!r}, workers={self.workers})"
 
 
+def _connect(scheduler: str, timeout: float):
+    from distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ParameterError(
+            f"cannot reach the Dask scheduler at {scheduler!r} within {timeout:g} s "
+            f"({why[:200]})") from None
+    n = len(client.scheduler_info().get("workers", {}))
+    return Executor("dask", n or 1, client, owned=[client])
+
+
+def _local_cluster(n: int):
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
+                           silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster, set_as_default=False)
+    except BaseException:
+        cluster.close(timeout=5)
+        raise
+    return Executor("dask", n, client, owned=[client, cluster])
+
+
 def make_executor(kind: str | Executor | None = "serial", workers: int | None = None,
-                  scheduler: str | None = None) -> Executor:
+                  scheduler: str | None = None,
+                  timeout: float = CONNECT_TIMEOUT_S) -> Executor:
     """Return an :class:`Executor`.
 
     Parameters
@@ -163,7 +358,10 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
         Worker processes (default: one per core) for ``"processes"`` and a
         LocalCluster.
     scheduler : str, optional
-        Address of a running Dask scheduler (implies ``"dask"``).
+        Address of a running Dask scheduler, e.g. ``tcp://10.0.0.1:8786``
+        (implies ``"dask"``; refused with ``"processes"``).
+    timeout : float
+        Seconds to wait for the scheduler [s].
 
     Raises
     ------
@@ -173,36 +371,27 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
     if isinstance(kind, Executor):
         return kind
     if scheduler is not None:
+        if kind == "processes":
+            raise ParameterError(f"executor = {kind!r} cannot use a scheduler address; "
+                                 "a scheduler means executor = 'dask'")
         kind = "dask"
     kind = kind or "serial"
     if kind not in EXECUTOR_KINDS:
         raise ParameterError(f"executor = {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
-    if workers is not None and (not isinstance(workers, int) or workers < 1):
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
         raise ParameterError(f"workers = {workers!r} must be a positive integer")
     n = workers or os.cpu_count() or 1
     if kind == "serial":
         return Executor("serial", 1)
     if kind == "processes":
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
-                                      initializer=_pin_threads)
+        pool = _process_pool(n)
         return Executor("processes", n, pool, owned=[pool])
     try:
-        from distributed import Client, LocalCluster
+        import distributed  # noqa: F401
     except ImportError as exc:  # pragma: no cover - dask is a dependency
         raise ParameterError("executor = 'dask' needs dask.distributed: "
                              "pip install 'dask[distributed]'") from exc
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise ParameterError(
-                f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from exc
-        return Executor("dask", len(client.scheduler_info().get("workers", {})) or 1,
-                        client, owned=[client])
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, env=dict(SINGLE_THREAD_ENV))
-    client = Client(cluster)
-    return Executor("dask", n, client, owned=[client, cluster])
+        return _connect(str(scheduler), float(timeout))
+    return _local_cluster(n)

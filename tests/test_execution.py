@@ -1,0 +1,159 @@
+"""The executor layer: same results everywhere, workers that die, Ctrl-C, bad schedulers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from hldesign.errors import HLDesignError, ParameterError
+from hldesign.execution import ExecutionError, make_executor, worker_cache
+
+_BUILDS = {"n": 0}
+
+
+def square(x):
+    return x * x
+
+
+def environment(_):
+    return os.getpid(), os.environ.get("OPENBLAS_NUM_THREADS"), os.environ.get("OMP_NUM_THREADS")
+
+
+def cached_build(_):
+    def factory():
+        _BUILDS["n"] += 1
+        return object()
+
+    obj = worker_cache(("test_execution", "model"), factory)
+    return os.getpid(), _BUILDS["n"], id(obj)
+
+
+def die_once(args):
+    """Kill this worker process the first time (marker file), then return ``x + 1``."""
+    x, marker = args
+    if x == 3 and not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x + 1
+
+
+def always_die(x):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def slow_marked(args):
+    x, folder = args
+    time.sleep(0.3)
+    Path(folder, f"{x}.done").write_text("")
+    return x
+
+
+@pytest.fixture(scope="module")
+def dask2():
+    ex = make_executor("dask", workers=2)
+    yield ex
+    ex.close()
+
+
+@pytest.fixture(scope="module")
+def procs2():
+    ex = make_executor("processes", workers=2)
+    yield ex
+    ex.close()
+
+
+@pytest.mark.parametrize("kind", ["serial", "processes", "dask"])
+def test_map_is_ordered_and_equals_the_loop(kind, dask2, procs2):
+    ex = {"serial": make_executor("serial"), "processes": procs2, "dask": dask2}[kind]
+    items = list(range(-20, 37))
+    seen = []
+    assert ex.map(square, items, progress=lambda d, n: seen.append((d, n))) == \
+        [x * x for x in items]
+    assert seen == [(k, len(items)) for k in range(1, len(items) + 1)]
+    # as_completed: every index exactly once, with its own value
+    pairs = list(ex.as_completed(square, items))
+    assert sorted(i for i, _ in pairs) == list(range(len(items)))
+    assert all(v == items[i] ** 2 for i, v in pairs)
+
+
+@pytest.mark.parametrize("kind", ["processes", "dask"])
+def test_workers_have_one_blas_thread_and_build_once(kind, dask2, procs2):
+    ex = {"processes": procs2, "dask": dask2}[kind]
+    env = ex.map(environment, range(8))
+    assert all(e[1] == "1" and e[2] == "1" for e in env)
+    assert {e[0] for e in env} <= set(ex.worker_pids())
+    assert os.getpid() not in {e[0] for e in env}
+    builds = ex.map(cached_build, range(40))
+    per_worker: dict = {}
+    for pid, n, ident in builds:
+        per_worker.setdefault(pid, set()).add((n, ident))
+    # one build per worker process, the same object for every task of that worker
+    assert all(len(v) == 1 for v in per_worker.values())
+
+
+def test_parent_environment_is_left_alone(procs2):
+    assert procs2.workers == 2
+    before = os.environ.get("OPENBLAS_NUM_THREADS")
+    ex = make_executor("processes", workers=1)
+    ex.close()
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == before
+
+
+@pytest.mark.parametrize("kind", ["processes", "dask"])
+def test_a_killed_worker_loses_no_task_and_duplicates_none(kind, tmp_path):
+    marker = str(tmp_path / "died")
+    with make_executor(kind, workers=2) as ex:
+        pairs = list(ex.as_completed(die_once, [(x, marker) for x in range(12)]))
+    assert Path(marker).exists()             # a worker really died mid-run
+    assert sorted(i for i, _ in pairs) == list(range(12))
+    assert all(v == i + 1 for i, v in pairs)
+
+
+def test_a_task_that_always_kills_its_worker_ends_in_one_error():
+    ex = make_executor("processes", workers=1)
+    ex.max_restarts = 1
+    with ex, pytest.raises(ExecutionError, match="died 2 times"):
+        list(ex.as_completed(always_die, range(3)))
+
+
+def test_interrupt_cancels_pending_tasks_and_stops_workers(tmp_path):
+    ex = make_executor("processes", workers=2)
+    pids = ex.worker_pids()
+    items = [(x, str(tmp_path)) for x in range(40)]
+    with pytest.raises(KeyboardInterrupt):
+        with ex:
+            for _ in ex.as_completed(slow_marked, items):
+                raise KeyboardInterrupt
+    ran = len(list(tmp_path.glob("*.done")))
+    assert ran < len(items)
+    time.sleep(0.5)
+    assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"
+                   for p in pids)
+    # nothing keeps running after the interrupt
+    time.sleep(0.7)
+    assert len(list(tmp_path.glob("*.done"))) == ran
+
+
+def test_unreachable_scheduler_is_one_line_parameter_error():
+    with pytest.raises(ParameterError) as err:
+        make_executor(scheduler="tcp://127.0.0.1:9", timeout=1.0)
+    msg = str(err.value)
+    assert "tcp://127.0.0.1:9" in msg and "\n" not in msg
+    with pytest.raises(ParameterError, match="cannot reach"):
+        make_executor("dask", scheduler="not an address", timeout=1.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"kind": "threads"}, "not one of serial, processes, dask"),
+    ({"kind": "processes", "workers": 0}, "positive integer"),
+    ({"kind": "processes", "workers": 1.5}, "positive integer"),
+    ({"kind": "processes", "scheduler": "tcp://127.0.0.1:9"}, "cannot use a scheduler"),
+])
+def test_bad_executor_options(kwargs, match):
+    with pytest.raises(HLDesignError, match=match):
+        make_executor(**kwargs)
