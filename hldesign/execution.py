@@ -82,10 +82,12 @@ def worker_cache(key, factory: Callable[[], Any]):
 
     Notes
     -----
-    The cache holds the 32 most recently built objects per process.
+    The cache holds the 32 most recently used objects per process.
     """
     try:
-        return _WORKER_CACHE[key]
+        value = _WORKER_CACHE.pop(key)
+        _WORKER_CACHE[key] = value      # most recently used last
+        return value
     except KeyError:
         value = _WORKER_CACHE[key] = factory()
         if len(_WORKER_CACHE) > 32:
@@ -334,9 +336,14 @@ def _connect(scheduler: str, timeout: float):
 def _local_cluster(n: int):
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
-                           silence_logs=logging.ERROR)
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
+                               silence_logs=logging.ERROR)
+    except (RuntimeError, OSError, TimeoutError) as exc:
+        raise ExecutionError(
+            f"cannot start a Dask LocalCluster of {n} worker(s): {exc} (a script that starts "
+            "one needs an `if __name__ == '__main__':` guard)") from None
     try:
         client = Client(cluster, set_as_default=False)
     except BaseException:

@@ -1,0 +1,229 @@
+"""``hldesign sweep``: many crossings (speed x track x parameter x realisation) into a Zarr store.
+
+Exit codes: 0 ran, no crossing in contact; 1 ran, some crossing in contact
+(unless ``--no-fail-on-contact``) or failed; 2 bad input / refused (bad sweep
+file, unknown name, unreachable scheduler, budget); 130 interrupted (the
+store keeps every finished record; rerun the same command to resume).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.errors import ParameterError
+
+DEFAULT_STORE = Path("hldesign-out/sweep.zarr")
+
+
+def _floats(items, option: str) -> tuple[float, ...]:
+    out = []
+    for item in items:
+        for s in str(item).replace(",", " ").split():
+            try:
+                out.append(float(s))
+            except ValueError:
+                raise ParameterError(f"{option} {item!r}: {s!r} is not a number") from None
+    return tuple(out)
+
+
+def _vary(text: str) -> tuple[str, tuple[float, ...]]:
+    name, sep, values = str(text).partition("=")
+    if not sep or not name.strip() or not values.strip():
+        raise ParameterError(f"--vary {text!r}: expected NAME=V1,V2,... "
+                             "(e.g. guideway.span_length=20,25,30)")
+    return name.strip(), _floats([values], f"--vary {name.strip()}")
+
+
+def register(subparsers) -> None:
+    """Add the ``sweep`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "sweep", help="Monte Carlo / parameter sweeps of crossings (serial, processes, Dask)",
+        description="Run one crossing per point of the grid speed x track x parameter x "
+                    "realisation and store peak gaps per magnet, margins, ride comfort "
+                    "(Sperling Wz, ISO 2631-1 a_w) and contact flags in a Zarr store, one "
+                    "record per crossing.  Rerunning the same sweep resumes it.  The grid "
+                    "comes from a TOML sweep file, a --preset or the options (options win).  "
+                    "Exit 1 if any crossing is in contact.  See docs/sweep.md.")
+    p.add_argument("file", nargs="?", type=Path, metavar="SWEEP.toml",
+                   help="sweep file (keys: speeds, tracks, realisations, seed, parameters, "
+                        "modes, magnets, guideway, distance, dt, start, components, [vary], "
+                        "[set])")
+    p.add_argument("--preset", choices=("envelope",),
+                   help="envelope: kisilowski2020, 300-2000 km/h every 100, german-low/high "
+                        "and fra-3..6 (use --realisations for its size)")
+    g = p.add_argument_group("grid")
+    g.add_argument("--speeds", nargs="+", metavar="KMH", help="speeds in km/h")
+    g.add_argument("--tracks", nargs="+", metavar="NAME",
+                   help="german-low | german-high | fra-1..fra-6 | none")
+    g.add_argument("--vary", metavar="NAME=V1,V2,...",
+                   help="the parameter axis, e.g. guideway.span_length=20,25,30 (SI; default: "
+                        "the span length at its set value)")
+    g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="fixed parameter change in SI units; repeatable")
+    g.add_argument("--realisations", type=int, metavar="N",
+                   help="track realisations per grid point (seeds SEED..SEED+N-1)")
+    g.add_argument("--seed", type=int, help="first irregularity seed (default 1)")
+    m = p.add_argument_group("model and run")
+    m.add_argument("--parameters", metavar="NAME|FILE.toml",
+                   help="parameter set (default kisilowski2020)")
+    m.add_argument("--modes", type=int, metavar="N", help="bending modes per span (default 3)")
+    m.add_argument("--magnets", choices=("linear", "ems"))
+    m.add_argument("--guideway", choices=("flexible", "rigid"))
+    m.add_argument("--distance", type=float, metavar="M",
+                   help="run length in m (default: the guideway plus the car body)")
+    m.add_argument("--dt", type=float, metavar="S", help="time step in s (default: chosen)")
+    m.add_argument("--components", type=int, metavar="N",
+                   help="cosines per synthesised track profile (default 2000)")
+    e = p.add_argument_group("execution and output")
+    e.add_argument("--executor", choices=("serial", "processes", "dask"),
+                   help="where crossings run (default: dask LocalCluster; serial with "
+                        "--workers 1; dask with --scheduler)")
+    e.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core)")
+    e.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler (e.g. tcp://host:8786)")
+    e.add_argument("--store", type=Path, default=DEFAULT_STORE, metavar="DIR.zarr",
+                   help=f"Zarr store, resumed if it holds this sweep (default {DEFAULT_STORE})")
+    e.add_argument("--netcdf", type=Path, metavar="FILE.nc",
+                   help="also export the store to a netCDF file")
+    e.add_argument("--force", action="store_true",
+                   help="replace a store holding another sweep; overwrite --netcdf")
+    e.add_argument("--no-fail-on-contact", action="store_true",
+                   help="exit 0 even if some crossing is in contact")
+    e.add_argument("--p-max", type=float, default=0.1, metavar="P",
+                   help="envelope: admissible P(contact per crossing) (default 0.1)")
+    e.add_argument("--memory-limit", metavar="SIZE", help="memory budget, e.g. 8G")
+    e.add_argument("--dry-run", action="store_true",
+                   help="print the plan (tasks, store size, memory per crossing) and stop")
+    e.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+
+
+def definition_from_args(args):
+    """The sweep definition from the file / preset and the command-line options."""
+    from hldesign.sweep import SweepDefinition, load_sweep_file
+    from hldesign.sweep.presets import preset
+
+    if args.file is not None and args.preset is not None:
+        raise ParameterError("give a sweep file or --preset, not both")
+    if args.file is not None:
+        base = load_sweep_file(args.file)
+    elif args.preset is not None:
+        base = preset(args.preset, realisations=args.realisations or 20)
+    else:
+        if not args.speeds:
+            raise ParameterError("give --speeds (km/h), a sweep file or --preset")
+        base = SweepDefinition(speeds_kmh=_floats(args.speeds, "--speeds"))
+    changes: dict = {}
+    if args.speeds:
+        changes["speeds_kmh"] = _floats(args.speeds, "--speeds")
+    if args.tracks:
+        changes["tracks"] = tuple(args.tracks)
+    if args.vary:
+        changes["vary"], changes["values"] = _vary(args.vary)
+    if args.set:
+        changes["overrides"] = dict(base.overrides) | parse_assignments(args.set, "--set")
+    for opt, attr in (("realisations", "realisations"), ("seed", "seed"),
+                      ("parameters", "parameters"), ("modes", "modes"), ("magnets", "magnets"),
+                      ("guideway", "guideway"), ("distance", "distance"), ("dt", "dt"),
+                      ("components", "components")):
+        if getattr(args, opt) is not None:
+            changes[attr] = getattr(args, opt)
+    if changes:
+        where = "command line" if base.source == "command line" else \
+            f"{base.source} + command line"
+        base = dataclasses.replace(base, source=where, **changes)
+    return base.validated()
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def show(done, total, rate, eta):
+        eta_s = "-" if eta == float("inf") else f"{eta:.0f} s"
+        print(f"sweep: {done}/{total} tasks ({100 * done / max(total, 1):.0f} %), "
+              f"{rate:.2f} crossings/s, ETA {eta_s}", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _executor(args):
+    if args.scheduler:
+        return "dask"
+    if args.executor:
+        return args.executor
+    return "serial" if args.workers == 1 else "dask"
+
+
+def _summary(ds) -> str:
+    """Contacts k/n per track and varied value (rows) and speed (columns)."""
+    import numpy as np
+
+    from hldesign.sweep.task import STATUS
+
+    done = ds["status"].values == STATUS["done"]
+    contact = ds["contact"].values & done
+    vary = ds["status"].dims[2]
+    speeds = ds["speed"].values
+    lines = [f"contacts / done crossings ({vary} in SI units; speeds in km/h)",
+             f"{'track':<12} {vary:>12} " + " ".join(f"{v:>8g}" for v in speeds)]
+    for j, t in enumerate(ds["track"].values):
+        for k, val in enumerate(ds[vary].values):
+            cells = [f"{int(np.sum(contact[i, j, k])):>3}/{int(np.sum(done[i, j, k])):<4}"
+                     for i in range(len(speeds))]
+            lines.append(f"{str(t):<12} {val:>12g} " + " ".join(f"{c:>8}" for c in cells))
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    """Run ``hldesign sweep``; returns the exit code."""
+    from hldesign.resources import format_bytes, set_memory_limit
+    from hldesign.sweep import plan_sweep, run_sweep
+    from hldesign.sweep.envelope import envelope_table
+
+    if args.memory_limit:
+        set_memory_limit(args.memory_limit)
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers {args.workers}: must be >= 1")
+    if not 0 < args.p_max < 1:
+        raise ParameterError(f"--p-max {args.p_max}: must lie in (0, 1)")
+    definition = definition_from_args(args)
+    if args.netcdf is not None:
+        refuse_existing_file(args.netcdf, args.force)
+    plan = plan_sweep(definition)
+    d = plan.definition
+    print(f"sweep '{d.name}': {d.n_tasks} crossings ({' x '.join(map(str, d.shape))} speed x "
+          f"track x {d.vary_dim} x realisation); store ~{format_bytes(plan.store_bytes)}; "
+          f"up to {plan.steps} steps, ~{format_bytes(plan.task_bytes)} per crossing",
+          file=sys.stderr)
+    if args.dry_run:
+        return 0
+    store = args.store
+    try:
+        store.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--store {store}: cannot create folder {store.parent} "
+                             f"({exc.strerror})") from None
+    out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
+                    scheduler=args.scheduler, progress=_progress(args.quiet),
+                    force=args.force, plan=plan)
+    print(f"sweep '{d.name}': {out.n_run} crossings run, {out.n_skipped} already in "
+          f"{out.store}; {out.n_contact} in contact, {out.n_failed} failed "
+          f"({out.seconds:.1f} s)", file=sys.stderr)
+    for msg in out.errors[:3]:
+        print(f"sweep: failed crossing: {msg}", file=sys.stderr)
+    print(_summary(out.dataset))
+    if args.preset == "envelope":
+        print(envelope_table(out.dataset, p_max=args.p_max))
+    if args.netcdf is not None:
+        from hldesign.sweep.store import export_netcdf
+
+        export_netcdf(out.dataset, args.netcdf)
+        print(f"sweep: wrote {args.netcdf}", file=sys.stderr)
+    if out.n_failed or (out.n_contact and not args.no_fail_on_contact):
+        return 1
+    return 0
