@@ -354,7 +354,7 @@ def _local_cluster(n: int):
 
 def make_executor(kind: str | Executor | None = "serial", workers: int | None = None,
                   scheduler: str | None = None,
-                  timeout: float = CONNECT_TIMEOUT_S) -> Executor:
+                  timeout: float | None = None) -> Executor:
     """Return an :class:`Executor`.
 
     Parameters
@@ -367,8 +367,8 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
     scheduler : str, optional
         Address of a running Dask scheduler, e.g. ``tcp://10.0.0.1:8786``
         (implies ``"dask"``; refused with ``"processes"``).
-    timeout : float
-        Seconds to wait for the scheduler [s].
+    timeout : float, optional
+        Seconds to wait for the scheduler [s] (default :data:`CONNECT_TIMEOUT_S`).
 
     Raises
     ------
@@ -400,5 +400,5 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
         raise ParameterError("executor = 'dask' needs dask.distributed: "
                              "pip install 'dask[distributed]'") from exc
     if scheduler is not None:
-        return _connect(str(scheduler), float(timeout))
+        return _connect(str(scheduler), float(CONNECT_TIMEOUT_S if timeout is None else timeout))
     return _local_cluster(n)

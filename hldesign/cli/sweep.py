@@ -93,6 +93,9 @@ def register(subparsers) -> None:
                    help="replace a store holding another sweep; overwrite --netcdf")
     e.add_argument("--no-fail-on-contact", action="store_true",
                    help="exit 0 even if some crossing is in contact")
+    e.add_argument("--commit-every", type=int, default=64, metavar="N",
+                   help="commit finished records to the store every N crossings (and at "
+                        "least every 2 s; default 64)")
     e.add_argument("--p-max", type=float, default=0.1, metavar="P",
                    help="envelope: admissible P(contact per crossing) (default 0.1)")
     e.add_argument("--memory-limit", metavar="SIZE", help="memory budget, e.g. 8G")
@@ -189,6 +192,8 @@ def run(args) -> int:
         set_memory_limit(args.memory_limit)
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
+    if args.commit_every < 1:
+        raise ParameterError(f"--commit-every {args.commit_every}: must be >= 1")
     if not 0 < args.p_max < 1:
         raise ParameterError(f"--p-max {args.p_max}: must lie in (0, 1)")
     definition = definition_from_args(args)
@@ -210,7 +215,7 @@ def run(args) -> int:
                              f"({exc.strerror})") from None
     out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
                     scheduler=args.scheduler, progress=_progress(args.quiet),
-                    force=args.force, plan=plan)
+                    force=args.force, plan=plan, flush_every=args.commit_every)
     print(f"sweep '{d.name}': {out.n_run} crossings run, {out.n_skipped} already in "
           f"{out.store}; {out.n_contact} in contact, {out.n_failed} failed "
           f"({out.seconds:.1f} s)", file=sys.stderr)
