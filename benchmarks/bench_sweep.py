@@ -1,0 +1,159 @@
+"""Benchmark of issue 11: sweep throughput, scaling, simulate() vs the loop, peak RSS.
+
+Case: the default crossing -- ``kisilowski2020`` 3d capsule, 24 x 25 m flexible
+spans with 3 modes per span, linear magnets, German low-interference track
+(a new seed per crossing), 2000 km/h, the default run (625 m, 11 250 steps).
+
+Rows:
+
+1. crossings per second, end to end (:func:`hldesign.sweep.run_sweep` into a
+   Zarr store: track synthesis, start state, ``simulate``, clearance and
+   comfort analysis, commit), for the serial executor and a Dask LocalCluster
+   of 1 and 2 workers; the workers are started and warmed up (model built,
+   compiled code loaded) before the clock starts.  Scaling efficiency =
+   rate(2 workers) / (2 rate(1 worker)).
+2. one crossing in this process: ``simulate()`` wall time against its
+   compiled loop alone (``metadata["timing_s"]["integration"]``) and the input
+   schedule (``["inputs"]``); the whole sweep task for comparison.
+3. peak RSS of a 10 km crossing at 2000 km/h (400 spans), measured in a fresh
+   subprocess (``ru_maxrss``), with the sweep's memory estimate for it.
+
+The machine may be shared: ``uptime`` is printed before and after.  Run::
+
+    python benchmarks/bench_sweep.py [--crossings N] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from hldesign.execution import make_executor
+from hldesign.sweep import SweepDefinition, plan_sweep, run_sweep, run_task
+
+SPEED_KMH = 2000.0
+
+
+def uptime() -> str:
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    except OSError:
+        return f"load average {os.getloadavg()}"
+
+
+def definition(n: int, seed: int) -> SweepDefinition:
+    return SweepDefinition(speeds_kmh=(SPEED_KMH,), tracks=("german-low",), realisations=n,
+                           seed=seed, name="bench").validated()
+
+
+def rate(ex, n: int, seed: int, folder: Path) -> float:
+    """Crossings per second of an n-crossing sweep (after two warm-up tasks per worker)."""
+    warm = plan_sweep(definition(max(ex.workers, 1) * 2, seed + 100_000))
+    ex.map(run_task, warm.tasks)
+    t0 = time.perf_counter()
+    out = run_sweep(definition(n, seed), folder / f"{seed}.zarr", executor=ex)
+    dt = time.perf_counter() - t0
+    assert out.n_run == n
+    return n / dt
+
+
+def single_crossing() -> dict:
+    """simulate() wall vs its compiled loop, best of 5, plus the whole task."""
+    from hldesign.model import build_capsule_model
+    from hldesign.simulation import kmh, simulate
+    from hldesign.study.clearance import initial_state, make_irregularity
+
+    model = build_capsule_model("kisilowski2020")
+    irr = make_irregularity("german-low", 1)
+    x0 = initial_state(model, irr)
+    simulate(model, kmh(SPEED_KMH), irr, x0=x0)
+    best = None
+    for _ in range(5):
+        t0 = time.perf_counter()
+        res = simulate(model, kmh(SPEED_KMH), irr, x0=x0)
+        wall = time.perf_counter() - t0
+        if best is None or wall < best[0]:
+            best = (wall, res.metadata["timing_s"]["integration"],
+                    res.metadata["timing_s"]["inputs"], res.metadata["n_steps"])
+    task = plan_sweep(definition(1, 1)).tasks[0]
+    run_task(task)
+    t_task = min(run_task(task)["values"]["task_seconds"] for _ in range(3))
+    return {"simulate_s": best[0], "loop_s": best[1], "inputs_s": best[2],
+            "n_steps": best[3], "task_s": t_task}
+
+
+RSS_CHILD = r"""
+import json, resource, sys
+from hldesign.model import build_capsule_model
+from hldesign.parameters import load_parameter_set
+from hldesign.simulation import kmh, simulate
+from hldesign.study.clearance import make_irregularity
+ps = load_parameter_set("kisilowski2020", {"guideway.span_count": 400})
+model = build_capsule_model(ps)
+irr = make_irregularity("german-low", 1)
+simulate(model, kmh(2000.0), irr, distance=100.0)      # compile / load outside the peak
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+t = __import__("time").perf_counter()
+res = simulate(model, kmh(2000.0), irr, distance=10000.0)
+wall = __import__("time").perf_counter() - t
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"base_kib": base, "peak_kib": peak, "n_steps": res.metadata["n_steps"],
+                  "wall_s": wall}))
+"""
+
+
+def peak_rss() -> dict:
+    out = subprocess.run([sys.executable, "-c", RSS_CHILD], capture_output=True, text=True,
+                         env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    if out.returncode != 0:
+        return {"error": out.stderr.strip().splitlines()[-1]}
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    d = SweepDefinition(speeds_kmh=(2000.0,), overrides={"guideway.span_count": 400},
+                        distance=10000.0).validated()
+    r["estimate_bytes"] = plan_sweep(d).task_bytes
+    return r
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--crossings", type=int, default=24, help="crossings per rate row")
+    ap.add_argument("--quick", action="store_true", help="8 crossings per row")
+    args = ap.parse_args(argv)
+    n = 8 if args.quick else args.crossings
+    print(f"bench_sweep: {os.cpu_count()} cores; {uptime()}")
+    single = single_crossing()
+    print(f"one crossing ({single['n_steps']} steps): simulate() {single['simulate_s'] * 1e3:.1f}"
+          f" ms = loop {single['loop_s'] * 1e3:.1f} ms + schedule "
+          f"{single['inputs_s'] * 1e3:.1f} ms + rest; simulate/loop = "
+          f"{single['simulate_s'] / single['loop_s']:.1f}; whole sweep task "
+          f"{single['task_s'] * 1e3:.1f} ms")
+    rates = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        rates["serial"] = rate(make_executor("serial"), n, 10_000, Path(tmp))
+        for w in (1, 2):
+            with make_executor("dask", workers=w) as ex:
+                rates[f"dask{w}"] = rate(ex, n, 20_000 * w, Path(tmp))
+    for k, v in rates.items():
+        print(f"{k:>8}: {v:6.2f} crossings/s ({n} crossings, end to end)")
+    eff = rates["dask2"] / (2 * rates["dask1"])
+    print(f"scaling efficiency 1 -> 2 workers: {100 * eff:.0f} %  "
+          f"(dask1 / serial = {rates['dask1'] / rates['serial']:.2f})")
+    rss = peak_rss()
+    if "error" in rss:
+        print(f"peak RSS: failed ({rss['error']})")
+    else:
+        print(f"10 km at 2000 km/h ({rss['n_steps']} steps, {rss['wall_s']:.1f} s): peak RSS "
+              f"{rss['peak_kib'] / 1024:.0f} MiB (before the crossing {rss['base_kib'] / 1024:.0f}"
+              f" MiB); sweep estimate {rss['estimate_bytes'] / 2**20:.0f} MiB")
+    print(f"bench_sweep: done; {uptime()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
