@@ -43,6 +43,7 @@ import contextlib
 import logging
 import os
 import signal
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -120,12 +121,28 @@ def _single_thread_environ():
                 os.environ[k] = v
 
 
+@contextlib.contextmanager
+def _children_ignore_sigint():
+    """Processes spawned inside inherit SIGINT ignored: Ctrl-C is the driver's to handle.
+
+    (A terminal sends Ctrl-C to the whole process group; workers that died of it
+    would print tracebacks and lose their tasks while the driver shuts down.)
+    """
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        yield
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
+
+
 def _process_pool(n: int):
     """A spawn ``ProcessPoolExecutor`` whose ``n`` workers started with one BLAS thread."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    with _single_thread_environ():
+    with _single_thread_environ(), _children_ignore_sigint():
         pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
                                       initializer=_pin_threads)
         # start every worker now, while the environment is pinned
@@ -143,6 +160,16 @@ def _kill_pool(pool) -> None:
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(timeout=5)
+
+
+def _kill_cluster_workers(cluster) -> None:
+    """SIGKILL the worker processes of a LocalCluster (their tasks were cancelled)."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        proc = getattr(getattr(nanny, "process", None), "process", None)
+        pid = getattr(proc, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 class Executor:
@@ -168,6 +195,7 @@ class Executor:
         self._owned = list(owned)
         self.in_flight = in_flight or max(4 * workers, 8)
         self.max_restarts = max_restarts
+        self._abandoned = False
 
     # -- running ------------------------------------------------------------------
     def as_completed(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, Any]]:
@@ -221,6 +249,8 @@ class Executor:
                     self._restart_pool(restarts)
                 fill()
         finally:
+            if pending:
+                self._abandoned = True
             for fut in pending:
                 fut.cancel()
 
@@ -265,6 +295,7 @@ class Executor:
                 submit_one()
         finally:
             if live:
+                self._abandoned = True      # close() stops the workers without waiting
                 with contextlib.suppress(Exception):
                     self._backend.cancel([f for _, f in live.values()])
 
@@ -298,7 +329,15 @@ class Executor:
 
     # -- lifetime -----------------------------------------------------------------
     def close(self) -> None:
-        """Shut down worker pools this executor started (within a few seconds)."""
+        """Shut down worker pools this executor started (within a few seconds).
+
+        After an interrupted run (tasks were still running) the worker
+        processes of a LocalCluster are killed instead of waited for.
+        """
+        if self._abandoned:
+            for obj in self._owned:
+                if hasattr(obj, "workers") and not hasattr(obj, "submit"):   # a LocalCluster
+                    _kill_cluster_workers(obj)
         for obj in reversed(self._owned):
             try:
                 if hasattr(obj, "shutdown"):
@@ -337,9 +376,10 @@ def _local_cluster(n: int):
     from distributed import Client, LocalCluster
 
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
-                               silence_logs=logging.ERROR)
+        with _children_ignore_sigint():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
+                                   silence_logs=logging.ERROR)
     except (RuntimeError, OSError, TimeoutError) as exc:
         raise ExecutionError(
             f"cannot start a Dask LocalCluster of {n} worker(s): {exc} (a script that starts "

@@ -121,8 +121,9 @@ def test_a_task_that_always_kills_its_worker_ends_in_one_error():
         list(ex.as_completed(always_die, range(3)))
 
 
-def test_interrupt_cancels_pending_tasks_and_stops_workers(tmp_path):
-    ex = make_executor("processes", workers=2)
+@pytest.mark.parametrize("kind", ["processes", "dask"])
+def test_interrupt_cancels_pending_tasks_and_stops_workers(kind, tmp_path):
+    ex = make_executor(kind, workers=2)
     pids = ex.worker_pids()
     items = [(x, str(tmp_path)) for x in range(40)]
     with pytest.raises(KeyboardInterrupt):
