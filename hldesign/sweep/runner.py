@@ -45,8 +45,9 @@ __all__ = ["SweepOutcome", "run_sweep", "plan_sweep", "SweepPlan"]
 log = logging.getLogger(__name__)
 
 #: Bytes per time step per (state + input + 2 outputs + dropped) number in a crossing,
-#: with the analysis temporaries (measured peak / estimate ~ 1 for 10 km at 2000 km/h).
-_BYTES_PER_NUMBER = 8 * 2.0
+#: with the analysis temporaries (10 km at 2000 km/h, 180 000 steps: simulate() adds
+#: 590 MiB to the RSS, this estimate gives 700 MiB).
+_BYTES_PER_NUMBER = 8 * 2.5
 
 
 @dataclass
@@ -288,13 +289,15 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
 
 def _may_have_pending(path: Path, d: SweepDefinition) -> bool:
     """False only for a store that holds this sweep with every task committed."""
+    import zarr
+
     try:
-        ds = open_sweep(path)
-    except ParameterError:
+        group = zarr.open_group(str(path), mode="r")
+        if group.attrs.get("fingerprint") != d.fingerprint():
+            return True
+        return bool(np.any(np.asarray(group["status"][...]) == STATUS["pending"]))
+    except Exception:  # noqa: BLE001 - no store (yet), or not a sweep store: decided later
         return True
-    if ds.attrs.get("fingerprint") != d.fingerprint():
-        return True
-    return bool(np.any(ds["status"].values == STATUS["pending"]))
 
 
 def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush_every: int,
