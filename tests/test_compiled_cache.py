@@ -96,18 +96,28 @@ def test_a_broken_cached_library_is_rebuilt(tmp_path, monkeypatch):
     assert _has_symbol_in_fresh_process(lib, "hl_probe")
 
 
-def test_the_key_depends_on_compiler_version_and_flags(tmp_path):
+def test_the_key_depends_on_compiler_version_and_flags(tmp_path, monkeypatch):
     cc = compiled.have_compiler()
     k = compiled.cache_key(SOURCE, cc)
     assert k == compiled.cache_key(SOURCE, cc)
     assert k != compiled.cache_key(SOURCE, cc, flags=("-O3",))
     assert k != compiled.cache_key(SOURCE + " ", cc)
-    fake = tmp_path / "cc-other-version"
-    fake.write_text(f'#!/bin/sh\ncase "$1" in --version) echo "fakecc 99.0";; '
-                    f'*) exec "{cc}" "$@";; esac\n')
-    fake.chmod(0o755)
-    assert compiled.cache_key(SOURCE, str(fake)) != compiled.cache_key(SOURCE, str(fake) + "x")
-    assert compiled._compiler_version(str(fake)) == "fakecc 99.0"
+    # the same compiler path after an upgrade: a new key (an old library is not reused)
+    fake = tmp_path / "cc"
+
+    def version(v):
+        fake.write_text(f'#!/bin/sh\ncase "$1" in --version) echo "fakecc {v}";; '
+                        f'*) exec "{cc}" "$@";; esac\n')
+        fake.chmod(0o755)
+        compiled._compiler_version.cache_clear()
+        return compiled.cache_key(SOURCE, str(fake))
+
+    k1, k2 = version("12.2"), version("13.1")
+    assert k1 != k2 and version("12.2") == k1
+    assert compiled._compiler_version(str(fake)) == "fakecc 12.2"
+    # and another machine type
+    monkeypatch.setattr(compiled.platform, "machine", lambda: "riscv64")
+    assert version("12.2") != k1
 
 
 def test_compiler_failures_are_one_line_errors(tmp_path, monkeypatch):

@@ -4,6 +4,7 @@ envelope statistics (Clopper-Pearson, admissible speed)."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -102,7 +103,7 @@ def test_store_layout_and_attributes(reference):
     assert [str(t) for t in ds["track"].values] == ["german-low", "fra-5"]
     assert list(ds["seed"].values) == [1, 2, 3]
     assert np.all(ds["status"].values == STATUS["done"])
-    d = SweepDefinition(**__import__("json").loads(ds.attrs["definition"])).validated()
+    d = SweepDefinition(**json.loads(ds.attrs["definition"])).validated()
     assert d.fingerprint() == ds.attrs["fingerprint"] == plan_sweep(small()).definition \
         .fingerprint()
     assert "casadi" in ds.attrs["versions"]
