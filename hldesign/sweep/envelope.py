@@ -196,8 +196,9 @@ def envelope_figure(ds, p_max: float = 0.1, confidence: float = 0.95, value_inde
         p = cp["p"].values[:, j, value_index]
         lo = cp["lower"].values[:, j, value_index]
         hi = cp["upper"].values[:, j, value_index]
-        line, = ax.plot(v, p, marker="o", ms=3, label=f"{track} (v_max "
-                        f"{vmax.values[j, value_index]:g} km/h)")
+        vm = vmax.values[j, value_index]
+        vm_text = f"{vm:g} km/h" if np.isfinite(vm) else f"< {v.min():g} km/h"
+        line, = ax.plot(v, p, marker="o", ms=3, label=f"{track} (v_max {vm_text})")
         ax.fill_between(v, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
     ax.axhline(p_max, color="k", ls="--", lw=0.8, label=f"p_max = {p_max:g}")
     ax.set_xlabel("speed [km/h]")
@@ -208,5 +209,5 @@ def envelope_figure(ds, p_max: float = 0.1, confidence: float = 0.95, value_inde
                  f"({n} realisations per point, {100 * confidence:g} % Clopper-Pearson)",
                  fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="center right", framealpha=0.9)
     return fig
