@@ -171,7 +171,8 @@ def add_beam_window(builder, P, ps, n_modes, groups, extent, rear_extent):
             q_index[s, k] = len(builder.q_sym)
             q, qd = builder.dof(dof_name, modal_mass)
             w = omegas[k]
-            builder.direct_force(dof_name, -modal_mass * (w**2 * q + 2.0 * zeta * w * qd))
+            builder.direct_force(dof_name, -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
+                                 potential=0.5 * modal_mass * w**2 * q**2)
             row.append(q)
         slot_q.append(row)
     nominal = ps.flat()

@@ -5,7 +5,11 @@ parameters (CasADi symbols with nominal values) and force elements acting along
 a relative displacement ``delta(q, u)``.  An element with force ``f`` along
 ``delta`` contributes the generalised force ``-f * d delta / d q``, so a spring
 ``f = k delta`` stores ``k delta^2 / 2`` and the assembled equations conserve
-energy when undamped.  :meth:`SystemBuilder.build` returns a :class:`Model`:
+energy when undamped.  Every element carries its stored (potential) energy
+[J] when it has one (:meth:`SystemBuilder.spring_damper` and
+:meth:`SystemBuilder.constant_force` know theirs), so the total energy
+(:meth:`SystemBuilder.stored_energy`, :meth:`SystemBuilder.add_energy_output`)
+is never bookkept by hand.  :meth:`SystemBuilder.build` returns a :class:`Model`:
 first-order states ``x = [q, qdot, extra]``, ``xdot = f(x, u, p)`` and named
 outputs ``y = h(x, u, p)``, all CasADi SX.
 """
@@ -242,8 +246,8 @@ class SystemBuilder:
         self._extra_states: list = []
         self._extra_names: list[str] = []
         self._extra_rhs: list = []
-        self._forces: list = []  # (delta, force) pairs
-        self._direct: list = []  # (dof index, generalised force)
+        self._forces: list = []  # (delta, force, potential) triples
+        self._direct: list = []  # (dof index, generalised force, potential)
         self.outputs: dict = {}
         self.output_units: dict = {}
 
@@ -303,10 +307,12 @@ class SystemBuilder:
 
     @property
     def q(self):
+        """Generalised coordinates as a column (casadi.SX) [m or rad]."""
         return ca.vertcat(*self.q_sym)
 
     @property
     def qd(self):
+        """Their time derivatives as a column (casadi.SX) [m/s or rad/s]."""
         return ca.vertcat(*self.qd_sym)
 
     def rate(self, expr):
@@ -320,20 +326,63 @@ class SystemBuilder:
 
     # -- forces --------------------------------------------------------------
     def spring_damper(self, delta, stiffness, damping, delta_rate=None):
-        """A linear spring-damper along ``delta``; returns (force, delta_rate)."""
+        """A linear spring-damper along ``delta``; returns (force, delta_rate).
+
+        Parameters
+        ----------
+        delta : casadi.SX
+            Elongation of the element [m or rad].
+        stiffness, damping : float or casadi.SX
+            ``k`` [N/m] and ``c`` [N s/m] (or the rotational equivalents).
+        delta_rate : casadi.SX, optional
+            ``d delta / dt``; by default :meth:`rate` of ``delta``.
+
+        Returns
+        -------
+        force : casadi.SX
+            ``k delta + c d delta/dt`` [N]; the element stores ``k delta^2 / 2`` [J].
+        delta_rate : casadi.SX
+            [m/s]
+        """
         if delta_rate is None:
             delta_rate = self.rate(delta)
         force = stiffness * delta + damping * delta_rate
-        self._forces.append((delta, force))
+        self._forces.append((delta, force, 0.5 * stiffness * delta**2))
         return force, delta_rate
 
-    def force_along(self, delta, force):
-        """A force ``force`` acting to reduce ``delta`` (generalised force -force d delta/dq)."""
-        self._forces.append((delta, force))
+    def force_along(self, delta, force, potential=None):
+        """A force ``force`` [N] acting to reduce ``delta`` (generalised force -force d delta/dq).
 
-    def direct_force(self, dof_name: str, expr):
-        """A generalised force applied directly to one coordinate."""
-        self._direct.append((self._dof_names.index(dof_name), expr))
+        Parameters
+        ----------
+        delta : casadi.SX
+            Relative displacement the force acts along [m].
+        force : casadi.SX
+            [N]
+        potential : casadi.SX, optional
+            Energy the element stores [J] if it is conservative; ``None`` (unknown,
+            e.g. an actively controlled magnet) leaves the model without an
+            energy output (:meth:`stored_energy` returns ``None``).
+        """
+        self._forces.append((delta, force, potential))
+
+    def constant_force(self, delta, force):
+        """A constant force [N] along ``delta`` [m], e.g. a weight; stores ``force delta`` [J]."""
+        self.force_along(delta, force, force * delta)
+
+    def direct_force(self, dof_name: str, expr, potential=None):
+        """A generalised force applied directly to one coordinate.
+
+        Parameters
+        ----------
+        dof_name : str
+            Name of the coordinate.
+        expr : casadi.SX
+            Generalised force [N or N m].
+        potential : casadi.SX, optional
+            Energy stored by its conservative part [J] (see :meth:`force_along`).
+        """
+        self._direct.append((self._dof_names.index(dof_name), expr, potential))
 
     def add_output(self, name: str, expr, unit: str):
         """Declare a named output."""
@@ -346,11 +395,44 @@ class SystemBuilder:
         """Sum of all generalised forces ``Q(q, qdot, u, p)``."""
         n = len(self.q_sym)
         Q = ca.SX.zeros(n, 1)
-        for delta, force in self._forces:
+        for delta, force, _ in self._forces:
             Q = Q - force * ca.jacobian(delta, self.q).T
-        for i, expr in self._direct:
+        for i, expr, _ in self._direct:
             Q[i] = Q[i] + expr
         return Q
+
+    def kinetic_energy(self):
+        """``sum m_i qdot_i^2 / 2`` [J] (diagonal mass matrix)."""
+        return 0.5 * sum(m * qd**2 for m, qd in zip(self._dof_mass, self.qd_sym))
+
+    def stored_energy(self):
+        """Potential energy of all elements [J], or ``None`` if one of them is not conservative.
+
+        The sum runs over the force elements in the order they were added, then
+        over the direct forces.
+        """
+        terms = [e for _, _, e in self._forces] + [e for _, _, e in self._direct]
+        if any(e is None for e in terms):
+            return None
+        n = len(self._forces)
+        potential = sum(terms[:n]) if n else 0
+        for e in terms[n:]:
+            potential = potential + e
+        return potential
+
+    def add_energy_output(self, name: str = "energy") -> bool:
+        """Add the output ``name`` = kinetic + stored energy [J] if every element is conservative.
+
+        Returns
+        -------
+        bool
+            Whether the output was added (``False`` when :meth:`stored_energy` is ``None``).
+        """
+        potential = self.stored_energy()
+        if potential is None:
+            return False
+        self.add_output(name, self.kinetic_energy() + potential, "J")
+        return True
 
     def accelerations(self):
         """``qddot = M^-1 Q`` (diagonal mass matrix)."""
