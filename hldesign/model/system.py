@@ -253,14 +253,40 @@ class SystemBuilder:
 
     # -- declarations --------------------------------------------------------
     def parameter(self, name: str, value: float):
-        """Declare (or fetch) a CasADi parameter with its nominal value."""
+        """Declare (or fetch) a CasADi parameter.
+
+        Parameters
+        ----------
+        name : str
+            Dotted name, e.g. ``"primary.vertical_stiffness"``.
+        value : float
+            Nominal value in the SI unit of the field (used only on first declaration).
+
+        Returns
+        -------
+        casadi.SX
+            The parameter symbol (the same one on every call with ``name``).
+        """
         if name not in self._params:
             self._params[name] = ca.SX.sym(name)
             self._param_values[name] = float(value)
         return self._params[name]
 
     def dof(self, name: str, mass):
-        """Declare a generalised coordinate with its (constant) mass or inertia; return q, qdot."""
+        """Declare a generalised coordinate.
+
+        Parameters
+        ----------
+        name : str
+            Coordinate name (its rate state is ``<name>_rate``).
+        mass : float or casadi.SX
+            Constant mass [kg] or inertia [kg m^2].
+
+        Returns
+        -------
+        q, qdot : casadi.SX
+            The coordinate [m or rad] and its rate [m/s or rad/s].
+        """
         q = ca.SX.sym(name)
         qd = ca.SX.sym(f"{name}_rate")
         self._dof_names.append(name)
@@ -270,7 +296,11 @@ class SystemBuilder:
         return q, qd
 
     def input(self, name: str, rate=None):
-        """Declare an input; ``rate`` is the expression of its time derivative, if needed."""
+        """Declare an input (e.g. an irregularity [m]) and return its symbol.
+
+        ``rate`` is the expression of its time derivative [unit/s], if the model
+        needs it (see :meth:`rate`).
+        """
         u = ca.SX.sym(name)
         self._inputs.append(u)
         self._input_names.append(name)
@@ -279,11 +309,17 @@ class SystemBuilder:
         return u
 
     def set_rate(self, name: str, rate):
-        """Set the time-derivative expression of input ``name``."""
+        """Set the time-derivative expression of input ``name`` [unit of the input / s]."""
         self._rates[name] = rate
 
     def extra_state(self, name: str):
-        """Declare a first-order state (e.g. a coil current); its rhs is set later."""
+        """Declare a first-order state (e.g. a coil current [A]); set its rhs later.
+
+        Returns
+        -------
+        casadi.SX
+            The state symbol.
+        """
         s = ca.SX.sym(name)
         self._extra_states.append(s)
         self._extra_names.append(name)
@@ -291,7 +327,7 @@ class SystemBuilder:
         return s
 
     def set_extra_rhs(self, name: str, expr):
-        """Set the time derivative of an extra state."""
+        """Set the time derivative of extra state ``name`` [its unit / s]."""
         self._extra_rhs[self._extra_names.index(name)] = expr
 
     # -- kinematics ----------------------------------------------------------
@@ -316,7 +352,10 @@ class SystemBuilder:
         return ca.vertcat(*self.qd_sym)
 
     def rate(self, expr):
-        """Total time derivative of ``expr(q, u)``: ``d/dq * qdot + sum d/du_i * rate_i``."""
+        """Total time derivative of ``expr(q, u)`` [unit of expr / s].
+
+        ``d expr/dq * qdot + sum_i d expr/du_i * rate_i`` over the inputs with a rate.
+        """
         d = ca.mtimes(ca.jacobian(expr, self.q), self.qd)
         for name, r in self._rates.items():
             u = self._inputs[self._input_names.index(name)]
@@ -385,14 +424,14 @@ class SystemBuilder:
         self._direct.append((self._dof_names.index(dof_name), expr, potential))
 
     def add_output(self, name: str, expr, unit: str):
-        """Declare a named output."""
+        """Declare a named output ``expr`` in ``unit`` (e.g. ``"m"``, ``"m/s^2"``)."""
         if name in self.outputs:
             raise ValueError(f"duplicate output {name}")
         self.outputs[name] = expr
         self.output_units[name] = unit
 
     def generalised_forces(self):
-        """Sum of all generalised forces ``Q(q, qdot, u, p)``."""
+        """Sum of all generalised forces ``Q(q, qdot, u, p)`` [N or N m], a column."""
         n = len(self.q_sym)
         Q = ca.SX.zeros(n, 1)
         for delta, force, _ in self._forces:
@@ -435,13 +474,31 @@ class SystemBuilder:
         return True
 
     def accelerations(self):
-        """``qddot = M^-1 Q`` (diagonal mass matrix)."""
+        """``qddot = M^-1 Q`` [m/s^2 or rad/s^2] (diagonal mass matrix), a column."""
         Q = self.generalised_forces()
         return ca.vertcat(*[Q[i] / self._dof_mass[i] for i in range(len(self.q_sym))])
 
     def build(self, beam=None, magnets=(), options=None, parameter_set=None,
               load_points=()) -> Model:
-        """Assemble the :class:`Model`."""
+        """Assemble the :class:`Model`.
+
+        Parameters
+        ----------
+        beam : BeamWindow, optional
+            Guideway window (flexible guideway).
+        magnets : sequence of MagnetChannel
+            Magnet sets and their irregularity inputs.
+        options : dict, optional
+            Recorded as :attr:`Model.options`.
+        parameter_set : ParameterSet, optional
+            The set the model was built from.
+        load_points : sequence of tuple
+            ``(group, offset [m], length [m])`` of the loads on the beam.
+
+        Returns
+        -------
+        Model
+        """
         if any(r is None for r in self._extra_rhs):
             missing = [n for n, r in zip(self._extra_names, self._extra_rhs) if r is None]
             raise ValueError(f"extra states without rhs: {missing}")
@@ -470,6 +527,6 @@ class SystemBuilder:
         )
 
     def freeze_accelerations(self):
-        """Compute ``qddot`` once (so outputs can use it) and return it."""
+        """Compute ``qddot`` [m/s^2 or rad/s^2] once (so outputs can use it) and return it."""
         self._qdd = self.accelerations()
         return self._qdd
