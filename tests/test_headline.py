@@ -1,10 +1,11 @@
-"""The numbers users read (README.md, docs/study.md, docs/linear.md, docs/model.md) equal
-what the library computes.
+"""The numbers users read (README.md, docs/study.md, docs/linear.md, docs/model.md,
+docs/rig.md) equal what the library computes.
 
 Every number is PARSED from the text (never copied into this file) and recomputed
 the way the text says it was produced: the README's main job is ``hldesign study
-clearance`` with its defaults (the CLI's own parser supplies them), the modal
-tables are ``hldesign linear`` (``linearize`` + ``modal_analysis``).
+clearance`` with every default, run through the CLI itself (``--no-figures``; its
+``summary.json`` is read), the modal tables are ``hldesign linear`` (``linearize`` +
+``modal_analysis``).
 
 Tolerance: the texts round, so a stated number must equal the computed one
 rounded to the digits shown, i.e. differ by at most half a unit of its last
@@ -14,6 +15,7 @@ headline number past its rounding fails here until the text is updated.
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -91,24 +93,26 @@ def check_range(lo: str, hi: str, computed, what: str) -> None:
 
 # ---- the main job, run once ------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def main_job():
-    """``hldesign study clearance`` with every default, as the CLI runs it (no files)."""
-    from hldesign.cli.main import build_parser
-    from hldesign.study.clearance import run_clearance_study
+def _run_cli(out_dir: Path, *options: str) -> dict:
+    """``hldesign study clearance OPTIONS`` exactly as a user runs it; its summary.json."""
+    from hldesign.cli.main import main
 
-    args = build_parser().parse_args(["study", "clearance"])
-    assert not args.set  # no overrides by default
-    study = run_clearance_study(parameters=args.parameters, speeds_kmh=args.speeds,
-                                guideway=args.guideway, magnets=args.magnets,
-                                irregularity=args.irregularity, seed=args.seed,
-                                modes_per_span=args.modes)
-    assert study.speeds_kmh == [1000.0, 2000.0]  # the speeds the texts talk about
-    return study
+    code = main(["study", "clearance", *options, "--output-dir", str(out_dir),
+                 "--no-figures", "--quiet"])
+    assert code in (0, 1)  # 1 = ran, contact reported
+    return json.loads((out_dir / "summary.json").read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def main_job(tmp_path_factory):
+    """The README's main job: ``hldesign study clearance`` with every default (no figures)."""
+    summary = _run_cli(tmp_path_factory.mktemp("main-job"))
+    assert summary["options"]["speeds_kmh"] == [1000.0, 2000.0]  # the texts' speeds
+    return summary
 
 
 def _speed(study, v):
-    return study.summary["speeds"][f"{v:g}"]
+    return study["speeds"][f"{v:g}"]
 
 
 def _peak_mm(study, v, direction):
@@ -119,7 +123,7 @@ def _peak_mm(study, v, direction):
 
 
 def _modes(study, dof_prefix):
-    return [m for m in study.summary["vehicle_modes"] if m["dof"].startswith(dof_prefix)]
+    return [m for m in study["vehicle_modes"] if m["dof"].startswith(dof_prefix)]
 
 
 # ---- README.md "What the main job finds" -----------------------------------------------
@@ -135,10 +139,10 @@ def test_readme_levitation_and_guidance_peaks(main_job, readme):
     for stated, v in ((m.group(2), 1000), (m.group(3), 2000)):
         check(stated, _peak_mm(main_job, v, "vertical")[0], f"README levitation peak {v} km/h")
         assert _peak_mm(main_job, v, "vertical")[0] < _value(m.group(1))  # "stay inside"
-    check(m.group(1), main_job.summary["limits_mm"]["vertical"], "README levitation limit")
-    g = _search(rf"guidance gaps use ({NUM}) mm of ({NUM}) mm at 1000 km/h and reach "
+    check(m.group(1), main_job["limits_mm"]["vertical"], "README levitation limit")
+    g = _search(rf"guidance gaps use ({NUM}) mm of ({NUM}) mm at 1000 km/h and (?:reach )?"
                 rf"({NUM}) mm", readme, "README guidance")
-    check(g.group(2), main_job.summary["limits_mm"]["lateral"], "README guidance limit")
+    check(g.group(2), main_job["limits_mm"]["lateral"], "README guidance limit")
     for stated, v in ((g.group(1), 1000), (g.group(3), 2000)):
         peak, _, rep = _peak_mm(main_job, v, "lateral")
         check(stated, peak, f"README guidance peak {v} km/h")
@@ -166,7 +170,7 @@ def test_readme_modes_and_passing_frequency(main_job, readme):
         check(m.group(3), x["frequency_hz"], f"README frame mode {x['dof']}")
     for x in _modes(main_job, "frame_roll"):
         check(m.group(4), x["frequency_hz"], f"README frame roll {x['dof']}")
-    for k, f in enumerate(main_job.summary["guideway_frequencies_hz"]):
+    for k, f in enumerate(main_job["guideway_frequencies_hz"]):
         check(m.group(5 + k), f, f"README span mode {k + 1}")
     p = _search(rf"v/l_magnet \(({NUM}) / ({NUM}) Hz\)", readme, "README passing frequency")
     for i, v in enumerate((1000, 2000)):
@@ -174,20 +178,15 @@ def test_readme_modes_and_passing_frequency(main_job, readme):
               f"README magnet passing frequency {v} km/h")
 
 
-def test_readme_rigid_perfect_guideway_gives_zero_gap_motion(readme):
+def test_readme_rigid_perfect_guideway_gives_zero_gap_motion(readme, tmp_path):
     """"exactly zero gap motion (hldesign study clearance --guideway rigid --irregularity none)"."""
-    from hldesign.cli.main import build_parser
-    from hldesign.study.clearance import run_clearance_study
+    from hldesign.study.clearance import load_study_result
 
-    _search(r"exactly zero gap motion \(`hldesign study clearance --guideway rigid "
-            r"--irregularity none`\)", readme, "README seed comparison")
-    args = build_parser().parse_args(["study", "clearance", "--guideway", "rigid",
-                                      "--irregularity", "none", "--speeds", "1000"])
-    study = run_clearance_study(parameters=args.parameters, speeds_kmh=args.speeds,
-                                guideway=args.guideway, magnets=args.magnets,
-                                irregularity=args.irregularity, seed=args.seed,
-                                modes_per_span=args.modes)
-    res = study.result(1000.0)
+    m = _search(r"exactly zero gap motion \(`hldesign study clearance ([^`]*)`\)", readme,
+                "README seed comparison")
+    summary = _run_cli(tmp_path, *m.group(1).split(), "--speeds", "1000")
+    assert summary["options"]["guideway"] == "rigid"
+    res = load_study_result(tmp_path / "result_1000kmh.npz")
     gaps = [n for n in res.channels if n.startswith("gap_")]
     assert gaps and all(np.all(res[n] == 0.0) for n in gaps)
 
@@ -254,7 +253,7 @@ def test_study_doc_vehicle_modes_and_passing_frequencies(main_job):
                 rf"({NUM}) Hz", text, "docs/study.md frame roll and span modes")
     check(r.group(1), min(x["frequency_hz"] for x in _modes(main_job, "frame_roll")),
           "study.md frame roll")
-    for k, f in enumerate(main_job.summary["guideway_frequencies_hz"]):
+    for k, f in enumerate(main_job["guideway_frequencies_hz"]):
         check(r.group(2 + k), f, f"study.md span mode {k + 1}")
     z = _search(rf"frames on the primary ({NUM})–({NUM}) Hz \(ζ ≈ ({NUM})", text,
                 "docs/study.md frame modes")
@@ -325,3 +324,7 @@ def test_reduced_scale_bounce_in_model_and_linear_docs():
     m = _search(rf"The bounce mode is at ({NUM}) Hz", _text("docs/linear.md"),
                 "docs/linear.md bounce")
     check(m.group(1), bounce.frequency_hz, "docs/linear.md reduced-scale bounce")
+    m = _search(rf"krri2021_reduced\", layout=\"vertical\"\|\"lateral\", guideway=\"rigid\"\)` "
+                rf"— the car body \+ two bogie model .*? bounce ({NUM}) Hz", _text("docs/rig.md"),
+                "docs/rig.md bounce")
+    check(m.group(1), bounce.frequency_hz, "docs/rig.md reduced-scale bounce")
