@@ -30,7 +30,7 @@ class AirSpringSecondary(Secondary):
         self.k_r, self.c_r = reservoir_stiffness, orifice_damping
 
     def add_elements(self, ctx):
-        self._declare(ctx)
+        self.declare(ctx)
         b, n = ctx.builder, ctx.n_sides
         k_r = b.parameter("air_spring.reservoir_stiffness", self.k_r) / n
         c_r = b.parameter("air_spring.orifice_damping", self.c_r) / n

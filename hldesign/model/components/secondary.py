@@ -29,7 +29,9 @@ class Secondary(Component):
     measures), summed over the sides.
     """
 
-    def _declare(self, ctx: CapsuleContext) -> None:
+    def declare(self, ctx: CapsuleContext) -> None:
+        """Declare the parameters: CG height [m], half-track [m] (with roll), then the
+        per-side stiffness [N/m] and damping [N s/m], vertical and lateral."""
         P, n = ctx.P, ctx.n_sides
         roll = ctx.has("roll")
         self.h_cg = P("vehicle.carbody_cg_height") if roll else 0.0
@@ -53,7 +55,7 @@ class Secondary(Component):
 
     def add_elements(self, ctx: CapsuleContext) -> None:
         """Declare the parameters and the springs, frame by frame and side by side."""
-        self._declare(ctx)
+        self.declare(ctx)
         b = ctx.builder
         for fname, x_off in ctx.frames:
             fz = fy = 0
