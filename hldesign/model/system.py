@@ -5,7 +5,11 @@ parameters (CasADi symbols with nominal values) and force elements acting along
 a relative displacement ``delta(q, u)``.  An element with force ``f`` along
 ``delta`` contributes the generalised force ``-f * d delta / d q``, so a spring
 ``f = k delta`` stores ``k delta^2 / 2`` and the assembled equations conserve
-energy when undamped.  :meth:`SystemBuilder.build` returns a :class:`Model`:
+energy when undamped.  Every element carries its stored (potential) energy
+[J] when it has one (:meth:`SystemBuilder.spring_damper` and
+:meth:`SystemBuilder.constant_force` know theirs), so the total energy
+(:meth:`SystemBuilder.stored_energy`, :meth:`SystemBuilder.add_energy_output`)
+is never bookkept by hand.  :meth:`SystemBuilder.build` returns a :class:`Model`:
 first-order states ``x = [q, qdot, extra]``, ``xdot = f(x, u, p)`` and named
 outputs ``y = h(x, u, p)``, all CasADi SX.
 """
@@ -242,21 +246,47 @@ class SystemBuilder:
         self._extra_states: list = []
         self._extra_names: list[str] = []
         self._extra_rhs: list = []
-        self._forces: list = []  # (delta, force) pairs
-        self._direct: list = []  # (dof index, generalised force)
+        self._forces: list = []  # (delta, force, potential) triples
+        self._direct: list = []  # (dof index, generalised force, potential)
         self.outputs: dict = {}
         self.output_units: dict = {}
 
     # -- declarations --------------------------------------------------------
     def parameter(self, name: str, value: float):
-        """Declare (or fetch) a CasADi parameter with its nominal value."""
+        """Declare (or fetch) a CasADi parameter.
+
+        Parameters
+        ----------
+        name : str
+            Dotted name, e.g. ``"primary.vertical_stiffness"``.
+        value : float
+            Nominal value in the SI unit of the field (used only on first declaration).
+
+        Returns
+        -------
+        casadi.SX
+            The parameter symbol (the same one on every call with ``name``).
+        """
         if name not in self._params:
             self._params[name] = ca.SX.sym(name)
             self._param_values[name] = float(value)
         return self._params[name]
 
     def dof(self, name: str, mass):
-        """Declare a generalised coordinate with its (constant) mass or inertia; return q, qdot."""
+        """Declare a generalised coordinate.
+
+        Parameters
+        ----------
+        name : str
+            Coordinate name (its rate state is ``<name>_rate``).
+        mass : float or casadi.SX
+            Constant mass [kg] or inertia [kg m^2].
+
+        Returns
+        -------
+        q, qdot : casadi.SX
+            The coordinate [m or rad] and its rate [m/s or rad/s].
+        """
         q = ca.SX.sym(name)
         qd = ca.SX.sym(f"{name}_rate")
         self._dof_names.append(name)
@@ -266,7 +296,11 @@ class SystemBuilder:
         return q, qd
 
     def input(self, name: str, rate=None):
-        """Declare an input; ``rate`` is the expression of its time derivative, if needed."""
+        """Declare an input (e.g. an irregularity [m]) and return its symbol.
+
+        ``rate`` is the expression of its time derivative [unit/s], if the model
+        needs it (see :meth:`rate`).
+        """
         u = ca.SX.sym(name)
         self._inputs.append(u)
         self._input_names.append(name)
@@ -275,11 +309,17 @@ class SystemBuilder:
         return u
 
     def set_rate(self, name: str, rate):
-        """Set the time-derivative expression of input ``name``."""
+        """Set the time-derivative expression of input ``name`` [unit of the input / s]."""
         self._rates[name] = rate
 
     def extra_state(self, name: str):
-        """Declare a first-order state (e.g. a coil current); its rhs is set later."""
+        """Declare a first-order state (e.g. a coil current [A]); set its rhs later.
+
+        Returns
+        -------
+        casadi.SX
+            The state symbol.
+        """
         s = ca.SX.sym(name)
         self._extra_states.append(s)
         self._extra_names.append(name)
@@ -287,7 +327,7 @@ class SystemBuilder:
         return s
 
     def set_extra_rhs(self, name: str, expr):
-        """Set the time derivative of an extra state."""
+        """Set the time derivative of extra state ``name`` [its unit / s]."""
         self._extra_rhs[self._extra_names.index(name)] = expr
 
     # -- kinematics ----------------------------------------------------------
@@ -303,14 +343,19 @@ class SystemBuilder:
 
     @property
     def q(self):
+        """Generalised coordinates as a column (casadi.SX) [m or rad]."""
         return ca.vertcat(*self.q_sym)
 
     @property
     def qd(self):
+        """Their time derivatives as a column (casadi.SX) [m/s or rad/s]."""
         return ca.vertcat(*self.qd_sym)
 
     def rate(self, expr):
-        """Total time derivative of ``expr(q, u)``: ``d/dq * qdot + sum d/du_i * rate_i``."""
+        """Total time derivative of ``expr(q, u)`` [unit of expr / s].
+
+        ``d expr/dq * qdot + sum_i d expr/du_i * rate_i`` over the inputs with a rate.
+        """
         d = ca.mtimes(ca.jacobian(expr, self.q), self.qd)
         for name, r in self._rates.items():
             u = self._inputs[self._input_names.index(name)]
@@ -320,46 +365,140 @@ class SystemBuilder:
 
     # -- forces --------------------------------------------------------------
     def spring_damper(self, delta, stiffness, damping, delta_rate=None):
-        """A linear spring-damper along ``delta``; returns (force, delta_rate)."""
+        """A linear spring-damper along ``delta``; returns (force, delta_rate).
+
+        Parameters
+        ----------
+        delta : casadi.SX
+            Elongation of the element [m or rad].
+        stiffness, damping : float or casadi.SX
+            ``k`` [N/m] and ``c`` [N s/m] (or the rotational equivalents).
+        delta_rate : casadi.SX, optional
+            ``d delta / dt``; by default :meth:`rate` of ``delta``.
+
+        Returns
+        -------
+        force : casadi.SX
+            ``k delta + c d delta/dt`` [N]; the element stores ``k delta^2 / 2`` [J].
+        delta_rate : casadi.SX
+            [m/s]
+        """
         if delta_rate is None:
             delta_rate = self.rate(delta)
         force = stiffness * delta + damping * delta_rate
-        self._forces.append((delta, force))
+        self._forces.append((delta, force, 0.5 * stiffness * delta**2))
         return force, delta_rate
 
-    def force_along(self, delta, force):
-        """A force ``force`` acting to reduce ``delta`` (generalised force -force d delta/dq)."""
-        self._forces.append((delta, force))
+    def force_along(self, delta, force, potential=None):
+        """A force ``force`` [N] acting to reduce ``delta`` (generalised force -force d delta/dq).
 
-    def direct_force(self, dof_name: str, expr):
-        """A generalised force applied directly to one coordinate."""
-        self._direct.append((self._dof_names.index(dof_name), expr))
+        Parameters
+        ----------
+        delta : casadi.SX
+            Relative displacement the force acts along [m].
+        force : casadi.SX
+            [N]
+        potential : casadi.SX, optional
+            Energy the element stores [J] if it is conservative; ``None`` (unknown,
+            e.g. an actively controlled magnet) leaves the model without an
+            energy output (:meth:`stored_energy` returns ``None``).
+        """
+        self._forces.append((delta, force, potential))
+
+    def constant_force(self, delta, force):
+        """A constant force [N] along ``delta`` [m], e.g. a weight; stores ``force delta`` [J]."""
+        self.force_along(delta, force, force * delta)
+
+    def direct_force(self, dof_name: str, expr, potential=None):
+        """A generalised force applied directly to one coordinate.
+
+        Parameters
+        ----------
+        dof_name : str
+            Name of the coordinate.
+        expr : casadi.SX
+            Generalised force [N or N m].
+        potential : casadi.SX, optional
+            Energy stored by its conservative part [J] (see :meth:`force_along`).
+        """
+        self._direct.append((self._dof_names.index(dof_name), expr, potential))
 
     def add_output(self, name: str, expr, unit: str):
-        """Declare a named output."""
+        """Declare a named output ``expr`` in ``unit`` (e.g. ``"m"``, ``"m/s^2"``)."""
         if name in self.outputs:
             raise ValueError(f"duplicate output {name}")
         self.outputs[name] = expr
         self.output_units[name] = unit
 
     def generalised_forces(self):
-        """Sum of all generalised forces ``Q(q, qdot, u, p)``."""
+        """Sum of all generalised forces ``Q(q, qdot, u, p)`` [N or N m], a column."""
         n = len(self.q_sym)
         Q = ca.SX.zeros(n, 1)
-        for delta, force in self._forces:
+        for delta, force, _ in self._forces:
             Q = Q - force * ca.jacobian(delta, self.q).T
-        for i, expr in self._direct:
+        for i, expr, _ in self._direct:
             Q[i] = Q[i] + expr
         return Q
 
+    def kinetic_energy(self):
+        """``sum m_i qdot_i^2 / 2`` [J] (diagonal mass matrix)."""
+        return 0.5 * sum(m * qd**2 for m, qd in zip(self._dof_mass, self.qd_sym))
+
+    def stored_energy(self):
+        """Potential energy of all elements [J], or ``None`` if one of them is not conservative.
+
+        The sum runs over the force elements in the order they were added, then
+        over the direct forces.
+        """
+        terms = [e for _, _, e in self._forces] + [e for _, _, e in self._direct]
+        if any(e is None for e in terms):
+            return None
+        n = len(self._forces)
+        potential = sum(terms[:n]) if n else 0
+        for e in terms[n:]:
+            potential = potential + e
+        return potential
+
+    def add_energy_output(self, name: str = "energy") -> bool:
+        """Add the output ``name`` = kinetic + stored energy [J] if every element is conservative.
+
+        Returns
+        -------
+        bool
+            Whether the output was added (``False`` when :meth:`stored_energy` is ``None``).
+        """
+        potential = self.stored_energy()
+        if potential is None:
+            return False
+        self.add_output(name, self.kinetic_energy() + potential, "J")
+        return True
+
     def accelerations(self):
-        """``qddot = M^-1 Q`` (diagonal mass matrix)."""
+        """``qddot = M^-1 Q`` [m/s^2 or rad/s^2] (diagonal mass matrix), a column."""
         Q = self.generalised_forces()
         return ca.vertcat(*[Q[i] / self._dof_mass[i] for i in range(len(self.q_sym))])
 
     def build(self, beam=None, magnets=(), options=None, parameter_set=None,
               load_points=()) -> Model:
-        """Assemble the :class:`Model`."""
+        """Assemble the :class:`Model`.
+
+        Parameters
+        ----------
+        beam : BeamWindow, optional
+            Guideway window (flexible guideway).
+        magnets : sequence of MagnetChannel
+            Magnet sets and their irregularity inputs.
+        options : dict, optional
+            Recorded as :attr:`Model.options`.
+        parameter_set : ParameterSet, optional
+            The set the model was built from.
+        load_points : sequence of tuple
+            ``(group, offset [m], length [m])`` of the loads on the beam.
+
+        Returns
+        -------
+        Model
+        """
         if any(r is None for r in self._extra_rhs):
             missing = [n for n, r in zip(self._extra_names, self._extra_rhs) if r is None]
             raise ValueError(f"extra states without rhs: {missing}")
@@ -388,6 +527,6 @@ class SystemBuilder:
         )
 
     def freeze_accelerations(self):
-        """Compute ``qddot`` once (so outputs can use it) and return it."""
+        """Compute ``qddot`` [m/s^2 or rad/s^2] once (so outputs can use it) and return it."""
         self._qdd = self.accelerations()
         return self._qdd
