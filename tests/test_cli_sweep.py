@@ -35,6 +35,9 @@ RUNNER = textwrap.dedent("""
 
 @pytest.fixture
 def hl(monkeypatch, capsys):
+    from hldesign import resources
+
+    monkeypatch.setattr(resources, "_override", None)   # restored after the test
     if "sweep" not in cli_main.SUBCOMMAND_MODULES:
         monkeypatch.setattr(cli_main, "SUBCOMMAND_MODULES",
                             tuple(cli_main.SUBCOMMAND_MODULES) + ("sweep",))

@@ -188,8 +188,7 @@ def run(args) -> int:
     from hldesign.sweep import plan_sweep, run_sweep
     from hldesign.sweep.envelope import envelope_table
 
-    if args.memory_limit:
-        set_memory_limit(args.memory_limit)
+    set_memory_limit(args.memory_limit)      # this command's limit (None: env or default)
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
     if args.commit_every < 1:
