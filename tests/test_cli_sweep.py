@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 
 from hldesign.cli import main as cli_main
-from hldesign.sweep import open_sweep
+from hldesign.sweep import SweepDefinition, open_sweep, run_sweep
 from hldesign.sweep.task import STATUS, VARIABLES
 
 SMALL = ["--set", "guideway.span_count=4", "--modes", "1", "--components", "100",
@@ -163,8 +163,12 @@ def test_kill_9_of_the_driver_then_rerun_equals_an_uninterrupted_run(tmp_path):
     subprocess.run(args + ["--store", str(killed)], env=env, check=True,
                    capture_output=True)
     whole = tmp_path / "whole.zarr"
-    subprocess.run(args + ["--store", str(whole)], env=env, check=True, capture_output=True)
+    same = SweepDefinition(speeds_kmh=(800, 1200, 1600, 2000), tracks=("german-low", "fra-5"),
+                           realisations=4, overrides={"guideway.span_count": 4}, modes=1,
+                           components=100, distance=60.0)
+    run_sweep(same, whole, executor="serial")
     a, b = open_sweep(killed), open_sweep(whole)
+    assert a.attrs["fingerprint"] == b.attrs["fingerprint"]
     assert np.all(a["status"].values == STATUS["done"])
     for name in REPRODUCIBLE:
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
