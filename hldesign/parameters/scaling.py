@@ -15,7 +15,7 @@ from hldesign.parameters.parameter_set import ParameterSet
 from hldesign.parameters.schema import SCHEMA
 
 __all__ = ["SCALE_EXPONENTS", "ScaledProfile", "scale_factor", "scale_parameter_set",
-           "scale_quantity", "scale_time_series"]
+           "scale_profile", "scale_quantity", "scale_time_series"]
 
 #: Exponent of ``phi`` by SI unit, derived from length = phi, mass = phi^3, time = phi^0.5.
 SCALE_EXPONENTS: dict[str, float] = {
@@ -91,36 +91,37 @@ def scale_parameter_set(ps: ParameterSet, phi: float, name: str | None = None) -
                         assumptions=assumptions, meta=meta, source=f"{ps.source} scaled x{phi:g}")
 
 
-class ScaledProfile:
+def scale_profile(profile, phi: float):
     """A track profile at model scale: ``z'(x') = phi * z(x' / phi)``.
 
     Amplitude and wavelength both scale by ``phi``; at the scaled speed
     (``v' = sqrt(phi) v``) the time axis scales by ``sqrt(phi)`` (seed 001 §3.1:
-    "amplitude reduced to 1/10 and time period to 1/sqrt(10)").
+    "amplitude reduced to 1/10 and time period to 1/sqrt(10)").  The slope is
+    unchanged (both axes scale by ``phi``).
 
     Parameters
     ----------
-    profile : callable
-        Full-scale profile ``z(x)`` [m] (with ``derivative`` if rates are needed).
+    profile : hldesign.irregularity.Profile
+        Full-scale profile ``z(x)`` [m].
     phi : float
-        Length scale factor.
+        Length scale factor (model / full).
+
+    Returns
+    -------
+    hldesign.irregularity.ScaledProfile
+        ``ScaledProfile(profile, factor=phi, length_scale=phi)``, a real
+        :class:`~hldesign.irregularity.Profile` (accepted by
+        :class:`~hldesign.irregularity.TrackIrregularity`).
     """
+    from hldesign.irregularity import ScaledProfile
 
-    def __init__(self, profile, phi: float):
-        scale_factor("m", phi)  # validates phi
-        self.profile = profile
-        self.phi = float(phi)
+    scale_factor("m", phi)  # validates phi
+    return ScaledProfile(profile, float(phi), float(phi))
 
-    def __call__(self, x):
-        return self.phi * self.profile(x / self.phi)
 
-    def derivative(self, x):
-        """Slope [-] (unchanged by the scaling: both axes scale by phi)."""
-        return self.profile.derivative(x / self.phi)
-
-    def to_dict(self) -> dict:
-        inner = self.profile.to_dict() if hasattr(self.profile, "to_dict") else repr(self.profile)
-        return {"type": "scaled", "phi": self.phi, "profile": inner}
+def ScaledProfile(profile, phi: float):  # noqa: N802 - kept name of the old class
+    """Deprecated name of :func:`scale_profile` (returns an irregularity ``ScaledProfile``)."""
+    return scale_profile(profile, phi)
 
 
 def scale_time_series(t, values, unit: str, phi: float):

@@ -16,7 +16,7 @@ spline's antiderivative; the rate is ``v (z(x + l/2) - z(x - l/2)) / l``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -25,57 +25,93 @@ from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 
-__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "shortest_wavelength",
-           "window_slack", "window_start"]
+__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "grid_step", "make_samplers",
+           "shortest_wavelength", "track_range", "window_slack", "window_start"]
 
 
-def _is_smooth(profile) -> bool:
-    """Whether a profile is a finite sum of sinusoids (a cubic spline represents it well)."""
-    from hldesign.irregularity import HarmonicProfile, ScaledProfile, SineProfile, SumProfile
+@dataclass(frozen=True)
+class _ProfileView:
+    """What the sampler needs from a profile (read from the :class:`Profile` protocol)."""
 
-    if isinstance(profile, (HarmonicProfile, SineProfile)):
-        return True
-    if isinstance(profile, SumProfile):
-        return all(_is_smooth(t) for t in profile.terms)
-    if isinstance(profile, ScaledProfile):
-        return _is_smooth(profile.base)
-    return False
+    func: object
+    smooth: bool
+    knots: np.ndarray
+    wavelength: float | None
+
+
+def _view(profile) -> _ProfileView | None:
+    """The protocol view of ``profile`` (``None`` for no profile or an identically zero one).
+
+    Profiles are :class:`hldesign.irregularity.Profile` objects; any other callable
+    ``z(x)`` (with ``derivative`` if a point magnet needs rates) is sampled as a
+    general, non-smooth profile, with the knots and wavelength it declares as
+    ``x`` / ``wavenumbers`` / ``wavelength`` attributes (legacy duck typing, kept
+    for profile-like objects that are not Profiles).
+    """
+    from hldesign.irregularity import Profile
+
+    if profile is None:
+        return None
+    if isinstance(profile, Profile):
+        if profile.is_zero:
+            return None
+        return _ProfileView(profile, profile.is_smooth, np.asarray(profile.knots(), float),
+                            profile.shortest_wavelength)
+    lam = 1.0
+    if hasattr(profile, "wavenumbers"):
+        k = np.asarray(profile.wavenumbers)
+        lam = 2 * math.pi / k.max() if k.size and k.max() > 0 else None
+    elif hasattr(profile, "wavelength"):
+        lam = float(profile.wavelength)
+    return _ProfileView(profile, False, np.asarray(getattr(profile, "x", []), float), lam)
+
+
+#: Finest sampling step [m] of non-smooth profiles (knots closer than 2 x this are merged).
+_MIN_SPACING = 1e-4
+
+
+def _spacing(view: _ProfileView, spacing: float) -> float:
+    """Grid step [m]: ``spacing`` if smooth, else at most 1 cm and half the knot spacing."""
+    if view.smooth:
+        return spacing
+    spacing = min(spacing, 0.01)
+    if view.knots.size > 1:
+        gaps = np.diff(view.knots)
+        gaps = gaps[gaps > 2 * _MIN_SPACING]
+        if gaps.size:
+            spacing = min(spacing, 0.5 * float(np.min(gaps)))
+    return spacing
 
 
 class TrackSampler:
     """A profile sampled once on a fine grid, with exact magnet averages.
 
-    Sums of sinusoids (synthesised spectra, sines) are interpolated by a cubic
-    spline (error ~ (2 pi h / lambda)^4 / 384 of each component); any other
-    profile (steps, pier settlements, measured tables) piecewise linearly, which
-    keeps kinks and steps sharp, with its exact piecewise-quadratic
-    antiderivative for the magnet average.
+    Smooth profiles (``profile.is_smooth``: synthesised spectra, sines, their
+    sums, scaled and faded versions) are interpolated by a cubic spline (error
+    ~ (2 pi h / lambda)^4 / 384 of each component); any other profile (steps,
+    pier settlements, measured tables) piecewise linearly, which keeps kinks
+    and steps sharp, with its exact piecewise-quadratic antiderivative for the
+    magnet average.
 
     Parameters
     ----------
-    profile : callable or None
-        ``profile(x) -> z`` [m] (``None`` for a perfect track).
+    profile : Profile or callable or None
+        ``profile(x) -> z`` [m] (``None`` or a zero profile for a perfect track).
     x_min, x_max : float
         Range of positions that will be asked for [m].
     spacing : float
         Grid spacing [m] for smooth profiles (non-smooth ones use at most 1 cm,
-        or half the knot spacing of a tabulated profile).
+        or half the smallest knot spacing of ``profile.knots()``).
     """
 
     def __init__(self, profile, x_min: float, x_max: float, spacing: float):
-        from hldesign.irregularity import ZeroProfile
-
-        if isinstance(profile, ZeroProfile):
-            profile = None
-        self.profile = profile
-        if profile is None:
+        view = _view(profile)
+        self.profile = None if view is None else view.func
+        if view is None:
             return
-        self.smooth = _is_smooth(profile)
-        if not self.smooth:
-            spacing = min(spacing, 0.01)
-            knots = np.asarray(getattr(profile, "x", []), dtype=float)
-            if knots.size > 1:
-                spacing = min(spacing, 0.5 * float(np.min(np.diff(knots))))
+        profile = view.func
+        self.smooth = view.smooth
+        spacing = _spacing(view, spacing)
         n = int(math.ceil((x_max - x_min) / spacing)) + 5
         grid = x_min - 2 * spacing + spacing * np.arange(n)
         z = np.asarray(profile(grid), dtype=float)
@@ -90,6 +126,12 @@ class TrackSampler:
         else:
             self._grid, self._z, self._h = grid, z, spacing
             self._cum = np.concatenate([[0.0], np.cumsum(0.5 * spacing * (z[1:] + z[:-1]))])
+
+    @staticmethod
+    def grid_points(profile, x_min: float, x_max: float, spacing: float) -> int:
+        """Number of grid points a sampler of ``profile`` over ``[x_min, x_max]`` [m] uses."""
+        view = _view(profile)
+        return int(math.ceil((x_max - x_min) / _spacing(view, spacing))) + 5 if view else 0
 
     def _linear(self, x):
         return np.interp(x, self._grid, self._z)
@@ -118,21 +160,19 @@ class TrackSampler:
 
 
 def shortest_wavelength(irregularity) -> float | None:
-    """Shortest wavelength [m] in an irregularity's profiles, if they say (else 1 m)."""
-    from hldesign.irregularity import ZeroProfile
+    """Shortest wavelength [m] in an irregularity's non-zero profiles.
 
+    A profile without a wavelength of its own (steps, tables:
+    ``Profile.shortest_wavelength`` is ``None``) counts as 1 m, so that the
+    automatic step resolves 1 m features; ``None`` if both profiles are zero.
+    """
     best = None
     for prof in (getattr(irregularity, "vertical", None), getattr(irregularity, "lateral", None)):
-        if prof is None or isinstance(prof, ZeroProfile):
+        view = _view(prof)
+        if view is None:
             continue
-        lam = 1.0
-        if hasattr(prof, "wavenumbers"):
-            k = np.asarray(prof.wavenumbers)
-            lam = 2 * math.pi / k.max() if k.size and k.max() > 0 else None
-        elif hasattr(prof, "wavelength"):
-            lam = float(prof.wavelength)
-        if lam is not None:
-            best = lam if best is None else min(best, lam)
+        lam = 1.0 if view.wavelength is None else view.wavelength
+        best = lam if best is None else min(best, lam)
     return best
 
 
@@ -177,13 +217,20 @@ class InputSchedule:
     shift: np.ndarray
     n0: np.ndarray
     position: np.ndarray
+    _packed: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_steps(self) -> int:
         return self.u_mid.shape[1]
 
     def packed(self) -> np.ndarray:
-        """``(3 nu + 1, N)`` per-step input columns ``[u_start; u_mid; u_end; shift]``."""
+        """``(3 nu + 1, N)`` per-step input columns ``[u_start; u_mid; u_end; shift]``.
+
+        The array is the transpose of a C-ordered ``(N, 3 nu + 1)`` buffer, the
+        layout the compiled loop reads, so handing it over copies nothing.
+        """
+        if self._packed is not None:
+            return self._packed.T
         return np.vstack([self.u_start[:, :-1], self.u_mid, self.u_end, self.shift[None, :]])
 
 
@@ -224,9 +271,54 @@ def _fill_inputs(model, X, n0, speed, samplers, out):
             out[idx[ch.lateral_input.replace("irr_lateral", "irr_lateral_rate")]] = r
 
 
+def _check_step_travel(model: Model, speed: float, dt: float) -> None:
+    if not (np.isfinite(speed) and speed >= 0):
+        raise ParameterError(f"speed = {speed!r} m/s must be finite and >= 0")
+    if model.beam is not None:
+        beam = model.beam
+        slack = window_slack(model)
+        if speed * dt > slack:
+            raise StepSizeError(
+                f"step dt = {dt:g} s moves the vehicle {speed * dt:.4g} m per step, more than "
+                f"the {slack:.4g} m its loads can move before leaving the window of "
+                f"{beam.n_slots} spans; use dt < {slack / speed:.3g} s"
+            )
+
+
+def track_range(model: Model, first: float, last: float) -> tuple[float, float]:
+    """Track positions [m] read while the car-body centre moves from ``first`` to ``last`` [m]."""
+    offsets = [c.offset for c in model.magnets] or [0.0]
+    lengths = [c.length for c in model.magnets] or [0.0]
+    return (first + min(offsets) - max(lengths) - 1.0, last + max(offsets) + max(lengths) + 1.0)
+
+
+def grid_step(irregularity, grid_spacing: float | None = None) -> float:
+    """Sampling step [m] of smooth profiles: ``min(0.05, lambda_min / 20)`` unless given.
+
+    20 samples per shortest wavelength: the cubic spline's error is then ~3e-5 of
+    the amplitude of that wavelength (and far less for the longer ones that
+    carry the power).
+    """
+    lam = shortest_wavelength(irregularity)
+    return grid_spacing or min(0.05, lam / 20.0 if lam else 0.05)
+
+
+def make_samplers(irregularity, x_lo: float, x_hi: float, spacing: float):
+    """``(vertical, lateral)`` :class:`TrackSampler` of an irregularity over ``[x_lo, x_hi]``."""
+    vprof = getattr(irregularity, "vertical", None) if irregularity is not None else None
+    lprof = getattr(irregularity, "lateral", None) if irregularity is not None else None
+    return TrackSampler(vprof, x_lo, x_hi, spacing), TrackSampler(lprof, x_lo, x_hi, spacing)
+
+
 def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_position: float,
-                   irregularity=None, grid_spacing: float | None = None) -> InputSchedule:
+                   irregularity=None, grid_spacing: float | None = None, *,
+                   samplers=None, first_step: int = 0) -> InputSchedule:
     """Evaluate every model input for a constant-speed run.
+
+    The inputs are evaluated once on the half-step grid ``t_0, t_0 + dt/2, t_1,
+    ...`` (the end of step ``k`` is the start of step ``k + 1`` except after a
+    window shift, where the end stage is re-evaluated in the old window), and
+    written directly in the layout of the compiled loop.
 
     Parameters
     ----------
@@ -241,46 +333,42 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
     start_position : float
         Car-body centre position at ``t = 0`` [m], guideway starts at 0.
     irregularity : TrackIrregularity-like, optional
-        Object with ``vertical`` and ``lateral`` profiles (callables of x [m]).
+        Object with ``vertical`` and ``lateral`` profiles
+        (:class:`hldesign.irregularity.Profile`).
     grid_spacing : float, optional
-        Spatial sampling of smooth irregularities [m] (default ``min(0.05, lambda_min / 20)``
-        with ``lambda_min`` the shortest wavelength; see :class:`TrackSampler`).
+        Spatial sampling of smooth irregularities [m] (default :func:`grid_step`).
+    samplers : tuple of TrackSampler, optional
+        Ready samplers (:func:`make_samplers`) covering the run, e.g. to build
+        the schedule of a long run chunk by chunk.
+    first_step : int
+        Index of the first step (the schedule covers steps ``first_step`` ..
+        ``first_step + n_steps - 1``; times ``dt * k``).
     """
-    if not (np.isfinite(speed) and speed >= 0):
-        raise ParameterError(f"speed = {speed!r} m/s must be finite and >= 0")
-    if model.beam is not None:
-        beam = model.beam
-        slack = window_slack(model)
-        if speed * dt > slack:
-            raise StepSizeError(
-                f"step dt = {dt:g} s moves the vehicle {speed * dt:.4g} m per step, more than "
-                f"the {slack:.4g} m its loads can move before leaving the window of "
-                f"{beam.n_slots} spans; use dt < {slack / speed:.3g} s"
-            )
-    t = dt * np.arange(n_steps + 1)
+    _check_step_travel(model, speed, dt)
+    t = dt * np.arange(first_step, first_step + n_steps + 1)
     X = start_position + speed * t
     Xm = start_position + speed * (t[:-1] + 0.5 * dt)
-    if model.beam is not None:
-        n0 = window_start(model, X)
-    else:
-        n0 = np.zeros(n_steps + 1, dtype=int)
-    offsets = [c.offset for c in model.magnets] or [0.0]
-    lengths = [c.length for c in model.magnets] or [0.0]
-    x_lo = X[0] + min(offsets) - max(lengths) - 1.0
-    x_hi = X[-1] + max(offsets) + max(lengths) + 1.0
-    # 20 samples per shortest wavelength: the cubic spline's error is then ~3e-5 of the
-    # amplitude of that wavelength (and far less for the longer ones that carry the power)
-    lam = shortest_wavelength(irregularity)
-    h = grid_spacing or min(0.05, lam / 20.0 if lam else 0.05)
-    vprof = getattr(irregularity, "vertical", None) if irregularity is not None else None
-    lprof = getattr(irregularity, "lateral", None) if irregularity is not None else None
-    samplers = (TrackSampler(vprof, x_lo, x_hi, h), TrackSampler(lprof, x_lo, x_hi, h))
+    n0 = window_start(model, X) if model.beam is not None else np.zeros(n_steps + 1, dtype=int)
+    if samplers is None:
+        x_lo, x_hi = track_range(model, X[0], X[-1])
+        samplers = make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity, grid_spacing))
     nu = model.nu
-    u_start = np.zeros((nu, n_steps + 1))
-    u_mid = np.zeros((nu, n_steps))
-    u_end = np.zeros((nu, n_steps))
-    _fill_inputs(model, X, n0, speed, samplers, u_start)
-    _fill_inputs(model, Xm, n0[:-1], speed, samplers, u_mid)
-    _fill_inputs(model, X[1:], n0[:-1], speed, samplers, u_end)
+    pos = np.empty(2 * n_steps + 1)
+    pos[0::2], pos[1::2] = X, Xm
+    win = np.empty(2 * n_steps + 1, dtype=n0.dtype)
+    win[0::2], win[1::2] = n0, n0[:-1]
+    half = np.zeros((nu, 2 * n_steps + 1))
+    _fill_inputs(model, pos, win, speed, samplers, half)
+    buf = np.empty((n_steps, 3 * nu + 1))
+    buf[:, :nu] = half[:, 0:-1:2].T
+    buf[:, nu:2 * nu] = half[:, 1::2].T
+    buf[:, 2 * nu:3 * nu] = half[:, 2::2].T
     shift = np.diff(n0).astype(float)
-    return InputSchedule(t, u_start, u_mid, u_end, shift, n0, X)
+    buf[:, 3 * nu] = shift
+    moved = np.nonzero(shift != 0.0)[0]
+    if moved.size:  # the end stage of a step after which the window moves: the old window
+        fix = np.zeros((nu, moved.size))
+        _fill_inputs(model, X[moved + 1], n0[moved], speed, samplers, fix)
+        buf[moved, 2 * nu:3 * nu] = fix.T
+    return InputSchedule(t, half[:, 0::2], buf[:, nu:2 * nu].T, buf[:, 2 * nu:3 * nu].T,
+                         shift, n0, X, _packed=buf)

@@ -17,7 +17,6 @@ low-interference irregularity synthesised with seed 1.
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.irregularity import TrackIrregularity, get_psd, synthesize
+from hldesign.irregularity import make_irregularity  # noqa: F401 (re-export)
 from hldesign.model import build_capsule_model
 from hldesign.parameters import load_parameter_set
 from hldesign.simulation import kmh, simulate
@@ -52,58 +51,6 @@ IRREGULARITY_HELP = (
     "german-low | german-high (German high-speed spectra, low / high interference), "
     "fra-N with N = 1..6 (FRA track class N), none (ideal guideway)"
 )
-
-_FRA = re.compile(r"^fra-([1-6])$")
-
-
-def make_irregularity(name, seed: int = 1, wavelength_min: float = 1.0,
-                      wavelength_max: float = 300.0, n_components: int = 2000):
-    """Guideway irregularity (vertical profile and lateral alignment) by name.
-
-    Parameters
-    ----------
-    name : str or TrackIrregularity or None
-        ``"german-low"``, ``"german-high"`` (German high-speed spectra),
-        ``"fra-1"`` ... ``"fra-6"`` (FRA track classes), ``"none"`` / ``None``
-        (ideal guideway), or a ready :class:`~hldesign.irregularity.TrackIrregularity`
-        (returned unchanged).
-    seed : int
-        Non-negative master seed; the vertical profile uses ``2 seed`` and the
-        alignment ``2 seed + 1`` (as :meth:`TrackIrregularity.from_psd`).
-    wavelength_min, wavelength_max : float
-        Synthesised wavelength band [m].
-    n_components : int
-        Cosines per profile.
-
-    Returns
-    -------
-    TrackIrregularity
-
-    Raises
-    ------
-    ParameterError
-        Unknown name or invalid seed.
-    """
-    if isinstance(name, TrackIrregularity):
-        return name
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
-    key = "none" if name is None else str(name).strip().lower()
-    kw = dict(wavelength_min=wavelength_min, wavelength_max=wavelength_max,
-              n_components=n_components)
-    if key == "none":
-        return TrackIrregularity.none()
-    if key in ("german-low", "german-high"):
-        return TrackIrregularity.from_psd(level=key.split("-")[1], seed=seed, **kw)
-    m = _FRA.match(key)
-    if m:
-        n = m.group(1)
-        return TrackIrregularity(
-            vertical=synthesize(get_psd(f"fra-{n}-vertical"), seed=2 * seed, **kw),
-            lateral=synthesize(get_psd(f"fra-{n}-alignment"), seed=2 * seed + 1, **kw),
-        )
-    raise ParameterError(f"unknown irregularity {name!r}; use {IRREGULARITY_HELP}")
-
 
 @dataclass
 class ClearanceStudy:

@@ -1,0 +1,388 @@
+"""Random profiles: sums of cosines and their synthesis from a spectrum."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hldesign.errors import ParameterError
+from hldesign.irregularity._checks import (
+    _as_float_array,
+    _check_finite,
+    _check_positive,
+    _check_seed,
+)
+from hldesign.irregularity.profile import Profile
+from hldesign.irregularity.spectra import Spectrum, get_psd, psd_from_dict
+
+__all__ = ["HarmonicProfile", "synthesize"]
+
+#: Upper bound on the number of (point x component) phase values held in memory
+#: at once by :meth:`HarmonicProfile.__call__` (2**21 doubles = 16 MiB).
+_MAX_CHUNK_ELEMENTS = 2**21
+
+#: Inputs with at least this many points that form a uniform grid are evaluated
+#: with the block-factorised complex product (same values, much faster).
+_UNIFORM_MIN_POINTS = 4096
+
+
+#: Points per chirp z-transform block (keeps the chirp phase theta k^2 / 2 below ~1e4 rad).
+_CZT_BLOCK = 8192
+
+
+class _Bluestein:
+    """``X_k = sum_n x_n exp(i theta n k)``, ``k < m``, by Bluestein's FFT convolution."""
+
+    def __init__(self, n: int, m: int, theta: float) -> None:
+        from scipy import fft
+
+        self._fft = fft
+        self.n, self.m = n, m
+        size = fft.next_fast_len(n + m - 1)
+        q = np.arange(max(n, m), dtype=np.int64)
+        half = np.exp(0.5j * theta * (q * q).astype(float))  # w^(q^2 / 2)
+        self._pre = half[:n]
+        self._post = half[:m]
+        b = np.zeros(size, dtype=complex)
+        b[:m] = np.conj(half[:m])
+        b[size - n + 1:] = np.conj(half[1:n])[::-1]
+        self._b = fft.fft(b)
+        self._size = size
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        a = self._fft.fft(x * self._pre, self._size)
+        return self._post * self._fft.ifft(a * self._b)[: self.m]
+
+
+def _uniform_comb(w: np.ndarray) -> tuple[float, float] | None:
+    """``(W0, dW)`` [rad/m] if the wavenumbers are ``W0 + i dW`` (to rounding), else None."""
+    n = w.size
+    if n < 16:
+        return None
+    dw = (w[-1] - w[0]) / (n - 1)
+    if not dw > 0:
+        return None
+    if np.max(np.abs(w - (w[0] + dw * np.arange(n)))) > 1e-13 * np.max(np.abs(w)):
+        return None
+    return float(w[0]), float(dw)
+
+
+def _uniform_step(flat: np.ndarray) -> float | None:
+    """Return the step [m] if ``flat`` is a uniform grid (to rounding), else None."""
+    n = flat.size
+    if n < _UNIFORM_MIN_POINTS or not np.isfinite(flat[0]) or not np.isfinite(flat[-1]):
+        return None
+    dx = (flat[-1] - flat[0]) / (n - 1)
+    if dx == 0.0:
+        return None
+    ideal = flat[0] + dx * np.arange(n)
+    scale = max(abs(flat[0]), abs(flat[-1]))
+    if np.max(np.abs(flat - ideal)) <= 1e-13 * scale + 1e-300:
+        return float(dx)
+    return None
+
+
+class HarmonicProfile(Profile):
+    r"""Sum of cosines :math:`z(x) = \sum_i a_i \cos(\Omega_i x + \varphi_i)`.
+
+    Evaluation is chunked over the points so that at most about 2**21 phase
+    values are held in memory, which keeps 10^6 points x 2000 components at a
+    few tens of MB (run time is then dominated by the 2e9 cosines, some
+    seconds).
+
+    Parameters
+    ----------
+    amplitudes : array_like
+        Amplitudes ``a_i`` [m].
+    wavenumbers : array_like
+        Spatial angular frequencies ``Omega_i`` [rad/m].
+    phases : array_like
+        Phases ``phi_i`` [rad].
+    synthesis : dict, optional
+        Recipe of :func:`synthesize` that produced the components (psd, band,
+        number of components, seed, gain); when present :meth:`to_dict`
+        stores the recipe instead of the arrays.
+
+    Raises
+    ------
+    ParameterError
+        If the arrays are not 1-D of equal length or contain non-finite values.
+    """
+
+    type_name = "harmonic"
+
+    def __init__(
+        self,
+        amplitudes: Sequence[float] | np.ndarray,
+        wavenumbers: Sequence[float] | np.ndarray,
+        phases: Sequence[float] | np.ndarray,
+        synthesis: dict[str, Any] | None = None,
+    ) -> None:
+        a = np.array(amplitudes, dtype=float).ravel()
+        w = np.array(wavenumbers, dtype=float).ravel()
+        p = np.array(phases, dtype=float).ravel()
+        if not (a.size == w.size == p.size):
+            raise ParameterError(
+                "HarmonicProfile: amplitudes, wavenumbers and phases must have equal length, "
+                f"got {a.size}, {w.size}, {p.size}"
+            )
+        for nm, arr in (("amplitudes", a), ("wavenumbers", w), ("phases", p)):
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(f"HarmonicProfile: {nm} contain non-finite values")
+        for arr in (a, w, p):
+            arr.setflags(write=False)
+        self.amplitudes = a
+        self.wavenumbers = w
+        self.phases = p
+        self.synthesis = dict(synthesis) if synthesis is not None else None
+        self._comb = _uniform_comb(w)
+
+    @property
+    def n_components(self) -> int:
+        """Number of cosine components."""
+        return int(self.amplitudes.size)
+
+    @property
+    def variance(self) -> float:
+        """Spatial variance ``sum(a_i**2) / 2`` [m^2] (distinct nonzero Omega_i)."""
+        return float(0.5 * np.sum(self.amplitudes**2))
+
+    def _evaluate(self, x: np.ndarray, derivative: bool) -> np.ndarray:
+        xa = _as_float_array(x)
+        flat = xa.ravel()
+        if self.n_components == 0:
+            return np.zeros(xa.shape)
+        dx = _uniform_step(flat)
+        if dx is not None:
+            if self._comb is not None:
+                out = self._evaluate_czt(flat[0], dx, flat.size, derivative)
+            else:
+                out = self._evaluate_uniform(flat[0], dx, flat.size, derivative)
+        else:
+            out = self._evaluate_direct(flat, derivative)
+        return out.reshape(xa.shape)
+
+    def _evaluate_direct(self, flat: np.ndarray, derivative: bool) -> np.ndarray:
+        # z = cos(x Omega^T + phi) @ a, in chunks of points
+        if derivative:
+            func, weights = np.sin, -self.amplitudes * self.wavenumbers
+        else:
+            func, weights = np.cos, self.amplitudes
+        out = np.empty(flat.size, dtype=float)
+        chunk = max(1, _MAX_CHUNK_ELEMENTS // self.n_components)
+        for start in range(0, flat.size, chunk):
+            arg = np.multiply.outer(flat[start : start + chunk], self.wavenumbers)
+            arg += self.phases
+            func(arg, out=arg)
+            out[start : start + chunk] = arg @ weights
+        return out
+
+    def _evaluate_uniform(self, x0: float, dx: float, n: int, derivative: bool) -> np.ndarray:
+        # Uniform grid x = x0 + (m B + j) dx: exp(i(Omega x + phi)) factorises into
+        # E[j, i] = exp(i Omega_i j dx) times F[i, m] = exp(i(Omega_i (x0 + m B dx) + phi_i)),
+        # so z[m, j] = Re(E @ (w * F)) is one complex matrix product (BLAS) and only
+        # (B + M) N complex exponentials.  w = a for z, w = i a Omega for dz/dx.
+        w = self.wavenumbers
+        weights = (1j * self.amplitudes * w) if derivative else self.amplitudes.astype(complex)
+        n_comp = self.n_components
+        block = max(1, min(n, _MAX_CHUNK_ELEMENTS // (8 * n_comp) or 1))
+        n_blocks = -(-n // block)
+        e = np.exp(1j * np.multiply.outer(np.arange(block) * dx, w))  # (B, N)
+        out = np.empty(n_blocks * block, dtype=float)
+        group = max(1, _MAX_CHUNK_ELEMENTS // (8 * n_comp))
+        for m0 in range(0, n_blocks, group):
+            m = np.arange(m0, min(n_blocks, m0 + group))
+            base = x0 + m * (block * dx)  # (G,)
+            f = np.exp(1j * (np.multiply.outer(w, base) + self.phases[:, None]))  # (N, G)
+            f *= weights[:, None]
+            zz = (e @ f).real  # (B, G)
+            out[m0 * block : (m0 + m.size) * block] = zz.T.ravel()
+        return out[:n]
+
+    def _evaluate_czt(self, x0: float, dx: float, n: int, derivative: bool) -> np.ndarray:
+        # Wavenumbers on a comb Omega_i = W0 + i dW and points x_j = x0 + j dx:
+        # sum_i c_i exp(i Omega_i x_j) = exp(i W0 x_j) sum_i [c_i exp(i i dW x0)] w^(i j) with
+        # w = exp(i dW dx), a chirp z-transform (Bluestein: FFTs of ~N + M points), so the
+        # cost is O((N + M) log(N + M)) instead of O(N M).  Blocks of _CZT_BLOCK points keep
+        # the chirp phases small (rounding ~1e-13 of sum |a_i|).
+        w0, dw = self._comb
+        c = self.amplitudes * np.exp(1j * self.phases)
+        if derivative:
+            c = c * (1j * self.wavenumbers)
+        idx = np.arange(self.n_components)
+        out = np.empty(n, dtype=float)
+        block = min(n, _CZT_BLOCK)
+        chirp = _Bluestein(self.n_components, block, dw * dx)
+        for j0 in range(0, n, block):
+            m = min(block, n - j0)
+            xs = x0 + dx * j0
+            z = chirp(c * np.exp(1j * (idx * dw) * xs))[:m]
+            xj = xs + dx * np.arange(m)
+            out[j0:j0 + m] = (np.exp(1j * (w0 * xj)) * z).real
+        return out
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Deviation [m] at positions ``x`` [m] (any shape)."""
+        return self._evaluate(x, derivative=False)
+
+    def derivative(self, x: np.ndarray) -> np.ndarray:
+        """Slope ``-sum a_i Omega_i sin(Omega_i x + phi_i)`` [dimensionless] at ``x`` [m]."""
+        return self._evaluate(x, derivative=True)
+
+    def to_dict(self, include_components: bool | None = None) -> dict[str, Any]:
+        """Return a description of the profile.
+
+        Parameters
+        ----------
+        include_components : bool, optional
+            Store the component arrays (amplitudes [m], wavenumbers [rad/m],
+            phases [rad]).  Default: only if there is no synthesis recipe
+            (a synthesised profile is reproduced exactly from its recipe).
+
+        Returns
+        -------
+        dict
+            ``{"type": "harmonic", "synthesis": recipe-or-None, ...arrays}``.
+        """
+        if include_components is None:
+            include_components = self.synthesis is None
+        d: dict[str, Any] = {"type": "harmonic", "synthesis": self.synthesis}
+        if include_components:
+            d["amplitudes"] = self.amplitudes.tolist()
+            d["wavenumbers"] = self.wavenumbers.tolist()
+            d["phases"] = self.phases.tolist()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> HarmonicProfile:
+        """Rebuild from :meth:`to_dict` (re-synthesised from the recipe if no arrays)."""
+        if "amplitudes" in d:
+            return cls(d["amplitudes"], d["wavenumbers"], d["phases"], synthesis=d.get("synthesis"))
+        r = d["synthesis"]
+        if not r:
+            raise ParameterError("harmonic profile dict has neither components nor recipe")
+        return synthesize(
+            psd_from_dict(r["psd"]),
+            wavelength_min=r["wavelength_min"],
+            wavelength_max=r["wavelength_max"],
+            n_components=int(r["n_components"]),
+            seed=int(r["seed"]),
+            gain=r["gain"],
+        )
+
+    @property
+    def is_smooth(self) -> bool:
+        """True (a finite sum of cosines)."""
+        return True
+
+    @property
+    def is_zero(self) -> bool:
+        """Whether the profile has no components."""
+        return self.n_components == 0
+
+    @property
+    def shortest_wavelength(self) -> float | None:
+        """``2 pi / max(Omega_i)`` [m] (``None`` without a positive wavenumber)."""
+        k = self.wavenumbers
+        return 2 * math.pi / float(k.max()) if k.size and k.max() > 0 else None
+
+    def __repr__(self) -> str:
+        src = f", synthesis={self.synthesis!r}" if self.synthesis else ""
+        return f"HarmonicProfile(n_components={self.n_components}{src})"
+
+
+def synthesize(
+    psd: Spectrum | str,
+    wavelength_min: float = 1.0,
+    wavelength_max: float = 300.0,
+    n_components: int = 2000,
+    seed: int = 0,
+    gain: float = 1.0,
+) -> HarmonicProfile:
+    r"""Synthesise a random profile from a spectrum (spectral representation).
+
+    The band ``[2 pi / wavelength_max, 2 pi / wavelength_min]`` [rad/m] is cut
+    into ``n_components`` equal intervals of width ``dOmega``; component ``i``
+    sits at the midpoint ``Omega_i`` with amplitude
+    :math:`a_i = g \sqrt{2 S(\Omega_i)\, \Delta\Omega}` [m] and phase
+    :math:`\varphi_i \sim U(0, 2\pi)` drawn as
+    ``numpy.random.default_rng(seed).uniform(0, 2*pi, n_components)``.
+    The profile variance is then ``gain**2 * sum S(Omega_i) dOmega``, the
+    midpoint rule for the band integral of ``S``.  The profile repeats (up
+    to a common phase shift) with period ``2 pi / dOmega`` [m].
+
+    Parameters
+    ----------
+    psd : Spectrum or str
+        One-sided spectrum ``S(Omega)`` [m^2/(rad/m)], or a name for
+        :func:`get_psd`.
+    wavelength_min, wavelength_max : float
+        Shortest and longest wavelength [m], ``0 < min < max``.
+    n_components : int
+        Number of cosines (>= 1).
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives an identical
+        profile.
+    gain : float
+        Amplitude factor (dimensionless) applied to all components.
+
+    Returns
+    -------
+    HarmonicProfile
+        With its synthesis recipe attached (``to_dict()`` stores the recipe).
+
+    Raises
+    ------
+    ParameterError
+        For invalid band, number of components, seed or gain, or an unknown
+        spectrum name.
+    """
+    if isinstance(psd, str):
+        psd = get_psd(psd)
+    lam_min = _check_positive("wavelength_min", wavelength_min)
+    lam_max = _check_positive("wavelength_max", wavelength_max)
+    if lam_max <= lam_min:
+        raise ParameterError(
+            f"wavelength_max ({wavelength_max!r} m) must exceed wavelength_min "
+            f"({wavelength_min!r} m)"
+        )
+    if (
+        isinstance(n_components, bool)
+        or not isinstance(n_components, (int, np.integer))
+        or n_components < 1
+    ):
+        raise ParameterError(f"n_components must be an integer >= 1, got {n_components!r}")
+    _check_seed(seed)
+    g = _check_finite("gain", gain)
+    n = int(n_components)
+
+    w_lo = 2.0 * math.pi / lam_max
+    w_hi = 2.0 * math.pi / lam_min
+    dw = (w_hi - w_lo) / n
+    omega = w_lo + (np.arange(n) + 0.5) * dw
+    s = np.asarray(psd(omega), dtype=float)
+    if s.shape != omega.shape or not np.all(np.isfinite(s)) or np.any(s < 0.0):
+        raise ParameterError(
+            f"spectrum {getattr(psd, 'name', psd)!r} returned invalid values over the band"
+        )
+    amplitudes = g * np.sqrt(2.0 * s * dw)
+    rng = np.random.default_rng(int(seed))
+    phases = rng.uniform(0.0, 2.0 * math.pi, n)
+
+    to_dict = getattr(psd, "to_dict", None)
+    recipe = {
+        "psd": to_dict() if callable(to_dict) else None,
+        "wavelength_min": lam_min,
+        "wavelength_max": lam_max,
+        "n_components": n,
+        "seed": int(seed),
+        "gain": g,
+    }
+    if recipe["psd"] is None:
+        # a user-supplied callable cannot be rebuilt: keep the arrays instead
+        return HarmonicProfile(amplitudes, omega, phases, synthesis=None)
+    return HarmonicProfile(amplitudes, omega, phases, synthesis=recipe)
+

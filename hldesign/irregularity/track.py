@@ -1,0 +1,200 @@
+"""A guideway's vertical profile and lateral alignment, and irregularities by name."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hldesign.errors import ParameterError
+from hldesign.irregularity._checks import _check_seed
+from hldesign.irregularity.harmonic import synthesize
+from hldesign.irregularity.profile import FadedProfile, Profile, ZeroProfile, profile_from_dict
+from hldesign.irregularity.spectra import (
+    GermanHighSpeedPSD,
+    canonical_track_name,
+    track_names,
+    track_spectra,
+)
+
+__all__ = ["TrackIrregularity", "make_irregularity", "IRREGULARITY_HELP", "irregularity_names"]
+
+#: Accepted irregularity names (for ``--help`` texts).
+IRREGULARITY_HELP = (
+    "german-low | german-high (German high-speed spectra, low / high interference), "
+    "fra-N with N = 1..6 (FRA track class N), none (ideal guideway)"
+)
+
+@dataclass(frozen=True)
+class TrackIrregularity:
+    """Vertical profile and lateral alignment of a guideway.
+
+    Parameters
+    ----------
+    vertical : Profile
+        Vertical profile z(x) [m] of ``x`` [m].
+    lateral : Profile
+        Lateral alignment y(x) [m] of ``x`` [m].
+    """
+
+    vertical: Profile = field(default_factory=ZeroProfile)
+    lateral: Profile = field(default_factory=ZeroProfile)
+
+    def __post_init__(self) -> None:
+        for nm in ("vertical", "lateral"):
+            if not isinstance(getattr(self, nm), Profile):
+                raise ParameterError(
+                    f"TrackIrregularity: {nm} must be a Profile, got {getattr(self, nm)!r}"
+                )
+
+    @classmethod
+    def none(cls) -> TrackIrregularity:
+        """Return the ideal guideway (both profiles zero)."""
+        return cls(ZeroProfile(), ZeroProfile())
+
+    @classmethod
+    def from_psd(
+        cls,
+        level: str = "low",
+        seed: int = 0,
+        wavelength_min: float = 1.0,
+        wavelength_max: float = 300.0,
+        n_components: int = 2000,
+        gain: float = 1.0,
+    ) -> TrackIrregularity:
+        """Random vertical profile and alignment from the German high-speed spectra.
+
+        The vertical profile uses ``GermanHighSpeedPSD(level, "vertical")`` with
+        seed ``2 * seed`` and the alignment ``GermanHighSpeedPSD(level,
+        "alignment")`` with seed ``2 * seed + 1``.  Distinct seeds give
+        independent ``numpy.random.default_rng`` streams, and no two values of
+        ``seed`` share a stream (so the alignment of one run is never a scaled
+        copy of the vertical profile of another: both spectra have the same
+        shape).  The derived seeds are recorded in :meth:`to_dict`.
+
+        Parameters
+        ----------
+        level : {"low", "high"}
+            Interference level.
+        seed : int
+            Non-negative master seed.
+        wavelength_min, wavelength_max : float
+            Wavelength band [m].
+        n_components : int
+            Cosines per profile.
+        gain : float
+            Amplitude factor (dimensionless) on both profiles.
+
+        Returns
+        -------
+        TrackIrregularity
+        """
+        _check_seed(seed)
+        kw = dict(
+            wavelength_min=wavelength_min,
+            wavelength_max=wavelength_max,
+            n_components=n_components,
+            gain=gain,
+        )
+        vertical = synthesize(GermanHighSpeedPSD(level, "vertical"), seed=2 * int(seed), **kw)
+        lateral = synthesize(GermanHighSpeedPSD(level, "alignment"), seed=2 * int(seed) + 1, **kw)
+        return cls(vertical, lateral)
+
+    @property
+    def is_zero(self) -> bool:
+        """Whether both profiles are identically zero (the ideal guideway)."""
+        return self.vertical.is_zero and self.lateral.is_zero
+
+    @property
+    def shortest_wavelength(self) -> float | None:
+        """Shortest wavelength [m] of the non-zero profiles (``None`` if none has one)."""
+        lams = [p.shortest_wavelength for p in (self.vertical, self.lateral)
+                if not p.is_zero and p.shortest_wavelength is not None]
+        return min(lams) if lams else None
+
+    def faded(self, start: float, length: float) -> TrackIrregularity:
+        """Both profiles faded in over ``[start, start + length]`` [m] (:class:`FadedProfile`).
+
+        Parameters
+        ----------
+        start : float
+            Where the half-cosine ramp begins [m]; both profiles are zero before it.
+        length : float
+            Ramp length [m], > 0.
+
+        Returns
+        -------
+        TrackIrregularity
+        """
+        return TrackIrregularity(FadedProfile(self.vertical, start, length),
+                                 FadedProfile(self.lateral, start, length))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Return ``{"vertical": ..., "lateral": ...}`` of the profiles' ``to_dict()``."""
+        return {"vertical": self.vertical.to_dict(), "lateral": self.lateral.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrackIrregularity:
+        """Rebuild from :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            ``{"vertical": profile-dict, "lateral": profile-dict}``.
+
+        Returns
+        -------
+        TrackIrregularity
+        """
+        try:
+            return cls(profile_from_dict(d["vertical"]), profile_from_dict(d["lateral"]))
+        except (KeyError, TypeError) as exc:
+            raise ParameterError(f"TrackIrregularity dict is missing field {exc}") from None
+
+def irregularity_names() -> list[str]:
+    """Names accepted by :func:`make_irregularity` (canonical; aliases also work)."""
+    return track_names() + ["none"]
+
+def make_irregularity(name, seed: int = 1, wavelength_min: float = 1.0,
+                      wavelength_max: float = 300.0, n_components: int = 2000):
+    """Guideway irregularity (vertical profile and lateral alignment) by name.
+
+    Parameters
+    ----------
+    name : str or TrackIrregularity or None
+        ``"german-low"``, ``"german-high"`` (German high-speed spectra),
+        ``"fra-1"`` ... ``"fra-6"`` (FRA track classes), ``"none"`` / ``None``
+        (ideal guideway), or a ready :class:`TrackIrregularity` (returned
+        unchanged).  Aliases of :func:`~hldesign.irregularity.canonical_track_name`
+        (``"low"``, ``"fra5"``, ...) are accepted.
+    seed : int
+        Non-negative master seed; the vertical profile uses ``2 seed`` and the
+        alignment ``2 seed + 1`` (as :meth:`TrackIrregularity.from_psd`).
+    wavelength_min, wavelength_max : float
+        Synthesised wavelength band [m].
+    n_components : int
+        Cosines per profile.
+
+    Returns
+    -------
+    TrackIrregularity
+
+    Raises
+    ------
+    ParameterError
+        Unknown name or invalid seed.
+    """
+    if isinstance(name, TrackIrregularity):
+        return name
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"seed must be a non-negative integer, got {seed!r}")
+    key = "none" if name is None else str(name).strip().lower()
+    if key == "none":
+        return TrackIrregularity.none()
+    track = canonical_track_name(key)
+    if track is None:
+        raise ParameterError(f"unknown irregularity {name!r}; use {IRREGULARITY_HELP}")
+    kw = dict(wavelength_min=wavelength_min, wavelength_max=wavelength_max,
+              n_components=n_components)
+    vertical, alignment = track_spectra(track)
+    return TrackIrregularity(vertical=synthesize(vertical, seed=2 * seed, **kw),
+                             lateral=synthesize(alignment, seed=2 * seed + 1, **kw))
