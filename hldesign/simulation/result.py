@@ -37,6 +37,12 @@ class SimulationResult:
         Largest downward mid-span deflection of each span [m] (positive number).
     states : numpy.ndarray or None
         ``(nx, n_t)`` state history if requested (``keep_states=True``).
+    state_names : list of str
+        Names of the state rows.
+    statistics : dict or None
+        With ``record="peaks"``: ``{channel: {"max", "t_max", "min", "t_min",
+        "abs_max", "t_abs_max", "mean", "rms"}}`` (channel unit, s); ``channels``
+        then holds only the car-body accelerations.  ``None`` for full records.
     """
 
     t: np.ndarray
@@ -47,6 +53,16 @@ class SimulationResult:
     span_peak_deflection: np.ndarray | None = None
     states: np.ndarray | None = None
     state_names: list = field(default_factory=list)
+    statistics: dict | None = None
+
+    def peak(self, name: str) -> float:
+        """Largest absolute value of a channel [its unit], from its history or statistics."""
+        if name in self.channels:
+            return float(np.max(np.abs(self.channels[name])))
+        if self.statistics is not None and name in self.statistics:
+            return self.statistics[name]["abs_max"]
+        self[name]  # raises KeyError naming the channels
+        raise KeyError(name)  # pragma: no cover
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -97,7 +113,8 @@ class SimulationResult:
             arrays["span_peak_deflection"] = self.span_peak_deflection
         if self.states is not None:
             arrays["states"] = self.states
-        meta = {"metadata": self.metadata, "units": self.units, "state_names": self.state_names}
+        meta = {"metadata": self.metadata, "units": self.units, "state_names": self.state_names,
+                "statistics": self.statistics}
         with open(path, "wb") as fh:
             np.savez_compressed(fh, t=self.t, _meta=np.array(json.dumps(meta)), **arrays)
         return path
@@ -132,7 +149,8 @@ class SimulationResult:
                    metadata=meta["metadata"],
                    span_midspan_deflection=get("span_midspan_deflection"),
                    span_peak_deflection=get("span_peak_deflection"), states=get("states"),
-                   state_names=meta.get("state_names", []))
+                   state_names=meta.get("state_names", []),
+                   statistics=meta.get("statistics"))
 
     def to_csv(self, path, channels=None, overwrite: bool = False) -> Path:
         """Write time and channels as CSV, with ``# key: value`` provenance lines.

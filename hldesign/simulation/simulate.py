@@ -17,18 +17,41 @@ import numpy as np
 
 from hldesign import __version__
 from hldesign.errors import ParameterError, SolverError, StepSizeError
-from hldesign.model.guideway import midspan_factor, span_frequencies
+from hldesign.interrupts import check_interrupt
 from hldesign.model.system import Model
+from hldesign.resources import check_memory, memory_limit_bytes
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import cvodes_step, rk4_step
 from hldesign.simulation.result import SimulationResult
-from hldesign.simulation.schedule import build_schedule, shortest_wavelength, window_slack
-from hldesign.simulation.stability import check_step, choose_step, spectral_radius
+from hldesign.simulation.schedule import (
+    TrackSampler,
+    build_schedule,
+    grid_step,
+    make_samplers,
+    shortest_wavelength,
+    track_range,
+    window_slack,
+)
+from hldesign.simulation.spans import MAX_SPAN_MATRIX, SpanTracker
+from hldesign.simulation.stability import (
+    check_accuracy,
+    check_step,
+    choose_step,
+    spectral_radius,
+)
+from hldesign.simulation.statistics import ChannelStatistics
 
-__all__ = ["simulate", "default_run", "kmh", "versions"]
+__all__ = ["simulate", "default_run", "kmh", "versions", "fade_start", "faded_irregularity",
+           "DEFAULT_FADE_IN", "MAX_SPEED"]
 
-#: Keep the full span deflection matrix only up to this many numbers.
-_MAX_SPAN_MATRIX = 20_000_000
+#: Default fade-in length [m] of an irregularity when the run starts from the ideal-track
+#: equilibrium (see ``simulate(fade_in=)``; the tuning problem's default fade length too).
+DEFAULT_FADE_IN = 50.0
+#: Physical bound on the speed [m/s]: the circular orbital speed sqrt(g R_earth)
+#: (g = 9.80665 m/s^2, R_earth = 6.371e6 m), 7.9 km/s = 28 460 km/h.
+MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
+#: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
+PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 _SIMULATOR_CACHE: dict = {}
 
 
@@ -102,118 +125,35 @@ def _simulator(model, integrator, dt, compile):
     return sim[1]
 
 
-def _span_deflections(model, p, sched, X, D):
-    """Mid-span deflection of every real span, with closed-form free decay after it left."""
-    beam = model.beam
-    n_t = sched.t.size
-    names = model.parameter_names
-    val = dict(zip(names, p))
-    L = beam.span_length
-    omega = np.array(span_frequencies(L, val["guideway.mass_per_length"],
-                                      val["guideway.youngs_modulus"],
-                                      val["guideway.second_moment_of_area"], beam.n_modes))
-    zeta = val["guideway.damping_ratio"]
-    factors = np.array([midspan_factor(k + 1) for k in range(beam.n_modes)])
-    n_spans = beam.span_count
-    keep = n_spans * n_t <= _MAX_SPAN_MATRIX
-    full = np.zeros((n_spans, n_t)) if keep else None
-    peak = np.zeros(n_spans)
-    k_idx = np.arange(n_t)
-    mids = []
-    for s in range(beam.n_slots):
-        mids.append(factors @ X[beam.q_index[s], :])
-    for s in range(beam.n_slots):
-        span = sched.n0 + s
-        ok = (span >= 0) & (span < n_spans)
-        if keep:
-            full[span[ok], k_idx[ok]] = mids[s][ok]
-        np.minimum.at(peak, span[ok], mids[s][ok])
-    # free vibration after a span leaves the window (dropped at steps with shift = 1)
-    nm = beam.n_modes
-    dt = sched.t[1] - sched.t[0]
-    period = 2 * math.pi / omega[0]
-    wd = omega * math.sqrt(1 - zeta**2)
-    # the free-vibration peak is searched over 1.5 periods of the first mode, sampled at
-    # the run's step or 40 points per period of the highest mode, whichever is coarser
-    h_peak = max(dt, 2 * math.pi / omega[-1] / 40)
-    tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
-
-    def free_vibration(q0, v0, tau):
-        env = np.exp(-zeta * omega[:, None] * tau[None, :])
-        q = env * (q0[:, None] * np.cos(wd[:, None] * tau)
-                   + ((v0 + zeta * omega * q0) / wd)[:, None] * np.sin(wd[:, None] * tau))
-        return factors @ q
-
-    for k in np.nonzero(sched.shift > 0.5)[0]:
-        j = sched.n0[k]
-        if not (0 <= j < n_spans):
-            continue
-        start = k + 1
-        # the history until the end of the run (if kept) and the peak of the free vibration
-        # (its maximum comes within one period of the first mode)
-        if keep:
-            full[j, start:] = free_vibration(D[:nm, k], D[nm:, k], dt * np.arange(n_t - start))
-        peak[j] = min(peak[j], free_vibration(D[:nm, k], D[nm:, k], tau_peak).min())
-    # spans still in the window at the end but already left by every load: their free
-    # vibration after the run counts for the peak too
-    rear_end = sched.position[-1] - beam.rear_extent
-    for s in range(beam.n_slots):
-        j = sched.n0[-1] + s
-        if 0 <= j < n_spans and (j + 1) * L <= rear_end:
-            qi = beam.q_index[s]
-            w = free_vibration(X[qi, -1], X[qi + model.n_q, -1], tau_peak)
-            peak[j] = min(peak[j], w.min())
-    return full, -peak
+# ---------------------------------------------------------------------------
+# Checks and the run plan (all before anything big is allocated)
+# ---------------------------------------------------------------------------
 
 
-def simulate(model: Model, speed: float, irregularity=None, *, distance: float | None = None,
-             duration: float | None = None, start_position: float | None = None,
-             dt: float | None = None, integrator: str = "rk4", compile: bool | None = None,
-             parameters: dict | None = None, x0=None, keep_states: bool = False,
-             progress=None, seed=None) -> SimulationResult:
-    """Simulate the vehicle crossing the guideway at constant speed.
-
-    Parameters
-    ----------
-    model : Model
-        From :func:`hldesign.model.build_capsule_model`.
-    speed : float
-        Vehicle speed [m/s] (use :func:`kmh` to convert from km/h).
-    irregularity : TrackIrregularity, optional
-        Vertical and lateral track profiles (:mod:`hldesign.irregularity`); default none.
-    distance, duration : float, optional
-        Run length [m] or [s] (one of them); default: the whole guideway plus the
-        car-body length (see :func:`default_run`).
-    start_position : float, optional
-        Car-body centre at t = 0 [m]; the guideway begins at x = 0.
-    dt : float, optional
-        Time step [s]; default chosen from the model's fastest mode and the
-        shortest irregularity wavelength.  An unstable ``dt`` is refused
-        (:class:`~hldesign.errors.StepSizeError`).
-    integrator : {"rk4", "cvodes"}
-        Fixed-step RK4 (fast, default) or CVODES (reference, tight tolerances).
-    compile : bool, optional
-        Compile the RK4 loop to C (default: when a compiler is available).
-    parameters : dict, optional
-        Parameter overrides ``{"primary.vertical_stiffness": ...}``.
-    x0 : array_like, optional
-        Initial state (default: static equilibrium on a rigid track, beam at rest).
-    keep_states : bool
-        Store the state history.
-    progress : callable, optional
-        Called with the fraction done (0..1) during long runs.
-    seed : int, optional
-        Recorded in the metadata (the irregularity carries its own seed).
-
-    Returns
-    -------
-    SimulationResult
-    """
+def _check_options(integrator, record, chunk_steps) -> None:
     if integrator not in ("rk4", "cvodes"):
         raise ParameterError(f"integrator = {integrator!r} is not one of rk4, cvodes")
+    if record not in ("full", "peaks"):
+        raise ParameterError(f"record = {record!r} is not one of full, peaks")
+    if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, numbers.Integral) \
+            or chunk_steps < 1:
+        raise ParameterError(f"chunk_steps = {chunk_steps!r} must be an integer >= 1")
+
+
+def _check_speed(speed) -> float:
     if not (isinstance(speed, numbers.Real) and math.isfinite(speed) and speed >= 0):
         raise ParameterError(f"speed = {speed!r} m/s must be a finite number >= 0")
-    p = model.parameter_vector(parameters)
+    if speed > MAX_SPEED:
+        raise ParameterError(
+            f"speed = {speed:.4g} m/s ({3.6 * speed:.4g} km/h) is above the physical bound "
+            f"{MAX_SPEED:.0f} m/s ({3.6 * MAX_SPEED:.0f} km/h): at the circular orbital speed "
+            f"sqrt(g R_earth) a vehicle following the Earth's surface weighs nothing, and the "
+            f"model (magnets carrying the vehicle's weight) has no meaning")
+    return float(speed)
+
+
+def _run_length(model, speed, distance, duration, start_position):
+    """Start position [m] and duration [s] of the run."""
     start_default, dist_default = default_run(model)
     X0 = start_default if start_position is None else float(start_position)
     if duration is None:
@@ -222,13 +162,62 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
             raise ParameterError("the model has no guideway length: give distance= or duration=")
         if speed == 0:
             raise ParameterError("speed = 0: give duration= instead of a distance")
+        if not (math.isfinite(dist) and dist > 0):
+            raise ParameterError(f"distance = {distance!r} m must be a positive number")
         duration = dist / speed
     elif distance is not None:
         raise ParameterError("give either distance= or duration=, not both")
-    if not duration > 0:
-        raise ParameterError(f"duration = {duration!r} s must be > 0")
+    if not (isinstance(duration, numbers.Real) and duration > 0 and math.isfinite(duration)):
+        raise ParameterError(f"duration = {duration!r} s must be a positive number")
+    return X0, float(duration)
 
-    # stability: loads at a representative position (mid-run)
+
+def fade_start(model, start_position: float) -> float:
+    """Where the default fade-in begins [m]: 1 m ahead of the frontmost magnet at ``t = 0``.
+
+    Every magnet is behind this point at the start, so the faded profile is
+    exactly zero under all of them when the run starts in equilibrium on the
+    ideal track.
+    """
+    front = max((c.offset + 0.5 * c.length for c in model.magnets), default=0.0)
+    return float(start_position) + front + 1.0
+
+
+def faded_irregularity(model, irregularity, start_position: float, fade_in=None, x0=None):
+    """The irregularity a run sees, and the fade-in length [m] applied (0: none).
+
+    Parameters
+    ----------
+    model : Model
+        The run's model (its frontmost magnet sets :func:`fade_start`).
+    irregularity : TrackIrregularity or None
+        The track; other objects are returned unchanged.
+    start_position : float
+        Car-body centre at ``t = 0`` [m].
+    fade_in : float, optional
+        Fade length [m]; default :data:`DEFAULT_FADE_IN` without ``x0``, 0 with it.
+    x0 : array_like, optional
+        The run's initial state, if the caller gives one.
+
+    Returns
+    -------
+    (irregularity, float)
+    """
+    from hldesign.irregularity import TrackIrregularity
+
+    if fade_in is None:
+        fade_in = DEFAULT_FADE_IN if x0 is None else 0.0
+    if not (isinstance(fade_in, numbers.Real) and math.isfinite(fade_in) and fade_in >= 0):
+        raise ParameterError(f"fade_in = {fade_in!r} m must be a number >= 0 (0 disables it)")
+    if (fade_in == 0 or not isinstance(irregularity, TrackIrregularity)
+            or irregularity.is_zero):
+        return irregularity, 0.0
+    return (irregularity.faded(fade_start(model, start_position), float(fade_in)),
+            float(fade_in))
+
+
+def _choose_dt(model, p, speed, duration, X0, irregularity, dt, integrator):
+    """``(rho, dt)``: spectral radius [1/s] with the loads mid-run and the checked step [s]."""
     probe = build_schedule(model, speed, 1e-12, 1, X0 + 0.5 * speed * duration, None)
     rho = spectral_radius(model, p, probe.u_start[:, 0])
     if dt is None:
@@ -240,50 +229,165 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
         raise StepSizeError(f"time step dt = {dt!r} s must be a positive number")
     if integrator == "rk4":
         check_step(model, dt, rho)
-    n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
+        check_accuracy(model, dt, rho)
+    return rho, float(dt)
 
-    t_start = time.perf_counter()
-    sched = build_schedule(model, speed, dt, n_steps, X0, irregularity)
-    t_inputs = time.perf_counter() - t_start
-    sim = _simulator(model, integrator, dt, compile)
-    x = np.zeros(model.nx) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
-    if x.size != model.nx:
-        raise ParameterError(f"x0 has {x.size} entries, model {model.name!r} has {model.nx} states")
+
+def _sampler_bytes(model, irregularity, X0, speed, t_end) -> float:
+    if irregularity is None:
+        return 0.0
+    x_lo, x_hi = track_range(model, X0, X0 + speed * t_end)
+    h = grid_step(irregularity)
+    points = sum(TrackSampler.grid_points(getattr(irregularity, c, None), x_lo, x_hi, h)
+                 for c in ("vertical", "lateral"))
+    return 8.0 * 20 * points  # values, spline, antiderivative, slope, evaluation scratch
+
+
+def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> float:
+    """Peak memory [bytes] of a run: schedule, states, outputs (and span history)."""
+    nu, nx, ny = model.nu, model.nx, len(model.output_names)
+    nd = 2 * model.beam.n_modes if model.beam is not None else 1
+    per_step = 2 * nu + (3 * nu + 1) + 3 * nx + 2 * nd + nu + ny  # schedule, X, D, outputs
+    n_t = n_steps + 1
+    if record == "full":
+        total = 8.0 * per_step * n_t + (8.0 * nx * n_t if keep_states else 0.0)
+        if model.beam is not None and model.beam.span_count * n_t <= MAX_SPAN_MATRIX:
+            total += 8.0 * model.beam.span_count * n_t
+    else:
+        keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
+        total = 8.0 * per_step * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
+    return total + irr_bytes
+
+
+def _check_budget(model, speed, dt, n_steps, duration, record, keep_states, chunk, irr_bytes):
+    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes)
+    limit = memory_limit_bytes()
+    if est <= limit:
+        return
+    fixed = irr_bytes + (0.0 if record == "full" else 8.0 * chunk * (3 * model.nu + 3 * model.nx))
+    ratio = max(1.0, (est - fixed) / max(limit - fixed, 1.0))
+    dist = speed * duration
+    what = (f"a run of {dist:.4g} m at {3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
+            f"({n_steps:.3g} steps x {model.nx} states, record={record!r})")
+    knob = f"use --dt >= {dt * ratio:.2g} s or --distance <= {dist / ratio:.3g} m"
+    if record == "full":
+        knob += " (or record='peaks', which keeps only peaks and statistics)"
+    check_memory(est, what, knob)
+
+
+# ---------------------------------------------------------------------------
+# Integration
+# ---------------------------------------------------------------------------
+
+
+def _advance(sim, x, U, p, model, integrator, t_end, dt):
+    """Integrate one block of steps; refuse a blown-up state."""
+    Xc, Dc = sim.run(x, U, p)
+    if not np.all(np.isfinite(Xc[:, -1])):
+        raise SolverError(
+            f"the {integrator} run of {model.name!r} blew up (non-finite state) near "
+            f"t = {t_end:.4g} s with dt = {dt:g} s; reduce dt")
+    check_interrupt()
+    return Xc, Dc
+
+
+def _outputs(sim, model, X, U0, p):
+    Y = sim.evaluate_outputs(X, U0, p)
+    if not np.all(np.isfinite(Y)):
+        raise SolverError(f"non-finite outputs in the run of {model.name!r}; reduce dt")
+    return Y
+
+
+def _run_full(model, sim, p, plan, irregularity, x, progress):
+    """Whole-history run (``record="full"``)."""
+    n_steps, dt = plan["n_steps"], plan["dt"]
+    t0 = time.perf_counter()
+    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], irregularity)
+    t_inputs = time.perf_counter() - t0
     U = sched.packed()
-    chunk = n_steps if (progress is None and integrator == "rk4") else max(
-        1, min(n_steps, 20000 if integrator == "rk4" else 500))
-    Xs, Ds = [], []
+    chunk = n_steps if (progress is None and plan["integrator"] == "rk4") else max(
+        1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+    Xs, Ds = [x.reshape(-1, 1)], []
     t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
-        Xc, Dc = sim.run(x, U[:, a:b], p)
+        Xc, Dc = _advance(sim, x, U[:, a:b], p, model, plan["integrator"], sched.t[b], dt)
         Xs.append(Xc)
         Ds.append(Dc)
         x = Xc[:, -1]
-        if not np.all(np.isfinite(x)):
-            raise SolverError(
-                f"the {integrator} run of {model.name!r} blew up (non-finite state) near "
-                f"t = {sched.t[b]:.4g} s with dt = {dt:g} s; reduce dt"
-            )
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int
-    X = np.hstack([np.asarray(x0 if x0 is not None else np.zeros(model.nx)).reshape(-1, 1)]
-                  + Xs)
+    X = np.hstack(Xs)
     D = np.hstack(Ds) if Ds else np.zeros((0, 0))
-    Y = sim.evaluate_outputs(X, sched.u_start, p)
-    if not np.all(np.isfinite(Y)):
-        raise SolverError(f"non-finite outputs in the run of {model.name!r}; reduce dt")
-    names = model.output_names
-    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
-    units = {n: model.output_units[n] for n in channels}
+    Y = _outputs(sim, model, X, sched.u_start, p)
     full = peak = None
     if model.beam is not None:
-        full, peak = _span_deflections(model, p, sched, X, D)
+        spans = SpanTracker(model, p, dt, sched.t.size,
+                            model.beam.span_count * sched.t.size <= MAX_SPAN_MATRIX)
+        spans.add_times(0, sched.n0, X)
+        spans.add_steps(0, sched.n0[:-1], sched.shift, D)
+        full, peak = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), X[:, -1])
+    names = model.output_names
+    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
+    return {"t": sched.t, "channels": channels, "statistics": None, "full": full, "peak": peak,
+            "states": X, "timing": {"inputs": t_inputs, "integration": t_int}}
+
+
+def _run_peaks(model, sim, p, plan, irregularity, x, progress):
+    """Chunked run keeping only per-channel statistics and the comfort channels."""
+    n_steps, dt, speed, X0 = plan["n_steps"], plan["dt"], plan["speed"], plan["X0"]
+    chunk = plan["chunk"]
+    t_inputs = t_int = 0.0
+    t0 = time.perf_counter()
+    x_lo, x_hi = track_range(model, X0, X0 + speed * (dt * n_steps))
+    samplers = make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
+    t_inputs += time.perf_counter() - t0
+    names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
+    rows = [model.output_names.index(n) for n in names]
+    keep = [i for i, n in zip(rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
+    stats = ChannelStatistics(names)
+    t = dt * np.arange(n_steps + 1)
+    kept = np.empty((len(keep), n_steps + 1))
+    spans = SpanTracker(model, p, dt, n_steps + 1, False) if model.beam is not None else None
+    for a in range(0, n_steps, chunk):
+        b = min(n_steps, a + chunk)
+        t0 = time.perf_counter()
+        sched = build_schedule(model, speed, dt, b - a, X0, irregularity, samplers=samplers,
+                               first_step=a)
+        t1 = time.perf_counter()
+        Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1], dt)
+        t_int += time.perf_counter() - t1
+        X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
+        lo = 0 if a == 0 else 1
+        Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
+        stats.add(sched.t[lo:], Y[rows])
+        kept[:, a + lo:b + 1] = Y[keep]
+        if spans is not None:
+            spans.add_times(a + lo, sched.n0[lo:], X)
+            spans.add_steps(a, sched.n0[:-1], sched.shift, Dc)
+        x = Xc[:, -1]
+        t_inputs += t1 - t0
+        if progress is not None:
+            progress(b / n_steps)
+    peak = None
+    if spans is not None:
+        _, peak = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), x)
+    channels = {model.output_names[i]: kept[j] for j, i in enumerate(keep)}
+    return {"t": t, "channels": channels, "statistics": stats.to_dict(), "full": None,
+            "peak": peak, "states": None, "timing": {"inputs": t_inputs, "integration": t_int}}
+
+
+# ---------------------------------------------------------------------------
+# The entry point
+# ---------------------------------------------------------------------------
+
+
+def _metadata(model, p, plan, sim, irregularity, seed, timing):
     irr_meta = irregularity.to_dict() if hasattr(irregularity, "to_dict") else (
         None if irregularity is None else repr(irregularity))
     ps = model.parameter_set
-    metadata = {
+    return {
         "model": model.name,
         "options": dict(model.options),
         "parameter_set": getattr(ps, "name", None),
@@ -291,24 +395,117 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
         "parameters": {n: float(v) for n, v in zip(model.parameter_names, p)},
         "structural": {k: v for k, v in (ps.flat().items() if ps else [])
                        if k not in model.parameter_names},
-        "speed_m_s": float(speed),
-        "speed_kmh": float(speed) * 3.6,
-        "start_position_m": X0,
-        "duration_s": float(sched.t[-1]),
-        "dt_s": float(dt),
-        "n_steps": int(n_steps),
-        "spectral_radius_1_s": rho,
-        "integrator": integrator,
+        "speed_m_s": plan["speed"],
+        "speed_kmh": plan["speed"] * 3.6,
+        "start_position_m": plan["X0"],
+        "duration_s": float(plan["dt"] * plan["n_steps"]),
+        "dt_s": plan["dt"],
+        "n_steps": int(plan["n_steps"]),
+        "spectral_radius_1_s": plan["rho"],
+        "integrator": plan["integrator"],
         "backend": sim.backend,
         "irregularity": irr_meta,
+        "fade_in_m": plan["fade_in"],
+        "fade_start_m": fade_start(model, plan["X0"]) if plan["fade_in"] else None,
+        "record": plan["record"],
         "seed": seed,
-        "timing_s": {"inputs": t_inputs, "integration": t_int},
+        "timing_s": timing,
         "versions": versions(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
+
+
+def _initial_state(model, x0) -> np.ndarray:
+    x = np.zeros(model.nx) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
+    if x.size != model.nx:
+        raise ParameterError(f"x0 has {x.size} entries, model {model.name!r} has {model.nx} states")
+    if not np.all(np.isfinite(x)):
+        raise ParameterError("x0 must be finite")
+    return x
+
+
+def simulate(model: Model, speed: float, irregularity=None, *, distance: float | None = None,
+             duration: float | None = None, start_position: float | None = None,
+             dt: float | None = None, integrator: str = "rk4", compile: bool | None = None,
+             parameters: dict | None = None, x0=None, keep_states: bool = False,
+             progress=None, seed=None, fade_in: float | None = None, record: str = "full",
+             chunk_steps: int = 20000) -> SimulationResult:
+    """Simulate the vehicle crossing the guideway at constant speed.
+
+    Parameters
+    ----------
+    model : Model
+        From :func:`hldesign.model.build_capsule_model`.
+    speed : float
+        Vehicle speed [m/s] (:func:`kmh` converts km/h), at most :data:`MAX_SPEED`.
+    irregularity : TrackIrregularity, optional
+        Vertical and lateral track profiles (:mod:`hldesign.irregularity`); default none.
+    distance, duration : float, optional
+        Run length [m] or [s]; default :func:`default_run` (the whole guideway).
+    start_position : float, optional
+        Car-body centre at t = 0 [m]; the guideway begins at x = 0.
+    dt : float, optional
+        Time step [s]; default from the fastest mode and the shortest wavelength.
+        Unstable: refused; stable but ``|lambda| dt > 1``: a logged warning.
+    integrator : {"rk4", "cvodes"}
+        Fixed-step RK4 (fast, default) or CVODES (reference, tight tolerances).
+    compile : bool, optional
+        Compile the RK4 loop to C (default: when a compiler is available).
+    parameters : dict, optional
+        Parameter overrides ``{"primary.vertical_stiffness": ...}``.
+    x0 : array_like, optional
+        Initial state (default: static equilibrium on the ideal track, beam at rest).
+    keep_states : bool
+        Store the state history (``record="full"`` only).
+    progress, seed : callable, int, optional
+        Called with the fraction done (0..1); recorded in the metadata.
+    fade_in : float, optional
+        Fade-in length [m] of a TrackIrregularity (half-cosine ramp from 1 m ahead
+        of the frontmost magnet, :func:`fade_start`), so the run starts without
+        the jolt of the ideal-track equilibrium on an irregular track.  Default
+        :data:`DEFAULT_FADE_IN` (50 m) without ``x0``, 0 with ``x0``; 0 disables it.
+    record : {"full", "peaks"}
+        Every channel's history, or (``"peaks"``: chunks of ``chunk_steps``) only
+        ``result.statistics`` per channel, span peaks and the car-body
+        accelerations (comfort figures): bounded memory for long runs.
+    chunk_steps : int
+        Steps per chunk with ``record="peaks"``.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ParameterError
+        Invalid speed (< 0 or > :data:`MAX_SPEED`), run length, ``x0``, options.
+    StepSizeError
+        Unstable or invalid ``dt``.
+    ResourceLimitError
+        Estimated memory above the budget; names the ``dt`` / distance that fit.
+    """
+    _check_options(integrator, record, chunk_steps)
+    speed = _check_speed(speed)
+    p = model.parameter_vector(parameters)
+    X0, duration = _run_length(model, speed, distance, duration, start_position)
+    x = _initial_state(model, x0)
+    track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
+    rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
+    n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
+    _check_budget(model, speed, dt, n_steps, duration, record, keep_states, int(chunk_steps),
+                  _sampler_bytes(model, track, X0, speed, dt * n_steps))
+    plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
+            "integrator": integrator, "fade_in": faded, "record": record,
+            "chunk": int(chunk_steps)}
+    sim = _simulator(model, integrator, dt, compile)
+    run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
+                                                           progress)
+    metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
+    keep = keep_states and record == "full"
     return SimulationResult(
-        t=sched.t, channels=channels, units=units, metadata=metadata,
-        span_midspan_deflection=full, span_peak_deflection=peak,
-        states=X if keep_states else None,
-        state_names=list(model.state_names) if keep_states else [],
+        t=run["t"], channels=run["channels"], units={n: model.output_units[n]
+                                                     for n in run["channels"]},
+        metadata=metadata, span_midspan_deflection=run["full"],
+        span_peak_deflection=run["peak"], states=run["states"] if keep else None,
+        state_names=list(model.state_names) if keep else [], statistics=run["statistics"],
     )

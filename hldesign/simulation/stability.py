@@ -4,10 +4,17 @@ The fastest eigenvalue of the model's Jacobian at equilibrium (with the loads
 at a representative position) bounds the step.  :func:`check_step` refuses a
 step that would be unstable, naming the limit, and :func:`choose_step` picks a
 step from the model's fastest mode and the shortest input wavelength.
+:func:`check_accuracy` warns when an accepted step is stable but inaccurate:
+RK4's amplification factor on an undamped mode ``i omega`` is
+``|R(i y)|^2 = 1 - y^6 / 72 + y^8 / 576`` with ``y = omega dt``, so the fastest
+mode loses ``1 - |R|^(2 pi / y)`` of its amplitude per period (0.13 % at ``y = 0.5``,
+3.8 % at ``y = 1``, 60 % at ``y = 2``); a step near the stability limit changed a peak
+gap by 4 % (1.880 vs 1.957 mm).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 
 import casadi as ca
@@ -15,7 +22,10 @@ import numpy as np
 
 from hldesign.errors import StepSizeError
 
-__all__ = ["spectral_radius", "check_step", "choose_step", "RK4_STABILITY_LIMIT"]
+__all__ = ["spectral_radius", "check_step", "check_accuracy", "choose_step",
+           "rk4_period_loss", "RK4_STABILITY_LIMIT", "RK4_ACCURACY_LIMIT"]
+
+log = logging.getLogger(__name__)
 
 #: |lambda| dt below which RK4 is stable on the imaginary axis (2 sqrt 2 = 2.83) and on the
 #: negative real axis (2.79); a margin is kept below it.
@@ -43,6 +53,39 @@ def check_step(model, dt: float, rho: float) -> None:
             f"{RK4_STABILITY_LIMIT / rho:.3g} s (|lambda| dt < {RK4_STABILITY_LIMIT}); use a "
             f"smaller dt, fewer beam modes, or dt=None to choose it automatically"
         )
+
+
+#: |lambda| dt above which an accepted RK4 step draws an accuracy warning: the fastest
+#: mode then loses more than 3.8 % of its amplitude per period (:func:`rk4_period_loss`).
+RK4_ACCURACY_LIMIT = 1.0
+
+
+def rk4_period_loss(y: float) -> float:
+    """Fraction of amplitude RK4 removes from an undamped mode per period, ``y = omega dt``."""
+    if y <= 0:
+        return 0.0
+    r2 = 1.0 - y**6 / 72.0 + y**8 / 576.0
+    return 1.0 - r2 ** (math.pi / y)
+
+
+def check_accuracy(model, dt: float, rho: float) -> bool:
+    """Warn (``logging``) if ``dt`` [s] is stable but inaccurate for ``rho`` [1/s].
+
+    Returns
+    -------
+    bool
+        True if a warning was issued (``rho dt > RK4_ACCURACY_LIMIT``).
+    """
+    y = rho * dt
+    if y <= RK4_ACCURACY_LIMIT:
+        return False
+    log.warning(
+        "time step dt = %.3g s is stable but inaccurate for RK4 on model %r: |lambda| dt = "
+        "%.2f (> %.1f), the fastest mode (|lambda| = %.4g 1/s) loses %.1f %% of its amplitude "
+        "per period; peak values may be off by several per cent. Use dt <= %.3g s "
+        "(|lambda| dt <= 0.5, the automatic choice) for accurate results",
+        dt, model.name, y, RK4_ACCURACY_LIMIT, rho, 100 * rk4_period_loss(y), 0.5 / rho)
+    return True
 
 
 def _nice_floor(x: float) -> float:

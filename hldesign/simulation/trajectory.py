@@ -17,7 +17,7 @@ import numpy as np
 
 from hldesign.simulation.integrators import rk4_step
 from hldesign.simulation.schedule import InputSchedule, build_schedule
-from hldesign.simulation.simulate import default_run
+from hldesign.simulation.simulate import default_run, faded_irregularity
 
 __all__ = ["Trajectory", "trajectory_function"]
 
@@ -47,7 +47,7 @@ class Trajectory:
 
 def trajectory_function(model, speed: float, irregularity=None, dt: float = 1e-3,
                         distance: float | None = None, start_position: float | None = None,
-                        outputs=None) -> Trajectory:
+                        outputs=None, fade_in: float | None = None) -> Trajectory:
     """Build the run ``p -> outputs`` as a differentiable CasADi Function.
 
     Parameters
@@ -66,10 +66,14 @@ def trajectory_function(model, speed: float, irregularity=None, dt: float = 1e-3
         Car-body centre at t = 0 [m].
     outputs : list[str], optional
         Output names to keep (default all).
+    fade_in : float, optional
+        Fade-in length [m] of the irregularity, as in
+        :func:`~hldesign.simulation.simulate` (default 50 m; 0 disables it).
     """
     start, dist = default_run(model)
     start = start if start_position is None else start_position
     dist = dist if distance is None else distance
+    irregularity, _ = faded_irregularity(model, irregularity, start, fade_in)
     n_steps = max(1, int(np.ceil(dist / (speed * dt) - 1e-9)))
     sched = build_schedule(model, speed, dt, n_steps, start, irregularity)
     step = rk4_step(model, dt)

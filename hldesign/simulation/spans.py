@@ -1,0 +1,137 @@
+"""Span deflections from a run: mid-span histories and peaks, fed chunk by chunk.
+
+The beam window holds the spans under the loads; a span that leaves the window
+(after a step with ``shift = 1``) vibrates freely, in closed form, from the
+modal state the integrator dropped.  :class:`SpanTracker` collects the mid-span
+deflection of every real span (optionally the whole ``(n_spans, n_t)``
+history) and its largest downward value including the free vibration, from
+consecutive pieces of a run, so a long run never needs its whole history.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hldesign.model.guideway import midspan_factor, span_frequencies
+
+__all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
+
+#: Keep the full span deflection matrix only up to this many numbers.
+MAX_SPAN_MATRIX = 20_000_000
+
+
+class SpanTracker:
+    """Mid-span deflections of every span of a run.
+
+    Parameters
+    ----------
+    model : Model
+        A model with a flexible guideway (``model.beam``).
+    p : numpy.ndarray
+        Parameter vector of the run.
+    dt : float
+        Step [s].
+    n_t : int
+        Number of output times of the whole run.
+    keep_full : bool
+        Keep the ``(n_spans, n_t)`` history (else only the peaks).
+    """
+
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+        beam = model.beam
+        self.model, self.beam, self.dt, self.n_t = model, beam, float(dt), int(n_t)
+        val = dict(zip(model.parameter_names, p))
+        self.omega = np.array(span_frequencies(
+            beam.span_length, val["guideway.mass_per_length"], val["guideway.youngs_modulus"],
+            val["guideway.second_moment_of_area"], beam.n_modes))
+        self.zeta = val["guideway.damping_ratio"]
+        self.factors = np.array([midspan_factor(k + 1) for k in range(beam.n_modes)])
+        self.n_spans = beam.span_count
+        self.full = np.zeros((self.n_spans, self.n_t)) if keep_full else None
+        self.peak = np.zeros(self.n_spans)
+        self.wd = self.omega * math.sqrt(1 - self.zeta**2)
+        # the free-vibration peak is searched over 1.5 periods of the first mode, sampled at
+        # the run's step or 40 points per period of the highest mode, whichever is coarser
+        period = 2 * math.pi / self.omega[0]
+        h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
+        self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
+
+    def free_vibration(self, q0, v0, tau):
+        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``."""
+        omega, zeta, wd = self.omega, self.zeta, self.wd
+        env = np.exp(-zeta * omega[:, None] * tau[None, :])
+        q = env * (q0[:, None] * np.cos(wd[:, None] * tau)
+                   + ((v0 + zeta * omega * q0) / wd)[:, None] * np.sin(wd[:, None] * tau))
+        return self.factors @ q
+
+    def add_times(self, k0: int, n0, X) -> None:
+        """Record the spans in the window at output times ``k0, k0 + 1, ...``.
+
+        Parameters
+        ----------
+        k0 : int
+            Index of the first output time.
+        n0 : numpy.ndarray
+            Window start span at those times.
+        X : numpy.ndarray
+            ``(nx, m)`` states at those times.
+        """
+        beam = self.beam
+        k_idx = k0 + np.arange(X.shape[1])
+        mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        for s in range(beam.n_slots):
+            span = n0 + s
+            ok = (span >= 0) & (span < self.n_spans)
+            if self.full is not None:
+                self.full[span[ok], k_idx[ok]] = mids[s][ok]
+            np.minimum.at(self.peak, span[ok], mids[s][ok])
+
+    def add_steps(self, k0: int, n0, shift, D) -> None:
+        """Free vibration of the spans dropped after steps ``k0, k0 + 1, ...``.
+
+        Parameters
+        ----------
+        k0 : int
+            Index of the first step.
+        n0 : numpy.ndarray
+            Window start span at the start of each step.
+        shift : numpy.ndarray
+            1.0 where the window moved on after the step.
+        D : numpy.ndarray
+            ``(2 n_modes, steps)`` modal state of the dropped span after each step.
+        """
+        nm = self.beam.n_modes
+        for k in np.nonzero(shift > 0.5)[0]:
+            j = n0[k]
+            if not (0 <= j < self.n_spans):
+                continue
+            start = k0 + k + 1
+            # the history until the end of the run (if kept) and the peak of the free
+            # vibration (its maximum comes within one period of the first mode)
+            if self.full is not None:
+                self.full[j, start:] = self.free_vibration(
+                    D[:nm, k], D[nm:, k], self.dt * np.arange(self.n_t - start))
+            self.peak[j] = min(self.peak[j],
+                               self.free_vibration(D[:nm, k], D[nm:, k], self.tau_peak).min())
+
+    def finish(self, n0_last: int, position_last: float, x_last):
+        """Close the run: spans still in the window but left by every load vibrate on.
+
+        Returns
+        -------
+        full : numpy.ndarray or None
+            ``(n_spans, n_t)`` mid-span deflection [m] (positive up) if kept.
+        peak : numpy.ndarray
+            Largest downward mid-span deflection of each span [m] (positive).
+        """
+        beam = self.beam
+        rear_end = position_last - beam.rear_extent
+        for s in range(beam.n_slots):
+            j = n0_last + s
+            if 0 <= j < self.n_spans and (j + 1) * beam.span_length <= rear_end:
+                qi = beam.q_index[s]
+                w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak)
+                self.peak[j] = min(self.peak[j], w.min())
+        return self.full, -self.peak
