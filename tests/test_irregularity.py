@@ -44,15 +44,16 @@ A_DE = {  # m^2 rad/m
     ("high", "vertical"): 1.080e-6,
     ("high", "alignment"): 6.125e-7,
 }
-OMEGA_C_FRA = 0.8245  # rad/m
-A_FRA_CM2 = {  # class: (A_v, A_a) in cm^2 rad/m
-    1: (1.2107, 3.3634),
-    2: (1.0181, 1.2107),
-    3: (0.6816, 0.4128),
-    4: (0.5376, 0.3027),
-    5: (0.2095, 0.0762),
-    6: (0.0339, 0.0339),
+# FRA track spectra (Hamid et al., FRA 1983) as the literature tabulates them, one row per
+# parameter over classes 1..6 (e.g. X. Lei, High Speed Railway Track Dynamics, ch. 5), typed
+# row by row from that layout (the module keeps a per-class dict).
+FRA_ROWS = {
+    "A_v cm^2 rad/m": (1.2107, 1.0181, 0.6816, 0.5376, 0.2095, 0.0339),
+    "A_a cm^2 rad/m": (3.3634, 1.2107, 0.4128, 0.3027, 0.0762, 0.0339),
 }
+OMEGA_C_FRA = 0.8245  # rad/m, all classes
+A_FRA_CM2 = {c: (FRA_ROWS["A_v cm^2 rad/m"][c - 1], FRA_ROWS["A_a cm^2 rad/m"][c - 1])
+             for c in range(1, 7)}
 
 LAM_MIN, LAM_MAX, N_COMP = 1.0, 300.0, 2000
 W_LO, W_HI = 2 * math.pi / LAM_MAX, 2 * math.pi / LAM_MIN
@@ -120,6 +121,20 @@ def test_fra_closed_form_in_si(track_class, component):
     np.testing.assert_allclose(psd(1e3), 0.25 * a_si * OMEGA_C_FRA**2 / 1e12, rtol=1e-5)
     assert psd.name == f"fra-{track_class}-{component}"
     assert get_psd(psd.name) == psd
+
+
+def test_fra_table_relations_of_the_publication():
+    """Relations of the published table a transcription error would break: class 1 alignment
+    is the roughest entry, class 2 alignment equals class 1 vertical, class 6 vertical equals
+    class 6 alignment; the spectra at the corner, S(Omega_c) = k A / (2 Omega_c^2), are
+    evaluated here from the rows above."""
+    av, aa = FRA_ROWS["A_v cm^2 rad/m"], FRA_ROWS["A_a cm^2 rad/m"]
+    assert max(av + aa) == aa[0]
+    assert aa[1] == av[0] and av[5] == aa[5]
+    for c in range(1, 7):
+        for comp, a_cm2 in (("vertical", av[c - 1]), ("alignment", aa[c - 1])):
+            corner = 0.25 * a_cm2 * 1e-4 / (2 * OMEGA_C_FRA**2)
+            assert FRAPSD(c, comp)(OMEGA_C_FRA) == pytest.approx(corner, rel=1e-12)
 
 
 @pytest.mark.parametrize("component", ["vertical", "alignment"])
@@ -347,19 +362,21 @@ def test_synthesize_rejects_bad_arguments(kwargs):
 # ---------------------------------------------------------------------------
 
 
-def _naive(p: HarmonicProfile, x: np.ndarray) -> np.ndarray:
-    return np.array(
-        [np.sum(p.amplitudes * np.cos(p.wavenumbers * xi + p.phases)) for xi in np.ravel(x)]
-    ).reshape(np.shape(x))
+def _naive(p: HarmonicProfile, x: np.ndarray, slope: bool = False) -> np.ndarray:
+    """The sum of cosines term by term (rows of 256 points at a time)."""
+    flat = np.ravel(np.asarray(x, dtype=float))
+    out = np.empty(flat.size)
+    for i in range(0, flat.size, 256):
+        arg = flat[i:i + 256, None] * p.wavenumbers[None, :] + p.phases[None, :]
+        if slope:
+            out[i:i + 256] = -(np.sin(arg) * (p.amplitudes * p.wavenumbers)).sum(axis=1)
+        else:
+            out[i:i + 256] = (np.cos(arg) * p.amplitudes).sum(axis=1)
+    return out.reshape(np.shape(x))
 
 
 def _naive_slope(p: HarmonicProfile, x: np.ndarray) -> np.ndarray:
-    return np.array(
-        [
-            -np.sum(p.amplitudes * p.wavenumbers * np.sin(p.wavenumbers * xi + p.phases))
-            for xi in np.ravel(x)
-        ]
-    ).reshape(np.shape(x))
+    return _naive(p, x, slope=True)
 
 
 def test_harmonic_evaluation_any_shape():
@@ -374,14 +391,27 @@ def test_harmonic_evaluation_any_shape():
     assert float(p(1.5)) == pytest.approx(float(_naive(p, np.array([1.5]))[0]), rel=1e-12)
 
 
-def test_harmonic_large_uniform_grid_memory_safe():
-    """10^6 points x 2000 components: the naive (N x M) matrix would be 16 GB."""
+@pytest.mark.parametrize("comb", [True, False])
+def test_harmonic_uniform_grid_across_blocks(comb):
+    """Uniform grids are evaluated blockwise (chirp z-transform blocks of 8192 points for
+    wavenumbers on a comb, complex-product blocks of 131 points in groups of 131
+    otherwise): 17 500 points cross every block and group boundary; the points at the
+    boundaries and every 50th are checked against the naive sum.
+    (The naive (N x M) phase matrix of 10^6 points would be 16 GB; the blocks bound it.)"""
     p = synthesize("german-low-vertical", seed=2)
-    x = np.linspace(0.0, 1.0e5, 1_000_000)
+    if not comb:  # jitter the wavenumbers off the comb: the general block path
+        jitter = np.random.default_rng(1).uniform(-0.3, 0.3, p.n_components)
+        w = p.wavenumbers + jitter * (p.wavenumbers[1] - p.wavenumbers[0])
+        p = HarmonicProfile(p.amplitudes, w, p.phases)
+    x = np.linspace(0.0, 1.0e5, 17_500)
     z = p(x)
     dz = p.derivative(x)
     assert z.shape == dz.shape == x.shape
-    idx = np.linspace(0, x.size - 1, 37).astype(int)
+    # every point next to a block or group boundary, and every 50th point in between
+    edges = np.concatenate([np.arange(0, x.size, 131), np.arange(0, x.size, 8192)])
+    idx = np.unique(np.clip(np.concatenate([edges + d for d in (-1, 0, 1)]
+                                           + [np.arange(0, x.size, 50), [x.size - 1]]),
+                            0, x.size - 1))
     # phases at x ~ 1e5 m carry ~1e-11 relative rounding
     scale = math.sqrt(p.variance)
     np.testing.assert_allclose(z[idx], _naive(p, x[idx]), rtol=0, atol=1e-9 * scale)
@@ -389,13 +419,12 @@ def test_harmonic_large_uniform_grid_memory_safe():
     np.testing.assert_allclose(dz[idx], _naive_slope(p, x[idx]), rtol=0, atol=1e-9 * slope_scale)
 
 
-def test_harmonic_large_nonuniform_points():
+def test_harmonic_nonuniform_points_across_chunks():
+    """5 000 scattered points: the direct path's chunks hold 2**21 / 2000 = 1048 points."""
     p = synthesize("german-low-alignment", seed=2)
     rng = np.random.default_rng(0)
-    x = np.sort(rng.uniform(0.0, 1.0e4, 200_000))
-    z = p(x)
-    idx = rng.integers(0, x.size, 25)
-    np.testing.assert_allclose(z[idx], _naive(p, x[idx]), rtol=0, atol=1e-11)
+    x = np.sort(rng.uniform(0.0, 1.0e4, 5_000))
+    np.testing.assert_allclose(p(x), _naive(p, x), rtol=0, atol=1e-11)
 
 
 # ---------------------------------------------------------------------------

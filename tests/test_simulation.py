@@ -281,3 +281,123 @@ def test_magnet_average_of_a_settlement_step_and_a_table():
     mean, rate = sampler.mean_and_rate(np.array([25.0]), 10.0, 50.0)
     assert mean[0] == pytest.approx(hand, rel=1e-9)
     assert rate[0] == pytest.approx(50.0 * (z30 - z20) / 10, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# Start without a jolt, bounded memory, refusals (issues 10, 11, 13)
+# ---------------------------------------------------------------------------
+
+
+def _gap_peak(res, kind, mask):
+    return max(np.max(np.abs(res[n][mask])) for n in res.channels if n.startswith(kind))
+
+
+@pytest.mark.parametrize("guideway", ["rigid", "flexible"])
+def test_default_fade_in_removes_the_start_jolt(guideway):
+    """The first 0.1 s of a random run behaves like the same track passed in steady motion.
+
+    Reference: the same crossing started 400 m upstream, whose state at the start
+    position is the vehicle's response to the track.  Without the fade-in the
+    ideal-track equilibrium start gives ~6 mm / ~3 mm gap peaks at t = 1 ms (issue 10),
+    far above the reference; with it the peak in the first 0.1 s is no larger than
+    the reference's on the same stretch of track (10 % for the span-entry transient).
+    """
+    from hldesign.simulation import default_run
+
+    model = build_capsule_model("kisilowski2020", guideway=guideway)
+    irr = TrackIrregularity.from_psd("low", seed=9000)
+    v, up = kmh(2000), 400.0
+    x_start = default_run(model)[0]
+    ref = simulate(model, v, irr, start_position=x_start - up, distance=up + 60.0)
+    faded = simulate(model, v, irr, distance=60.0)
+    jolt = simulate(model, v, irr, distance=60.0, fade_in=0.0)
+    assert faded.metadata["fade_in_m"] == 50.0 and jolt.metadata["fade_in_m"] == 0.0
+    first = faded.t <= 0.1
+    same_track = (ref.t - up / v >= 0) & (ref.t - up / v <= 0.1)
+    for kind in ("gap_vertical", "gap_lateral"):
+        reference = _gap_peak(ref, kind, same_track)
+        assert _gap_peak(faded, kind, first) <= 1.1 * reference
+        assert _gap_peak(jolt, kind, first) >= 1.7 * reference  # the artefact is real
+
+
+def test_explicit_initial_state_is_not_faded(capsule_rigid):
+    """With x0 the caller's state is taken to fit the track: no default fade."""
+    irr = TrackIrregularity.from_psd("low", seed=3, n_components=200)
+    x0 = np.zeros(capsule_rigid.nx)
+    a = simulate(capsule_rigid, kmh(1000), irr, distance=30.0, x0=x0)
+    b = simulate(capsule_rigid, kmh(1000), irr, distance=30.0, fade_in=0.0)
+    assert a.metadata["fade_in_m"] == 0.0
+    np.testing.assert_array_equal(a["gap_vertical_front_left"], b["gap_vertical_front_left"])
+
+
+def test_peaks_record_matches_the_full_record(capsule):
+    """Chunked integration with statistics only: same peaks, span peaks and comfort channels."""
+    irr = TrackIrregularity.from_psd("low", seed=2, n_components=400)
+    kw = dict(distance=300.0, dt=1e-4)
+    full = simulate(capsule, kmh(2000), irr, **kw)
+    peaks = simulate(capsule, kmh(2000), irr, record="peaks", chunk_steps=997, **kw)
+    assert peaks.metadata["record"] == "peaks" and peaks.span_midspan_deflection is None
+    assert set(peaks.channels) == {n for n in full.channels if n.startswith("acc_carbody")}
+    for name, st in peaks.statistics.items():
+        y = full[name]
+        assert st["abs_max"] == pytest.approx(np.max(np.abs(y)), rel=1e-12, abs=1e-18)
+        assert st["max"] == pytest.approx(np.max(y), rel=1e-12, abs=1e-18)
+        assert st["rms"] == pytest.approx(np.sqrt(np.mean(y**2)), rel=1e-9, abs=1e-18)
+        assert full.t[np.argmax(y)] == pytest.approx(st["t_max"], abs=1e-12)
+        assert peaks.peak(name) == pytest.approx(full.peak(name), rel=1e-12, abs=1e-18)
+    for name in peaks.channels:
+        np.testing.assert_allclose(peaks[name], full[name], rtol=0,
+                                   atol=1e-12 * np.max(np.abs(full[name])))
+    np.testing.assert_allclose(peaks.span_peak_deflection, full.span_peak_deflection,
+                               rtol=1e-12)
+
+
+def test_peaks_record_keeps_memory_bounded(capsule_rigid):
+    """tracemalloc (numpy reports its buffers to it): the chunked run's peak does not grow
+    with the run length, the full record's does."""
+    import tracemalloc
+
+    def peak_bytes(record, distance):
+        tracemalloc.start()
+        simulate(capsule_rigid, kmh(2000), None, distance=distance, dt=1e-4, record=record,
+                 chunk_steps=2000)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return peak
+
+    short, long = peak_bytes("peaks", 400.0), peak_bytes("peaks", 1600.0)
+    full_long = peak_bytes("full", 1600.0)
+    assert long < 1.5 * short
+    assert full_long > 4 * long
+
+
+def test_absurd_speeds_and_budgets_are_refused(capsule_rigid):
+    from hldesign.errors import ResourceLimitError
+    from hldesign.resources import set_memory_limit
+
+    with pytest.raises(ParameterError, match="orbital"):
+        simulate(capsule_rigid, kmh(1e9), None, distance=100.0)
+    with pytest.raises(ResourceLimitError, match=r"--dt >= .* or --distance <="):
+        simulate(capsule_rigid, kmh(1e-6), None)  # the issue's 16 TiB request
+    set_memory_limit("64M")
+    try:
+        with pytest.raises(ResourceLimitError, match="record='peaks'"):
+            simulate(capsule_rigid, kmh(1000), None, distance=5000.0, dt=1e-5)
+        # the same run in the memory-light mode fits
+        res = simulate(capsule_rigid, kmh(1000), None, distance=500.0, dt=1e-5, record="peaks")
+        assert res.statistics["gap_vertical_front_left"]["abs_max"] < 1e-9
+    finally:
+        set_memory_limit(None)
+
+
+def test_inaccurate_step_is_warned(capsule_rigid, caplog):
+    """|lambda| dt just inside the stability limit: accepted with a logged accuracy warning."""
+    from hldesign.simulation.stability import RK4_STABILITY_LIMIT
+
+    res = simulate(capsule_rigid, kmh(1000), SINE, distance=20.0)
+    rho = res.metadata["spectral_radius_1_s"]
+    assert not [r for r in caplog.records if "inaccurate" in r.getMessage()]
+    with caplog.at_level("WARNING", logger="hldesign.simulation.stability"):
+        simulate(capsule_rigid, kmh(1000), SINE, distance=20.0,
+                 dt=0.95 * RK4_STABILITY_LIMIT / rho)
+    assert any("inaccurate" in r.getMessage() for r in caplog.records)
