@@ -215,16 +215,16 @@ def main(argv=None) -> int:
         try:
             model = build_capsule_model(ps, layout="3d")
             t0 = time.perf_counter()
-            simulate(model, SPEED, irr, dt=DT)
+            simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
             first_cold = time.perf_counter() - t0
             model = build_capsule_model(ps, layout="3d")  # new object: no in-memory simulator
             t0 = time.perf_counter()
-            res = simulate(model, SPEED, irr, dt=DT)
+            res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
             first_warm = time.perf_counter() - t0
             walls, ints, inps = [], [], []
             for _ in range(fast_reps):
                 t0 = time.perf_counter()
-                res = simulate(model, SPEED, irr, dt=DT)
+                res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
                 walls.append(time.perf_counter() - t0)
                 ints.append(res.metadata["timing_s"]["integration"])
                 inps.append(res.metadata["timing_s"]["inputs"])
@@ -245,11 +245,11 @@ def main(argv=None) -> int:
 
     # ---- 2. hldesign, CasADi VM ------------------------------------------------------
     print("2. hldesign simulate(compile=False) (CasADi VM mapaccum)", flush=True)
-    simulate(model, SPEED, irr, dt=DT, compile=False)
+    simulate(model, SPEED, irr, dt=DT, compile=False, fade_in=0.0)
     vm_walls, vm_ints = [], []
     for _ in range(max(1, reps if not args.quick else 1)):
         t0 = time.perf_counter()
-        r_vm = simulate(model, SPEED, irr, dt=DT, compile=False)
+        r_vm = simulate(model, SPEED, irr, dt=DT, compile=False, fade_in=0.0)
         vm_walls.append(time.perf_counter() - t0)
         vm_ints.append(r_vm.metadata["timing_s"]["integration"])
     t_vm_int = min(vm_ints)
@@ -260,8 +260,8 @@ def main(argv=None) -> int:
 
     # ---- reference and RK4 accuracy --------------------------------------------------
     print("   reference: hldesign RK4 at dt/4 and dt/2", flush=True)
-    ref = simulate(model, SPEED, irr, dt=DT / 4).channels
-    half = simulate(model, SPEED, irr, dt=DT / 2).channels
+    ref = simulate(model, SPEED, irr, dt=DT / 4, fade_in=0.0).channels
+    half = simulate(model, SPEED, irr, dt=DT / 2, fade_in=0.0).channels
     err_rk4 = gap_error(res.channels, ref, names, 4)
     err_half = gap_error(half, ref, names, 2)
     ref_err = err_half / 15.0  # RK4: e(dt/2) - e(dt/4) = 15 e(dt/4)
@@ -323,11 +323,11 @@ def main(argv=None) -> int:
     scaling = []
     for n_spans in ((6, 24) if args.quick else (6, 24, 240)):
         m_n = build_capsule_model(ps.updated({"guideway.span_count": n_spans}), layout="3d")
-        simulate(m_n, SPEED, irr, dt=DT)
+        simulate(m_n, SPEED, irr, dt=DT, fade_in=0.0)
         ts, walls = [], []
         for _ in range(fast_reps if n_spans <= 24 else reps):
             t0 = time.perf_counter()
-            r_n = simulate(m_n, SPEED, irr, dt=DT)
+            r_n = simulate(m_n, SPEED, irr, dt=DT, fade_in=0.0)
             walls.append(time.perf_counter() - t0)
             ts.append(r_n.metadata["timing_s"]["integration"])
         n_n = r_n.metadata["n_steps"]

@@ -401,3 +401,25 @@ def test_inaccurate_step_is_warned(capsule_rigid, caplog):
         simulate(capsule_rigid, kmh(1000), SINE, distance=20.0,
                  dt=0.95 * RK4_STABILITY_LIMIT / rho)
     assert any("inaccurate" in r.getMessage() for r in caplog.records)
+
+
+def test_compiled_schedule_equals_the_numpy_schedule(capsule, monkeypatch):
+    """The C fill (hldesign.simulation.fill) and the numpy formulas give the same inputs,
+    for a smooth track (spline path) and a stepped one (piecewise-linear numpy path)."""
+    from hldesign.irregularity import SettlementStep
+    from hldesign.simulation import fill
+    from hldesign.simulation.schedule import build_schedule
+
+    if fill.library() is None:
+        pytest.skip("no C compiler: only the numpy path exists")
+    tracks = [TrackIrregularity.from_psd("high", seed=4, n_components=300),
+              TrackIrregularity(SettlementStep(30.0, -2e-3, 4.0), SINE.lateral)]
+    compiled = [build_schedule(capsule, kmh(1800), 1e-4, 3000, -14.0, t) for t in tracks]
+    monkeypatch.setattr(fill, "library", lambda: None)
+    plain = [build_schedule(capsule, kmh(1800), 1e-4, 3000, -14.0, t) for t in tracks]
+    for a, b in zip(compiled, plain):
+        assert a.shift.sum() >= 2  # span changes inside the run
+        for name in ("u_start", "u_mid", "u_end"):
+            ua, ub = getattr(a, name), getattr(b, name)
+            scale = np.max(np.abs(ub), axis=1, keepdims=True) + 1e-300
+            assert np.max(np.abs(ua - ub) / scale) < 1e-14, name

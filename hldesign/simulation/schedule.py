@@ -24,6 +24,7 @@ from scipy.interpolate import CubicSpline
 from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
+from hldesign.simulation import fill
 
 __all__ = ["InputSchedule", "TrackSampler", "build_schedule", "grid_step", "make_samplers",
            "shortest_wavelength", "track_range", "window_slack", "window_start"]
@@ -234,41 +235,69 @@ class InputSchedule:
         return np.vstack([self.u_start[:, :-1], self.u_mid, self.u_end, self.shift[None, :]])
 
 
-def _fill_inputs(model, X, n0, speed, samplers, out):
-    """Write the inputs for positions ``X`` in windows ``n0`` into ``out`` (nu, n)."""
-    idx = {n: i for i, n in enumerate(model.input_names)}
+def _shape_tasks(model):
+    """``[(name, offset, length, slot, mode), ...]`` of the beam's shape-function inputs."""
     beam = model.beam
-    if beam is not None:
-        L = beam.span_length
-        for group, offset, length in model.load_points:
-            for s in range(beam.n_slots):
-                span = n0 + s
-                real = (span >= 0) & (span < beam.span_count)
-                local = X + offset - (n0 + s) * L
-                for k in range(beam.n_modes):
-                    name = f"shape_{group}_s{s}_m{k + 1}"
-                    shape = magnet_mode_shape(local, length, L, k + 1)
-                    rate = speed * magnet_mode_shape_slope(local, length, L, k + 1)
-                    out[idx[name]] = np.where(real, shape, 0.0)
-                    out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
-    vert, lat = samplers
-    seen = {}  # left and right magnet sets of a frame read the same track position
+    return [(f"shape_{group}_s{s}_m{k + 1}", offset, length, s, k + 1)
+            for group, offset, length in model.load_points
+            for s in range(beam.n_slots) for k in range(beam.n_modes)]
 
-    def sample(sampler, kind, ch):
-        key = (kind, ch.offset, ch.length)
-        if key not in seen:
-            seen[key] = sampler.mean_and_rate(X + ch.offset, ch.length, speed)
-        return seen[key]
 
+def _fill_shapes(model, X, n0, speed, idx, out, lib):
+    beam = model.beam
+    L = beam.span_length
+    tasks = _shape_tasks(model)
+    if lib is not None:
+        fill.shape_inputs(lib, X, n0, speed, L, beam.span_count,
+                          [(idx[n], idx[f"{n}_rate"], o, ln, s, k) for n, o, ln, s, k in tasks],
+                          out)
+        return
+    for name, offset, length, s, k in tasks:
+        span = n0 + s
+        real = (span >= 0) & (span < beam.span_count)
+        local = X + offset - (n0 + s) * L
+        shape = magnet_mode_shape(local, length, L, k)
+        rate = speed * magnet_mode_shape_slope(local, length, L, k)
+        out[idx[name]] = np.where(real, shape, 0.0)
+        out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
+
+
+def _fill_track(model, X, speed, samplers, idx, out, lib):
+    # left and right magnet sets of a frame read the same track position: one task each
+    tasks: dict = {}
     for ch in model.magnets:
-        if ch.vertical_input:
-            m, r = sample(vert, "vertical", ch)
-            out[idx[ch.vertical_input]] = m
-            out[idx[ch.vertical_input.replace("irr_vertical", "irr_vertical_rate")]] = r
-        if ch.lateral_input:
-            m, r = sample(lat, "lateral", ch)
-            out[idx[ch.lateral_input]] = m
-            out[idx[ch.lateral_input.replace("irr_lateral", "irr_lateral_rate")]] = r
+        for kind, inp, sampler in (("vertical", ch.vertical_input, samplers[0]),
+                                   ("lateral", ch.lateral_input, samplers[1])):
+            if inp:
+                rate = inp.replace(f"irr_{kind}", f"irr_{kind}_rate")
+                tasks.setdefault((kind, ch.offset, ch.length), (sampler, []))[1].append(
+                    (idx[inp], idx[rate]))
+    for (_, offset, length), (sampler, rows) in tasks.items():
+        if sampler.profile is None:
+            for r_mean, r_rate in rows:
+                out[r_mean] = 0.0
+                out[r_rate] = 0.0
+        elif lib is not None and sampler.smooth:
+            fill.track_inputs(lib, X, speed, sampler._spline, sampler._anti, sampler._slope,
+                              [(rm, rr, offset, length) for rm, rr in rows], out)
+        else:
+            m, r = sampler.mean_and_rate(X + offset, length, speed)
+            for r_mean, r_rate in rows:
+                out[r_mean] = m
+                out[r_rate] = r
+
+
+def _fill_inputs(model, X, n0, speed, samplers, out):
+    """Write the inputs for positions ``X`` in windows ``n0`` into ``out`` (nu, n).
+
+    Compiled (:mod:`hldesign.simulation.fill`) when a C compiler is available and
+    ``out`` is a contiguous float array (or its transpose), numpy otherwise.
+    """
+    idx = {n: i for i, n in enumerate(model.input_names)}
+    lib = fill.library() if fill.usable(out) else None
+    if model.beam is not None:
+        _fill_shapes(model, X, n0, speed, idx, out, lib)
+    _fill_track(model, X, speed, samplers, idx, out, lib)
 
 
 def _check_step_travel(model: Model, speed: float, dt: float) -> None:
@@ -357,12 +386,12 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
     pos[0::2], pos[1::2] = X, Xm
     win = np.empty(2 * n_steps + 1, dtype=n0.dtype)
     win[0::2], win[1::2] = n0, n0[:-1]
-    half = np.zeros((nu, 2 * n_steps + 1))
-    _fill_inputs(model, pos, win, speed, samplers, half)
+    half = np.zeros((2 * n_steps + 1, nu))  # point-major: the copies below are row blocks
+    _fill_inputs(model, pos, win, speed, samplers, half.T)
     buf = np.empty((n_steps, 3 * nu + 1))
-    buf[:, :nu] = half[:, 0:-1:2].T
-    buf[:, nu:2 * nu] = half[:, 1::2].T
-    buf[:, 2 * nu:3 * nu] = half[:, 2::2].T
+    buf[:, :nu] = half[0:-1:2]
+    buf[:, nu:2 * nu] = half[1::2]
+    buf[:, 2 * nu:3 * nu] = half[2::2]
     shift = np.diff(n0).astype(float)
     buf[:, 3 * nu] = shift
     moved = np.nonzero(shift != 0.0)[0]
@@ -370,5 +399,5 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
         fix = np.zeros((nu, moved.size))
         _fill_inputs(model, X[moved + 1], n0[moved], speed, samplers, fix)
         buf[moved, 2 * nu:3 * nu] = fix.T
-    return InputSchedule(t, half[:, 0::2], buf[:, nu:2 * nu].T, buf[:, 2 * nu:3 * nu].T,
+    return InputSchedule(t, half[0::2].T, buf[:, nu:2 * nu].T, buf[:, 2 * nu:3 * nu].T,
                          shift, n0, X, _packed=buf)

@@ -307,18 +307,21 @@ def _run_full(model, sim, p, plan, irregularity, x, progress):
     U = sched.packed()
     chunk = n_steps if (progress is None and plan["integrator"] == "rk4") else max(
         1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
-    Xs, Ds = [x.reshape(-1, 1)], []
+    # states stored time-major, (n_t, nx): the layout the compiled output loop reads
+    XT = np.empty((n_steps + 1, model.nx))
+    XT[0] = x
+    Ds = []
     t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
         Xc, Dc = _advance(sim, x, U[:, a:b], p, model, plan["integrator"], sched.t[b], dt)
-        Xs.append(Xc)
+        XT[a + 1:b + 1] = Xc.T
         Ds.append(Dc)
         x = Xc[:, -1]
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int
-    X = np.hstack(Xs)
+    X = XT.T
     D = np.hstack(Ds) if Ds else np.zeros((0, 0))
     Y = _outputs(sim, model, X, sched.u_start, p)
     full = peak = None

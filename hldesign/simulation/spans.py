@@ -57,14 +57,32 @@ class SpanTracker:
         period = 2 * math.pi / self.omega[0]
         h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
         self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
+        self._peak_trig = self._trig(self.tau_peak)
+        self._table = None
 
-    def free_vibration(self, q0, v0, tau):
-        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``."""
+    def free_vibration(self, q0, v0, tau, trig=None):
+        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``.
+
+        ``trig``: optional ``(envelope, cos, sin)`` already evaluated at ``tau``.
+        """
         omega, zeta, wd = self.omega, self.zeta, self.wd
-        env = np.exp(-zeta * omega[:, None] * tau[None, :])
-        q = env * (q0[:, None] * np.cos(wd[:, None] * tau)
-                   + ((v0 + zeta * omega * q0) / wd)[:, None] * np.sin(wd[:, None] * tau))
+        if trig is None:
+            trig = self._trig(tau)
+        env, cos, sin = trig
+        q = env * (q0[:, None] * cos + ((v0 + zeta * omega * q0) / wd)[:, None] * sin)
         return self.factors @ q
+
+    def _trig(self, tau):
+        omega, zeta, wd = self.omega, self.zeta, self.wd
+        return (np.exp(-zeta * omega[:, None] * tau[None, :]), np.cos(wd[:, None] * tau),
+                np.sin(wd[:, None] * tau))
+
+    def _history_trig(self, n: int):
+        # the histories after each drop start at tau = 0 on the run's step: one table serves
+        # every span (elementwise the same numbers as evaluating each span's own tau)
+        if getattr(self, "_table", None) is None or self._table[0].shape[1] < n:
+            self._table = self._trig(self.dt * np.arange(self.n_t))
+        return tuple(a[:, :n] for a in self._table)
 
     def add_times(self, k0: int, n0, X) -> None:
         """Record the spans in the window at output times ``k0, k0 + 1, ...``.
@@ -111,10 +129,11 @@ class SpanTracker:
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
             if self.full is not None:
-                self.full[j, start:] = self.free_vibration(
-                    D[:nm, k], D[nm:, k], self.dt * np.arange(self.n_t - start))
-            self.peak[j] = min(self.peak[j],
-                               self.free_vibration(D[:nm, k], D[nm:, k], self.tau_peak).min())
+                m = self.n_t - start
+                self.full[j, start:] = self.free_vibration(D[:nm, k], D[nm:, k], None,
+                                                           self._history_trig(m))
+            self.peak[j] = min(self.peak[j], self.free_vibration(
+                D[:nm, k], D[nm:, k], self.tau_peak, self._peak_trig).min())
 
     def finish(self, n0_last: int, position_last: float, x_last):
         """Close the run: spans still in the window but left by every load vibrate on.
@@ -132,6 +151,7 @@ class SpanTracker:
             j = n0_last + s
             if 0 <= j < self.n_spans and (j + 1) * beam.span_length <= rear_end:
                 qi = beam.q_index[s]
-                w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak)
+                w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak,
+                                        self._peak_trig)
                 self.peak[j] = min(self.peak[j], w.min())
         return self.full, -self.peak

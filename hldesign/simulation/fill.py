@@ -1,0 +1,187 @@
+"""Compiled evaluation of the input schedule (shape functions and track averages).
+
+The schedule needs, at every half step, the mean of each beam mode shape over
+each magnet group and of each track profile over each magnet, with their rates
+(:mod:`hldesign.simulation.schedule`).  The numpy version makes ~40 passes over
+the arrays per input; this module does the same arithmetic in one C loop per
+input (compiled once per cache, :func:`hldesign.simulation.compiled.compile_cached`),
+which makes the schedule cheaper than the integration itself.  The formulas are
+those of :func:`hldesign.model.guideway.magnet_mode_shape`,
+:func:`~hldesign.model.guideway.magnet_mode_shape_slope` and of scipy's piecewise
+polynomial evaluation (interval search on the knots, then the powers summed in
+scipy's order), so the values agree with the numpy path to the last bits of
+libm's ``sin`` / ``cos``.  Without a C compiler (or with
+``HLDESIGN_NO_COMPILED_FILL=1``) :func:`library` returns ``None`` and the numpy
+path is used.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+
+import numpy as np
+
+__all__ = ["library", "shape_inputs", "track_inputs", "usable"]
+
+log = logging.getLogger(__name__)
+
+_SOURCE = r"""
+#define _GNU_SOURCE
+#include <math.h>
+typedef long long ll;
+
+typedef struct { const double* grid; ll n; double g0, inv_h; } knots;
+
+static ll interval(const knots* g, double x) {
+  /* index k of the knot interval [grid[k], grid[k+1]) holding x, clamped to 0..n-2
+     (scipy's search: the last interval is closed, outside points extrapolate) */
+  double f = (x - g->g0) * g->inv_h;
+  ll k = f < 0 ? 0 : (f > (double)(g->n - 2) ? g->n - 2 : (ll)f);
+  while (k > 0 && x < g->grid[k]) --k;
+  while (k < g->n - 2 && x >= g->grid[k + 1]) ++k;
+  return k;
+}
+
+static double ppoly(const double* c, int order, ll nint, ll k, double s) {
+  /* sum_m c[order-1-m, k] s^m, accumulated from the lowest power (scipy's order) */
+  double res = 0.0, z = 1.0;
+  int m;
+  for (m = 0; m < order; ++m) {
+    res = res + c[(ll)(order - 1 - m) * nint + k] * z;
+    if (m < order - 1) z *= s;
+  }
+  return res;
+}
+
+int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, ll nspan,
+              ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
+  /* points outer, tasks inner: with a point-major out (ps = nu, rs = 1) every row of
+     out is written once, in one cache-friendly sweep */
+  ll t, j;
+  for (j = 0; j < npts; ++j) {
+    for (t = 0; t < ntask; ++t) {
+      double offset = par[4 * t], len = par[4 * t + 1], slot = par[4 * t + 2];
+      double a = par[4 * t + 3] * M_PI / L;
+      double* shape = out + rows[2 * t] * rs + j * ps;
+      double* rate = out + rows[2 * t + 1] * rs + j * ps;
+      ll span = win[j] + (ll)slot;
+      double local = X[j] + offset - (double)span * L;
+      double ea = local - 0.5 * len, eb = local + 0.5 * len;
+      if (span < 0 || span >= nspan || eb <= 0 || ea >= L) {  /* off the window / span */
+        *shape = 0.0; *rate = 0.0; continue;
+      }
+      double lo = fmin(fmax(ea, 0.0), L), hi = fmin(fmax(eb, 0.0), L);
+      double sa = 0.0, sb = 0.0, clo, chi;
+      if (lo == ea) sincos(a * lo, &sa, &clo); else clo = cos(a * lo);
+      if (hi == eb) sincos(a * hi, &sb, &chi); else chi = cos(a * hi);
+      if (!(ea > 0 && ea < L)) sa = 0.0;
+      if (!(eb > 0 && eb < L)) sb = 0.0;
+      *shape = (clo - chi) / (a * len);
+      *rate = speed * ((sb - sa) / len);
+    }
+  }
+  return 0;
+}
+
+int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* grid,
+             const double* c, const double* ca, const double* cd, ll ntask, const double* par,
+             const ll* rows, ll rs, ll ps, double* out) {
+  knots g = {grid, ngrid, grid[0], (double)(ngrid - 1) / (grid[ngrid - 1] - grid[0])};
+  ll t, j, n1 = ngrid - 1;
+  for (j = 0; j < npts; ++j) {
+    for (t = 0; t < ntask; ++t) {
+      double offset = par[2 * t], len = par[2 * t + 1];
+      double* mean = out + rows[2 * t] * rs + j * ps;
+      double* rate = out + rows[2 * t + 1] * rs + j * ps;
+      double x = X[j] + offset;
+      if (len <= 0) {
+        ll k = interval(&g, x);
+        *mean = ppoly(c, 4, n1, k, x - grid[k]);
+        *rate = speed * ppoly(cd, 3, n1, k, x - grid[k]);
+        continue;
+      }
+      double xa = x - 0.5 * len, xb = x + 0.5 * len;
+      ll ka = interval(&g, xa), kb = interval(&g, xb);
+      double sa = xa - grid[ka], sb = xb - grid[kb];
+      *mean = (ppoly(ca, 5, n1, kb, sb) - ppoly(ca, 5, n1, ka, sa)) / len;
+      *rate = speed * (ppoly(c, 4, n1, kb, sb) - ppoly(c, 4, n1, ka, sa)) / len;
+    }
+  }
+  return 0;
+}
+"""
+
+_LIB: list = []  # [handle or None], filled on first use
+
+
+def library():
+    """The compiled fill library (``ctypes.CDLL``), or ``None`` (numpy fallback)."""
+    if _LIB:
+        return _LIB[0]
+    lib = None
+    if not os.environ.get("HLDESIGN_NO_COMPILED_FILL"):
+        from hldesign.simulation.compiled import compile_cached, have_compiler
+
+        if have_compiler():
+            try:
+                lib = ctypes.CDLL(str(compile_cached(_SOURCE, "hlfill")))
+                for name in ("hl_shapes", "hl_track"):
+                    getattr(lib, name).restype = ctypes.c_int
+            except (OSError, RuntimeError, AttributeError) as exc:
+                log.warning("compiled schedule unavailable (%s); using numpy", exc)
+                lib = None
+    _LIB.append(lib)
+    return lib
+
+
+def _p(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.c_void_p)
+
+
+def usable(out: np.ndarray) -> bool:
+    """Whether ``out`` (inputs x points) is a float64 view the C code can write."""
+    return (out.dtype == np.float64 and out.ndim == 2 and out.strides[0] % 8 == 0
+            and out.strides[1] % 8 == 0 and out.strides[0] > 0 and out.strides[1] > 0
+            and (out.flags.c_contiguous or out.flags.f_contiguous))
+
+
+def _strides(out: np.ndarray) -> tuple[int, int]:
+    return out.strides[0] // 8, out.strides[1] // 8
+
+
+def shape_inputs(lib, X, win, speed, L, n_spans, tasks, out) -> None:
+    """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
+
+    ``tasks``: ``[(row_shape, row_rate, offset [m], length [m], slot, mode), ...]``.
+    """
+    X = np.ascontiguousarray(X, dtype=float)
+    win = np.ascontiguousarray(win, dtype=np.int64)
+    par = np.ascontiguousarray([t[2:] for t in tasks], dtype=float)
+    rows = np.ascontiguousarray([t[:2] for t in tasks], dtype=np.int64)
+    rs, ps = _strides(out)
+    lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), ctypes.c_double(speed),
+                  ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(tasks)),
+                  _p(par), _p(rows), ctypes.c_longlong(rs), ctypes.c_longlong(ps), _p(out))
+
+
+def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:
+    """Magnet means and rates of a cubic-spline profile into rows of ``out``.
+
+    ``spline``, ``anti``, ``slope``: scipy ``PPoly`` (value, antiderivative,
+    derivative) on one grid; ``tasks``: ``[(row_mean, row_rate, offset [m],
+    length [m]), ...]``.
+    """
+    X = np.ascontiguousarray(X, dtype=float)
+    grid = np.ascontiguousarray(spline.x, dtype=float)
+    c = np.ascontiguousarray(spline.c, dtype=float)
+    ca = np.ascontiguousarray(anti.c, dtype=float)
+    cd = np.ascontiguousarray(slope.c, dtype=float)
+    par = np.ascontiguousarray([t[2:] for t in tasks], dtype=float)
+    rows = np.ascontiguousarray([t[:2] for t in tasks], dtype=np.int64)
+    rs, ps = _strides(out)
+    lib.hl_track(ctypes.c_longlong(X.size), _p(X), ctypes.c_double(speed),
+                 ctypes.c_longlong(grid.size), _p(grid), _p(c), _p(ca), _p(cd),
+                 ctypes.c_longlong(len(tasks)), _p(par), _p(rows), ctypes.c_longlong(rs),
+                 ctypes.c_longlong(ps), _p(out))
