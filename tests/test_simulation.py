@@ -377,12 +377,12 @@ def test_absurd_speeds_and_budgets_are_refused(capsule_rigid):
 
     with pytest.raises(ParameterError, match="orbital"):
         simulate(capsule_rigid, kmh(1e9), None, distance=100.0)
-    with pytest.raises(ResourceLimitError, match=r"--dt >= .* or --distance <="):
+    with pytest.raises(ResourceLimitError, match=r"--distance <= .* would be unstable"):
         simulate(capsule_rigid, kmh(1e-6), None)  # the 16 TiB request
-    set_memory_limit("64M")
-    try:
-        with pytest.raises(ResourceLimitError, match="record='peaks'"):
-            simulate(capsule_rigid, kmh(1000), None, distance=5000.0, dt=1e-5)
+    set_memory_limit("200M")
+    try:  # 2 km at dt 1e-5 s: 7.2e5 steps, ~2.4 GB as a full record, ~0.1 GB as peaks
+        with pytest.raises(ResourceLimitError, match=r"--dt >= .* or --distance <=.*'peaks'"):
+            simulate(capsule_rigid, kmh(1000), None, distance=2000.0, dt=1e-5)
         # the same run in the memory-light mode fits
         res = simulate(capsule_rigid, kmh(1000), None, distance=500.0, dt=1e-5, record="peaks")
         assert res.statistics["gap_vertical_front_left"]["abs_max"] < 1e-9

@@ -34,6 +34,7 @@ from hldesign.simulation.schedule import (
 )
 from hldesign.simulation.spans import MAX_SPAN_MATRIX, SpanTracker
 from hldesign.simulation.stability import (
+    RK4_STABILITY_LIMIT,
     check_accuracy,
     check_step,
     choose_step,
@@ -259,7 +260,8 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> fl
     return total + irr_bytes
 
 
-def _check_budget(model, speed, dt, n_steps, duration, record, keep_states, chunk, irr_bytes):
+def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, chunk,
+                  irr_bytes):
     est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes)
     limit = memory_limit_bytes()
     if est <= limit:
@@ -269,9 +271,14 @@ def _check_budget(model, speed, dt, n_steps, duration, record, keep_states, chun
     dist = speed * duration
     what = (f"a run of {dist:.4g} m at {3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
             f"({n_steps:.3g} steps x {model.nx} states, record={record!r})")
-    knob = f"use --dt >= {dt * ratio:.2g} s or --distance <= {dist / ratio:.3g} m"
-    if record == "full":
-        knob += " (or record='peaks', which keeps only peaks and statistics)"
+    dt_max = RK4_STABILITY_LIMIT / rho if rho > 0 else math.inf
+    shorter = (f"--distance <= {dist / ratio:.3g} m" if speed > 0
+               else f"a duration <= {duration / ratio:.3g} s")
+    knob = (f"use --dt >= {dt * ratio:.2g} s or {shorter}" if dt * ratio < dt_max
+            else f"use {shorter} (a step of {dt * ratio:.2g} s would be unstable)")
+    if record == "full" and _estimate_bytes(model, n_steps, "peaks", False, chunk,
+                                            irr_bytes) <= limit:
+        knob += " (or record='peaks', which keeps only peaks and statistics, and fits)"
     check_memory(est, what, knob)
 
 
@@ -495,7 +502,7 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    _check_budget(model, speed, dt, n_steps, duration, record, keep_states, int(chunk_steps),
+    _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, int(chunk_steps),
                   _sampler_bytes(model, track, X0, speed, dt * n_steps))
     plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
             "integrator": integrator, "fade_in": faded, "record": record,
