@@ -9,8 +9,8 @@ which makes the schedule cheaper than the integration itself.  The formulas are
 those of :func:`hldesign.model.guideway.magnet_mode_shape`,
 :func:`~hldesign.model.guideway.magnet_mode_shape_slope` and of scipy's piecewise
 polynomial evaluation (interval search on the knots, then the powers summed in
-scipy's order), so the values agree with the numpy path to the last bits of
-libm's ``sin`` / ``cos``.  Without a C compiler (or with
+scipy's order; the multiples ``k theta`` of the mode shapes by Chebyshev
+recurrences), so the values agree with the numpy path to ~1e-15.  Without a C compiler (or with
 ``HLDESIGN_NO_COMPILED_FILL=1``) :func:`library` returns ``None`` and the numpy
 path is used.
 """
@@ -56,30 +56,44 @@ static double ppoly(const double* c, int order, ll nint, ll k, double s) {
 }
 
 int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, ll nspan,
-              ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
-  /* points outer, tasks inner: with a point-major out (ps = nu, rs = 1) every row of
-     out is written once, in one cache-friendly sweep */
-  ll t, j;
+              ll ngs, const double* par, ll nmodes, const ll* rows, ll rs, ll ps,
+              double* out) {
+  /* for each point (outer) and each load group / window slot (inner): the means over the
+     magnet of sin(k pi x / L), k = 1..nmodes, and their rates.  Points outer: with a
+     point-major out (ps = nu, rs = 1) every row of out is written in one sweep.  The
+     multiples k theta come from the Chebyshev recurrences
+     cos(k t) = 2 cos t cos((k-1) t) - cos((k-2) t) (likewise sin), one sincos per end. */
+  ll g, j, k;
+  double a = M_PI / L;
   for (j = 0; j < npts; ++j) {
-    for (t = 0; t < ntask; ++t) {
-      double offset = par[4 * t], len = par[4 * t + 1], slot = par[4 * t + 2];
-      double a = par[4 * t + 3] * M_PI / L;
-      double* shape = out + rows[2 * t] * rs + j * ps;
-      double* rate = out + rows[2 * t + 1] * rs + j * ps;
-      ll span = win[j] + (ll)slot;
+    for (g = 0; g < ngs; ++g) {
+      double offset = par[3 * g], len = par[3 * g + 1];
+      ll span = win[j] + (ll)par[3 * g + 2];
+      const ll* r = rows + 2 * nmodes * g;
       double local = X[j] + offset - (double)span * L;
       double ea = local - 0.5 * len, eb = local + 0.5 * len;
       if (span < 0 || span >= nspan || eb <= 0 || ea >= L) {  /* off the window / span */
-        *shape = 0.0; *rate = 0.0; continue;
+        for (k = 0; k < nmodes; ++k) { out[r[2 * k] * rs + j * ps] = 0.0;
+                                       out[r[2 * k + 1] * rs + j * ps] = 0.0; }
+        continue;
       }
       double lo = fmin(fmax(ea, 0.0), L), hi = fmin(fmax(eb, 0.0), L);
-      double sa = 0.0, sb = 0.0, clo, chi;
-      if (lo == ea) sincos(a * lo, &sa, &clo); else clo = cos(a * lo);
-      if (hi == eb) sincos(a * hi, &sb, &chi); else chi = cos(a * hi);
-      if (!(ea > 0 && ea < L)) sa = 0.0;
-      if (!(eb > 0 && eb < L)) sb = 0.0;
-      *shape = (clo - chi) / (a * len);
-      *rate = speed * ((sb - sa) / len);
+      double s1l, c1l, s1h, c1h;          /* sin, cos of a lo and a hi (mode 1) */
+      sincos(a * lo, &s1l, &c1l);
+      sincos(a * hi, &s1h, &c1h);
+      /* the rate uses the ends that lie on the span: those equal lo / hi when inside */
+      double on_a = (ea > 0 && ea < L) ? 1.0 : 0.0, on_b = (eb > 0 && eb < L) ? 1.0 : 0.0;
+      double cl_prev = 1.0, sl_prev = 0.0, ch_prev = 1.0, sh_prev = 0.0;  /* k = 0 */
+      double cl = c1l, sl = s1l, ch = c1h, sh = s1h;                       /* k = 1 */
+      for (k = 1; k <= nmodes; ++k) {
+        double ak = a * (double)k;
+        out[r[2 * (k - 1)] * rs + j * ps] = (cl - ch) / (ak * len);
+        out[r[2 * (k - 1) + 1] * rs + j * ps] = speed * ((on_b * sh - on_a * sl) / len);
+        double cl_next = 2.0 * c1l * cl - cl_prev, sl_next = 2.0 * c1l * sl - sl_prev;
+        double ch_next = 2.0 * c1h * ch - ch_prev, sh_next = 2.0 * c1h * sh - sh_prev;
+        cl_prev = cl; sl_prev = sl; ch_prev = ch; sh_prev = sh;
+        cl = cl_next; sl = sl_next; ch = ch_next; sh = sh_next;
+      }
     }
   }
   return 0;
@@ -151,19 +165,21 @@ def _strides(out: np.ndarray) -> tuple[int, int]:
     return out.strides[0] // 8, out.strides[1] // 8
 
 
-def shape_inputs(lib, X, win, speed, L, n_spans, tasks, out) -> None:
+def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
 
-    ``tasks``: ``[(row_shape, row_rate, offset [m], length [m], slot, mode), ...]``.
+    ``groups``: ``[(offset [m], length [m], slot, [(row_shape, row_rate) per mode]), ...]``
+    for modes 1..``n_modes``.
     """
     X = np.ascontiguousarray(X, dtype=float)
     win = np.ascontiguousarray(win, dtype=np.int64)
-    par = np.ascontiguousarray([t[2:] for t in tasks], dtype=float)
-    rows = np.ascontiguousarray([t[:2] for t in tasks], dtype=np.int64)
+    par = np.ascontiguousarray([g[:3] for g in groups], dtype=float)
+    rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
     rs, ps = _strides(out)
     lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), ctypes.c_double(speed),
-                  ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(tasks)),
-                  _p(par), _p(rows), ctypes.c_longlong(rs), ctypes.c_longlong(ps), _p(out))
+                  ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)),
+                  _p(par), ctypes.c_longlong(n_modes), _p(rows), ctypes.c_longlong(rs),
+                  ctypes.c_longlong(ps), _p(out))
 
 
 def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:

@@ -248,9 +248,11 @@ def _fill_shapes(model, X, n0, speed, idx, out, lib):
     L = beam.span_length
     tasks = _shape_tasks(model)
     if lib is not None:
-        fill.shape_inputs(lib, X, n0, speed, L, beam.span_count,
-                          [(idx[n], idx[f"{n}_rate"], o, ln, s, k) for n, o, ln, s, k in tasks],
-                          out)
+        groups = [(offset, length, s, [(idx[f"shape_{group}_s{s}_m{k}"],
+                                        idx[f"shape_{group}_s{s}_m{k}_rate"])
+                                       for k in range(1, beam.n_modes + 1)])
+                  for group, offset, length in model.load_points for s in range(beam.n_slots)]
+        fill.shape_inputs(lib, X, n0, speed, L, beam.span_count, groups, beam.n_modes, out)
         return
     for name, offset, length, s, k in tasks:
         span = n0 + s
