@@ -330,7 +330,7 @@ def test_explicit_initial_state_is_not_faded(capsule_rigid):
     np.testing.assert_array_equal(a["gap_vertical_front_left"], b["gap_vertical_front_left"])
 
 
-def test_peaks_record_matches_the_full_record(capsule):
+def test_peaks_record_matches_the_full_record(capsule, tmp_path):
     """Chunked integration with statistics only: same peaks, span peaks and comfort channels."""
     irr = TrackIrregularity.from_psd("low", seed=2, n_components=400)
     kw = dict(distance=300.0, dt=1e-4)
@@ -350,6 +350,8 @@ def test_peaks_record_matches_the_full_record(capsule):
                                    atol=1e-12 * np.max(np.abs(full[name])))
     np.testing.assert_allclose(peaks.span_peak_deflection, full.span_peak_deflection,
                                rtol=1e-12)
+    back = SimulationResult.load(peaks.save(tmp_path / "peaks.npz"))
+    assert back.statistics == peaks.statistics
 
 
 def test_peaks_record_keeps_memory_bounded(capsule_rigid):
