@@ -180,6 +180,10 @@ def test_one_naming_scheme_with_aliases():
     assert fra.lateral.synthesis["seed"] == 9
     with pytest.raises(ParameterError, match="fra-N"):
         make_irregularity("fra-7")
+    np.testing.assert_array_equal(TrackIrregularity.from_psd("german-high", seed=1).lateral(x),
+                                  TrackIrregularity.from_psd("high", seed=1).lateral(x))
+    with pytest.raises(ParameterError, match="make_irregularity"):
+        TrackIrregularity.from_psd("fra-4")
 
 
 def test_make_irregularity_lives_in_the_irregularity_layer():

@@ -74,7 +74,8 @@ class TrackIrregularity:
         Parameters
         ----------
         level : {"low", "high"}
-            Interference level.
+            Interference level (the track names ``"german-low"`` / ``"german-high"``
+            are accepted too; other tracks: :func:`make_irregularity`).
         seed : int
             Non-negative master seed.
         wavelength_min, wavelength_max : float
@@ -89,6 +90,12 @@ class TrackIrregularity:
         TrackIrregularity
         """
         _check_seed(seed)
+        track = canonical_track_name(level) if isinstance(level, str) else None
+        if track is not None and track.startswith("german-"):
+            level = track.split("-", 1)[1]
+        elif track is not None:
+            raise ParameterError(f"from_psd builds German spectra; for {level!r} use "
+                                 f"make_irregularity({level!r}, seed)")
         kw = dict(
             wavelength_min=wavelength_min,
             wavelength_max=wavelength_max,
