@@ -280,8 +280,12 @@ def _fill_track(model, X, speed, samplers, idx, out, lib):
                 out[r_mean] = 0.0
                 out[r_rate] = 0.0
         elif lib is not None and sampler.smooth:
+            (r_mean, r_rate), *same = rows
             fill.track_inputs(lib, X, speed, sampler._spline, sampler._anti, sampler._slope,
-                              [(rm, rr, offset, length) for rm, rr in rows], out)
+                              [(r_mean, r_rate, offset, length)], out)
+            for rm, rr in same:
+                out[rm] = out[r_mean]
+                out[rr] = out[r_rate]
         else:
             m, r = sampler.mean_and_rate(X + offset, length, speed)
             for r_mean, r_rate in rows:
