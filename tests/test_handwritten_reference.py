@@ -30,7 +30,8 @@ def model():
 
 
 def _compare(model, speed, irr, distance, dt, parameters=None):
-    res = simulate(model, speed, irr, distance=distance, dt=dt, parameters=parameters)
+    res = simulate(model, speed, irr, distance=distance, dt=dt, parameters=parameters,
+                   fade_in=0.0)
     X0 = res.metadata["start_position_m"]
     n = res.metadata["n_steps"]
     sched = build_schedule(model, speed, dt, n, X0, irr)

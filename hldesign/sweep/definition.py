@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from hldesign.errors import ParameterError
+from hldesign.irregularity import make_irregularity
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -51,12 +52,6 @@ else:  # pragma: no cover
 __all__ = ["SweepDefinition", "TRACK_NAMES", "load_sweep_file", "make_irregularity",
            "DEFAULT_VARY"]
 
-# The one place the sweep imports the irregularity factory (it moves to
-# hldesign.irregularity; the study module keeps the same function until then).
-try:
-    from hldesign.irregularity import make_irregularity
-except ImportError:  # pragma: no cover - depends on the merge order
-    from hldesign.study.clearance import make_irregularity
 
 #: Track names accepted on the ``track`` axis.
 TRACK_NAMES = ("german-low", "german-high", "fra-1", "fra-2", "fra-3", "fra-4", "fra-5",
