@@ -1,0 +1,362 @@
+"""Fit of the car-body + secondary model to rig logs (errors-in-variables output error).
+
+For each log the platform displacements are smoothed
+(:func:`hldesign.rig.smoother.smooth_motion`) and drive the physical car-body
+model of :mod:`hldesign.rig.carbody`; the load-cell forces ``F1, F2`` and the
+car-body acceleration ``ac`` are the outputs.  Unknowns:
+
+* the requested physical parameters (``k_secondary``, ``c_secondary``,
+  ``loadcell_gain``, ``m_carbody``, ``friction_secondary``), shared by all logs;
+* per log, nuisance parameters entering linearly: the initial car-body state
+  (4) and the offsets of ``F1, F2, ac`` (3);
+* per channel, the residual standard deviation (estimated: maximum likelihood
+  with unknown variances, by reweighting until the weights settle).
+
+Solved by damped Gauss–Newton (Levenberg–Marquardt); the Jacobian is exact for
+the linear nuisance parameters and the gain, and a central difference for the
+others.  Covariances: Fisher ``(J^T J)^-1`` and a heteroscedasticity and
+autocorrelation consistent (Newey–West) sandwich ``A^-1 B A^-1``, which stays
+honest when the residuals are coloured (smoothing error of the platform
+motion, model mismatch).  See ``docs/identification.md``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hldesign.errors import ParameterError
+from hldesign.interrupts import check_interrupt
+from hldesign.rig.carbody import CarBodyInput, simulate
+from hldesign.rig.smoother import smooth_motion
+
+__all__ = ["CARBODY_FREE", "CHANNELS", "CarBodyFit", "fit_carbody", "newey_west"]
+
+log = logging.getLogger(__name__)
+
+#: Parameters the car-body model can estimate.
+CARBODY_FREE = ("c_secondary", "k_secondary", "loadcell_gain", "m_carbody",
+                "friction_secondary")
+#: Output channels of the car-body model.
+CHANNELS = ("F1", "F2", "ac")
+_NONLIN = ("k_secondary", "c_secondary", "m_carbody", "friction_secondary")
+#: Initial values of parameters that have none in RigParameters.
+_DEFAULT_FRICTION = 0.1
+
+
+@dataclass
+class CarBodyFit:
+    """Raw outcome of :func:`fit_carbody` (see :mod:`hldesign.rig.identify`)."""
+
+    names: tuple
+    estimates: np.ndarray
+    cov_fisher: np.ndarray
+    cov_robust: np.ndarray
+    residuals: list  # per log, (3, n) unweighted
+    sigma: dict
+    status: str
+    iterations: int
+    evaluations: int
+    hac_lags: int
+    smoothing: list  # per log, dict of smoother diagnostics
+    nuisance: list  # per log, dict of x0 and offsets
+    jacobian_rank_ok: bool
+    fisher: np.ndarray
+
+
+class _Problem:
+    """Residuals and Jacobian of all logs for a parameter vector ``q`` (scaled)."""
+
+    def __init__(self, logs, free, values: dict, a: float, length: float):
+        self.free = tuple(free)
+        self.values = dict(values)
+        self.a = a
+        self.length = length
+        self.inputs = []
+        self.motion = []
+        self.meas = []
+        self.smoothing = []
+        self.lin_scale = []
+        for lg in logs:
+            s1 = smooth_motion(lg.zb1, lg.dt)
+            s2 = smooth_motion(lg.zb2, lg.dt)
+            inp = CarBodyInput(s1.z, s1.v, s2.z, s2.v, lg.dt, a)
+            self.inputs.append(inp)
+            self.motion.append((s1, s2))
+            self.meas.append(np.vstack([lg.F1, lg.F2, lg.ac]))
+            self.smoothing.append({c: {"sigma_meas": s.sigma_meas, "sigma_z": s.sigma_z,
+                                       "sigma_v": s.sigma_v}
+                                   for c, s in (("zb1", s1), ("zb2", s2))})
+            zs = max(float(np.std(inp.us)), 1e-9)
+            vs = max(float(np.std(inp.vs)), 1e-9)
+            ts = max(float(np.std(inp.ud)), 1e-9)
+            ws = max(float(np.std(inp.vd)), 1e-9)
+            self.lin_scale.append(np.array([zs, vs, ts, ws, 1e-2, 1e-2, 1e-2]))
+        self.theta0 = np.array([float(values[n]) for n in self.free])
+        self.nf = len(self.free)
+        self.n_lin = 7
+        self.np = self.nf + self.n_lin * len(logs)
+        self.evaluations = 0
+
+    def physical(self, q):
+        """Parameter dict for the scaled vector ``q``."""
+        v = dict(self.values)
+        for i, n in enumerate(self.free):
+            v[n] = float(q[i] * self.theta0[i])
+        return v
+
+    def _forces(self, j, v, x0):
+        inp = self.inputs[j]
+        m = v["m_carbody"]
+        inertia = m * self.length**2 / 12.0
+        fr = v.get("friction_secondary", 0.0)
+        if fr > 0:
+            Fs = simulate(inp, m, inertia, v["k_secondary"], v["c_secondary"], fr, x0=x0)
+            return Fs, None
+        Fs, basis = simulate(inp, m, inertia, v["k_secondary"], v["c_secondary"],
+                             with_basis=True)
+        return Fs + basis @ x0, basis
+
+    def _outputs(self, v, Fs, off):
+        g = v["loadcell_gain"]
+        y = np.empty((3, Fs.shape[1]))
+        y[0] = g * Fs[0] + off[0]
+        y[1] = g * Fs[1] + off[1]
+        y[2] = -(Fs[0] + Fs[1]) / v["m_carbody"] + off[2]
+        return y
+
+    def residual_jacobian(self, q, w, jac: bool = True):
+        """Weighted residuals ``r`` and ``J = dr/dq`` (stacked over logs, time-major)."""
+        self.evaluations += 1
+        v = self.physical(q)
+        rs, Js = [], []
+        for j, inp in enumerate(self.inputs):
+            lin = q[self.nf + 7 * j: self.nf + 7 * (j + 1)] * self.lin_scale[j]
+            x0, off = lin[:4], lin[4:]
+            Fs, basis = self._forces(j, v, x0)
+            y = self._outputs(v, Fs, off)
+            R = (y - self.meas[j]) * w[:, None]
+            rs.append(R.T.ravel())
+            if not jac:
+                continue
+            n = inp.n
+            J = np.zeros((n, 3, self.np))
+            for i, name in enumerate(self.free):
+                if name == "loadcell_gain":
+                    J[:, 0, i] = Fs[0] * self.theta0[i]
+                    J[:, 1, i] = Fs[1] * self.theta0[i]
+                    continue
+                h = 1e-5 * abs(q[i]) + 1e-8
+                cols = []
+                for sgn in (1.0, -1.0):
+                    qq = np.array(q, float)
+                    qq[i] += sgn * h
+                    vv = self.physical(qq)
+                    Fh, _ = self._forces(j, vv, x0)
+                    cols.append(self._outputs(vv, Fh, off))
+                J[:, :, i] = ((cols[0] - cols[1]) / (2 * h)).T
+            base = self.nf + 7 * j
+            g = v["loadcell_gain"]
+            for c in range(4):
+                if basis is not None:
+                    b = basis[:, :, c]
+                else:  # friction model: initial-state sensitivity by differences
+                    e = np.zeros(4)
+                    e[c] = 1e-3 * self.lin_scale[j][c]
+                    Fp, _ = self._forces(j, v, x0 + e)
+                    b = (Fp - Fs) / e[c]
+                J[:, 0, base + c] = g * b[0] * self.lin_scale[j][c]
+                J[:, 1, base + c] = g * b[1] * self.lin_scale[j][c]
+                J[:, 2, base + c] = -(b[0] + b[1]) / v["m_carbody"] * self.lin_scale[j][c]
+            for c in range(3):
+                J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+            J *= w[None, :, None]
+            Js.append(J.reshape(n * 3, self.np))
+        r = np.concatenate(rs)
+        return (r, np.vstack(Js)) if jac else (r, None)
+
+
+def _lm(problem: _Problem, q, w, max_iter: int, tol: float):
+    """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``."""
+    r, J = problem.residual_jacobian(q, w)
+    cost = 0.5 * float(r @ r)
+    lam = 1e-4
+    nf = problem.nf
+    for it in range(1, max_iter + 1):
+        check_interrupt()
+        g = J.T @ r
+        H = J.T @ J
+        d = np.sqrt(np.diag(H)) + 1e-300
+        accepted = False
+        for _ in range(25):
+            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
+            qn = q + step
+            qn[:nf] = np.maximum(qn[:nf], 1e-3)  # physical parameters stay positive
+            rn, _ = problem.residual_jacobian(qn, w, jac=False)
+            cn = 0.5 * float(rn @ rn)
+            if np.isfinite(cn) and cn <= cost:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            return q, r, J, "Solved_To_Acceptable_Level", it
+        dec = (cost - cn) / max(cost, 1e-300)
+        rel = float(np.max(np.abs(step[:nf]) / np.maximum(np.abs(q[:nf]), 1e-2))) if nf else 0.0
+        q = qn
+        r, J = problem.residual_jacobian(q, w)
+        cost = 0.5 * float(r @ r)
+        lam = max(lam / 10.0, 1e-12)
+        if rel < 1e-7 and dec < tol:
+            return q, r, J, "Solve_Succeeded", it
+    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+
+
+def newey_west(J: np.ndarray, r: np.ndarray, n_time: list, lags: int) -> np.ndarray:
+    """Newey–West estimate of ``B = Var(J^T r)`` with Bartlett weights.
+
+    Parameters
+    ----------
+    J : numpy.ndarray, (m, p)
+        Weighted Jacobian, rows time-major per log (three channels per sample).
+    r : numpy.ndarray, (m,)
+        Weighted residuals.
+    n_time : list of int
+        Samples of each log (scores are not correlated across logs).
+    lags : int
+        Bandwidth [samples].
+
+    Returns
+    -------
+    numpy.ndarray, (p, p)
+    """
+    p = J.shape[1]
+    B = np.zeros((p, p))
+    off = 0
+    for n in n_time:
+        Jl = J[off:off + 3 * n].reshape(n, 3, p)
+        rl = r[off:off + 3 * n].reshape(n, 3)
+        s = np.einsum("kcp,kc->kp", Jl, rl)  # score per sample
+        B += s.T @ s
+        for lag in range(1, lags + 1):
+            wgt = 1.0 - lag / (lags + 1.0)
+            G = s[lag:].T @ s[:-lag]
+            B += wgt * (G + G.T)
+        off += 3 * n
+    return B
+
+
+def _hac_lags(residuals: list) -> int:
+    """Bandwidth: twice the longest lag at which a channel's residual autocorrelation
+    is still above ``2 / sqrt(n)`` (bounded to ``[10, n / 20]``)."""
+    longest = 1
+    n_min = min(R.shape[1] for R in residuals)
+    for R in residuals:
+        for x in R:
+            x = x - x.mean()
+            n = x.size
+            f = np.fft.rfft(x, 2 * n)
+            ac = np.fft.irfft(f * np.conj(f))[: n // 4]
+            ac = ac / ac[0]
+            thr = 2.0 / math.sqrt(n)
+            above = np.nonzero(np.abs(ac[1:]) > thr)[0]
+            # first lag after which the autocorrelation stays below the threshold
+            if above.size:
+                runs = np.diff(above)
+                gap = np.nonzero(runs > 20)[0]
+                last = above[gap[0]] if gap.size else above[-1]
+                longest = max(longest, int(last) + 1)
+    return int(min(max(2 * longest, 10), max(10, n_min // 20)))
+
+
+def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: float,
+                max_iter: int = 50, tol: float = 1e-10, sigma0: dict | None = None,
+                reweight_rounds: int = 4) -> CarBodyFit:
+    """Fit the car-body model to ``logs`` (see the module docstring).
+
+    Parameters
+    ----------
+    logs : list of RigLog
+    free : sequence of str
+        Names from :data:`CARBODY_FREE`.
+    values : dict
+        Initial/fixed values of ``m_carbody`` [kg], ``k_secondary`` [N/m],
+        ``c_secondary`` [N s/m], ``loadcell_gain`` [-], ``friction_secondary`` [N].
+    unit_offset, carbody_length : float
+        Geometry [m].
+    max_iter : int
+        Iteration limit of each Levenberg–Marquardt round.
+    tol : float
+        Relative cost decrease taken as converged.
+    sigma0 : dict, optional
+        Initial channel weights ``F1, F2`` [N], ``ac`` [m/s^2].
+    reweight_rounds : int
+        Rounds of re-estimating the channel standard deviations.
+
+    Returns
+    -------
+    CarBodyFit
+    """
+    bad = [n for n in free if n not in CARBODY_FREE]
+    if bad:
+        raise ParameterError(f"identify: the car-body model cannot estimate {bad}; it "
+                             f"estimates {', '.join(CARBODY_FREE)} (use --model loop for "
+                             "m_bogie or k_primary)")
+    values = dict(values)
+    values.setdefault("friction_secondary", 0.0)
+    if "friction_secondary" in free and values["friction_secondary"] <= 0:
+        values["friction_secondary"] = _DEFAULT_FRICTION
+    problem = _Problem(logs, free, values, unit_offset, carbody_length)
+    sig = dict({"F1": 9.8e-3, "F2": 9.8e-3, "ac": 2e-3}, **(sigma0 or {}))
+    w = np.array([1.0 / sig[c] for c in CHANNELS])
+    q = np.zeros(problem.np)
+    q[:problem.nf] = 1.0
+    total_it = 0
+    status = "Solve_Succeeded"
+    for rnd in range(reweight_rounds):
+        q, r, J, status, it = _lm(problem, q, w, max_iter, tol)
+        total_it += it
+        res = _unweighted(problem, r, w)
+        new_sig = np.sqrt(np.mean(np.hstack(res) ** 2, axis=1))
+        change = float(np.max(np.abs(new_sig * w - 1.0)))
+        w = 1.0 / new_sig
+        log.info("identify: round %d, %s after %d iterations, weight change %.2e",
+                 rnd + 1, status, it, change)
+        if change < 1e-3:
+            break
+    r, J = problem.residual_jacobian(q, w)
+    res = _unweighted(problem, r, w)
+    A = J.T @ J
+    d = np.sqrt(np.diag(A))
+    rank_ok = bool(np.all(d > 0)) and np.linalg.cond(A / np.outer(d, d)) < 1e12
+    Ai = np.linalg.pinv(A)
+    lags = _hac_lags(res)
+    B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
+    cov_r = Ai @ B @ Ai
+    nf = problem.nf
+    D = np.diag(problem.theta0)
+    est = q[:nf] * problem.theta0
+    nuis = []
+    for j in range(len(logs)):
+        lin = q[nf + 7 * j: nf + 7 * (j + 1)] * problem.lin_scale[j]
+        nuis.append({"initial_state": lin[:4].tolist(),
+                     "offsets": {c: float(lin[4 + i]) for i, c in enumerate(CHANNELS)}})
+    return CarBodyFit(
+        names=problem.free, estimates=est, cov_fisher=D @ Ai[:nf, :nf] @ D,
+        cov_robust=D @ cov_r[:nf, :nf] @ D, residuals=res,
+        sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
+        iterations=total_it, evaluations=problem.evaluations, hac_lags=lags,
+        smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
+        fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
+
+
+def _unweighted(problem: _Problem, r, w):
+    out = []
+    off = 0
+    for inp in problem.inputs:
+        n = inp.n
+        out.append(r[off:off + 3 * n].reshape(n, 3).T / w[:, None])
+        off += 3 * n
+    return out
