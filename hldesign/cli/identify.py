@@ -1,41 +1,116 @@
-"""``hldesign identify``: fit rig parameters to rig logs."""
+"""``hldesign identify``: fit rig parameters to rig logs.
+
+Exit codes: 0 fit adequate, 1 fit done but flagged inadequate (warnings on
+stderr; robust intervals reported), 2 bad input / refused / no convergence,
+130 interrupted.
+"""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from hldesign.cli.common import parse_assignments, refuse_existing_file
-from hldesign.errors import ParameterError
+from hldesign.errors import OutputExistsError, ParameterError
+
+_LOOP_ONLY = ("m_bogie", "k_primary")
+
+
+def _free_help() -> str:
+    from hldesign.rig.identify import EXTRA_NAMES
+    from hldesign.rig.parameters import CANONICAL_NAMES
+
+    return ("comma-separated names to estimate (default: c_secondary,k_secondary,"
+            "loadcell_gain); valid: " + ", ".join(CANONICAL_NAMES + EXTRA_NAMES)
+            + f" ({', '.join(_LOOP_ONLY)} only with --model loop; friction_secondary "
+            "[N] only with --model carbody)")
 
 
 def register(subparsers) -> None:
     """Add the ``identify`` subcommand to ``subparsers``."""
-    p = subparsers.add_parser("identify", help="identify rig parameters from rig logs",
-                              description="Fit rig-model parameters to one or more rig logs "
-                              "of one direction (output error; weighted least squares solved by "
-                              "IPOPT with the Gauss-Newton Hessian on CasADi residuals, or by "
-                              "a numpy damped Gauss-Newton with --solver gauss-newton).")
+    p = subparsers.add_parser(
+        "identify", help="identify rig parameters from rig logs",
+        description="Fit rig parameters to one or more rig logs of one direction. Default "
+        "model 'carbody': the physical car body and secondary, driven by the measured "
+        "(smoothed) platform motion, so the platform dynamics, delays, controller rate and "
+        "fed-back load-cell noise drop out; the fit is tested for adequacy (residual colour, "
+        "friction signature, split halves) and robust (Newey-West) intervals are reported. "
+        "Model 'loop': the whole hardware-in-the-loop rig as the example logs were generated "
+        "(IPOPT or numpy Gauss-Newton). Exit 0 adequate, 1 inadequate, 2 bad input, "
+        "130 interrupted.")
     p.add_argument("logs", nargs="+", metavar="LOG", help="rig log files (hldesign-rig-log 1)")
-    p.add_argument("--free", default="c_secondary,k_secondary,loadcell_gain",
-                   help="comma-separated canonical names to estimate")
+    p.add_argument("--free", default="c_secondary,k_secondary,loadcell_gain", help=_free_help())
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter (SI units); repeatable")
-    p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default="ipopt",
-                   help="least-squares solver (default: ipopt)")
+    p.add_argument("--model", choices=("carbody", "loop"), default="carbody",
+                   help="rig model (default: carbody)")
+    p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default=None,
+                   help="least-squares solver of --model loop (default: ipopt)")
+    p.add_argument("--max-iter", type=int, default=100,
+                   help="iteration limit of the solver (default: 100)")
+    p.add_argument("--no-split-half", action="store_true",
+                   help="skip the split-half adequacy check (halves the work)")
     p.add_argument("--json", type=Path, help="write the result as JSON")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write fit plots to DIR")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an existing --json file and plot files")
     p.set_defaults(func=run)
 
 
+def _check_outputs(args, log_names) -> None:
+    """Every output is checked before the solve (never lost afterwards)."""
+    if args.json is not None:
+        if args.json.is_dir():
+            raise OutputExistsError(f"--json {args.json}: is a directory; give a file name, "
+                                    f"e.g. {args.json / 'fit.json'}")
+        refuse_existing_file(args.json, args.force)
+    if args.plots is not None:
+        if args.plots.exists() and not args.plots.is_dir():
+            raise OutputExistsError(f"--plots {args.plots}: exists and is not a directory")
+        for name in log_names:
+            target = args.plots / f"{Path(name).stem}_fit.png"
+            if target.exists() and not args.force:
+                raise OutputExistsError(f"--plots: {target} exists; refusing to overwrite "
+                                        "it (use --force)")
+        parent = args.plots if args.plots.exists() else args.plots.parent
+        import os
+
+        if not os.access(parent if str(parent) else ".", os.W_OK):
+            raise ParameterError(f"--plots {args.plots}: {parent} is not writable")
+
+
+def _print_result(res, n_logs: int) -> None:
+    kind = "robust (Newey-West)" if res.interval == "robust" else "Fisher"
+    print(f"direction: {res.direction}   logs: {n_logs}   model: {res.model}   solver: "
+          f"{res.solver} [{res.backend}] {res.status} ({res.iterations} iterations, "
+          f"{res.fit_time_s:.1f} s)")
+    print(f"{'parameter':<20}{'estimate':>14}{'stderr':>12}{'95 % CI (' + kind + ')':>40}")
+    for n in res.names:
+        lo, hi = res.ci95[n]
+        ci = "[" + format(lo, ".6g") + ", " + format(hi, ".6g") + "]"
+        print(f"{n:<20}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}{ci:>40}")
+    if res.ci95_fisher and res.interval != "fisher":
+        print("Fisher 95 % CI: " + ", ".join(
+            f"{n} [{res.ci95_fisher[n][0]:.6g}, {res.ci95_fisher[n][1]:.6g}]"
+            for n in res.names))
+    print("residual r.m.s. / spec noise: " + ", ".join(
+        f"{c}={v:.3f}" for c, v in res.residual_ratio.items()))
+    if res.adequate is not None:
+        print(f"model adequate: {'yes' if res.adequate else 'NO'}")
+
+
 def run(args) -> int:
-    """Run the fit, print the table, write JSON/plots; return 0."""
+    """Run the fit, print the table, write JSON/plots; return the exit code."""
+    from hldesign.interrupts import interruptible
     from hldesign.rig.identify import identify, plot_fit
     from hldesign.rig.logs import read_rig_log
     from hldesign.rig.parameters import RigParameters
 
-    if args.json is not None:
-        refuse_existing_file(args.json, args.force)
+    if args.max_iter < 1:
+        raise ParameterError(f"--max-iter {args.max_iter}: must be >= 1")
+    if args.solver is not None and args.model != "loop":
+        raise ParameterError("--solver applies to --model loop only")
+    _check_outputs(args, [Path(p).name for p in args.logs])
     logs = [read_rig_log(p) for p in args.logs]
     free = tuple(n.strip() for n in args.free.split(",") if n.strip())
     fixed = RigParameters.design(logs[0].direction)
@@ -45,21 +120,32 @@ def run(args) -> int:
         raise ParameterError(f"parameter(s) both free and fixed: {both}")
     if fix:
         fixed = fixed.replace(**fix)
-    res = identify(logs, free=free, fixed=fixed, solver=args.solver)
-    print(f"direction: {res.direction}   logs: {len(logs)}   solver: {res.solver} "
-          f"[{res.backend}] {res.status} ({res.iterations} iterations, "
-          f"{res.fit_time_s:.1f} s)")
-    print(f"{'parameter':<15}{'estimate':>14}{'stderr':>12}{'95 % CI':>30}")
-    for n in res.names:
-        lo, hi = res.ci95[n]
-        print(f"{n:<15}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}"
-              f"{'[' + format(lo, '.6g') + ', ' + format(hi, '.6g') + ']':>30}")
-    print("residual r.m.s. / sigma: " + ", ".join(f"{c}={v:.3f}"
-                                                  for c, v in res.residual_ratio.items()))
+    total = sum(lg.n_samples for lg in logs)
+    if total > 200_000:
+        print(f"identify: {len(logs)} log(s), {total} samples; this may take a while",
+              file=sys.stderr)
+    with interruptible():
+        res = identify(logs, free=free, fixed=fixed, solver=args.solver, model=args.model,
+                       max_iter=args.max_iter, split_half=not args.no_split_half)
+    _print_result(res, len(logs))
+    for w in res.diagnostics.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
+    if res.adequate is False:
+        print("warning: the fit is flagged inadequate; the reported intervals are the "
+              "misfit-robust ones; treat the estimates with care (exit code 1)",
+              file=sys.stderr)
     if args.json is not None:
-        res.to_json(args.json, overwrite=args.force)
-        print(f"wrote {args.json}")
+        try:
+            res.to_json(args.json, overwrite=args.force)
+            print(f"wrote {args.json}")
+        except OSError as exc:  # never lose a finished fit
+            import tempfile
+
+            fallback = Path(tempfile.mkstemp(prefix="hldesign-identify-", suffix=".json")[1])
+            res.to_json(fallback, overwrite=True)
+            print(f"identify: could not write {args.json} ({exc}); result saved to "
+                  f"{fallback}", file=sys.stderr)
     if args.plots is not None:
         for path in plot_fit(res, logs, args.plots):
             print(f"wrote {path}")
-    return 0
+    return 1 if res.adequate is False else 0

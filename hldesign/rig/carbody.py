@@ -24,7 +24,8 @@ physics, discretised exactly:
 
 Optional smooth Coulomb friction ``friction_secondary * tanh(v_rel / v0)`` in
 each unit makes the model nonlinear; it is then integrated by RK4 on four
-substeps per sample with the same Hermite input (see :func:`simulate`).
+substeps per sample with the same Hermite input (compiled with numba on first
+use; see :func:`simulate`).
 """
 
 from __future__ import annotations
@@ -32,13 +33,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 from scipy.signal import lfilter
 
 __all__ = ["FRICTION_VELOCITY", "CarBodyInput", "simulate", "hermite_discretisation"]
 
 #: Velocity scale of the smooth Coulomb friction ``tanh(v / v0)`` [m/s].
-FRICTION_VELOCITY = 1e-3
+FRICTION_VELOCITY = 1e-4
 
 
 class CarBodyInput:
@@ -88,7 +88,9 @@ def hermite_discretisation(kappa_k: float, kappa_c: float, dt: float):
     M[2, 3] = 1.0
     M[3, 4] = 1.0
     M[4, 5] = 1.0
-    E = expm(M * dt)
+    # balance: states (x, h x', u, h u', h^2 u'', h^3 u''') make every entry O(1)
+    S = np.array([1.0, dt, 1.0, dt, dt**2, dt**3])
+    E = _expm((M * dt) * S[:, None] / S[None, :]) / S[:, None] * S[None, :]
     h = dt
     # (u, u', u'', u''') at the interval start from the Hermite data
     T = np.array([[1.0, 0.0, 0.0, 0.0],
@@ -97,6 +99,25 @@ def hermite_discretisation(kappa_k: float, kappa_c: float, dt: float):
                   [12 / h**3, 6 / h**2, -12 / h**3, 6 / h**2]])
     Bu = E[:2, 2:] @ T
     return E[:2, :2], Bu[:, :2], Bu[:, 2:]
+
+
+def _expm(M: np.ndarray, order: int = 14) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a Taylor series (small matrices).
+
+    Agrees with :func:`scipy.linalg.expm` to rounding for the 6 x 6 augmented
+    matrices used here (tested); avoids its overhead in the fit's inner loop.
+    """
+    nrm = float(np.max(np.sum(np.abs(M), axis=1)))
+    sq = max(0, int(math.ceil(math.log2(nrm / 0.25)))) if nrm > 0.25 else 0
+    A = M / (2.0**sq)
+    E = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, order + 1):
+        term = term @ A / k
+        E = E + term
+    for _ in range(sq):
+        E = E @ E
+    return E
 
 
 def _linear_response(Ad, B0, B1, u, v):
@@ -114,15 +135,22 @@ def _linear_response(Ad, B0, B1, u, v):
 
 def _free_response(Ad, n):
     """``out[:, :, k] = Ad^k`` for ``k < n`` (eigen-decomposition)."""
-    lam, V = np.linalg.eig(Ad)
-    Vi = np.linalg.inv(V)
-    pw = lam[None, :] ** np.arange(n)[:, None]  # n x 2
-    out = np.einsum("ij,kj,jl->ilk", V, pw, Vi)
-    return out.real
+    # (I - Ad z^-1)^-1 = [[1 - a22 z^-1, a12 z^-1], [a21 z^-1, 1 - a11 z^-1]] / det
+    a11, a12, a21, a22 = Ad[0, 0], Ad[0, 1], Ad[1, 0], Ad[1, 1]
+    den = [1.0, -(a11 + a22), a11 * a22 - a12 * a21]
+    imp = np.zeros(n)
+    imp[0] = 1.0
+    out = np.empty((2, 2, n))
+    out[0, 0] = lfilter([1.0, -a22], den, imp)
+    out[0, 1] = lfilter([0.0, a12], den, imp)
+    out[1, 0] = lfilter([0.0, a21], den, imp)
+    out[1, 1] = lfilter([1.0, -a11], den, imp)
+    return out
 
 
 def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: float,
-             friction: float = 0.0, x0=None, with_basis: bool = False):
+             friction: float = 0.0, x0=None, with_basis: bool = False,
+             with_dv: bool = False):
     """True suspension forces ``Fs (2, n)`` [N] for the platform motion ``inp``.
 
     Parameters
@@ -139,6 +167,9 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
     with_basis : bool
         Also return ``basis (2, n, 4)``: the forces' response to a unit
         initial state (linear model only).
+    with_dv : bool
+        Return ``(Fs, dv)`` with the relative velocity across each unit
+        ``dv (2, n)`` [m/s] instead (linear model only).
 
     Returns
     -------
@@ -165,8 +196,12 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
         th = th + Pp[0, 0] * x0[2] + Pp[0, 1] * x0[3]
         om = om + Pp[1, 0] * x0[2] + Pp[1, 1] * x0[3]
     Fs = np.empty((2, n))
+    dv = np.empty((2, n))
     for i, s in enumerate((1.0, -1.0)):
-        Fs[i] = (k * (zc + s * a * th - inp.z[i]) + c * (vc + s * a * om - inp.v[i]))
+        dv[i] = vc + s * a * om - inp.v[i]
+        Fs[i] = k * (zc + s * a * th - inp.z[i]) + c * dv[i]
+    if with_dv:
+        return Fs, dv
     if not with_basis:
         return Fs
     basis = np.zeros((2, n, 4))
@@ -194,49 +229,91 @@ def _hermite_eval(z0, v0, z1, v1, h, tau):
     return z, v
 
 
+_FRICTION_KERNEL: list = []
+
+
+def _friction_kernel():
+    """Compiled (numba) RK4 of the car body with smooth Coulomb friction."""
+    if _FRICTION_KERNEL:
+        return _FRICTION_KERNEL[0]
+    import numba
+
+    @numba.njit(cache=False)
+    def forces(x, zu, vu, a, k, c, fr, v0, out):
+        for i in range(2):
+            s = 1.0 if i == 0 else -1.0
+            dz = x[0] + s * a * x[2] - zu[i]
+            dv = x[1] + s * a * x[3] - vu[i]
+            out[i] = k * dz + c * dv + fr * math.tanh(dv / v0)
+
+    @numba.njit(cache=False)
+    def rhs(x, zu, vu, a, k, c, fr, v0, mc, inertia, f, dx):
+        forces(x, zu, vu, a, k, c, fr, v0, f)
+        dx[0] = x[1]
+        dx[1] = -(f[0] + f[1]) / mc
+        dx[2] = x[3]
+        dx[3] = -a * (f[0] - f[1]) / inertia
+
+    @numba.njit(cache=False)
+    def herm(z0, v0, z1, v1, h, tau, zo, vo):
+        s = tau / h
+        for i in range(2):
+            zo[i] = ((2 * s**3 - 3 * s**2 + 1) * z0[i] + (s**3 - 2 * s**2 + s) * h * v0[i]
+                     + (-2 * s**3 + 3 * s**2) * z1[i] + (s**3 - s**2) * h * v1[i])
+            vo[i] = ((6 * s**2 - 6 * s) / h * z0[i] + (3 * s**2 - 4 * s + 1) * v0[i]
+                     + (-6 * s**2 + 6 * s) / h * z1[i] + (3 * s**2 - 2 * s) * v1[i])
+
+    @numba.njit(cache=False)
+    def run(Z, V, dt, a, mc, inertia, k, c, fr, v0, x0, substeps):
+        n = Z.shape[1]
+        x = x0.copy()
+        Fs = np.zeros((2, n))
+        f = np.zeros(2)
+        k1 = np.zeros(4)
+        k2 = np.zeros(4)
+        k3 = np.zeros(4)
+        k4 = np.zeros(4)
+        za = np.zeros(2)
+        va = np.zeros(2)
+        zm = np.zeros(2)
+        vm = np.zeros(2)
+        ze = np.zeros(2)
+        ve = np.zeros(2)
+        h = dt / substeps
+        forces(x, Z[:, 0], V[:, 0], a, k, c, fr, v0, f)
+        Fs[0, 0] = f[0]
+        Fs[1, 0] = f[1]
+        for kk in range(n - 1):
+            z0 = Z[:, kk]
+            w0 = V[:, kk]
+            z1 = Z[:, kk + 1]
+            w1 = V[:, kk + 1]
+            for j in range(substeps):
+                herm(z0, w0, z1, w1, dt, j * h, za, va)
+                herm(z0, w0, z1, w1, dt, j * h + 0.5 * h, zm, vm)
+                herm(z0, w0, z1, w1, dt, j * h + h, ze, ve)
+                rhs(x, za, va, a, k, c, fr, v0, mc, inertia, f, k1)
+                rhs(x + 0.5 * h * k1, zm, vm, a, k, c, fr, v0, mc, inertia, f, k2)
+                rhs(x + 0.5 * h * k2, zm, vm, a, k, c, fr, v0, mc, inertia, f, k3)
+                rhs(x + h * k3, ze, ve, a, k, c, fr, v0, mc, inertia, f, k4)
+                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            forces(x, z1, w1, a, k, c, fr, v0, f)
+            Fs[0, kk + 1] = f[0]
+            Fs[1, kk + 1] = f[1]
+        return Fs
+
+    _FRICTION_KERNEL.append(run)
+    return run
+
+
 def _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0, substeps: int = 4):
-    """RK4 (``substeps`` per sample) of the car body with smooth Coulomb friction.
-
-    Vectorised over nothing (the recursion is sequential) but over the two
-    units; about 0.5 s for 10 000 samples.
-    """
-    a = inp.a
-    n = inp.n
-    h = inp.dt / substeps
-    v0f = FRICTION_VELOCITY
-    x = np.zeros(4) if x0 is None else np.asarray(x0, float).copy()
-    sgn = np.array([1.0, -1.0])
-    Fs = np.empty((2, n))
-    # pre-evaluate the input at the RK4 stage times of every substep
-    taus = np.array([j * h + o for j in range(substeps) for o in (0.0, 0.5 * h, h)])
-    Z0, V0 = inp.z[:, :-1], inp.v[:, :-1]
-    Z1, V1 = inp.z[:, 1:], inp.v[:, 1:]
-    zq, vq = _hermite_eval(Z0[..., None], V0[..., None], Z1[..., None], V1[..., None],
-                           inp.dt, taus[None, None, :])  # 2 x (n-1) x 3 substeps
-
-    def forces(x, zu, vu):
-        dz = x[0] + sgn * a * x[2] - zu
-        dv = x[1] + sgn * a * x[3] - vu
-        return k * dz + c * dv + friction * np.tanh(dv / v0f)
-
-    def rhs(x, zu, vu):
-        f = forces(x, zu, vu)
-        return np.array([x[1], -(f[0] + f[1]) / m_carbody, x[3],
-                         -a * (f[0] - f[1]) / inertia])
-
-    Fs[:, 0] = forces(x, inp.z[:, 0], inp.v[:, 0])
-    for kk in range(n - 1):
-        for j in range(substeps):
-            b = 3 * j
-            za, zm, ze = zq[:, kk, b], zq[:, kk, b + 1], zq[:, kk, b + 2]
-            va, vm, ve = vq[:, kk, b], vq[:, kk, b + 1], vq[:, kk, b + 2]
-            k1 = rhs(x, za, va)
-            k2 = rhs(x + 0.5 * h * k1, zm, vm)
-            k3 = rhs(x + 0.5 * h * k2, zm, vm)
-            k4 = rhs(x + h * k3, ze, ve)
-            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        Fs[:, kk + 1] = forces(x, inp.z[:, kk + 1], inp.v[:, kk + 1])
-    return Fs
+    """RK4 (``substeps`` per sample, Hermite input) of the car body with smooth Coulomb
+    friction ``friction * tanh(v_rel / FRICTION_VELOCITY)`` in each unit (compiled)."""
+    run = _friction_kernel()
+    x = np.zeros(4) if x0 is None else np.asarray(x0, float)
+    return run(np.ascontiguousarray(inp.z), np.ascontiguousarray(inp.v), inp.dt, inp.a,
+               float(m_carbody), float(inertia), float(k), float(c), float(friction),
+               FRICTION_VELOCITY, x, int(substeps))
 
 
 def plate_inertia(m_carbody: float, length: float) -> float:

@@ -65,6 +65,7 @@ class CarBodyFit:
     nuisance: list  # per log, dict of x0 and offsets
     jacobian_rank_ok: bool
     fisher: np.ndarray
+    friction_score: dict | None = None
 
 
 class _Problem:
@@ -336,6 +337,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai
     nf = problem.nf
+    fscore = None if "friction_secondary" in free else friction_score(problem, q, w, J, r, lags)
     D = np.diag(problem.theta0)
     est = q[:nf] * problem.theta0
     nuis = []
@@ -349,7 +351,48 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
         iterations=total_it, evaluations=problem.evaluations, hac_lags=lags,
         smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
+        friction_score=fscore,
         fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
+
+
+def friction_score(problem: _Problem, q, w, J, r, lags: int) -> dict:
+    """Lagrange-multiplier (score) test of the linear fit against secondary friction.
+
+    The regressor is the direct effect of a unit smooth Coulomb friction
+    ``tanh(dv / v0)`` in each unit on ``F1, F2`` (times the gain) and on
+    ``ac`` (``-sum / m_carbody``), with ``dv`` the fitted relative velocity;
+    it is projected on the orthogonal complement of the fit's Jacobian, and its
+    inner product with the weighted residuals is divided by its Newey–West
+    standard deviation.  About N(0, 1) without friction; large (``|t| > 4``)
+    when friction is present.
+
+    Returns
+    -------
+    dict
+        ``{"t": float, "friction_estimate_N": float}`` (the one-step estimate
+        of the friction level from the regression).
+    """
+    from hldesign.rig.carbody import FRICTION_VELOCITY
+
+    v = problem.physical(q)
+    cols = []
+    for j, inp in enumerate(problem.inputs):
+        lin = q[problem.nf + 7 * j: problem.nf + 7 * (j + 1)] * problem.lin_scale[j]
+        m = v["m_carbody"]
+        _, dv = simulate(inp, m, m * problem.length**2 / 12.0, v["k_secondary"],
+                         v["c_secondary"], x0=lin[:4], with_dv=True)
+        f = np.tanh(dv / FRICTION_VELOCITY)
+        col = np.vstack([v["loadcell_gain"] * f[0], v["loadcell_gain"] * f[1],
+                         -(f[0] + f[1]) / m]) * w[:, None]
+        cols.append(col.T.ravel())
+    c = np.concatenate(cols)
+    beta = np.linalg.lstsq(J, c, rcond=None)[0]
+    cp = c - J @ beta
+    s = float(cp @ r)
+    V = newey_west(cp[:, None], r, [inp.n for inp in problem.inputs], lags)[0, 0]
+    t = s / math.sqrt(V) if V > 0 else 0.0
+    est = -s / float(cp @ cp) if float(cp @ cp) > 0 else 0.0
+    return {"t": float(t), "friction_estimate_N": float(est)}
 
 
 def _unweighted(problem: _Problem, r, w):

@@ -94,7 +94,7 @@ class RigTruth:
     noise: dict = field(default_factory=lambda: {"zb": 1e-6, "F": 9.8e-3, "ac": 2e-3})
     feedback_noise: bool = True
     friction: float = 0.0
-    friction_velocity: float = 1e-3
+    friction_velocity: float = 1e-4
     offsets: tuple = (0.0, 0.0)
 
     def to_dict(self) -> dict:

@@ -38,6 +38,7 @@ import numpy as np
 
 from hldesign import __version__
 from hldesign.errors import HLDesignError, OutputExistsError, ParameterError, SolverError
+from hldesign.interrupts import check_interrupt, interruptible
 from hldesign.rig.hil import NOISE_SIGMA, NX, OUTPUTS, model_for, simulate_sensitivities
 from hldesign.rig.logs import RigLog
 from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
@@ -47,6 +48,8 @@ __all__ = ["IdentifiabilityError", "IdentificationResult", "identify", "objectiv
            "plot_fit", "DEFAULT_FREE"]
 
 DEFAULT_FREE = ("c_secondary", "k_secondary", "loadcell_gain")
+#: Names beyond the canonical ones that the car-body model can estimate.
+EXTRA_NAMES = ("friction_secondary",)
 #: IPOPT statuses taken as converged; a tiny search direction is accepted after a check.
 _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _TINY_STEP = "Search_Direction_Becomes_Too_Small"
@@ -102,12 +105,26 @@ class IdentificationResult:
         Wall time of :func:`identify` [s] (including model set-up and, on the
         first IPOPT call, code generation and compilation).
     solver : str
-        ``"ipopt"`` or ``"gauss-newton"``.
+        ``"ipopt"``, ``"gauss-newton"`` or ``"levenberg-marquardt"`` (car-body model).
     backend : str
         How the residuals were evaluated: ``"compiled-c"``, ``"casadi-vm"``
         (IPOPT) or ``"numpy"`` (Gauss–Newton).
     evaluations : int
         Residual + Jacobian evaluations.
+    model : str
+        ``"carbody"`` (car body driven by the measured platform motion) or
+        ``"loop"`` (the whole hardware-in-the-loop rig driven by ``zg``).
+    adequate : bool or None
+        Outcome of the model-adequacy tests (None: not tested).
+    diagnostics : dict
+        Whiteness, colour, chi-square and split-half results, and warnings.
+    ci95_fisher, ci95_robust : dict
+        Fisher and misfit-robust (Newey–West) 95 % intervals; ``ci95`` is the
+        one reported (``interval``).
+    interval : str
+        ``"fisher"`` or ``"robust"``: which interval ``ci95``/``stderr`` are.
+    nuisance : dict
+        Estimated nuisance parameters (per-log initial state and offsets, ...).
     """
 
     names: tuple
@@ -131,15 +148,28 @@ class IdentificationResult:
     solver: str = "ipopt"
     backend: str = ""
     evaluations: int = 0
+    model: str = "loop"
+    adequate: bool | None = None
+    diagnostics: dict = field(default_factory=dict)
+    ci95_fisher: dict = field(default_factory=dict)
+    ci95_robust: dict = field(default_factory=dict)
+    interval: str = "fisher"
+    nuisance: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
         """Whether the solver reported convergence."""
         return self.status in _CONVERGED + (_TINY_STEP,)
 
+    @property
+    def optimal(self) -> bool:
+        """Whether the solver stopped at an optimal (not only acceptable) point."""
+        return self.status == "Solve_Succeeded"
+
     def parameters(self) -> RigParameters:
         """The fixed parameters with the estimates substituted."""
-        return self.fixed.replace(**self.estimates)
+        known = {k: v for k, v in self.estimates.items() if k in CANONICAL_NAMES}
+        return self.fixed.replace(**known)
 
     def to_dict(self) -> dict:
         """JSON-ready dictionary (estimates, stderr, ci95, correlation, provenance)."""
@@ -156,6 +186,13 @@ class IdentificationResult:
             "sigma": dict(self.sigma),
             "chi2_reduced": self.chi2_reduced,
             "covariance_scaled_by_residual_variance": self.covariance_scaled,
+            "model": self.model,
+            "adequate": self.adequate,
+            "interval": self.interval,
+            "ci95_fisher": {k: [float(v[0]), float(v[1])] for k, v in self.ci95_fisher.items()},
+            "ci95_robust": {k: [float(v[0]), float(v[1])] for k, v in self.ci95_robust.items()},
+            "diagnostics": self.diagnostics,
+            "nuisance": self.nuisance,
             "solver": {"name": self.solver, "status": self.status,
                        "iterations": self.iterations, "backend": self.backend,
                        "evaluations": self.evaluations, "fit_time_s": self.fit_time_s},
@@ -169,12 +206,29 @@ class IdentificationResult:
         }
 
     def to_json(self, path, overwrite: bool = False) -> Path:
-        """Write :meth:`to_dict` to ``path`` (refuses to overwrite unless asked)."""
+        """Write :meth:`to_dict` to ``path`` (refuses to overwrite unless asked).
+
+        Written to a temporary file beside ``path`` and renamed, so a failed
+        write never leaves a truncated result.
+        """
         path = Path(path)
+        if path.is_dir():
+            raise OutputExistsError(f"{path}: is a directory; give a file name for the JSON")
         if path.exists() and not overwrite:
             raise OutputExistsError(f"{path}: exists; refusing to overwrite")
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n",
+                       encoding="utf-8")
+        os.replace(tmp, path)
         return path
+
+
+def _jsonable(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _check_request(logs, free):
@@ -191,10 +245,10 @@ def _check_request(logs, free):
     free = tuple(free)
     if not free:
         raise ParameterError("identify: no free parameters")
-    unknown = [n for n in free if n not in CANONICAL_NAMES]
+    unknown = [n for n in free if n not in CANONICAL_NAMES + EXTRA_NAMES]
     if unknown:
         raise ParameterError(f"identify: unknown parameter name(s) {unknown}; "
-                             f"canonical names: {', '.join(CANONICAL_NAMES)}")
+                             f"valid names: {', '.join(CANONICAL_NAMES + EXTRA_NAMES)}")
     dup = sorted({n for n in free if free.count(n) > 1})
     if dup:
         raise ParameterError(f"identify: parameter(s) listed twice: {dup}")
@@ -556,11 +610,24 @@ def _sha256(path) -> str:
     return h.hexdigest()
 
 
+#: Models accepted by :func:`identify`.
+MODELS = ("carbody", "loop")
+
+
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
              initial=None, sigma: dict | None = None, scale_covariance: bool = True,
-             max_iter: int = 100, tol: float = 1e-10, solver: str = "ipopt",
-             compile: bool | None = None) -> IdentificationResult:
+             max_iter: int = 100, tol: float = 1e-10, solver: str | None = None,
+             compile: bool | None = None, model: str = "carbody",
+             split_half: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
+
+    ``model="carbody"`` (default) fits the physical car body + secondary,
+    driven by the measured (smoothed) platform motion, and tests the fit's
+    adequacy (:func:`hldesign.rig.identify_physical.identify_carbody`; the
+    platform, delays, controller rate and fed-back noise drop out).
+    ``model="loop"`` fits the whole hardware-in-the-loop rig driven by the
+    commanded irregularity, as the example logs were generated (the
+    parameters below describe that estimator).
 
     Parameters
     ----------
@@ -612,10 +679,31 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     """
     import time
 
+    if model not in MODELS:
+        raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
+    if model == "carbody":
+        from hldesign.rig.identify_physical import identify_carbody
+
+        if solver not in (None, "levenberg-marquardt"):
+            raise ParameterError(f"identify: solver {solver!r} is for model='loop'; the "
+                                 "car-body model uses 'levenberg-marquardt'")
+        return identify_carbody(logs, free=free, fixed=fixed, initial=initial,
+                                max_iter=max_iter, split_half=split_half)
+    solver = solver or "ipopt"
     t_start = time.perf_counter()
     direction, free = _check_request(logs, free)
+    extra = [n for n in free if n in EXTRA_NAMES]
+    if extra:
+        raise ParameterError(f"identify: {extra} only in the car-body model (model='carbody')")
     fixed = fixed or RigParameters.design(direction)
     for log in logs:
+        rate = log.metadata.get("controller_rate_hz") if log.metadata else None
+        if rate is not None and not math.isclose(float(rate), log.sample_rate_hz,
+                                                 rel_tol=1e-9):
+            raise ParameterError(
+                f"identify: {log.name}: controller_rate_hz {float(rate):g} differs from "
+                f"sample_rate_hz {log.sample_rate_hz:g}; the loop model needs every "
+                "controller sample; use the car-body model (model='carbody')")
         if not math.isclose(log.dt, fixed.controller_period, rel_tol=1e-9):
             raise ParameterError(
                 f"identify: {log.name}: sample period {log.dt} s differs from the controller "
@@ -630,7 +718,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     if solver == "ipopt":
         problem = _CasadiProblem(logs, free, fixed, theta0, sig, compile=compile)
         backend = problem.backend
-        qopt, status, iters = _solve_ipopt(problem, max_iter, tol)
+        with interruptible():
+            qopt, status, iters = _solve_ipopt(problem, max_iter, tol)
+        check_interrupt()
         f_opt, _, H_opt = (np.array(v) for v in problem.gn(qopt))
         fisher = np.atleast_2d(H_opt)
         rv = np.concatenate([np.asarray(R).T.ravel() for R in
@@ -709,7 +799,10 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
 
 
 def plot_fit(result: IdentificationResult, logs: list[RigLog], outdir) -> list[Path]:
-    """Plot measured vs fitted time histories and spectra, one PNG per log.
+    """Plot measured vs fitted time histories, residuals and spectra, one PNG per log.
+
+    Figures are built with the object-oriented :class:`matplotlib.figure.Figure`
+    API (the user's backend is never switched).
 
     Parameters
     ----------
@@ -724,41 +817,59 @@ def plot_fit(result: IdentificationResult, logs: list[RigLog], outdir) -> list[P
     list of pathlib.Path
         Files written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from hldesign.rig.hil import simulate_hil
-
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    params = result.parameters()
-    units = {"zb1": "m", "zb2": "m", "F1": "N", "F2": "N", "ac": "m/s²"}
     written = []
     for i, log in enumerate(logs):
-        y = simulate_hil(params, log.t, log.zg1, log.zg2)
-        fig, axes = plt.subplots(len(OUTPUTS), 2, figsize=(12, 11))
-        for j, c in enumerate(OUTPUTS):
-            meas = log.column(c)
-            ax = axes[j, 0]
-            ax.plot(log.t, meas, lw=0.5, label="measured")
-            ax.plot(log.t, y[c], lw=0.8, label="fitted model")
-            ax.set_ylabel(f"{c} [{units[c]}]")
-            f = np.fft.rfftfreq(log.n_samples, log.dt)
-            ax2 = axes[j, 1]
-            ax2.semilogy(f, np.abs(np.fft.rfft(meas)) * 2 / log.n_samples, lw=0.5)
-            ax2.semilogy(f, np.abs(np.fft.rfft(y[c])) * 2 / log.n_samples, lw=0.8)
-            ax2.set_xlim(0, 30)
-        axes[0, 0].legend(loc="upper right")
-        axes[-1, 0].set_xlabel("t [s]")
-        axes[-1, 1].set_xlabel("f [Hz]")
-        fig.suptitle(f"{log.name}: " + ", ".join(f"{k}={v:.4g}"
-                                                   for k, v in result.estimates.items()))
-        fig.tight_layout()
+        fitted = _fitted_channels(result, logs, i)
+        fig = _fit_figure(log, fitted, result)
         name = Path(log.name).stem if log.path else f"log{i}"
         path = outdir / f"{name}_fit.png"
         fig.savefig(path, dpi=90)
-        plt.close(fig)
         written.append(path)
     return written
+
+
+_UNITS = {"zb1": "m", "zb2": "m", "F1": "N", "F2": "N", "ac": "m/s²"}
+
+
+def _fitted_channels(result: IdentificationResult, logs, i: int) -> dict:
+    """Model outputs per channel for log ``i`` (noise-free fit)."""
+    log = logs[i]
+    if result.model == "carbody" and getattr(result, "_residuals", None) is not None:
+        R = result._residuals[i]
+        return {c: log.column(c) + R[j] for j, c in enumerate(("F1", "F2", "ac"))}
+    from hldesign.rig.hil import simulate_hil
+
+    return simulate_hil(result.parameters(), log.t, log.zg1, log.zg2)
+
+
+def _fit_figure(log: RigLog, fitted: dict, result: IdentificationResult):
+    from matplotlib.figure import Figure
+
+    chans = list(fitted)
+    fig = Figure(figsize=(13, 2.3 * len(chans) + 1), layout="constrained")
+    axes = fig.subplots(len(chans), 3)
+    for j, c in enumerate(chans):
+        meas = log.column(c)
+        ax = axes[j, 0]
+        ax.plot(log.t, meas, lw=0.5, label="measured")
+        ax.plot(log.t, fitted[c], lw=0.8, label="fitted model")
+        ax.set_ylabel(f"{c} [{_UNITS[c]}]")
+        axr = axes[j, 1]
+        axr.plot(log.t, meas - fitted[c], lw=0.4, color="tab:red")
+        axr.set_ylabel(f"residual [{_UNITS[c]}]")
+        f = np.fft.rfftfreq(log.n_samples, log.dt)
+        ax2 = axes[j, 2]
+        ax2.semilogy(f, np.abs(np.fft.rfft(meas)) * 2 / log.n_samples, lw=0.5)
+        ax2.semilogy(f, np.abs(np.fft.rfft(fitted[c])) * 2 / log.n_samples, lw=0.8)
+        ax2.set_xlim(0, 40)
+        ax2.set_ylabel(f"|{c}| [{_UNITS[c]}]")
+    axes[0, 0].legend(loc="upper right")
+    for k, lab in enumerate(("t [s]", "t [s]", "f [Hz]")):
+        axes[-1, k].set_xlabel(lab)
+    verdict = ("" if result.adequate is None else
+               ("  (adequate)" if result.adequate else "  (flagged INADEQUATE)"))
+    fig.suptitle(f"{log.name} [{result.model} model]: " + ", ".join(
+        f"{k}={v:.4g}" for k, v in result.estimates.items()) + verdict)
+    return fig

@@ -1,0 +1,250 @@
+"""Identification with the physical car-body model, with adequacy tests and honest intervals.
+
+:func:`identify_carbody` is what :func:`hldesign.rig.identify.identify` runs by
+default: :func:`hldesign.rig.carbody_fit.fit_carbody` on all logs, then
+
+* the model-adequacy tests of :mod:`hldesign.rig.adequacy` per log and channel
+  (residual colour in the car-body band against what the platform-smoothing
+  error alone explains; Ljung–Box whiteness; chi-square against the spec's
+  sensor noise) and a split-half check (the estimates from the first and the
+  second half of every log must agree within 3.5 combined robust standard
+  errors);
+* intervals: the Fisher and the Newey–West (HAC) ones are both returned; the
+  reported ``ci95`` is the robust one (the smoothing error of the platform
+  motion colours the residuals by construction, so Fisher intervals are too
+  narrow even for a perfect model), never narrower than Fisher.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hldesign.errors import ParameterError, SolverError
+from hldesign.rig.adequacy import band_excess, chi_square, whiteness
+from hldesign.rig.carbody_fit import CARBODY_FREE, CHANNELS, fit_carbody
+from hldesign.rig.logs import RigLog
+from hldesign.rig.parameters import RigParameters
+
+__all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
+
+#: Largest accepted ratio of observed to expected residual power in the car-body band.
+COLOUR_LIMIT = 1.5
+#: Largest accepted split-half discrepancy [combined robust standard errors].
+SPLIT_LIMIT = 3.5
+#: Largest accepted |t| of the friction score test.
+FRICTION_T_LIMIT = 4.0
+#: Car-body band of the colour test [Hz].
+BAND = (0.5, 30.0)
+_Z95 = 1.959964
+#: Sensor noise of the spec (for the chi-square diagnostic only).
+SPEC_SIGMA = {"F1": 9.8e-3, "F2": 9.8e-3, "ac": 2e-3}
+
+
+def split_log(log: RigLog, part: int, parts: int = 2) -> RigLog:
+    """Return the ``part``-th of ``parts`` consecutive pieces of ``log``."""
+    n = log.n_samples
+    a, b = n * part // parts, n * (part + 1) // parts
+    cols = {c: np.asarray(getattr(log, c))[a:b] for c in
+            ("t", "zg1", "zg2", "zb1", "zb2", "F1", "F2", "ac")}
+    return RigLog(direction=log.direction, sample_rate_hz=log.sample_rate_hz,
+                  metadata=dict(log.metadata), scale=log.scale,
+                  speed_kmh_full_scale=log.speed_kmh_full_scale, note=log.note,
+                  path=None, **cols)
+
+
+def _expected_excess(fit, j: int, values: dict, dt: float, floor_density: float) -> float:
+    """Band excess that the platform-smoothing error alone would cause (channel F)."""
+    sm = fit.smoothing[j]
+    k, c = values["k_secondary"], values["c_secondary"]
+    var = np.mean([(k * s["sigma_z"]) ** 2 + (c * s["sigma_v"]) ** 2 for s in sm.values()])
+    band_width = BAND[1] - BAND[0]
+    return 1.0 + var / max(floor_density * band_width, 1e-300)
+
+
+def _floor_density(x: np.ndarray, dt: float) -> float:
+    """Two-sided white-noise level [unit^2/Hz] from the upper half of the spectrum."""
+    n = x.size
+    X = np.abs(np.fft.rfft(x - x.mean())) ** 2 / n * dt * 2
+    f = np.fft.rfftfreq(n, dt)
+    return float(np.median(X[f >= 0.25 / dt]))
+
+
+def _adequacy(fit, logs, values):
+    """Per-log diagnostics and warnings of a car-body fit."""
+    per_log, warnings = [], []
+    for j, log in enumerate(logs):
+        R = fit.residuals[j]
+        res = {c: R[i] for i, c in enumerate(CHANNELS)}
+        white = whiteness(res, log.dt)
+        chi = chi_square(res, SPEC_SIGMA)
+        colour = {}
+        for i, c in enumerate(CHANNELS):
+            obs = band_excess(R[i], log.dt, BAND)
+            if c in ("F1", "F2"):
+                exp = _expected_excess(fit, j, values, log.dt, _floor_density(R[i], log.dt))
+            else:  # ac: the smoothing error reaches it through 2/m_carbody
+                exp_f = _expected_excess(fit, j, values, log.dt,
+                                         _floor_density(R[i], log.dt)
+                                         * values["m_carbody"] ** 2 / 2.0)
+                exp = exp_f
+            colour[c] = {"observed": obs, "expected": exp, "ratio": obs / exp,
+                         "ok": bool(obs / exp <= COLOUR_LIMIT)}
+            if not colour[c]["ok"]:
+                warnings.append(
+                    f"{log.name}: {c} residuals coloured near {white[c]['peak_hz']:.0f} Hz "
+                    f"({obs / exp:.2f} x the expected level): secondary friction, a wrong "
+                    "mass/geometry or a nonlinear unit? (try --free friction_secondary)")
+        per_log.append({"log": log.name, "whiteness": white, "chi_square_spec_noise": chi,
+                        "colour": colour})
+    return per_log, warnings
+
+
+def _split_half(logs, free, values, geometry, max_iter, full_se):
+    """Fit the first and second halves of every log; compare the estimates."""
+    halves = []
+    for part in (0, 1):
+        sub = [split_log(lg, part) for lg in logs]
+        f = fit_carbody(sub, free, values, geometry.unit_offset, geometry.carbody_length,
+                        max_iter=max_iter)
+        halves.append(f)
+    a, b = halves
+    se = np.sqrt(np.maximum(np.diag(a.cov_robust), np.diag(a.cov_fisher))
+                 + np.maximum(np.diag(b.cov_robust), np.diag(b.cov_fisher)))
+    z = np.abs(a.estimates - b.estimates) / np.maximum(se, 1e-300)
+    out = {"first": dict(zip(free, map(float, a.estimates), strict=True)),
+           "second": dict(zip(free, map(float, b.estimates), strict=True)),
+           "z": dict(zip(free, map(float, z), strict=True)),
+           "ok": bool(np.all(z <= SPLIT_LIMIT)), "limit": SPLIT_LIMIT}
+    _ = full_se
+    return out
+
+
+def _check(logs, free, fixed):
+    from hldesign.rig.identify import _check_request
+
+    direction, free = _check_request(logs, free)
+    bad = [n for n in free if n not in CARBODY_FREE]
+    if bad:
+        raise ParameterError(f"identify: the car-body model cannot estimate {bad} (they "
+                             "act only through the virtual bogie, whose motion is measured); "
+                             f"free names of this model: {', '.join(CARBODY_FREE)}; use "
+                             "--model loop for m_bogie or k_primary")
+    for lg in logs:
+        if lg.n_samples < 200:
+            raise ParameterError(f"identify: {lg.name}: {lg.n_samples} samples; the "
+                                 "car-body model needs at least 200")
+    return direction, free
+
+
+def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=None,
+                     max_iter: int = 50, split_half: bool = True):
+    """Fit the car-body model, test its adequacy, return an ``IdentificationResult``.
+
+    Parameters
+    ----------
+    logs : list of RigLog
+        Logs of one direction (any sample rate; ``controller_rate_hz`` is not needed).
+    free : sequence of str
+        Names from :data:`hldesign.rig.carbody_fit.CARBODY_FREE`.
+    fixed : RigParameters, optional
+        Values of the parameters not estimated and the geometry (design values
+        of the logs' direction by default).
+    initial : dict, optional
+        Starting values of free parameters (default: ``fixed``'s; friction 0.1 N).
+    max_iter : int
+        Iteration limit of each Levenberg–Marquardt round.
+    split_half : bool
+        Run the split-half consistency check (doubles the work).
+
+    Returns
+    -------
+    hldesign.rig.identify.IdentificationResult
+        ``model="carbody"``, ``adequate``, ``diagnostics``, Fisher and robust
+        intervals; ``ci95``/``stderr`` are the robust ones.
+    """
+    from hldesign.rig.identify import IdentificationResult, _sha256
+
+    t0 = time.perf_counter()
+    direction, free = _check(logs, free, fixed)
+    fixed = fixed or RigParameters.design(direction)
+    values = {n: getattr(fixed, n) for n in ("m_carbody", "k_secondary", "c_secondary",
+                                             "loadcell_gain")}
+    values["friction_secondary"] = 0.0
+    for n, v in dict(initial or {}).items():
+        if n not in values:
+            raise ParameterError(f"identify: unknown parameter name in initial: {n!r}")
+        if not (math.isfinite(float(v)) and float(v) > 0):
+            raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
+        values[n] = float(v)
+    fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length,
+                      max_iter=max_iter)
+    if fit.status == "Maximum_Iterations_Exceeded":
+        raise SolverError(f"identify: Levenberg-Marquardt reached --max-iter {max_iter} "
+                          f"without converging for free={list(free)}; raise --max-iter")
+    if not fit.jacobian_rank_ok:
+        from hldesign.rig.identify import IdentifiabilityError
+
+        raise IdentifiabilityError(f"identify: the logs cannot separate {list(free)} "
+                                   "(near-singular information matrix); fix some of them")
+    est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
+    se_f = np.sqrt(np.diag(fit.cov_fisher))
+    se_r = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+    ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
+    ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
+    fitted_values = dict(values, **est)
+    per_log, warns = _adequacy(fit, logs, fitted_values)
+    diag = {"per_log": per_log, "hac_lags": fit.hac_lags,
+            "platform_smoothing": [dict(log=lg.name, **s) for lg, s in
+                                   zip(logs, fit.smoothing, strict=True)],
+            "colour_limit": COLOUR_LIMIT}
+    adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
+    if fit.friction_score is not None:
+        fs = dict(fit.friction_score, limit=FRICTION_T_LIMIT,
+                  ok=bool(abs(fit.friction_score["t"]) <= FRICTION_T_LIMIT))
+        diag["friction_test"] = fs
+        if not fs["ok"]:
+            adequate = False
+            warns.append(f"residuals carry a friction signature (score t = {fs['t']:.1f}, "
+                         f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
+                         "has friction; refit with --free friction_secondary (intervals "
+                         "reported are the robust ones)")
+    if split_half:
+        sh = _split_half(logs, free, values, fixed, max_iter, se_r)
+        diag["split_half"] = sh
+        if not sh["ok"]:
+            adequate = False
+            worst = max(sh["z"], key=sh["z"].get)
+            warns.append(f"the two halves of the data disagree on {worst} by "
+                         f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
+                         "run or the model misses a slow effect")
+    if fit.status != "Solve_Succeeded":
+        warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
+    diag["warnings"] = warns
+    cov = fit.cov_robust
+    sd = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))
+    R = np.hstack(fit.residuals)
+    ratio = {c: float(np.sqrt(np.mean(R[i] ** 2)) / SPEC_SIGMA[c])
+             for i, c in enumerate(CHANNELS)}
+    rms = {c: float(np.sqrt(np.mean(R[i] ** 2))) for i, c in enumerate(CHANNELS)}
+    files = [str(lg.path) if lg.path else "<memory>" for lg in logs]
+    hashes = {str(lg.path): _sha256(lg.path) for lg in logs
+              if lg.path is not None and Path(lg.path).exists()}
+    res = IdentificationResult(
+        names=tuple(free), estimates=est,
+        stderr={n: float(s) for n, s in zip(free, se_r, strict=True)}, ci95=ci_r,
+        correlation=corr, covariance=cov, residual_rms=rms, residual_ratio=ratio,
+        sigma=dict(fit.sigma), fixed=fixed, chi2_reduced=1.0, status=fit.status,
+        iterations=fit.iterations, direction=direction, files=files, hashes=hashes,
+        covariance_scaled=True, fit_time_s=time.perf_counter() - t0,
+        solver="levenberg-marquardt", backend="numpy", evaluations=fit.evaluations,
+        model="carbody", adequate=bool(adequate), diagnostics=diag, ci95_fisher=ci_f,
+        ci95_robust=ci_r, interval="robust",
+        nuisance={lg.name if lg.path else f"log{j}": fit.nuisance[j]
+                  for j, lg in enumerate(logs)})
+    res._residuals = fit.residuals  # for plots
+    return res
