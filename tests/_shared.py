@@ -1,15 +1,15 @@
-"""Where the project's shared/ data are: beside the repository, or ``$HLDESIGN_SHARED``."""
+"""Where the test data are.
+
+The example rig logs and their ``truth.json`` are vendored in ``tests/data/rig-logs``
+(copied from the project's ``shared/data/rig-logs``), so no test depends on a folder
+outside the repository.  ``SHARED`` is the project's shared/ folder (beside the
+repository, or ``$HLDESIGN_SHARED``) for the few tests that want other shared files.
+"""
 
 import os
 from pathlib import Path
 
-import pytest
-
+DATA = Path(__file__).resolve().parent / "data"
+LOGS = DATA / "rig-logs"
 SHARED = (Path(os.environ["HLDESIGN_SHARED"]) if os.environ.get("HLDESIGN_SHARED")
           else Path(__file__).resolve().parents[1].parent / "shared")
-LOGS = SHARED / "data" / "rig-logs"
-
-needs_logs = pytest.mark.skipif(
-    not (LOGS / "truth.json").exists(),
-    reason=f"shared rig logs not found at {LOGS} (set HLDESIGN_SHARED to the shared/ directory)",
-)

@@ -9,7 +9,10 @@ matplotlib.use("Agg")
 
 @pytest.fixture(scope="session")
 def shared_dir() -> Path:
-    """The project's shared/ folder (beside the repo, or $HLDESIGN_SHARED)."""
+    """The project's shared/ folder (beside the repo, or $HLDESIGN_SHARED).
+
+    Tests should prefer the vendored copies in ``tests/data`` (``_shared.LOGS``).
+    """
     if not SHARED.is_dir():
         pytest.skip(f"shared/ folder not found at {SHARED}")
     return SHARED

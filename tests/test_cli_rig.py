@@ -12,6 +12,8 @@ from hldesign.parameters import load_parameter_set
 from hldesign.parameters.scaling import ScaledProfile, scale_time_series
 from hldesign.rig.logs import read_rig_log, write_rig_log
 
+from _shared import LOGS
+
 
 def test_rig_scale_writes_the_reduced_set(tmp_path, capsys):
     out = tmp_path / "reduced.toml"
@@ -37,8 +39,8 @@ def test_rig_simulate_then_check(tmp_path, capsys):
     assert main(["rig", "simulate", "--out", str(log_path)]) == 2  # exists
 
 
-def test_rig_check_reports_a_stroke_violation(tmp_path, shared_dir, capsys):
-    log = read_rig_log(shared_dir / "data" / "rig-logs" / "example_vertical_1.csv")
+def test_rig_check_reports_a_stroke_violation(tmp_path, capsys):
+    log = read_rig_log(LOGS / "example_vertical_1.csv")
     # a platform motion of 12 mm amplitude: outside the +-5 mm workspace and the stroke
     log.zb1 = 0.012 * np.sin(2 * math.pi * 1.0 * log.t)
     bad = write_rig_log(log, tmp_path / "bad.csv")

@@ -1,10 +1,15 @@
-"""Tests of rig-parameter identification (hldesign.rig.identify) and its CLI."""
+"""Tests of rig-parameter identification with the hardware-in-the-loop model (``model="loop"``).
+
+The loop model reproduces the example generator exactly, so these tests check the
+estimator itself (gradients, coverage under its own assumptions, the two solvers).
+The default physical car-body model is tested in ``test_ident_carbody.py``.
+"""
 
 import json
 
 import numpy as np
 import pytest
-from _shared import LOGS, needs_logs
+from _shared import LOGS
 
 from hldesign.cli.main import main
 from hldesign.errors import HLDesignError, LogFormatError, ParameterError
@@ -27,7 +32,7 @@ def short_log():
 
 
 def test_synthetic_fit_recovers_truth(short_log):
-    res = identify([short_log])
+    res = identify([short_log], model="loop")
     assert res.success
     for n in res.names:
         lo, hi = res.ci95[n]
@@ -61,7 +66,7 @@ def test_coverage_over_fresh_noise():
     for seed in range(n_logs):
         log = synthetic_log(TRUE_V, "vertical", duration=1.2, seed=100 + seed,
                             irregularity_gain=0.06, feedback_noise=False)
-        res = identify([log], tol=1e-8)
+        res = identify([log], tol=1e-8, model="loop")
         for n in covered:
             lo, hi = res.ci95[n]
             covered[n] += lo < getattr(TRUE_V, n) < hi
@@ -85,26 +90,24 @@ def test_bad_requests_raise(short_log):
 def test_near_singular_request_raises(short_log):
     # all six: the mass/stiffness/gain scaling leaves the outputs unchanged
     with pytest.raises(IdentifiabilityError):
-        identify([short_log], free=CANONICAL_NAMES)
+        identify([short_log], free=CANONICAL_NAMES, model="loop")
 
 
-@needs_logs
 def test_lateral_example_logs_close_to_truth():
     logs = [read_rig_log(LOGS / "example_lateral_1.csv"),
             read_rig_log(LOGS / "example_lateral_2_delayed.csv")]
-    res = identify(logs)
+    res = identify(logs, model="loop")
     tr = _truth("lateral")
     for n in res.names:
         assert res.estimates[n] == pytest.approx(tr[n], rel=5e-3)
 
 
-@needs_logs
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["example_vertical_1", "example_vertical_2_delayed",
                                   "example_lateral_1", "example_lateral_2_delayed"])
 def test_example_logs_within_ci(name):
     log = read_rig_log(LOGS / f"{name}.csv")
-    res = identify([log])
+    res = identify([log], model="loop")
     tr = _truth(log.direction)
     for n in res.names:
         lo, hi = res.ci95[n]
@@ -114,7 +117,7 @@ def test_example_logs_within_ci(name):
 def test_cli_end_to_end(tmp_path, short_log, capsys):
     p = write_rig_log(short_log, tmp_path / "run.csv")
     out = tmp_path / "fit.json"
-    assert main(["identify", str(p), "--free", "c_secondary,k_secondary",
+    assert main(["identify", str(p), "--model", "loop", "--free", "c_secondary,k_secondary",
                  "--fix", "loadcell_gain=1.0", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "c_secondary" in text and "95 % CI" in text
@@ -142,8 +145,8 @@ def test_ipopt_and_gauss_newton_agree(short_log):
     damped Gauss–Newton on hand-written sensitivity recursions: estimates and
     covariance agree to ~1e-6 relative.
     """
-    a = identify([short_log], solver="ipopt")
-    b = identify([short_log], solver="gauss-newton")
+    a = identify([short_log], solver="ipopt", model="loop")
+    b = identify([short_log], solver="gauss-newton", model="loop")
     assert a.solver == "ipopt" and b.solver == "gauss-newton"
     assert a.backend in ("compiled-c", "casadi-vm") and b.backend == "numpy"
     for n in a.names:
@@ -156,14 +159,14 @@ def test_ipopt_and_gauss_newton_agree(short_log):
     assert d["name"] == "ipopt" and d["status"] == a.status and d["iterations"] == a.iterations
     assert b.to_dict()["solver"]["name"] == "gauss-newton"
     with pytest.raises(ParameterError, match="unknown solver"):
-        identify([short_log], solver="lbfgs")
+        identify([short_log], solver="lbfgs", model="loop")
 
 
 def test_ipopt_virtual_machine_matches_compiled(short_log):
     """The uncompiled CasADi path gives the compiled path's estimates (two logs)."""
     other = synthetic_log(TRUE_V, "vertical", duration=0.7, seed=12, irregularity_gain=0.06)
-    a = identify([short_log, other], compile=False)
+    a = identify([short_log, other], compile=False, model="loop")
     assert a.backend == "casadi-vm"
-    b = identify([short_log, other], solver="gauss-newton")
+    b = identify([short_log, other], solver="gauss-newton", model="loop")
     for n in a.names:
         assert a.estimates[n] == pytest.approx(b.estimates[n], rel=1e-6)

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from _shared import LOGS, needs_logs
+from _shared import LOGS
 
 from hldesign.errors import ParameterError
 from hldesign.rig.hil import (
@@ -107,7 +107,6 @@ def test_casadi_simulator_matches_loop_and_is_differentiable():
     assert g[3] == pytest.approx((f[0] - f[1]) / (2 * e), rel=1e-5)
 
 
-@needs_logs
 @pytest.mark.parametrize("name", ["example_vertical_1", "example_vertical_2_delayed",
                                   "example_lateral_1", "example_lateral_2_delayed"])
 def test_model_reproduces_example_logs(name):

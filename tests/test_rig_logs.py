@@ -3,7 +3,7 @@
 
 import numpy as np
 import pytest
-from _shared import LOGS, needs_logs
+from _shared import LOGS
 
 from hldesign.errors import LogFormatError, OutputExistsError
 from hldesign.rig.logs import COLUMNS, RigLog, read_rig_log, write_rig_log
@@ -29,7 +29,6 @@ def _write(tmp_path, text, name="log.csv"):
     return p
 
 
-@needs_logs
 @pytest.mark.parametrize("name", sorted(p.name for p in LOGS.glob("*.csv")) or ["none"])
 def test_example_logs_read(name):
     log = read_rig_log(LOGS / name)

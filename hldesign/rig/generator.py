@@ -133,6 +133,8 @@ def _platform_ss(sections) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         Bn = np.zeros((n0 + n1, 1))
         if n0 == 0:
             Bn[:, :] = Bs
+        else:
+            Bn[:n0] = B  # the command enters the first section only
         Cn = np.zeros((1, n0 + n1))
         Cn[:, n0:] = Cs
         A, B, C = An, Bn, Cn

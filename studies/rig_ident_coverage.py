@@ -1,0 +1,127 @@
+"""Coverage study of ``hldesign identify`` on logs of the independent rig generator.
+
+Draws ``--logs`` rigs at random over the acceptance ranges of issue 12
+(platform 10-40 Hz, damping 0.4-1.0, load-cell and command delays 0-3 ms,
+fed-back force noise 9.8-50 mN, half of the logs decimated 2x from a 1 kHz
+controller, true k, c and gain drawn around the design values), simulates one
+10 s log each with :mod:`hldesign.rig.generator`, identifies it with the
+default model and prints per-log errors and a summary table: largest error
+and the fraction of logs whose reported (robust) and Fisher 95 % intervals
+contain the truth.
+
+Run:  python studies/rig_ident_coverage.py --logs 40 [--workers 2] [--lateral]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from hldesign.execution import make_executor
+from hldesign.rig.generator import RigTruth, generate_log
+from hldesign.rig.identify import identify
+from hldesign.rig.parameters import RigParameters
+
+PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")
+#: Accuracy limits of the acceptance [relative].
+LIMITS = {"c_secondary": 0.05, "k_secondary": 0.02, "loadcell_gain": 0.02}
+
+
+def draw_case(i: int, direction: str = "vertical", friction: float = 0.0) -> dict:
+    """Random rig ``i`` (reproducible: seeded by ``i``)."""
+    rng = np.random.default_rng(1000 + i)
+    d = RigParameters.design(direction)
+    k = d.k_secondary * rng.uniform(0.8, 1.2)
+    zeta_sec = rng.uniform(0.15, 0.5)  # secondary damping ratio of the bounce mode
+    c = zeta_sec * math.sqrt(2 * k * d.m_carbody)
+    return {
+        "seed": i, "direction": direction,
+        "k_secondary": k, "c_secondary": c, "loadcell_gain": rng.uniform(0.95, 1.05),
+        "platform": [[rng.uniform(10, 40), rng.uniform(0.4, 1.0)]],
+        "force_delay": rng.uniform(0, 3e-3), "command_delay": rng.uniform(0, 3e-3),
+        "noise_F": rng.uniform(9.8e-3, 50e-3), "decimation": int(1 + (i % 2)),
+        "friction": friction,
+    }
+
+
+def run_case(case: dict) -> dict:
+    """Generate the log of ``case``, identify it, return errors and interval checks."""
+    d = RigParameters.design(case["direction"])
+    truth = RigTruth(
+        m_carbody=d.m_carbody, m_bogie=d.m_bogie, k_primary=d.k_primary,
+        k_secondary=case["k_secondary"], c_secondary=case["c_secondary"],
+        loadcell_gain=case["loadcell_gain"],
+        platform=tuple(tuple(s) for s in case["platform"]),
+        force_delay=case["force_delay"], command_delay=case["command_delay"],
+        decimation=case["decimation"], friction=case["friction"],
+        noise={"zb": 1e-6, "F": case["noise_F"], "ac": 2e-3})
+    log = generate_log(truth, case["direction"], duration=10.0, seed=case["seed"])
+    t0 = time.perf_counter()
+    res = identify([log])
+    dt = time.perf_counter() - t0
+    out = {"case": case, "time_s": dt, "adequate": res.adequate, "params": {}}
+    for n in PARAMS:
+        tv = getattr(truth, n)
+        lo, hi = res.ci95[n]
+        flo, fhi = res.ci95_fisher[n]
+        out["params"][n] = {"truth": tv, "estimate": res.estimates[n],
+                            "rel_error": (res.estimates[n] - tv) / tv,
+                            "z": (res.estimates[n] - tv) / res.stderr[n],
+                            "covered": bool(lo <= tv <= hi),
+                            "covered_fisher": bool(flo <= tv <= fhi)}
+    return out
+
+
+def summarise(results: list[dict]) -> str:
+    """Table of the study."""
+    lines = [f"{len(results)} logs, 10 s each; reported = robust (Newey-West) intervals",
+             f"{'parameter':<15}{'max |err| %':>12}{'rms err %':>11}{'within limit':>14}"
+             f"{'covered':>10}{'covered Fisher':>16}"]
+    for n in PARAMS:
+        e = np.array([r["params"][n]["rel_error"] for r in results])
+        ok = np.sum(np.abs(e) <= LIMITS[n])
+        cov = sum(r["params"][n]["covered"] for r in results)
+        covf = sum(r["params"][n]["covered_fisher"] for r in results)
+        lines.append(f"{n:<15}{100 * np.max(np.abs(e)):>12.3f}{100 * np.sqrt(np.mean(e**2)):>11.3f}"
+                     f"{ok:>8d}/{len(results):<5d}{cov:>5d}/{len(results):<4d}"
+                     f"{covf:>10d}/{len(results):<4d}")
+    t = np.array([r["time_s"] for r in results])
+    ad = sum(bool(r["adequate"]) for r in results)
+    lines.append(f"flagged adequate: {ad}/{len(results)};  fit time per log: median "
+                 f"{np.median(t):.1f} s, max {np.max(t):.1f} s")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--logs", type=int, default=40)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--lateral", action="store_true", help="lateral logs instead")
+    ap.add_argument("--friction", type=float, default=0.0, help="secondary friction [N]")
+    ap.add_argument("--json", help="write every result to this JSON file")
+    args = ap.parse_args(argv)
+    cases = [draw_case(i, "lateral" if args.lateral else "vertical", args.friction)
+             for i in range(args.logs)]
+    ex = make_executor("serial" if args.workers <= 1 else "processes", workers=args.workers)
+    results = []
+    for r in ex.map(run_case, cases):
+        results.append(r)
+        p = r["params"]
+        print(f"log {r['case']['seed']:3d}: " + "  ".join(
+            f"{n.split('_')[0]} {100 * p[n]['rel_error']:+.2f}% z={p[n]['z']:+.1f}"
+            for n in PARAMS) + f"  adequate={r['adequate']}  {r['time_s']:.1f}s",
+            file=sys.stderr)
+    print(summarise(results))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(results, fh, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
