@@ -5,14 +5,13 @@ import math
 
 import numpy as np
 import pytest
+from _shared import LOGS
 
 from hldesign.cli.main import main
 from hldesign.irregularity import SineProfile
 from hldesign.parameters import load_parameter_set
 from hldesign.parameters.scaling import ScaledProfile, scale_time_series
 from hldesign.rig.logs import read_rig_log, write_rig_log
-
-from _shared import LOGS
 
 
 def test_rig_scale_writes_the_reduced_set(tmp_path, capsys):

@@ -66,6 +66,7 @@ class CarBodyFit:
     jacobian_rank_ok: bool
     fisher: np.ndarray
     friction_score: dict | None = None
+    input_sensitivity: np.ndarray | None = None
 
 
 class _Problem:
@@ -78,6 +79,7 @@ class _Problem:
         self.length = length
         self.inputs = []
         self.motion = []
+        self.raw = []
         self.meas = []
         self.smoothing = []
         self.lin_scale = []
@@ -87,6 +89,7 @@ class _Problem:
             inp = CarBodyInput(s1.z, s1.v, s2.z, s2.v, lg.dt, a)
             self.inputs.append(inp)
             self.motion.append((s1, s2))
+            self.raw.append((np.asarray(lg.zb1, float), np.asarray(lg.zb2, float)))
             self.meas.append(np.vstack([lg.F1, lg.F2, lg.ac]))
             self.smoothing.append({c: {"sigma_meas": s.sigma_meas, "sigma_z": s.sigma_z,
                                        "sigma_v": s.sigma_v}
@@ -337,6 +340,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai
     nf = problem.nf
+    shift = input_sensitivity(problem, q, w, J, Ai)
     fscore = None if "friction_secondary" in free else friction_score(problem, q, w, J, r, lags)
     D = np.diag(problem.theta0)
     est = q[:nf] * problem.theta0
@@ -351,8 +355,46 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
         iterations=total_it, evaluations=problem.evaluations, hac_lags=lags,
         smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
-        friction_score=fscore,
+        friction_score=fscore, input_sensitivity=shift,
         fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
+
+
+#: Factor on the smoother's q/r for the alternative input reconstruction.
+ALT_SMOOTHING = 1e3
+
+
+def input_sensitivity(problem: _Problem, q, w, J, Ai) -> np.ndarray:
+    """Change of the physical estimates when the platform motion is smoothed less.
+
+    The smoothed platform motion is a modelling choice (the white-jerk prior);
+    its error is what remains of the errors in variables, and a platform whose
+    motion is not that smooth (a stiff servo, zero-order-hold command steps)
+    biases the estimates.  This is the one-Gauss–Newton-step change of the
+    estimates ``-A^-1 J^T r_alt`` when every platform signal is re-smoothed with
+    ``ALT_SMOOTHING`` times the fitted ``q / r`` (about 3x the bandwidth);
+    :mod:`hldesign.rig.identify_physical` adds it to the robust variance as a
+    systematic term.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shift of the free physical parameters (SI units, fit order).
+    """
+    saved = problem.inputs
+    alt = []
+    for j, inp in enumerate(saved):
+        s1, s2 = problem.motion[j]
+        z1, z2 = problem.raw[j]
+        a1 = smooth_motion(z1, inp.dt, lam=s1.ratio * ALT_SMOOTHING)
+        a2 = smooth_motion(z2, inp.dt, lam=s2.ratio * ALT_SMOOTHING)
+        alt.append(CarBodyInput(a1.z, a1.v, a2.z, a2.v, inp.dt, problem.a))
+    try:
+        problem.inputs = alt
+        r_alt, _ = problem.residual_jacobian(q, w, jac=False)
+    finally:
+        problem.inputs = saved
+    dq = -Ai @ (J.T @ r_alt)
+    return dq[:problem.nf] * problem.theta0
 
 
 def friction_score(problem: _Problem, q, w, J, r, lags: int) -> dict:

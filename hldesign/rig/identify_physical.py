@@ -9,10 +9,12 @@ default: :func:`hldesign.rig.carbody_fit.fit_carbody` on all logs, then
   sensor noise) and a split-half check (the estimates from the first and the
   second half of every log must agree within 3.5 combined robust standard
   errors);
-* intervals: the Fisher and the Newey–West (HAC) ones are both returned; the
-  reported ``ci95`` is the robust one (the smoothing error of the platform
-  motion colours the residuals by construction, so Fisher intervals are too
-  narrow even for a perfect model), never narrower than Fisher.
+* intervals: the Fisher and the robust ones are both returned; the reported
+  ``ci95`` is the robust one: the Newey–West (HAC) variance (never below
+  Fisher) plus the square of the input-reconstruction shift of
+  :func:`hldesign.rig.carbody_fit.input_sensitivity` (the smoothing error of
+  the platform motion colours the residuals by construction and biases the
+  estimates slightly, so Fisher intervals are too narrow even for a good model).
 """
 
 from __future__ import annotations
@@ -192,7 +194,9 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                                    "(near-singular information matrix); fix some of them")
     est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
     se_f = np.sqrt(np.diag(fit.cov_fisher))
-    se_r = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+    shift = (np.zeros(len(free)) if fit.input_sensitivity is None
+             else np.asarray(fit.input_sensitivity))
+    se_r = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)) + shift**2)
     ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
     ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
     fitted_values = dict(values, **est)
@@ -200,7 +204,8 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     diag = {"per_log": per_log, "hac_lags": fit.hac_lags,
             "platform_smoothing": [dict(log=lg.name, **s) for lg, s in
                                    zip(logs, fit.smoothing, strict=True)],
-            "colour_limit": COLOUR_LIMIT}
+            "colour_limit": COLOUR_LIMIT,
+            "input_sensitivity": dict(zip(free, map(float, shift), strict=True))}
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
     if fit.friction_score is not None:
         fs = dict(fit.friction_score, limit=FRICTION_T_LIMIT,

@@ -46,6 +46,8 @@ class SmoothedMotion:
         Steady-state posterior standard deviation of ``z`` [m] and ``v`` [m/s].
     jerk_intensity : float
         Estimated white-jerk intensity ``q / dt`` [m^2/s^5].
+    ratio : float
+        The ratio ``q / r`` used [1/s^5].
     """
 
     z: np.ndarray
@@ -55,6 +57,7 @@ class SmoothedMotion:
     sigma_z: float
     sigma_v: float
     jerk_intensity: float
+    ratio: float = 0.0
 
 
 def _model(dt: float, lam: float):
@@ -85,7 +88,8 @@ def _neg_loglik(loglam: float, y: np.ndarray, dt: float, skip: int) -> float:
     return n * math.log(r * S)
 
 
-def smooth_motion(y, dt: float, lam_bounds=(1e6, 1e18)) -> SmoothedMotion:
+def smooth_motion(y, dt: float, lam_bounds=(1e6, 1e18), lam: float | None = None,
+                  ) -> SmoothedMotion:
     """Smooth a noisy displacement reading and estimate its velocity.
 
     Parameters
@@ -96,6 +100,8 @@ def smooth_motion(y, dt: float, lam_bounds=(1e6, 1e18)) -> SmoothedMotion:
         Sample period [s].
     lam_bounds : (float, float)
         Search range of ``q / r`` [1/s^5].
+    lam : float, optional
+        Use this ``q / r`` instead of the maximum-likelihood one.
 
     Returns
     -------
@@ -103,10 +109,11 @@ def smooth_motion(y, dt: float, lam_bounds=(1e6, 1e18)) -> SmoothedMotion:
     """
     y = np.asarray(y, float)
     skip = min(50, y.size // 10)
-    res = minimize_scalar(_neg_loglik, bounds=tuple(math.log(b) for b in lam_bounds),
-                          args=(y, dt, skip), method="bounded",
-                          options={"xatol": 1e-3})
-    lam = math.exp(res.x)
+    if lam is None:
+        res = minimize_scalar(_neg_loglik, bounds=tuple(math.log(b) for b in lam_bounds),
+                              args=(y, dt, skip), method="bounded",
+                              options={"xatol": 1e-3})
+        lam = math.exp(res.x)
     A, C, Pp, S, K = _steady(dt, lam)
     # filter with the same steady-state gains, then RTS backwards (plain loops: 3 states)
     n = y.size
@@ -140,4 +147,4 @@ def smooth_motion(y, dt: float, lam_bounds=(1e6, 1e18)) -> SmoothedMotion:
     r = float(e[skip:] @ e[skip:]) / ((n - skip) * S)
     return SmoothedMotion(z=xs[0] + y0, v=xs[1], a=xs[2], sigma_meas=math.sqrt(r),
                           sigma_z=math.sqrt(r * Ps[0, 0]), sigma_v=math.sqrt(r * Ps[1, 1]),
-                          jerk_intensity=lam * r)
+                          jerk_intensity=lam * r, ratio=lam)
