@@ -74,3 +74,32 @@ def test_scaled_profile_and_time_follow_the_similarity_law():
     t, a = scale_time_series([0.0, 1.0], [2.0, 3.0], "m/s^2", phi)
     np.testing.assert_allclose(t, [0.0, math.sqrt(phi)])
     np.testing.assert_allclose(a, [2.0, 3.0])  # accelerations are identical
+
+
+def test_rig_check_refuses_non_physical_numbers(capsys):
+    log = str(LOGS / "example_vertical_1.csv")
+    for opt, val in (("--carbody-mass", "0"), ("--workspace", "-1"), ("--stroke", "nan"),
+                     ("--moving-mass", "-2")):
+        assert main(["rig", "check", log, opt, val]) == 2
+        err = capsys.readouterr().err
+        assert opt in err and "must be finite" in err and "Traceback" not in err
+
+
+def test_rig_simulate_never_writes_a_log_its_own_check_refuses(tmp_path, capsys):
+    out = tmp_path / "big.csv"
+    assert main(["rig", "simulate", "--irregularity-gain", "1e6", "--out", str(out)]) == 2
+    assert main(["rig", "simulate", "--irregularity-gain", "500", "--duration", "1",
+                 "--out", str(out)]) == 2
+    assert "not plausible at rig scale" in capsys.readouterr().err
+    assert not out.exists()
+    # what it does write passes `rig check`'s reader
+    assert main(["rig", "simulate", "--irregularity-gain", "1", "--duration", "1",
+                 "--out", str(out)]) == 0
+    read_rig_log(out)
+
+
+def test_rig_scale_refuses_an_absurd_factor(capsys):
+    for f in ("1e300", "0", "-0.1", "inf"):
+        assert main(["rig", "scale", "--factor", f]) == 2
+        err = capsys.readouterr().err
+        assert "--factor" in err and "Traceback" not in err

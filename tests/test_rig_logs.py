@@ -112,3 +112,11 @@ def test_malformed_logs_raise(tmp_path, case):
 def test_missing_file(tmp_path):
     with pytest.raises(LogFormatError, match="no such rig log"):
         read_rig_log(tmp_path / "nope.csv")
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    src = (LOGS / "example_lateral_1.csv").read_bytes()
+    p = tmp_path / "bom.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + src)
+    a, b = read_rig_log(p), read_rig_log(LOGS / "example_lateral_1.csv")
+    assert a.direction == b.direction and np.array_equal(a.as_array(), b.as_array())

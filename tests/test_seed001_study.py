@@ -40,27 +40,45 @@ def test_gain_from_table4(result):
         assert r["loadcell_gain_experiment"] < 1.0, d
 
 
-def test_damping_from_table4_follows_transmissibility(result):
-    """Below the car-body resonance damping lowers |zc/zb|, above it raises it.
+def _ac_over_zb(p: RigParameters, f: float, c: float) -> float:
+    """Independent reference: base-excited car body on two units, symmetric motion.
 
-    Vertical: 3.8 Hz is below sqrt(2k/m_c)/2pi, and the measured ac/zb exceeds the undamped
-    value, so no c >= 0 reproduces it.  Lateral: 5.4 Hz is above resonance and the measured
-    ratio exceeds the value at 1 % of k, so the matching damping is larger than 1 % of k.
+    ``m zc'' = -2 (k (zc - zb) + c (zc' - zb'))`` gives
+    ``|ac / zb| = w^2 |2 (k + i w c) / (2 (k + i w c) - m w^2)|``.
     """
-    for d, r in result.items():
-        p = RigParameters.design(d)
-        f_res = math.sqrt(2 * p.k_secondary / p.m_carbody) / (2 * math.pi)
-        f_exp = r["seed_table4"]["f_exp"]
-        measured = r["ratios_experiment"]["ac_over_zb"]
+    w = 2 * math.pi * f
+    K = 2 * (p.k_secondary + 1j * w * c)
+    return abs(w * w * K / (K - p.m_carbody * w * w))
+
+
+def test_damping_from_table4_follows_transmissibility(result):
+    """Below the car-body resonance damping lowers |ac/zb|, above it raises it.
+
+    Vertical: 3.8 Hz is below sqrt(2k/m_c)/2pi (8.0 Hz), and the measured ac/zb exceeds the
+    undamped value, so no c >= 0 reproduces it.  Lateral: 5.4 Hz is above resonance
+    (3.0 Hz) and the measured ratio exceeds the value at 1 % of k, so the matching damping
+    is larger than 1 % of k and reproduces the measured ratio.  Every branch is asserted
+    (the seed's numbers decide which one applies) against the analytic transmissibility.
+    """
+    v, lat = result["vertical"], result["lateral"]
+    pv, pl = RigParameters.design("vertical"), RigParameters.design("lateral")
+    for r, p in ((v, pv), (lat, pl)):
+        f = r["seed_table4"]["f_exp"]
         model = r["ac_over_zb_model_at_f_exp"]
-        if f_exp < f_res:
-            assert model["seed_guess_1pct"] < model["undamped"]
-            if measured > model["undamped"]:
-                assert r["c_secondary_experiment"] is None
-        else:
-            assert model["seed_guess_1pct"] > model["undamped"]
-            if measured > model["seed_guess_1pct"]:
-                assert r["c_secondary_experiment"] > 0.01 * p.k_secondary
+        assert model["undamped"] == pytest.approx(_ac_over_zb(p, f, 0.0), rel=1e-2)
+        assert model["seed_guess_1pct"] == pytest.approx(
+            _ac_over_zb(p, f, 0.01 * p.k_secondary), rel=1e-2)
+    f_v = v["seed_table4"]["f_exp"]
+    assert f_v < math.sqrt(2 * pv.k_secondary / pv.m_carbody) / (2 * math.pi)
+    assert v["ratios_experiment"]["ac_over_zb"] > _ac_over_zb(pv, f_v, 0.0)
+    assert v["c_secondary_experiment"] is None
+    f_l = lat["seed_table4"]["f_exp"]
+    assert f_l > math.sqrt(2 * pl.k_secondary / pl.m_carbody) / (2 * math.pi)
+    measured = lat["ratios_experiment"]["ac_over_zb"]
+    assert measured > _ac_over_zb(pl, f_l, 0.01 * pl.k_secondary)
+    c = lat["c_secondary_experiment"]
+    assert c > 0.01 * pl.k_secondary
+    assert _ac_over_zb(pl, f_l, c) == pytest.approx(measured, rel=2e-2)
 
 
 def test_fig11_vertical_direction(result):

@@ -3,25 +3,49 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from hldesign.cli.common import parse_assignments, refuse_existing_file
-from hldesign.errors import ParameterError
+from hldesign.errors import LogFormatError, ParameterError
 
-_G = 9.81
+#: Accepted range of the similarity factor phi = model / original [-]: beyond it the
+#: scaled masses (phi^3) and frequencies (phi^-0.5) leave every physical meaning
+#: (a 1e-4 model of a 30 m capsule is 3 mm long) and overflow double precision.
+FACTOR_RANGE = (1e-4, 1e4)
+#: Largest irregularity gain ``rig simulate`` accepts before it checks the log [-].
+MAX_IRREGULARITY_GAIN = 1e3
+
+
+def _positive(value, option: str, allow_zero: bool = False) -> float:
+    """A finite, positive (or non-negative) number, else a one-line ParameterError."""
+    ok = math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        what = "finite and >= 0" if allow_zero else "finite and > 0"
+        raise ParameterError(f"{option} {value!r}: must be {what}")
+    return float(value)
 
 
 def _scale(args) -> int:
     from hldesign.parameters import SCHEMA, load_parameter_set
     from hldesign.parameters.scaling import SCALE_EXPONENTS, scale_parameter_set
 
+    lo, hi = FACTOR_RANGE
+    if not (math.isfinite(args.factor) and lo <= args.factor <= hi):
+        raise ParameterError(f"--factor {args.factor!r}: the similarity factor must lie in "
+                             f"[{lo:g}, {hi:g}] (model / original length); masses scale by "
+                             "phi^3 and would be meaningless or overflow beyond it")
     if args.out:
         refuse_existing_file(Path(args.out), args.force)
     ps = load_parameter_set(args.parameters)
-    scaled = scale_parameter_set(ps, args.factor)
+    try:
+        scaled = scale_parameter_set(ps, args.factor)
+    except (OverflowError, ValueError) as exc:
+        raise ParameterError(f"--factor {args.factor:g}: scaling {ps.name} failed "
+                             f"({exc})") from None
     print(f"similarity scaling of {ps.name} by phi = {args.factor:g} "
           "(density and gravity kept; seed 001 eqs. 1-2)")
     print(f"{'parameter':<36} {'unit':<7} {'exp':>5} {'original':>13} {'scaled':>13}")
@@ -41,10 +65,14 @@ def _scale(args) -> int:
 def _simulate(args) -> int:
     from hldesign.rig.from_set import rig_parameters_from_set
     from hldesign.rig.hil import synthetic_log
-    from hldesign.rig.logs import write_rig_log
+    from hldesign.rig.logs import check_magnitudes, write_rig_log
 
     out = Path(args.out)
     refuse_existing_file(out, args.force)
+    gain = _positive(args.irregularity_gain, "--irregularity-gain", allow_zero=True)
+    if gain > MAX_IRREGULARITY_GAIN:
+        raise ParameterError(f"--irregularity-gain {gain:g}: at most "
+                             f"{MAX_IRREGULARITY_GAIN:g} (the rig's platform stroke is +-5 mm)")
     params = rig_parameters_from_set(args.parameters, args.direction,
                                      **parse_assignments(args.set, "--set"))
     if not args.duration > 0:
@@ -53,6 +81,11 @@ def _simulate(args) -> int:
                         irregularity_gain=args.irregularity_gain, delayed=args.delayed,
                         note=f"hldesign rig simulate, seed {args.seed}, params "
                              + json.dumps(params.canonical()))
+    try:  # a log this command writes must pass its own `rig check` / read_rig_log
+        check_magnitudes(log, what=str(out))
+    except LogFormatError as exc:
+        raise ParameterError(f"--irregularity-gain {gain:g} makes a log that is not "
+                             f"plausible at rig scale, not written: {exc}") from None
     write_rig_log(log, out, overwrite=args.force)
     print(f"wrote {out}: {log.n_samples} samples at {log.sample_rate_hz:g} Hz, "
           f"{args.direction}, seed {args.seed}")
@@ -63,6 +96,7 @@ def _simulate(args) -> int:
 
 def _check(args) -> int:
     from hldesign.rig.logs import read_rig_log
+    from hldesign.rig.parameters import gravity
     from hldesign.rig.stewart import (
         PlatformLimits,
         StewartGeometry,
@@ -70,13 +104,19 @@ def _check(args) -> int:
         following_error,
     )
 
+    for opt in ("workspace", "stroke", "continuous_force", "peak_force", "carbody_mass"):
+        _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
+    _positive(args.moving_mass, "--moving-mass", allow_zero=True)
+    if args.static_load is not None:
+        _positive(args.static_load, "--static-load", allow_zero=True)
     if args.json:
         refuse_existing_file(Path(args.json), args.force)
     log = read_rig_log(args.log)
     limits = PlatformLimits(workspace=args.workspace, stroke=args.stroke,
                             force_continuous=args.continuous_force, force_peak=args.peak_force)
     geometry = StewartGeometry()
-    static = args.static_load if args.static_load is not None else 0.5 * _G * args.carbody_mass
+    static = (args.static_load if args.static_load is not None
+              else 0.5 * gravity() * args.carbody_mass)
     axis = 2 if log.direction == "vertical" else 1
     reports = {}
     worst = 0
@@ -172,7 +212,8 @@ def register(subparsers) -> None:
     c.add_argument("--carbody-mass", type=float, default=10.0,
                    help="car-body mass whose half each platform carries [kg] (default: 10)")
     c.add_argument("--static-load", type=float, default=None,
-                   help="static vertical load on each platform [N] (default: g * mass / 2)")
+                   help="static vertical load on each platform [N] (default: g * mass / 2, "
+                   "g of the krri2021_reduced parameter set)")
     c.add_argument("--moving-mass", type=float, default=0.0,
                    help="moving mass of the platform top [kg] (default: 0)")
     c.add_argument("--following", action="store_true",

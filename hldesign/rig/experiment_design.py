@@ -66,7 +66,7 @@ from hldesign.rig.hil import (
 )
 from hldesign.rig.identify import DEFAULT_FREE
 from hldesign.rig.logs import RigLog
-from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
+from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters, gravity
 from hldesign.rig.stewart import (
     PlatformLimits,
     StewartGeometry,
@@ -89,10 +89,7 @@ __all__ = [
     "optimise_multisine",
     "noisy_log",
     "monte_carlo",
-    "G",
 ]
-
-G = 9.81
 
 
 # ----------------------------------------------------------------------------
@@ -260,7 +257,7 @@ def platform_reports(params: RigParameters, excitation: Excitation, direction: s
         Y = np.vstack([sim[c] for c in OUTPUTS])
     t = excitation.t
     axis = _axis(direction)
-    static = 0.5 * G * params.m_carbody if static_load is None else static_load
+    static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
     reports = []
     for k in range(2):
         zb, force = Y[k], Y[2 + k] / params.loadcell_gain  # true suspension force
@@ -431,7 +428,7 @@ def optimise_multisine(params: RigParameters, free=DEFAULT_FREE, criterion: str 
     Gm = np.einsum("kim,ljm->ijkl", D, D)  # (p, p, K, K): F_ij = a^T Gm[i, j] a
 
     axis = _axis(direction)
-    static = 0.5 * G * params.m_carbody if static_load is None else static_load
+    static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
     M = actuator_forces(geometry, np.zeros(6), np.eye(6))  # M[j] = leg forces per unit wrench j
     Jac0 = jacobian(geometry, np.zeros(6))
     leg_static = static * M[2]

@@ -25,6 +25,7 @@ __all__ = [
     "RigLog",
     "read_rig_log",
     "write_rig_log",
+    "check_magnitudes",
 ]
 
 #: The format identifier expected in the ``format`` metadata line.
@@ -163,7 +164,7 @@ def read_rig_log(path) -> RigLog:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is accepted
     except FileNotFoundError:
         raise _err(path, None, "no such rig log file") from None
     except IsADirectoryError:
@@ -302,6 +303,13 @@ def _is_float(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def check_magnitudes(log: RigLog, what: str = "log") -> None:
+    """Raise :class:`LogFormatError` if ``log`` would be refused by :func:`read_rig_log`
+    as having wrong units (the plausibility limits of the rig)."""
+    cols = {c: log.column(c) for c in COLUMNS}
+    _check_units(what, None, cols, log.scale)
 
 
 def _check_units(path, header_no, cols, scale) -> None:

@@ -1,31 +1,68 @@
 """Parameters of the reduced-scale (1/10) hardware-in-the-loop rig model.
 
 Canonical names follow ``shared/specs/rig-log-format.md``; design values are
-the reduced-scale column of seed 001 Table 1.  Self-contained for now (to be
-wired to :mod:`hldesign.parameters` ``krri2021_reduced`` later).
+the reduced-scale column of seed 001 Table 1, read from the parameter set
+``krri2021_reduced`` (:func:`design_values`), the one source of the rig's
+numbers (the dataclass defaults equal them; a test checks it).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
 from hldesign.errors import ParameterError
 
-__all__ = ["CANONICAL_NAMES", "RigParameters", "DESIGN_VALUES"]
+__all__ = ["CANONICAL_NAMES", "RigParameters", "DESIGN_SET", "design_values", "gravity"]
 
 #: Canonical parameter names a fit reports (spec "Canonical parameter names").
 CANONICAL_NAMES = (
     "m_carbody", "m_bogie", "k_secondary", "c_secondary", "k_primary", "loadcell_gain",
 )
 
-#: Seed 001 Table 1, reduced-scale column, per direction (SI units).
-DESIGN_VALUES = {
-    "vertical": {"m_carbody": 10.0, "m_bogie": 9.0, "k_secondary": 12500.0,
-                 "k_primary": 5340.0},
-    "lateral": {"m_carbody": 10.0, "m_bogie": 9.0, "k_secondary": 1740.0,
-                "k_primary": 5184.0},
-}
+#: Parameter set holding the rig's design values.
+DESIGN_SET = "krri2021_reduced"
+
+
+@functools.lru_cache(maxsize=4)
+def _design_set():
+    from hldesign.parameters import load_parameter_set
+
+    return load_parameter_set(DESIGN_SET)
+
+
+def design_values(direction: str) -> dict[str, float]:
+    """Design values of the rig in ``direction`` from :data:`DESIGN_SET` (SI units).
+
+    ``m_carbody`` = vehicle.carbody_mass [kg], ``m_bogie`` = vehicle.frame_mass
+    [kg], ``k_secondary`` = secondary.<direction>_stiffness [N/m], ``k_primary``
+    = primary.<direction>_stiffness [N/m], ``unit_offset`` =
+    vehicle.frame_half_spacing [m], ``carbody_length`` = vehicle.carbody_length [m].
+    """
+    if direction not in ("vertical", "lateral"):
+        raise ParameterError(
+            f"RigParameters.design: direction must be 'vertical' or 'lateral', "
+            f"got {direction!r}")
+    ps = _design_set()
+    return {"m_carbody": ps["vehicle.carbody_mass"], "m_bogie": ps["vehicle.frame_mass"],
+            "k_secondary": ps[f"secondary.{direction}_stiffness"],
+            "k_primary": ps[f"primary.{direction}_stiffness"],
+            "unit_offset": ps["vehicle.frame_half_spacing"],
+            "carbody_length": ps["vehicle.carbody_length"]}
+
+
+def gravity() -> float:
+    """Gravitational acceleration of :data:`DESIGN_SET` [m/s^2]."""
+    return float(_design_set()["environment.gravity"])
+
+
+def __getattr__(name):  # DESIGN_VALUES kept for old callers, now derived from the set
+    if name == "DESIGN_VALUES":
+        return {d: {k: v for k, v in design_values(d).items()
+                    if k in ("m_carbody", "m_bogie", "k_secondary", "k_primary")}
+                for d in ("vertical", "lateral")}
+    raise AttributeError(name)
 
 
 @dataclass(frozen=True)
@@ -94,7 +131,7 @@ class RigParameters:
 
     @classmethod
     def design(cls, direction: str = "vertical", **overrides) -> RigParameters:
-        """Seed 001 Table 1 reduced-scale values for ``direction``.
+        """Seed 001 Table 1 reduced-scale values for ``direction`` (from :data:`DESIGN_SET`).
 
         ``c_secondary`` defaults to the seed's guess, 1 % of ``k_secondary``
         (125 N s/m vertical, 17.4 N s/m lateral).
@@ -111,11 +148,7 @@ class RigParameters:
         ParameterError
             For an unknown direction or field, or an invalid value.
         """
-        if direction not in DESIGN_VALUES:
-            raise ParameterError(
-                f"RigParameters.design: direction must be 'vertical' or 'lateral', "
-                f"got {direction!r}")
-        values = dict(DESIGN_VALUES[direction])
+        values = design_values(direction)
         values["c_secondary"] = 0.01 * values["k_secondary"]
         values["loadcell_gain"] = 1.0
         base = cls(**values)
