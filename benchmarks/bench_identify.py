@@ -1,7 +1,11 @@
 """Time three-parameter fits of a 10 s, 1 kHz synthetic vertical rig log (goal < 10 s).
 
-Both solvers of :func:`hldesign.rig.identify.identify`: IPOPT on the CasADi
-residuals (default) and the numpy damped Gauss–Newton.  For IPOPT the first
+First the default physical car-body model (on a log of the independent generator,
+with and without the split-half check), printed with ``uptime`` and against a
+baseline measured in the same process (a numpy matrix product loop), so runs on
+a loaded machine can be compared.  Then the loop model's two solvers of
+:func:`hldesign.rig.identify.identify`: IPOPT on the CasADi residuals (default)
+and the numpy damped Gauss–Newton.  For IPOPT the first
 call generates and compiles the C code (into a fresh temporary cache
 directory here), the second reuses the loaded library (same process), the
 third reloads it from the disk cache (as a new process would).
@@ -25,8 +29,37 @@ def _fit(log, label, **kw):
     return res
 
 
+def _baseline() -> float:
+    """Seconds of a fixed numpy workload (to compare runs under different load)."""
+    import numpy as np
+
+    a = np.random.default_rng(0).normal(size=(200, 200))
+    t0 = time.perf_counter()
+    for _ in range(200):
+        a = np.tanh(a @ a / 200.0)
+    return time.perf_counter() - t0
+
+
+def carbody() -> None:
+    """Default model on a generator log: full (split halves) and --no-split-half."""
+    import subprocess
+
+    from hldesign.rig.generator import RigTruth, generate_log
+
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+    print(f"baseline workload: {_baseline():.2f} s")
+    log = generate_log(RigTruth(platform=((30.0, 0.6),), force_delay=2e-3), "vertical",
+                       duration=10.0, seed=1)
+    log = generate_log(RigTruth(platform=((30.0, 0.6),), force_delay=2e-3), "vertical",
+                       duration=10.0, seed=1)  # second call: numba compiled
+    _fit(log, "carbody (default, with split halves)")
+    _fit(log, "carbody, split_half=False", split_half=False)
+    print(f"baseline workload: {_baseline():.2f} s")
+
+
 def main() -> None:
     """Generate the log, fit c_secondary, k_secondary, loadcell_gain, print the timings."""
+    carbody()
     truth = RigParameters.design("vertical", c_secondary=200.0)
     t0 = time.perf_counter()
     log = synthetic_log(truth, "vertical", duration=10.0, seed=1, irregularity_gain=0.06)
@@ -38,18 +71,18 @@ def main() -> None:
         os.environ["HLDESIGN_CACHE"] = cache
         try:
             ident._CHUNK_FUNCS.clear()
-            _fit(log, "ipopt, 1st call (codegen + gcc compile)")
-            res = _fit(log, "ipopt, 2nd call (library loaded)")
+            _fit(log, "ipopt, 1st call (codegen + gcc compile)", model="loop")
+            res = _fit(log, "ipopt, 2nd call (library loaded)", model="loop")
             ident._CHUNK_FUNCS.clear()
-            _fit(log, "ipopt, 3rd call (from disk cache)")
+            _fit(log, "ipopt, 3rd call (from disk cache)", model="loop")
         finally:
             if old is None:
                 os.environ.pop("HLDESIGN_CACHE", None)
             else:
                 os.environ["HLDESIGN_CACHE"] = old
-    _fit(log, "ipopt, CasADi virtual machine", compile=False)
-    _fit(log, "gauss-newton (numpy), 1st call", solver="gauss-newton")
-    gn = _fit(log, "gauss-newton (numpy), 2nd call", solver="gauss-newton")
+    _fit(log, "ipopt, CasADi virtual machine", compile=False, model="loop")
+    _fit(log, "gauss-newton (numpy), 1st call", solver="gauss-newton", model="loop")
+    gn = _fit(log, "gauss-newton (numpy), 2nd call", solver="gauss-newton", model="loop")
     print("goal: < 10 s")
     for n in res.names:
         print(f"  {n:<14} ipopt {res.estimates[n]:.8g} +- {res.stderr[n]:.3g}   "
