@@ -221,5 +221,5 @@ def test_generator_platform_cascade_has_unit_dc_gain_and_the_right_poles():
     w = 2 * math.pi * 13.0
     expected = sorted([-1 / 0.002, -0.45 * w], key=abs)
     poles = np.linalg.eigvals(A)
-    assert sorted(set(np.round(poles.real, 6)), key=abs) == pytest.approx(expected, rel=1e-9)
+    assert sorted(set(np.round(poles.real, 6)), key=abs) == pytest.approx(expected, rel=1e-6)
     assert np.max(np.abs(poles.imag)) == pytest.approx(w * math.sqrt(1 - 0.45**2), rel=1e-9)

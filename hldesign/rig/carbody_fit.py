@@ -72,7 +72,7 @@ class CarBodyFit:
 class _Problem:
     """Residuals and Jacobian of all logs for a parameter vector ``q`` (scaled)."""
 
-    def __init__(self, logs, free, values: dict, a: float, length: float):
+    def __init__(self, logs, free, values: dict, a: float, length: float, motion=None):
         self.free = tuple(free)
         self.values = dict(values)
         self.a = a
@@ -83,9 +83,12 @@ class _Problem:
         self.meas = []
         self.smoothing = []
         self.lin_scale = []
-        for lg in logs:
-            s1 = smooth_motion(lg.zb1, lg.dt)
-            s2 = smooth_motion(lg.zb2, lg.dt)
+        for j, lg in enumerate(logs):
+            if motion is not None:
+                s1, s2 = motion[j]
+            else:
+                s1 = smooth_motion(lg.zb1, lg.dt)
+                s2 = smooth_motion(lg.zb2, lg.dt)
             inp = CarBodyInput(s1.z, s1.v, s2.z, s2.v, lg.dt, a)
             self.inputs.append(inp)
             self.motion.append((s1, s2))
@@ -277,7 +280,8 @@ def _hac_lags(residuals: list) -> int:
 
 def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: float,
                 max_iter: int = 50, tol: float = 1e-10, sigma0: dict | None = None,
-                reweight_rounds: int = 4) -> CarBodyFit:
+                reweight_rounds: int = 4, motion=None,
+                sensitivity: bool = True) -> CarBodyFit:
     """Fit the car-body model to ``logs`` (see the module docstring).
 
     Parameters
@@ -298,6 +302,10 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         Initial channel weights ``F1, F2`` [N], ``ac`` [m/s^2].
     reweight_rounds : int
         Rounds of re-estimating the channel standard deviations.
+    motion : list of (SmoothedMotion, SmoothedMotion), optional
+        Precomputed smoothed platform motion per log (e.g. slices of a longer log's).
+    sensitivity : bool
+        Compute the input-reconstruction sensitivity (:func:`input_sensitivity`).
 
     Returns
     -------
@@ -312,7 +320,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     values.setdefault("friction_secondary", 0.0)
     if "friction_secondary" in free and values["friction_secondary"] <= 0:
         values["friction_secondary"] = _DEFAULT_FRICTION
-    problem = _Problem(logs, free, values, unit_offset, carbody_length)
+    problem = _Problem(logs, free, values, unit_offset, carbody_length, motion)
     sig = dict({"F1": 9.8e-3, "F2": 9.8e-3, "ac": 2e-3}, **(sigma0 or {}))
     w = np.array([1.0 / sig[c] for c in CHANNELS])
     q = np.zeros(problem.np)
@@ -340,7 +348,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai
     nf = problem.nf
-    shift = input_sensitivity(problem, q, w, J, Ai)
+    shift = input_sensitivity(problem, q, w, J, Ai) if sensitivity else None
     fscore = None if "friction_secondary" in free else friction_score(problem, q, w, J, r, lags)
     D = np.diag(problem.theta0)
     est = q[:nf] * problem.theta0
@@ -349,7 +357,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         lin = q[nf + 7 * j: nf + 7 * (j + 1)] * problem.lin_scale[j]
         nuis.append({"initial_state": lin[:4].tolist(),
                      "offsets": {c: float(lin[4 + i]) for i, c in enumerate(CHANNELS)}})
-    return CarBodyFit(
+    fit = CarBodyFit(
         names=problem.free, estimates=est, cov_fisher=D @ Ai[:nf, :nf] @ D,
         cov_robust=D @ cov_r[:nf, :nf] @ D, residuals=res,
         sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
@@ -357,6 +365,8 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
         friction_score=fscore, input_sensitivity=shift,
         fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
+    fit.motion = problem.motion
+    return fit
 
 
 #: Factor on the smoother's q/r for the alternative input reconstruction.

@@ -105,13 +105,20 @@ def _adequacy(fit, logs, values):
     return per_log, warnings
 
 
-def _split_half(logs, free, values, geometry, max_iter, full_se):
+def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
     """Fit the first and second halves of every log; compare the estimates."""
+    from hldesign.rig.smoother import slice_motion
+
     halves = []
     for part in (0, 1):
         sub = [split_log(lg, part) for lg in logs]
+        mot = []
+        for lg, (m1, m2) in zip(logs, motion, strict=True):
+            n = lg.n_samples
+            a, b = n * part // 2, n * (part + 1) // 2
+            mot.append((slice_motion(m1, a, b), slice_motion(m2, a, b)))
         f = fit_carbody(sub, free, values, geometry.unit_offset, geometry.carbody_length,
-                        max_iter=max_iter)
+                        max_iter=max_iter, motion=mot, sensitivity=False)
         halves.append(f)
     a, b = halves
     se = np.sqrt(np.maximum(np.diag(a.cov_robust), np.diag(a.cov_fisher))
@@ -218,7 +225,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          "has friction; refit with --free friction_secondary (intervals "
                          "reported are the robust ones)")
     if split_half:
-        sh = _split_half(logs, free, values, fixed, max_iter, se_r)
+        sh = _split_half(logs, free, values, fixed, max_iter, se_r, fit.motion)
         diag["split_half"] = sh
         if not sh["ok"]:
             adequate = False

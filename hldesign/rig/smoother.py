@@ -29,7 +29,7 @@ from scipy.linalg import solve_discrete_are
 from scipy.optimize import minimize_scalar
 from scipy.signal import lfilter, ss2tf
 
-__all__ = ["SmoothedMotion", "smooth_motion"]
+__all__ = ["SmoothedMotion", "smooth_motion", "slice_motion"]
 
 
 @dataclass
@@ -58,6 +58,13 @@ class SmoothedMotion:
     sigma_v: float
     jerk_intensity: float
     ratio: float = 0.0
+
+
+def slice_motion(m: SmoothedMotion, a: int, b: int) -> SmoothedMotion:
+    """Samples ``a:b`` of a smoothed motion (same noise levels)."""
+    return SmoothedMotion(z=m.z[a:b], v=m.v[a:b], a=m.a[a:b], sigma_meas=m.sigma_meas,
+                          sigma_z=m.sigma_z, sigma_v=m.sigma_v,
+                          jerk_intensity=m.jerk_intensity, ratio=m.ratio)
 
 
 def _model(dt: float, lam: float):
