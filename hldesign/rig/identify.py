@@ -677,8 +677,6 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     SolverError
         The solver did not converge.
     """
-    import time
-
     if model not in MODELS:
         raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
     if model == "carbody":
@@ -689,13 +687,12 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
                                  "car-body model uses 'levenberg-marquardt'")
         return identify_carbody(logs, free=free, fixed=fixed, initial=initial,
                                 max_iter=max_iter, split_half=split_half)
-    solver = solver or "ipopt"
-    t_start = time.perf_counter()
-    direction, free = _check_request(logs, free)
-    extra = [n for n in free if n in EXTRA_NAMES]
-    if extra:
-        raise ParameterError(f"identify: {extra} only in the car-body model (model='carbody')")
-    fixed = fixed or RigParameters.design(direction)
+    return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
+                          solver or "ipopt", compile)
+
+
+def _check_loop_logs(logs, fixed: RigParameters) -> None:
+    """The loop model needs every controller sample at the controller period."""
     for log in logs:
         rate = log.metadata.get("controller_rate_hz") if log.metadata else None
         if rate is not None and not math.isclose(float(rate), log.sample_rate_hz,
@@ -708,6 +705,20 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
             raise ParameterError(
                 f"identify: {log.name}: sample period {log.dt} s differs from the controller "
                 f"period {fixed.controller_period} s the model assumes")
+
+
+def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
+                   solver, compile) -> IdentificationResult:
+    """:func:`identify` with ``model="loop"`` (output error of the whole HIL loop)."""
+    import time
+
+    t_start = time.perf_counter()
+    direction, free = _check_request(logs, free)
+    extra = [n for n in free if n in EXTRA_NAMES]
+    if extra:
+        raise ParameterError(f"identify: {extra} only in the car-body model (model='carbody')")
+    fixed = fixed or RigParameters.design(direction)
+    _check_loop_logs(logs, fixed)
     sig = dict(NOISE_SIGMA, **(sigma or {}))
     for c in OUTPUTS:
         if not (sig[c] > 0 and math.isfinite(sig[c])):
