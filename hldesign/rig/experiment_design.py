@@ -600,7 +600,10 @@ def noisy_log(params: RigParameters, excitation: Excitation, seed: int,
 def monte_carlo(params: RigParameters, excitation: Excitation, n_runs: int = 20,
                 free=DEFAULT_FREE, seed: int = 0, direction: str = "vertical",
                 solver: str = "gauss-newton", initial_offset: float = 0.02) -> np.ndarray:
-    """Fit ``n_runs`` fresh-noise logs of ``excitation`` with :func:`identify`.
+    """Fit ``n_runs`` fresh-noise logs of ``excitation`` with :func:`identify` (loop model).
+
+    The Fisher information of this module is that of the loop model of
+    :mod:`hldesign.rig.hil`, so the fits use ``model="loop"``.
 
     Each fit starts ``initial_offset`` (relative) away from the truth.  Returns
     the estimates, shape ``(n_runs, len(free))``; their spread is to be compared
@@ -616,6 +619,7 @@ def monte_carlo(params: RigParameters, excitation: Excitation, n_runs: int = 20,
     for r in range(n_runs):
         log = noisy_log(params, excitation, seed + r, direction)
         init = {nm: getattr(params, nm) * (1 + initial_offset) for nm in free}
-        res = identify([log], free=free, fixed=params, initial=init, solver=solver)
+        res = identify([log], free=free, fixed=params, initial=init, solver=solver,
+                       model="loop")
         est[r] = [res.estimates[nm] for nm in free]
     return est

@@ -183,6 +183,8 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     values = {n: getattr(fixed, n) for n in ("m_carbody", "k_secondary", "c_secondary",
                                              "loadcell_gain")}
     values["friction_secondary"] = 0.0
+    if isinstance(initial, RigParameters):
+        initial = {n: initial.canonical()[n] for n in free if n in initial.canonical()}
     for n, v in dict(initial or {}).items():
         if n not in values:
             raise ParameterError(f"identify: unknown parameter name in initial: {n!r}")
