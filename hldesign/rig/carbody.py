@@ -236,7 +236,13 @@ def _friction_kernel():
     """Compiled (numba) RK4 of the car body with smooth Coulomb friction."""
     if _FRICTION_KERNEL:
         return _FRICTION_KERNEL[0]
-    import numba
+    try:
+        import numba
+    except ImportError:
+        from hldesign.errors import ParameterError
+
+        raise ParameterError("friction_secondary needs numba (pip install numba; it is in "
+                             "the 'test' and 'bench' extras)") from None
 
     @numba.njit(cache=False)
     def forces(x, zu, vu, a, k, c, fr, v0, out):
