@@ -223,3 +223,14 @@ def test_generator_platform_cascade_has_unit_dc_gain_and_the_right_poles():
     poles = np.linalg.eigvals(A)
     assert sorted(set(np.round(poles.real, 6)), key=abs) == pytest.approx(expected, rel=1e-6)
     assert np.max(np.abs(poles.imag)) == pytest.approx(w * math.sqrt(1 - 0.45**2), rel=1e-9)
+
+
+@pytest.mark.parametrize("friction", [0.05, 0.2])
+def test_secondary_friction_is_flagged(friction):
+    """Smooth Coulomb friction (v0 0.1 mm/s) in both units, absent from the default model:
+    the fit must not pass as adequate (friction score test, residual colour, or an
+    incredible bounce damping ratio), and the warning names friction."""
+    log = generate_log(RigTruth(friction=friction), "vertical", duration=5.0, seed=8)
+    res = identify([log], split_half=False)
+    assert res.adequate is False
+    assert any("friction" in w for w in res.diagnostics["warnings"])

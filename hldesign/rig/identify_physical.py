@@ -37,6 +37,8 @@ __all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
 COLOUR_LIMIT = 1.5
 #: Largest accepted split-half discrepancy [combined robust standard errors].
 SPLIT_LIMIT = 3.5
+#: Largest credible bounce damping ratio ``c / sqrt(2 k m_carbody)`` of the secondary [-].
+ZETA_LIMIT = 1.0
 #: Largest accepted |t| of the friction score test.
 FRICTION_T_LIMIT = 4.0
 #: Car-body band of the colour test [Hz].
@@ -226,6 +228,15 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
                          "has friction; refit with --free friction_secondary (intervals "
                          "reported are the robust ones)")
+    zeta = fitted_values["c_secondary"] / math.sqrt(
+        2 * fitted_values["k_secondary"] * fitted_values["m_carbody"])
+    diag["bounce_damping_ratio"] = {"value": zeta, "limit": ZETA_LIMIT,
+                                    "ok": bool(zeta <= ZETA_LIMIT)}
+    if zeta > ZETA_LIMIT:
+        adequate = False
+        warns.append(f"fitted bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g} is not "
+                     "credible for a rubber-spring secondary: friction (or another "
+                     "nonlinearity) absorbed into c_secondary? try --free friction_secondary")
     if split_half:
         sh = _split_half(logs, free, values, fixed, max_iter, se_r, fit.motion)
         diag["split_half"] = sh
