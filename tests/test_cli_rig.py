@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from _shared import LOGS
 
 from hldesign.cli.main import main
 from hldesign.irregularity import SineProfile
@@ -37,8 +38,8 @@ def test_rig_simulate_then_check(tmp_path, capsys):
     assert main(["rig", "simulate", "--out", str(log_path)]) == 2  # exists
 
 
-def test_rig_check_reports_a_stroke_violation(tmp_path, shared_dir, capsys):
-    log = read_rig_log(shared_dir / "data" / "rig-logs" / "example_vertical_1.csv")
+def test_rig_check_reports_a_stroke_violation(tmp_path, capsys):
+    log = read_rig_log(LOGS / "example_vertical_1.csv")
     # a platform motion of 12 mm amplitude: outside the +-5 mm workspace and the stroke
     log.zb1 = 0.012 * np.sin(2 * math.pi * 1.0 * log.t)
     bad = write_rig_log(log, tmp_path / "bad.csv")
@@ -73,3 +74,32 @@ def test_scaled_profile_and_time_follow_the_similarity_law():
     t, a = scale_time_series([0.0, 1.0], [2.0, 3.0], "m/s^2", phi)
     np.testing.assert_allclose(t, [0.0, math.sqrt(phi)])
     np.testing.assert_allclose(a, [2.0, 3.0])  # accelerations are identical
+
+
+def test_rig_check_refuses_non_physical_numbers(capsys):
+    log = str(LOGS / "example_vertical_1.csv")
+    for opt, val in (("--carbody-mass", "0"), ("--workspace", "-1"), ("--stroke", "nan"),
+                     ("--moving-mass", "-2")):
+        assert main(["rig", "check", log, opt, val]) == 2
+        err = capsys.readouterr().err
+        assert opt in err and "must be finite" in err and "Traceback" not in err
+
+
+def test_rig_simulate_never_writes_a_log_its_own_check_refuses(tmp_path, capsys):
+    out = tmp_path / "big.csv"
+    assert main(["rig", "simulate", "--irregularity-gain", "1e6", "--out", str(out)]) == 2
+    assert main(["rig", "simulate", "--irregularity-gain", "500", "--duration", "1",
+                 "--out", str(out)]) == 2
+    assert "not plausible at rig scale" in capsys.readouterr().err
+    assert not out.exists()
+    # what it does write passes `rig check`'s reader
+    assert main(["rig", "simulate", "--irregularity-gain", "1", "--duration", "1",
+                 "--out", str(out)]) == 0
+    read_rig_log(out)
+
+
+def test_rig_scale_refuses_an_absurd_factor(capsys):
+    for f in ("1e300", "0", "-0.1", "inf"):
+        assert main(["rig", "scale", "--factor", f]) == 2
+        err = capsys.readouterr().err
+        assert "--factor" in err and "Traceback" not in err

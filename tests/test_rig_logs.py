@@ -3,7 +3,7 @@
 
 import numpy as np
 import pytest
-from _shared import LOGS, needs_logs
+from _shared import LOGS
 
 from hldesign.errors import LogFormatError, OutputExistsError
 from hldesign.rig.logs import COLUMNS, RigLog, read_rig_log, write_rig_log
@@ -29,7 +29,6 @@ def _write(tmp_path, text, name="log.csv"):
     return p
 
 
-@needs_logs
 @pytest.mark.parametrize("name", sorted(p.name for p in LOGS.glob("*.csv")) or ["none"])
 def test_example_logs_read(name):
     log = read_rig_log(LOGS / name)
@@ -113,3 +112,11 @@ def test_malformed_logs_raise(tmp_path, case):
 def test_missing_file(tmp_path):
     with pytest.raises(LogFormatError, match="no such rig log"):
         read_rig_log(tmp_path / "nope.csv")
+
+
+def test_utf8_bom_is_accepted(tmp_path):
+    src = (LOGS / "example_lateral_1.csv").read_bytes()
+    p = tmp_path / "bom.csv"
+    p.write_bytes(b"\xef\xbb\xbf" + src)
+    a, b = read_rig_log(p), read_rig_log(LOGS / "example_lateral_1.csv")
+    assert a.direction == b.direction and np.array_equal(a.as_array(), b.as_array())

@@ -66,7 +66,7 @@ from hldesign.rig.hil import (
 )
 from hldesign.rig.identify import DEFAULT_FREE
 from hldesign.rig.logs import RigLog
-from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
+from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters, gravity
 from hldesign.rig.stewart import (
     PlatformLimits,
     StewartGeometry,
@@ -89,10 +89,7 @@ __all__ = [
     "optimise_multisine",
     "noisy_log",
     "monte_carlo",
-    "G",
 ]
-
-G = 9.81
 
 
 # ----------------------------------------------------------------------------
@@ -260,7 +257,7 @@ def platform_reports(params: RigParameters, excitation: Excitation, direction: s
         Y = np.vstack([sim[c] for c in OUTPUTS])
     t = excitation.t
     axis = _axis(direction)
-    static = 0.5 * G * params.m_carbody if static_load is None else static_load
+    static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
     reports = []
     for k in range(2):
         zb, force = Y[k], Y[2 + k] / params.loadcell_gain  # true suspension force
@@ -431,7 +428,7 @@ def optimise_multisine(params: RigParameters, free=DEFAULT_FREE, criterion: str 
     Gm = np.einsum("kim,ljm->ijkl", D, D)  # (p, p, K, K): F_ij = a^T Gm[i, j] a
 
     axis = _axis(direction)
-    static = 0.5 * G * params.m_carbody if static_load is None else static_load
+    static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
     M = actuator_forces(geometry, np.zeros(6), np.eye(6))  # M[j] = leg forces per unit wrench j
     Jac0 = jacobian(geometry, np.zeros(6))
     leg_static = static * M[2]
@@ -603,7 +600,10 @@ def noisy_log(params: RigParameters, excitation: Excitation, seed: int,
 def monte_carlo(params: RigParameters, excitation: Excitation, n_runs: int = 20,
                 free=DEFAULT_FREE, seed: int = 0, direction: str = "vertical",
                 solver: str = "gauss-newton", initial_offset: float = 0.02) -> np.ndarray:
-    """Fit ``n_runs`` fresh-noise logs of ``excitation`` with :func:`identify`.
+    """Fit ``n_runs`` fresh-noise logs of ``excitation`` with :func:`identify` (loop model).
+
+    The Fisher information of this module is that of the loop model of
+    :mod:`hldesign.rig.hil`, so the fits use ``model="loop"``.
 
     Each fit starts ``initial_offset`` (relative) away from the truth.  Returns
     the estimates, shape ``(n_runs, len(free))``; their spread is to be compared
@@ -619,6 +619,7 @@ def monte_carlo(params: RigParameters, excitation: Excitation, n_runs: int = 20,
     for r in range(n_runs):
         log = noisy_log(params, excitation, seed + r, direction)
         init = {nm: getattr(params, nm) * (1 + initial_offset) for nm in free}
-        res = identify([log], free=free, fixed=params, initial=init, solver=solver)
+        res = identify([log], free=free, fixed=params, initial=init, solver=solver,
+                       model="loop")
         est[r] = [res.estimates[nm] for nm in free]
     return est
