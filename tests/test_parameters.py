@@ -193,3 +193,50 @@ def test_model_overrides_are_validated():
         model.parameter_vector({"primary.vertical_stiffness": -5.0})
     with pytest.raises(ParameterError, match="finite|> 0"):
         simulate(model, 100.0, distance=10.0, parameters={"secondary.vertical_damping": np.nan})
+
+
+# --- robustness: BOM, physical ranges, TOML writer ---------------------------------------
+def test_utf8_bom_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD.encode("utf-8"))
+    assert load_parameter_set(path).flat() == load_parameter_set(write(tmp_path, GOOD)).flat()
+
+
+@pytest.mark.parametrize("dotted, value, word", [
+    ("primary.vertical_stiffness", 1e300, "above the sane bound"),
+    ("vehicle.carbody_mass", 1e300, "above the sane bound"),
+    ("vehicle.carbody_mass", 1e-12, "below the sane bound"),
+    ("guideway.youngs_modulus", 1e300, "above the sane bound"),
+    ("guideway.span_count", 1e6, "above the sane bound"),
+])
+def test_values_outside_physical_ranges_are_refused_with_the_reason(dotted, value, word):
+    ps = load_parameter_set("kisilowski2020")
+    with pytest.raises(ParameterError) as err:
+        ps.updated({dotted: value})
+    msg = str(err.value)
+    assert dotted in msg and word in msg and "np.float64" not in msg
+    assert repr(float(value)) in msg
+
+
+def test_similarity_scaled_rig_sets_stay_inside_the_ranges():
+    # a 1:100 model of the full capsule must still be a valid set (the bounds are not tight)
+    from hldesign.parameters.scaling import scale_parameter_set
+
+    small = scale_parameter_set(load_parameter_set("kisilowski2020"), 0.01)
+    assert small["vehicle.carbody_mass"] == pytest.approx(15000.0 * 1e-6)
+
+
+@pytest.mark.parametrize("text", ['line one\nline two', 'a "quoted" word', "back\\slash",
+                                  "tab\tand 'single' and ünïcode", '"""', "x = 1\n[vehicle]"])
+def test_to_toml_round_trips_any_string(tmp_path, text):
+    ps = load_parameter_set("kisilowski2020")
+    ps = ParameterSet(name=ps.name, values=ps.values,
+                      assumptions=dict(ps.assumptions) | {"vehicle.frame_mass": text},
+                      meta=dict(ps.meta) | {"notes": text}, source=ps.source)
+    path = tmp_path / "out.toml"
+    path.write_text(ps.to_toml(), encoding="utf-8")
+    again = load_parameter_set(path)
+    assert again.flat() == ps.flat()
+    assert again.assumptions["vehicle.frame_mass"] == text
+    assert again.meta["notes"] == text
+    assert "# N/m, primary (magnet) vertical stiffness per frame" in path.read_text()

@@ -28,9 +28,41 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ParameterSet", "load_parameter_set", "builtin_parameter_sets"]
+__all__ = ["PHYSICAL_RANGES", "ParameterSet", "load_parameter_set", "builtin_parameter_sets"]
 
 _META_SECTIONS = ("meta", "assumptions")
+
+#: Sane bounds ``(low, high)`` by SI unit.  They are generous (a 1:100 similarity-scaled rig
+#: and a 10x heavier capsule both fit) and exist to refuse values that are not physics:
+#: ``1e300`` N/m, a car body of 1e-9 kg.  Such values overflow the equilibrium, give 0 Hz
+#: modes or need time steps of 1e-20 s.  ``None`` leaves that side to the field's kind.
+PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
+    "kg": (1e-6, 1e8),
+    "kg m^2": (1e-12, 1e12),
+    "kg/m": (1e-3, 1e7),
+    "N/m": (1e-6, 1e13),
+    "N s/m": (None, 1e12),
+    "m": (1e-6, 1e5),
+    "m^2": (1e-8, 1e4),
+    "m^4": (1e-16, 1e4),
+    "Pa": (1e3, 1e13),
+    "m/s^2": (0.1, 100.0),
+    "Hz": (1e-3, 1e6),
+    "ohm": (1e-6, 1e6),
+    "1/m": (1e-3, 1e9),
+    "s/m": (None, 1e6),
+}
+
+#: Upper bound of whole-number fields (span count, coil turns).
+MAX_COUNT = {"guideway.span_count": 1000, "ems.turns": 1e6}
+
+
+def _num(value) -> str:
+    """A number as the user wrote it, without numpy reprs (``np.float64(0.1)`` -> ``0.1``)."""
+    try:
+        return repr(float(value))
+    except (TypeError, ValueError):
+        return repr(value)
 
 
 def builtin_parameter_sets() -> list[str]:
@@ -47,17 +79,39 @@ def _check_value(where: str, dotted: str, spec: FieldSpec, value) -> float:
         )
     value = float(value)
     if not math.isfinite(value):
-        raise ParameterError(f"{where}: {dotted} = {value!r} must be finite")
+        raise ParameterError(f"{where}: {dotted} = {_num(value)} must be finite")
     kind = spec.kind
     if kind == "positive" and not value > 0:
-        raise ParameterError(f"{where}: {dotted} = {value!r} must be > 0 ({spec.description})")
+        raise ParameterError(f"{where}: {dotted} = {_num(value)} must be > 0 ({spec.description})")
     if kind == "nonnegative" and not value >= 0:
-        raise ParameterError(f"{where}: {dotted} = {value!r} must be >= 0 ({spec.description})")
+        raise ParameterError(f"{where}: {dotted} = {_num(value)} must be >= 0 ({spec.description})")
     if kind == "ratio" and not 0 <= value < 1:
-        raise ParameterError(f"{where}: {dotted} = {value!r} must lie in [0, 1)")
+        raise ParameterError(f"{where}: {dotted} = {_num(value)} must lie in [0, 1)")
     if kind == "count" and not (value >= 1 and value == int(value)):
-        raise ParameterError(f"{where}: {dotted} = {value!r} must be a whole number >= 1")
+        raise ParameterError(f"{where}: {dotted} = {_num(value)} must be a whole number >= 1")
+    _check_range(where, dotted, spec, value)
     return value
+
+
+def _check_range(where: str, dotted: str, spec: FieldSpec, value: float) -> None:
+    """Refuse a value outside :data:`PHYSICAL_RANGES` (or :data:`MAX_COUNT`), with the reason."""
+    if dotted in MAX_COUNT and value > MAX_COUNT[dotted]:
+        raise ParameterError(
+            f"{where}: {dotted} = {_num(value)} is above the sane bound "
+            f"{_num(MAX_COUNT[dotted])} ({spec.description})")
+    low, high = PHYSICAL_RANGES.get(spec.unit, (None, None))
+    if value == 0 and spec.kind == "nonnegative":
+        return
+    if low is not None and value < low:
+        raise ParameterError(
+            f"{where}: {dotted} = {_num(value)} {spec.unit} is below the sane bound "
+            f"{_num(low)} {spec.unit} for {spec.description}; a value this small is not "
+            "physical and would give degenerate modes or time steps")
+    if high is not None and value > high:
+        raise ParameterError(
+            f"{where}: {dotted} = {_num(value)} {spec.unit} is above the sane bound "
+            f"{_num(high)} {spec.unit} for {spec.description}; a value this large is not "
+            "physical and would overflow the equilibrium or the step size")
 
 
 def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
@@ -179,7 +233,10 @@ class ParameterSet:
         """
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8-sig")  # a UTF-8 BOM is accepted
+        except UnicodeDecodeError as exc:
+            raise ParameterError(f"{path}: not a UTF-8 text file ({exc.reason} at byte "
+                                 f"{exc.start})") from None
         except OSError as exc:
             raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from exc
         try:
@@ -249,24 +306,36 @@ class ParameterSet:
         return out
 
     def to_toml(self) -> str:
-        """Return the set as TOML text that :meth:`from_file` reads back identically."""
-        def q(text):
-            return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
+        """Return the set as TOML text that :meth:`from_file` reads back identically.
 
-        lines = ["# hldesign parameter set (SI units; see hldesign/parameters/schema.py)", ""]
-        meta = dict(self.meta) | {"name": self.name}
-        lines.append("[meta]")
-        lines += [f"{k} = {q(v)}" for k, v in meta.items()]
+        Written with :mod:`tomlkit`, so any string (newlines, quotes, backslashes,
+        non-ASCII) is escaped correctly; every value carries a comment with its unit
+        and meaning.
+        """
+        import tomlkit
+
+        doc = tomlkit.document()
+        doc.add(tomlkit.comment("hldesign parameter set (SI units; see "
+                                "hldesign/parameters/schema.py)"))
+        meta = tomlkit.table()
+        for k, v in (dict(self.meta) | {"name": self.name}).items():
+            meta.add(str(k), str(v))
+        doc.add("meta", meta)
         for section, table in self.values.items():
-            lines += ["", f"[{section}]"]
+            t = tomlkit.table()
             for key, value in table.items():
                 spec = SCHEMA[section][key]
-                text = str(int(value)) if spec.kind == "count" else repr(float(value))
-                lines.append(f"{key} = {text}  # {spec.unit}, {spec.description}")
+                item = tomlkit.integer(int(value)) if spec.kind == "count" else \
+                    tomlkit.float_(repr(float(value)))
+                item.comment(f"{spec.unit}, {spec.description}")
+                t.add(key, item)
+            doc.add(section, t)
         if self.assumptions:
-            lines += ["", "[assumptions]"]
-            lines += [f"{q(k)} = {q(v)}" for k, v in self.assumptions.items()]
-        return "\n".join(lines) + "\n"
+            a = tomlkit.table()
+            for k, v in self.assumptions.items():
+                a.add(str(k), str(v))
+            doc.add("assumptions", a)
+        return tomlkit.dumps(doc)
 
     def describe(self) -> str:
         """Return a human-readable table: field, value, unit, and assumption marks."""
