@@ -97,7 +97,8 @@ def test_bad_options_give_one_line_and_exit_2(tmp_path, capsys, argv, word):
                str(tmp_path / "x"), "--quiet", *argv])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and word in err[0] and err[0].startswith("hldesign study: error:")
+    assert len(err) == 1 and word in err[0]
+    assert err[0].startswith("hldesign study clearance: error:")
 
 
 def test_bad_parameter_file_gives_exit_2(tmp_path, capsys):
@@ -109,14 +110,14 @@ def test_bad_parameter_file_gives_exit_2(tmp_path, capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_argparse_errors_exit_2(capsys):
+def test_argparse_errors_exit_2_with_one_line(capsys):
     for argv in (["study", "clearance", "--guideway", "soft"],
                  ["study", "clearance", "--speeds", "fast"],
+                 ["study", "clearance", "--speeds", "1e9"],
                  ["simulate"]):
-        with pytest.raises(SystemExit) as exc:
-            main(argv)
-        assert exc.value.code == 2
-    capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "error:" in err[0], err
 
 
 def test_help_states_units_and_defaults(capsys):
@@ -124,7 +125,8 @@ def test_help_states_units_and_defaults(capsys):
         main(["study", "clearance", "--help"])
     out = capsys.readouterr().out
     for text in ("km/h", "german-low", "default: 1", "hldesign-out/clearance", "--force",
-                 "flexible", "ems", "--modes", "SI units"):
+                 "flexible", "ems", "--modes", "SI units", "fra-6", "kisilowski2020",
+                 "--no-fail-on-contact", "--memory-limit"):
         assert text in out, text
 
 
@@ -141,3 +143,140 @@ def test_simulate_prints_gaps_and_saves(tmp_path, capsys):
     assert main(["simulate", "--speed", "1000", "--set", "guideway.span_count=3",
                  "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+# --- exit codes, staging, reproducibility, interrupts ----------------------------------
+FAST = ["study", "clearance", "--speeds", "1000", "--set", "guideway.span_count=3",
+        "--guideway", "rigid", "--no-figures", "--quiet"]
+
+
+def _tight_lateral(args):
+    # a 0.05 mm lateral clearance is below the peak lateral gap of the default track
+    return args + ["--set", "magnets.lateral_clearance=5e-5"]
+
+
+def test_contact_exits_1_unless_no_fail_on_contact(tmp_path, capsys):
+    rc = main(_tight_lateral(FAST) + ["--output-dir", str(tmp_path / "a")])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "CONTACT at 1000 km/h" in cap.out and "--no-fail-on-contact" in cap.err
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert s["any_contact"] is True  # the result is written although the exit code is 1
+    rc = main(_tight_lateral(FAST) + ["--output-dir", str(tmp_path / "b"),
+                                      "--no-fail-on-contact"])
+    assert rc == 0 and "CONTACT" in capsys.readouterr().out
+
+
+def test_two_identical_runs_write_identical_summaries(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    for name in ("a", "b"):
+        assert main(FAST + ["--output-dir", str(tmp_path / name)]) == 0
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert (a / "summary.json").read_bytes() == (b / "summary.json").read_bytes()
+    assert (a / "report.md").read_bytes() == (b / "report.md").read_bytes()
+    prov = json.loads((a / "provenance.json").read_text())
+    assert prov["date"].startswith("2023-11-14T22:13:20")  # SOURCE_DATE_EPOCH, in UTC
+    assert "crossing_runtime_s" in prov
+    assert "created" not in (a / "summary.json").read_text()
+    report = (a / "report.md").read_text()
+    assert "2023-11-14" in report and "**Verdict: clearance holds" in report
+    assert "rk4" in report and "time step" in report
+
+
+def test_report_lists_the_parameter_set_assumptions(tmp_path):
+    from hldesign.parameters import load_parameter_set
+
+    assert main(FAST + ["--output-dir", str(tmp_path / "o")]) == 0
+    report = (tmp_path / "o" / "report.md").read_text()
+    ps = load_parameter_set("kisilowski2020")
+    assert ps.assumptions, "the built-in set states its assumptions"
+    assert "## Assumptions" in report
+    for key in ps.assumptions:
+        assert f"`{key}`" in report
+
+
+def test_interrupted_study_leaves_a_marked_partial_dir_and_the_next_run_says_so(
+        tmp_path, monkeypatch, capsys):
+    import hldesign.study.report as report
+
+    out = tmp_path / "o"
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "write_study", interrupted)
+    assert main(FAST + ["--output-dir", str(out)]) == 130
+    assert capsys.readouterr().err.strip().endswith("interrupted")
+    assert not out.exists()  # nothing that looks like a result
+    partial = [d for d in tmp_path.iterdir() if d.name.startswith(".o.partial-")]
+    assert len(partial) == 1 and (partial[0] / "INCOMPLETE").exists()
+    monkeypatch.undo()
+    assert main(FAST + ["--output-dir", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "interrupted run left" in err and "--force" in err
+    assert main(FAST + ["--output-dir", str(out), "--force"]) == 0
+    assert (out / "summary.json").exists() and not (out / "INCOMPLETE").exists()
+    assert not [d for d in tmp_path.iterdir() if d.name.startswith(".o.partial-")]
+
+
+def test_sigterm_stops_with_exit_130(tmp_path, monkeypatch, capsys):
+    import os
+    import signal
+    import time
+
+    import hldesign.study.clearance as clearance
+
+    def killed(*a, **k):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler interrupts the sleep
+        raise AssertionError("SIGTERM did not stop the work")
+
+    monkeypatch.setattr(clearance, "run_clearance_study", killed)
+    t0 = time.monotonic()
+    assert main(FAST + ["--output-dir", str(tmp_path / "o")]) == 130
+    assert time.monotonic() - t0 < 4
+    assert "interrupted" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
+
+
+def test_output_dir_that_cannot_be_created_is_refused_before_the_work(tmp_path, capsys,
+                                                                     monkeypatch):
+    import hldesign.study.clearance as clearance
+
+    monkeypatch.setattr(clearance, "run_clearance_study", lambda *a, **k: 1 / 0)
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    assert main(FAST + ["--output-dir", str(blocker / "sub" / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write" in err[0] and "file.txt" in err[0]
+
+
+def test_speeds_list_syntax_and_range(tmp_path, capsys):
+    from hldesign.cli.main import build_parser
+
+    p = build_parser()
+    for argv in (["--speeds", "1000", "2000"], ["--speeds", "1000,2000"],
+                 ["--speeds", "1000, 2000"]):
+        assert p.parse_args(["study", "clearance", *argv]).speeds == [1000.0, 2000.0]
+    for bad in ("0", "-5", "1e9", "nan", "inf", "1000,1000"):
+        assert main(["study", "clearance", "--speeds", bad, "--output-dir",
+                     str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "speed" in err[0] and "Traceback" not in err[0]
+
+
+def test_modes_above_the_bound_are_refused_with_the_reason(capsys):
+    assert main(["study", "clearance", "--modes", "200"]) == 2
+    err = capsys.readouterr().err
+    assert "at most 20" in err and "n^2 f1" in err
+
+
+def test_memory_limit_option_is_parsed_and_restored(capsys):
+    from hldesign import resources
+
+    assert main(["--memory-limit", "12Q", "study", "clearance"]) == 2
+    assert "--memory-limit" in capsys.readouterr().err
+    assert main(["linear", "--memory-limit", "12Q"]) == 2
+    assert main(["linear", "--layout", "vertical", "--memory-limit", "2G"]) == 0
+    assert resources._override is None  # the process-wide limit is restored after main()
+    capsys.readouterr()

@@ -99,17 +99,17 @@ class ClearanceReport:
 
     def table(self) -> str:
         """Fixed-width text table for the terminal (lengths in mm, times in s)."""
+        w = max([len("channel")] + [len(c.name) for c in self.channels.values()])
         header = (
-            f"{'channel':<16} {'peak[mm]':>10} {'signed[mm]':>11} {'t_peak[s]':>10} "
+            f"{'channel':<{w}} {'peak[mm]':>10} {'signed[mm]':>11} {'t_peak[s]':>10} "
             f"{'limit[mm]':>10} {'usage':>7} {'margin[%]':>10} {'contact':>8} "
             f"{'t_first[s]':>11} {'t_contact[s]':>13}"
         )
         lines = [header, "-" * len(header)]
         for c in self.channels.values():
             first = "-" if c.first_contact_time is None else f"{c.first_contact_time:.4f}"
-            name = c.name if len(c.name) <= 16 else c.name[:15] + "~"
             lines.append(
-                f"{name:<16} {c.peak * 1e3:>10.3f} {c.peak_signed * 1e3:>11.3f} "
+                f"{c.name:<{w}} {c.peak * 1e3:>10.3f} {c.peak_signed * 1e3:>11.3f} "
                 f"{c.peak_time:>10.4f} {c.limit * 1e3:>10.3f} {c.usage:>7.3f} "
                 f"{c.margin_percent:>10.2f} {'YES' if c.contact else 'no':>8} "
                 f"{first:>11} {c.contact_duration:>13.4f}"

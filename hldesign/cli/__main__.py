@@ -1,5 +1,8 @@
+"""``python -m hldesign.cli``: the ``hldesign`` command line."""
+
 import sys
 
 from hldesign.cli.main import main
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

@@ -2,11 +2,32 @@
 
 from __future__ import annotations
 
+import argparse
 import json
-from pathlib import Path
+import math
+import sys
 
-from hldesign.cli.common import check_output_dir, parse_assignments
-from hldesign.errors import ParameterError
+from hldesign.cli.common import (
+    add_modes_option,
+    add_output_dir_option,
+    add_parameters_option,
+    add_set_option,
+    add_speeds_option,
+    check_output_dir,
+    check_writable_dir,
+    parse_assignments,
+)
+from hldesign.errors import ParameterError, SolverError
+
+
+def _position(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"position must be a number in m, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"position must be finite, got {text!r}")
+    return v
 
 
 def register(subparsers) -> None:
@@ -14,30 +35,48 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "linear", help="modes and frequency responses of the linearised model",
         description="Linearise a capsule model at its static equilibrium, print its modal "
-        "table (natural frequency, damping ratio, dominant DOF) and write Bode figures of "
-        "the track transmissibility to the gaps and car-body accelerations.")
-    p.add_argument("--parameters", default="kisilowski2020",
-                   help="parameter set name or TOML file (default kisilowski2020)")
-    p.add_argument("--layout", default="3d", help="3d, vertical or lateral (default 3d)")
-    p.add_argument("--guideway", default="rigid", help="rigid or flexible (default rigid)")
-    p.add_argument("--magnets", default="linear", help="linear or ems (default linear)")
-    p.add_argument("--modes-per-span", type=int, default=3, help="flexible guideway modes")
-    p.add_argument("--position", type=float, default=None,
-                   help="car-body position [m] the flexible guideway is frozen at")
-    p.add_argument("--speed-kmh", type=float, default=1000.0,
-                   help="speed for the track transmissibility [km/h] (default 1000)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="parameter override in SI units; repeatable")
-    p.add_argument("--output-dir", type=Path, default=None,
-                   help="write Bode figures (PNG) and modes/frequency data (JSON) here")
-    p.add_argument("--force", action="store_true", help="write into a non-empty --output-dir")
+        "table (natural frequency, damping ratio, dominant DOF) and, with --output-dir, write "
+        "Bode figures of the track transmissibility to the gaps and car-body accelerations at "
+        "each of --speeds, and linear.json.  Exit code: 0 every mode stable, 1 an unstable "
+        "mode (negative damping ratio), 2 bad input, 130 interrupted.")
+    add_parameters_option(p)
+    p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
+                   help="model layout (default: 3d)")
+    p.add_argument("--guideway", choices=("rigid", "flexible"), default="rigid",
+                   help="rigid or flexible guideway (default: rigid)")
+    p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
+                   help="equivalent linear primary or EMS magnets (default: linear)")
+    add_modes_option(p, alias="--modes-per-span")
+    p.add_argument("--position", type=_position, default=None, metavar="X_M",
+                   help="car-body position [m] the flexible guideway is frozen at "
+                        "(default: mid-guideway)")
+    add_speeds_option(p, default=(1000.0,),
+                      help_extra=" for the track transmissibility (one figure per speed)")
+    p.add_argument("--speed-kmh", dest="speeds", type=lambda t: [float(t)],
+                   help=argparse.SUPPRESS)  # the old spelling, range-checked in run()
+    add_set_option(p)
+    add_output_dir_option(p, what="Bode figures (PNG) and modes/frequency data (linear.json)")
     p.set_defaults(func=run)
 
 
+def _check_modes_physical(modes) -> None:
+    """Refuse a modal result that is not physics (non-finite, or every mode at 0 Hz)."""
+    bad = [m for m in modes if not (math.isfinite(m.frequency_hz)
+                                    and math.isfinite(m.damping_ratio))]
+    if bad:
+        raise SolverError(f"the linearised model has {len(bad)} non-finite eigenvalue(s) "
+                          f"(mode {bad[0].index}, {bad[0].dominant}); check the parameter "
+                          "values for extreme magnitudes")
+    if modes and max(m.frequency_hz for m in modes) <= 0.0:
+        raise SolverError("every mode of the linearised model is at 0 Hz: the stiffness or mass "
+                          "values are degenerate")
+
+
 def run(args) -> int:
-    """Print the modal table; write figures and data; return 0."""
+    """Print the modal table; write figures and data; return 0, or 1 with an unstable mode."""
     import numpy as np
 
+    from hldesign.cli.common import SPEED_RANGE_KMH, fmt
     from hldesign.linear import (
         bode_figure,
         linearize,
@@ -46,51 +85,64 @@ def run(args) -> int:
         track_frequency_response,
     )
     from hldesign.model import build_capsule_model
+    from hldesign.parameters import load_parameter_set
 
+    lo, hi = SPEED_RANGE_KMH
+    for v in args.speeds:
+        if not (lo <= v <= hi):
+            raise ParameterError(f"speed {fmt(v)} km/h is outside {lo:g}..{hi:g} km/h")
     out = args.output_dir
     if out is not None:
         check_output_dir(out, args.force)
-    if not (np.isfinite(args.speed_kmh) and args.speed_kmh > 0):
-        raise ParameterError(f"--speed-kmh {args.speed_kmh!r} must be > 0")
-    try:
-        model = build_capsule_model(args.parameters, layout=args.layout, guideway=args.guideway,
-                                    magnets=args.magnets, modes_per_span=args.modes_per_span)
-    except (FileNotFoundError, KeyError) as exc:
-        raise ParameterError(f"cannot build the model: {exc}") from None
-    params = parse_assignments(args.set)
-    sys = linearize(model, position=args.position, parameters=params)
-    modes = modal_analysis(sys)
+        check_writable_dir(out)  # before the work
+    ps = load_parameter_set(args.parameters, parse_assignments(args.set))
+    model = build_capsule_model(ps, layout=args.layout, guideway=args.guideway,
+                                magnets=args.magnets, modes_per_span=args.modes)
+    sys_ = linearize(model, position=args.position)
+    modes = modal_analysis(sys_)
+    _check_modes_physical(modes)
     title = (f"modes of {model.name}"
-             + (f" frozen at x = {sys.operating_point.position:g} m" if model.beam else ""))
+             + (f" frozen at x = {sys_.operating_point.position:g} m" if model.beam else ""))
     print(modal_table(modes, title))
     unstable = [m for m in modes if m.damping_ratio < 0]
     if unstable:
-        print(f"warning: {len(unstable)} unstable mode(s)")
-    if out is None:
-        return 0
-    out.mkdir(parents=True, exist_ok=True)
-    speed = args.speed_kmh / 3.6
+        print(f"warning: {len(unstable)} unstable mode(s): "
+              + ", ".join(f"{m.frequency_hz:.3g} Hz ({m.dominant})" for m in unstable),
+              file=sys.stderr)
+    if out is not None:
+        _write_outputs(model, sys_, modes, args.speeds, out, bode_figure,
+                       track_frequency_response, np)
+    return 1 if unstable else 0
+
+
+def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency_response, np):
     f = np.geomspace(0.1, 100.0, 500)
-    data = {"model": model.name, "speed_m_s": speed, "modes": [m.to_dict() for m in modes],
-            "frequency_responses": {}}
+    data = {"model": model.name, "speeds_kmh": list(speeds),
+            "modes": [m.to_dict() for m in modes], "frequency_responses": {}}
     written = []
-    for direction in ("vertical", "lateral"):
-        if not any(getattr(c, f"{direction}_input") for c in model.magnets):
-            continue
-        gaps = [n for n in sys.output_labels if n.startswith(f"gap_{direction}_")]
-        accs = [n for n in sys.output_labels if n.startswith(f"acc_carbody_{direction}")]
-        tr = track_frequency_response(model, speed, f, gaps + accs, direction, sys=sys)
-        data["frequency_responses"][direction] = tr.to_dict()
-        for kind, names in (("gap", gaps), ("carbody_acc", accs)):
-            if not names:
+    for v in speeds:
+        speed = v / 3.6
+        per_speed = data["frequency_responses"].setdefault(f"{v:g}", {})
+        for direction in ("vertical", "lateral"):
+            if not any(getattr(c, f"{direction}_input") for c in model.magnets):
                 continue
-            fig = bode_figure(tr, names, title=f"{model.name}: track {direction} profile -> "
-                              f"{kind.replace('_', ' ')} at {args.speed_kmh:g} km/h")
-            path = out / f"bode_{direction}_{kind}.png"
-            fig.savefig(path, dpi=120)
-            written.append(path)
-    (out / "linear.json").write_text(json.dumps(data, indent=1))
-    written.append(out / "linear.json")
+            gaps = [n for n in sys_.output_labels if n.startswith(f"gap_{direction}_")]
+            accs = [n for n in sys_.output_labels if n.startswith(f"acc_carbody_{direction}")]
+            tr = track_frequency_response(model, speed, f, gaps + accs, direction, sys=sys_)
+            per_speed[direction] = tr.to_dict()
+            for kind, names in (("gap", gaps), ("carbody_acc", accs)):
+                if not names:
+                    continue
+                fig = bode_figure(tr, names, title=f"{model.name}: track {direction} profile -> "
+                                  f"{kind.replace('_', ' ')} at {v:g} km/h")
+                path = out / f"bode_{direction}_{kind}_{v:g}kmh.png"
+                try:
+                    fig.savefig(path, dpi=110)
+                except OSError as exc:
+                    raise ParameterError(f"cannot write {path} ({exc.strerror or exc})") from None
+                written.append(path)
+    path = out / "linear.json"
+    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    written.append(path)
     for pth in written:
         print(f"wrote {pth}")
-    return 0

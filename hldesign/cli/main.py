@@ -2,31 +2,106 @@
 
 Each subcommand lives in its own module of :mod:`hldesign.cli` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` (a callable
-taking the parsed namespace and returning an exit code).  Errors raised as
-:class:`hldesign.errors.HLDesignError` are printed as one line and give exit
-code 2; nothing reaches the user as a bare traceback.
+taking the parsed namespace and returning an exit code).  A subcommand module
+that is not there (not built yet) is skipped.
+
+Exit codes (docs/cli.md): 0 ran and within limits; 1 ran and a limit is
+violated (contact, inadequate fit, no feasible design); 2 bad input or refused
+(incl. the resource budget); 130 interrupted (SIGINT or SIGTERM); 3 an internal
+error (a bug: please report it; ``HLDESIGN_DEBUG=1`` shows the traceback).
+Errors raised as :class:`hldesign.errors.HLDesignError` are printed as one
+line; nothing reaches the user as a bare traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import os
+import signal
 import sys
 
 from hldesign import __version__
 from hldesign.errors import HLDesignError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-SUBCOMMAND_MODULES = ("simulate", "study", "linear", "tune", "rig", "identify")
+SUBCOMMAND_MODULES = ("simulate", "study", "linear", "tune", "rig", "identify", "sweep")
+
+EXIT_INTERNAL_ERROR = 3
+
+
+class UsageError(Exception):
+    """A bad command line (unknown option, value of the wrong type or out of range)."""
+
+    def __init__(self, prog: str, message: str):
+        super().__init__(message)
+        self.prog = prog
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Wrap help text at spaces only (paths and names such as ``fra-6`` stay whole)."""
+
+    def _split_lines(self, text, width):
+        import textwrap
+
+        text = self._whitespace_matcher.sub(" ", text).strip()
+        return textwrap.wrap(text, width, break_on_hyphens=False, break_long_words=False)
+
+
+class HLDesignArgumentParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``prog: error: ...``) and exit code 2.
+
+    Subcommand parsers inherit the class, so every subcommand behaves the same.
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):  # noqa: D102 - argparse API
+        raise UsageError(self.prog, f"{message} (see {self.prog} --help)")
+
+
+def _memory_limit(text: str) -> int:
+    from hldesign.resources import parse_bytes
+
+    try:
+        return parse_bytes(text, "--memory-limit")
+    except HLDesignError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+_MEMORY_HELP = ("memory one piece of work may allocate, e.g. 8G, 512M (default: "
+                "HLDESIGN_MEMORY_LIMIT or half the available memory); work estimated above it "
+                "is refused with exit code 2 before it allocates")
+
+
+def _add_to_leaves(parser: argparse.ArgumentParser) -> None:
+    """Accept ``--memory-limit`` after the subcommand too (``simulate --memory-limit 4G``)."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    for action in subs:
+        for child in set(action.choices.values()):
+            _add_to_leaves(child)
+    if parser.prog != "hldesign":
+        parser.set_defaults(prog_name=parser.prog)
+    if parser.prog != "hldesign" and not any(
+            "--memory-limit" in a.option_strings for a in parser._actions):
+        parser.add_argument("--memory-limit", type=_memory_limit, default=argparse.SUPPRESS,
+                            metavar="SIZE", help=_MEMORY_HELP)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level argument parser with every available subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = HLDesignArgumentParser(
         prog="hldesign",
-        description="Dynamics and design of Hyperloop / maglev capsules on flexible guideways.",
+        description="Dynamics and design of Hyperloop / maglev capsules on flexible guideways. "
+                    "Exit codes: 0 ran and within limits, 1 ran and a limit is violated, "
+                    "2 bad input or refused, 130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"hldesign {__version__}")
+    parser.add_argument("--memory-limit", type=_memory_limit, default=None, metavar="SIZE",
+                        help=_MEMORY_HELP)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
         try:
@@ -36,24 +111,65 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(subparsers)
+    _add_to_leaves(parser)
     return parser
+
+
+def _sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``hldesign`` command line and return its exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)  # argparse itself exits with 2 on bad options
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    prog = getattr(args, "prog_name", f"hldesign {args.command}")
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    previous = None
     try:
+        previous = signal.signal(signal.SIGTERM, _sigterm)
+    except ValueError:  # not the main thread (e.g. called from a test worker)
+        pass
+    try:
+        from hldesign.resources import set_memory_limit
+
+        if args.memory_limit is not None:
+            set_memory_limit(args.memory_limit)
         return int(args.func(args) or 0)
     except HLDesignError as exc:
-        print(f"hldesign {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"hldesign {args.command}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into head & co.
+        return 0
+    except MemoryError:
+        print(f"{prog}: error: out of memory; lower the problem size or set "
+              "--memory-limit so that the work is refused before it allocates", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: one line, the traceback on request
+        if os.environ.get("HLDESIGN_DEBUG"):
+            raise
+        print(f"{prog}: internal error: {type(exc).__name__}: {exc} "
+              "(a bug, please report it; HLDESIGN_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
+    finally:
+        from hldesign.resources import set_memory_limit
+
+        if args.memory_limit is not None:
+            set_memory_limit(None)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

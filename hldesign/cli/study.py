@@ -7,48 +7,63 @@ import sys
 import time
 from pathlib import Path
 
-from hldesign.cli.common import check_output_dir, parse_assignments
-from hldesign.errors import ParameterError
+from hldesign.cli.common import (
+    add_dt_option,
+    add_fail_on_contact_option,
+    add_modes_option,
+    add_output_dir_option,
+    add_parameters_option,
+    add_quiet_option,
+    add_seed_option,
+    add_set_option,
+    add_speeds_option,
+    check_output_dir,
+    parse_assignments,
+    parse_speed_list,
+    staged_output_dir,
+    stderr_progress,
+    violation_exit_code,
+)
 
 DEFAULT_OUTPUT = Path("hldesign-out/clearance")
 
+IRREGULARITY_CHOICES = ("german-low", "german-high", "fra-1", "fra-2", "fra-3", "fra-4",
+                        "fra-5", "fra-6", "none")
+
 
 def parse_speeds(text: str) -> list[float]:
-    """``"1000,2000"`` or ``"1000 2000"`` -> speeds [km/h]."""
-    items = [s for s in text.replace(",", " ").split() if s]
-    try:
-        speeds = [float(s) for s in items]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"speeds must be numbers in km/h, got {text!r}") from None
-    if not speeds or any(not (v > 0) for v in speeds):
-        raise argparse.ArgumentTypeError(f"speeds must be > 0 km/h, got {text!r}")
-    return speeds
+    """``"1000,2000"`` or ``"1000 2000"`` -> speeds [km/h] (kept for older callers)."""
+    return parse_speed_list(text)
+
+
+def _irregularity(text: str) -> str:
+    key = str(text).strip().lower()
+    if key not in IRREGULARITY_CHOICES:
+        raise argparse.ArgumentTypeError(
+            f"unknown irregularity {text!r}; choose from {', '.join(IRREGULARITY_CHOICES)}")
+    return key
 
 
 def add_model_options(p) -> None:
-    """Options shared by ``study clearance`` and ``simulate``."""
-    p.add_argument("--parameters", default="kisilowski2020", metavar="NAME|FILE.toml",
-                   help="built-in parameter set name or TOML file (default: kisilowski2020, "
-                        "the seed-000 capsule; SI units)")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override one parameter in SI units, e.g. guideway.span_count=3 or "
-                        "primary.lateral_damping=2e6; repeatable")
+    """Options shared by ``study clearance`` and ``simulate``: the model and the track."""
+    add_parameters_option(p)
+    add_set_option(p)
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible simply supported spans (modal) or a rigid guideway "
                         "(default: flexible)")
     p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
                    help="equivalent linear primary (Table 1) or EMS electromagnets with gap "
                         "control (default: linear)")
-    p.add_argument("--irregularity", default="german-low", metavar="NAME",
-                   help="guideway irregularity (vertical profile and lateral alignment): "
-                        "german-low | german-high | fra-N (N = 1..6) | none "
-                        "(default: german-low, the German high-speed low-interference "
-                        "spectra, wavelengths 1-300 m)")
-    p.add_argument("--seed", type=int, default=1,
-                   help="random seed of the synthesised irregularity (non-negative integer; "
-                        "default: 1)")
-    p.add_argument("--modes", type=int, default=3, metavar="N",
-                   help="bending modes per span of the flexible guideway (default: 3)")
+    p.add_argument("--irregularity", type=_irregularity, default="german-low", metavar="NAME",
+                   help="guideway irregularity (vertical profile and lateral alignment), one of "
+                        f"{', '.join(IRREGULARITY_CHOICES)} (default: german-low, the German "
+                        "high-speed low-interference spectra, wavelengths 1-300 m; fra-N is "
+                        "FRA track class N; none is an ideal guideway)")
+    add_seed_option(p)
+    add_modes_option(p)
+    add_dt_option(p)
+    p.add_argument("--integrator", choices=("rk4", "cvodes"), default="rk4",
+                   help="fixed-step RK4 (fast) or CVODES (reference) (default: rk4)")
 
 
 def register(subparsers) -> None:
@@ -62,55 +77,61 @@ def register(subparsers) -> None:
                     "the air-gap excursions of every magnet against the clearance limits "
                     "(magnets.vertical_clearance, magnets.lateral_clearance: 8 mm / 2 mm for "
                     "kisilowski2020), car-body and frame accelerations, ride comfort (Sperling "
-                    "Wz, ISO 2631-1), guideway deflection and spectra.  Writes summary.json, "
-                    "report.md, PNG figures and one result_<v>kmh.npz per speed to the output "
-                    "directory and prints the clearance table.  Progress goes to stderr.",
-)
-    c.add_argument("--speeds", type=parse_speeds, default=[1000.0, 2000.0], metavar="KMH[,KMH...]",
-                   help="vehicle speeds in km/h, comma separated (default: 1000,2000)")
+                    "Wz, ISO 2631-1), guideway deflection and spectra.  Writes summary.json "
+                    "(byte-reproducible), provenance.json (date, timings, commit), report.md, "
+                    "PNG figures and one result_<v>kmh.npz per speed to the output directory "
+                    "and prints the clearance table and a one-line verdict.  The files are "
+                    "written into a staging directory and moved into place only when the "
+                    "study is complete.  Progress goes to stderr.  Exit code: 0 clearance "
+                    "holds, 1 contact (0 with --no-fail-on-contact), 2 bad input, "
+                    "130 interrupted.",
+    )
+    add_speeds_option(c)
     add_model_options(c)
-    c.add_argument("--output-dir", type=Path, default=DEFAULT_OUTPUT, metavar="DIR",
-                   help="output directory (created; a non-empty one is refused unless --force; "
-                        "default: hldesign-out/clearance)")
-    c.add_argument("--force", action="store_true",
-                   help="replace an earlier study's files in a non-empty --output-dir")
+    add_output_dir_option(c, default=DEFAULT_OUTPUT, what="study's files")
     c.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    c.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_fail_on_contact_option(c)
+    add_quiet_option(c)
     c.set_defaults(func=run_clearance)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
 def run_clearance(args) -> int:
-    """Run the clearance study, write its outputs, print the table; return 0."""
+    """Run the clearance study, write its outputs, print the table and the verdict.
+
+    Returns 0 when the clearance holds, 1 on contact (unless ``--no-fail-on-contact``).
+    """
+    from hldesign.parameters import load_parameter_set
     from hldesign.study.clearance import make_irregularity, run_clearance_study
-    from hldesign.study.report import prepare_output_dir, write_study
+    from hldesign.study.report import prepare_output_dir, verdict, write_study
     from hldesign.study.summary import clearance_table
 
     t0 = time.perf_counter()
-    if args.seed < 0:
-        raise ParameterError(f"--seed {args.seed}: must be a non-negative integer")
-    if args.modes < 1:
-        raise ParameterError(f"--modes {args.modes}: need at least 1 mode per span")
+    # every input is checked before the work: overrides, parameter set, track, output
     overrides = parse_assignments(args.set, form="SECTION.KEY=VALUE")
-    make_irregularity(args.irregularity, args.seed)  # fail fast on a bad name
+    ps = load_parameter_set(args.parameters, overrides)
+    make_irregularity(args.irregularity, args.seed)
     out = Path(args.output_dir)
-    check_output_dir(out, args.force)  # refuse a file or a non-empty directory up front
-    if not args.force:
-        prepare_output_dir(out)
-    progress = None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    study = run_clearance_study(parameters=args.parameters, speeds_kmh=args.speeds,
-                                guideway=args.guideway, magnets=args.magnets,
-                                irregularity=args.irregularity, seed=args.seed,
-                                modes_per_span=args.modes, progress=progress,
-                                overrides=overrides)
-    paths = write_study(study, out, force=True, figures=not args.no_figures)
+    check_output_dir(out, args.force)
+    progress = stderr_progress(args.quiet)
+    with staged_output_dir(out) as stage:
+        study = run_clearance_study(parameters=ps, speeds_kmh=args.speeds,
+                                    guideway=args.guideway, magnets=args.magnets,
+                                    irregularity=args.irregularity, seed=args.seed,
+                                    modes_per_span=args.modes, progress=progress,
+                                    integrator=args.integrator, dt=args.dt)
+        study.summary["options"]["overrides"] = overrides
+        t_run = time.perf_counter() - t0
+        write_study(study, stage, force=True, figures=not args.no_figures,
+                    progress=None if args.no_figures else progress,
+                    timings={"study_s": t_run})
+        if args.force:
+            prepare_output_dir(out, force=True)  # remove an earlier study's stale files
     print(clearance_table(study.summary))
-    worst = max((s["clearance"]["worst_channel"] for s in study.summary["speeds"].values()),
-                key=lambda w: w["peak"] / w["limit"])
-    verdict = ("CONTACT: a gap reaches its clearance" if study.any_contact
-               else "clearance holds at every speed")
-    print(f"{verdict}; worst {worst['name']} {worst['peak'] * 1e3:.3f} mm of "
-          f"{worst['limit'] * 1e3:g} mm (margin {worst['margin_percent']:.1f} %)")
-    print(f"report: {paths['report']}")
-    print(f"summary: {paths['summary']}   ({time.perf_counter() - t0:.1f} s)")
-    return 0
+    print(verdict(study.summary))
+    print(f"report: {out / 'report.md'}")
+    print(f"summary: {out / 'summary.json'}   ({time.perf_counter() - t0:.1f} s)")
+    if study.any_contact and args.fail_on_contact:
+        print("exit code 1: contact (use --no-fail-on-contact to report it with exit code 0)",
+              file=sys.stderr)
+    return violation_exit_code(study.any_contact, args.fail_on_contact)

@@ -131,10 +131,12 @@ def modal_table(modes, title: str | None = None) -> str:
     lines = []
     if title:
         lines.append(title)
+    modes = list(modes)
+    w = max([26] + [len(m.dominant) + 1 for m in modes])
     lines.append(f"{'#':>3}  {'f_n [Hz]':>10}  {'zeta [-]':>9}  {'type':<5}  "
-                 f"{'dominant DOF':<26}{'share':>6}")
+                 f"{'dominant DOF':<{w}}{'share':>6}")
     for m in modes:
         lines.append(f"{m.index:>3}  {m.frequency_hz:>10.4f}  {m.damping_ratio:>9.4f}  "
-                     f"{'osc' if m.oscillatory else 'real':<5}  {m.dominant:<26}"
+                     f"{'osc' if m.oscillatory else 'real':<5}  {m.dominant:<{w}}"
                      f"{m.participation:>6.2f}")
     return "\n".join(lines)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.errors import ParameterError
+from hldesign.interrupts import check_interrupt
 from hldesign.irregularity import TrackIrregularity, get_psd, synthesize
 from hldesign.model import build_capsule_model
 from hldesign.parameters import load_parameter_set
@@ -35,6 +36,7 @@ from hldesign.simulation.simulate import default_run
 from hldesign.study.summary import (
     build_summary,
     clearance_report,
+    speed_key,
     static_deflection,
     vehicle_modes,
 )
@@ -52,6 +54,9 @@ IRREGULARITY_HELP = (
     "german-low | german-high (German high-speed spectra, low / high interference), "
     "fra-N with N = 1..6 (FRA track class N), none (ideal guideway)"
 )
+
+#: Speeds a study simulates [km/h] (the CLI's ``--speeds`` range, hldesign.cli.common).
+SPEED_RANGE_KMH = (1.0, 4000.0)
 
 _FRA = re.compile(r"^fra-([1-6])$")
 
@@ -193,8 +198,10 @@ def _check_speeds(speeds_kmh) -> list[float]:
     if not speeds:
         raise ParameterError("give at least one speed")
     for v in speeds:
-        if not (v > 0 and v < 1e5):
-            raise ParameterError(f"speed {v!r} km/h must be > 0 (and below 1e5 km/h)")
+        if not (SPEED_RANGE_KMH[0] <= v <= SPEED_RANGE_KMH[1]):
+            raise ParameterError(
+                f"speed {v:g} km/h is outside {SPEED_RANGE_KMH[0]:g}..{SPEED_RANGE_KMH[1]:g} "
+                "km/h (below, the crossing is quasi-static; above, no hyperloop design exists)")
     if len(set(speeds)) != len(speeds):
         raise ParameterError(f"repeated speed in {speeds}")
     return speeds
@@ -225,7 +232,8 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
     modes_per_span : int
         Bending modes per span (flexible guideway).
     progress : callable, optional
-        Called with one line of text [str] before and after each speed.
+        ``progress(done, total, message)`` after each speed's crossing
+        (``done`` of ``total`` speeds, a one-line message).
     overrides : dict, optional
         Parameter changes ``{"section.key": value}`` [SI], structural ones
         (``guideway.span_count``) included.
@@ -274,14 +282,19 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         results[v] = res
         if progress is not None:
             w = clearance_report(res).worst
-            progress(f"[{i + 1}/{len(speeds)}] {v:g} km/h: crossing simulated in "
-                     f"{runtime[v]:.2f} s; worst gap {w.name} {w.peak * 1e3:.3f} mm of "
-                     f"{w.limit * 1e3:g} mm ({'CONTACT' if w.contact else 'no contact'})")
+            progress(i + 1, len(speeds),
+                     f"{v:g} km/h: crossing simulated in {runtime[v]:.2f} s; worst gap "
+                     f"{w.name} {w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm "
+                     f"({'CONTACT' if w.contact else 'no contact'})")
+        check_interrupt()
     # frozen-load analyses of the model, shared by every speed
     static = static_deflection(model) if model.beam is not None else None
     modes = vehicle_modes(ps, magnets=magnets)
     summary = build_summary(results, static_deflection_m=static, vehicle_modes=modes,
                             options=options)
+    summary["assumptions"] = dict(ps.assumptions)
+    summary["run"] = {"integrator": integrator, "dt_s": {speed_key(v): r.metadata.get("dt_s")
+                                                         for v, r in results.items()}}
     return ClearanceStudy(results=results, summary=summary, options=options, runtime_s=runtime)
 
 

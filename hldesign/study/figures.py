@@ -1,9 +1,19 @@
-"""Figures of the clearance study (PNG, matplotlib Agg), after seed 000 Figs. 6-29.
+"""Figures of the clearance study (PNG), after seed 000 Figs. 6-29.
 
-Each function reads a :class:`~hldesign.simulation.result.SimulationResult`
-(and, for the spectra, the analysis library) and writes one PNG; nothing is
-simulated here.  Axes carry units: gaps in mm, gap rates in mm/s,
-displacements in mm, accelerations in m/s², spectra in the signal's unit.
+Built with matplotlib's object-oriented API (:class:`matplotlib.figure.Figure`
+on an Agg canvas): importing this module never changes the user's backend or
+pyplot state.  ``*_figure`` functions return a :class:`~matplotlib.figure.Figure`;
+:func:`speed_figures` returns all figures of one crossing, :func:`plot_speed` and
+:func:`plot_study` save them as PNG.  Nothing is simulated here.
+
+Axes carry units: gaps in mm, gap rates in mm/s, displacements in mm,
+accelerations in m/s², spectra in the signal's unit.  Each gap figure shades
+the time spans in which a magnet's gap is beyond its clearance (one colour per
+magnet set) and annotates the worst peak; left and right are told apart by the
+line style (left solid, right dashed) and by a left − right difference panel;
+legends sit outside the axes.  Layouts are fixed (no ``tight_layout``) and long
+traces are decimated to a min/max envelope (every peak is kept), so that a
+study's 17 figures take about a second.
 
 =====================================  ==================================
 file                                   seed 000
@@ -24,41 +34,52 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from hldesign.analysis import amplitude_spectrum  # noqa: E402
-from hldesign.study.summary import (  # noqa: E402
+from hldesign.analysis import amplitude_spectrum
+from hldesign.study.summary import (
     guideway_frequencies,
     passing_frequencies,
     result_parameter,
 )
 
-__all__ = ["FIGURE_CAPTIONS", "plot_study", "plot_speed"]
+__all__ = ["FIGURE_CAPTIONS", "case_label", "decimate", "plot_speed", "plot_speed_comparison",
+           "plot_study", "save_figure", "speed_figures"]
 
 _SETS = ("front_left", "front_right", "rear_left", "rear_right")
+#: One colour per magnet set (front blue/orange, rear green/red); left solid, right dashed.
+_COLOUR = {"front_left": "tab:blue", "front_right": "tab:orange",
+           "rear_left": "tab:green", "rear_right": "tab:red"}
+_STYLE = {"front_left": "-", "front_right": "--", "rear_left": "-", "rear_right": "--"}
+_DPI = 100
+_MAX_POINTS = 3000  # per trace after decimation (min/max envelope)
 
-#: Figure stem -> caption (``{v}`` is the speed in km/h).
+#: Figure stem -> caption (``{v}`` is the case label, e.g. ``2000 km/h, realisation 1``).
 FIGURE_CAPTIONS = {
-    "gap_levitation": "Levitation (vertical) gap excursion of the four magnet sets and its "
-                      "rate at {v} km/h, with the clearance limits (seed Figs. 6-7, 10-11).",
-    "gap_guidance": "Guidance (lateral) gap excursion, left and right in anti-phase, and "
-                    "its rate at {v} km/h, with the clearance limits (seed Figs. 8-9, 12-13).",
+    "gap_levitation": "Levitation (vertical) gap excursion of the four magnet sets, the left − "
+                      "right difference and the gap rate at {v}, with the clearance limits; "
+                      "shaded: a magnet beyond its limit (seed Figs. 6-7, 10-11).",
+    "gap_guidance": "Guidance (lateral) gap excursion, left and right in anti-phase, the "
+                    "left − right difference and the rate at {v}, with the clearance limits; "
+                    "shaded: a magnet beyond its limit (seed Figs. 8-9, 12-13).",
     "capsule_displacement": "Capsule (car body) and frame vertical and lateral displacement "
-                            "at {v} km/h (seed Figs. 14-17).",
+                            "at {v} (seed Figs. 14-17).",
     "capsule_displacement_spectra": "Amplitude spectra of the car-body vertical and lateral "
-                                    "displacement at {v} km/h (seed Figs. 18-21).",
+                                    "displacement at {v} (seed Figs. 18-21).",
     "frame_acceleration": "Frame (levitation set) vertical and lateral acceleration at "
-                          "{v} km/h (seed Figs. 22-25).",
-    "frame_acceleration_spectra": "Amplitude spectra of the frame accelerations at {v} km/h "
+                          "{v} (seed Figs. 22-25).",
+    "frame_acceleration_spectra": "Amplitude spectra of the frame accelerations at {v} "
                                   "(seed Figs. 26-29).",
     "gap_spectra": "Amplitude spectra of the front-left levitation and guidance gaps at "
-                   "{v} km/h, passing frequencies marked.",
-    "guideway": "Guideway mid-span deflection of every span and of the span under the "
-                "car-body centre at {v} km/h; peak per span against the static deflection.",
+                   "{v}, passing frequencies marked.",
+    "guideway": "Guideway mid-span deflection of every span (colour = span index) and of the "
+                "span under the car-body centre at {v}; peak per span against the static "
+                "deflection.",
 }
 
 
@@ -66,6 +87,160 @@ def _tag(v: float) -> str:
     return f"{float(v):g}kmh"
 
 
+def case_label(result) -> str:
+    """The case in words: ``"2000 km/h, realisation 1"`` (seed of the irregularity)."""
+    md = result.metadata
+    v = float(md["speed_kmh"])
+    irr = md.get("irregularity")
+    name = irr.get("name") if isinstance(irr, dict) else None
+    opts = md.get("options") or {}
+    if name is None:
+        name = opts.get("irregularity")
+    seed = md.get("seed")
+    if isinstance(name, str) and name.lower() == "none":
+        return f"{v:g} km/h, ideal guideway"
+    if seed is None:
+        return f"{v:g} km/h"
+    return f"{v:g} km/h, realisation {int(seed)}"
+
+
+def decimate(t: np.ndarray, y: np.ndarray, n: int = _MAX_POINTS):
+    """Min/max envelope of a long trace for plotting: at most about ``n`` points.
+
+    Every bucket of samples contributes its minimum and maximum in time order,
+    so peaks (and limit crossings) survive exactly.
+    """
+    t = np.asarray(t)
+    y = np.asarray(y)
+    if y.size <= n:
+        return t, y
+    k = int(np.ceil(2 * y.size / n))
+    m = (y.size // k) * k
+    yb = y[:m].reshape(-1, k)
+    tb = t[:m].reshape(-1, k)
+    i_lo, i_hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first = np.minimum(i_lo, i_hi)
+    second = np.maximum(i_lo, i_hi)
+    rows = np.arange(yb.shape[0])
+    ti = np.column_stack([tb[rows, first], tb[rows, second]]).ravel()
+    yi = np.column_stack([yb[rows, first], yb[rows, second]]).ravel()
+    return np.concatenate([ti, t[m:]]), np.concatenate([yi, y[m:]])
+
+
+def _figure(height: float, nrows: int, sharex: bool = True, right: float = 0.78):
+    """A Figure on an Agg canvas with a fixed layout and room for legends on the right."""
+    fig = Figure(figsize=(10, height), dpi=_DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
+    fig.subplots_adjust(left=0.09, right=right, top=0.94, bottom=0.08, hspace=0.38)
+    return fig, list(axes)
+
+
+def _legend(ax, **kw):
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0, frameon=False, **kw)
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` as PNG to ``path`` and return the path."""
+    path = Path(path)
+    fig.savefig(path, dpi=_DPI, metadata={"Software": None})
+    return path
+
+
+def _plot(ax, t, y, **kw):
+    tt, yy = decimate(t, y)
+    return ax.plot(tt, yy, **kw)
+
+
+def _spans_beyond(t, x, limit):
+    """(start, end) times [s] of the runs in which ``|x| >= limit``."""
+    over = np.abs(x) >= limit
+    if not over.any():
+        return []
+    d = np.diff(np.concatenate([[0], over.astype(np.int8), [0]]))
+    starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0] - 1
+    return [(t[a], t[b] if b > a else t[a] + (t[1] - t[0])) for a, b in zip(starts, ends)]
+
+
+# --------------------------------------------------------------------------
+# gap figures
+# --------------------------------------------------------------------------
+def gap_figure(result, direction: str) -> Figure:
+    """Gap excursion (limit crossings shaded, worst peak annotated), left − right, rate."""
+    limit = result_parameter(result, f"magnets.{direction}_clearance")
+    label = case_label(result)
+    kind = "levitation (vertical)" if direction == "vertical" else "guidance (lateral)"
+    fig, (a1, a2, a3) = _figure(8.0, 3)
+    t = result.t
+    worst = None
+    for s in _SETS:
+        n = f"gap_{direction}_{s}"
+        if n not in result:
+            continue
+        x = result[n]
+        _plot(a1, t, x * 1e3, lw=1, color=_COLOUR[s], ls=_STYLE[s], label=s.replace("_", " "))
+        _plot(a3, t, result[f"gap_rate_{direction}_{s}"] * 1e3, lw=0.8, color=_COLOUR[s],
+              ls=_STYLE[s], label=s.replace("_", " "))
+        for t0, t1 in _spans_beyond(t, x, limit):
+            a1.axvspan(t0, t1, color=_COLOUR[s], alpha=0.25, lw=0)
+        i = int(np.argmax(np.abs(x)))
+        if worst is None or abs(x[i]) > abs(worst[2]):
+            worst = (s, t[i], x[i])
+    for sgn in (1, -1):
+        a1.axhline(sgn * limit * 1e3, color="k", ls=(0, (6, 3)), lw=1.2,
+                   label=f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
+    if worst is not None:
+        s, tw, xw = worst
+        beyond = abs(xw) >= limit
+        a1.plot([tw], [xw * 1e3], marker="o", color="k", ms=5)
+        a1.annotate(f"{s.replace('_', ' ')}: {xw * 1e3:+.2f} mm at {tw:.3f} s"
+                    + (" (beyond the limit)" if beyond else ""),
+                    xy=(tw, xw * 1e3), xytext=(0.02, 0.06), textcoords="axes fraction",
+                    fontsize=8, color="darkred" if beyond else "k",
+                    arrowprops={"arrowstyle": "->", "lw": 0.8, "color": "0.3"},
+                    bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.9})
+    ymax = max(limit * 1e3, abs(worst[2]) * 1e3 if worst else 0) * 1.25
+    a1.set_ylim(-ymax, ymax)
+    a1.set_ylabel("gap excursion [mm]")
+    a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=10)
+    for end in ("front", "rear"):
+        left, right = f"gap_{direction}_{end}_left", f"gap_{direction}_{end}_right"
+        if left in result and right in result:
+            _plot(a2, t, (result[left] - result[right]) * 1e3, lw=0.9,
+                  color=_COLOUR[f"{end}_left"], label=f"{end}: left − right")
+    a2.set_ylabel("left − right [mm]")
+    a2.set_title("difference of the left and right gaps (zero when they coincide)",
+                 fontsize=9)
+    a3.set_ylabel("gap rate [mm/s]")
+    a3.set_xlabel("time [s]")
+    a3.set_title(f"{kind} gap rate", fontsize=9)
+    for ax in (a1, a2, a3):
+        ax.grid(alpha=0.3)
+        _legend(ax)
+    return fig
+
+
+def _pairs_figure(result, rows, scale, unit, title) -> Figure:
+    fig, axes = _figure(3.0 * len(rows) + 0.6, len(rows))
+    styles = ("-", "--", ":")
+    for ax, (label, names) in zip(axes, rows):
+        for k, n in enumerate(names):
+            if n in result:
+                _plot(ax, result.t, result[n] * scale, lw=1, ls=styles[k % 3], label=n)
+        ax.set_ylabel(f"{label} [{unit}]")
+        ax.grid(alpha=0.3)
+        _legend(ax)
+    axes[0].set_title(title, fontsize=10)
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+# --------------------------------------------------------------------------
+# spectra
+# --------------------------------------------------------------------------
 def _mark_frequencies(ax, result, fmax):
     pf = passing_frequencies(result)
     labels = {"span": "v/L_span", "magnet_length": "v/L_magnet", "frame_spacing": "v/2a"}
@@ -79,72 +254,60 @@ def _mark_frequencies(ax, result, fmax):
                        label=f"span mode {n}: {f:.1f} Hz" if n == 1 else None)
 
 
-def _spectrum_axes(ax, result, names, scale, unit, fmax, title):
-    for n in names:
+def _resolution_note(ax, result, modes):
+    """Say so when the record is too short to resolve the vehicle's lowest modes."""
+    T = float(result.t[-1] - result.t[0]) + result.dt
+    df = 1.0 / T
+    low = [m["frequency_hz"] for m in modes or [] if m.get("frequency_hz")]
+    note = f"resolution Δf = 1/T = {df:.2f} Hz (record {T:.2f} s)"
+    if low and min(low) < 3 * df:
+        note += (f"; modes below {3 * df:.1f} Hz (car-body {min(low):.2f} Hz) are not resolved: "
+                 "a longer guideway would be needed")
+    ax.text(0.99, 0.97, note, transform=ax.transAxes, ha="right", va="top", fontsize=7,
+            bbox={"boxstyle": "round", "fc": "lightyellow", "ec": "0.7"})
+
+
+def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
+    styles = ("-", "--")
+    for k, n in enumerate(names):
         if n in result:
             f, a = amplitude_spectrum(result[n], result.dt)
             sel = f <= fmax
-            ax.plot(f[sel], a[sel] * scale, lw=1, label=n)
+            ax.plot(f[sel], a[sel] * scale, lw=1, ls=styles[k % 2], label=n)
     _mark_frequencies(ax, result, fmax)
+    _resolution_note(ax, result, modes)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel(f"amplitude [{unit}]")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.set_xlim(0, fmax)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    _legend(ax)
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def _spectra_figure(result, rows, fmax, modes, symlog=False) -> Figure:
+    fig, axes = _figure(6.8, len(rows), sharex=False)
+    for ax, (names, scale, unit, title) in zip(axes, rows):
+        _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes)
+        if symlog:
+            ax.set_xscale("symlog", linthresh=10.0)
+            ax.set_xlim(0, fmax)
+    return fig
 
 
-def _gap_figure(result, direction, limit, path, v):
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    t = result.t
-    for s in _SETS:
-        n = f"gap_{direction}_{s}"
-        if n in result:
-            a1.plot(t, result[n] * 1e3, lw=1, label=s)
-            a2.plot(t, result[f"gap_rate_{direction}_{s}"] * 1e3, lw=1, label=s)
-    for sgn in (1, -1):
-        a1.axhline(sgn * limit * 1e3, color="k", ls="--", lw=1.2,
-                   label=f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
-    kind = "levitation (vertical)" if direction == "vertical" else "guidance (lateral)"
-    a1.set_ylabel("gap excursion [mm]")
-    a1.set_title(f"{kind} gap excursion, {v:g} km/h (+ = gap opens)")
-    a1.legend(fontsize=7, ncol=3)
-    a1.grid(alpha=0.3)
-    a2.set_ylabel("gap rate [mm/s]")
-    a2.set_xlabel("time [s]")
-    a2.set_title(f"{kind} gap rate, {v:g} km/h")
-    a2.grid(alpha=0.3)
-    return _save(fig, path)
-
-
-def _pairs_figure(result, rows, scale, unit, path, title):
-    fig, axes = plt.subplots(len(rows), 1, figsize=(9, 3.0 * len(rows)), sharex=True)
-    for ax, (label, names) in zip(np.atleast_1d(axes), rows):
-        for n in names:
-            if n in result:
-                ax.plot(result.t, result[n] * scale, lw=1, label=n)
-        ax.set_ylabel(f"{label} [{unit}]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    np.atleast_1d(axes)[0].set_title(title)
-    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    return _save(fig, path)
-
-
-def _guideway_figure(result, static, path, v):
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
+# --------------------------------------------------------------------------
+# guideway
+# --------------------------------------------------------------------------
+def guideway_figure(result, static=None) -> Figure:
+    """Mid-span deflection of every span (colour bar = span index) and peak per span."""
+    fig, (a1, a2) = _figure(7.0, 2, sharex=False, right=0.76)
+    label = case_label(result)
     D = result.span_midspan_deflection
     L = result_parameter(result, "guideway.span_length")
+    cmap = colormaps["viridis"]
     if D is not None:
+        norm = Normalize(0, max(1, D.shape[0] - 1))
         for j in range(D.shape[0]):
-            a1.plot(result.t, D[j] * 1e3, lw=0.6, color=plt.cm.viridis(j / max(1, D.shape[0] - 1)))
+            _plot(a1, result.t, D[j] * 1e3, lw=0.6, color=cmap(norm(j)))
         pos = result.metadata["start_position_m"] + result.metadata["speed_m_s"] * result.t
         j = np.floor(pos / L).astype(int)
         ok = (j >= 0) & (j < D.shape[0])
@@ -152,97 +315,105 @@ def _guideway_figure(result, static, path, v):
         under[ok] = D[j[ok], np.nonzero(ok)[0]]
         a1.plot(result.t, under * 1e3, color="tab:red", lw=1.6,
                 label="span under the car-body centre")
-        a1.legend(fontsize=7)
+        sm = ScalarMappable(norm=norm, cmap=cmap)
+        cax = fig.add_axes((0.90, 0.56, 0.015, 0.36))
+        fig.colorbar(sm, cax=cax, label="span index")
+        _legend(a1)
     a1.set_xlabel("time [s]")
     a1.set_ylabel("mid-span deflection [mm] (+ up)")
-    a1.set_title(f"guideway mid-span deflection of each span, {v:g} km/h")
+    a1.set_title(f"guideway mid-span deflection of each span, {label}", fontsize=10)
     a1.grid(alpha=0.3)
     pk = np.asarray(result.span_peak_deflection)
-    a2.bar(np.arange(pk.size), pk * 1e3, color="tab:blue", label="dynamic peak (down)")
+    idx = np.arange(pk.size)
+    a2.bar(idx, pk * 1e3, color=[cmap(j / max(1, pk.size - 1)) for j in idx],
+           label="dynamic peak (down)")
+    jmax = int(np.argmax(pk))
+    a2.annotate(f"span {jmax}: {pk[jmax] * 1e3:.2f} mm", xy=(jmax, pk[jmax] * 1e3),
+                xytext=(0, 4), textcoords="offset points", ha="center", fontsize=8)
     if static:
         a2.axhline(static * 1e3, color="k", ls="--",
                    label=f"static under the vehicle: {static * 1e3:.2f} mm")
-    a2.set_xlabel("span index [-]")
+    a2.set_xticks(idx if pk.size <= 30 else idx[:: int(np.ceil(pk.size / 30))])
+    a2.set_xlabel("span index [-] (0 = first span the vehicle enters)")
     a2.set_ylabel("peak downward deflection [mm]")
-    a2.set_title("peak mid-span deflection per span")
-    a2.legend(fontsize=7)
-    a2.grid(alpha=0.3)
-    return _save(fig, path)
+    a2.set_title("peak mid-span deflection per span", fontsize=9)
+    a2.set_ylim(0, max(pk.max(), static or 0) * 1e3 * 1.2 if pk.size else 1)
+    _legend(a2)
+    a2.grid(alpha=0.3, axis="y")
+    return fig
 
 
-def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0) -> dict:
-    """Write the per-speed figures of one crossing; return ``{stem: path}``.
+# --------------------------------------------------------------------------
+# per speed, per study
+# --------------------------------------------------------------------------
+def speed_figures(result, static_deflection_m=None, fmax: float = 400.0,
+                  modes: list[dict] | None = None) -> dict:
+    """All figures of one crossing, ``{stem: Figure}`` (not saved).
 
     Parameters
     ----------
     result : SimulationResult
         One crossing.
-    out_dir : path
-        Existing directory.
     static_deflection_m : float, optional
         Static mid-span deflection [m] drawn on the guideway figure.
     fmax : float
         Upper frequency of the spectra [Hz] (covers the seed's 350 Hz peak).
+    modes : list of dict, optional
+        Vehicle modes (``frequency_hz``), for the spectra's resolution note.
     """
-    out_dir = Path(out_dir)
-    v = float(result.metadata["speed_kmh"])
-    tag = _tag(v)
-    lim_v = result_parameter(result, "magnets.vertical_clearance")
-    lim_l = result_parameter(result, "magnets.lateral_clearance")
-    out = {}
-    out["gap_levitation"] = _gap_figure(result, "vertical", lim_v,
-                                        out_dir / f"gap_levitation_{tag}.png", v)
-    out["gap_guidance"] = _gap_figure(result, "lateral", lim_l,
-                                      out_dir / f"gap_guidance_{tag}.png", v)
+    label = case_label(result)
+    out = {"gap_levitation": gap_figure(result, "vertical"),
+           "gap_guidance": gap_figure(result, "lateral")}
     out["capsule_displacement"] = _pairs_figure(
         result, [("vertical displacement", ("disp_carbody_vertical", "disp_frame_vertical_front",
                                             "disp_frame_vertical_rear")),
                  ("lateral displacement", ("disp_carbody_lateral", "disp_frame_lateral_front",
                                            "disp_frame_lateral_rear"))],
-        1e3, "mm", out_dir / f"capsule_displacement_{tag}.png",
-        f"capsule and frame displacement from equilibrium, {v:g} km/h")
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
-    _spectrum_axes(a1, result, ("disp_carbody_vertical",), 1e3, "mm", 60.0,
-                   f"car-body vertical displacement spectrum, {v:g} km/h")
-    _spectrum_axes(a2, result, ("disp_carbody_lateral",), 1e3, "mm", 60.0,
-                   f"car-body lateral displacement spectrum, {v:g} km/h")
-    out["capsule_displacement_spectra"] = _save(
-        fig, out_dir / f"capsule_displacement_spectra_{tag}.png")
+        1e3, "mm", f"capsule and frame displacement from equilibrium, {label}")
+    out["capsule_displacement_spectra"] = _spectra_figure(result, [
+        (("disp_carbody_vertical",), 1e3, "mm",
+         f"car-body vertical displacement spectrum, {label}"),
+        (("disp_carbody_lateral",), 1e3, "mm", f"car-body lateral displacement spectrum, {label}"),
+    ], 60.0, modes)
     out["frame_acceleration"] = _pairs_figure(
         result, [("vertical acceleration", ("acc_frame_vertical_front", "acc_frame_vertical_rear")),
                  ("lateral acceleration", ("acc_frame_lateral_front", "acc_frame_lateral_rear"))],
-        1.0, "m/s²", out_dir / f"frame_acceleration_{tag}.png",
-        f"frame (levitation set) acceleration, {v:g} km/h")
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
-    _spectrum_axes(a1, result, ("acc_frame_vertical_front", "acc_frame_vertical_rear"), 1.0,
-                   "m/s²", fmax, f"frame vertical acceleration spectrum, {v:g} km/h")
-    _spectrum_axes(a2, result, ("acc_frame_lateral_front", "acc_frame_lateral_rear"), 1.0,
-                   "m/s²", fmax, f"frame lateral acceleration spectrum, {v:g} km/h")
-    out["frame_acceleration_spectra"] = _save(
-        fig, out_dir / f"frame_acceleration_spectra_{tag}.png")
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
-    _spectrum_axes(a1, result, ("gap_vertical_front_left",), 1e3, "mm", fmax,
-                   f"levitation gap spectrum, {v:g} km/h")
-    _spectrum_axes(a2, result, ("gap_lateral_front_left",), 1e3, "mm", fmax,
-                   f"guidance gap spectrum, {v:g} km/h")
-    for ax in (a1, a2):
-        ax.set_xscale("symlog", linthresh=10.0)
-        ax.set_xlim(0, fmax)
-    out["gap_spectra"] = _save(fig, out_dir / f"gap_spectra_{tag}.png")
+        1.0, "m/s²", f"frame (levitation set) acceleration, {label}")
+    out["frame_acceleration_spectra"] = _spectra_figure(result, [
+        (("acc_frame_vertical_front", "acc_frame_vertical_rear"), 1.0, "m/s²",
+         f"frame vertical acceleration spectrum, {label}"),
+        (("acc_frame_lateral_front", "acc_frame_lateral_rear"), 1.0, "m/s²",
+         f"frame lateral acceleration spectrum, {label}"),
+    ], fmax, modes)
+    out["gap_spectra"] = _spectra_figure(result, [
+        (("gap_vertical_front_left",), 1e3, "mm", f"levitation gap spectrum, {label}"),
+        (("gap_lateral_front_left",), 1e3, "mm", f"guidance gap spectrum, {label}"),
+    ], fmax, modes, symlog=True)
     if result.span_peak_deflection is not None:
-        out["guideway"] = _guideway_figure(result, static_deflection_m,
-                                           out_dir / f"guideway_{tag}.png", v)
+        out["guideway"] = guideway_figure(result, static_deflection_m)
     return out
 
 
-def plot_speed_comparison(results: dict, out_dir, fmax: float = 100.0) -> Path:
+def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0,
+               modes: list[dict] | None = None) -> dict:
+    """Write the per-speed figures of one crossing as PNG; return ``{stem: path}``.
+
+    See :func:`speed_figures` for the parameters; ``out_dir`` must exist.
+    """
+    out_dir = Path(out_dir)
+    tag = _tag(result.metadata["speed_kmh"])
+    figs = speed_figures(result, static_deflection_m, fmax, modes)
+    return {stem: save_figure(fig, out_dir / f"{stem}_{tag}.png") for stem, fig in figs.items()}
+
+
+def speed_comparison_figure(results: dict, fmax: float = 100.0) -> Figure:
     """Levitation and guidance gap spectra of all speeds on common axes (spectra shift with v)."""
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.5))
-    for v, r in results.items():
+    fig, (a1, a2) = _figure(6.8, 2, sharex=False)
+    for r in results.values():
         for ax, n in ((a1, "gap_vertical_front_left"), (a2, "gap_lateral_front_left")):
             f, a = amplitude_spectrum(r[n], r.dt)
             sel = f <= fmax
-            line, = ax.plot(f[sel], a[sel] * 1e3, lw=1, label=f"{v:g} km/h")
+            line, = ax.plot(f[sel], a[sel] * 1e3, lw=1, label=case_label(r))
             fs = passing_frequencies(r).get("span")
             if fs is not None:
                 ax.axvline(fs, color=line.get_color(), ls=":", lw=1,
@@ -250,15 +421,29 @@ def plot_speed_comparison(results: dict, out_dir, fmax: float = 100.0) -> Path:
     for ax, kind in ((a1, "levitation"), (a2, "guidance")):
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("amplitude [mm]")
-        ax.set_title(f"front-left {kind} gap spectrum at each speed")
+        ax.set_title(f"front-left {kind} gap spectrum at each speed", fontsize=10)
         ax.set_xlim(0, fmax)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    return _save(fig, Path(out_dir) / "gap_spectra_speeds.png")
+        _legend(ax)
+    return fig
 
 
-def plot_study(study, out_dir) -> dict:
-    """All figures of a :class:`~hldesign.study.clearance.ClearanceStudy`.
+def plot_speed_comparison(results: dict, out_dir, fmax: float = 100.0) -> Path:
+    """Save :func:`speed_comparison_figure` as ``gap_spectra_speeds.png``; return its path."""
+    return save_figure(speed_comparison_figure(results, fmax),
+                       Path(out_dir) / "gap_spectra_speeds.png")
+
+
+def plot_study(study, out_dir, progress=None) -> dict:
+    """All figures of a :class:`~hldesign.study.clearance.ClearanceStudy`, saved as PNG.
+
+    Parameters
+    ----------
+    study : ClearanceStudy
+    out_dir : path
+        Existing directory.
+    progress : callable, optional
+        ``progress(done, total, message)`` after each speed's figures.
 
     Returns
     -------
@@ -268,9 +453,13 @@ def plot_study(study, out_dir) -> dict:
     """
     out_dir = Path(out_dir)
     out: dict = {}
-    for v, r in study.results.items():
+    modes = study.summary.get("vehicle_modes")
+    n = len(study.results)
+    for i, (v, r) in enumerate(study.results.items()):
         static = study.summary["speeds"][f"{v:g}"]["guideway"].get("static_deflection_m")
-        out[v] = plot_speed(r, out_dir, static)
-    if len(study.results) > 1:
+        out[v] = plot_speed(r, out_dir, static, modes=modes)
+        if progress is not None:
+            progress(i + 1, n, f"figures of {case_label(r)} written")
+    if n > 1:
         out["comparison"] = plot_speed_comparison(study.results, out_dir)
     return out

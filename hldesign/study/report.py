@@ -2,23 +2,37 @@
 
 Every number in ``report.md`` is read from the summary dict (never typed in),
 and the output directory is never overwritten silently.
+
+``summary.json`` is byte-reproducible: two identical runs write identical
+files.  What differs between runs (the date, the wall-clock timings, the host)
+goes to ``provenance.json``.  The date honours ``SOURCE_DATE_EPOCH``
+(https://reproducible-builds.org/specs/source-date-epoch/).
 """
 
 from __future__ import annotations
 
+import datetime as _dt
 import json
+import logging
 import math
+import os
+import platform
+import subprocess
 from pathlib import Path
 
+from hldesign import __version__
 from hldesign.errors import OutputExistsError, ParameterError
 from hldesign.study.figures import FIGURE_CAPTIONS, plot_study
 from hldesign.study.summary import clearance_table, speed_key
 
-__all__ = ["prepare_output_dir", "speed_paragraph", "write_report", "write_study"]
+__all__ = ["prepare_output_dir", "provenance", "speed_paragraph", "study_date", "verdict",
+           "write_report", "write_study"]
+
+log = logging.getLogger(__name__)
 
 
 def _is_study_file(name: str) -> bool:
-    if name in ("summary.json", "report.md"):
+    if name in ("summary.json", "report.md", "provenance.json"):
         return True
     if name.startswith("result_") and name.endswith("kmh.npz"):
         return True
@@ -73,6 +87,60 @@ def _clean(o):
     return o
 
 
+def study_date() -> _dt.datetime:
+    """The run's date: ``SOURCE_DATE_EPOCH`` if set (reproducible builds), else now (UTC)."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        try:
+            return _dt.datetime.fromtimestamp(int(epoch), tz=_dt.timezone.utc)
+        except (ValueError, OverflowError, OSError):
+            raise ParameterError(f"SOURCE_DATE_EPOCH = {epoch!r} is not a Unix time in "
+                                 "seconds") from None
+    return _dt.datetime.now(tz=_dt.timezone.utc).replace(microsecond=0)
+
+
+def _git_commit() -> str | None:
+    """The commit of the hldesign source tree, if it is a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
+                             capture_output=True, text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--", "."],
+                           capture_output=True, text=True, timeout=5, check=False)
+    return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance(study=None, timings: dict | None = None) -> dict:
+    """What differs between identical runs: date, timings, host, commit (``provenance.json``)."""
+    out = {"hldesign_version": __version__, "commit": _git_commit(),
+           "date": study_date().isoformat(), "source_date_epoch":
+           os.environ.get("SOURCE_DATE_EPOCH"), "python": platform.python_version(),
+           "host": platform.node(), "platform": platform.platform()}
+    if study is not None:
+        out["crossing_runtime_s"] = {f"{v:g}": t for v, t in study.runtime_s.items()}
+        out["result_created"] = {f"{v:g}": r.metadata.get("created")
+                                 for v, r in study.results.items()}
+    out["timings_s"] = dict(timings or {})
+    return out
+
+
+def verdict(summary: dict) -> str:
+    """One line: does the clearance hold, and where is the worst gap (numbers from the summary)."""
+    worst = max((s["clearance"]["worst_channel"] | {"speed_kmh": s["speed_kmh"]}
+                 for s in summary["speeds"].values()),
+                key=lambda w: w["peak"] / w["limit"])
+    contact = [s["speed_kmh"] for s in summary["speeds"].values() if s["clearance"]["any_contact"]]
+    head = ("CONTACT at " + ", ".join(f"{v:g}" for v in contact) + " km/h: a gap reaches its "
+            "clearance" if contact else "clearance holds at every speed")
+    return (f"{head}; worst {worst['name']} {worst['peak'] * 1e3:.3f} mm of "
+            f"{worst['limit'] * 1e3:g} mm at {worst['speed_kmh']:g} km/h "
+            f"(margin {worst['margin_percent']:.1f} %)")
+
+
 def speed_paragraph(s: dict) -> str:
     """One paragraph stating whether the clearance holds at one speed (numbers from ``s``)."""
     v = s["speed_kmh"]
@@ -123,12 +191,25 @@ def speed_paragraph(s: dict) -> str:
     return text
 
 
-def write_report(summary: dict, figures: dict, out_dir) -> Path:
-    """Write ``report.md`` (table, one paragraph per speed, figures) and return its path."""
+def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None) -> Path:
+    """Write ``report.md`` (verdict, provenance, assumptions, table, one paragraph per speed,
+    figures) and return its path.  ``prov`` is :func:`provenance` (commit and date)."""
     out_dir = Path(out_dir)
     o = summary["options"]
+    prov = prov or {}
+    run = summary.get("run", {})
+    dts = run.get("dt_s", {})
     lines = [
         "# Clearance study",
+        "",
+        f"**Verdict: {verdict(summary)}.**",
+        "",
+        f"hldesign {summary['hldesign_version']}"
+        + (f" (commit {prov['commit']})" if prov.get("commit") else "")
+        + (f", {prov['date'][:10]}" if prov.get("date") else "")
+        + f"; integrator {run.get('integrator', o.get('integrator', '?'))}, time step "
+        + ", ".join(f"{float(dt):.3g} s at {v} km/h" for v, dt in dts.items() if dt is not None)
+        + ".",
         "",
         f"Parameter set `{o.get('parameters')}` ({o.get('parameter_source')}), "
         f"{o.get('guideway')} guideway, {o.get('magnets')} magnets, irregularity "
@@ -138,6 +219,11 @@ def write_report(summary: dict, figures: dict, out_dir) -> Path:
         f"{summary['limits_mm']['lateral']:g} mm lateral. Gap excursion = change of the air "
         "gap (+ opens); margin = 100 (1 − peak/limit).",
     ]
+    if summary.get("assumptions"):
+        lines += ["", "## Assumptions", "",
+                  "The result rests on these values, which the source left open "
+                  "(from the parameter set's `[assumptions]`):", ""]
+        lines += [f"- `{k}`: {str(v).strip()}" for k, v in summary["assumptions"].items()]
     if o.get("overrides"):
         lines.append("")
         lines.append("Parameter overrides: " + ", ".join(
@@ -179,9 +265,10 @@ def write_report(summary: dict, figures: dict, out_dir) -> Path:
     for v, figs in figures.items():
         if v == "comparison":
             continue
-        lines += [f"### {v:g} km/h", ""]
+        lines += [f"### {v:g} km/h, realisation {o.get('seed')}", ""]
         for stem, path in figs.items():
-            cap = FIGURE_CAPTIONS.get(stem, stem).format(v=f"{v:g}")
+            cap = FIGURE_CAPTIONS.get(stem, stem).format(
+                v=f"{v:g} km/h, realisation {o.get('seed')}")
             lines += [f"![{cap}]({Path(path).name})", "", f"*{cap}*", ""]
     if "comparison" in figures:
         lines += ["### All speeds", "", f"![gap spectra at each speed]"
@@ -196,8 +283,9 @@ def write_report(summary: dict, figures: dict, out_dir) -> Path:
     return path
 
 
-def write_study(study, out_dir, force: bool = False, figures: bool = True) -> dict:
-    """Write a study's results, summary, figures and report to ``out_dir``.
+def write_study(study, out_dir, force: bool = False, figures: bool = True,
+                progress=None, timings: dict | None = None) -> dict:
+    """Write a study's results, summary, provenance, figures and report to ``out_dir``.
 
     Parameters
     ----------
@@ -209,22 +297,36 @@ def write_study(study, out_dir, force: bool = False, figures: bool = True) -> di
         Replace the content of a non-empty ``out_dir``.
     figures : bool
         Write the PNG figures.
+    progress : callable, optional
+        ``progress(done, total, message)`` after each speed's figures.
+    timings : dict, optional
+        Wall-clock timings [s] recorded in ``provenance.json``.
 
     Returns
     -------
     dict
-        ``{"dir", "summary", "report", "results": {v: path}, "figures": {...}}``.
+        ``{"dir", "summary", "provenance", "report", "results": {v: path},
+        "figures": {...}}``.
     """
+    import time
+
     out = prepare_output_dir(out_dir, force=force)
+    t0 = time.perf_counter()
     results = {}
     for v, r in study.results.items():
         p = r.save(out / f"result_{v:g}kmh.npz")
         results[v] = p
         study.summary["speeds"][speed_key(v)]["file"] = p.name
-    figs = plot_study(study, out) if figures else {}
+    figs = plot_study(study, out, progress=progress) if figures else {}
+    timings = dict(timings or {}) | {"write_s": time.perf_counter() - t0}
     summary_path = out / "summary.json"
-    summary_path.write_text(json.dumps(_clean(study.summary), indent=1, default=_json_default),
-                            encoding="utf-8")
-    report = write_report(study.summary, figs, out)
-    return {"dir": out, "summary": summary_path, "report": report, "results": results,
-            "figures": figs}
+    summary_path.write_text(json.dumps(_clean(study.summary), indent=1, default=_json_default,
+                                       sort_keys=False) + "\n", encoding="utf-8")
+    prov = provenance(study, timings)
+    prov_path = out / "provenance.json"
+    prov_path.write_text(json.dumps(_clean(prov), indent=1, default=_json_default) + "\n",
+                         encoding="utf-8")
+    report = write_report(study.summary, figs, out, prov)
+    log.info("study written to %s", out)
+    return {"dir": out, "summary": summary_path, "provenance": prov_path, "report": report,
+            "results": results, "figures": figs}

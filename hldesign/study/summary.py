@@ -347,7 +347,7 @@ def evaluate_result(result, static_deflection_m: float | None = None,
     out["metadata"] = {k: md.get(k) for k in (
         "model", "options", "parameter_set", "parameter_source", "parameters", "structural",
         "irregularity", "seed", "dt_s", "n_steps", "integrator", "backend", "versions",
-        "created", "start_position_m")}
+        "start_position_m")}  # the creation time goes to provenance.json (byte-reproducible)
     return out
 
 
