@@ -104,8 +104,19 @@ def test_margin_arithmetic_uses_parameter_set_limits():
             assert g["peak_mm"] == pytest.approx(peak * 1e3, rel=1e-12)
             assert g["margin_percent"] == pytest.approx(100 * (1 - peak / lim), rel=1e-12)
             assert g["contact"] is (peak >= lim)
-    table = clearance_table(st.summary)
-    assert "7" in table and "3" in table and "contact" in table
+    # the printed table, parsed back, against peaks taken from the time histories directly
+    rows = clearance_table(st.summary).splitlines()[2:]
+    assert len(rows) == 4
+    for row in rows:
+        speed, mset, vpk, vlim, vmar, lpk, llim, lmar, contact = row.split()
+        assert speed == "1000"
+        for direction, lim, pk, lim_txt, mar in (("vertical", 7e-3, vpk, vlim, vmar),
+                                                 ("lateral", 3e-3, lpk, llim, lmar)):
+            peak = float(np.max(np.abs(res[f"gap_{direction}_{mset}"])))
+            assert float(pk) == pytest.approx(peak * 1e3, abs=5e-4)  # printed with 3 decimals
+            assert float(lim_txt) == lim * 1e3
+            assert float(mar) == pytest.approx(100 * (1 - peak / lim), abs=0.05)
+        assert contact == "no"  # a 1 mm sine stays inside 7 mm / 3 mm
 
 
 def test_contact_is_reported_when_the_gap_exceeds_its_limit():
@@ -260,3 +271,63 @@ def test_prepare_output_dir(tmp_path):
     prepare_output_dir(d, force=True)
     assert not (d / "summary.json").exists()
     assert (d / "mine.txt").read_text() == "keep"  # only the study's own files are replaced
+
+
+# --- figures: the OO API, decimation that keeps every peak, limit crossings marked -------
+def test_importing_the_figures_leaves_the_users_backend_alone():
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('svg'); import hldesign.study.figures; "
+            "import hldesign.study.report; print(matplotlib.get_backend())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "svg"
+
+
+def test_decimate_keeps_extremes_in_time_order():
+    from hldesign.study.figures import decimate
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 2.0, 50_001)
+    y = np.cumsum(rng.standard_normal(t.size))
+    td, yd = decimate(t, y, n=1000)
+    assert yd.size <= 1100
+    assert yd.max() == y.max() and yd.min() == y.min()
+    assert np.all(np.diff(td) >= 0)
+    # every kept sample is a sample of the original trace
+    idx = np.searchsorted(t, td)
+    assert np.array_equal(y[idx], yd)
+
+
+def test_spans_beyond_the_limit_are_the_contact_intervals():
+    from hldesign.study.figures import _spans_beyond
+
+    t = np.linspace(0.0, 1.0, 1001)
+    x = np.sin(2 * np.pi * 2 * t)  # two periods: |x| >= 0.5 on four runs
+    spans = _spans_beyond(t, x, 0.5)
+    # sin(4 pi t) >= 0.5 for t in [1/24, 5/24] + k/2, <= -0.5 for [7/24, 11/24] + k/2
+    expected = [(a + k / 2, b + k / 2) for k in (0, 1) for a, b in
+                ((1 / 24, 5 / 24), (7 / 24, 11 / 24))]
+    assert len(spans) == 4
+    for (a, b), (ea, eb) in zip(sorted(spans), sorted(expected)):
+        assert a == pytest.approx(ea, abs=1.5e-3) and b == pytest.approx(eb, abs=1.5e-3)
+
+
+def test_gap_figure_names_the_worst_magnet_and_the_case_in_words():
+    from matplotlib.figure import Figure
+
+    from hldesign.study.figures import case_label, gap_figure
+
+    over = SHORT | {"magnets.lateral_clearance": 1e-4}
+    st = run_clearance_study(speeds_kmh=(1000,), guideway="rigid", overrides=over)
+    res = st.result(1000)
+    fig = gap_figure(res, "lateral")
+    assert isinstance(fig, Figure)
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    worst = max((n for n in res.channels if n.startswith("gap_lateral_")),
+                key=lambda n: np.max(np.abs(res[n])))
+    name = worst.removeprefix("gap_lateral_").replace("_", " ")
+    assert any(name in t and "beyond the limit" in t for t in texts)
+    assert case_label(res) == "1000 km/h, realisation 1"
+    assert "1000 km/h, realisation 1" in fig.axes[0].get_title()

@@ -176,6 +176,7 @@ def gap_figure(result, direction: str) -> Figure:
     fig, (a1, a2, a3) = _figure(8.0, 3)
     t = result.t
     worst = None
+    beyond: list[str] = []
     for s in _SETS:
         n = f"gap_{direction}_{s}"
         if n not in result:
@@ -184,8 +185,15 @@ def gap_figure(result, direction: str) -> Figure:
         _plot(a1, t, x * 1e3, lw=1, color=_COLOUR[s], ls=_STYLE[s], label=s.replace("_", " "))
         _plot(a3, t, result[f"gap_rate_{direction}_{s}"] * 1e3, lw=0.8, color=_COLOUR[s],
               ls=_STYLE[s], label=s.replace("_", " "))
-        for t0, t1 in _spans_beyond(t, x, limit):
-            a1.axvspan(t0, t1, color=_COLOUR[s], alpha=0.25, lw=0)
+        spans = _spans_beyond(t, x, limit)
+        k = _SETS.index(s)
+        for t0, t1 in spans:
+            # light shading over the whole height, and a solid band per magnet set at the top
+            a1.axvspan(t0, t1, color="tab:red", alpha=0.08, lw=0)
+            a1.axvspan(t0, t1, ymin=0.96 - 0.04 * k, ymax=1.0 - 0.04 * k, color=_COLOUR[s],
+                       alpha=0.9, lw=0)
+        if spans:
+            beyond.append(s.replace("_", " "))
         i = int(np.argmax(np.abs(x)))
         if worst is None or abs(x[i]) > abs(worst[2]):
             worst = (s, t[i], x[i])
@@ -194,15 +202,22 @@ def gap_figure(result, direction: str) -> Figure:
                    label=f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
     if worst is not None:
         s, tw, xw = worst
-        beyond = abs(xw) >= limit
+        over = abs(xw) >= limit
         a1.plot([tw], [xw * 1e3], marker="o", color="k", ms=5)
-        a1.annotate(f"{s.replace('_', ' ')}: {xw * 1e3:+.2f} mm at {tw:.3f} s"
-                    + (" (beyond the limit)" if beyond else ""),
-                    xy=(tw, xw * 1e3), xytext=(0.02, 0.06), textcoords="axes fraction",
-                    fontsize=8, color="darkred" if beyond else "k",
-                    arrowprops={"arrowstyle": "->", "lw": 0.8, "color": "0.3"},
+        right_half = tw > 0.5 * (t[0] + t[-1])
+        a1.annotate(f"peak: {s.replace('_', ' ')} {xw * 1e3:+.2f} mm at {tw:.3f} s"
+                    + (" (beyond the limit)" if over else ""),
+                    xy=(tw, xw * 1e3), xytext=(-12 if right_half else 12, -14 if xw > 0 else 14),
+                    textcoords="offset points", ha="right" if right_half else "left",
+                    va="top" if xw > 0 else "bottom", fontsize=8,
+                    color="darkred" if over else "k",
+                    arrowprops={"arrowstyle": "-", "lw": 0.6, "color": "0.3"},
                     bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.9})
-    ymax = max(limit * 1e3, abs(worst[2]) * 1e3 if worst else 0) * 1.25
+    if beyond:
+        a1.plot([], [], color="tab:red", alpha=0.3, lw=6,
+                label="beyond the limit (top bands,\none row per set): "
+                + "".join("\n  " + b for b in beyond))
+    ymax = max(limit * 1e3, abs(worst[2]) * 1e3 if worst else 0) * 1.35
     a1.set_ylim(-ymax, ymax)
     a1.set_ylabel("gap excursion [mm]")
     a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=10)
@@ -251,7 +266,7 @@ def _mark_frequencies(ax, result, fmax):
     for n, f in enumerate(guideway_frequencies(result), start=1):
         if f < fmax:
             ax.axvline(f, color="grey", ls="--", lw=0.8,
-                       label=f"span mode {n}: {f:.1f} Hz" if n == 1 else None)
+                       label="span bending modes n² f1" if n == 1 else None)
 
 
 def _resolution_note(ax, result, modes):
@@ -261,9 +276,9 @@ def _resolution_note(ax, result, modes):
     low = [m["frequency_hz"] for m in modes or [] if m.get("frequency_hz")]
     note = f"resolution Δf = 1/T = {df:.2f} Hz (record {T:.2f} s)"
     if low and min(low) < 3 * df:
-        note += (f"; modes below {3 * df:.1f} Hz (car-body {min(low):.2f} Hz) are not resolved: "
-                 "a longer guideway would be needed")
-    ax.text(0.99, 0.97, note, transform=ax.transAxes, ha="right", va="top", fontsize=7,
+        note += (f"\nvehicle modes below 3 Δf = {3 * df:.1f} Hz (lowest {min(low):.2f} Hz)\n"
+                 "are not resolved: the record is too short")
+    ax.text(0.98, 0.95, note, transform=ax.transAxes, ha="right", va="top", fontsize=7,
             bbox={"boxstyle": "round", "fc": "lightyellow", "ec": "0.7"})
 
 
@@ -316,7 +331,7 @@ def guideway_figure(result, static=None) -> Figure:
         a1.plot(result.t, under * 1e3, color="tab:red", lw=1.6,
                 label="span under the car-body centre")
         sm = ScalarMappable(norm=norm, cmap=cmap)
-        cax = fig.add_axes((0.90, 0.56, 0.015, 0.36))
+        cax = fig.add_axes((0.80, 0.58, 0.012, 0.28))
         fig.colorbar(sm, cax=cax, label="span index")
         _legend(a1)
     a1.set_xlabel("time [s]")
