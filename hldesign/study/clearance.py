@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.interrupts import check_interrupt
 from hldesign.irregularity import TrackIrregularity, get_psd, synthesize
 from hldesign.model import build_capsule_model
 from hldesign.parameters import load_parameter_set
@@ -54,9 +53,6 @@ IRREGULARITY_HELP = (
     "german-low | german-high (German high-speed spectra, low / high interference), "
     "fra-N with N = 1..6 (FRA track class N), none (ideal guideway)"
 )
-
-#: Speeds a study simulates [km/h] (the CLI's ``--speeds`` range, hldesign.cli.common).
-SPEED_RANGE_KMH = (1.0, 4000.0)
 
 _FRA = re.compile(r"^fra-([1-6])$")
 
@@ -190,6 +186,10 @@ def initial_state(model, irregularity, start_position: float | None = None) -> n
     return x0
 
 
+#: Speeds a study simulates [km/h] (the CLI's ``--speeds`` range, hldesign.cli.common).
+SPEED_RANGE_KMH = (1.0, 4000.0)
+
+
 def _check_speeds(speeds_kmh) -> list[float]:
     try:
         speeds = [float(v) for v in speeds_kmh]
@@ -251,6 +251,8 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
     -------
     ClearanceStudy
     """
+    from hldesign.interrupts import check_interrupt
+
     speeds = _check_speeds(speeds_kmh)
     if start not in ("track-equilibrium", "ideal"):
         raise ParameterError(f"start = {start!r} is not one of track-equilibrium, ideal")
