@@ -51,7 +51,8 @@ def main(argv=None) -> int:
     for name, kw in cases.items():
         t0 = time.perf_counter()
         study = run_clearance_study(speeds_kmh=(1000, 2000), **kw,
-                                    progress=lambda s: print("  " + s, file=sys.stderr))
+                                    progress=lambda i, n, s: print(f"  [{i}/{n}] {s}",
+                                                                   file=sys.stderr))
         paths = write_study(study, root / name, force=force)
         print(f"== {name}: {kw} ({time.perf_counter() - t0:.1f} s)")
         print(clearance_table(study.summary))
