@@ -146,7 +146,7 @@ def _legend(ax, **kw):
 def save_figure(fig: Figure, path) -> Path:
     """Write ``fig`` as PNG to ``path`` and return the path."""
     path = Path(path)
-    fig.savefig(path, dpi=_DPI, metadata={"Software": None})
+    fig.savefig(path, dpi=_DPI, metadata={"Software": None}, pil_kwargs={"compress_level": 2})
     return path
 
 
