@@ -16,6 +16,16 @@ import numpy as np
 
 from hldesign.errors import ParameterError
 
+
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
 __all__ = ["ChannelClearance", "ClearanceReport", "check_clearance"]
 
 
@@ -183,10 +193,11 @@ def check_clearance(
     if np.any(np.diff(ta) <= 0):
         k = int(np.argmax(np.diff(ta) <= 0))
         raise ParameterError(
-            f"t must be strictly increasing; t[{k}]={ta[k]!r} s, t[{k + 1}]={ta[k + 1]!r} s"
+            f"t must be strictly increasing; t[{k}]={_plain(ta[k])} s, "
+            f"t[{k + 1}]={_plain(ta[k + 1])} s"
         )
     if not isinstance(margin_fraction, (int, float)) or not 0.0 <= margin_fraction < 1.0:
-        raise ParameterError(f"margin_fraction must be in [0, 1), got {margin_fraction!r}")
+        raise ParameterError(f"margin_fraction must be in [0, 1), got {_plain(margin_fraction)}")
     if not excursions:
         raise ParameterError("excursions is empty: give at least one channel")
 
@@ -200,10 +211,11 @@ def check_clearance(
             lim = float(limits[name])
         except (TypeError, ValueError):
             raise ParameterError(
-                f"limit of channel {name!r} must be a number in m, got {limits[name]!r}"
+                f"limit of channel {_plain(name)} must be a number in m, got {_plain(limits[name])}"
             ) from None
         if not math.isfinite(lim) or lim <= 0.0:
-            raise ParameterError(f"limit of channel {name!r} must be > 0 m, got {limits[name]!r}")
+            raise ParameterError(f"limit of channel {_plain(name)} must be > 0 m, "
+                                 f"got {_plain(limits[name])}")
         xa = np.asarray(x, dtype=float)
         if xa.shape != ta.shape:
             raise ParameterError(

@@ -75,6 +75,16 @@ from hldesign.analysis.spectra import (
 )
 from hldesign.errors import ParameterError
 
+
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
 __all__ = [
     "ISO2631_PARAMETERS",
     "iso2631_vdv",
@@ -251,7 +261,7 @@ def iso2631_weighted_signal(
         wc = 2.0 * math.pi * fc
         if wc * dt / 2.0 >= math.pi / 2.0 * 0.999:
             raise ParameterError(
-                f"dt={dt!r} s is too coarse for weighting {weighting}: its {fc:g} Hz "
+                f"dt={_plain(dt)} s is too coarse for weighting {weighting}: its {fc:g} Hz "
                 f"section is at or above the Nyquist frequency {fs / 2:g} Hz"
             )
         # bilinear transform s = K (z-1)/(z+1), K = wc / tan(wc dt / 2) (pre-warping)
@@ -383,7 +393,8 @@ def sperling_wz(
     _check_choice(direction, _SPERLING_DIRECTIONS, "direction")
     _check_choice(method, ("spectrum", "rms"), "method")
     if not (math.isfinite(fmin) and math.isfinite(fmax) and 0.0 <= fmin < fmax):
-        raise ParameterError(f"need 0 <= fmin < fmax (Hz), got fmin={fmin!r}, fmax={fmax!r}")
+        raise ParameterError(f"need 0 <= fmin < fmax (Hz), got fmin={_plain(fmin)}, "
+                             f"fmax={_plain(fmax)}")
     x, axis = _check_signal(acc, "acc", 4, axis)
     f, amp = amplitude_spectrum(x, dt, window="rect", detrend="mean", axis=axis)
     sel = (f >= fmin) & (f <= fmax)

@@ -35,6 +35,16 @@ _WINDOWS = ("hann", "rect")
 _DETRENDS = ("mean", "linear", None)
 
 
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
+
 # --------------------------------------------------------------------------
 # validation helpers (shared with comfort.py)
 # --------------------------------------------------------------------------
@@ -49,9 +59,9 @@ def _check_dt(dt: float, name: str = "dt") -> float:
     try:
         value = float(arr)
     except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number in s, got {dt!r}") from None
+        raise ParameterError(f"{name} must be a number in s, got {_plain(dt)}") from None
     if not math.isfinite(value) or value <= 0.0:
-        raise ParameterError(f"{name} must be a finite time step > 0 s, got {dt!r}")
+        raise ParameterError(f"{name} must be a finite time step > 0 s, got {_plain(dt)}")
     return value
 
 
@@ -215,7 +225,7 @@ def welch_psd(
     _check_choice(window, _WINDOWS, "window")
     _check_choice(detrend, _DETRENDS, "detrend")
     if not (isinstance(overlap, (int, float)) and 0.0 <= overlap < 1.0):
-        raise ParameterError(f"overlap must be a fraction in [0, 1), got {overlap!r}")
+        raise ParameterError(f"overlap must be a fraction in [0, 1), got {_plain(overlap)}")
     n = x.shape[axis]
     if segment_duration is None:
         nperseg = max(n // 4, 8)
@@ -224,7 +234,8 @@ def welch_psd(
         nperseg = int(round(seg / dt))
         if nperseg < 4:
             raise ParameterError(
-                f"segment_duration={segment_duration!r} s is shorter than 4 samples at dt={dt!r} s"
+                f"segment_duration={_plain(segment_duration)} s is shorter than 4 samples at "
+                f"dt={_plain(dt)} s"
             )
     nperseg = min(nperseg, n)
     noverlap = min(int(round(overlap * nperseg)), nperseg - 1)
@@ -316,13 +327,13 @@ def spectral_peaks(
     if np.any(np.diff(fa) <= 0):
         raise ParameterError("f must be strictly increasing")
     if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ParameterError(f"n must be an integer >= 1, got {n!r}")
+        raise ParameterError(f"n must be an integer >= 1, got {_plain(n)}")
     if fmax is None:
         fmax = float(fa[-1])
     if not fmax >= fmin:
-        raise ParameterError(f"fmax={fmax!r} Hz must be >= fmin={fmin!r} Hz")
+        raise ParameterError(f"fmax={_plain(fmax)} Hz must be >= fmin={_plain(fmin)} Hz")
     if min_separation_hz is not None and not min_separation_hz >= 0:
-        raise ParameterError(f"min_separation_hz must be >= 0 Hz, got {min_separation_hz!r}")
+        raise ParameterError(f"min_separation_hz must be >= 0 Hz, got {_plain(min_separation_hz)}")
 
     y0, y1, y2 = ya[:-2], ya[1:-1], ya[2:]
     is_max = ((y1 > y0) & (y1 >= y2)) | ((y1 >= y0) & (y1 > y2))

@@ -32,6 +32,16 @@ import numpy as np
 from hldesign.errors import ParameterError
 from hldesign.linear.linearize import linearize, rate_input
 
+
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
 __all__ = [
     "FrequencyResponse",
     "irregularity_frequency_response",
@@ -224,7 +234,8 @@ def track_frequency_response(model, speed, frequencies_hz=None, outputs=None,
         One input, ``track_<direction>`` [m], referred to the foremost magnet.
     """
     if not (np.isfinite(speed) and speed > 0):
-        raise ParameterError(f"speed = {speed!r} m/s must be > 0 for a track frequency response")
+        raise ParameterError(f"speed = {_plain(speed)} m/s must be > 0 for a track frequency "
+                             "response")
     mags = magnet_inputs(model, direction)
     f = default_frequencies() if frequencies_hz is None else np.atleast_1d(
         np.asarray(frequencies_hz, dtype=float))

@@ -43,6 +43,16 @@ import numpy as np
 from hldesign.errors import HLDesignError, ParameterError
 from hldesign.simulation.equilibrium import static_equilibrium
 
+
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
 __all__ = [
     "OperatingPoint",
     "operating_point",
@@ -91,7 +101,7 @@ def operating_point(model, position=None, parameters=None) -> OperatingPoint:
     """
     pos = default_position(model) if position is None else float(position)
     if not math.isfinite(pos):
-        raise ParameterError(f"position = {position!r} m must be a finite number")
+        raise ParameterError(f"position = {_plain(position)} m must be a finite number")
     if model.beam is not None:
         length = model.beam.span_count * model.beam.span_length
         loads = [(pos + o - 0.5 * ln, pos + o + 0.5 * ln) for _, o, ln in model.load_points]
