@@ -101,7 +101,7 @@ def study_date() -> _dt.datetime:
 
 def _git_commit() -> str | None:
     """The commit of the hldesign source tree, if it is a git checkout."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parent.parent  # the hldesign package
     try:
         out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"],
                              capture_output=True, text=True, timeout=5, check=False)
@@ -214,7 +214,7 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
         f"Parameter set `{o.get('parameters')}` ({o.get('parameter_source')}), "
         f"{o.get('guideway')} guideway, {o.get('magnets')} magnets, irregularity "
         f"`{o.get('irregularity')}` (seed {o.get('seed')}), {o.get('modes_per_span')} modes "
-        f"per span, hldesign {summary['hldesign_version']}. Clearance limits: "
+        "per span. Clearance limits: "
         f"{summary['limits_mm']['vertical']:g} mm vertical, "
         f"{summary['limits_mm']['lateral']:g} mm lateral. Gap excursion = change of the air "
         "gap (+ opens); margin = 100 (1 − peak/limit).",
