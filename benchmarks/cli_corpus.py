@@ -1,7 +1,8 @@
 """Bad-input corpus of issue 13 for ``simulate``, ``study`` and ``linear``.
 
 Runs every case as its own ``python -m hldesign`` process (address space capped
-with RLIMIT_AS, wall time capped) and counts the failure categories of issue 13:
+with RLIMIT_AS at 6 GiB, ``HLDESIGN_MEMORY_LIMIT`` 3G unless set, wall time capped)
+and counts the failure categories of issue 13:
 
 * traceback      -- a Python traceback or an "internal error" line on stderr
 * oom            -- killed by a signal, or out of memory (MemoryError caught or not)
@@ -219,6 +220,9 @@ def main() -> int:
     ap.add_argument("--no-interrupt", action="store_true", help="skip the SIGTERM case")
     a = ap.parse_args()
     env = dict(os.environ)
+    # the budget each command is given: below the address-space cap of the cases, so that a
+    # case that respects the budget can never be killed by the cap
+    env.setdefault("HLDESIGN_MEMORY_LIMIT", "3G")
     counts: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
