@@ -42,7 +42,7 @@ PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
     "kg/m": (1e-3, 1e7),
     "N/m": (1e-6, 1e13),
     "N s/m": (None, 1e12),
-    "m": (1e-6, 1e5),
+    "m": (1e-12, 1e5),  # the point-load reference model uses a 1e-9 m car body
     "m^2": (1e-8, 1e4),
     "m^4": (1e-16, 1e4),
     "Pa": (1e3, 1e13),
