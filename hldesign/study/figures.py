@@ -11,9 +11,9 @@ accelerations in m/s², spectra in the signal's unit.  Each gap figure shades
 the time spans in which a magnet's gap is beyond its clearance (one colour per
 magnet set) and annotates the worst peak; left and right are told apart by the
 line style (left solid, right dashed) and by a left − right difference panel;
-legends sit outside the axes.  Layouts are fixed (no ``tight_layout``) and long
-traces are decimated to a min/max envelope (every peak is kept), so that a
-study's 17 figures take about a second.
+legends sit outside the axes.  Layouts and title positions are fixed (no
+``tight_layout``, no automatic title placement) and long traces are decimated
+to a min/max envelope (every peak is kept).
 
 =====================================  ==================================
 file                                   seed 000
@@ -220,7 +220,7 @@ def gap_figure(result, direction: str) -> Figure:
     ymax = max(limit * 1e3, abs(worst[2]) * 1e3 if worst else 0) * 1.35
     a1.set_ylim(-ymax, ymax)
     a1.set_ylabel("gap excursion [mm]")
-    a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=10)
+    a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=10, y=1.0)
     for end in ("front", "rear"):
         left, right = f"gap_{direction}_{end}_left", f"gap_{direction}_{end}_right"
         if left in result and right in result:
@@ -228,13 +228,14 @@ def gap_figure(result, direction: str) -> Figure:
                   color=_COLOUR[f"{end}_left"], label=f"{end}: left − right")
     a2.set_ylabel("left − right [mm]")
     a2.set_title("difference of the left and right gaps (zero when they coincide)",
-                 fontsize=9)
+                 fontsize=9, y=1.0)
     a3.set_ylabel("gap rate [mm/s]")
     a3.set_xlabel("time [s]")
-    a3.set_title(f"{kind} gap rate", fontsize=9)
+    a3.set_title(f"{kind} gap rate", fontsize=9, y=1.0)
     for ax in (a1, a2, a3):
         ax.grid(alpha=0.3)
-        _legend(ax)
+    _legend(a1)
+    _legend(a2)  # the rate panel uses the colours and line styles of the top panel
     return fig
 
 
@@ -248,7 +249,7 @@ def _pairs_figure(result, rows, scale, unit, title) -> Figure:
         ax.set_ylabel(f"{label} [{unit}]")
         ax.grid(alpha=0.3)
         _legend(ax)
-    axes[0].set_title(title, fontsize=10)
+    axes[0].set_title(title, fontsize=10, y=1.0)
     axes[-1].set_xlabel("time [s]")
     return fig
 
@@ -293,7 +294,7 @@ def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
     _resolution_note(ax, result, modes)
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel(f"amplitude [{unit}]")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=10, y=1.0)
     ax.set_xlim(0, fmax)
     ax.grid(alpha=0.3)
     _legend(ax)
@@ -336,7 +337,7 @@ def guideway_figure(result, static=None) -> Figure:
         _legend(a1)
     a1.set_xlabel("time [s]")
     a1.set_ylabel("mid-span deflection [mm] (+ up)")
-    a1.set_title(f"guideway mid-span deflection of each span, {label}", fontsize=10)
+    a1.set_title(f"guideway mid-span deflection of each span, {label}", fontsize=10, y=1.0)
     a1.grid(alpha=0.3)
     pk = np.asarray(result.span_peak_deflection)
     idx = np.arange(pk.size)
@@ -351,7 +352,7 @@ def guideway_figure(result, static=None) -> Figure:
     a2.set_xticks(idx if pk.size <= 30 else idx[:: int(np.ceil(pk.size / 30))])
     a2.set_xlabel("span index [-] (0 = first span the vehicle enters)")
     a2.set_ylabel("peak downward deflection [mm]")
-    a2.set_title("peak mid-span deflection per span", fontsize=9)
+    a2.set_title("peak mid-span deflection per span", fontsize=9, y=1.0)
     a2.set_ylim(0, max(pk.max(), static or 0) * 1e3 * 1.2 if pk.size else 1)
     _legend(a2)
     a2.grid(alpha=0.3, axis="y")
@@ -436,7 +437,7 @@ def speed_comparison_figure(results: dict, fmax: float = 100.0) -> Figure:
     for ax, kind in ((a1, "levitation"), (a2, "guidance")):
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("amplitude [mm]")
-        ax.set_title(f"front-left {kind} gap spectrum at each speed", fontsize=10)
+        ax.set_title(f"front-left {kind} gap spectrum at each speed", fontsize=10, y=1.0)
         ax.set_xlim(0, fmax)
         ax.grid(alpha=0.3)
         _legend(ax)
