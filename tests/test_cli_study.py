@@ -280,3 +280,24 @@ def test_memory_limit_option_is_parsed_and_restored(capsys):
     assert main(["linear", "--layout", "vertical", "--memory-limit", "2G"]) == 0
     assert resources._override is None  # the process-wide limit is restored after main()
     capsys.readouterr()
+
+
+def test_an_interrupt_swallowed_by_native_code_still_stops_with_130(tmp_path, monkeypatch,
+                                                                    capsys):
+    # CasADi turns an interrupt inside a native solve into a status; the flag remains
+    import signal
+
+    import hldesign.study.report as report
+    from hldesign import interrupts
+
+    def swallowed(*a, **k):
+        interrupts._flag.set()  # what the signal handler did; the exception was swallowed
+
+    monkeypatch.setattr(report, "write_study", swallowed)
+    out = tmp_path / "o"
+    assert main(FAST + ["--output-dir", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not out.exists()  # never moved into place
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    monkeypatch.undo()
+    assert main(FAST + ["--output-dir", str(tmp_path / "p")]) == 0  # the flag was cleared

@@ -115,7 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _sigterm(signum, frame):  # noqa: ARG001 - signal handler signature
+def _on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
+    """SIGINT / SIGTERM: remember the interrupt (native code may swallow the exception) and stop."""
+    from hldesign import interrupts
+
+    interrupts._flag.set()
     raise KeyboardInterrupt
 
 
@@ -133,17 +137,23 @@ def main(argv: list[str] | None = None) -> int:
     prog = getattr(args, "prog_name", f"hldesign {args.command}")
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    previous = None
-    try:
-        previous = signal.signal(signal.SIGTERM, _sigterm)
-    except ValueError:  # not the main thread (e.g. called from a test worker)
-        pass
+    from hldesign import interrupts
+
+    interrupts.clear()
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, _on_signal)
+        except ValueError:  # not the main thread (e.g. called from a test worker)
+            pass
     try:
         from hldesign.resources import set_memory_limit
 
         if args.memory_limit is not None:
             set_memory_limit(args.memory_limit)
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        interrupts.check_interrupt()  # an interrupt a native solver swallowed still stops
+        return code
     except HLDesignError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
@@ -168,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.memory_limit is not None:
             set_memory_limit(None)
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -101,6 +101,7 @@ def run_clearance(args) -> int:
 
     Returns 0 when the clearance holds, 1 on contact (unless ``--no-fail-on-contact``).
     """
+    from hldesign.interrupts import check_interrupt
     from hldesign.parameters import load_parameter_set
     from hldesign.study.clearance import make_irregularity, run_clearance_study
     from hldesign.study.report import prepare_output_dir, verdict, write_study
@@ -125,6 +126,7 @@ def run_clearance(args) -> int:
         write_study(study, stage, force=True, figures=not args.no_figures,
                     progress=None if args.no_figures else progress,
                     timings={"study_s": t_run})
+        check_interrupt()  # never move an interrupted study into place
         if args.force:
             prepare_output_dir(out, force=True)  # remove an earlier study's stale files
     print(clearance_table(study.summary))
