@@ -179,22 +179,30 @@ def test_dynamic_amplification_is_peak_over_static():
 
 
 def test_initial_state_removes_the_start_step():
-    """Starting at rest on the irregular track: no gap step at t = 0; ideal start: a step."""
+    """At rest on the irregular track: no gap step at t = 0.  From the ideal-track
+    equilibrium with the irregularity present from t = 0 (``fade_in=0``): a step equal to
+    the alignment under the magnet.  From the ideal-track equilibrium with simulate()'s
+    default fade-in (the study's ``start="ideal"``): no step either."""
+    from hldesign.simulation import kmh, simulate
+
     irr = TrackIrregularity(vertical=SineProfile(3e-3, 200.0, phase=1.0),
                             lateral=SineProfile(1e-3, 150.0, phase=0.7))
-    model = build_capsule_model("kisilowski2020", guideway="rigid")
+    model = build_capsule_model(load_parameter_set("kisilowski2020", SHORT), guideway="rigid")
     x0 = initial_state(model, irr)
     assert np.max(np.abs(x0)) > 1e-4
-    on = run_clearance_study(speeds_kmh=(1000,), guideway="rigid", irregularity=irr,
-                             overrides=SHORT)
+
+    def g0(res):
+        return res["gap_lateral_front_left"][0]
+
+    on = simulate(model, kmh(1000), irr, x0=x0)
+    step = simulate(model, kmh(1000), irr, fade_in=0.0)
     ideal = run_clearance_study(speeds_kmh=(1000,), guideway="rigid", irregularity=irr,
                                 overrides=SHORT, start="ideal")
-    g_on = on.result(1000)["gap_lateral_front_left"][0]
-    g_ideal = ideal.result(1000)["gap_lateral_front_left"][0]
-    assert abs(g_on) < 1e-4 * abs(g_ideal)  # (the magnet mean is taken on 401 points)
-    # ideal start: the gap starts off by the alignment under the magnet (mean over 5 m)
-    xs = on.result(1000).metadata["start_position_m"] + 9.0 + np.linspace(-2.5, 2.5, 2001)
-    assert abs(g_ideal) == pytest.approx(abs(np.mean(irr.lateral(xs))), rel=1e-3)
+    assert abs(g0(on)) < 1e-4 * abs(g0(step))  # (the magnet mean is taken on 401 points)
+    assert abs(g0(ideal.result(1000))) < 1e-4 * abs(g0(step))
+    # the step: the alignment under the front magnet at the start (mean over its 5 m)
+    xs = on.metadata["start_position_m"] + 9.0 + np.linspace(-2.5, 2.5, 2001)
+    assert abs(g0(step)) == pytest.approx(abs(np.mean(irr.lateral(xs))), rel=1e-3)
 
 
 def test_comfort_and_accelerations_present_and_ordered():

@@ -191,8 +191,9 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
     start : {"track-equilibrium", "ideal"}
         Initial state: the vehicle at rest on the irregular track at the start
         position (:func:`initial_state`, default) or the equilibrium on the
-        ideal track (zero state; gaps then start with a step equal to the
-        local irregularity).
+        ideal track (zero state; :func:`~hldesign.simulation.simulate` then
+        fades the irregularity in over its default length, so there is no
+        start-up step either).
 
     Returns
     -------
