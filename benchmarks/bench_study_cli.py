@@ -23,15 +23,17 @@ def run(tree: str, out: str) -> tuple[float, float]:
     env = dict(os.environ, PYTHONPATH=tree)
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
+    # cwd outside both trees: ``python -m`` puts the working directory first on sys.path
     subprocess.run([sys.executable, "-m", "hldesign.cli", "study", "clearance", "--output-dir",
-                    out, "--quiet"], env=env, check=False, capture_output=True)
+                    out, "--quiet"], env=env, check=False, capture_output=True,
+                   cwd=os.path.dirname(out))
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     return time.perf_counter() - t0, cpu
 
 
 def main() -> None:
-    old, new = sys.argv[1], sys.argv[2]
+    old, new = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
     n = int(sys.argv[3]) if len(sys.argv) > 3 else 3
     print(os.popen("uptime").read().strip())
     times: dict = {old: [], new: []}
