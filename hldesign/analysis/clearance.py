@@ -16,6 +16,16 @@ import numpy as np
 
 from hldesign.errors import ParameterError
 
+
+def _plain(x) -> str:
+    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
 __all__ = ["ChannelClearance", "ClearanceReport", "check_clearance"]
 
 
@@ -99,17 +109,17 @@ class ClearanceReport:
 
     def table(self) -> str:
         """Fixed-width text table for the terminal (lengths in mm, times in s)."""
+        w = max([len("channel")] + [len(c.name) for c in self.channels.values()])
         header = (
-            f"{'channel':<16} {'peak[mm]':>10} {'signed[mm]':>11} {'t_peak[s]':>10} "
+            f"{'channel':<{w}} {'peak[mm]':>10} {'signed[mm]':>11} {'t_peak[s]':>10} "
             f"{'limit[mm]':>10} {'usage':>7} {'margin[%]':>10} {'contact':>8} "
             f"{'t_first[s]':>11} {'t_contact[s]':>13}"
         )
         lines = [header, "-" * len(header)]
         for c in self.channels.values():
             first = "-" if c.first_contact_time is None else f"{c.first_contact_time:.4f}"
-            name = c.name if len(c.name) <= 16 else c.name[:15] + "~"
             lines.append(
-                f"{name:<16} {c.peak * 1e3:>10.3f} {c.peak_signed * 1e3:>11.3f} "
+                f"{c.name:<{w}} {c.peak * 1e3:>10.3f} {c.peak_signed * 1e3:>11.3f} "
                 f"{c.peak_time:>10.4f} {c.limit * 1e3:>10.3f} {c.usage:>7.3f} "
                 f"{c.margin_percent:>10.2f} {'YES' if c.contact else 'no':>8} "
                 f"{first:>11} {c.contact_duration:>13.4f}"
@@ -183,10 +193,11 @@ def check_clearance(
     if np.any(np.diff(ta) <= 0):
         k = int(np.argmax(np.diff(ta) <= 0))
         raise ParameterError(
-            f"t must be strictly increasing; t[{k}]={ta[k]!r} s, t[{k + 1}]={ta[k + 1]!r} s"
+            f"t must be strictly increasing; t[{k}]={_plain(ta[k])} s, "
+            f"t[{k + 1}]={_plain(ta[k + 1])} s"
         )
     if not isinstance(margin_fraction, (int, float)) or not 0.0 <= margin_fraction < 1.0:
-        raise ParameterError(f"margin_fraction must be in [0, 1), got {margin_fraction!r}")
+        raise ParameterError(f"margin_fraction must be in [0, 1), got {_plain(margin_fraction)}")
     if not excursions:
         raise ParameterError("excursions is empty: give at least one channel")
 
@@ -200,10 +211,11 @@ def check_clearance(
             lim = float(limits[name])
         except (TypeError, ValueError):
             raise ParameterError(
-                f"limit of channel {name!r} must be a number in m, got {limits[name]!r}"
+                f"limit of channel {_plain(name)} must be a number in m, got {_plain(limits[name])}"
             ) from None
         if not math.isfinite(lim) or lim <= 0.0:
-            raise ParameterError(f"limit of channel {name!r} must be > 0 m, got {limits[name]!r}")
+            raise ParameterError(f"limit of channel {_plain(name)} must be > 0 m, "
+                                 f"got {_plain(limits[name])}")
         xa = np.asarray(x, dtype=float)
         if xa.shape != ta.shape:
             raise ParameterError(
