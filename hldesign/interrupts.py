@@ -18,7 +18,7 @@ import contextlib
 import signal
 import threading
 
-__all__ = ["interruptible", "interrupted", "check_interrupt", "clear"]
+__all__ = ["interruptible", "interrupted", "check_interrupt", "clear", "request_interrupt"]
 
 _flag = threading.Event()
 
@@ -26,6 +26,11 @@ _flag = threading.Event()
 def interrupted() -> bool:
     """True once SIGINT or SIGTERM arrived inside :func:`interruptible`."""
     return _flag.is_set()
+
+
+def request_interrupt() -> None:
+    """Remember an interrupt (for signal handlers installed elsewhere, e.g. the CLI)."""
+    _flag.set()
 
 
 def clear() -> None:

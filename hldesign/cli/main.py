@@ -119,7 +119,7 @@ def _on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
     """SIGINT / SIGTERM: remember the interrupt (native code may swallow the exception) and stop."""
     from hldesign import interrupts
 
-    interrupts._flag.set()
+    interrupts.request_interrupt()
     raise KeyboardInterrupt
 
 

@@ -98,7 +98,6 @@ def register(subparsers) -> None:
                         "least every 2 s; default 64)")
     e.add_argument("--p-max", type=float, default=0.1, metavar="P",
                    help="envelope: admissible P(contact per crossing) (default 0.1)")
-    e.add_argument("--memory-limit", metavar="SIZE", help="memory budget, e.g. 8G")
     e.add_argument("--dry-run", action="store_true",
                    help="print the plan (tasks, store size, memory per crossing) and stop")
     e.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -184,11 +183,10 @@ def _summary(ds) -> str:
 
 def run(args) -> int:
     """Run ``hldesign sweep``; returns the exit code."""
-    from hldesign.resources import format_bytes, set_memory_limit
+    from hldesign.resources import format_bytes
     from hldesign.sweep import plan_sweep, run_sweep
     from hldesign.sweep.envelope import envelope_table
 
-    set_memory_limit(args.memory_limit)      # this command's limit (None: env or default)
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
     if args.commit_every < 1:
