@@ -61,17 +61,10 @@ def _half_unit(stated: str) -> float:
     return 0.5 * 10.0 ** (-decimals) + 1e-9
 
 
-#: Numbers the texts state wrongly today: ``what -> (stated, correct)``.  The check runs
-#: against the correct value (so the number stays guarded) and fails as soon as the text
-#: changes, to have the entry removed.  Fixes are requested in the model report.
-KNOWN_TEXT_ERRORS = {
-    # 9.016 mm / 2.981 mm = 3.0247 (3.03 is 9.02 / 2.98 of the rounded numbers)
-    "study.md amplification 2000": ("3.03", "3.02"),
-    # Sperling Wz lateral at the car-body centre, 2000 km/h: 2.9947
-    "Sperling lateral 2000": ("3.00", "2.99"),
-    # lowest frame mode 11.6548 Hz (docs/linear.md's own table says 11.6548)
-    "study.md frame modes (lower end)": ("11.66", "11.65"),
-}
+#: Numbers a text states wrongly, ``what -> (stated, correct)``: the check runs against the
+#: correct value (so the number stays guarded) and fails as soon as the text changes, to
+#: have the entry removed.  Empty: every stated number agrees with the library.
+KNOWN_TEXT_ERRORS: dict[str, tuple[str, str]] = {}
 
 
 def check(stated: str, computed: float, what: str) -> None:
