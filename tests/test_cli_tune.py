@@ -16,6 +16,7 @@ from hldesign.simulation import simulate
 
 LIMIT_MM = 3.0
 ARGS = ["--parameters", "kisilowski2020", "--layout", "vertical", "--guideway", "rigid",
+        "--constraint", "path", "--executor", "serial",
         "--speeds", "1000", "--seeds", "0", "--level", "high", "--distance", "300",
         "--variables", "primary.vertical_stiffness", "secondary.vertical_damping",
         "--vertical-limit", str(LIMIT_MM), "--no-figures"]
@@ -33,6 +34,7 @@ def test_cli_result_consistent_with_independent_resimulation(run):
     assert rc == 0 and d["feasible"]
     model = build_capsule_model("kisilowski2020", layout="vertical", guideway="rigid")
     pr = TuningProblem(layout="vertical", guideway="rigid", speeds_kmh=(1000.0,), seeds=(0,),
+                       constraint="path",
                        level="high", distance=300.0)
     irr = case_irregularity(pr, pr.cases()[0], model=model)
     r = simulate(model, 1000 / 3.6, irr, dt=pr.dt, distance=300.0, parameters=d["optimum"])

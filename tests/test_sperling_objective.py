@@ -20,7 +20,7 @@ VAR = "secondary.vertical_damping"
 
 def problem(variables, limit=1.0):
     return TuningProblem(variables=variables, speeds_kmh=(SPEED_KMH,), seeds=(3,), dt=DT,
-                         distance=300.0, limits={"gap_vertical_front": limit},
+                         constraint="path", distance=300.0, limits={"gap_vertical_front": limit},
                          comfort="sperling", level="high", max_iter=80)
 
 

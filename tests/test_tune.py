@@ -19,7 +19,8 @@ SPEED_KMH = 100.0
 def problem(variables, limit, seeds=(3,)):
     return TuningProblem(variables=variables, speeds_kmh=(SPEED_KMH,), seeds=seeds, dt=DT,
                          distance=300.0, limits={"gap_vertical_front": limit},
-                         comfort={"acc_carbody_vertical": "Wk"}, level="high", max_iter=80)
+                         comfort={"acc_carbody_vertical": "Wk"}, level="high", max_iter=80,
+                         constraint="path")
 
 
 def brute_force(model, pr, name, values):

@@ -1,38 +1,55 @@
 """``hldesign tune``: tune suspension stiffness and damping against the clearance limits.
 
-Progress (one line per load case built, per IPOPT round and per verification
-run) goes to stderr; the final table (parameters before/after with active
-bounds, objective, active constraints with margin and dJ*/dL, verification
-margins) and the written files go to stdout.  Bad options and refused outputs
-raise :class:`~hldesign.errors.HLDesignError` (one line, exit code 2); exit
-code 1 means no feasible design was found.
+Default question (robust): at each speed, on track of the German spectrum over the
+modelled route, the probability that any gap reaches its clearance in one crossing
+stays below ``--probability``; constraint formulation ``sample`` (``--realisations``
+tracks per speed) or ``spectral``; ``--constraint path --seeds 0 1`` is the nominal
+problem on fixed realisations.  ``--verify`` runs ``--verify-realisations`` unseen
+tracks per speed at ``--verify-dt`` in parallel workers.
+
+Before any work: options are checked, the output directory is created and tested for
+writability, and the memory of the crossings with their sensitivities is estimated
+(refused above the limit, exit 2).  Progress goes to stderr; the table and the written
+files to stdout.  Exit codes: 0 feasible (and, with ``--verify``, no contact), 1 no
+feasible design or contact in verification, 2 bad input / refused, 130 interrupted.
 """
 
 from __future__ import annotations
 
 import sys
 
+from hldesign.design.problem import CONSTRAINTS
+
 
 def register(subparsers):
     p = subparsers.add_parser("tune", help="optimal suspension design against the clearance limits")
-    p.add_argument("output", help="output directory (JSON + figures)")
+    p.add_argument("output", help="output directory (JSON, tuned parameter set, figures)")
     p.add_argument("--parameters", default="kisilowski2020", metavar="NAME|FILE.toml",
                    help="built-in parameter set or TOML file (default: kisilowski2020)")
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
                    help="model degrees of freedom (default: 3d)")
     p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
-                   help="linear primary or EMS magnets; with ems the primary vertical design "
-                        "variables are the gap-controller gains (default: linear)")
+                   help="linear primary or EMS magnets (default: linear)")
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible spans or a rigid guideway (default: flexible)")
     p.add_argument("--speeds", type=float, nargs="+", default=[1000.0, 2000.0], metavar="KMH",
                    help="load-case speeds in km/h (default: 1000 2000)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="SEED",
-                   help="irregularity realisations of the load cases (default: 0 1)")
     p.add_argument("--level", choices=("low", "high"), default="low",
                    help="German high-speed spectrum, low or high interference (default: low)")
+    p.add_argument("--constraint", choices=CONSTRAINTS, default="sample",
+                   help="constraint formulation: sample (robust, default), spectral, path "
+                        "(every sample of --seeds), ks (KS aggregate of --seeds)")
+    p.add_argument("--probability", type=float, default=1e-3,
+                   help="admissible P(any gap reaches its clearance) per crossing "
+                        "(default: 1e-3)")
+    p.add_argument("--realisations", type=int, default=10,
+                   help="sample formulation: track realisations per speed (default: 10)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="root of the sample realisations' seeds (default: 0)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="SEED",
+                   help="path / ks formulations: the fixed realisations (default: 0 1)")
     p.add_argument("--margin", type=float, default=0.0,
-                   help="fraction of each limit kept free, 0..1 (default: 0)")
+                   help="fraction of each clearance kept free, 0..1 (default: 0)")
     p.add_argument("--dt", type=float, default=5e-4,
                    help="RK4 step of the tuning runs in s (default: 5e-4)")
     p.add_argument("--distance", type=float, default=None,
@@ -43,132 +60,135 @@ def register(subparsers):
                    help="vertical clearance limit [mm] (default magnets.vertical_clearance)")
     p.add_argument("--lateral-limit", type=float, default=None, metavar="MM",
                    help="lateral clearance limit [mm] (default magnets.lateral_clearance)")
+    p.add_argument("--no-design-limits", action="store_true",
+                   help="ignore the [design] limits of the parameter set")
     p.add_argument("--comfort", choices=("iso2631", "sperling"), default="iso2631",
                    help="objective: ISO 2631-1 weighted r.m.s. (default) or Sperling Wz")
-    p.add_argument("--constraint", choices=("path", "ks"), default="path",
-                   help="every time sample (path) or a conservative KS aggregate (default: path)")
     p.add_argument("--hessian", choices=("gauss-newton", "limited-memory"),
-                   default="gauss-newton",
-                   help="IPOPT Hessian of the objective (default: gauss-newton)")
+                   default="gauss-newton", help="IPOPT Hessian of the objective")
     p.add_argument("--max-iter", type=int, default=60,
                    help="IPOPT iterations per round (default: 60)")
-    p.add_argument("--verify", action="store_true", help="re-simulate finely, CVODES, new seeds")
-    p.add_argument("--verify-seeds", type=int, nargs="+", default=[100, 101], metavar="SEED",
-                   help="unseen irregularity seeds for --verify (default: 100 101)")
-    p.add_argument("--no-figures", action="store_true", help="skip the before/after figures")
+    p.add_argument("--max-rounds", type=int, default=8, help="IPOPT rounds at most (default: 8)")
+    p.add_argument("--max-seconds", type=float, default=600.0,
+                   help="no new IPOPT round after this many seconds (default: 600)")
+    p.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
+                   help="where the crossings run (default: processes)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    p.add_argument("--memory-limit", default=None, metavar="SIZE",
+                   help="memory budget, e.g. 4G (default: half the available memory)")
+    p.add_argument("--verify", action="store_true",
+                   help="Monte Carlo on unseen realisations (and CVODES vs RK4)")
+    p.add_argument("--verify-realisations", type=int, default=200, metavar="M",
+                   help="unseen realisations per speed for --verify (default: 200)")
+    p.add_argument("--verify-dt", type=float, default=1e-4,
+                   help="RK4 step of the verification runs in s (default: 1e-4)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
     p.set_defaults(func=run)
 
 
 def _check(args):
-    from hldesign.errors import HLDesignError, OutputExistsError
+    from hldesign.design.result import check_writable
+    from hldesign.errors import HLDesignError
 
-    if not (0.0 <= args.margin < 1.0):
-        raise HLDesignError(f"--margin {args.margin:g}: must be in [0, 1)")
-    if not (args.dt > 0):
-        raise HLDesignError(f"--dt {args.dt:g}: must be > 0")
-    if args.max_iter < 1:
-        raise HLDesignError(f"--max-iter {args.max_iter}: must be >= 1")
+    checks = [(0.0 <= args.margin < 1.0, f"--margin {args.margin:g}: must be in [0, 1)"),
+              (args.dt > 0, f"--dt {args.dt:g}: must be > 0 s"),
+              (args.max_iter >= 1, f"--max-iter {args.max_iter}: must be >= 1"),
+              (args.max_rounds >= 1, f"--max-rounds {args.max_rounds}: must be >= 1"),
+              (args.max_seconds > 0, f"--max-seconds {args.max_seconds:g}: must be > 0"),
+              (0 < args.probability < 0.5,
+               f"--probability {args.probability:g}: must be in (0, 0.5)"),
+              (args.realisations >= 3, f"--realisations {args.realisations}: must be >= 3"),
+              (args.verify_realisations >= 1,
+               f"--verify-realisations {args.verify_realisations}: must be >= 1"),
+              (args.verify_dt > 0, f"--verify-dt {args.verify_dt:g}: must be > 0 s"),
+              (all(v > 0 for v in args.speeds), "--speeds: speeds must be > 0 km/h"),
+              (args.distance is None or args.distance > 0,
+               f"--distance {args.distance}: must be > 0 m")]
     for opt in ("vertical_limit", "lateral_limit"):
         v = getattr(args, opt)
-        if v is not None and not (v > 0):
-            raise HLDesignError(f"--{opt.replace('_', '-')} {v:g}: must be > 0 mm")
-    if any(not (v > 0) for v in args.speeds):
-        raise HLDesignError("--speeds: speeds must be > 0 km/h")
-    if args.distance is not None and not (args.distance > 0):
-        raise HLDesignError(f"--distance {args.distance:g}: must be > 0 m")
-    from pathlib import Path
+        checks.append((v is None or v > 0, f"--{opt.replace('_', '-')} {v}: must be > 0 mm"))
+    for ok, msg in checks:
+        if not ok:
+            raise HLDesignError(msg)
+    if args.memory_limit is not None:
+        from hldesign.resources import set_memory_limit
 
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not args.force:
-        raise OutputExistsError(f"{out} is not empty; use --force to write into it")
+        set_memory_limit(args.memory_limit)
+    return check_writable(args.output, force=args.force)
+
+
+def check_budget(pr, models, n_var) -> None:
+    """Refuse (exit 2) a problem whose crossings with sensitivities do not fit in memory."""
+    from hldesign.resources import check_memory
+    from hldesign.simulation.simulate import default_run
+
+    m = models[0]
+    _, dist = default_run(m)
+    dist = pr.distance or dist
+    n_cross = len(pr.speeds_kmh) * len(pr.variants) * (
+        pr.realisations if pr.statistical else max(1, len(pr.seeds)))
+    steps = sum(dist / (v / 3.6 * pr.dt) for v in pr.speeds_kmh) * n_cross / len(pr.speeds_kmh)
+    per_step = (m.nx + len(m.output_names)) * (1 + n_var) * 8 * 3  # states, outputs, copies
+    check_memory(steps * per_step,
+                 f"tuning {n_cross} crossings over {dist:g} m at dt {pr.dt:g} s "
+                 f"({steps:.3g} steps x {m.nx} states x {1 + n_var} sensitivities)",
+                 "use a larger --dt, a shorter --distance or fewer --realisations")
+
+
+def _problem(args):
+    from hldesign.design import TuningProblem
+
+    return TuningProblem(parameters=args.parameters, layout=args.layout, magnets=args.magnets,
+                         guideway=args.guideway, speeds_kmh=tuple(args.speeds),
+                         seeds=tuple(args.seeds), level=args.level, margin=args.margin,
+                         dt=args.dt, distance=args.distance, constraint=args.constraint,
+                         hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort,
+                         realisations=args.realisations, probability=args.probability,
+                         sample_seed=args.seed, design_limits=not args.no_design_limits,
+                         max_rounds=args.max_rounds, max_seconds=args.max_seconds,
+                         executor=args.executor, workers=args.workers)
+
+
+def _variables(args, model):
+    from hldesign.design.problem import DesignVariable, default_variables
+    from hldesign.errors import HLDesignError
+
+    defaults = {v.name: v for v in default_variables(model)}
+    if not args.variables:
+        return list(defaults.values())
+    out = []
+    for n in args.variables:
+        if n in defaults:
+            out.append(defaults[n])
+            continue
+        i = model.parameter_index(n)  # ParameterError (exit 2) for unknown names
+        v0 = float(model.parameter_values[i])
+        if not v0 > 0:
+            raise HLDesignError(f"--variables {n}: nominal value {v0!r} is not positive")
+        out.append(DesignVariable(n, 0.2 * v0, 5.0 * v0, v0))
     return out
 
 
-def table(res) -> str:
-    """The closing table: parameters, objective, active constraints, verification."""
-    lines = [res.message,
-             f"{'parameter':34s} {'before':>12s} {'after':>12s}  bound active?"]
-    lo_hi = {v["name"]: (v["lower"], v["upper"]) for v in res.problem.get("variables") or []}
-    for n in res.variables:
-        lo, hi = lo_hi.get(n, (None, None))
-        a = res.optimum[n]
-        act = "lower" if lo and abs(a / lo - 1) < 1e-4 else (
-            "upper" if hi and abs(a / hi - 1) < 1e-4 else "no")
-        lines.append(f"{n:34s} {res.initial[n]:12.5g} {a:12.5g}  {act}")
-    from hldesign.design.tune import objective_label
+def _limits(args, model):
+    from hldesign.design.channels import default_channels
 
-    title, unit = objective_label(res.problem.get("objective", "iso2631"))
-    lines.append(f"objective ({title}): {res.objective_initial:.4f} -> "
-                 f"{res.objective_optimum:.4f} {unit} "
-                 f"({100 * (res.objective_optimum / res.objective_initial - 1):+.1f} %)")
-    rounds = res.timing.get("rounds", [])
-    lines.append(f"IPOPT: {res.status}; rounds: " + ", ".join(
-        f"{r['iterations']} it ({r['status']})" for r in rounds)
-        + f"; {res.timing.get('n_evaluations', 0)} sensitivity runs, "
-          f"{res.timing.get('total', float('nan')):.1f} s")
-    act = res.active_constraints
-    lines.append(f"active constraints ({len(act)}):" if act else "active constraints: none")
-    for c in act:
-        lines.append(f"  {c['case']:14s} {c['channel']:26s} peak {1e3 * c['peak']:7.3f} mm, "
-                     f"limit {1e3 * c['effective_limit']:6.3f} mm, margin "
-                     f"{1e3 * c['margin']:+.4f} mm, dJ/dlimit "
-                     f"{1e-3 * c['d_objective_d_limit']:.4g} ({unit})/mm")
-    for k, v in res.limit_multipliers.items():
-        lines.append(f"  {k} limit: dJ*/dL = {v:.4g} ({unit})/mm")
-    ver = res.verification
-    if ver:
-        lines.append("verification (independent re-simulation, margin as % of the limit):")
-        for key, title in (("in_sample", "tuning cases, fine RK4"),
-                           ("out_of_sample_band", "unseen seeds, tuning band"),
-                           ("out_of_sample", "unseen seeds, full band")):
-            for c in ver.get(key, []):
-                phys = c.get("physical_margin_fraction", c["worst_margin_fraction"])
-                extra = (f" (vs the physical limit {100 * phys:+.2f} %)"
-                         if res.problem.get("margin") else "")
-                lines.append(f"  {title:26s} {c['case']:14s} dt {1e3 * c['dt_s']:.3g} ms: "
-                             f"worst {c['worst_channel']} {100 * c['worst_margin_fraction']:+.2f} %"
-                             + extra + ("  BEYOND (1-margin) LIMIT" if c["contact"] else ""))
-        cv = ver.get("cvodes", {})
-        if cv:
-            lines.append(f"  CVODES vs RK4 ({cv['case']}, {cv['distance_m']:g} m): max gap "
-                         f"difference {1e3 * cv['max_gap_difference_m']:.2e} mm")
-        fine = [c["worst_margin_fraction"] for c in ver.get("in_sample", [])]
-        band = [c["worst_margin_fraction"] for c in ver.get("out_of_sample_band", [])]
-        full = [c["worst_margin_fraction"] for c in ver.get("out_of_sample", [])]
-        if fine and min(fine) < 0:
-            lines.append(f"  note: the fine step exceeds an active limit by "
-                         f"{-100 * min(fine):.3f} % of the limit (RK4 discretisation of the "
-                         f"tuning step)")
-        if band and min(band) < 0:
-            lines.append(f"  WARNING: unseen seeds (same band) exceed limit x (1 - margin) "
-                         f"by up to {-100 * min(band):.2f} % of the limit: the design is "
-                         f"tuned to the tuning realisations")
-        if full and min(full) < 0:
-            lam = res.problem.get("wavelength_min", 1.0)
-            lines.append(f"  WARNING: unseen seeds with the full band (wavelengths down to "
-                         f"{lam:g} m, shorter than the tuning band's 10 v dt) exceed limit x "
-                         f"(1 - margin) by up to {-100 * min(full):.2f} % of the limit")
-        phys = [c.get("physical_margin_fraction", c["worst_margin_fraction"])
-                for c in ver.get("out_of_sample_band", []) + ver.get("out_of_sample", [])]
-        if res.problem.get("margin") and phys:
-            lines.append(f"  unseen seeds against the physical limit: worst "
-                         f"{100 * min(phys):+.2f} % of the limit "
-                         f"({'within' if min(phys) >= 0 else 'BEYOND'} it)")
-        if min(phys, default=0.0) < 0:
-            lines.append(f"  suggestion: re-tune with --margin {ver.get('margin_hint', 0.15):.2f}"
-                         f" (margin + worst excess; a first guess, verify again)")
-    return "\n".join(lines)
+    if args.vertical_limit is None and args.lateral_limit is None:
+        return None
+    lim, _ = default_channels(model)
+    for n in lim:
+        for kind in ("vertical", "lateral"):
+            v = getattr(args, f"{kind}_limit")
+            if v is not None and n.startswith(f"gap_{kind}_"):
+                lim[n] = 1e-3 * v
+    return lim
 
 
 def run(args) -> int:
-    from hldesign.design import TuningProblem, save_result, tune, verify
-    from hldesign.design.problem import DesignVariable, default_variables
-    from hldesign.design.tune import build_models, default_channels
-    from hldesign.errors import HLDesignError
+    from hldesign.design import save_result, tune
+    from hldesign.design.cases import build_models
+    from hldesign.execution import make_executor
 
     out = _check(args)
 
@@ -176,39 +196,103 @@ def run(args) -> int:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
-    pr = TuningProblem(parameters=args.parameters, layout=args.layout, magnets=args.magnets,
-                       guideway=args.guideway, speeds_kmh=tuple(args.speeds),
-                       seeds=tuple(args.seeds), level=args.level, margin=args.margin,
-                       dt=args.dt, distance=args.distance, constraint=args.constraint,
-                       hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort)
-    model = build_models(pr)[0]
-    defaults = {v.name: v for v in default_variables(model)}
-    if args.vertical_limit is not None or args.lateral_limit is not None:
-        lim, _ = default_channels(model)
-        for n in lim:
-            for kind in ("vertical", "lateral"):
-                v = getattr(args, f"{kind}_limit")
-                if v is not None and n.startswith(f"gap_{kind}_"):
-                    lim[n] = 1e-3 * v
-        pr.limits = lim
-    if args.variables:
-        vars_ = []
-        for n in args.variables:
-            if n in defaults:
-                vars_.append(defaults[n])
-                continue
-            i = model.parameter_index(n)  # ParameterError (exit 2) for unknown names
-            v0 = float(model.parameter_values[i])
-            if not v0 > 0:
-                raise HLDesignError(f"--variables {n}: nominal value {v0!r} is not positive")
-            vars_.append(DesignVariable(n, 0.2 * v0, 5.0 * v0, v0))
-        pr.variables = vars_
-    else:
-        pr.variables = list(defaults.values())
-    res = tune(pr, progress=say)
-    if args.verify:
-        verify(res, pr, seeds=tuple(args.verify_seeds), progress=say)
-    print(table(res))
-    for f in save_result(res, out, force=True, figures=not args.no_figures):
-        print(f"wrote {f}")
-    return 0 if res.feasible else 1
+    pr = _problem(args)
+    models = build_models(pr)
+    pr.limits = _limits(args, models[0])
+    pr.variables = _variables(args, models[0])
+    check_budget(pr, models, len(pr.variables))
+    with make_executor(args.executor, workers=args.workers) as ex:
+        res = tune(pr, progress=say, executor=ex)
+        rc = 0 if res.feasible else 1
+        try:
+            if args.verify:
+                from hldesign.design.verify import verify
+
+                ver = verify(res, pr, progress=say, monte_carlo_n=args.verify_realisations,
+                             executor=ex)
+                if ver.get("monte_carlo", {}).get("any_contact"):
+                    rc = 1
+        finally:
+            print(table(res))
+            files = save_result(res, out, force=True, figures=not args.no_figures,
+                                parameters=args.parameters)
+            if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+                from hldesign.design.plots import peak_distribution_figure
+
+                f = out / "verification_peaks.png"
+                peak_distribution_figure(res.verification["monte_carlo"]).savefig(f, dpi=100)
+                files.append(f)
+            for f in files:
+                print(f"wrote {f}")
+    return rc
+
+
+def _bounds_lines(res):
+    lines = [f"{'parameter':34s} {'before':>12s} {'after':>12s}  bound active?"]
+    for n in res.variables:
+        act = res.active_bounds.get(n, "no")
+        mult = res.bound_multipliers.get(n)
+        extra = f" (dJ*/dln p = {mult:.3g})" if mult is not None and act != "no" else ""
+        lines.append(f"{n:34s} {res.initial[n]:12.5g} {res.optimum[n]:12.5g}  {act}{extra}")
+    return lines
+
+
+def _constraint_lines(res, unit):
+    lines = []
+    for c in res.constraints:
+        if c["kind"] == "path" and not c["active"]:
+            continue
+        lines.append(f"  {c['case']:14s} {c['channel']:36s} {c['peak']:10.4g} of "
+                     f"{c['effective_limit']:10.4g}  margin {100 * c['margin_fraction']:+7.2f} %"
+                     f"  {'ACTIVE' if c['active'] else '      '}  dJ*/dlimit "
+                     f"{c['d_objective_d_limit']:.4g} {unit}/(limit unit)")
+    return lines
+
+
+def _verification_lines(ver):
+    lines = []
+    mc = ver.get("monte_carlo")
+    if mc:
+        lines.append(f"Monte Carlo verification (unseen realisations, dt {mc['dt_s']:g} s, "
+                     "full band, faded start):")
+        for sp in mc["speeds"]:
+            lo, hi = sp["p_contact_ci95"]
+            lines.append(f"  {sp['label']:10s} {sp['contacts']:4d} / {sp['crossings']} crossings "
+                         f"in contact, P(contact) = {sp['p_contact']:.3g} (95 % CI "
+                         f"[{lo:.2g}, {hi:.2g}]), worst peak/limit {sp['max_ratio']:.3f} "
+                         f"({sp['max_ratio_channel']})")
+    for key, title in (("in_sample", "tuning cases, fine RK4"),
+                       ("out_of_sample_band", "unseen seeds, tuning band"),
+                       ("out_of_sample", "unseen seeds, full band")):
+        for c in ver.get(key, []):
+            lines.append(f"  {title:26s} {c['case']:14s} dt {1e3 * c['dt_s']:.3g} ms: worst "
+                         f"{c['worst_channel']} {100 * c['worst_margin_fraction']:+.2f} %"
+                         + ("  BEYOND (1-margin) LIMIT" if c["contact"] else ""))
+    cv = ver.get("cvodes", {})
+    if cv:
+        lines.append(f"  CVODES vs RK4 ({cv['case']}, {cv['distance_m']:g} m): max gap "
+                     f"difference {1e3 * cv['max_gap_difference_m']:.2e} mm")
+    return lines
+
+
+def table(res) -> str:
+    """The closing table: parameters, bounds, objective, constraints, verification."""
+    from hldesign.design.channels import objective_label
+
+    title, unit = objective_label(res.problem.get("objective", "iso2631"))
+    lines = [res.message] + _bounds_lines(res)
+    lines.append(f"objective ({title}): {res.objective_initial:.4f} -> "
+                 f"{res.objective_optimum:.4f} {unit} "
+                 f"({100 * (res.objective_optimum / res.objective_initial - 1):+.1f} %)")
+    rounds = res.timing.get("rounds", [])
+    lines.append(f"IPOPT: {res.status}; rounds: " + ", ".join(
+        f"{r['iterations']} it ({r['status']})" for r in rounds)
+        + f"; {res.timing.get('n_evaluations', 0)} crossings simulated with sensitivities, "
+          f"{res.timing.get('total', float('nan')):.1f} s")
+    lines.append(f"constraints (value of limit; {len(res.active_constraints)} active):")
+    lines += _constraint_lines(res, unit)
+    for k, v in res.limit_multipliers.items():
+        lines.append(f"  {k} clearance: dJ*/dL = {v:.4g} ({unit})/mm")
+    if res.verification:
+        lines += _verification_lines(res.verification)
+    return "\n".join(lines)

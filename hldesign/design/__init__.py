@@ -2,8 +2,16 @@
 
 * :mod:`hldesign.design.problem` - :class:`TuningProblem`, :class:`DesignVariable`,
   :class:`LoadCase` (what the user poses);
-* :mod:`hldesign.design.tune` - NLP construction and IPOPT solve (:func:`tune`),
-  verification by independent re-simulation (:func:`verify`), results and figures;
+* :mod:`hldesign.design.tune` - :func:`tune`: rounds, phase 1, the result;
+* :mod:`hldesign.design.nlp` - :class:`TuningNLP` (variables, objective, IPOPT);
+* :mod:`hldesign.design.formulation` - constraint formulations (path, KS, designer
+  limits) and :mod:`hldesign.design.sample` (robust, sample-based; the default);
+* :mod:`hldesign.design.runs` - the crossings with exact sensitivities (parallel);
+* :mod:`hldesign.design.cases` - models of the variants, the tracks of the cases (fade-in);
+* :mod:`hldesign.design.channels` - clearance / comfort channels, objective names;
+* :mod:`hldesign.design.result` - :class:`TuningResult`, writing it (JSON, TOML);
+* :mod:`hldesign.design.verify` - Monte Carlo and nominal verification;
+* :mod:`hldesign.design.plots` - figures;
 * :mod:`hldesign.design.sensitivity` - exact forward sensitivities of a crossing and
   the normalised sensitivity report;
 * :mod:`hldesign.design.pareto` - comfort vs clearance-limit trade-off;
@@ -12,8 +20,9 @@
 
 from hldesign.design.comfort_filter import WeightingFilter, weighting_filter
 from hldesign.design.problem import DesignVariable, LoadCase, TuningProblem, default_variables
+from hldesign.design.result import TuningResult, save_result
 from hldesign.design.sensitivity import SensitivityRun, sensitivity_report
-from hldesign.design.tune import TuningResult, save_result, tune, verify
+from hldesign.design.tune import tune, verify
 
 __all__ = ["DesignVariable", "LoadCase", "TuningProblem", "TuningResult", "SensitivityRun",
            "WeightingFilter", "default_variables", "save_result", "sensitivity_report", "tune",

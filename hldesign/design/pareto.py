@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hldesign.design.tune import build_models, default_channels, tune
+from hldesign.design.cases import build_models
+from hldesign.design.channels import default_channels
+from hldesign.design.tune import tune
 from hldesign.errors import OutputExistsError
 
 __all__ = ["pareto_sweep", "plot_pareto"]
@@ -69,17 +71,15 @@ def pareto_sweep(problem, factors=(0.6, 0.8, 1.0, 1.2), which: str = "lateral", 
 
 def plot_pareto(sweep: dict, outdir, force: bool = False):
     """Write ``pareto.json`` and ``pareto.png`` (comfort vs limit) into ``outdir``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     outdir = Path(outdir)
     if (outdir / "pareto.json").exists() and not force:
         raise OutputExistsError(f"{outdir / 'pareto.json'} exists; use force=True")
     outdir.mkdir(parents=True, exist_ok=True)
     (outdir / "pareto.json").write_text(json.dumps(sweep, indent=2))
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4), layout="constrained")
+    ax = fig.subplots()
     lim = 1e3 * np.array(sweep["limits_m"])
     obj = np.array(sweep["objective"])
     feas = np.array(sweep["feasible"])
@@ -90,7 +90,5 @@ def plot_pareto(sweep: dict, outdir, force: bool = False):
     ax.set_xlabel(f"{sweep['which']} clearance limit [mm]")
     ax.set_ylabel("optimal ISO 2631 weighted r.m.s. acceleration [m/s²]")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
     fig.savefig(outdir / "pareto.png", dpi=110)
-    plt.close(fig)
     return [outdir / "pareto.json", outdir / "pareto.png"]

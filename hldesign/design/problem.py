@@ -1,12 +1,15 @@
 """The tuning problem a user poses: design variables, load cases, limits, objective.
 
 A :class:`TuningProblem` says *what* to optimise; :mod:`hldesign.design.tune`
-builds and solves the NLP.  Defaults reproduce the seed-000 design question:
-the 3-D capsule on the flexible 24 x 25 m guideway, primary (magnet) and
-secondary stiffness and damping, vertical and lateral, at 1000 and 2000 km/h
-on two low-interference German irregularity realisations, every magnet's gap
-within its clearance limit (8 mm vertical, 2 mm lateral) at every sample, and
-the best ISO 2631-1 weighted ride.
+builds and solves the NLP.  Defaults pose the seed-000 design question the way a
+guideway engineer poses it: the 3-D capsule on the flexible 24 x 25 m guideway,
+primary (magnet) and secondary stiffness and damping, vertical and lateral, at
+1000 and 2000 km/h on track of the German low-interference spectrum (1-300 m)
+over the modelled route; the probability that any gap reaches its clearance (8 mm
+vertical, 2 mm lateral) during a crossing stays below ``probability`` (1e-3), the
+designer limits of the parameter set's ``[design]`` section hold, and the ISO
+2631-1 weighted ride is the best.  The earlier nominal problem (two fixed seeds,
+every sample within the limit) is ``constraint="path"``.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from dataclasses import asdict, dataclass, field
 
 from hldesign.errors import ParameterError
 
-__all__ = ["OBJECTIVES", "DesignVariable", "LoadCase", "TuningProblem", "default_variables"]
+__all__ = ["OBJECTIVES", "CONSTRAINTS", "DesignVariable", "LoadCase", "TuningProblem",
+           "default_variables"]
 
 
 @dataclass
@@ -50,22 +54,34 @@ class DesignVariable:
             raise ParameterError(f"design variable {self.name}: log scaling needs lower > 0")
 
 
-@dataclass
+@dataclass(frozen=True)
 class LoadCase:
-    """One simulated crossing.
+    """One load case: a speed on a track spectrum over a route, on a guideway variant.
+
+    A *statistical* case (``seed=None`` with ``statistical=True``, the default
+    problem's) stands for every track of its spectrum; sample-based formulations draw
+    their own realisations of it.  A *realisation* case (``seed`` an int) is one
+    synthesised track, as in the nominal (``constraint="path"``) problem; ``seed=None``
+    without ``statistical`` is a perfect track.
 
     Attributes
     ----------
     speed_kmh : float
         Vehicle speed [km/h].
     seed : int or None
-        Irregularity seed (``TrackIrregularity.from_psd``); ``None``: perfect track.
+        Irregularity seed (``TrackIrregularity.from_psd``) of a realisation case.
     level : str
-        PSD level (``"low"`` or ``"high"``).
+        German high-speed spectrum (``"low"`` or ``"high"`` interference).
     variant : int
         Index into :attr:`TuningProblem.variants` (guideway / parameter variant).
     weight : float
         Weight of the case's comfort in the objective.
+    wavelength_min, wavelength_max : float
+        Band of the spectrum [m].
+    route_length : float or None
+        Route over which the extreme gap is taken [m] (``None``: the modelled guideway).
+    statistical : bool
+        The case is the spectrum, not one realisation.
     """
 
     speed_kmh: float
@@ -73,28 +89,59 @@ class LoadCase:
     level: str = "low"
     variant: int = 0
     weight: float = 1.0
+    wavelength_min: float = 1.0
+    wavelength_max: float = 300.0
+    route_length: float | None = None
+    statistical: bool = False
 
     @property
     def label(self) -> str:
+        if self.statistical:
+            return f"v{self.speed_kmh:g}_{self.level}_g{self.variant}"
         return f"v{self.speed_kmh:g}_s{self.seed}_g{self.variant}"
+
+    def describe(self) -> str:
+        """The case in words (for reports and figures)."""
+        track = (f"German {self.level}-interference spectrum, {self.wavelength_min:g}-"
+                 f"{self.wavelength_max:g} m")
+        if self.statistical:
+            return f"{self.speed_kmh:g} km/h, {track}"
+        if self.seed is None:
+            return f"{self.speed_kmh:g} km/h, perfect track"
+        return f"{self.speed_kmh:g} km/h, {track}, realisation {self.seed}"
 
 
 #: Comfort objectives (:attr:`TuningProblem.objective`).
 OBJECTIVES = ("iso2631", "sperling")
 
-#: Default bounds as factors of the nominal value: (lower, upper).
-_DEFAULT_FACTORS = {
-    "primary.vertical_stiffness": (0.05, 4.0),
-    "primary.vertical_damping": (0.05, 5.0),
-    "primary.lateral_stiffness": (0.05, 4.0),
-    "primary.lateral_damping": (0.05, 5.0),
-    "ems.gap_gain": (0.5, 4.0),
-    "ems.rate_gain": (0.2, 5.0),
-    "secondary.vertical_stiffness": (0.5, 2.0),
-    "secondary.vertical_damping": (0.2, 5.0),
-    "secondary.lateral_stiffness": (0.5, 2.0),
-    "secondary.lateral_damping": (0.2, 5.0),
+#: Constraint formulations (:attr:`TuningProblem.constraint`); see
+#: :mod:`hldesign.design.formulation`.
+CONSTRAINTS = ("sample", "spectral", "path", "ks")
+
+#: Default bounds as factors of the nominal value ``(lower, upper)`` and what they mean.
+#: The bounds are the range in which the model is trusted, not the design answer: the
+#: designer limits of the parameter set's ``[design]`` section (ride band, static
+#: deflection, working space, magnet force) are what should become active.
+BOUND_MEANING = {
+    "primary.vertical_stiffness": (0.05, 4.0, "equivalent EMS magnet stiffness: 1/20 of "
+                                   "nominal is a controller barely holding the gap, 4x the "
+                                   "stiffest gap control the coil bandwidth allows"),
+    "primary.vertical_damping": (0.05, 5.0, "equivalent EMS rate gain: from nearly undamped "
+                                 "to 5x the nominal rate feedback"),
+    "primary.lateral_stiffness": (0.05, 4.0, "guidance magnet stiffness, as vertical"),
+    "primary.lateral_damping": (0.05, 5.0, "guidance magnet rate feedback, as vertical"),
+    "ems.gap_gain": (0.5, 4.0, "gap gain: below 0.5x the closed loop loses its stability "
+                     "margin, above 4x the current loop saturates"),
+    "ems.rate_gain": (0.2, 5.0, "rate gain of the gap controller"),
+    "secondary.vertical_stiffness": (0.25, 2.0, "secondary spring: 0.25x nominal is a 0.5 Hz "
+                                     "car body (below the ride band), 2x a 1.5 Hz one"),
+    "secondary.vertical_damping": (0.2, 5.0, "secondary damper: 0.2x is ~8 % of critical "
+                                   "damping of the car-body bounce, 5x is over-critical"),
+    "secondary.lateral_stiffness": (0.25, 2.0, "lateral secondary spring, as vertical"),
+    "secondary.lateral_damping": (0.2, 5.0, "lateral secondary damper, as vertical"),
 }
+
+_DEFAULT_FACTORS = {n: (lo, hi) for n, (lo, hi, _m) in BOUND_MEANING.items()}
 
 
 def default_variables(model) -> list[DesignVariable]:
@@ -118,6 +165,10 @@ def default_variables(model) -> list[DesignVariable]:
 class TuningProblem:
     """What to tune, against which cases and limits.
 
+    The constraint formulations are classes of :mod:`hldesign.design.formulation`
+    selected by :attr:`constraint`; the numerical tolerances are the named fields at
+    the end (``feasibility_tol`` ...).
+
     Attributes
     ----------
     parameters : str or ParameterSet
@@ -132,7 +183,8 @@ class TuningProblem:
     speeds_kmh : tuple[float, ...]
         Speeds of the load cases [km/h].
     seeds : tuple[int, ...]
-        Irregularity seeds used in the optimisation.
+        Irregularity seeds of the nominal (``"path"`` / ``"ks"``) problem only; the
+        statistical formulations draw their own realisations.
     level : str
         Irregularity PSD level.
     variants : list[dict]
@@ -167,9 +219,32 @@ class TuningProblem:
         ``k_lat`` of ISO 2631-1 eq. 2 (1.0 for comfort, 1.4 for health); not used
         by ``"sperling"`` (``B_w`` carries the lateral factor 1.25).
     constraint : str
-        ``"path"``: ``-lim <= gap_k <= lim`` at every sample (exact);
-        ``"ks"``: one Kreisselmeier-Steinhauser aggregate per channel and case,
-        ``KS >= max`` so it is conservative (never lets a sample through).
+        ``"sample"`` (default): robust, sample-based
+        (:class:`~hldesign.design.sample.SampleFormulation`): ``realisations`` tracks per
+        speed, a conservative smooth peak over time per realisation and a Gumbel
+        quantile over realisations, bounding P(any gap reaches its clearance per
+        crossing) by ``probability``; ``"spectral"``: the same question from the gap
+        spectra (needs :mod:`hldesign.design.spectral`); ``"path"``:
+        ``-lim <= gap_k <= lim`` at every sample of the ``seeds`` realisations (the
+        nominal problem, exact for those tracks only); ``"ks"``: one
+        Kreisselmeier-Steinhauser aggregate per channel and case of those.
+    realisations : int
+        ``"sample"``: track realisations per speed and variant.
+    probability : float
+        Admissible probability that any gap reaches its clearance in one crossing of
+        the route (``"sample"`` / ``"spectral"``).
+    confidence : float
+        ``"sample"``: the quantile uses upper ``confidence`` bounds of the mean and
+        the standard deviation of the peaks estimated from ``realisations`` tracks.
+    sample_seed : int
+        ``"sample"``: root of the realisations' seeds (verification uses another root).
+    route_length : float, optional
+        Route of the statistical cases [m] (default: the modelled guideway).
+    design_limits : bool
+        Apply the designer limits of the parameter set's ``[design]`` section.
+    executor, workers : str, int
+        Where the per-realisation simulations run (:func:`hldesign.execution.make_executor`;
+        ``"processes"`` only when the models are built from the problem).
     ks_rho : float
         KS sharpness (on the gap normalised by its limit).
     limits : dict, optional
@@ -201,6 +276,16 @@ class TuningProblem:
         checked after each solve and the NLP re-solved with the new rows until all hold.
     max_rounds : int
         Limit of constraint-generation rounds.
+    max_seconds : float
+        Wall-time budget of the solve [s]: no new round starts after it.
+    feasibility_tol : float
+        A design is feasible when its worst scaled violation is at most this.
+    phase1_tol : float
+        Phase 1 found a feasible point when its slack is at most this.
+    multiplier_tol : float
+        Bound multipliers below this are reported as inactive.
+    active_tol : float
+        A constraint is reported active when within this fraction of its bound.
     """
 
     parameters: object = "kisilowski2020"
@@ -222,8 +307,16 @@ class TuningProblem:
     fade_length: float = 50.0
     objective: str = "iso2631"
     lateral_factor: float = 1.0
-    constraint: str = "path"
+    constraint: str = "sample"
     ks_rho: float = 200.0
+    realisations: int = 10
+    probability: float = 1e-3
+    confidence: float = 0.9
+    sample_seed: int = 0
+    route_length: float | None = None
+    design_limits: bool = True
+    executor: str = "serial"
+    workers: int | None = None
     limits: dict | None = None
     comfort: dict | None = None
     max_static_deflection: float | None = None
@@ -232,6 +325,11 @@ class TuningProblem:
     hessian: str = "gauss-newton"
     screen_fraction: float = 0.25
     max_rounds: int = 8
+    max_seconds: float = 600.0
+    feasibility_tol: float = 1e-6
+    phase1_tol: float = 1e-7
+    multiplier_tol: float = 1e-9
+    active_tol: float = 1e-3
 
     def __post_init__(self):
         if isinstance(self.comfort, str):  # comfort="sperling": shorthand for the objective
@@ -245,8 +343,16 @@ class TuningProblem:
         if self.hessian not in ("gauss-newton", "limited-memory"):
             raise ParameterError(f"hessian = {self.hessian!r} is not one of gauss-newton, "
                                  "limited-memory")
-        if self.constraint not in ("path", "ks"):
-            raise ParameterError(f"constraint = {self.constraint!r} is not one of path, ks")
+        if self.constraint not in CONSTRAINTS:
+            raise ParameterError(f"constraint = {self.constraint!r} is not one of "
+                                 f"{', '.join(CONSTRAINTS)}")
+        if not (0.0 < self.probability < 0.5):
+            raise ParameterError(f"probability = {self.probability!r} must be in (0, 0.5)")
+        if not (0.5 <= self.confidence < 1.0):
+            raise ParameterError(f"confidence = {self.confidence!r} must be in [0.5, 1)")
+        if int(self.realisations) < 3:
+            raise ParameterError(f"realisations = {self.realisations!r}: need >= 3 to "
+                                 "estimate the spread of the peaks")
         if not (0.0 <= self.margin < 1.0):
             raise ParameterError(f"margin = {self.margin!r} must be in [0, 1)")
         if not self.speeds_kmh or any(not (s > 0) for s in self.speeds_kmh):
@@ -254,10 +360,20 @@ class TuningProblem:
         if not self.variants:
             self.variants = [{}]
 
+    @property
+    def statistical(self) -> bool:
+        """The load cases are spectra (``"sample"`` / ``"spectral"``), not seeds."""
+        return self.constraint in ("sample", "spectral")
+
     def cases(self) -> list[LoadCase]:
-        """All load cases: variants x speeds x seeds."""
+        """All load cases: variants x speeds (x seeds for the nominal problem)."""
+        band = {"level": self.level, "wavelength_min": self.wavelength_min,
+                "wavelength_max": self.wavelength_max, "route_length": self.route_length}
+        if self.statistical:
+            return [LoadCase(float(v), None, variant=g, statistical=True, **band)
+                    for g in range(len(self.variants)) for v in self.speeds_kmh]
         seeds = list(self.seeds) if self.seeds else [None]
-        return [LoadCase(float(v), s, self.level, g)
+        return [LoadCase(float(v), s, variant=g, **band)
                 for g in range(len(self.variants)) for v in self.speeds_kmh for s in seeds]
 
     def to_dict(self) -> dict:

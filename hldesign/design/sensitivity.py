@@ -176,8 +176,8 @@ def sensitivity_report(model, speed, irregularity=None, dt=5e-4, parameters=None
         ``{"parameters": [...], "peak_gap": {channel: {"value": m, "d_ln": {p: s}}},
         "comfort": {"value": m/s^2, "d_ln": {p: s}}}``.
     """
+    from hldesign.design.channels import default_channels
     from hldesign.design.comfort_filter import weighting_filter
-    from hldesign.design.tune import default_channels
 
     pvec = model.parameter_vector(design)
     if parameters is None:

@@ -107,13 +107,29 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "second_moment_of_area": _f("m^4", "second moment of area I (vertical bending)"),
         "damping_ratio": _f("-", "modal damping ratio of every span mode", "ratio"),
     },
+    "design": {  # the suspension designer's limits (hldesign.design), with their source
+        "secondary_static_deflection": _f(
+            "m", "largest static deflection of the secondary under the car-body weight",
+            required=False),
+        "carbody_frequency_min": _f("Hz", "lower end of the car-body bounce / sway ride band",
+                                    required=False),
+        "carbody_frequency_max": _f("Hz", "upper end of the car-body bounce / sway ride band",
+                                    required=False),
+        "secondary_vertical_stroke": _f(
+            "m", "secondary vertical working space: car body to frame, +- this", required=False),
+        "secondary_lateral_stroke": _f(
+            "m", "secondary lateral working space: car body to frame, +- this", required=False),
+        "magnet_dynamic_force_fraction": _f(
+            "-", "largest dynamic levitation force of a magnet set as a fraction of its "
+                 "static load (magnet capacity above the operating point)", required=False),
+    },
     "environment": {
         "gravity": _f("m/s^2", "gravitational acceleration"),
     },
 }
 
 #: Sections a parameter set may leave out (a model that needs one says so).
-OPTIONAL_SECTIONS = frozenset({"ems", "guideway"})
+OPTIONAL_SECTIONS = frozenset({"ems", "guideway", "design"})
 
 #: Dotted names of the structural fields.
 STRUCTURAL_FIELDS = frozenset(

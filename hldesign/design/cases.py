@@ -1,0 +1,140 @@
+"""Load cases made concrete: the models of the variants and the track of a case.
+
+* :func:`build_models` - one model per guideway / parameter variant;
+* :func:`fade_in` - the ONE place where a run's irregularity is faded in (so the
+  run, which starts in equilibrium on a perfect track, has no start jolt); swap its
+  body for ``hldesign.irregularity``'s own fade when that exists;
+* :func:`case_irregularity` - the band-limited, faded track of a realisation case;
+* :func:`realisation_seeds` - the seeds sample-based methods draw for a statistical
+  case, from disjoint streams for tuning and verification.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hldesign.irregularity import TrackIrregularity
+
+__all__ = ["build_models", "fade_in", "fade_start", "FadedIrregularity", "case_irregularity",
+           "realisation_seeds", "realisation_irregularity", "TUNING_STREAM", "VERIFY_STREAM"]
+
+#: Seed streams: tuning realisations and verification realisations never share a seed
+#: (``stream + 100 000 root + 10 000 case + r``; both far above hand-picked seeds).
+TUNING_STREAM = 1_000_000
+VERIFY_STREAM = 50_000_000
+
+
+def build_models(problem, model=None):
+    """One model per variant (a given ``model`` is used for every variant)."""
+    from hldesign.model import build_capsule_model
+    from hldesign.parameters import load_parameter_set
+
+    if model is not None:
+        return [model] * len(problem.variants)
+    out = []
+    for var in problem.variants:
+        ps = load_parameter_set(problem.parameters)
+        if var.get("overrides"):
+            ps = ps.updated(dict(var["overrides"]))
+        out.append(build_capsule_model(ps, layout=problem.layout,
+                                       guideway=var.get("guideway", problem.guideway),
+                                       magnets=problem.magnets,
+                                       modes_per_span=problem.modes_per_span))
+    return out
+
+
+class _FadedProfile:
+    """A profile faded in smoothly: ``w(x) z(x)``, ``w`` a half-cosine ramp from 0 to 1."""
+
+    def __init__(self, profile, x_start, length):
+        self.profile, self.x_start, self.length = profile, float(x_start), float(length)
+
+    def __getattr__(self, name):  # wavenumbers etc. of the wrapped profile
+        return getattr(self.profile, name)
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        s = np.clip((x - self.x_start) / self.length, 0.0, 1.0)
+        return 0.5 * (1.0 - np.cos(np.pi * s)) * self.profile(x)
+
+
+class FadedIrregularity:
+    """Track irregularity faded in over ``length`` [m] from ``x_start`` [m].
+
+    The runs start in static equilibrium on a perfect track; a profile that is
+    not zero under the magnets at ``t = 0`` would give a step in the gap that no
+    suspension can avoid.  Fading the profile in over ``length`` metres from
+    ``x_start`` (a half-cosine ramp; :func:`fade_start` puts ``x_start`` ahead of
+    every magnet, so the profile is zero under all of them at the start) removes
+    that artificial transient.
+    """
+
+    def __init__(self, irregularity, x_start, length=50.0):
+        self.base = irregularity
+        self.x_start, self.length = float(x_start), float(length)
+        self.vertical = _FadedProfile(irregularity.vertical, x_start, length)
+        self.lateral = _FadedProfile(irregularity.lateral, x_start, length)
+
+    def to_dict(self):
+        return {"faded_in": {"x_start_m": self.x_start, "length_m": self.length},
+                "base": self.base.to_dict()}
+
+
+def fade_start(model) -> float:
+    """Track position [m] 1 m ahead of the frontmost magnet's leading edge at the run start.
+
+    Every magnet is behind this point at ``t = 0``, so a profile faded in from here is
+    exactly zero under all of them when the run starts in equilibrium.
+    """
+    from hldesign.simulation.simulate import default_run
+
+    start, _ = default_run(model)
+    front = max((c.offset + 0.5 * c.length for c in model.magnets), default=0.0)
+    return start + front + 1.0
+
+
+def fade_in(irregularity, model, length: float):
+    """``irregularity`` faded in over ``length`` [m] ahead of the model's magnets.
+
+    The one function that fades a run's track in (``length <= 0``: unchanged).
+    """
+    if irregularity is None or length <= 0:
+        return irregularity
+    return FadedIrregularity(irregularity, fade_start(model), length)
+
+
+def case_irregularity(problem, case, dt=None, wavelength_min=None, model=None):
+    """The track of a realisation case, band-limited to wavelengths >= 10 v dt.
+
+    ``wavelength_min`` overrides the band's lower end.  With ``problem.fade_length >
+    0`` and a ``model``, the profile is faded in (:func:`fade_in`).  A case without a
+    seed is a perfect track (``None``).
+    """
+    if case.seed is None:
+        return None
+    return realisation_irregularity(problem, case, int(case.seed), dt=dt,
+                                    wavelength_min=wavelength_min, model=model)
+
+
+def realisation_irregularity(problem, case, seed: int, dt=None, wavelength_min=None,
+                             model=None):
+    """One realisation ``seed`` of a case's spectrum (band-limited to >= 10 v dt, faded)."""
+    v = case.speed_kmh / 3.6
+    lam = wavelength_min if wavelength_min is not None else max(
+        case.wavelength_min, 10.0 * v * (dt or problem.dt))
+    irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed), wavelength_min=lam,
+                                     wavelength_max=case.wavelength_max)
+    if model is not None and problem.start_position is None:
+        irr = fade_in(irr, model, problem.fade_length)
+    return irr
+
+
+def realisation_seeds(case_index: int, n: int, root: int = 0,
+                      stream: int = TUNING_STREAM) -> list[int]:
+    """The ``n`` seeds of statistical case ``case_index`` in a stream (``r < 10 000``)."""
+    if n > 10_000:
+        from hldesign.errors import ParameterError
+
+        raise ParameterError(f"{n} realisations per case: at most 10 000")
+    base = stream + 100_000 * int(root) + 10_000 * int(case_index)
+    return [base + r for r in range(int(n))]

@@ -1,0 +1,336 @@
+"""Constraint formulations of a tuning NLP: one class per way of posing the clearance question.
+
+The NLP (:class:`hldesign.design.nlp.TuningNLP`) owns the variables, the objective and
+IPOPT; a :class:`ConstraintFormulation` says which crossings to simulate
+(:meth:`~ConstraintFormulation.run_specs`) and which constraint rows to impose on
+their outputs (:meth:`~ConstraintFormulation.build`), may refine its rows between
+rounds (constraint generation, :meth:`~ConstraintFormulation.refine`), measures the
+true worst violation (:meth:`~ConstraintFormulation.violation`) and reports its rows
+with their multipliers (:meth:`~ConstraintFormulation.report`).  A new formulation is
+a new class registered in :data:`FORMULATIONS`; nothing else changes.
+
+* :class:`PathFormulation` (``"path"``) - every sample of fixed realisations
+  (the nominal problem; exact for those tracks, by constraint generation);
+* :class:`KSFormulation` (``"ks"``) - one Kreisselmeier-Steinhauser aggregate per
+  channel of fixed realisations;
+* :class:`~hldesign.design.sample.SampleFormulation` (``"sample"``, default) - robust,
+  over sampled realisations of a statistical case;
+* ``"spectral"`` - :mod:`hldesign.design.spectral` (when present).
+
+:class:`DesignLimits` adds the designer's deterministic limits (static deflection,
+car-body ride band) from the parameter set to every formulation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from hldesign.design.runs import RunSpec
+
+__all__ = ["ConstraintBlock", "ConstraintFormulation", "PathFormulation", "KSFormulation",
+           "DesignLimits", "FORMULATIONS", "make_formulation", "row_entry"]
+
+
+@dataclass
+class ConstraintBlock:
+    """Constraint rows ``lbg <= g(z) <= ubg`` and what each row is.
+
+    ``rows[i]`` is a dict with at least ``case``, ``channel``, ``kind`` and ``limit``
+    (the physical limit [SI] that ``g`` is scaled by, for ``dJ*/dL``).
+    """
+
+    g: object
+    lbg: np.ndarray
+    ubg: np.ndarray
+    rows: list = field(default_factory=list)
+
+    @staticmethod
+    def join(blocks):
+        blocks = [b for b in blocks if b is not None and b.lbg.size]
+        if not blocks:
+            return ConstraintBlock(ca.MX(0, 1), np.zeros(0), np.zeros(0), [])
+        return ConstraintBlock(ca.vertcat(*[b.g for b in blocks]),
+                               np.concatenate([b.lbg for b in blocks]),
+                               np.concatenate([b.ubg for b in blocks]),
+                               [r for b in blocks for r in b.rows])
+
+
+def row_entry(nlp, row, value, lam, bound, extra=None) -> dict:
+    """One reported constraint: value, limit, margin, active flag and ``dJ*/dL``."""
+    L = float(row["limit"])
+    eff = bound * L
+    d = {"case": row["case"], "channel": row["channel"], "kind": row["kind"],
+         "peak": float(value), "limit": L, "effective_limit": eff, "margin": eff - value,
+         "margin_fraction": (eff - value) / L,
+         "active": bool(value >= eff * (1 - nlp.problem.active_tol)),
+         "multiplier": float(lam), "d_objective_d_limit": -bound / L * nlp.J0 * float(lam)}
+    d.update(row.get("info", {}))
+    d.update(extra or {})
+    return d
+
+
+class ConstraintFormulation:
+    """Base class: a way of constraining the clearance (and designer limits).
+
+    Subclasses set :attr:`name` and implement :meth:`build`; the defaults of the
+    other methods suit a formulation whose rows are final after one round.
+    """
+
+    name = "base"
+    #: whether rounds of constraint generation are needed
+    generates_rows = False
+
+    def run_specs(self, nlp) -> list:
+        """Crossings to simulate: one per realisation case (default)."""
+        return [RunSpec(c.variant, c.speed_kmh, c.seed, c.label, i)
+                for i, c in enumerate(nlp.cases)]
+
+    def extra_outputs(self, nlp, model) -> list:
+        """Model outputs the formulation needs beyond the gap and comfort channels."""
+        return []
+
+    def start(self, nlp, z) -> None:
+        """Called once with the start design before the first :meth:`build`."""
+
+    def build(self, nlp) -> ConstraintBlock:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def refine(self, nlp, z) -> bool:
+        """Add rows that came close at ``z``; True when the rows changed."""
+        return False
+
+    def violation(self, nlp, z) -> float:
+        """Worst violation over everything the formulation guards (scaled; <= 0: ok)."""
+        return nlp.block_violation(z)
+
+    def report(self, nlp, z, lam) -> list:
+        """One entry per row (see :func:`row_entry`)."""
+        g = nlp.block_values(z)
+        return [row_entry(nlp, r, gv * r["limit"], lm, nlp.bound_of(r))
+                for r, gv, lm in zip(nlp.block.rows, g, np.abs(lam))]
+
+
+class PathFormulation(ConstraintFormulation):
+    """``-(1-m) L <= gap_k <= (1-m) L`` at every sample of the ``seeds`` realisations.
+
+    Constraint generation: rows with ``|gap| >= screen_fraction (1-m) L`` (and every
+    channel's peak, with neighbours) enter the NLP; after each solve every sample is
+    checked and the rows that came close are added.  A subset-optimal design that
+    meets all constraints is optimal for the full problem.
+    """
+
+    name = "path"
+    generates_rows = True
+
+    def __init__(self):
+        self.selection = None
+
+    def start(self, nlp, z):
+        self.selection = self._screen(nlp, z)
+
+    def _screen(self, nlp, z, previous=None):
+        sel = []
+        bound = 1.0 - nlp.problem.margin
+        for ri, run in enumerate(nlp.runs_info):
+            g = np.abs(run["cb"].evaluate(z)[0][:run["nl"]] / run["L"][:, None])
+            keep = g >= nlp.problem.screen_fraction * bound
+            keep |= g >= g.max(axis=1, keepdims=True) * 0.999  # every channel's peak
+            keep[:, 1:] |= keep[:, :-1].copy()  # a peak moves by a sample between iterates
+            keep[:, :-1] |= keep[:, 1:].copy()
+            rows = np.nonzero(keep.T.ravel())[0]  # vec order: k * nl + i
+            if previous is not None:
+                rows = np.union1d(rows, previous[ri])
+            sel.append(rows)
+        return sel
+
+    def build(self, nlp):
+        bound = 1.0 - nlp.problem.margin
+        blocks = []
+        for ri, run in enumerate(nlp.runs_info):
+            rows = self.selection[ri]
+            nl = run["nl"]
+            blocks.append(ConstraintBlock(
+                run["scaled"][rows.tolist()], -bound * np.ones(rows.size),
+                bound * np.ones(rows.size),
+                [{"case": run["label"], "channel": run["channels"][k % nl], "kind": "path",
+                  "limit": run["L"][k % nl], "run": ri, "sample": int(k // nl)}
+                 for k in rows]))
+        return ConstraintBlock.join(blocks)
+
+    def refine(self, nlp, z):
+        new = self._screen(nlp, z, self.selection)
+        changed = any(a.size != b.size for a, b in zip(new, self.selection))
+        self.selection = new
+        return changed
+
+    def violation(self, nlp, z):
+        bound = 1.0 - nlp.problem.margin
+        worst = -1.0
+        for run in nlp.runs_info:
+            g = np.abs(run["cb"].evaluate(z)[0][:run["nl"]] / run["L"][:, None])
+            worst = max(worst, float(g.max()) - bound)
+        return max(worst, nlp.block_violation(z, kinds=("design",)))
+
+    def report(self, nlp, z, lam):
+        bound = 1.0 - nlp.problem.margin
+        lam_ch = {}
+        other = []
+        for r, lm in zip(nlp.block.rows, np.abs(lam)):
+            if r["kind"] == "path":
+                key = (r["run"], r["channel"])
+                lam_ch[key] = lam_ch.get(key, 0.0) + float(lm)
+        out = []
+        for ri, run in enumerate(nlp.runs_info):
+            Y = run["cb"].evaluate(z)[0]
+            Y0 = run["cb"].evaluate(nlp.z_start)[0]
+            t = nlp.runs.times(ri)
+            for i, ch in enumerate(run["channels"]):
+                peak = float(np.max(np.abs(Y[i])))
+                row = {"case": run["label"], "channel": ch, "kind": "path",
+                       "limit": run["L"][i], "info": run["info"]}
+                out.append(row_entry(nlp, row, peak, lam_ch.get((ri, ch), 0.0), bound, {
+                    "peak_initial": float(np.max(np.abs(Y0[i]))),
+                    "time_of_peak": float(t[int(np.argmax(np.abs(Y[i])))])}))
+        for r, gv, lm in zip(nlp.block.rows, nlp.block_values(z), np.abs(lam)):
+            if r["kind"] != "path":
+                other.append(row_entry(nlp, r, gv * r["limit"], lm, nlp.bound_of(r)))
+        return out + other
+
+
+class KSFormulation(PathFormulation):
+    """One Kreisselmeier-Steinhauser aggregate per channel and realisation case.
+
+    ``KS = ln(sum exp(rho u)) / rho >= max u`` over ``u = +-gap/L``, so KS is
+    conservative: it never lets a sample through.
+    """
+
+    name = "ks"
+    generates_rows = False
+
+    def start(self, nlp, z):
+        pass
+
+    def build(self, nlp):
+        rho = nlp.problem.ks_rho
+        bound = 1.0 - nlp.problem.margin
+        blocks = []
+        for run in nlp.runs_info:
+            sc = ca.reshape(run["scaled"], run["nl"], -1)
+            ks = [ca.logsumexp(rho * ca.horzcat(sc[i, :], -sc[i, :]).T) / rho
+                  for i in range(run["nl"])]
+            blocks.append(ConstraintBlock(
+                ca.vertcat(*ks), -np.inf * np.ones(run["nl"]), bound * np.ones(run["nl"]),
+                [{"case": run["label"], "channel": ch, "kind": "ks", "limit": run["L"][i],
+                  "info": run["info"]} for i, ch in enumerate(run["channels"])]))
+        return ConstraintBlock.join(blocks)
+
+    def refine(self, nlp, z):
+        return False
+
+
+class DesignLimits:
+    """The designer's deterministic limits from the parameter set's ``[design]`` section.
+
+    * ``design.secondary_static_deflection``: ``(m_c g / n_frames) / k_s`` [m] at most;
+    * ``design.carbody_frequency_min`` / ``_max``: the car-body bounce and sway
+      frequencies ``sqrt(n k_s k_p / (k_s + k_p) / m_c) / 2 pi`` [Hz] within the band.
+
+    Rows are ``value / limit <= 1`` (lower limits as ``limit / value <= 1``), in the
+    design variables' symbols, so their gradients are exact.
+    """
+
+    def __init__(self, nlp):
+        self.nlp = nlp
+
+    def _sym(self, name, values):
+        nlp = self.nlp
+        if name in nlp.names:
+            return nlp.p[nlp.names.index(name)]
+        return values.get(name)
+
+    def build(self) -> ConstraintBlock:
+        nlp = self.nlp
+        m = nlp.models[0]
+        ps = m.parameter_set
+        data = _design_section(ps) if nlp.problem.design_limits else {}
+        values = dict(zip(m.parameter_names, np.asarray(m.parameter_values, dtype=float)))
+        n_frames = max(1, len({c.name.split("_")[0] for c in m.magnets}))
+        mc = values.get("vehicle.carbody_mass")
+        g = values.get("environment.gravity", 9.81)
+        exprs, rows = [], []
+        if nlp.problem.max_static_deflection is not None:
+            data["secondary_static_deflection"] = nlp.problem.max_static_deflection
+        ks = self._sym("secondary.vertical_stiffness", values)
+        if "secondary_static_deflection" in data and ks is not None and mc:
+            lim = float(data["secondary_static_deflection"])
+            exprs.append(mc * g / n_frames / ks / lim)
+            rows.append({"case": "static", "channel": "secondary static deflection",
+                         "kind": "design", "limit": lim})
+        for axis in ("vertical", "lateral"):
+            ks = self._sym(f"secondary.{axis}_stiffness", values)
+            kp = self._sym(f"primary.{axis}_stiffness", values)
+            if ks is None or not mc:
+                continue
+            k = ks if kp is None else ks * kp / (ks + kp)
+            f = ca.sqrt(n_frames * k / mc) / (2 * math.pi)
+            mode = "bounce" if axis == "vertical" else "sway"
+            if "carbody_frequency_max" in data:
+                lim = float(data["carbody_frequency_max"])
+                exprs.append(f / lim)
+                rows.append({"case": "modes", "channel": f"car-body {mode} frequency <= max",
+                             "kind": "design", "limit": lim})
+            if "carbody_frequency_min" in data:
+                lim = float(data["carbody_frequency_min"])
+                exprs.append(lim / f)
+                rows.append({"case": "modes", "channel": f"car-body {mode} frequency >= min",
+                             "kind": "design", "limit": lim, "lower": True})
+        if not exprs:
+            return ConstraintBlock.join([])
+        n = len(exprs)
+        return ConstraintBlock(ca.vertcat(*exprs), -np.inf * np.ones(n), np.ones(n), rows)
+
+
+def _design_section(ps) -> dict:
+    """``{field: value}`` of the parameter set's ``[design]`` section (may be empty)."""
+    if ps is None:
+        return {}
+    out = {}
+    for key in ("secondary_static_deflection", "carbody_frequency_min", "carbody_frequency_max",
+                "secondary_vertical_stroke", "secondary_lateral_stroke",
+                "magnet_dynamic_force_fraction"):
+        try:
+            out[key] = float(ps[f"design.{key}"])
+        except (KeyError, TypeError, ValueError):
+            continue
+    return out
+
+
+def _sample_formulation():
+    from hldesign.design.sample import SampleFormulation
+
+    return SampleFormulation()
+
+
+def _spectral_formulation():
+    from hldesign.errors import ParameterError
+
+    try:
+        from hldesign.design.spectral_formulation import SpectralFormulation
+    except ImportError as exc:
+        raise ParameterError("constraint = 'spectral' needs hldesign.design.spectral, which "
+                             "this installation does not have; use 'sample'") from exc
+    return SpectralFormulation()
+
+
+#: ``{name: factory}`` of the constraint formulations.
+FORMULATIONS = {"path": PathFormulation, "ks": KSFormulation, "sample": _sample_formulation,
+                "spectral": _spectral_formulation}
+
+
+def make_formulation(name: str) -> ConstraintFormulation:
+    """The formulation registered under ``name`` (:data:`FORMULATIONS`)."""
+    return FORMULATIONS[name]()

@@ -1,0 +1,79 @@
+"""Figures of a tuning result (matplotlib object-oriented API; the backend is not touched).
+
+* :func:`gap_figure` / :func:`save_gap_figures` - before/after gap envelopes against the
+  clearance, one figure per crossing;
+* :func:`peak_distribution_figure` - Monte Carlo distribution of peak gap / limit per
+  speed, with a predicted exceedance curve overlaid when one is given.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["gap_figure", "save_gap_figures", "peak_distribution_figure"]
+
+
+def gap_figure(label: str, history: dict) -> Figure:
+    """Envelope of |gap| over the magnets, initial vs optimum, against the limit."""
+    chans = history["channels"]
+    groups = [g for g in ("vertical", "lateral") if any(g in c for c in chans)] or ["gap"]
+    fig = Figure(figsize=(9, 3.2 * len(groups)), layout="constrained")
+    axes = fig.subplots(len(groups), 1, squeeze=False)[:, 0]
+    for ax, grp in zip(axes, groups):
+        sel = [i for i, c in enumerate(chans) if grp in c or grp == "gap"]
+        for tag, style in (("initial", ":"), ("optimum", "-")):
+            env = np.max(np.abs(np.asarray(history[tag])[sel]), axis=0)
+            ax.plot(history["t"], 1e3 * env, style, lw=0.8,
+                    label=f"{tag}: max |gap| over {len(sel)} magnets")
+        ax.axhline(1e3 * history["limits"][sel[0]], color="r", lw=1, label="clearance")
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel(f"{grp} gap excursion |Δδ| [mm]")
+        ax.set_title(f"{label}: {grp} air-gap excursion")
+        ax.legend(fontsize=7, loc="lower right")
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def save_gap_figures(result, outdir) -> list:
+    """One ``gaps_<crossing>.png`` per stored history of ``result``."""
+    files = []
+    for label, h in result.histories.items():
+        f = Path(outdir) / f"gaps_{label}.png"
+        gap_figure(label, h).savefig(f, dpi=100)
+        files.append(f)
+    return files
+
+
+def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
+    """Empirical exceedance ``P(peak/limit > x)`` per speed from a Monte Carlo verification.
+
+    Parameters
+    ----------
+    mc : dict
+        :func:`hldesign.design.verify.monte_carlo` output.
+    predicted : dict, optional
+        ``{speed label: (x array, P(peak/limit > x) array)}`` to overlay (e.g. the
+        spectral extreme-value prediction).
+    """
+    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for sp in mc["speeds"]:
+        r = np.sort(np.asarray(sp["worst_ratio"]))
+        n = r.size
+        p = 1.0 - np.arange(n) / n  # P(R >= r_i)
+        line, = ax.step(r, p, where="post", label=f"{sp['label']}: {n} crossings, "
+                        f"{sp['contacts']} contacts")
+        if predicted and sp["label"] in predicted:
+            x, q = predicted[sp["label"]]
+            ax.plot(x, q, "--", color=line.get_color(), label=f"{sp['label']}: predicted")
+    ax.axvline(1.0, color="r", lw=1, label="clearance reached")
+    ax.set_yscale("log")
+    ax.set_xlabel("worst peak gap / clearance over all magnets in one crossing")
+    ax.set_ylabel("exceedance probability P(ratio ≥ x)")
+    ax.set_title("Monte Carlo verification on unseen track realisations")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower left")
+    return fig
