@@ -1,0 +1,683 @@
+"""Spectral clearance constraint: predicted extreme gap of a statistical load case.
+
+A load case is *speed x track spectrum (class, band) x route length x guideway
+variant*.  For it this module builds a CasADi Function ``g(p) -> peak [m]`` per
+clearance channel (every ``gap_vertical_*`` / ``gap_lateral_*`` output), ``p``
+the physical values of chosen model parameters, with exact derivatives:
+
+1. **Random part.**  The capsule on a *rigid* guideway, linearised symbolically
+   at its static equilibrium (``x = 0, u = 0``): ``A(p), B(p), C(p), D(p)`` are
+   CasADi Jacobians of the model equations.  A track profile ``z(X)`` with
+   one-sided spatial PSD ``S(Omega)`` reaches magnet ``i`` (centre ``x_i`` ahead
+   of the car body, length ``l``) as ``exp(-j omega tau_i) sinc(Omega l / 2)`` times
+   the profile at the foremost magnet, ``tau_i = (x_ref - x_i) / v``, and enters
+   with its rate ``j omega`` (``B_r + j omega B_rd``).  Per frequency
+   ``H(j omega) = C (j omega I - A)^-1 b(omega) + d(omega)`` is one real linear
+   solve (second-order form ``(-omega^2 I - A_qq - j omega A_qv) q = ...`` when
+   the state is ``[q, qdot]``), mapped over a log-spaced grid of ``Omega`` in the
+   band; the spectral moments
+
+   .. math:: \\lambda_k = \\int_{\\Omega_1}^{\\Omega_2} (v\\Omega)^k |H(j v\\Omega)|^2
+             S(\\Omega)\\, d\\Omega ,\\qquad k = 0, 1, 2, 4
+
+   are trapezoidal sums (vertical profile and lateral alignment are independent:
+   their contributions add).  The trapezoidal rule on a log grid of relative
+   spacing ``h`` converges like ``exp(-2 pi zeta / h)`` for a mode of damping
+   ratio ``zeta`` (the integrand is analytic in a strip of half-width ``zeta``);
+   the default 400 points over the 1-300 m band give ``h = 1.4 %``.
+2. **Span passing** (flexible variant).  The vehicle's own weight deflects each
+   span; the deflection under every magnet, ``w_i(X)``, repeats with the span
+   length ``L``.  It is taken once from a smooth-track simulation of the flexible
+   model (at the model's nominal values: the vehicle-guideway interaction's
+   dependence on ``p`` is the one neglected piece of the gradient), expanded in
+   harmonics ``omega_n = 2 pi n v / L`` and passed through the same ``H(j
+   omega_n; p)`` (it enters the gap exactly as a track input does).  Its peak over
+   one period is a smooth KS upper bound of ``max_t |gap_det(t)|``.
+3. **Extreme value** over the crossing time ``T = route_length / v``
+   (:mod:`hldesign.design.extreme`): the level ``b_rand`` exceeded with
+   probability ``p`` (default 1e-3 per crossing) by the random part, from
+   ``sigma``, the Rice rate ``nu_0`` and Vanmarcke's bandwidth ``q``.
+   Combination (conservative): ``peak = max_t |det| + b_rand``.
+
+Neglected (measured in ``benchmarks/bench_spectral.py``, see ``docs/spectral.md``):
+the coupling of the random part with the flexible spans (the random response is
+that of the rigid-guideway vehicle), nonlinear EMS (linearised at the nominal
+gap), non-Gaussian extremes (the linear response to a Gaussian profile is
+Gaussian; the synthesised profiles are sums of cosines).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hldesign.design.extreme import bandwidth, exceedance_probability, peak_factor, rice_rate
+from hldesign.errors import HLDesignError, ParameterError
+from hldesign.irregularity import get_psd
+
+log = logging.getLogger(__name__)
+
+__all__ = ["DEFAULT_PROBABILITY", "SpectralCase", "clearance_channels", "case_spectra",
+           "rigid_counterpart", "LinearCore", "spectral_moments_function", "SpanPassing",
+           "span_passing", "span_passing_function", "spectral_peak_function",
+           "predicted_peak", "spectral_details", "predicted_exceedance",
+           "refresh_span_passing"]
+
+#: Default exceedance probability of a clearance per crossing of the route.
+DEFAULT_PROBABILITY = 1e-3
+#: Default number of frequency points over the band.
+DEFAULT_POINTS = 400
+#: Default number of span-passing harmonics.
+DEFAULT_HARMONICS = 32
+#: Phase samples of the span-passing period for its peak.
+_PHASES = 128
+#: KS sharpness of the span-passing peak, relative to its nominal value.
+_KS_RHO = 400.0
+
+
+@dataclass(frozen=True)
+class SpectralCase:
+    """A statistical load case (duck-type compatible with ``design.problem.LoadCase``).
+
+    Attributes
+    ----------
+    speed_kmh : float
+        Speed [km/h].
+    level : str
+        Track spectrum: ``"low"`` / ``"high"`` (German high-speed spectra) or
+        ``"fra-1"`` .. ``"fra-6"`` (FRA classes); vertical profile and alignment.
+    wavelength_min, wavelength_max : float
+        Band of the track spectrum [m].
+    route_length : float, optional
+        Route length [m] over which the extreme is taken (default: the modelled
+        run, ``default_run(model)``).
+    label : str
+        Case label.
+    """
+
+    speed_kmh: float
+    level: str = "low"
+    wavelength_min: float = 1.0
+    wavelength_max: float = 300.0
+    route_length: float | None = None
+
+    @property
+    def label(self) -> str:
+        return f"v{self.speed_kmh:g}_{self.level}"
+
+
+def case_spectra(level: str):
+    """``(vertical, alignment)`` spatial spectra [m^2/(rad/m)] of a track level or class."""
+    key = str(level).strip().lower()
+    base = key if key.startswith("fra-") else f"german-{key}"
+    return get_psd(f"{base}-vertical"), get_psd(f"{base}-alignment")
+
+
+def _case_data(case):
+    """Checked ``(speed [m/s], (vertical, alignment) psd, band (Omega_1, Omega_2))``."""
+    v = float(case.speed_kmh) / 3.6
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(f"load case speed_kmh = {case.speed_kmh!r} must be > 0")
+    lo, hi = float(case.wavelength_min), float(case.wavelength_max)
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise ParameterError(f"load case band: need 0 < wavelength_min < wavelength_max, got "
+                             f"{case.wavelength_min!r}, {case.wavelength_max!r}")
+    return v, case_spectra(case.level), (2 * math.pi / hi, 2 * math.pi / lo)
+
+
+def route_duration(model, case) -> float:
+    """Crossing time ``T = route_length / v`` [s] (default route: ``default_run(model)``)."""
+    from hldesign.simulation.simulate import default_run
+
+    length = getattr(case, "route_length", None)
+    if length is None:
+        length = default_run(model)[1]
+    if length is None or not (math.isfinite(length) and length > 0):
+        raise ParameterError(f"route_length = {length!r} m must be > 0 (the model has no "
+                             "guideway length: give the case a route_length)")
+    return float(length) / (float(case.speed_kmh) / 3.6)
+
+
+def clearance_channels(model) -> list:
+    """Gap outputs with a clearance: ``gap_vertical_<set>`` and ``gap_lateral_<set>``."""
+    return [n for n in model.output_names
+            if n.startswith(("gap_vertical_", "gap_lateral_"))]
+
+
+def rigid_counterpart(model):
+    """The same capsule (layout, magnets, parameter set) on a rigid guideway (cached)."""
+    if model.beam is None:
+        return model
+    key = ("spectral", "rigid")
+    if key not in model._functions:
+        from hldesign.model import build_capsule_model
+
+        o = model.options
+        model._functions[key] = build_capsule_model(
+            model.parameter_set, layout=o["layout"], guideway="rigid", magnets=o["magnets"])
+    return model._functions[key]
+
+
+def _design_vector(model, names):
+    """SX symbol ``pv`` of the named parameters and the full parameter vector in it."""
+    idx = [model.parameter_index(n) for n in names]
+    if len(set(idx)) != len(idx):
+        raise ParameterError(f"design variable names repeat: {list(names)}")
+    pv = ca.SX.sym("p", len(idx))
+    full = [ca.SX(float(v)) for v in model.parameter_values]
+    for j, i in enumerate(idx):
+        full[i] = pv[j]
+    return pv, ca.vertcat(*full)
+
+
+class LinearCore:
+    """Symbolic linearisation of a rigid-guideway capsule and its frequency responses.
+
+    Parameters
+    ----------
+    model : Model
+        Rigid-guideway capsule (``model.beam is None``).
+    names : list of str
+        Parameters kept symbolic (the design variables).
+    outputs : list of str
+        Outputs of the responses.
+    """
+
+    def __init__(self, model, names, outputs):
+        if model.beam is not None:
+            raise HLDesignError("LinearCore needs a rigid-guideway model (rigid_counterpart)")
+        self.model, self.names, self.outputs = model, list(names), list(outputs)
+        for o in self.outputs:
+            if o not in model.outputs:
+                raise ParameterError(f"model {model.name!r} has no output {o!r}")
+        self.pv, p_full = _design_vector(model, self.names)
+        x0, u0 = np.zeros(model.nx), np.zeros(model.nu)
+        rhs0 = np.asarray(model.function("rhs")(x0, u0, model.parameter_values)).ravel()
+        if np.max(np.abs(rhs0)) > 1e-9:
+            raise HLDesignError(f"model {model.name!r}: x = 0, u = 0 is not its equilibrium; "
+                                "the spectral formulation needs the deviation form")
+        y = ca.vertcat(*[model.outputs[o] for o in self.outputs])
+        jac = ca.Function("linear_jacobians", [model.x, model.u, model.p],
+                          [ca.jacobian(model.xdot, model.x), ca.jacobian(model.xdot, model.u),
+                           ca.jacobian(y, model.x), ca.jacobian(y, model.u)])
+        self.A, self.B, self.C, self.D = jac(x0, u0, p_full)
+        self.second_order = self._is_second_order()
+        self._freq = None
+
+    def _is_second_order(self) -> bool:
+        """State ``[q, qdot]`` with ``d q / dt = qdot`` exactly (no extra states)."""
+        n, nq = self.model.nx, self.model.n_q
+        if n != 2 * nq:
+            return False
+        top = ca.Function("top", [self.pv], [self.A[:nq, :], self.B[:nq, :]])
+        a, b = (np.asarray(m) for m in top(np.ones(len(self.names))))
+        ref = np.hstack([np.zeros((nq, nq)), np.eye(nq)])
+        return bool(np.array_equal(a, ref) and not np.any(b))
+
+    def inputs(self, direction: str):
+        """``[(input index, rate index, offset [m], length [m])]`` of one track direction."""
+        attr = "vertical_input" if direction == "vertical" else "lateral_input"
+        out = []
+        for c in self.model.magnets:
+            name = getattr(c, attr)
+            if name:
+                rate = name.replace(f"irr_{direction}_", f"irr_{direction}_rate_", 1)
+                out.append((self.model.input_index(name), self.model.input_index(rate),
+                            c.offset, c.length))
+        return out
+
+    def frequency_function(self, n_dir: int) -> ca.Function:
+        """``(omega, wr, wi, pv) -> (yr, yi)``: the complex output for ``n_dir`` input combinations.
+
+        Input combination ``d`` is ``u = sum_k (wr[k,d] + j wi[k,d]) (e_r,k + j omega e_rd,k)``
+        over the irregularity inputs ``k`` (all vertical, then all lateral; the
+        rate input of ``k`` gets ``j omega`` times its weight).
+        """
+        ins = self.inputs("vertical") + self.inputs("lateral")
+        kr = [i[0] for i in ins]
+        krd = [i[1] for i in ins]
+        K = len(ins)
+        w = ca.SX.sym("omega")
+        wr, wi = ca.SX.sym("wr", K, n_dir), ca.SX.sym("wi", K, n_dir)
+        Br, Brd = self.B[:, kr], self.B[:, krd]
+        Dr, Drd = self.D[:, kr], self.D[:, krd]
+        br = ca.mtimes(Br, wr) - w * ca.mtimes(Brd, wi)
+        bi = ca.mtimes(Br, wi) + w * ca.mtimes(Brd, wr)
+        xr, xi = self._solve(w, br, bi)
+        yr = ca.mtimes(self.C, xr) + ca.mtimes(Dr, wr) - w * ca.mtimes(Drd, wi)
+        yi = ca.mtimes(self.C, xi) + ca.mtimes(Dr, wi) + w * ca.mtimes(Drd, wr)
+        return ca.Function("track_response", [w, wr, wi, self.pv], [yr, yi],
+                           ["omega", "wr", "wi", "p"], ["yr", "yi"])
+
+    def _solve(self, w, br, bi):
+        """Real and imaginary parts of ``(j w I - A)^-1 (br + j bi)``."""
+        n = self.model.nx
+        A = self.A
+        if not self.second_order:
+            M = ca.blockcat([[-A, -w * ca.SX.eye(n)], [w * ca.SX.eye(n), -A]])
+            x = ca.solve(M, ca.vertcat(br, bi))
+            return x[:n, :], x[n:, :]
+        nq = self.model.n_q
+        # q-rows: j w q - qd = 0 -> qd = j w q;  qd-rows: j w qd - Aqq q - Aqv qd = b2
+        Aqq, Aqv = A[nq:, :nq], A[nq:, nq:]
+        Zr = -w**2 * ca.SX.eye(nq) - Aqq
+        Zi = -w * Aqv
+        M = ca.blockcat([[Zr, -Zi], [Zi, Zr]])
+        q = ca.solve(M, ca.vertcat(br[nq:, :], bi[nq:, :]))
+        qr, qi = q[:nq, :], q[nq:, :]
+        return ca.vertcat(qr, -w * qi), ca.vertcat(qi, w * qr)
+
+
+def _log_grid(band, n_points):
+    """Log-spaced ``Omega`` [rad/m] and trapezoidal weights [rad/m] over ``band``."""
+    Om = np.geomspace(band[0], band[1], int(n_points))
+    wq = np.zeros_like(Om)
+    d = np.diff(Om)
+    wq[:-1] += 0.5 * d
+    wq[1:] += 0.5 * d
+    return Om, wq
+
+
+def _track_weights(core, v, Om):
+    """Per grid point the complex weights ``(K, 2)`` of the vertical and lateral profiles."""
+    dirs = [core.inputs("vertical"), core.inputs("lateral")]
+    K = len(dirs[0]) + len(dirs[1])
+    wr = np.zeros((Om.size, K, 2))
+    wi = np.zeros((Om.size, K, 2))
+    k = 0
+    for d, ins in enumerate(dirs):
+        if not ins:
+            continue
+        x_ref = max(i[2] for i in ins)
+        for _, _, x_i, l_i in ins:
+            avg = np.sinc(Om * l_i / (2 * math.pi))
+            phase = Om * (x_ref - x_i)  # omega tau = Omega v (x_ref - x_i) / v
+            wr[:, k, d] = avg * np.cos(phase)
+            wi[:, k, d] = -avg * np.sin(phase)
+            k += 1
+    return wr, wi
+
+
+def spectral_moments_function(model, case, names, outputs=None,
+                              n_points: int = DEFAULT_POINTS) -> ca.Function:
+    """``lambda(p)``: spectral moments of the random response of ``outputs``.
+
+    Parameters
+    ----------
+    model : Model
+        Capsule (flexible models use their :func:`rigid_counterpart`).
+    case : SpectralCase or LoadCase
+        Speed, track level and band.
+    names : list of str
+        Design parameters (dotted names); ``p`` holds their SI values.
+    outputs : list of str, optional
+        Default :func:`clearance_channels`.
+    n_points : int
+        Frequency points over the band (log-spaced in ``Omega``).
+
+    Returns
+    -------
+    casadi.Function
+        ``p (n,1) -> lam (n_out, 4)``: columns ``lambda_0`` [u^2], ``lambda_1`` [u^2/s],
+        ``lambda_2`` [u^2/s^2], ``lambda_4`` [u^2/s^4] (u the output unit), one-sided,
+        vertical profile and alignment summed.
+    """
+    rigid = rigid_counterpart(model)
+    outputs = clearance_channels(rigid) if outputs is None else list(outputs)
+    v, (psd_v, psd_a), band = _case_data(case)
+    core = _core(rigid, names, outputs)
+    Om, wq = _log_grid(band, n_points)
+    wr, wi = _track_weights(core, v, Om)
+    f = core.frequency_function(2)
+    N = Om.size
+    fm = f.map(N, [False, False, False, True], [False, False])
+    omega = v * Om
+    yr, yi = fm(omega[None, :], np.hstack(list(wr)), np.hstack(list(wi)), core.pv)
+    h2 = yr**2 + yi**2  # (n_out, 2 N): columns (point j, direction d) -> 2 j + d
+    S = np.stack([psd_v(Om), psd_a(Om)], axis=1)  # (N, 2)
+    base = (wq[:, None] * S).reshape(-1)
+    om2 = np.repeat(omega, 2)
+    W = np.stack([base, base * om2, base * om2**2, base * om2**4], axis=1)
+    lam = ca.mtimes(h2, W)
+    return ca.Function("spectral_moments", [core.pv], [lam], ["p"], ["lam"])
+
+
+def _core(rigid, names, outputs):
+    key = ("spectral", "core", tuple(names), tuple(outputs))
+    if key not in rigid._functions:
+        rigid._functions[key] = LinearCore(rigid, names, outputs)
+    return rigid._functions[key]
+
+
+# ---------------------------------------------------------------------------
+# Span passing: periodic response to the guideway's deflection under the vehicle
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class SpanPassing:
+    """Deflection of the guideway under every magnet set, one span period, as harmonics.
+
+    Attributes
+    ----------
+    speed : float
+        [m/s].
+    span_length : float
+        Period in the guideway coordinate [m].
+    harmonics : numpy.ndarray
+        ``(n_sets, n_h + 1)`` complex amplitudes ``c_n`` [m] of
+        ``w_i(t) = Re sum_n c_n exp(j 2 pi n v t / L)`` (``n = 0`` the mean).
+    inputs : list of str
+        The vertical irregularity input of each set (``irr_vertical_<set>``).
+    spread : float
+        Largest difference between the span windows of the simulation and their
+        mean, relative to the largest deflection (periodicity check).
+    truncation : float
+        Largest error of the harmonic sum on the samples, relative likewise.
+    design : dict
+        Parameter values of the simulation that produced it.
+    run_peak : dict
+        ``{gap channel: max_t |gap|}`` [m] over the whole simulated run, including the
+        entry onto the first span and the exit from the last.
+    """
+
+    speed: float
+    span_length: float
+    harmonics: np.ndarray
+    inputs: list
+    spread: float
+    truncation: float
+    design: dict
+    run_peak: dict
+
+
+def _deflection_under_magnets(model, res, rigid):
+    """``w_i(t) = gap_i - (vehicle part of the gap)``, per vertical magnet set [m]."""
+    names = [c.vertical_input for c in model.magnets if c.vertical_input]
+    q_rigid = rigid.x[:rigid.n_q]
+    states = list(res.state_names)
+    rows = []
+    for name in names:
+        gap = rigid.outputs[name.replace("irr_vertical_", "gap_vertical_", 1)]
+        coef = ca.Function("gap_coef", [rigid.x, rigid.u, rigid.p],
+                           [ca.jacobian(gap, q_rigid)])(0, 0, rigid.parameter_values)
+        coef = np.asarray(coef).ravel()
+        vehicle = sum(c * res.states[states.index(rigid.state_names[k])]
+                      for k, c in enumerate(coef) if c != 0.0)
+        rows.append(res[name.replace("irr_vertical_", "gap_vertical_", 1)] - vehicle)
+    return names, np.array(rows)
+
+
+def span_passing(model, speed, parameters=None, n_harmonics: int = DEFAULT_HARMONICS,
+                 samples_per_span: int = 256) -> SpanPassing:
+    """Guideway deflection under the magnets from one smooth-track run of the flexible model.
+
+    Parameters
+    ----------
+    model : Model
+        Flexible-guideway capsule.
+    speed : float
+        [m/s].
+    parameters : dict, optional
+        Parameter overrides of the run (default: the model's values).
+    n_harmonics : int
+        Harmonics kept (``n = 1 .. n_harmonics`` of ``v / L``).
+    samples_per_span : int
+        Time samples per span period (sets the step ``dt = L / (v n)``).
+
+    Returns
+    -------
+    SpanPassing
+    """
+    from hldesign.simulation import simulate
+
+    if model.beam is None:
+        raise HLDesignError("span passing needs a flexible-guideway model")
+    L, n_spans = model.beam.span_length, model.beam.span_count
+    if n_spans < 7:
+        raise ParameterError(f"span passing needs >= 7 spans for a periodic window, the model "
+                             f"has guideway.span_count = {n_spans}")
+    Ns = int(samples_per_span)
+    if n_harmonics >= Ns // 2:
+        raise ParameterError(f"n_harmonics = {n_harmonics} needs samples_per_span > "
+                             f"{2 * n_harmonics}")
+    res = simulate(model, speed, None, dt=L / (speed * Ns), parameters=parameters,
+                   keep_states=True)
+    names, w = _deflection_under_magnets(model, res, rigid_counterpart(model))
+    windows = np.stack([w[:, k * Ns:(k + 1) * Ns] for k in range(3, n_spans - 3)])
+    mean = windows.mean(axis=0)
+    scale = max(float(np.max(np.abs(mean))), 1e-300)
+    spread = float(np.max(np.abs(windows - mean))) / scale
+    X = np.fft.rfft(mean, axis=1) / Ns
+    c = np.concatenate([X[:, :1].real, 2.0 * X[:, 1:n_harmonics + 1]], axis=1)
+    t = np.arange(Ns) * L / (speed * Ns)
+    rec = _harmonic_sum(c, speed, L, t)
+    trunc = float(np.max(np.abs(rec - mean))) / scale
+    log.info("span passing at %.1f m/s: period spread %.2g, truncation %.2g", speed, spread,
+             trunc)
+    run_peak = {o: float(np.max(np.abs(res[o]))) for o in clearance_channels(model)}
+    return SpanPassing(float(speed), L, c, names, spread, trunc, dict(parameters or {}),
+                       run_peak)
+
+
+def _harmonic_sum(c, speed, L, t):
+    n = np.arange(c.shape[1])
+    ph = 2 * math.pi * np.outer(n, t) * speed / L
+    return c.real @ np.cos(ph) - c.imag @ np.sin(ph)
+
+
+def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | None = None,
+                          n_phases: int = _PHASES) -> tuple:
+    """``det(p)``: periodic span-passing response of ``outputs`` and its peak.
+
+    Parameters
+    ----------
+    model : Model
+        Flexible-guideway capsule.
+    case : SpectralCase or LoadCase
+        Speed (the rest is not used).
+    names : list of str
+        Design parameters (SI values in ``p``).
+    outputs : list of str, optional
+        Default :func:`clearance_channels`.
+    sp : SpanPassing, optional
+        Deflection harmonics (default :func:`span_passing` at the model's values).
+    n_phases : int
+        Samples of one period for the peak.
+
+    Returns
+    -------
+    casadi.Function
+        ``p -> (peak (n_out, 1) [m], gap (n_out, n_phases) [m])``; ``gap`` is the
+        periodic steady state over one span period, ``peak`` the KS upper bound
+        (relative bias <= ln(2 n_phases) / 400) of its ``max_t |gap(t)|`` times the
+        entry factor ``max(1, run peak / periodic peak)`` at the simulated design
+        (the entry onto the first span and the exit from the last excite more than
+        the periodic passage: x1.03 front / x1.03 rear at 1000 km/h, x1.25 / x1.40 at
+        2000 km/h, kisilowski2020), zero for channels without span passing.
+    SpanPassing
+        The deflection data used.
+    """
+    rigid = rigid_counterpart(model)
+    outputs = clearance_channels(rigid) if outputs is None else list(outputs)
+    v = float(case.speed_kmh) / 3.6
+    if sp is None:
+        sp = span_passing(model, v)
+    core = _core(rigid, names, outputs)
+    ins = core.inputs("vertical") + core.inputs("lateral")
+    n_h = sp.harmonics.shape[1]
+    wr = np.zeros((len(ins), n_h))
+    wi = np.zeros((len(ins), n_h))
+    for s, name in enumerate(sp.inputs):
+        k = [i[0] for i in ins].index(rigid.input_index(name))
+        wr[k], wi[k] = sp.harmonics[s].real, sp.harmonics[s].imag
+    omega = 2 * math.pi * np.arange(n_h) * v / sp.span_length
+    f = core.frequency_function(1).map(n_h, [False, False, False, True], [False, False])
+    yr, yi = f(omega[None, :], wr, wi, core.pv)
+    t = np.arange(n_phases) * sp.span_length / (v * n_phases)
+    ph = np.outer(omega, t)
+    gap = ca.mtimes(yr, np.cos(ph)) - ca.mtimes(yi, np.sin(ph))
+    nominal = np.asarray(ca.Function("g0", [core.pv], [gap])(_nominal(rigid, names)))
+    scale = np.max(np.abs(nominal), axis=1)
+    peaks = []
+    for o in range(len(outputs)):
+        if scale[o] <= 1e-12:  # no span passing in this channel (lateral gaps)
+            peaks.append(ca.SX(0.0))
+            continue
+        g = gap[o, :].T / scale[o]
+        entry = max(1.0, sp.run_peak.get(outputs[o], 0.0) / scale[o])
+        peaks.append(entry * scale[o] * ca.logsumexp(_KS_RHO * ca.vertcat(g, -g)) / _KS_RHO)
+    fn = ca.Function("span_passing", [core.pv], [ca.vertcat(*peaks), gap], ["p"],
+                     ["peak", "gap"])
+    return fn, sp
+
+
+def _nominal(model, names):
+    return np.array([model.parameter_values[model.parameter_index(n)] for n in names])
+
+
+# ---------------------------------------------------------------------------
+# The constraint: predicted extreme peak per clearance channel
+# ---------------------------------------------------------------------------
+
+
+def _span_data(model, v):
+    key = ("spectral", "span_passing", round(v, 9))
+    if key not in model._functions:
+        model._functions[key] = span_passing(model, v)
+    return model._functions[key]
+
+
+def refresh_span_passing(model, case, design=None) -> SpanPassing:
+    """Redo the smooth-track run of ``case`` at ``design`` (``{dotted name: value}``).
+
+    The span-passing deflection is held fixed in the gradient (it is taken from one
+    simulation); call this between optimisation rounds, then rebuild the Function
+    (:func:`spectral_peak_function` uses the refreshed data from then on).
+    """
+    if model.beam is None:
+        raise HLDesignError("span passing needs a flexible-guideway model")
+    v = float(case.speed_kmh) / 3.6
+    sp = span_passing(model, v, parameters=design)
+    model._functions[("spectral", "span_passing", round(v, 9))] = sp
+    for k in [k for k in model._functions if k[:2] == ("spectral", "peak")]:
+        del model._functions[k]
+    return sp
+
+
+def _peak_parts(model, case, names, probability, method, n_points):
+    """MX symbol ``p`` and the expressions of every part of the peak, per channel."""
+    rigid = rigid_counterpart(model)
+    channels = clearance_channels(rigid)
+    p = ca.MX.sym("p", len(names))
+    lam = spectral_moments_function(model, case, names, channels, n_points)(p)
+    sigma = ca.sqrt(lam[:, 0])
+    nu0 = rice_rate(lam[:, 0], lam[:, 2])
+    q = bandwidth(lam[:, 0], lam[:, 1], lam[:, 2])
+    T = route_duration(model, case)
+    r = ca.vertcat(*[peak_factor(probability, nu0[i] * T, q[i], method)
+                     for i in range(len(channels))])
+    if model.beam is not None:
+        sp = _span_data(model, float(case.speed_kmh) / 3.6)
+        det = span_passing_function(model, case, names, channels, sp)[0](p)[0]
+    else:
+        det = ca.MX.zeros(len(channels), 1)
+    parts = {"sigma": sigma, "nu0": nu0, "bandwidth": q, "peak_factor": r,
+             "random_peak": sigma * r, "span_passing_peak": det, "peak": det + sigma * r}
+    return p, parts, channels, T
+
+
+def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_PROBABILITY,
+                           method: str = "vanmarcke", n_points: int = DEFAULT_POINTS):
+    """``g(p)``: predicted extreme gap [m] per clearance channel of one load case.
+
+    Parameters
+    ----------
+    model : Model
+        Capsule (rigid or flexible guideway; linear or EMS magnets).
+    case : SpectralCase or hldesign.design.problem.LoadCase
+        Uses ``speed_kmh``, ``level``, ``wavelength_min``, ``wavelength_max``,
+        ``route_length`` (None: ``default_run(model)``).
+    names : list of str
+        Design parameters (dotted names of model parameters); ``p`` are their SI values,
+        every other parameter keeps the model's value.
+    probability : float
+        Probability per crossing of the route that the gap exceeds the returned peak.
+    method : {"vanmarcke", "poisson"}
+        Extreme-value approximation (:mod:`hldesign.design.extreme`).
+    n_points : int
+        Frequency points over the band.
+
+    Returns
+    -------
+    casadi.Function
+        ``peak = g(p)``, ``p`` (n, 1), ``peak`` (n_channels, 1) [m]:
+        ``max_t |span passing| + b_random`` (module docstring).
+    list of str
+        The channel names (rows of ``peak``).
+    """
+    key = ("spectral", "peak", float(case.speed_kmh), str(case.level),
+           float(case.wavelength_min), float(case.wavelength_max),
+           getattr(case, "route_length", None), tuple(names), float(probability), method,
+           int(n_points))
+    if key not in model._functions:
+        p, parts, channels, _ = _peak_parts(model, case, names, probability, method, n_points)
+        fn = ca.Function("spectral_peak", [p], [parts["peak"]], ["p"], ["peak"])
+        model._functions[key] = (fn, channels)
+    return model._functions[key]
+
+
+#: The name the design brief uses.
+predicted_peak = spectral_peak_function
+
+
+def _design_values(model, names, design):
+    design = dict(design or {})
+    for n in design:
+        model.parameter_index(n)
+    return np.array([design.get(n, model.parameter_values[model.parameter_index(n)])
+                     for n in names])
+
+
+def spectral_details(model, case, design=None, *, probability: float = DEFAULT_PROBABILITY,
+                     method: str = "vanmarcke", n_points: int = DEFAULT_POINTS) -> dict:
+    """Every part of the prediction at ``design`` (``{dotted name: value}``), per channel.
+
+    Returns
+    -------
+    dict
+        ``{channel: {"sigma" [m], "nu0" [1/s], "bandwidth" [-], "peak_factor" [-],
+        "random_peak" [m], "span_passing_peak" [m], "peak" [m]}}`` plus
+        ``"duration"`` [s] (crossing time) and ``"probability"``.
+    """
+    names = sorted(design or {})
+    p, parts, channels, T = _peak_parts(model, case, names, probability, method, n_points)
+    fn = ca.Function("spectral_details", [p], list(parts.values()))
+    vals = [np.asarray(v).ravel() for v in fn(_design_values(model, names, design))]
+    out = {ch: {k: float(v[i]) for k, v in zip(parts, vals)} for i, ch in enumerate(channels)}
+    out["duration"] = T
+    out["probability"] = float(probability)
+    return out
+
+
+def predicted_exceedance(model, case, design, channel: str, levels, *,
+                         method: str = "vanmarcke", n_points: int = DEFAULT_POINTS):
+    """``P(max_T |gap| > b)`` per crossing for each level ``b`` [m] at ``design``.
+
+    With the conservative combination the random part must exceed ``b`` minus the
+    span-passing peak: ``P = P_random(max |x| > b - det)`` (1 where ``b <= det``).
+    """
+    d = spectral_details(model, case, design, method=method, n_points=n_points)
+    if channel not in d:
+        raise ParameterError(f"{channel!r} is not a clearance channel; channels: "
+                             + ", ".join(clearance_channels(rigid_counterpart(model))))
+    c = d[channel]
+    b = np.asarray(levels, dtype=float) - c["span_passing_peak"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        P = exceedance_probability(np.maximum(b, 1e-300), c["sigma"], c["nu0"], d["duration"],
+                                   c["bandwidth"], method)
+    return np.where(b > 0, np.clip(P, 0.0, 1.0), 1.0)
