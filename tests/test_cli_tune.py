@@ -65,3 +65,54 @@ def test_cli_bad_options_exit_2(tmp_path, capsys, bad):
     assert main(["tune", str(tmp_path / "o"), *ARGS, *bad, "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error" in err[0]
+
+
+def test_cli_result_is_byte_reproducible_and_a_parameter_set(run, tmp_path):
+    _, out, d = run
+    out2 = tmp_path / "again"
+    assert main(["tune", str(out2), *ARGS, "--quiet"]) == 0
+    # timings live in provenance.json: the result itself is identical byte for byte
+    assert (out / "tuning_result.json").read_bytes() == (out2 / "tuning_result.json").read_bytes()
+    assert "total" in json.loads((out / "provenance.json").read_text())["timing"]
+    from hldesign.parameters import load_parameter_set
+
+    ps = load_parameter_set(str(out / "tuned_parameters.toml"))
+    for name, value in d["optimum"].items():
+        assert ps[name] == pytest.approx(value, rel=1e-12)
+    # the other commands accept it
+    assert main(["simulate", "--parameters", str(out / "tuned_parameters.toml"),
+                 "--speed", "1000", "--guideway", "rigid", "--irregularity", "none"]) in (0, 1)
+
+
+def test_cli_refuses_huge_work_before_allocating(tmp_path, capsys):
+    rc = main(["tune", str(tmp_path / "o"), *ARGS, "--dt", "1e-9", "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "steps" in err[0] and "--dt" in err[0]
+    from hldesign.resources import set_memory_limit
+
+    try:
+        rc = main(["tune", str(tmp_path / "o2"), *ARGS, "--distance", "1e6", "--quiet",
+                   "--memory-limit", "1G"])
+    finally:
+        set_memory_limit(None)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "--distance" in err[0]
+
+
+def test_cli_checks_the_output_before_the_work(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    rc = main(["tune", str(f / "sub"), *ARGS, "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "cannot write" in err[0]
+
+
+def test_cli_infeasible_limits_end_with_exit_1_and_the_least_violating_design(tmp_path,
+                                                                               capsys):
+    out = tmp_path / "inf"
+    args = [a if a != str(LIMIT_MM) else "0.01" for a in ARGS]
+    rc = main(["tune", str(out), *args, "--quiet", "--max-rounds", "2"])
+    assert rc == 1
+    d = json.loads((out / "tuning_result.json").read_text())
+    assert not d["feasible"] and "no feasible design" in d["message"]
+    assert "least violation" in d["message"]

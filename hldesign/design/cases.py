@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hldesign.irregularity import TrackIrregularity
+from hldesign.irregularity import ScaledProfile, TrackIrregularity
 
 __all__ = ["build_models", "fade_in", "fade_start", "FadedIrregularity", "case_irregularity",
            "realisation_seeds", "realisation_irregularity", "TUNING_STREAM", "VERIFY_STREAM"]
@@ -43,19 +43,45 @@ def build_models(problem, model=None):
     return out
 
 
-class _FadedProfile:
-    """A profile faded in smoothly: ``w(x) z(x)``, ``w`` a half-cosine ramp from 0 to 1."""
+class _FadedProfile(ScaledProfile):
+    """A profile faded in smoothly: ``w(x) z(x)``, ``w`` a half-cosine ramp from 0 to 1.
+
+    A :class:`~hldesign.irregularity.ScaledProfile` (factor 1) so the simulation treats a
+    faded sum of sinusoids as smooth (cubic-spline sampling, not 1 cm piecewise-linear);
+    ``w`` is C1, so the spline represents the product well.  The derivative is exact.
+    """
 
     def __init__(self, profile, x_start, length):
+        super().__init__(profile, 1.0)
         self.profile, self.x_start, self.length = profile, float(x_start), float(length)
 
     def __getattr__(self, name):  # wavenumbers etc. of the wrapped profile
+        if name in ("profile", "base"):
+            raise AttributeError(name)
         return getattr(self.profile, name)
 
+    def _ramp(self, x):
+        s = np.clip((np.asarray(x, dtype=float) - self.x_start) / self.length, 0.0, 1.0)
+        inside = (s > 0) & (s < 1)
+        return 0.5 * (1.0 - np.cos(np.pi * s)), np.where(
+            inside, 0.5 * np.pi / self.length * np.sin(np.pi * s), 0.0)
+
     def __call__(self, x):
-        x = np.asarray(x, dtype=float)
-        s = np.clip((x - self.x_start) / self.length, 0.0, 1.0)
-        return 0.5 * (1.0 - np.cos(np.pi * s)) * self.profile(x)
+        return self._ramp(x)[0] * self.profile(x)
+
+    def derivative(self, x):
+        w, dw = self._ramp(x)
+        return dw * self.profile(x) + w * self.profile.derivative(x)
+
+    def scaled(self, factor):
+        return _FadedProfile(self.profile.scaled(factor), self.x_start, self.length)
+
+    def to_dict(self):
+        return {"type": "faded", "x_start_m": self.x_start, "length_m": self.length,
+                "base": self.profile.to_dict()}
+
+    def __repr__(self):
+        return f"_FadedProfile({self.profile!r}, {self.x_start!r}, {self.length!r})"
 
 
 class FadedIrregularity:

@@ -83,6 +83,8 @@ class ConstraintFormulation:
     name = "base"
     #: whether rounds of constraint generation are needed
     generates_rows = False
+    #: crossings per case in the comfort objective (None: all)
+    comfort_runs = None
 
     def run_specs(self, nlp) -> list:
         """Crossings to simulate: one per realisation case (default)."""

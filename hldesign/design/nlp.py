@@ -161,7 +161,9 @@ class TuningNLP:
         per_case = [[r for r in self.runs_info if r["case_index"] == ci]
                     for ci in range(len(self.cases))]
         J, comforts, self.gn_terms = 0, [], []
+        n_c = self.formulation.comfort_runs
         for case, runs in zip(self.cases, per_case):
+            runs = runs[:n_c] if n_c else runs
             c_case = 0
             for run in runs:
                 c_run, rows = self._comfort(run, sperling)

@@ -230,6 +230,8 @@ class TuningProblem:
         Kreisselmeier-Steinhauser aggregate per channel and case of those.
     realisations : int
         ``"sample"``: track realisations per speed and variant.
+    comfort_realisations : int
+        ``"sample"``: how many of them the comfort objective averages.
     probability : float
         Admissible probability that any gap reaches its clearance in one crossing of
         the route (``"sample"`` / ``"spectral"``).
@@ -310,6 +312,7 @@ class TuningProblem:
     constraint: str = "sample"
     ks_rho: float = 200.0
     realisations: int = 10
+    comfort_realisations: int = 2
     probability: float = 1e-3
     confidence: float = 0.9
     sample_seed: int = 0

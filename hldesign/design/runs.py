@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign.design.sensitivity import SensitivityRun
+from hldesign.interrupts import check_interrupt
 
 __all__ = ["RunSpec", "RunSet", "TrajectoryCallback", "GaussNewtonHessian", "design_values"]
 
@@ -125,6 +126,7 @@ class RunSet:
 
     def evaluate(self, z) -> list:
         """``[(Y, dvecY/dz)]`` of every run at ``z`` (cached for the last ``z``)."""
+        check_interrupt()  # an interrupt ends the solve: no further crossings
         z = np.asarray(z, dtype=float).ravel()
         key = z.tobytes()
         if key != self._key:

@@ -18,13 +18,17 @@ designer's secondary working space and magnet force when the parameter set has t
    a long route are Gumbel-distributed in the limit (and lighter-tailed before it, so
    the Gumbel quantile is conservative).  With mean ``m`` and standard deviation ``s`` of
    the ``N`` peaks, the quantile exceeded with probability ``p_g`` is
-   ``m + kappa(p_g) s``, ``kappa = sqrt(6)/pi (-ln(-ln(1 - p_g)) - 0.5772)``;
-   ``m`` and ``s`` are replaced by their upper ``confidence`` bounds (Student t and
-   chi-square) for the finite ``N``, and ``p_g = p / (number of groups)`` (union bound).
+   ``m + kappa(p_g) s``, ``kappa = sqrt(6)/pi (-ln(-ln(1 - p_g)) - 0.5772)``; for the
+   finite ``N`` the factor is the one-sided Gumbel tolerance factor
+   (:func:`quantile_factor`: ``m + k s`` covers the true quantile with probability
+   ``confidence``), and ``p_g = p / (number of groups)`` (union bound).
 4. **Band margin.**  The tuning runs resolve wavelengths >= ``10 v dt`` only; the
    magnet-averaged variance of the omitted band (down to ``wavelength_min``) is added
    as ``kappa sigma_omitted`` (at those frequencies the frame does not follow the track,
    so the gap transfer is ~1).
+
+The comfort objective is the mean over the first ``comfort_realisations`` tracks of each
+case (the r.m.s. over a route varies little between realisations; the extremes do).
 
 The constraint per case and group is ``Q / (1 - margin) <= 1``; everything is a CasADi
 expression of the crossings' outputs, whose exact sensitivities the NLP has, so the
@@ -37,7 +41,6 @@ import math
 
 import casadi as ca
 import numpy as np
-from scipy import stats
 
 from hldesign.design.cases import realisation_seeds
 from hldesign.design.formulation import (
@@ -48,7 +51,7 @@ from hldesign.design.formulation import (
 )
 from hldesign.design.runs import RunSpec
 
-__all__ = ["SampleFormulation", "gumbel_factor", "quantile_factors", "omitted_band_sigma"]
+__all__ = ["SampleFormulation", "gumbel_factor", "quantile_factor", "omitted_band_sigma"]
 
 EULER_GAMMA = 0.5772156649015329
 
@@ -58,17 +61,21 @@ def gumbel_factor(p: float) -> float:
     return math.sqrt(6.0) / math.pi * (-math.log(-math.log1p(-p)) - EULER_GAMMA)
 
 
-def quantile_factors(n: int, p: float, confidence: float) -> tuple[float, float]:
-    """``(a, b)``: the conservative quantile is ``mean + a s + b s`` from ``n`` samples.
+def quantile_factor(n: int, p: float, confidence: float, trials: int = 20000) -> float:
+    """``k`` such that ``mean + k s`` of ``n`` Gumbel samples covers their ``1 - p`` quantile.
 
-    ``a = t_{conf, n-1} / sqrt(n)`` (upper bound of the mean), ``b = kappa(p)
-    sqrt((n - 1) / chi2_{1-conf, n-1})`` (upper bound of the standard deviation).
+    A one-sided tolerance factor: ``P(mean + k s >= q_{1-p}) = confidence`` for samples
+    of any Gumbel (location-scale) distribution, ``s`` the sample standard deviation.
+    The pivot ``(q_{1-p} - mean) / s`` does not depend on the location and scale, so its
+    ``confidence`` quantile is found once by Monte Carlo of standard Gumbel samples
+    (fixed seed: deterministic).
     """
-    if confidence <= 0.5:
-        return 0.0, gumbel_factor(p)
-    a = float(stats.t.ppf(confidence, n - 1)) / math.sqrt(n)
-    b = gumbel_factor(p) * math.sqrt((n - 1) / float(stats.chi2.ppf(1 - confidence, n - 1)))
-    return a, b
+    from scipy import stats
+
+    rng = np.random.default_rng(20261215)
+    x = stats.gumbel_r.rvs(size=(trials, int(n)), random_state=rng)
+    pivot = (stats.gumbel_r.isf(p) - x.mean(axis=1)) / x.std(axis=1, ddof=1)
+    return float(np.quantile(pivot, confidence))
 
 
 def omitted_band_sigma(level, direction, lam_lo, lam_hi, magnet_length) -> float:
@@ -98,6 +105,7 @@ class SampleFormulation(ConstraintFormulation):
 
     def run_specs(self, nlp):
         pr = nlp.problem
+        self.comfort_runs = max(1, min(pr.comfort_realisations, pr.realisations))
         specs = []
         for ci, case in enumerate(nlp.cases):
             for j, seed in enumerate(realisation_seeds(ci, pr.realisations, pr.sample_seed)):
@@ -172,26 +180,9 @@ class SampleFormulation(ConstraintFormulation):
             self.groups[g] = self._groups(nlp, m, lim)
         n_groups = max(len(v) for v in self.groups.values())
         self.p_group = pr.probability / n_groups
-        self.factors = quantile_factors(pr.realisations, self.p_group, pr.confidence)
+        self.k = quantile_factor(pr.realisations, self.p_group, pr.confidence)
 
-    def _signal(self, run, comb):
-        outs = run["outputs"]
-        return sum(c * run["Y"][outs.index(o), :] for o, c in comb.items())
-
-    def _run_peak(self, run, channels, rho):
-        """KS of the interpolation-raised |signal| / limit over channels and time."""
-        parts = []
-        eps = self.smoothing
-        for _name, comb, L in channels:
-            s = self._signal(run, comb) / L
-            d2 = s[2:] - 2 * s[1:-1] + s[:-2]
-            over = ca.sqrt(d2**2 + eps**2) / 8.0
-            mid = s[1:-1]
-            parts += [mid + over, -mid + over]
-        e = ca.horzcat(*parts).T
-        return ca.logsumexp(rho * e) / rho
-
-    def _band_margin(self, nlp, case, group):
+    def _band_margin(self, nlp, case, group, channels):
         if not group.startswith("gap"):
             return 0.0
         pr = nlp.problem
@@ -200,35 +191,31 @@ class SampleFormulation(ConstraintFormulation):
         direction = "alignment" if "lateral" in group else "vertical"
         length = max((c.length for c in m.magnets), default=0.0)
         sigma = omitted_band_sigma(case.level, direction, case.wavelength_min, lam_tune, length)
-        lim, _ = nlp._channels(m)
-        L = min(v for n, v in lim.items() if direction[:3] in n or group == "gap") \
-            if lim else 1.0
+        L = min(limit for _n, _c, limit in channels)
         return gumbel_factor(self.p_group) * sigma / L
 
     def build(self, nlp):
         pr = nlp.problem
-        a, b = self.factors
-        exprs, rows = [], []
-        self.peak_fns = []
+        specs, rows = [], []
         for ci, case in enumerate(nlp.cases):
-            runs = [r for r in nlp.runs_info if r["case_index"] == ci]
+            runs = [i for i, r in enumerate(nlp.runs_info) if r["case_index"] == ci]
+            outs = nlp.runs_info[runs[0]]["outputs"]
             for group, channels in self.groups[case.variant]:
-                peaks = ca.vertcat(*[self._run_peak(r, channels, pr.ks_rho) for r in runs])
-                n = len(runs)
-                mean = ca.sum1(peaks) / n
-                std = ca.sqrt(ca.sum1((peaks - mean) ** 2) / (n - 1) + 1e-12)
-                band = self._band_margin(nlp, case, group)
-                q = mean + (a + b) * std + band
+                chans = [([(outs.index(o), c) for o, c in comb.items()], L, "force" in group)
+                         for _n, comb, L in channels]
                 bound = 1.0 - pr.margin if group.startswith("gap") else 1.0
-                exprs.append(q / bound)
-                self.peak_fns.append(ca.Function("peaks", [nlp.z], [peaks, mean, std]))
+                band = self._band_margin(nlp, case, group, channels)
+                specs.append({"runs": runs, "channels": chans, "offset": band,
+                              "scale": 1.0 / bound})
                 rows.append({"case": case.label, "channel": group, "kind": "sample",
                              "limit": min(L for _n, _c, L in channels), "bound": bound,
                              "band_margin": band,
                              "info": {"speed_kmh": case.speed_kmh, "seed": None,
                                       "variant": case.variant}})
-        n = len(exprs)
-        return ConstraintBlock(ca.vertcat(*exprs), -np.inf * np.ones(n), np.ones(n), rows)
+        self.block_cb = SampleQuantiles("sample_quantiles", nlp.runs, specs, self.k, pr.ks_rho,
+                                        self.smoothing)
+        n = len(rows)
+        return ConstraintBlock(self.block_cb(nlp.z), -np.inf * np.ones(n), np.ones(n), rows)
 
     def violation(self, nlp, z):
         return nlp.block_violation(z)
@@ -242,14 +229,128 @@ class SampleFormulation(ConstraintFormulation):
             if r["kind"] != "sample":
                 out.append(row_entry(nlp, r, gv * r["limit"], lm, nlp.bound_of(r)))
                 continue
-            peaks, mean, std = (np.asarray(v).ravel() for v in self.peak_fns[k](z))
+            peaks = self.block_cb.peaks(z)[k]
+            mean, std = float(np.mean(peaks)), float(np.std(peaks, ddof=1))
             k += 1
             bound = r["bound"]
             L = r["limit"]
             out.append(row_entry(nlp, r, gv * bound * L, lm, bound, {
                 "quantile": float(gv * bound), "peak_initial": float(g0v * bound * L),
                 "probability": self.p_group, "realisation_peaks": [float(x) for x in peaks],
-                "mean_peak_fraction": float(mean[0]), "std_peak_fraction": float(std[0]),
+                "mean_peak_fraction": mean, "std_peak_fraction": std,
                 "max_sampled_peak": float(np.max(peaks)) * L,
                 "multiplier": float(lm), "d_objective_d_limit": -nlp.J0 * float(lm) / L}))
         return out
+
+
+def _run_peak(Y, dY, channels, rho, eps):
+    """KS of the interpolation-raised |signal| / limit of one run, and its gradient."""
+    es, des = [], []
+    for terms, L, relative in channels:
+        sig = sum(c * Y[i] for i, c in terms) / L
+        dsig = sum(c * dY[:, i, :] for i, c in terms) / L
+        if relative:  # force: the excursion from the static load at t = 0
+            sig, dsig = sig - sig[0], dsig - dsig[0]
+        d2 = sig[2:] - 2 * sig[1:-1] + sig[:-2]
+        dd2 = dsig[2:] - 2 * dsig[1:-1] + dsig[:-2]
+        root = np.sqrt(d2**2 + eps**2)
+        over, dover = root / 8.0, (d2 / (8.0 * root))[:, None] * dd2
+        es += [sig[1:-1] + over, -sig[1:-1] + over]
+        des += [dsig[1:-1] + dover, -dsig[1:-1] + dover]
+    e = np.concatenate(es)
+    de = np.vstack(des)
+    top = float(e.max())
+    w = np.exp(rho * (e - top))
+    ks = top + math.log(w.sum()) / rho
+    return ks, (w / w.sum()) @ de
+
+
+class SampleQuantiles(ca.Callback):
+    """``z -> q``: per (case, group) ``mean + k std + offset`` of the runs' KS peaks.
+
+    Values and the exact Jacobian are computed with NumPy from the runs' outputs and
+    sensitivities (one pass per design; a CasADi expression graph of the same
+    aggregate costs seconds per evaluation at 10^5 samples per run).
+    """
+
+    def __init__(self, name, runs, specs, k, rho, eps):
+        ca.Callback.__init__(self)
+        self.runs, self.specs, self.k, self.rho, self.eps = runs, specs, float(k), rho, eps
+        self.nz, self.ng = len(runs.names), len(specs)
+        self._key, self._val = None, None
+        self._jac = None
+        self.construct(name, {})
+
+    def _compute(self, z):
+        z = np.asarray(z, dtype=float).ravel()
+        if z.tobytes() == self._key:
+            return self._val
+        data = self.runs.evaluate(z)
+        q, J, peaks = np.zeros(self.ng), np.zeros((self.ng, self.nz)), []
+        for g, sp in enumerate(self.specs):
+            P, dP = [], []
+            for ri in sp["runs"]:
+                Y, Jv = data[ri]
+                dY = Jv.reshape(Y.shape[1], Y.shape[0], self.nz)
+                p, dp = _run_peak(Y, dY, sp["channels"], self.rho, self.eps)
+                P.append(p)
+                dP.append(dp)
+            P, dP = np.array(P), np.array(dP)
+            n = P.size
+            mean, dmean = P.mean(), dP.mean(axis=0)
+            std = math.sqrt(float(np.sum((P - mean) ** 2)) / (n - 1) + 1e-12)
+            dstd = ((P - mean) @ (dP - dmean)) / ((n - 1) * std)
+            q[g] = sp["scale"] * (mean + self.k * std + sp["offset"])
+            J[g] = sp["scale"] * (dmean + self.k * dstd)
+            peaks.append(P)
+        self._key, self._val = z.tobytes(), (q, J, peaks)
+        return self._val
+
+    def peaks(self, z) -> list:
+        """Per row: the KS peak (fraction of the limit) of every realisation."""
+        return self._compute(z)[2]
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.nz, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.ng, 1)
+
+    def eval(self, arg):
+        return [self._compute(arg[0])[0]]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _QuantileJacobian(name, self, opts)
+        return self._jac
+
+
+class _QuantileJacobian(ca.Callback):
+    def __init__(self, name, parent, opts):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        p = self.parent
+        return ca.Sparsity.dense(p.nz, 1) if i == 0 else ca.Sparsity.dense(p.ng, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.parent.ng, self.parent.nz)
+
+    def eval(self, arg):
+        return [self.parent._compute(arg[0])[1]]

@@ -1,4 +1,4 @@
-"""Verification of a tuned design by independent re-simulation (:func:`hldesign.simulation.simulate`).
+"""Verification of a tuned design by independent re-simulation (simulate).
 
 * :func:`monte_carlo` - ``M`` unseen realisations per speed (seeds from the
   verification stream, full band, fine step, faded start) in parallel workers: contact
