@@ -24,7 +24,10 @@ the physical values of chosen model parameters, with exact derivatives:
    their contributions add).  The trapezoidal rule on a log grid of relative
    spacing ``h`` converges like ``exp(-2 pi zeta / h)`` for a mode of damping
    ratio ``zeta`` (the integrand is analytic in a strip of half-width ``zeta``);
-   the default 400 points over the 1-300 m band give ``h = 1.4 %``.
+   the default 200 points over the 1-300 m band give ``h = 2.9 %`` (measured on
+   the capsule against 6400 points: 1e-6 relative error of every moment at the
+   nominal design, 1.6e-4 with the primary damping / 20 and secondary / 5; the
+   remaining error is the O(h^2) of the band ends).
 2. **Span passing** (flexible variant).  The vehicle's own weight deflects each
    span; the deflection under every magnet, ``w_i(X)``, repeats with the span
    length ``L``.  It is taken once from a smooth-track simulation of the flexible
@@ -57,12 +60,13 @@ import numpy as np
 
 from hldesign.design.extreme import bandwidth, exceedance_probability, peak_factor, rice_rate
 from hldesign.errors import HLDesignError, ParameterError
-from hldesign.irregularity import get_psd
+from hldesign.irregularity import Spectrum, get_psd
 
 log = logging.getLogger(__name__)
 
 __all__ = ["DEFAULT_PROBABILITY", "SpectralCase", "clearance_channels", "case_spectra",
-           "rigid_counterpart", "LinearCore", "spectral_moments_function", "SpanPassing",
+           "rigid_counterpart", "LinearCore", "auto_points", "spectral_moments_function",
+           "SpanPassing",
            "span_passing", "span_passing_function", "spectral_peak_function",
            "predicted_peak", "spectral_details", "predicted_exceedance",
            "refresh_span_passing"]
@@ -70,7 +74,7 @@ __all__ = ["DEFAULT_PROBABILITY", "SpectralCase", "clearance_channels", "case_sp
 #: Default exceedance probability of a clearance per crossing of the route.
 DEFAULT_PROBABILITY = 1e-3
 #: Default number of frequency points over the band.
-DEFAULT_POINTS = 400
+DEFAULT_POINTS = 200
 #: Default number of span-passing harmonics.
 DEFAULT_HARMONICS = 32
 #: Phase samples of the span-passing period for its peak.
@@ -110,8 +114,16 @@ class SpectralCase:
         return f"v{self.speed_kmh:g}_{self.level}"
 
 
-def case_spectra(level: str):
-    """``(vertical, alignment)`` spatial spectra [m^2/(rad/m)] of a track level or class."""
+def case_spectra(level):
+    """``(vertical, alignment)`` spatial spectra [m^2/(rad/m)] of a track level or class.
+
+    ``level`` is ``"low"`` / ``"high"`` (German), ``"fra-1"`` .. ``"fra-6"``, a
+    :class:`~hldesign.irregularity.Spectrum` (both directions) or a pair of them.
+    """
+    if isinstance(level, Spectrum):
+        return level, level
+    if isinstance(level, tuple) and all(isinstance(s, Spectrum) for s in level):
+        return level
     key = str(level).strip().lower()
     base = key if key.startswith("fra-") else f"german-{key}"
     return get_psd(f"{base}-vertical"), get_psd(f"{base}-alignment")
@@ -273,13 +285,37 @@ class LinearCore:
 
 
 def _log_grid(band, n_points):
-    """Log-spaced ``Omega`` [rad/m] and trapezoidal weights [rad/m] over ``band``."""
-    Om = np.geomspace(band[0], band[1], int(n_points))
-    wq = np.zeros_like(Om)
-    d = np.diff(Om)
-    wq[:-1] += 0.5 * d
-    wq[1:] += 0.5 * d
+    """Log-spaced ``Omega`` [rad/m] and weights [rad/m] over ``band``.
+
+    The trapezoidal rule in ``u = ln Omega`` (``d Omega = Omega du``), which converges
+    exponentially for an integrand analytic in a strip around the real ``u`` axis.
+    """
+    n = int(n_points)
+    if n < 2:
+        raise ParameterError(f"n_points = {n_points!r} must be >= 2")
+    Om = np.geomspace(band[0], band[1], n)
+    h = math.log(band[1] / band[0]) / (n - 1)
+    wq = h * Om
+    wq[[0, -1]] *= 0.5
     return Om, wq
+
+
+def auto_points(core, speed, band, minimum: int = DEFAULT_POINTS, maximum: int = 4000) -> int:
+    """Grid size with log spacing ``h <= zeta_min / 3`` (error ~ 2 exp(-6 pi) ~ 1e-8).
+
+    ``zeta_min`` is the smallest damping ratio of the modes of ``A`` at the model's
+    nominal design whose frequency lies within a factor 2 of the temporal band
+    ``speed * band`` [rad/s].
+    """
+    A = np.asarray(ca.Function("A0", [core.pv], [core.A])(_nominal(core.model, core.names)))
+    ev = np.linalg.eigvals(A)
+    wn = np.abs(ev)
+    lo, hi = 0.5 * speed * band[0], 2.0 * speed * band[1]
+    sel = (wn > lo) & (wn < hi) & (np.abs(ev.imag) > 0)
+    zeta = float(np.min(-ev.real[sel] / wn[sel])) if np.any(sel) else 1.0
+    span = math.log(band[1] / band[0])
+    n = int(math.ceil(span / (max(zeta, 1e-4) / 3.0))) + 1
+    return int(min(max(n, minimum), maximum))
 
 
 def _track_weights(core, v, Om):
@@ -303,7 +339,7 @@ def _track_weights(core, v, Om):
 
 
 def spectral_moments_function(model, case, names, outputs=None,
-                              n_points: int = DEFAULT_POINTS) -> ca.Function:
+                              n_points: int | None = None) -> ca.Function:
     """``lambda(p)``: spectral moments of the random response of ``outputs``.
 
     Parameters
@@ -316,8 +352,10 @@ def spectral_moments_function(model, case, names, outputs=None,
         Design parameters (dotted names); ``p`` holds their SI values.
     outputs : list of str, optional
         Default :func:`clearance_channels`.
-    n_points : int
-        Frequency points over the band (log-spaced in ``Omega``).
+    n_points : int, optional
+        Frequency points over the band (log-spaced in ``Omega``); default
+        :func:`auto_points` (log spacing <= zeta_min / 3 of the modes at the model's
+        nominal design, at least 200).
 
     Returns
     -------
@@ -330,20 +368,23 @@ def spectral_moments_function(model, case, names, outputs=None,
     outputs = clearance_channels(rigid) if outputs is None else list(outputs)
     v, (psd_v, psd_a), band = _case_data(case)
     core = _core(rigid, names, outputs)
+    if n_points is None:
+        n_points = auto_points(core, v, band)
     Om, wq = _log_grid(band, n_points)
     wr, wi = _track_weights(core, v, Om)
     f = core.frequency_function(2)
     N = Om.size
     fm = f.map(N, [False, False, False, True], [False, False])
     omega = v * Om
-    yr, yi = fm(omega[None, :], np.hstack(list(wr)), np.hstack(list(wi)), core.pv)
+    p = ca.MX.sym("p", len(core.names))  # MX: the map stays one call node (no SX expansion)
+    yr, yi = fm(omega[None, :], np.hstack(list(wr)), np.hstack(list(wi)), p)
     h2 = yr**2 + yi**2  # (n_out, 2 N): columns (point j, direction d) -> 2 j + d
     S = np.stack([psd_v(Om), psd_a(Om)], axis=1)  # (N, 2)
     base = (wq[:, None] * S).reshape(-1)
     om2 = np.repeat(omega, 2)
     W = np.stack([base, base * om2, base * om2**2, base * om2**4], axis=1)
     lam = ca.mtimes(h2, W)
-    return ca.Function("spectral_moments", [core.pv], [lam], ["p"], ["lam"])
+    return ca.Function("spectral_moments", [p], [lam], ["p"], ["lam"])
 
 
 def _core(rigid, names, outputs):
@@ -517,21 +558,22 @@ def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | No
         wr[k], wi[k] = sp.harmonics[s].real, sp.harmonics[s].imag
     omega = 2 * math.pi * np.arange(n_h) * v / sp.span_length
     f = core.frequency_function(1).map(n_h, [False, False, False, True], [False, False])
-    yr, yi = f(omega[None, :], wr, wi, core.pv)
+    p = ca.MX.sym("p", len(core.names))
+    yr, yi = f(omega[None, :], wr, wi, p)
     t = np.arange(n_phases) * sp.span_length / (v * n_phases)
     ph = np.outer(omega, t)
     gap = ca.mtimes(yr, np.cos(ph)) - ca.mtimes(yi, np.sin(ph))
-    nominal = np.asarray(ca.Function("g0", [core.pv], [gap])(_nominal(rigid, names)))
+    nominal = np.asarray(ca.Function("g0", [p], [gap])(_nominal(rigid, names)))
     scale = np.max(np.abs(nominal), axis=1)
     peaks = []
     for o in range(len(outputs)):
         if scale[o] <= 1e-12:  # no span passing in this channel (lateral gaps)
-            peaks.append(ca.SX(0.0))
+            peaks.append(ca.MX(0.0))
             continue
         g = gap[o, :].T / scale[o]
         entry = max(1.0, sp.run_peak.get(outputs[o], 0.0) / scale[o])
         peaks.append(entry * scale[o] * ca.logsumexp(_KS_RHO * ca.vertcat(g, -g)) / _KS_RHO)
-    fn = ca.Function("span_passing", [core.pv], [ca.vertcat(*peaks), gap], ["p"],
+    fn = ca.Function("span_passing", [p], [ca.vertcat(*peaks), gap], ["p"],
                      ["peak", "gap"])
     return fn, sp
 
@@ -592,7 +634,7 @@ def _peak_parts(model, case, names, probability, method, n_points):
 
 
 def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_PROBABILITY,
-                           method: str = "vanmarcke", n_points: int = DEFAULT_POINTS):
+                           method: str = "vanmarcke", n_points: int | None = None):
     """``g(p)``: predicted extreme gap [m] per clearance channel of one load case.
 
     Parameters
@@ -609,8 +651,8 @@ def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_P
         Probability per crossing of the route that the gap exceeds the returned peak.
     method : {"vanmarcke", "poisson"}
         Extreme-value approximation (:mod:`hldesign.design.extreme`).
-    n_points : int
-        Frequency points over the band.
+    n_points : int, optional
+        Frequency points over the band (default :func:`auto_points`).
 
     Returns
     -------
@@ -623,7 +665,7 @@ def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_P
     key = ("spectral", "peak", float(case.speed_kmh), str(case.level),
            float(case.wavelength_min), float(case.wavelength_max),
            getattr(case, "route_length", None), tuple(names), float(probability), method,
-           int(n_points))
+           n_points)
     if key not in model._functions:
         p, parts, channels, _ = _peak_parts(model, case, names, probability, method, n_points)
         fn = ca.Function("spectral_peak", [p], [parts["peak"]], ["p"], ["peak"])
@@ -644,7 +686,7 @@ def _design_values(model, names, design):
 
 
 def spectral_details(model, case, design=None, *, probability: float = DEFAULT_PROBABILITY,
-                     method: str = "vanmarcke", n_points: int = DEFAULT_POINTS) -> dict:
+                     method: str = "vanmarcke", n_points: int | None = None) -> dict:
     """Every part of the prediction at ``design`` (``{dotted name: value}``), per channel.
 
     Returns
@@ -665,7 +707,7 @@ def spectral_details(model, case, design=None, *, probability: float = DEFAULT_P
 
 
 def predicted_exceedance(model, case, design, channel: str, levels, *,
-                         method: str = "vanmarcke", n_points: int = DEFAULT_POINTS):
+                         method: str = "vanmarcke", n_points: int | None = None):
     """``P(max_T |gap| > b)`` per crossing for each level ``b`` [m] at ``design``.
 
     With the conservative combination the random part must exceed ``b`` minus the
