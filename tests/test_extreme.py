@@ -85,3 +85,54 @@ def test_bad_arguments():
         peak_factor(1.5, 10.0)
     with pytest.raises(ParameterError):
         exceedance_probability(1.0, 1.0, 1.0, 1.0, method="gumbel")
+
+
+def test_moving_mean_crossing_rate_against_a_simulated_process():
+    """x = m(t) + xi(t): xi a 60-cosine sum, m a sine of comparable rate (Rice, moving level).
+
+    Counted crossings of |x| = b over 300 s vs T times the phase-averaged rate (8 %);
+    with m = 0 the rate is 2 nu_0 exp(-b^2 / 2 sigma^2) exactly.
+    """
+    from hldesign.design.extreme import mean_crossing_rate
+
+    rng = np.random.default_rng(3)
+    w = rng.uniform(5.0, 40.0, 60)
+    a = rng.uniform(0.5, 1.5, 60) * 0.05
+    sigma, sigma_dot = math.sqrt(np.sum(a**2) / 2), math.sqrt(np.sum(a**2 * w**2) / 2)
+    A, Om = 1.2 * sigma, 2 * math.pi * 1.7  # mean amplitude and frequency
+    T = 300.0
+    t = np.arange(0.0, T, 2e-3)
+    x = A * np.sin(Om * t)
+    for ai, wi, pi in zip(a, w, rng.uniform(0, 2 * np.pi, 60)):
+        x += ai * np.cos(wi * t + pi)
+    b = 2.5 * sigma
+    count = (np.count_nonzero((x[:-1] < b) & (x[1:] >= b))
+             + np.count_nonzero((x[:-1] > -b) & (x[1:] <= -b)))
+    ph = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+    rate = mean_crossing_rate(b, sigma, sigma_dot, A * np.sin(ph), A * Om * np.cos(ph),
+                              np.full(256, 1 / 256))
+    assert count == pytest.approx(rate * T, rel=0.08)
+    nu0 = rice_rate(sigma**2, sigma_dot**2)
+    r0 = mean_crossing_rate(b, sigma, sigma_dot, np.zeros(4), np.zeros(4), np.full(4, 0.25))
+    assert r0 == pytest.approx(2 * nu0 * math.exp(-0.5 * (b / sigma) ** 2), rel=1e-12)
+
+
+def test_mean_level_inverse_and_derivative():
+    from hldesign.design.extreme import mean_crossing_rate, mean_level
+
+    ph = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    w = np.full(64, 1 / 64)
+    b = mean_level(1e-3, 1.0, 30.0, 2.0, 1.5 * np.sin(ph), 40.0 * np.cos(ph), w)
+    rate = mean_crossing_rate(b, 1.0, 30.0, 1.5 * np.sin(ph), 40.0 * np.cos(ph), w)
+    assert 1 - math.exp(-2.0 * rate) == pytest.approx(1e-3, rel=1e-8)
+    # less than the conservative sum max|m| + stationary level, more than the stationary one
+    r_stat = peak_factor(1e-3, 30.0 / (2 * math.pi) * 2.0, method="poisson")
+    assert r_stat < b < 1.5 + r_stat
+    x = ca.MX.sym("x", 2)  # sigma, amplitude of the mean
+    f = ca.Function("f", [x], [mean_level(1e-3, x[0], 30.0, 2.0, x[1] * np.sin(ph),
+                                          40.0 * np.cos(ph), w)])
+    J = np.asarray(ca.Function("J", [x], [ca.jacobian(f(x), x)])([1.0, 1.5])).ravel()
+    h = 1e-6
+    fd = [(float(f([1.0 + h, 1.5])) - float(f([1.0 - h, 1.5]))) / (2 * h),
+          (float(f([1.0, 1.5 + h])) - float(f([1.0, 1.5 - h]))) / (2 * h)]
+    assert J == pytest.approx(fd, rel=1e-5)

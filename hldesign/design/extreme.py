@@ -35,7 +35,7 @@ import numpy as np
 from hldesign.errors import ParameterError
 
 __all__ = ["METHODS", "rice_rate", "bandwidth", "exceedance_probability", "peak_factor",
-           "peak_level", "gaussian_tail_factor"]
+           "peak_level", "gaussian_tail_factor", "mean_crossing_rate", "mean_level"]
 
 #: Extreme-value approximations of :func:`exceedance_probability`.
 METHODS = ("poisson", "vanmarcke")
@@ -177,3 +177,77 @@ def peak_level(probability, sigma, nu0, duration, q=1.0, method="vanmarcke"):
     ``b = r sigma`` with ``r`` from :func:`peak_factor`; see :func:`exceedance_probability`.
     """
     return sigma * peak_factor(probability, nu0 * duration, q, method)
+
+
+# ---------------------------------------------------------------------------
+# Gaussian process around a periodic deterministic mean
+# ---------------------------------------------------------------------------
+
+
+def _phi(x, lib):
+    return lib.exp(-0.5 * x**2) / math.sqrt(2.0 * math.pi)
+
+
+def _Phi(x, lib):
+    from scipy.special import erfc
+
+    if lib is ca:
+        return 0.5 * (1.0 + ca.erf(x / math.sqrt(2.0)))
+    return 0.5 * erfc(-x / math.sqrt(2.0))
+
+
+def mean_crossing_rate(b, sigma, sigma_dot, mean, mean_rate, weights, lib=np):
+    """Mean rate [1/s] of crossings of ``|x| = b`` by ``x = m(t) + xi(t)``.
+
+    ``xi`` zero-mean stationary Gaussian (``sigma``, velocity ``sigma_dot``), ``m`` a
+    deterministic mean given at phases ``k`` with weights ``w_k`` (sum 1) and its rate.
+    Rice's formula for a moving level (``x`` and ``xdot`` independent at one instant):
+    up-crossings of ``+b`` at ``(sigma_dot / sigma) phi((b - m)/sigma) (phi(u) - u Phi(-u))``
+    and down-crossings of ``-b`` at ``(sigma_dot / sigma) phi((b + m)/sigma)
+    (phi(u) + u Phi(u))``, ``u = mdot / sigma_dot``; the weighted mean over the phases.
+    With ``m = 0`` it is ``2 nu_0 exp(-b^2 / (2 sigma^2))``.
+    """
+    u = mean_rate / sigma_dot
+    up = _phi((b - mean) / sigma, lib) * (_phi(u, lib) - u * _Phi(-u, lib))
+    down = _phi((b + mean) / sigma, lib) * (_phi(u, lib) + u * _Phi(u, lib))
+    s = up + down
+    total = lib.dot(weights, s) if lib is np else ca.dot(weights, s)
+    return sigma_dot / sigma * total
+
+
+_MEAN_ROOTFINDERS = {}
+
+
+def _mean_rootfinder(n):
+    if n not in _MEAN_ROOTFINDERS:
+        b = ca.SX.sym("b")
+        par = ca.SX.sym("par", 4 + 3 * n)  # sigma, sigma_dot, T, ln(-ln(1-p)), m, mdot, w
+        m, md, w = par[4:4 + n], par[4 + n:4 + 2 * n], par[4 + 2 * n:]
+        rate = mean_crossing_rate(b, par[0], par[1], m, md, w, ca)
+        res = ca.log(par[2] * rate) - par[3]
+        g = ca.Function("g", [b, par], [res])
+        _MEAN_ROOTFINDERS[n] = ca.rootfinder("mean_level", "newton", g,
+                                             {"abstol": 1e-12, "max_iter": 60,
+                                              "error_on_fail": True})
+    return _MEAN_ROOTFINDERS[n]
+
+
+def mean_level(probability, sigma, sigma_dot, duration, mean, mean_rate, weights):
+    """Level ``b`` with ``1 - exp(-T nu(b)) = probability`` (Poisson, moving mean).
+
+    ``nu`` from :func:`mean_crossing_rate`; works on numbers and CasADi expressions
+    (``mean``, ``mean_rate`` column vectors of the phases, ``weights`` numbers).
+    """
+    if not (0.0 < float(probability) < 1.0):
+        raise ParameterError(f"exceedance probability = {probability!r} must be in (0, 1)")
+    weights = np.asarray(weights, dtype=float).ravel()
+    n = weights.size
+    nu0T = sigma_dot / (2 * math.pi * sigma) * duration
+    symbolic = any(isinstance(x, (ca.SX, ca.MX)) for x in (sigma, sigma_dot, mean, mean_rate))
+    lib = ca if symbolic else np
+    mmax = ca.mmax(ca.fabs(mean)) if symbolic else float(np.max(np.abs(mean)))
+    b0 = mmax + sigma * _poisson_factor(probability, nu0T, lib)  # the conservative sum
+    par = ca.vertcat(sigma, sigma_dot, duration, math.log(-math.log1p(-probability)),
+                     mean, mean_rate, weights)
+    b = _mean_rootfinder(n)(b0, par)
+    return b if symbolic else float(b)

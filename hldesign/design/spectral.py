@@ -58,7 +58,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hldesign.design.extreme import bandwidth, exceedance_probability, peak_factor, rice_rate
+from hldesign.design.extreme import (
+    bandwidth,
+    exceedance_probability,
+    mean_crossing_rate,
+    mean_level,
+    peak_factor,
+    rice_rate,
+)
 from hldesign.errors import HLDesignError, ParameterError
 from hldesign.irregularity import Spectrum, get_psd
 
@@ -68,7 +75,7 @@ __all__ = ["DEFAULT_PROBABILITY", "SpectralCase", "clearance_channels", "case_sp
            "rigid_counterpart", "LinearCore", "auto_points", "spectral_moments_function",
            "SpanPassing",
            "span_passing", "span_passing_function", "spectral_peak_function",
-           "predicted_peak", "spectral_details", "predicted_exceedance",
+           "predicted_peak", "spectral_details", "predicted_exceedance", "COMBINATIONS",
            "refresh_span_passing"]
 
 #: Default exceedance probability of a clearance per crossing of the route.
@@ -533,8 +540,9 @@ def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | No
     Returns
     -------
     casadi.Function
-        ``p -> (peak (n_out, 1) [m], gap (n_out, n_phases) [m])``; ``gap`` is the
-        periodic steady state over one span period, ``peak`` the KS upper bound
+        ``p -> (peak (n_out, 1) [m], gap (n_out, n_phases) [m], gap_rate [m/s], entry [-])``;
+        ``gap`` is the periodic steady state over one span period (and ``gap_rate`` its
+        time derivative), ``peak`` the KS upper bound
         (relative bias <= ln(2 n_phases) / 400) of its ``max_t |gap(t)|`` times the
         entry factor ``max(1, run peak / periodic peak)`` at the simulated design
         (the entry onto the first span and the exit from the last excite more than
@@ -563,18 +571,20 @@ def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | No
     t = np.arange(n_phases) * sp.span_length / (v * n_phases)
     ph = np.outer(omega, t)
     gap = ca.mtimes(yr, np.cos(ph)) - ca.mtimes(yi, np.sin(ph))
-    nominal = np.asarray(ca.Function("g0", [p], [gap])(_nominal(rigid, names)))
-    scale = np.max(np.abs(nominal), axis=1)
-    peaks = []
+    rate = -ca.mtimes(yr, omega[:, None] * np.sin(ph)) - ca.mtimes(yi, omega[:, None] * np.cos(ph))
+    at = {k: v for k, v in sp.design.items() if k in names}
+    simulated = np.asarray(ca.Function("g0", [p], [gap])(_design_values(rigid, names, at)))
+    scale = np.max(np.abs(simulated), axis=1)
+    peaks, entry = [], np.ones(len(outputs))
     for o in range(len(outputs)):
         if scale[o] <= 1e-12:  # no span passing in this channel (lateral gaps)
             peaks.append(ca.MX(0.0))
             continue
         g = gap[o, :].T / scale[o]
-        entry = max(1.0, sp.run_peak.get(outputs[o], 0.0) / scale[o])
-        peaks.append(entry * scale[o] * ca.logsumexp(_KS_RHO * ca.vertcat(g, -g)) / _KS_RHO)
-    fn = ca.Function("span_passing", [p], [ca.vertcat(*peaks), gap], ["p"],
-                     ["peak", "gap"])
+        entry[o] = max(1.0, sp.run_peak.get(outputs[o], 0.0) / scale[o])
+        peaks.append(entry[o] * scale[o] * ca.logsumexp(_KS_RHO * ca.vertcat(g, -g)) / _KS_RHO)
+    fn = ca.Function("span_passing", [p], [ca.vertcat(*peaks), gap, rate, ca.DM(entry)],
+                     ["p"], ["peak", "gap", "gap_rate", "entry"])
     return fn, sp
 
 
@@ -611,8 +621,24 @@ def refresh_span_passing(model, case, design=None) -> SpanPassing:
     return sp
 
 
-def _peak_parts(model, case, names, probability, method, n_points):
+#: How the span-passing and the random part are combined.
+COMBINATIONS = ("sum", "rice")
+
+
+def _rice_combined(parts, span, i, T, probability, weight_entry):
+    """Level with ``P = probability`` for the random part around the periodic mean of row ``i``."""
+    gap, rate, entry = span["gap"][i, :].T, span["gap_rate"][i, :].T, span["entry"][i]
+    M = gap.numel()
+    w = np.concatenate([np.full(M, (1 - weight_entry) / M), np.full(M, weight_entry / M)])
+    return mean_level(probability, parts["sigma"][i], parts["sigma_dot"][i], T,
+                      ca.vertcat(gap, entry * gap), ca.vertcat(rate, entry * rate), w)
+
+
+def _peak_parts(model, case, names, probability, method, n_points, combination="sum"):
     """MX symbol ``p`` and the expressions of every part of the peak, per channel."""
+    if combination not in COMBINATIONS:
+        raise ParameterError(f"combination = {combination!r} is not one of "
+                             f"{', '.join(COMBINATIONS)}")
     rigid = rigid_counterpart(model)
     channels = clearance_channels(rigid)
     p = ca.MX.sym("p", len(names))
@@ -623,18 +649,30 @@ def _peak_parts(model, case, names, probability, method, n_points):
     T = route_duration(model, case)
     r = ca.vertcat(*[peak_factor(probability, nu0[i] * T, q[i], method)
                      for i in range(len(channels))])
-    if model.beam is not None:
-        sp = _span_data(model, float(case.speed_kmh) / 3.6)
-        det = span_passing_function(model, case, names, channels, sp)[0](p)[0]
-    else:
-        det = ca.MX.zeros(len(channels), 1)
-    parts = {"sigma": sigma, "nu0": nu0, "bandwidth": q, "peak_factor": r,
-             "random_peak": sigma * r, "span_passing_peak": det, "peak": det + sigma * r}
+    parts = {"sigma": sigma, "sigma_dot": ca.sqrt(lam[:, 2]), "nu0": nu0, "bandwidth": q,
+             "peak_factor": r, "random_peak": sigma * r,
+             "span_passing_peak": ca.MX.zeros(len(channels), 1), "peak": sigma * r}
+    if model.beam is None:
+        return p, parts, channels, T
+    sp = _span_data(model, float(case.speed_kmh) / 3.6)
+    fn = span_passing_function(model, case, names, channels, sp)[0]
+    span = dict(zip(("peak", "gap", "gap_rate", "entry"), fn(p)))
+    span["entry"] = np.asarray(fn(_nominal(rigid, names))[3]).ravel()
+    parts["span_passing_peak"] = span["peak"]
+    peaks = []
+    w_entry = min(1.0, 2.0 * sp.span_length / (T * sp.speed))  # entry: first two spans
+    for i in range(len(channels)):
+        if combination == "sum" or float(fn(_nominal(rigid, names))[0][i]) == 0.0:
+            peaks.append(span["peak"][i] + parts["random_peak"][i])
+        else:
+            peaks.append(_rice_combined(parts, span, i, T, probability, w_entry))
+    parts["peak"] = ca.vertcat(*peaks)
     return p, parts, channels, T
 
 
 def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_PROBABILITY,
-                           method: str = "vanmarcke", n_points: int | None = None):
+                           method: str = "vanmarcke", n_points: int | None = None,
+                           combination: str = "sum"):
     """``g(p)``: predicted extreme gap [m] per clearance channel of one load case.
 
     Parameters
@@ -653,21 +691,28 @@ def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_P
         Extreme-value approximation (:mod:`hldesign.design.extreme`).
     n_points : int, optional
         Frequency points over the band (default :func:`auto_points`).
+    combination : {"sum", "rice"}
+        Span passing and random part: ``"sum"`` (conservative) ``max_t |det| + b_random``;
+        ``"rice"``: the level whose mean crossing rate by the random part around the
+        periodic span-passing mean (Rice's formula for a moving level,
+        :func:`~hldesign.design.extreme.mean_crossing_rate`, Poisson) gives
+        ``probability`` (the entry onto the guideway, first two spans, with the mean
+        scaled by the entry factor).  Channels without span passing: identical.
 
     Returns
     -------
     casadi.Function
-        ``peak = g(p)``, ``p`` (n, 1), ``peak`` (n_channels, 1) [m]:
-        ``max_t |span passing| + b_random`` (module docstring).
+        ``peak = g(p)``, ``p`` (n, 1), ``peak`` (n_channels, 1) [m].
     list of str
         The channel names (rows of ``peak``).
     """
     key = ("spectral", "peak", float(case.speed_kmh), str(case.level),
            float(case.wavelength_min), float(case.wavelength_max),
            getattr(case, "route_length", None), tuple(names), float(probability), method,
-           n_points)
+           n_points, combination)
     if key not in model._functions:
-        p, parts, channels, _ = _peak_parts(model, case, names, probability, method, n_points)
+        p, parts, channels, _ = _peak_parts(model, case, names, probability, method, n_points,
+                                            combination)
         fn = ca.Function("spectral_peak", [p], [parts["peak"]], ["p"], ["peak"])
         model._functions[key] = (fn, channels)
     return model._functions[key]
@@ -686,18 +731,20 @@ def _design_values(model, names, design):
 
 
 def spectral_details(model, case, design=None, *, probability: float = DEFAULT_PROBABILITY,
-                     method: str = "vanmarcke", n_points: int | None = None) -> dict:
+                     method: str = "vanmarcke", n_points: int | None = None,
+                     combination: str = "sum") -> dict:
     """Every part of the prediction at ``design`` (``{dotted name: value}``), per channel.
 
     Returns
     -------
     dict
-        ``{channel: {"sigma" [m], "nu0" [1/s], "bandwidth" [-], "peak_factor" [-],
-        "random_peak" [m], "span_passing_peak" [m], "peak" [m]}}`` plus
+        ``{channel: {"sigma" [m], "sigma_dot" [m/s], "nu0" [1/s], "bandwidth" [-],
+        "peak_factor" [-], "random_peak" [m], "span_passing_peak" [m], "peak" [m]}}`` plus
         ``"duration"`` [s] (crossing time) and ``"probability"``.
     """
     names = sorted(design or {})
-    p, parts, channels, T = _peak_parts(model, case, names, probability, method, n_points)
+    p, parts, channels, T = _peak_parts(model, case, names, probability, method, n_points,
+                                        combination)
     fn = ca.Function("spectral_details", [p], list(parts.values()))
     vals = [np.asarray(v).ravel() for v in fn(_design_values(model, names, design))]
     out = {ch: {k: float(v[i]) for k, v in zip(parts, vals)} for i, ch in enumerate(channels)}
@@ -706,19 +753,44 @@ def spectral_details(model, case, design=None, *, probability: float = DEFAULT_P
     return out
 
 
+def _span_mean(model, case, design, channel):
+    """Periodic span-passing gap and rate of ``channel`` at ``design``, entry factor, weight."""
+    rigid = rigid_counterpart(model)
+    channels = clearance_channels(rigid)
+    sp = _span_data(model, float(case.speed_kmh) / 3.6)
+    names = sorted(design or {})
+    fn = span_passing_function(model, case, names, channels, sp)[0]
+    _, gap, rate, entry = (np.asarray(v) for v in fn(_design_values(model, names, design)))
+    i = channels.index(channel)
+    T = route_duration(model, case)
+    return gap[i], rate[i], float(entry.ravel()[i]), min(1.0, 2.0 * sp.span_length / (T * sp.speed))
+
+
 def predicted_exceedance(model, case, design, channel: str, levels, *,
-                         method: str = "vanmarcke", n_points: int | None = None):
+                         method: str = "vanmarcke", n_points: int | None = None,
+                         combination: str = "sum"):
     """``P(max_T |gap| > b)`` per crossing for each level ``b`` [m] at ``design``.
 
-    With the conservative combination the random part must exceed ``b`` minus the
-    span-passing peak: ``P = P_random(max |x| > b - det)`` (1 where ``b <= det``).
+    ``"sum"``: the random part must exceed ``b`` minus the span-passing peak,
+    ``P = P_random(max |x| > b - det)`` (1 where ``b <= det``); ``"rice"``:
+    ``1 - exp(-T nu(b))`` with the moving-mean crossing rate (see
+    :func:`spectral_peak_function`).
     """
     d = spectral_details(model, case, design, method=method, n_points=n_points)
     if channel not in d:
         raise ParameterError(f"{channel!r} is not a clearance channel; channels: "
                              + ", ".join(clearance_channels(rigid_counterpart(model))))
     c = d[channel]
-    b = np.asarray(levels, dtype=float) - c["span_passing_peak"]
+    levels = np.asarray(levels, dtype=float)
+    if combination == "rice" and c["span_passing_peak"] > 0:
+        m, md, e, we = _span_mean(model, case, design, channel)
+        M = m.size
+        w = np.concatenate([np.full(M, (1 - we) / M), np.full(M, we / M)])
+        rate = np.array([mean_crossing_rate(b, c["sigma"], c["sigma_dot"],
+                                            np.concatenate([m, e * m]),
+                                            np.concatenate([md, e * md]), w) for b in levels])
+        return 1.0 - np.exp(-d["duration"] * rate)
+    b = levels - c["span_passing_peak"]
     with np.errstate(divide="ignore", invalid="ignore"):
         P = exceedance_probability(np.maximum(b, 1e-300), c["sigma"], c["nu0"], d["duration"],
                                    c["bandwidth"], method)
