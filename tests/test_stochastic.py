@@ -73,3 +73,20 @@ def test_frequency_domain_rms_matches_monte_carlo(model):
             assert mc == pytest.approx(fd.rms[o], rel=0.03), (seed, o)
     assert fd.rms["gap_vertical_front"] < 8e-3  # clearance usage ~ 0.9 mm r.m.s.
     assert "r.m.s." in fd.table()
+
+
+def test_spectral_moments_agree_with_the_symbolic_ones(model):
+    """Two implementations (control.StateSpace + numpy trapezoid in Omega; CasADi symbolic
+    linearisation + trapezoid in ln Omega): lambda_0..lambda_4 and the Rice rate, 0.1 %."""
+    from hldesign.design.spectral import SpectralCase, spectral_moments_function
+
+    outs = ["gap_vertical_front", "gap_vertical_rear"]
+    r = stochastic_response(model, kmh(1500.0), outputs=outs, n_points=8000)
+    lam = np.asarray(spectral_moments_function(model, SpectralCase(1500.0),
+                                               ["primary.vertical_damping"], outs)(
+        [model.parameter_values[model.parameter_index("primary.vertical_damping")]]))
+    for i, o in enumerate(outs):
+        assert np.array(r.moments[o]) == pytest.approx(lam[i], rel=1e-3)
+        assert r.zero_crossing_rate[o] == pytest.approx(
+            math.sqrt(lam[i, 2] / lam[i, 0]) / (2 * math.pi), rel=1e-3)
+    assert "nu0+" in r.table()

@@ -12,6 +12,10 @@ delays and the magnet averaging) is
              = \\int_{\\Omega_1}^{\\Omega_2} |H(j v \\Omega)|^2 S(\\Omega)\\, d\\Omega
 
 over the synthesised band ``Omega in [2 pi / lambda_max, 2 pi / lambda_min]``.
+The spectral moments ``lambda_k`` (``omega^k`` in the integrand, ``omega = v Omega``)
+give Rice's zero up-crossing rate (:attr:`StochasticResponse.zero_crossing_rate`); the
+symbolic version with exact parameter derivatives is
+:func:`hldesign.design.spectral.spectral_moments_function`.
 This is the r.m.s. that a time-domain run with
 :meth:`hldesign.irregularity.TrackIrregularity.from_psd` (same band) gives in
 steady state, at the cost of one linear solve per frequency.  The integral is
@@ -21,7 +25,7 @@ evaluated with the trapezoidal rule on a log-spaced grid of ``Omega``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,6 +55,9 @@ class StochasticResponse:
         Spatial band ``(Omega_1, Omega_2)`` [rad/m].
     psd : object
         The spectrum.
+    moments : dict[str, tuple]
+        One-sided spectral moments ``(lambda_0, lambda_1, lambda_2, lambda_4)`` of each
+        output, ``lambda_k = int omega^k |H|^2 S_t d omega`` (``omega`` temporal [rad/s]).
     """
 
     speed: float
@@ -58,14 +65,23 @@ class StochasticResponse:
     units: dict
     band: tuple
     psd: object
+    moments: dict = field(default_factory=dict)
+
+    @property
+    def zero_crossing_rate(self) -> dict:
+        """Rice's mean zero up-crossing rate ``sqrt(lambda_2 / lambda_0) / (2 pi)`` [1/s]."""
+        return {k: math.sqrt(m[2] / m[0]) / (2 * math.pi) if m[0] > 0 else 0.0
+                for k, m in self.moments.items()}
 
     def table(self) -> str:
         """Text table."""
         lines = [f"r.m.s. response at {self.speed:.1f} m/s ({3.6 * self.speed:.0f} km/h), "
                  f"band {self.band[0]:.4g}-{self.band[1]:.4g} rad/m, "
                  f"{getattr(self.psd, 'name', self.psd)}"]
+        nu = self.zero_crossing_rate
         for k, v in self.rms.items():
-            lines.append(f"  {k:<32}{v:>12.4g} {self.units.get(k, '')}")
+            extra = f"   nu0+ {nu[k]:.3g} Hz" if k in nu else ""
+            lines.append(f"  {k:<32}{v:>12.4g} {self.units.get(k, '')}{extra}")
         return "\n".join(lines)
 
 
@@ -114,7 +130,11 @@ def stochastic_response(model, speed: float, psd=None, outputs=None, *,
     fr = track_frequency_response(model, speed, speed * Omega / (2 * math.pi), outputs,
                                   direction, position, parameters, sys)
     S = np.asarray(psd(Omega), dtype=float)
-    var = np.trapezoid(np.abs(fr.response[:, 0, :]) ** 2 * S[None, :], Omega, axis=1)
-    rms = {o: float(math.sqrt(v)) for o, v in zip(outputs, var)}
+    g = np.abs(fr.response[:, 0, :]) ** 2 * S[None, :]
+    w = speed * Omega
+    lam = np.stack([np.trapezoid(g * w[None, :] ** k, Omega, axis=1) for k in (0, 1, 2, 4)],
+                   axis=1)
+    rms = {o: float(math.sqrt(v)) for o, v in zip(outputs, lam[:, 0])}
+    moments = {o: tuple(float(x) for x in row) for o, row in zip(outputs, lam)}
     units = {o: model.output_units.get(o, "?") for o in outputs}
-    return StochasticResponse(float(speed), rms, units, band, psd)
+    return StochasticResponse(float(speed), rms, units, band, psd, moments)
