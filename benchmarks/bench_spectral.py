@@ -266,6 +266,33 @@ def flexible_study(out, n, speeds, executor):
         out["flexible"][f"{s:g}"] = res
 
 
+def reanalyse(path):
+    """Exceedance of the saved flexible peaks against both combinations ("sum", "rice")."""
+    from hldesign.design.spectral import SpectralCase, predicted_exceedance
+
+    data = json.loads(Path(path).read_text())
+    m = _model("flexible")
+    for s, res in data.get("flexible", {}).items():
+        case = SpectralCase(float(s), route_length=res["window_s"] * float(s) / 3.6)
+        for c in CHANNELS:
+            pk = np.array(res[c]["peaks_mm"]) * 1e-3
+            levels = np.quantile(pk, [0.5, 0.8, 0.9, 0.95])
+            rows = {comb: predicted_exceedance(m, case, {}, c, levels, combination=comb)
+                    for comb in ("sum", "rice")}
+            print(f"flexible {s} {c}:")
+            for j, b in enumerate(levels):
+                k = int(np.sum(pk > b))
+                lo, hi = clopper_pearson(k, pk.size)
+                print(f"   b={1e3 * b:.3f} mm  MC {k / pk.size:.3f} [{lo:.3f},{hi:.3f}]  "
+                      f"sum {rows['sum'][j]:.3f}  rice {rows['rice'][j]:.3f}")
+            for comb in ("sum", "rice"):
+                from hldesign.design.spectral import spectral_details
+
+                d = spectral_details(m, case, {}, combination=comb)[c]
+                print(f"   predicted peak (p=1e-3, {comb}): {1e3 * d['peak']:.3f} mm; "
+                      f"MC max of {pk.size}: {1e3 * pk.max():.3f} mm")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -274,7 +301,12 @@ def main(argv=None):
     ap.add_argument("--speeds", type=float, nargs="+", default=[1000.0, 2000.0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--output", type=Path, default=None)
+    ap.add_argument("--reanalyse", type=Path, default=None,
+                    help="recompute the flexible exceedance tables from a saved --output")
     a = ap.parse_args(argv)
+    if a.reanalyse is not None:
+        reanalyse(a.reanalyse)
+        return
     if a.output is not None and a.output.exists():
         ap.error(f"{a.output} exists; not overwriting")
     n_r = a.rigid if a.rigid is not None else (40 if a.quick else 200)

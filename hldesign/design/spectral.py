@@ -39,14 +39,18 @@ the physical values of chosen model parameters, with exact derivatives:
 3. **Extreme value** over the crossing time ``T = route_length / v``
    (:mod:`hldesign.design.extreme`): the level ``b_rand`` exceeded with
    probability ``p`` (default 1e-3 per crossing) by the random part, from
-   ``sigma``, the Rice rate ``nu_0`` and Vanmarcke's bandwidth ``q``.
-   Combination (conservative): ``peak = max_t |det| + b_rand``.
+   ``sigma`` and the Rice rate ``nu_0`` (Poisson, default; or Vanmarcke with the
+   bandwidth ``q``).  Combination (default, conservative):
+   ``peak = max_t |det| + b_rand``; or ``"rice"``, the moving-mean crossing rate.
 
 Neglected (measured in ``benchmarks/bench_spectral.py``, see ``docs/spectral.md``):
 the coupling of the random part with the flexible spans (the random response is
-that of the rigid-guideway vehicle), nonlinear EMS (linearised at the nominal
-gap), non-Gaussian extremes (the linear response to a Gaussian profile is
-Gaussian; the synthesised profiles are sums of cosines).
+that of the rigid-guideway vehicle: against Monte Carlo the vertical random sigma
+on the flexible guideway is 8-12 % lower at the front magnets and 8.5-10 % higher
+at the rear ones; on the rigid guideway the spectral sigma is within 0.4 %),
+nonlinear EMS (linearised at the nominal gap), non-Gaussian extremes (the linear
+response to a Gaussian profile is Gaussian; the synthesised profiles are sums of
+cosines).
 """
 
 from __future__ import annotations
@@ -546,7 +550,7 @@ def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | No
         (relative bias <= ln(2 n_phases) / 400) of its ``max_t |gap(t)|`` times the
         entry factor ``max(1, run peak / periodic peak)`` at the simulated design
         (the entry onto the first span and the exit from the last excite more than
-        the periodic passage: x1.03 front / x1.03 rear at 1000 km/h, x1.25 / x1.40 at
+        the periodic passage: x1.04 front / x1.03 rear at 1000 km/h, x1.24 / x1.40 at
         2000 km/h, kisilowski2020), zero for channels without span passing.
     SpanPassing
         The deflection data used.
@@ -671,7 +675,7 @@ def _peak_parts(model, case, names, probability, method, n_points, combination="
 
 
 def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_PROBABILITY,
-                           method: str = "vanmarcke", n_points: int | None = None,
+                           method: str = "poisson", n_points: int | None = None,
                            combination: str = "sum"):
     """``g(p)``: predicted extreme gap [m] per clearance channel of one load case.
 
@@ -687,12 +691,15 @@ def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_P
         every other parameter keeps the model's value.
     probability : float
         Probability per crossing of the route that the gap exceeds the returned peak.
-    method : {"vanmarcke", "poisson"}
-        Extreme-value approximation (:mod:`hldesign.design.extreme`).
+    method : {"poisson", "vanmarcke"}
+        Extreme-value approximation (:mod:`hldesign.design.extreme`); Poisson matched
+        the Monte Carlo exceedance frequencies at all 40 tested levels.
     n_points : int, optional
         Frequency points over the band (default :func:`auto_points`).
     combination : {"sum", "rice"}
-        Span passing and random part: ``"sum"`` (conservative) ``max_t |det| + b_random``;
+        Span passing and random part: ``"sum"`` (default, conservative; on the flexible
+        guideway it also covers the under-predicted rear random sigma)
+        ``max_t |det| + b_random``;
         ``"rice"``: the level whose mean crossing rate by the random part around the
         periodic span-passing mean (Rice's formula for a moving level,
         :func:`~hldesign.design.extreme.mean_crossing_rate`, Poisson) gives
@@ -731,7 +738,7 @@ def _design_values(model, names, design):
 
 
 def spectral_details(model, case, design=None, *, probability: float = DEFAULT_PROBABILITY,
-                     method: str = "vanmarcke", n_points: int | None = None,
+                     method: str = "poisson", n_points: int | None = None,
                      combination: str = "sum") -> dict:
     """Every part of the prediction at ``design`` (``{dotted name: value}``), per channel.
 
@@ -767,7 +774,7 @@ def _span_mean(model, case, design, channel):
 
 
 def predicted_exceedance(model, case, design, channel: str, levels, *,
-                         method: str = "vanmarcke", n_points: int | None = None,
+                         method: str = "poisson", n_points: int | None = None,
                          combination: str = "sum"):
     """``P(max_T |gap| > b)`` per crossing for each level ``b`` [m] at ``design``.
 
