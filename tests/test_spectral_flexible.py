@@ -78,3 +78,24 @@ def test_combinations_and_gradients_on_the_flexible_guideway(flexible):
             e[j] = 1e-5 * p0[j]
             fd = (np.asarray(f(p0 + e)) - np.asarray(f(p0 - e))).ravel() / (2 * e[j])
             assert J[:, j] == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.max(np.abs(J)))
+
+
+def test_refresh_span_passing_moves_the_linearisation_point(flexible):
+    """After refresh at a design, the span-passing peak at that design is the coupled
+    simulation's (entry included), and the cached peak Function is rebuilt."""
+    from hldesign.design.spectral import refresh_span_passing
+
+    case = SpectralCase(1000.0)
+    f0, _ = spectral_peak_function(flexible, case, NAMES)
+    design = {"secondary.vertical_damping": 3 * flexible.parameter_values[
+        flexible.parameter_index("secondary.vertical_damping")]}
+    sp = refresh_span_passing(flexible, case, design)
+    assert sp.design == design
+    f1, ch = spectral_peak_function(flexible, case, NAMES)
+    assert f1 is not f0
+    d = spectral_details(flexible, case, design)
+    res = simulate(flexible, kmh(1000.0), None, parameters=design,
+                   dt=flexible.beam.span_length / (kmh(1000.0) * 256))
+    for c in ch:
+        assert d[c]["span_passing_peak"] == pytest.approx(np.max(np.abs(res[c])), rel=0.02)
+    refresh_span_passing(flexible, case, None)  # back to the model's values for other tests
