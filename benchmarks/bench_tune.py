@@ -14,9 +14,9 @@ from scipy.optimize import minimize
 
 t0 = time.perf_counter()
 from hldesign.design import TuningProblem, default_variables, tune  # noqa: E402
-from hldesign.design.comfort_filter import weighting_filter  # noqa: E402
 from hldesign.design.cases import build_models, case_irregularity  # noqa: E402
 from hldesign.design.channels import default_channels  # noqa: E402
+from hldesign.design.comfort_filter import weighting_filter  # noqa: E402
 from hldesign.simulation import simulate  # noqa: E402
 
 pr = TuningProblem(constraint="path")  # the nominal two-seed problem

@@ -1,10 +1,12 @@
-"""Tune the seed-000 capsule for 1000 and 2000 km/h; before/after gaps against the limits.
+"""Tune the seed-000 capsule for 1000 and 2000 km/h robustly, verify on unseen track.
 
-Usage: ``.venv/bin/python studies/seed000_tuning.py OUTDIR [--margin 0.2] [--force]`` -
-writes ``tuning_result.json`` (optimum, margins, multipliers, IPOPT rounds,
-verification: fine RK4, CVODES, unseen seeds) and one ``gaps_<case>.png`` per
-load case (envelope of |gap| over the magnets, nominal vs tuned, against the
-limit).  Progress goes to stderr.
+Usage: ``.venv/bin/python studies/seed000_tuning.py OUTDIR [--n 200] [--nominal] [--force]`` -
+tunes the default robust problem (P(any gap reaches its clearance) <= 1e-3 per crossing,
+German low interference 1-300 m; ``--nominal``: the first release's two-seed problem),
+verifies the optimum by Monte Carlo on ``--n`` unseen realisations per speed (dt 1e-4 s,
+parallel workers) and writes ``tuning_result.json``, ``provenance.json``,
+``tuned_parameters.toml``, gap figures and ``verification_peaks.png``.  Progress goes to
+stderr.
 """
 
 import argparse
@@ -12,23 +14,30 @@ import sys
 
 from hldesign.cli.tune import table
 from hldesign.design import TuningProblem, save_result, tune, verify
+from hldesign.design.plots import peak_distribution_figure
+from hldesign.execution import make_executor
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("outdir")
-    ap.add_argument("--margin", type=float, default=0.0)
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--nominal", action="store_true")
     ap.add_argument("--force", action="store_true")
     args = ap.parse_args()
-    pr = TuningProblem(speeds_kmh=(1000.0, 2000.0), seeds=(0, 1), margin=args.margin)
+    pr = TuningProblem(constraint="path") if args.nominal else TuningProblem()
 
     def say(line):
         print(line, file=sys.stderr, flush=True)
 
-    res = tune(pr, progress=say)
-    verify(res, pr, progress=say)
+    with make_executor("processes") as ex:
+        res = tune(pr, progress=say, executor=ex)
+        verify(res, pr, progress=say, monte_carlo_n=args.n, executor=ex)
     print(table(res))
-    for f in save_result(res, args.outdir, force=args.force):
+    files = save_result(res, args.outdir, force=args.force)
+    fig = peak_distribution_figure(res.verification["monte_carlo"])
+    fig.savefig(f"{args.outdir}/verification_peaks.png", dpi=100)
+    for f in files:
         print("wrote", f)
 
 

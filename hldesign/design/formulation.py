@@ -63,10 +63,15 @@ def row_entry(nlp, row, value, lam, bound, extra=None) -> dict:
     """One reported constraint: value, limit, margin, active flag and ``dJ*/dL``."""
     L = float(row["limit"])
     eff = bound * L
+    if row.get("lower"):  # a lower limit L / value <= 1, reported as the value itself
+        g = value / L
+        value = L / g if g > 0 else float("inf")
+        margin, active = value - L, bool(g >= 1 - nlp.problem.active_tol)
+    else:
+        margin, active = eff - value, bool(value >= eff * (1 - nlp.problem.active_tol))
     d = {"case": row["case"], "channel": row["channel"], "kind": row["kind"],
-         "peak": float(value), "limit": L, "effective_limit": eff, "margin": eff - value,
-         "margin_fraction": (eff - value) / L,
-         "active": bool(value >= eff * (1 - nlp.problem.active_tol)),
+         "peak": float(value), "limit": L, "effective_limit": eff, "margin": margin,
+         "margin_fraction": margin / L, "active": active,
          "multiplier": float(lam), "d_objective_d_limit": -bound / L * nlp.J0 * float(lam)}
     d.update(row.get("info", {}))
     d.update(extra or {})
@@ -238,8 +243,14 @@ class DesignLimits:
     """The designer's deterministic limits from the parameter set's ``[design]`` section.
 
     * ``design.secondary_static_deflection``: ``(m_c g / n_frames) / k_s`` [m] at most;
-    * ``design.carbody_frequency_min`` / ``_max``: the car-body bounce and sway
-      frequencies ``sqrt(n k_s k_p / (k_s + k_p) / m_c) / 2 pi`` [Hz] within the band.
+    * ``design.carbody_frequency_min`` / ``_max``: the car-body rigid-mode frequencies
+      [Hz] within the band: bounce ``sqrt(K_z / m)``, pitch ``sqrt(K_z x^2 / I_pitch)``,
+      yaw ``sqrt(K_y x^2 / I_yaw)``, and the coupled sway-roll pair (the 2 x 2 eigenproblem
+      of ``K = [[K_y, K_y h], [K_y h, K_y h^2 + K_z b^2]]``, ``M = diag(m, I_roll)``, ``h``
+      the centre of gravity above the secondary, ``b`` its half track), each with the frame
+      springs ``K = n k_s k_p / (k_s + k_p)`` (secondary in series with primary), the frames
+      at ``+-x``.  Frames held still: checked against the modal analysis of the linearised
+      3-D model (``tests/test_design_limits.py``).
 
     Rows are ``value / limit <= 1`` (lower limits as ``limit / value <= 1``), in the
     design variables' symbols, so their gradients are exact.
@@ -254,42 +265,73 @@ class DesignLimits:
             return nlp.p[nlp.names.index(name)]
         return values.get(name)
 
+    def _series(self, axis, values, n):
+        ks = self._sym(f"secondary.{axis}_stiffness", values)
+        kp = self._sym(f"primary.{axis}_stiffness", values)
+        if ks is None:
+            return None
+        return n * (ks if kp is None else ks * kp / (ks + kp))
+
+    def frequencies(self, values, n_frames, x) -> dict:
+        """``{mode: frequency [Hz] expression}`` of the car-body rigid modes."""
+        mc = values.get("vehicle.carbody_mass")
+        out = {}
+        kz, ky = self._series("vertical", values, n_frames), self._series("lateral", values,
+                                                                           n_frames)
+        two_pi = 2 * math.pi
+        if kz is not None and mc:
+            out["bounce"] = ca.sqrt(kz / mc) / two_pi
+            if values.get("vehicle.carbody_pitch_inertia") and x > 0:
+                out["pitch"] = ca.sqrt(kz * x**2 / values["vehicle.carbody_pitch_inertia"]) / two_pi
+        if ky is not None and mc:
+            if values.get("vehicle.carbody_yaw_inertia") and x > 0:
+                out["yaw"] = ca.sqrt(ky * x**2 / values["vehicle.carbody_yaw_inertia"]) / two_pi
+            h = values.get("vehicle.carbody_cg_height", 0.0)
+            b = values.get("secondary.half_track", 0.0)
+            iroll = values.get("vehicle.carbody_roll_inertia")
+            if iroll and kz is not None and b > 0:
+                a11, a12, a22 = ky / mc, ky * h / math.sqrt(mc * iroll), \
+                    (ky * h**2 + kz * b**2) / iroll
+                tr, det = a11 + a22, a11 * a22 - a12**2
+                root = ca.sqrt(tr**2 / 4 - det)
+                out["sway-roll (lower)"] = ca.sqrt(tr / 2 - root) / two_pi
+                out["roll-sway (upper)"] = ca.sqrt(tr / 2 + root) / two_pi
+            else:
+                out["sway"] = ca.sqrt(ky / mc) / two_pi
+        return out
+
     def build(self) -> ConstraintBlock:
         nlp = self.nlp
         m = nlp.models[0]
-        ps = m.parameter_set
-        data = _design_section(ps) if nlp.problem.design_limits else {}
+        data = _design_section(m.parameter_set) if nlp.problem.design_limits else {}
         values = dict(zip(m.parameter_names, np.asarray(m.parameter_values, dtype=float)))
-        n_frames = max(1, len({c.name.split("_")[0] for c in m.magnets}))
-        mc = values.get("vehicle.carbody_mass")
-        g = values.get("environment.gravity", 9.81)
+        offsets = {}
+        for c in m.magnets:
+            offsets.setdefault(c.name.split("_")[0], []).append(c.offset)
+        n_frames = max(1, len(offsets))
+        x = float(np.mean([abs(np.mean(v)) for v in offsets.values()])) if offsets else 0.0
         exprs, rows = [], []
         if nlp.problem.max_static_deflection is not None:
             data["secondary_static_deflection"] = nlp.problem.max_static_deflection
         ks = self._sym("secondary.vertical_stiffness", values)
+        mc, g = values.get("vehicle.carbody_mass"), values.get("environment.gravity", 9.81)
         if "secondary_static_deflection" in data and ks is not None and mc:
             lim = float(data["secondary_static_deflection"])
             exprs.append(mc * g / n_frames / ks / lim)
             rows.append({"case": "static", "channel": "secondary static deflection",
                          "kind": "design", "limit": lim})
-        for axis in ("vertical", "lateral"):
-            ks = self._sym(f"secondary.{axis}_stiffness", values)
-            kp = self._sym(f"primary.{axis}_stiffness", values)
-            if ks is None or not mc:
-                continue
-            k = ks if kp is None else ks * kp / (ks + kp)
-            f = ca.sqrt(n_frames * k / mc) / (2 * math.pi)
-            mode = "bounce" if axis == "vertical" else "sway"
-            if "carbody_frequency_max" in data:
-                lim = float(data["carbody_frequency_max"])
-                exprs.append(f / lim)
-                rows.append({"case": "modes", "channel": f"car-body {mode} frequency <= max",
-                             "kind": "design", "limit": lim})
-            if "carbody_frequency_min" in data:
-                lim = float(data["carbody_frequency_min"])
-                exprs.append(lim / f)
-                rows.append({"case": "modes", "channel": f"car-body {mode} frequency >= min",
-                             "kind": "design", "limit": lim, "lower": True})
+        if "carbody_frequency_min" in data or "carbody_frequency_max" in data:
+            for mode, f in self.frequencies(values, n_frames, x).items():
+                if "carbody_frequency_max" in data:
+                    lim = float(data["carbody_frequency_max"])
+                    exprs.append(f / lim)
+                    rows.append({"case": "modes", "channel": f"car-body {mode} <= max [Hz]",
+                                 "kind": "design", "limit": lim})
+                if "carbody_frequency_min" in data:
+                    lim = float(data["carbody_frequency_min"])
+                    exprs.append(lim / f)
+                    rows.append({"case": "modes", "channel": f"car-body {mode} >= min [Hz]",
+                                 "kind": "design", "limit": lim, "lower": True})
         if not exprs:
             return ConstraintBlock.join([])
         n = len(exprs)

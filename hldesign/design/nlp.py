@@ -126,10 +126,11 @@ class TuningNLP:
                  + (f", {self.executor.workers} workers" if self.executor else ""))
         self.runs = RunSet(pr, self.models, specs, self.names, self.log, self.p0, outputs,
                            executor=self.executor)
+        self.runs.progress = self.say if pr.constraint == "sample" else None
         self.runs_info = [self._run_info(i, s, chans[s.variant], outputs[s.variant])
                           for i, s in enumerate(specs)]
-        self._objective()
         self.formulation.start(self, self.z_start)
+        self._objective()
         self.design = DesignLimits(self).build()
         self._assemble()
         self.t_build = time.perf_counter() - t0

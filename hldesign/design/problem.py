@@ -236,8 +236,9 @@ class TuningProblem:
         Admissible probability that any gap reaches its clearance in one crossing of
         the route (``"sample"`` / ``"spectral"``).
     confidence : float
-        ``"sample"``: the quantile uses upper ``confidence`` bounds of the mean and
-        the standard deviation of the peaks estimated from ``realisations`` tracks.
+        ``"sample"``: the quantile estimate from ``realisations`` tracks covers the true
+        quantile with this probability (one-sided Gumbel tolerance factor; 0.5: a
+        median-unbiased estimate).
     sample_seed : int
         ``"sample"``: root of the realisations' seeds (verification uses another root).
     route_length : float, optional
@@ -314,7 +315,7 @@ class TuningProblem:
     realisations: int = 10
     comfort_realisations: int = 2
     probability: float = 1e-3
-    confidence: float = 0.9
+    confidence: float = 0.5
     sample_seed: int = 0
     route_length: float | None = None
     design_limits: bool = True

@@ -191,7 +191,10 @@ def build_result(nlp, state, t0) -> TuningResult:
     state = dict(state, status=status)
     active, bmult = _bounds(nlp, z, state["lam_x"])
     histories = {}
-    for ri, run in enumerate(nlp.runs_info[:8]):  # figures of the first crossings
+    kept = [ri for ri in range(len(nlp.runs_info))
+            if nlp.runs.reduce[ri] is None or nlp.runs.reduce[ri][2]]
+    for ri in kept[:8]:  # figures of the first crossings whose trajectories are kept
+        run = nlp.runs_info[ri]
         histories[run["label"]] = {"t": nlp.runs.times(ri), "channels": run["channels"],
                                    "initial": run["cb"].evaluate(nlp.z_start)[0][:run["nl"]],
                                    "optimum": run["cb"].evaluate(z)[0][:run["nl"]],

@@ -15,6 +15,7 @@ Variables: ``z_j = ln(p_j / p0_j)`` (log variables) or ``p_j / p0_j``.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -54,27 +55,38 @@ def _build_run(problem, model, spec: RunSpec, names, outputs, log, p0):
 
 
 def _sensitivity_task(task):
-    """Worker task: ``(problem, spec, names, outputs, log, p0, p) -> (Y, J)``."""
+    """Worker task: ``(problem, spec, names, outputs, log, p0, p, reduce) -> result``."""
     from hldesign.design.cases import build_models
     from hldesign.execution import worker_cache
 
-    problem, spec, names, outputs, log, p0, p_design = task
+    problem, spec, names, outputs, log, p0, p_design, reduce = task
     pkey = repr(sorted(problem.to_dict().items()))
     models = worker_cache(("tune-models", pkey), lambda: build_models(problem))
     model = models[spec.variant]
     run = worker_cache(("tune-run", pkey, spec, tuple(outputs)),
                        lambda: _build_run(problem, model, spec, names, outputs, log, p0))
-    return _evaluate(run, model, names, p_design)
+    return _evaluate(run, model, names, p_design, reduce)
 
 
-def _evaluate(run, model, names, p_design):
+def _evaluate(run, model, names, p_design, reduce=None):
+    """``(Y, dvecY/dz)`` of a run, or with ``reduce = (fn, args, full)`` also ``fn(Y, dY, *args)``.
+
+    A reduction runs where the crossing ran (in the worker), so only its small result
+    travels back; ``full=False`` drops the trajectory itself.
+    """
     p = np.array(model.parameter_values, dtype=float)
     for n, v in zip(names, p_design):
         p[model.parameter_index(n)] = v
     Y, dY = run.run(p)
+    reduced = None
+    if reduce is not None:
+        fn, args, full = reduce
+        reduced = fn(Y, dY.transpose(1, 0, 2), *args)  # dY as (sample, output, variable)
+        if not full:
+            return None, None, reduced
     # d vec(Y) / dz, vec column-major: row k * ny + i
     J = dY.transpose(1, 0, 2).reshape(Y.shape[0] * Y.shape[1], dY.shape[2])
-    return Y, J
+    return Y, J, reduced
 
 
 class RunSet:
@@ -105,6 +117,9 @@ class RunSet:
         self.n_steps = [self._steps(s) for s in self.specs]
         self._key, self._val = None, None
         self.n_batches = 0
+        #: per run ``(fn, args, full)`` or None: a reduction computed where the run ran
+        self.reduce = [None] * len(self.specs)
+        self.progress = None
 
     def _steps(self, spec):
         if self._local:
@@ -130,15 +145,19 @@ class RunSet:
         z = np.asarray(z, dtype=float).ravel()
         key = z.tobytes()
         if key != self._key:
+            t0 = time.perf_counter()
             p = design_values(z, self.p0, self.log)
             if self.executor is None:
-                val = [_evaluate(r, self.models[s.variant], self.names, p)
-                       for r, s in zip(self._local, self.specs)]
+                val = [_evaluate(r, self.models[s.variant], self.names, p, red)
+                       for r, s, red in zip(self._local, self.specs, self.reduce)]
             else:
                 tasks = [(self.problem, s, self.names, self.outputs[s.variant], self.log,
-                          self.p0, p) for s in self.specs]
+                          self.p0, p, red) for s, red in zip(self.specs, self.reduce)]
                 val = self.executor.map(_sensitivity_task, tasks)
             self.n_batches += 1
+            if self.progress:
+                self.progress(f"  design {self.n_batches}: {len(self.specs)} crossings with "
+                              f"sensitivities, {time.perf_counter() - t0:.1f} s")
             self._key, self._val = key, val
         return self._val
 
@@ -157,7 +176,10 @@ class TrajectoryCallback(ca.Callback):
         self.construct(name, {})
 
     def evaluate(self, z):
-        return self.runs.evaluate(z)[self.index]
+        Y, J, _ = self.runs.evaluate(z)[self.index]
+        if Y is None:
+            raise RuntimeError(f"run {self.index}: trajectory not kept (reduced in the worker)")
+        return Y, J
 
     def get_n_in(self):
         return 1

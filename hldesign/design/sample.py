@@ -21,7 +21,8 @@ designer's secondary working space and magnet force when the parameter set has t
    ``m + kappa(p_g) s``, ``kappa = sqrt(6)/pi (-ln(-ln(1 - p_g)) - 0.5772)``; for the
    finite ``N`` the factor is the one-sided Gumbel tolerance factor
    (:func:`quantile_factor`: ``m + k s`` covers the true quantile with probability
-   ``confidence``), and ``p_g = p / (number of groups)`` (union bound).
+   ``confidence``), and ``p_g = p / (number of gap groups)`` (union bound: P(any gap
+   reaches its clearance) <= p); each designer limit gets ``p`` of its own.
 4. **Band margin.**  The tuning runs resolve wavelengths >= ``10 v dt`` only; the
    magnet-averaged variance of the omitted band (down to ``wavelength_min``) is added
    as ``kappa sigma_omitted`` (at those frequencies the frame does not follow the track,
@@ -178,9 +179,18 @@ class SampleFormulation(ConstraintFormulation):
         for g, m in enumerate(nlp.models):
             lim, _ = nlp._channels(m)
             self.groups[g] = self._groups(nlp, m, lim)
-        n_groups = max(len(v) for v in self.groups.values())
-        self.p_group = pr.probability / n_groups
+        n_gap = max(sum(g.startswith("gap") for g, _c in v) for v in self.groups.values())
+        self.p_group = pr.probability / max(1, n_gap)  # P(any gap) <= p: union bound
         self.k = quantile_factor(pr.realisations, self.p_group, pr.confidence)
+        self.k_design = quantile_factor(pr.realisations, pr.probability, pr.confidence)
+        self._specs, self.rows = self._row_specs(nlp)
+        first = {}
+        for ri, run in enumerate(nlp.runs_info):  # peaks reduced in the workers
+            ci = run["case_index"]
+            first[ci] = first.get(ci, 0) + 1
+            chans = [sp["channels"] for sp in self._specs if ri in sp["runs"]]
+            nlp.runs.reduce[ri] = (_run_peaks, (chans, pr.ks_rho, self.smoothing),
+                                   first[ci] <= self.comfort_runs)
 
     def _band_margin(self, nlp, case, group, channels):
         if not group.startswith("gap"):
@@ -194,7 +204,7 @@ class SampleFormulation(ConstraintFormulation):
         L = min(limit for _n, _c, limit in channels)
         return gumbel_factor(self.p_group) * sigma / L
 
-    def build(self, nlp):
+    def _row_specs(self, nlp):
         pr = nlp.problem
         specs, rows = [], []
         for ci, case in enumerate(nlp.cases):
@@ -205,17 +215,21 @@ class SampleFormulation(ConstraintFormulation):
                          for _n, comb, L in channels]
                 bound = 1.0 - pr.margin if group.startswith("gap") else 1.0
                 band = self._band_margin(nlp, case, group, channels)
+                gap = group.startswith("gap")
                 specs.append({"runs": runs, "channels": chans, "offset": band,
-                              "scale": 1.0 / bound})
+                              "scale": 1.0 / bound, "k": self.k if gap else self.k_design})
                 rows.append({"case": case.label, "channel": group, "kind": "sample",
                              "limit": min(L for _n, _c, L in channels), "bound": bound,
                              "band_margin": band,
                              "info": {"speed_kmh": case.speed_kmh, "seed": None,
                                       "variant": case.variant}})
-        self.block_cb = SampleQuantiles("sample_quantiles", nlp.runs, specs, self.k, pr.ks_rho,
-                                        self.smoothing)
-        n = len(rows)
-        return ConstraintBlock(self.block_cb(nlp.z), -np.inf * np.ones(n), np.ones(n), rows)
+        return specs, rows
+
+    def build(self, nlp):
+        self.block_cb = SampleQuantiles("sample_quantiles", nlp.runs, self._specs, self.k)
+        n = len(self.rows)
+        return ConstraintBlock(self.block_cb(nlp.z), -np.inf * np.ones(n), np.ones(n),
+                               self.rows)
 
     def violation(self, nlp, z):
         return nlp.block_violation(z)
@@ -236,11 +250,17 @@ class SampleFormulation(ConstraintFormulation):
             L = r["limit"]
             out.append(row_entry(nlp, r, gv * bound * L, lm, bound, {
                 "quantile": float(gv * bound), "peak_initial": float(g0v * bound * L),
-                "probability": self.p_group, "realisation_peaks": [float(x) for x in peaks],
+                "probability": self.p_group if r["channel"].startswith("gap") else
+                nlp.problem.probability, "realisation_peaks": [float(x) for x in peaks],
                 "mean_peak_fraction": mean, "std_peak_fraction": std,
                 "max_sampled_peak": float(np.max(peaks)) * L,
                 "multiplier": float(lm), "d_objective_d_limit": -nlp.J0 * float(lm) / L}))
         return out
+
+
+def _run_peaks(Y, dY, groups, rho, eps):
+    """``[(KS peak, gradient)]`` of one run for each group's channels (worker side)."""
+    return [_run_peak(Y, dY, ch, rho, eps) for ch in groups]
 
 
 def _run_peak(Y, dY, channels, rho, eps):
@@ -268,14 +288,14 @@ def _run_peak(Y, dY, channels, rho, eps):
 class SampleQuantiles(ca.Callback):
     """``z -> q``: per (case, group) ``mean + k std + offset`` of the runs' KS peaks.
 
-    Values and the exact Jacobian are computed with NumPy from the runs' outputs and
-    sensitivities (one pass per design; a CasADi expression graph of the same
-    aggregate costs seconds per evaluation at 10^5 samples per run).
+    Each run's peaks and their gradients are computed with NumPy where the run ran
+    (:func:`_run_peaks`, in the worker); this callback combines them (a CasADi expression
+    graph of the same aggregate costs seconds per evaluation at 10^5 samples per run).
     """
 
-    def __init__(self, name, runs, specs, k, rho, eps):
+    def __init__(self, name, runs, specs, k):
         ca.Callback.__init__(self)
-        self.runs, self.specs, self.k, self.rho, self.eps = runs, specs, float(k), rho, eps
+        self.runs, self.specs, self.k = runs, specs, float(k)
         self.nz, self.ng = len(runs.names), len(specs)
         self._key, self._val = None, None
         self._jac = None
@@ -287,12 +307,13 @@ class SampleQuantiles(ca.Callback):
             return self._val
         data = self.runs.evaluate(z)
         q, J, peaks = np.zeros(self.ng), np.zeros((self.ng, self.nz)), []
+        used = {}
         for g, sp in enumerate(self.specs):
             P, dP = [], []
             for ri in sp["runs"]:
-                Y, Jv = data[ri]
-                dY = Jv.reshape(Y.shape[1], Y.shape[0], self.nz)
-                p, dp = _run_peak(Y, dY, sp["channels"], self.rho, self.eps)
+                k = used.get(ri, 0)  # the run's k-th group
+                used[ri] = k + 1
+                p, dp = data[ri][2][k]
                 P.append(p)
                 dP.append(dp)
             P, dP = np.array(P), np.array(dP)
@@ -300,8 +321,8 @@ class SampleQuantiles(ca.Callback):
             mean, dmean = P.mean(), dP.mean(axis=0)
             std = math.sqrt(float(np.sum((P - mean) ** 2)) / (n - 1) + 1e-12)
             dstd = ((P - mean) @ (dP - dmean)) / ((n - 1) * std)
-            q[g] = sp["scale"] * (mean + self.k * std + sp["offset"])
-            J[g] = sp["scale"] * (dmean + self.k * dstd)
+            q[g] = sp["scale"] * (mean + sp["k"] * std + sp["offset"])
+            J[g] = sp["scale"] * (dmean + sp["k"] * dstd)
             peaks.append(P)
         self._key, self._val = z.tobytes(), (q, J, peaks)
         return self._val

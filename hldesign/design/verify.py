@@ -48,13 +48,29 @@ def _mc_task(task):
                                      wavelength_min=case.wavelength_min,
                                      wavelength_max=case.wavelength_max)
     irr = fade_in(irr, model, problem.fade_length)
-    lim, _ = default_channels(model, problem.limits, problem.comfort)
+    lim, com = default_channels(model, problem.limits, problem.comfort)
     kw = {} if problem.distance is None else {"distance": problem.distance}
     r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, **kw)
-    return {n: float(np.max(np.abs(r[n]))) for n in lim}
+    return {"peaks": {n: float(np.max(np.abs(r[n]))) for n in lim},
+            "comfort": _comfort(r, com, dt, problem.lateral_factor)}
 
 
-def _speed_summary(case, seeds, peaks, lim) -> dict:
+def _comfort(r, com, dt, lateral_factor):
+    """ISO 2631-1 comfort of a crossing as the tuning objective defines it [m/s^2]."""
+    from hldesign.analysis import iso2631_weighted_rms
+
+    if not com:
+        return float("nan")
+    n_pts = max(1, sum(1 for w in com.values() if w != "Wd"))
+    c2 = sum((lateral_factor**2 if w == "Wd" else 1.0)
+             * iso2631_weighted_rms(r[n], dt, w, method="bilinear") ** 2
+             for n, w in com.items()) / n_pts
+    return float(np.sqrt(c2))
+
+
+def _speed_summary(case, seeds, results, lim) -> dict:
+    peaks = [r["peaks"] for r in results]
+    comfort = np.array([r["comfort"] for r in results])
     ratios = np.array([[p[n] / lim[n] for n in lim] for p in peaks])
     worst = ratios.max(axis=1)
     k = int(np.sum(worst >= 1.0))
@@ -66,7 +82,8 @@ def _speed_summary(case, seeds, peaks, lim) -> dict:
             "worst_ratio": worst.tolist(), "max_ratio": float(worst.max()),
             "max_ratio_channel": list(lim)[int(np.argmax(ratios[j]))],
             "max_ratio_seed": int(seeds[j]),
-            "mean_ratio": {n: float(np.mean(ratios[:, i])) for i, n in enumerate(lim)}}
+            "mean_ratio": {n: float(np.mean(ratios[:, i])) for i, n in enumerate(lim)},
+            "comfort_mean": float(np.mean(comfort)), "comfort_std": float(np.std(comfort))}
 
 
 def monte_carlo(design: dict, problem, n: int = 200, dt: float = 1e-4, root: int = 0,
@@ -93,7 +110,8 @@ def monte_carlo(design: dict, problem, n: int = 200, dt: float = 1e-4, root: int
     -------
     dict
         ``{"speeds": [{"label", "crossings", "contacts", "p_contact",
-        "p_contact_ci95", "worst_ratio" (per crossing), "max_ratio", ...}],
+        "p_contact_ci95", "worst_ratio" (per crossing), "max_ratio", "comfort_mean"
+        (ISO 2631-1 as the objective, m/s^2), ...}],
         "dt_s", "n", "any_contact"}``.
     """
     from dataclasses import replace
