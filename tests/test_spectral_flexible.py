@@ -99,3 +99,29 @@ def test_refresh_span_passing_moves_the_linearisation_point(flexible):
     for c in ch:
         assert d[c]["span_passing_peak"] == pytest.approx(np.max(np.abs(res[c])), rel=0.02)
     refresh_span_passing(flexible, case, None)  # back to the model's values for other tests
+
+
+def test_guideway_coupling_limits():
+    """The spans' receptance in the loop: a 1e4 x stiffer guideway gives the rigid result;
+    coupling=False is exactly the rigid-guideway model; the real spans make the rear gaps
+    (span excited by the front magnets) rougher than the front ones."""
+    from hldesign.design.spectral import spectral_moments_function
+    from hldesign.parameters import load_parameter_set
+
+    case = SpectralCase(1000.0)
+    names = ["primary.vertical_damping"]
+    ps = load_parameter_set("kisilowski2020")
+    stiff = build_capsule_model(ps.updated({"guideway.youngs_modulus": 3.5748e14}),
+                                layout="vertical", guideway="flexible")
+    rigid = build_capsule_model(ps, layout="vertical", guideway="rigid")
+    real = build_capsule_model(ps, layout="vertical", guideway="flexible")
+    c0 = [1.075e6]
+    ref = np.asarray(spectral_moments_function(rigid, case, names)(c0))
+    lam_stiff = np.asarray(spectral_moments_function(stiff, case, names)(c0))
+    assert lam_stiff == pytest.approx(ref, rel=2e-3)
+    off = np.asarray(spectral_moments_function(real, case, names, coupling=False)(c0))
+    assert off == pytest.approx(ref, rel=1e-12)
+    lam = np.asarray(spectral_moments_function(real, case, names)(c0))
+    ch = clearance_channels(real)
+    front, rear = ch.index("gap_vertical_front"), ch.index("gap_vertical_rear")
+    assert lam[front, 0] < ref[front, 0] and lam[rear, 0] > ref[rear, 0]

@@ -76,8 +76,8 @@ from hldesign.irregularity import Spectrum, get_psd
 log = logging.getLogger(__name__)
 
 __all__ = ["DEFAULT_PROBABILITY", "SpectralCase", "clearance_channels", "case_spectra",
-           "rigid_counterpart", "LinearCore", "auto_points", "spectral_moments_function",
-           "SpanPassing",
+           "rigid_counterpart", "LinearCore", "auto_points", "guideway_receptance",
+           "spectral_moments_function", "SpanPassing",
            "span_passing", "span_passing_function", "spectral_peak_function",
            "predicted_peak", "spectral_details", "predicted_exceedance", "COMBINATIONS",
            "refresh_span_passing"]
@@ -276,6 +276,33 @@ class LinearCore:
         return ca.Function("track_response", [w, wr, wi, self.pv], [yr, yi],
                            ["omega", "wr", "wi", "p"], ["yr", "yi"])
 
+    def coupled_frequency_function(self, n_dir: int, force_rows) -> ca.Function:
+        """As :meth:`frequency_function`, with the guideway's receptance in the loop.
+
+        Extra inputs ``gr, gi`` ``(n_v, n_v)``: the (phase-averaged) receptance ``G`` from
+        the force of vertical magnet set ``j`` to the deflection under set ``i`` [m/N].
+        The deflection enters like the track, ``u = r + w``, ``w = -G f``, ``f = H_f u``
+        (``force_rows``: rows of the set forces in the outputs), so the input is
+        ``u = (I + P G H_f)^-1 r``.
+        """
+        ins = self.inputs("vertical") + self.inputs("lateral")
+        K, nv = len(ins), len(self.inputs("vertical"))
+        f = self.frequency_function(K)
+        w = ca.SX.sym("omega")
+        wr, wi = ca.SX.sym("wr", K, n_dir), ca.SX.sym("wi", K, n_dir)
+        gr, gi = ca.SX.sym("gr", nv, nv), ca.SX.sym("gi", nv, nv)
+        Hr, Hi = f(w, ca.SX.eye(K), ca.SX.zeros(K, K), self.pv)  # (n_out, K)
+        Fr, Fi = Hr[force_rows, :], Hi[force_rows, :]
+        P = ca.vertcat(ca.SX.eye(nv), ca.SX.zeros(K - nv, nv))
+        Ar = ca.SX.eye(K) + ca.mtimes(P, ca.mtimes(gr, Fr) - ca.mtimes(gi, Fi))
+        Ai = ca.mtimes(P, ca.mtimes(gr, Fi) + ca.mtimes(gi, Fr))
+        u = ca.solve(ca.blockcat([[Ar, -Ai], [Ai, Ar]]), ca.vertcat(wr, wi))
+        ur, ui = u[:K, :], u[K:, :]
+        yr = ca.mtimes(Hr, ur) - ca.mtimes(Hi, ui)
+        yi = ca.mtimes(Hr, ui) + ca.mtimes(Hi, ur)
+        return ca.Function("coupled_response", [w, wr, wi, gr, gi, self.pv], [yr, yi],
+                           ["omega", "wr", "wi", "gr", "gi", "p"], ["yr", "yi"])
+
     def _solve(self, w, br, bi):
         """Real and imaginary parts of ``(j w I - A)^-1 (br + j bi)``."""
         n = self.model.nx
@@ -349,14 +376,75 @@ def _track_weights(core, v, Om):
     return wr, wi
 
 
+def guideway_receptance(model, speed, omega, n_tau: int = 3000, n_s: int = 240):
+    """Phase-averaged receptance of the spans between the vertical magnet sets [m/N].
+
+    A unit impulse of force from set ``j`` (centre ``s`` on a span, length ``l``) excites
+    the span's modes ``k`` (modal mass ``m L / 2``, ``omega_k``, damping ratio ``zeta``);
+    set ``i`` reads the span's mean deflection under it a time ``tau`` later, at
+    ``s + x_i - x_j + v tau``.  Averaged over the position ``s`` of the impulse (the
+    vehicle's phase over the span):
+
+    ``h_ij(tau) = (1/L) int ds sum_k psi_k(s) psi_k(s + x_i - x_j + v tau)
+    exp(-zeta omega_k tau) sin(omega_dk tau) / (m_k omega_dk)``
+
+    (``psi_k`` the magnet-averaged mode shape), ``G_ij(omega) = int h_ij e^{-j omega tau}``.
+    This makes the periodically time-varying moving-load coupling stationary (it keeps
+    the memory of the span: the front sets' forces reach the rear sets; it drops the
+    modulation at the span-passing frequency).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n_v, n_v, n_omega)`` complex, sets in ``model.magnets`` order.
+    """
+    from hldesign.model.guideway import magnet_mode_shape, span_frequencies
+
+    beam = model.beam
+    L, nm = beam.span_length, beam.n_modes
+    val = {n: model.parameter_values[model.parameter_index(n)] for n in (
+        "guideway.mass_per_length", "guideway.youngs_modulus",
+        "guideway.second_moment_of_area", "guideway.damping_ratio")}
+    om = np.array(span_frequencies(L, val["guideway.mass_per_length"],
+                                   val["guideway.youngs_modulus"],
+                                   val["guideway.second_moment_of_area"], nm))
+    zeta, Mk = val["guideway.damping_ratio"], 0.5 * val["guideway.mass_per_length"] * L
+    sets = [c for c in model.magnets if c.vertical_input]
+    length = max(c.length for c in sets)
+    reach = L + length + max(c.offset for c in sets) - min(c.offset for c in sets)
+    tau = np.linspace(0.0, reach / speed, int(n_tau))
+    s = np.linspace(-0.5 * length, L + 0.5 * length, int(n_s))
+    wd = om * np.sqrt(1.0 - zeta**2)
+    g = np.exp(-zeta * om * tau[:, None]) * np.sin(wd * tau[:, None]) / (Mk * wd)
+    kern = np.exp(-1j * np.outer(tau, omega)) * (tau[1] - tau[0])
+    kern[[0, -1]] *= 0.5
+    G = np.zeros((len(sets), len(sets), np.size(omega)), dtype=complex)
+    done = {}  # sets at the same offset (left / right) share the kernel
+    for i, ci in enumerate(sets):
+        for j, cj in enumerate(sets):
+            key = (ci.offset - cj.offset, ci.length, cj.length)
+            if key not in done:
+                h = np.zeros(tau.size)
+                for k in range(nm):
+                    pj = magnet_mode_shape(s, cj.length, L, k + 1)
+                    pi = magnet_mode_shape(s[None, :] + key[0] + speed * tau[:, None],
+                                           ci.length, L, k + 1)
+                    h += np.trapezoid(pi * pj, s, axis=1) / L * g[:, k]
+                done[key] = h @ kern
+            G[i, j] = done[key]
+    return G
+
+
 def spectral_moments_function(model, case, names, outputs=None,
-                              n_points: int | None = None) -> ca.Function:
+                              n_points: int | None = None,
+                              coupling: bool | None = None) -> ca.Function:
     """``lambda(p)``: spectral moments of the random response of ``outputs``.
 
     Parameters
     ----------
     model : Model
-        Capsule (flexible models use their :func:`rigid_counterpart`).
+        Capsule.  Flexible models use their :func:`rigid_counterpart` with, by default,
+        the spans' phase-averaged receptance in the loop (:func:`guideway_receptance`).
     case : SpectralCase or LoadCase
         Speed, track level and band.
     names : list of str
@@ -367,6 +455,9 @@ def spectral_moments_function(model, case, names, outputs=None,
         Frequency points over the band (log-spaced in ``Omega``); default
         :func:`auto_points` (log spacing <= zeta_min / 3 of the modes at the model's
         nominal design, at least 200).
+    coupling : bool, optional
+        Flexible guideway: include the receptance of the spans (default True); False:
+        the rigid-guideway response.
 
     Returns
     -------
@@ -378,17 +469,30 @@ def spectral_moments_function(model, case, names, outputs=None,
     rigid = rigid_counterpart(model)
     outputs = clearance_channels(rigid) if outputs is None else list(outputs)
     v, (psd_v, psd_a), band = _case_data(case)
-    core = _core(rigid, names, outputs)
+    coupling = (model.beam is not None) if coupling is None else bool(coupling)
+    if coupling and model.beam is None:
+        raise ParameterError("coupling=True needs a flexible-guideway model")
+    forces = ([f"force_vertical_{c.name}" for c in rigid.magnets if c.vertical_input]
+              if coupling else [])
+    core = _core(rigid, names, outputs + forces)
     if n_points is None:
         n_points = auto_points(core, v, band)
     Om, wq = _log_grid(band, n_points)
     wr, wi = _track_weights(core, v, Om)
-    f = core.frequency_function(2)
     N = Om.size
-    fm = f.map(N, [False, False, False, True], [False, False])
     omega = v * Om
     p = ca.MX.sym("p", len(core.names))  # MX: the map stays one call node (no SX expansion)
-    yr, yi = fm(omega[None, :], np.hstack(list(wr)), np.hstack(list(wi)), p)
+    args = [omega[None, :], np.hstack(list(wr)), np.hstack(list(wi))]
+    if coupling:
+        G = guideway_receptance(model, v, omega)
+        f = core.coupled_frequency_function(2, list(range(len(outputs), len(core.outputs))))
+        args += [np.hstack(list(np.moveaxis(G.real, 2, 0))),
+                 np.hstack(list(np.moveaxis(G.imag, 2, 0)))]
+    else:
+        f = core.frequency_function(2)
+    fm = f.map(N, [False] * len(args) + [True], [False, False])
+    yr, yi = fm(*args, p)
+    yr, yi = yr[:len(outputs), :], yi[:len(outputs), :]
     h2 = yr**2 + yi**2  # (n_out, 2 N): columns (point j, direction d) -> 2 j + d
     S = np.stack([psd_v(Om), psd_a(Om)], axis=1)  # (N, 2)
     base = (wq[:, None] * S).reshape(-1)
