@@ -247,7 +247,7 @@ def flexible_study(out, n, speeds, executor):
             sig = math.sqrt(ms.mean())
             levels = np.quantile(pk, [0.5, 0.8, 0.9, 0.95])
             res[c] = {"sigma_random_mc_mm": 1e3 * sig,
-                      "sigma_spectral_rigid_mm": 1e3 * d[c]["sigma"],
+                      "sigma_spectral_mm": 1e3 * d[c]["sigma"],
                       "rel_diff": d[c]["sigma"] / sig - 1,
                       "span_passing_peak_mm": 1e3 * d[c]["span_passing_peak"],
                       "predicted_peak_p1e-3_mm": 1e3 * d[c]["peak"],
@@ -255,7 +255,7 @@ def flexible_study(out, n, speeds, executor):
                       "random_peaks_mm": [1e3 * r[c][2] for r in runs],
                       "mean_squares_mm2": (1e6 * ms).tolist(),
                       "exceedance": exceedance_table(pk, d[c], levels, T)}
-            print(f"flexible {s:g} {c}: random sigma MC {1e3 * sig:.4f} mm, spectral (rigid) "
+            print(f"flexible {s:g} {c}: random sigma MC {1e3 * sig:.4f} mm, spectral "
                   f"{1e3 * d[c]['sigma']:.4f} mm ({100 * res[c]['rel_diff']:+.2f} %); "
                   f"det {1e3 * d[c]['span_passing_peak']:.3f} mm; max total peak "
                   f"{1e3 * pk.max():.3f} mm, predicted (p=1e-3) {1e3 * d[c]['peak']:.3f} mm")
@@ -279,15 +279,18 @@ def reanalyse(path):
             levels = np.quantile(pk, [0.5, 0.8, 0.9, 0.95])
             rows = {comb: predicted_exceedance(m, case, {}, c, levels, combination=comb)
                     for comb in ("sum", "rice")}
-            print(f"flexible {s} {c}:")
+            from hldesign.design.spectral import spectral_details
+
+            sig = math.sqrt(np.mean(res[c]["mean_squares_mm2"]))
+            d0 = spectral_details(m, case, {})[c]
+            print(f"flexible {s} {c}: random sigma MC {sig:.4f} mm, spectral (coupled) "
+                  f"{1e3 * d0['sigma']:.4f} mm ({100 * (1e3 * d0['sigma'] / sig - 1):+.2f} %)")
             for j, b in enumerate(levels):
                 k = int(np.sum(pk > b))
                 lo, hi = clopper_pearson(k, pk.size)
                 print(f"   b={1e3 * b:.3f} mm  MC {k / pk.size:.3f} [{lo:.3f},{hi:.3f}]  "
                       f"sum {rows['sum'][j]:.3f}  rice {rows['rice'][j]:.3f}")
             for comb in ("sum", "rice"):
-                from hldesign.design.spectral import spectral_details
-
                 d = spectral_details(m, case, {}, combination=comb)[c]
                 print(f"   predicted peak (p=1e-3, {comb}): {1e3 * d['peak']:.3f} mm; "
                       f"MC max of {pk.size}: {1e3 * pk.max():.3f} mm")

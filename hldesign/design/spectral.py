@@ -281,25 +281,31 @@ class LinearCore:
 
         Extra inputs ``gr, gi`` ``(n_v, n_v)``: the (phase-averaged) receptance ``G`` from
         the force of vertical magnet set ``j`` to the deflection under set ``i`` [m/N].
-        The deflection enters like the track, ``u = r + w``, ``w = -G f``, ``f = H_f u``
-        (``force_rows``: rows of the set forces in the outputs), so the input is
-        ``u = (I + P G H_f)^-1 r``.
+        The deflection ``w`` enters like the track at the vertical inputs: with the
+        responses ``H, F`` (outputs, set forces) to the track combination and ``H_v, F_v``
+        to unit vertical inputs, ``w = -G (F + F_v w)``, i.e.
+        ``w = -(I + G F_v)^-1 G F`` and ``y = H + H_v w`` (``force_rows``: rows of the set
+        forces in the outputs).
         """
         ins = self.inputs("vertical") + self.inputs("lateral")
         K, nv = len(ins), len(self.inputs("vertical"))
-        f = self.frequency_function(K)
+        f = self.frequency_function(n_dir + nv)
         w = ca.SX.sym("omega")
         wr, wi = ca.SX.sym("wr", K, n_dir), ca.SX.sym("wi", K, n_dir)
         gr, gi = ca.SX.sym("gr", nv, nv), ca.SX.sym("gi", nv, nv)
-        Hr, Hi = f(w, ca.SX.eye(K), ca.SX.zeros(K, K), self.pv)  # (n_out, K)
+        unit = ca.vertcat(ca.SX.eye(nv), ca.SX.zeros(K - nv, nv))
+        Yr, Yi = f(w, ca.horzcat(wr, unit), ca.horzcat(wi, ca.SX.zeros(K, nv)), self.pv)
+        Hr, Hi, Vr, Vi = Yr[:, :n_dir], Yi[:, :n_dir], Yr[:, n_dir:], Yi[:, n_dir:]
         Fr, Fi = Hr[force_rows, :], Hi[force_rows, :]
-        P = ca.vertcat(ca.SX.eye(nv), ca.SX.zeros(K - nv, nv))
-        Ar = ca.SX.eye(K) + ca.mtimes(P, ca.mtimes(gr, Fr) - ca.mtimes(gi, Fi))
-        Ai = ca.mtimes(P, ca.mtimes(gr, Fi) + ca.mtimes(gi, Fr))
-        u = ca.solve(ca.blockcat([[Ar, -Ai], [Ai, Ar]]), ca.vertcat(wr, wi))
-        ur, ui = u[:K, :], u[K:, :]
-        yr = ca.mtimes(Hr, ur) - ca.mtimes(Hi, ui)
-        yi = ca.mtimes(Hr, ui) + ca.mtimes(Hi, ur)
+        FVr, FVi = Vr[force_rows, :], Vi[force_rows, :]
+        Ar = ca.SX.eye(nv) + ca.mtimes(gr, FVr) - ca.mtimes(gi, FVi)
+        Ai = ca.mtimes(gr, FVi) + ca.mtimes(gi, FVr)
+        br = -(ca.mtimes(gr, Fr) - ca.mtimes(gi, Fi))
+        bi = -(ca.mtimes(gr, Fi) + ca.mtimes(gi, Fr))
+        x = ca.solve(ca.blockcat([[Ar, -Ai], [Ai, Ar]]), ca.vertcat(br, bi))
+        xr, xi = x[:nv, :], x[nv:, :]
+        yr = Hr + ca.mtimes(Vr, xr) - ca.mtimes(Vi, xi)
+        yi = Hi + ca.mtimes(Vr, xi) + ca.mtimes(Vi, xr)
         return ca.Function("coupled_response", [w, wr, wi, gr, gi, self.pv], [yr, yi],
                            ["omega", "wr", "wi", "gr", "gi", "p"], ["yr", "yi"])
 
