@@ -28,6 +28,11 @@ the physical values of chosen model parameters, with exact derivatives:
    the capsule against 6400 points: 1e-6 relative error of every moment at the
    nominal design, 1.6e-4 with the primary damping / 20 and secondary / 5; the
    remaining error is the O(h^2) of the band ends).
+   Flexible guideway: the random magnet forces deflect the spans and the
+   deflection enters the gaps like the track; the periodically time-varying
+   moving-load coupling is made stationary by averaging the spans' impulse
+   response over the vehicle's phase (:func:`guideway_receptance`) and closed in
+   the loop per frequency.
 2. **Span passing** (flexible variant).  The vehicle's own weight deflects each
    span; the deflection under every magnet, ``w_i(X)``, repeats with the span
    length ``L``.  It is taken once from a smooth-track simulation of the flexible
@@ -44,13 +49,12 @@ the physical values of chosen model parameters, with exact derivatives:
    ``peak = max_t |det| + b_rand``; or ``"rice"``, the moving-mean crossing rate.
 
 Neglected (measured in ``benchmarks/bench_spectral.py``, see ``docs/spectral.md``):
-the coupling of the random part with the flexible spans (the random response is
-that of the rigid-guideway vehicle: against Monte Carlo the vertical random sigma
-on the flexible guideway is 8-12 % lower at the front magnets and 8.5-10 % higher
-at the rear ones; on the rigid guideway the spectral sigma is within 0.4 %),
-nonlinear EMS (linearised at the nominal gap), non-Gaussian extremes (the linear
-response to a Gaussian profile is Gaussian; the synthesised profiles are sums of
-cosines).
+the modulation of the random part at the span-passing frequency (against Monte
+Carlo the coupled random sigma is within 1.7 % except -6.6 % at the rear magnets
+at 2000 km/h; without the receptance it was -10 / +12 %; on the rigid guideway
+within 0.4 %), nonlinear EMS (linearised at the nominal gap), non-Gaussian
+extremes (the linear response to a Gaussian profile is Gaussian; the
+synthesised profiles are sums of cosines).
 """
 
 from __future__ import annotations
