@@ -186,7 +186,6 @@ def _limits(args, model):
 
 
 def run(args) -> int:
-    from hldesign.design import save_result, tune
     from hldesign.design.cases import build_models
     from hldesign.execution import make_executor
 
@@ -201,29 +200,51 @@ def run(args) -> int:
     pr.limits = _limits(args, models[0])
     pr.variables = _variables(args, models[0])
     check_budget(pr, models, len(pr.variables))
-    with make_executor(args.executor, workers=args.workers) as ex:
-        res = tune(pr, progress=say, executor=ex)
-        rc = 0 if res.feasible else 1
-        try:
-            if args.verify:
-                from hldesign.design.verify import verify
+    ex = make_executor(args.executor, workers=args.workers)
+    try:
+        return _tune_and_write(args, pr, out, ex, say)
+    except KeyboardInterrupt:
+        _abandon(ex)  # do not wait for the workers' running crossings: exit now
+        raise
+    finally:
+        ex.close()
 
-                ver = verify(res, pr, progress=say, monte_carlo_n=args.verify_realisations,
-                             executor=ex)
-                if ver.get("monte_carlo", {}).get("any_contact"):
-                    rc = 1
-        finally:
-            print(table(res))
-            files = save_result(res, out, force=True, figures=not args.no_figures,
-                                parameters=args.parameters)
-            if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
-                from hldesign.design.plots import peak_distribution_figure
 
-                f = out / "verification_peaks.png"
-                peak_distribution_figure(res.verification["monte_carlo"]).savefig(f, dpi=100)
-                files.append(f)
-            for f in files:
-                print(f"wrote {f}")
+def _abandon(ex) -> None:
+    """Stop a process pool at once (terminate its workers, drop queued tasks)."""
+    pool = getattr(ex, "_backend", None)
+    procs = getattr(pool, "_processes", None) or {}
+    for proc in list(procs.values()):
+        proc.terminate()
+    if pool is not None and hasattr(pool, "shutdown"):
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _tune_and_write(args, pr, out, ex, say) -> int:
+    from hldesign.design import save_result, tune
+
+    res = tune(pr, progress=say, executor=ex)
+    rc = 0 if res.feasible else 1
+    try:
+        if args.verify:
+            from hldesign.design.verify import verify
+
+            ver = verify(res, pr, progress=say, monte_carlo_n=args.verify_realisations,
+                         executor=ex)
+            if ver.get("monte_carlo", {}).get("any_contact"):
+                rc = 1
+    finally:  # the tuning result is written even if the verification is interrupted
+        print(table(res))
+        files = save_result(res, out, force=True, figures=not args.no_figures,
+                            parameters=args.parameters)
+        if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+            from hldesign.design.plots import peak_distribution_figure
+
+            f = out / "verification_peaks.png"
+            peak_distribution_figure(res.verification["monte_carlo"]).savefig(f, dpi=100)
+            files.append(f)
+        for f in files:
+            print(f"wrote {f}")
     return rc
 
 
