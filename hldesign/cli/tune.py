@@ -239,9 +239,11 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
                             parameters=args.parameters)
         if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
             from hldesign.design.plots import peak_distribution_figure
+            from hldesign.design.verify import spectral_overlay
 
             f = out / "verification_peaks.png"
-            peak_distribution_figure(res.verification["monte_carlo"]).savefig(f, dpi=100)
+            pred = spectral_overlay(res.optimum, pr)
+            peak_distribution_figure(res.verification["monte_carlo"], pred).savefig(f, dpi=100)
             files.append(f)
         for f in files:
             print(f"wrote {f}")

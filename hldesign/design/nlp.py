@@ -10,10 +10,10 @@ Objective: the ISO 2631-1 weighted r.m.s. car-body acceleration (discrete
 weighting filters of :mod:`hldesign.design.comfort_filter` in the graph),
 normalised by its start value, averaged over a case's crossings and over the
 cases with their weights; or Sperling's ``Wz = (sqrt(2) a_B)^0.3`` in r.m.s. form.
-IPOPT gets a Gauss-Newton Hessian of the objective (constraint curvature
-neglected); a round that hits its iteration limit continues with L-BFGS.  If no
-feasible design is found, phase 1 (``min s`` with every row relaxed by ``s``)
-gives the least-violating design.
+IPOPT gets a Gauss-Newton Hessian of the objective plus the exact curvature of the designer
+limits (symbolic in z; the curvature of the sample rows is neglected); a round that hits
+its iteration limit continues with L-BFGS.  If no feasible design is found,
+phase 1 (``min s`` with every row relaxed by ``s``) gives the least-violating design.
 
 Multipliers: for a row ``q / L <= b`` the optimum's derivative with respect to the
 limit is ``dJ*/dL = -b / L J0 |lambda|`` (``lambda`` of the scaled row).
@@ -211,9 +211,16 @@ class TuningNLP:
         return ConstraintBlock.join(parts)
 
     def _assemble(self):
-        self.block = ConstraintBlock.join([self.formulation.build(self), self.design,
-                                           self._acceleration_block()])
+        main = self.formulation.build(self)
+        self.block = ConstraintBlock.join([main, self.design, self._acceleration_block()])
         self.fg = ca.Function("g", [self.z], [self.block.g])
+        n0, nd = main.lbg.size, self.design.lbg.size
+        self.exact_curvature = None
+        if nd:  # the designer limits are symbolic in z: their curvature is exact and cheap
+            lam = ca.MX.sym("lam", nd)
+            H = ca.hessian(ca.dot(lam, self.design.g), self.z)[0]
+            self.exact_curvature = (list(range(n0, n0 + nd)),
+                                    ca.Function("h_design", [self.z, lam], [H]))
 
     # ---- evaluation helpers -----------------------------------------------------------
     def bound_of(self, row) -> float:
@@ -254,7 +261,7 @@ class TuningNLP:
             opts.update({**lbfgs, "ipopt.max_iter": max(3 * pr.max_iter, 200)})
         elif use_gn:
             hess = GaussNewtonHessian("tune_hess_gn", len(self.names), int(self.block.g.numel()),
-                                      self.gn_terms, self.J0)
+                                      self.gn_terms, self.J0, self.exact_curvature)
             self._keep.append(hess)
             opts.update({"hess_lag": hess, "ipopt.hessian_approximation": "exact"})
         else:

@@ -68,9 +68,12 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
                         f"{sp['contacts']} contacts")
         if predicted and sp["label"] in predicted:
             x, q = predicted[sp["label"]]
-            ax.plot(x, q, "--", color=line.get_color(), label=f"{sp['label']}: predicted")
+            ax.plot(x, np.maximum(q, 1e-300), "--", color=line.get_color(),
+                    label=f"{sp['label']}: spectral prediction (union over magnets)")
     ax.axvline(1.0, color="r", lw=1, label="clearance reached")
     ax.set_yscale("log")
+    n_max = max((len(sp["worst_ratio"]) for sp in mc["speeds"]), default=1)
+    ax.set_ylim(min(0.5 / n_max, 1e-4), 1.5)
     ax.set_xlabel("worst peak gap / clearance over all magnets in one crossing")
     ax.set_ylabel("exceedance probability P(ratio ≥ x)")
     ax.set_title("Monte Carlo verification on unseen track realisations")

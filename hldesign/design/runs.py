@@ -244,11 +244,14 @@ class GaussNewtonHessian(ca.Callback):
     concave power is dropped, so the Hessian stays PSD).
 
     ``terms``: ``[(weight, callback, [(row, filter, a)], power or None)]``.
+    ``exact``: optional ``(rows, Function(z, lam) -> H)`` adding the exact curvature of
+    cheap symbolic constraint rows (the designer limits) with their multipliers.
     """
 
-    def __init__(self, name, nz, ng, terms, scale):
+    def __init__(self, name, nz, ng, terms, scale, exact=None):
         ca.Callback.__init__(self)
         self.nz, self.ng, self.terms, self.scale = nz, ng, terms, float(scale)
+        self.exact = exact
         self._key, self._H = None, None
         self.construct(name, {})
 
@@ -298,4 +301,8 @@ class GaussNewtonHessian(ca.Callback):
 
     def eval(self, arg):
         H = float(arg[2]) * self.hessian(arg[0])
+        if self.exact is not None:
+            rows, fh = self.exact
+            lam = np.asarray(arg[3]).ravel()[rows]
+            H = H + np.asarray(fh(arg[0], lam))
         return [ca.project(ca.DM(H), ca.Sparsity.upper(self.nz))]

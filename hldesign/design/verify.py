@@ -242,3 +242,30 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
         0.9, math.ceil(100 * (problem.margin + excess)) / 100 + 0.02))
     result.verification = out
     return out
+
+
+def spectral_overlay(design: dict, problem, ratios=None) -> dict | None:
+    """Predicted ``P(worst peak / clearance >= x)`` per speed from the spectral method.
+
+    The union bound over the gap channels, ``min(1, sum_ch P(peak_ch >= x L_ch))``, from
+    :func:`hldesign.design.spectral.predicted_exceedance`; ``None`` when that module is
+    not available.  Keys are the labels of :func:`monte_carlo` (``"1000 km/h"``).
+    """
+    try:
+        from hldesign.design.spectral import predicted_exceedance
+    except ImportError:
+        return None
+    from dataclasses import replace
+
+    stat = replace(problem, constraint="sample") if not problem.statistical else problem
+    models = build_models(stat)
+    x = np.linspace(0.2, 1.2, 101) if ratios is None else np.asarray(ratios, dtype=float)
+    out = {}
+    for case in stat.cases():
+        m = models[case.variant]
+        lim, _ = default_channels(m, stat.limits, stat.comfort)
+        p = np.zeros_like(x)
+        for ch, L in lim.items():
+            p = p + np.asarray(predicted_exceedance(m, case, dict(design), ch, x * L))
+        out[f"{case.speed_kmh:g} km/h"] = (x, np.minimum(p, 1.0))
+    return out
