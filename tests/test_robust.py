@@ -126,3 +126,30 @@ def test_robust_optimum_is_where_the_independent_quantile_meets_the_limit():
     assert q_opt >= 0.95 * limit  # and the optimum is on the limit, not far inside
     assert quantile(0.9 * k_opt) > limit  # a softer design would break it
     assert res.limit_multipliers["vertical"] < 0
+
+
+def test_spectral_formulation_rows_are_the_spectral_peaks_over_the_limits():
+    spectral = pytest.importorskip("hldesign.design.spectral")
+    pr = TuningProblem(layout="vertical", guideway="rigid", speeds_kmh=(1000.0,),
+                       constraint="spectral",
+                       variables=[DesignVariable("primary.vertical_stiffness", 3e6, 2e8),
+                                  DesignVariable("secondary.vertical_damping", 8e3, 2e5)])
+    models = build_models(pr)
+    nlp = TuningNLP(pr, models).build()
+    names = nlp.names
+    case = nlp.cases[0]
+    f, chans = spectral.spectral_peak_function(models[0], case, names,
+                                               probability=pr.probability / len(chans_of(nlp)))
+    z = np.array([-1.0, -0.5])
+    p = np.array(list(nlp.values(z).values()))
+    peaks = dict(zip(chans, np.asarray(f(p)).ravel()))
+    g = nlp.block_values(z)
+    rows = [(r, v) for r, v in zip(nlp.block.rows, g) if r["kind"] == "spectral"]
+    assert rows
+    for r, v in rows:
+        assert v * r["limit"] == pytest.approx(peaks[r["channel"]], rel=1e-9)
+
+
+def chans_of(nlp):
+    lim, _ = nlp._channels(nlp.models[0])
+    return list(lim)
