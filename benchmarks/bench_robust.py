@@ -77,6 +77,24 @@ def spectral_cost(pr):
     return {"build_s": build, "evaluation_s": ev, "simulation_s": time.perf_counter() - t}
 
 
+def released_nominal():
+    """The first release's default: two seeds, every sample, old bounds, no designer limits."""
+    from hldesign.design import DesignVariable, TuningProblem
+    from hldesign.design.cases import build_models
+
+    old = {"primary.vertical_stiffness": (0.05, 4.0), "primary.vertical_damping": (0.05, 5.0),
+           "primary.lateral_stiffness": (0.05, 4.0), "primary.lateral_damping": (0.05, 5.0),
+           "secondary.vertical_stiffness": (0.5, 2.0), "secondary.vertical_damping": (0.2, 5.0),
+           "secondary.lateral_stiffness": (0.5, 2.0), "secondary.lateral_damping": (0.2, 5.0)}
+    pr = TuningProblem(constraint="path", design_limits=False)
+    m = build_models(pr)[0]
+    pr.variables = []
+    for n, (lo, hi) in old.items():
+        v = float(m.parameter_values[m.parameter_index(n)])
+        pr.variables.append(DesignVariable(n, lo * v, hi * v, v))
+    return pr
+
+
 def main():
     from hldesign.design import TuningProblem
     from hldesign.execution import make_executor
@@ -93,6 +111,7 @@ def main():
         problems = [("robust (sample, default)", robust)]
         if not args.skip_nominal:
             problems.append(("nominal (path, seeds 0 1)", TuningProblem(constraint="path")))
+            problems.append(("nominal as released", released_nominal()))
         for label, pr in problems:
             res, wall = tuned(pr, ex, label)
             out[label] = {"wall_s": wall, "feasible": res.feasible, "status": res.status,
