@@ -69,8 +69,8 @@ def register(subparsers):
     p.add_argument("--max-iter", type=int, default=60,
                    help="IPOPT iterations per round (default: 60)")
     p.add_argument("--max-rounds", type=int, default=8, help="IPOPT rounds at most (default: 8)")
-    p.add_argument("--max-seconds", type=float, default=600.0,
-                   help="no new IPOPT round after this many seconds (default: 600)")
+    p.add_argument("--max-seconds", type=float, default=300.0,
+                   help="no new IPOPT round after this many seconds (default: 300)")
     p.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
                    help="where the crossings run (default: processes)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")

@@ -329,7 +329,7 @@ class TuningProblem:
     hessian: str = "gauss-newton"
     screen_fraction: float = 0.25
     max_rounds: int = 8
-    max_seconds: float = 600.0
+    max_seconds: float = 300.0
     feasibility_tol: float = 1e-6
     phase1_tol: float = 1e-7
     multiplier_tol: float = 1e-9

@@ -92,7 +92,7 @@ def _solve(nlp: TuningNLP) -> dict:
     """IPOPT rounds with constraint generation; the state of the last round."""
     pr = nlp.problem
     t1 = time.perf_counter()
-    z, lam_x0, last = nlp.z_start, None, None
+    z, lam_x0, last, prev_viol = nlp.z_start, None, None, np.inf
     state = {"status": "not run", "success": False, "lam_g": np.zeros(nlp.block.lbg.size),
              "lam_x": np.zeros(len(nlp.names)), "infeasible_subset": False, "phase1": None}
     for rnd in range(pr.max_rounds):
@@ -112,6 +112,11 @@ def _solve(nlp: TuningNLP) -> dict:
             nlp.gn_failed = True  # curved active constraints: the GN model lacks them
             nlp.say("  (iteration limit with the Gauss-Newton Hessian: continuing with L-BFGS)")
         feasible = last["worst_violation"] <= pr.feasibility_tol
+        if not feasible and not nlp.formulation.generates_rows \
+                and last["worst_violation"] > 0.9 * prev_viol:
+            nlp.say("  (no progress towards feasibility in this round: stopping the rounds)")
+            break
+        prev_viol = last["worst_violation"]
         changed = nlp.formulation.refine(nlp, z) if not (feasible and last["success"]) else False
         if feasible and last["success"]:
             break
