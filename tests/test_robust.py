@@ -153,3 +153,25 @@ def test_spectral_formulation_rows_are_the_spectral_peaks_over_the_limits():
 def chans_of(nlp):
     lim, _ = nlp._channels(nlp.models[0])
     return list(lim)
+
+
+def test_a_result_that_cannot_be_written_is_saved_elsewhere_and_said(tmp_path):
+    from hldesign.design import save_result
+    from hldesign.errors import OutputExistsError
+
+    m = quarter_car()
+    var = [DesignVariable("secondary.vertical_damping", 200.0, 2e4)]
+    pr = TuningProblem(variables=var, speeds_kmh=(SPEED_KMH,), seeds=(3,), dt=DT,
+                       distance=DIST, limits={"gap_vertical_front": 1.0},
+                       comfort={"acc_carbody_vertical": "Wk"}, constraint="path")
+    res = tune(pr, model=m)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with pytest.raises(OutputExistsError) as err:
+        save_result(res, blocker / "out", figures=False)
+    rescue = str(err.value).split("saved in ")[1].strip().rstrip("/")
+    import json
+    from pathlib import Path
+
+    saved = json.loads((Path(rescue) / "tuning_result.json").read_text())
+    assert saved["optimum"] == pytest.approx(res.optimum)
