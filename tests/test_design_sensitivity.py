@@ -28,7 +28,7 @@ def test_trajectory_sensitivities_match_central_differences(model):
         h = 1e-5
         res = []
         for sgn in (1, -1):
-            r = simulate(model, v, irr, dt=dt, distance=dist,
+            r = simulate(model, v, irr, dt=dt, distance=dist, fade_in=0.0,
                          parameters={name: p[i] * np.exp(sgn * h)})
             res.append(np.vstack([r[n] for n in outs]))
         fd = (res[0] - res[1]) / (2 * h)  # d y / d ln p
@@ -37,7 +37,7 @@ def test_trajectory_sensitivities_match_central_differences(model):
                            1e-6 * np.max(np.abs(Y), axis=1, keepdims=True))
         assert np.max(np.abs(dY[:, :, j] - fd) / scale) < 1e-4, name
     # the outputs themselves are those of the independent simulation
-    r = simulate(model, v, irr, dt=dt, distance=dist)
+    r = simulate(model, v, irr, dt=dt, distance=dist, fade_in=0.0)  # same unfaded track
     np.testing.assert_allclose(Y[0], r[outs[0]], atol=1e-12)
 
 

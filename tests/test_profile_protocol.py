@@ -191,3 +191,24 @@ def test_make_irregularity_lives_in_the_irregularity_layer():
 
     assert clearance.make_irregularity is irr_pkg.make_irregularity
     assert make_irregularity("none").is_zero
+
+
+def test_simulate_does_not_fade_an_already_faded_track_again():
+    """A track faded by the caller (TrackIrregularity.faded) runs as given: the
+    default fade is not applied on top (that would square the ramp)."""
+    from hldesign.model import build_capsule_model
+    from hldesign.simulation import simulate
+    from hldesign.simulation.simulate import default_run, fade_start
+
+    model = build_capsule_model("krri2021_full", layout="vertical", guideway="rigid")
+    track = TrackIrregularity.from_psd("low", seed=4)
+    faded = track.faded(fade_start(model, default_run(model)[0]), 50.0)
+    assert faded.is_faded and not track.is_faded
+    speed, dist = 100.0, 150.0
+    by_default = simulate(model, speed, faded, distance=dist)
+    explicit = simulate(model, speed, faded, distance=dist, fade_in=0.0)
+    own_fade = simulate(model, speed, track, distance=dist)  # simulate's own 50 m fade
+    name = model.output_names[0]
+    np.testing.assert_array_equal(by_default[name], explicit[name])
+    np.testing.assert_allclose(by_default[name], own_fade[name], rtol=0, atol=1e-12)
+    assert by_default.metadata["fade_in_m"] == 0.0 and own_fade.metadata["fade_in_m"] == 50.0

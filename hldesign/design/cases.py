@@ -2,8 +2,9 @@
 
 * :func:`build_models` - one model per guideway / parameter variant;
 * :func:`fade_in` - the ONE place where a run's irregularity is faded in (so the
-  run, which starts in equilibrium on a perfect track, has no start jolt); swap its
-  body for ``hldesign.irregularity``'s own fade when that exists;
+  run, which starts in equilibrium on a perfect track, has no start jolt), with the
+  irregularity layer's :meth:`~hldesign.irregularity.TrackIrregularity.faded`; runs
+  of a faded track pass ``fade_in=0`` to :func:`~hldesign.simulation.simulate`;
 * :func:`case_irregularity` - the band-limited, faded track of a realisation case;
 * :func:`realisation_seeds` - the seeds sample-based methods draw for a statistical
   case, from disjoint streams for tuning and verification.
@@ -11,11 +12,9 @@
 
 from __future__ import annotations
 
-import numpy as np
+from hldesign.irregularity import TrackIrregularity
 
-from hldesign.irregularity import ScaledProfile, TrackIrregularity
-
-__all__ = ["build_models", "fade_in", "fade_start", "FadedIrregularity", "case_irregularity",
+__all__ = ["build_models", "fade_in", "fade_start", "case_irregularity",
            "realisation_seeds", "realisation_irregularity", "TUNING_STREAM", "VERIFY_STREAM"]
 
 #: Seed streams: tuning realisations and verification realisations never share a seed
@@ -43,80 +42,17 @@ def build_models(problem, model=None):
     return out
 
 
-class _FadedProfile(ScaledProfile):
-    """A profile faded in smoothly: ``w(x) z(x)``, ``w`` a half-cosine ramp from 0 to 1.
-
-    A :class:`~hldesign.irregularity.ScaledProfile` (factor 1) so the simulation treats a
-    faded sum of sinusoids as smooth (cubic-spline sampling, not 1 cm piecewise-linear);
-    ``w`` is C1, so the spline represents the product well.  The derivative is exact.
-    """
-
-    def __init__(self, profile, x_start, length):
-        super().__init__(profile, 1.0)
-        self.profile, self.x_start, self.length = profile, float(x_start), float(length)
-
-    def __getattr__(self, name):  # wavenumbers etc. of the wrapped profile
-        if name in ("profile", "base"):
-            raise AttributeError(name)
-        return getattr(self.profile, name)
-
-    def _ramp(self, x):
-        s = np.clip((np.asarray(x, dtype=float) - self.x_start) / self.length, 0.0, 1.0)
-        inside = (s > 0) & (s < 1)
-        return 0.5 * (1.0 - np.cos(np.pi * s)), np.where(
-            inside, 0.5 * np.pi / self.length * np.sin(np.pi * s), 0.0)
-
-    def __call__(self, x):
-        return self._ramp(x)[0] * self.profile(x)
-
-    def derivative(self, x):
-        w, dw = self._ramp(x)
-        return dw * self.profile(x) + w * self.profile.derivative(x)
-
-    def scaled(self, factor):
-        return _FadedProfile(self.profile.scaled(factor), self.x_start, self.length)
-
-    def to_dict(self):
-        return {"type": "faded", "x_start_m": self.x_start, "length_m": self.length,
-                "base": self.profile.to_dict()}
-
-    def __repr__(self):
-        return f"_FadedProfile({self.profile!r}, {self.x_start!r}, {self.length!r})"
-
-
-class FadedIrregularity:
-    """Track irregularity faded in over ``length`` [m] from ``x_start`` [m].
-
-    The runs start in static equilibrium on a perfect track; a profile that is
-    not zero under the magnets at ``t = 0`` would give a step in the gap that no
-    suspension can avoid.  Fading the profile in over ``length`` metres from
-    ``x_start`` (a half-cosine ramp; :func:`fade_start` puts ``x_start`` ahead of
-    every magnet, so the profile is zero under all of them at the start) removes
-    that artificial transient.
-    """
-
-    def __init__(self, irregularity, x_start, length=50.0):
-        self.base = irregularity
-        self.x_start, self.length = float(x_start), float(length)
-        self.vertical = _FadedProfile(irregularity.vertical, x_start, length)
-        self.lateral = _FadedProfile(irregularity.lateral, x_start, length)
-
-    def to_dict(self):
-        return {"faded_in": {"x_start_m": self.x_start, "length_m": self.length},
-                "base": self.base.to_dict()}
-
-
 def fade_start(model) -> float:
     """Track position [m] 1 m ahead of the frontmost magnet's leading edge at the run start.
 
     Every magnet is behind this point at ``t = 0``, so a profile faded in from here is
-    exactly zero under all of them when the run starts in equilibrium.
+    exactly zero under all of them when the run starts in equilibrium (the same point
+    as :func:`hldesign.simulation.simulate.fade_start` for the default run).
     """
     from hldesign.simulation.simulate import default_run
+    from hldesign.simulation.simulate import fade_start as run_fade_start
 
-    start, _ = default_run(model)
-    front = max((c.offset + 0.5 * c.length for c in model.magnets), default=0.0)
-    return start + front + 1.0
+    return run_fade_start(model, default_run(model)[0])
 
 
 def fade_in(irregularity, model, length: float):
@@ -126,7 +62,7 @@ def fade_in(irregularity, model, length: float):
     """
     if irregularity is None or length <= 0:
         return irregularity
-    return FadedIrregularity(irregularity, fade_start(model), length)
+    return irregularity.faded(fade_start(model), length)
 
 
 def case_irregularity(problem, case, dt=None, wavelength_min=None, model=None):

@@ -24,7 +24,6 @@ import time
 import numpy as np
 
 from hldesign.design.cases import (
-    FadedIrregularity,
     build_models,
     case_irregularity,
     fade_in,
@@ -37,7 +36,7 @@ from hldesign.design.result import TuningResult, build_result, save_result
 from hldesign.interrupts import check_interrupt
 
 __all__ = ["TuningResult", "tune", "default_channels", "comfort_weightings", "objective_label",
-           "build_models", "case_irregularity", "fade_in", "fade_start", "FadedIrregularity",
+           "build_models", "case_irregularity", "fade_in", "fade_start",
            "save_result", "verify"]
 
 

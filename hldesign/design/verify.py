@@ -50,7 +50,8 @@ def _mc_task(task):
     irr = fade_in(irr, model, problem.fade_length)
     lim, com = default_channels(model, problem.limits, problem.comfort)
     kw = {} if problem.distance is None else {"distance": problem.distance}
-    r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, **kw)
+    r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, fade_in=0.0,
+                 **kw)
     return {"peaks": {n: float(np.max(np.abs(r[n]))) for n in lim},
             "comfort": _comfort(r, com, dt, problem.lateral_factor)}
 
@@ -148,7 +149,7 @@ def _margins(problem, m, v, irr, design, label, seed, dt=None, kind="", say=None
 
     lim, _ = default_channels(m, problem.limits, problem.comfort)
     kw = {} if problem.distance is None else {"distance": problem.distance}
-    r = simulate(m, v / 3.6, irr, parameters=design, dt=dt, **kw)
+    r = simulate(m, v / 3.6, irr, parameters=design, dt=dt, fade_in=0.0, **kw)
     eff = {n: (1 - problem.margin) * L for n, L in lim.items()}
     rep = check_clearance(r.t, {n: r[n] for n in lim}, eff)
     worst = min(((eff[n] - float(np.max(np.abs(r[n])))) / lim[n], n) for n in lim)
@@ -174,9 +175,10 @@ def _cvodes(problem, models, design, distance, say):
                        statistical=False)
     irr = case_irregularity(problem, case, model=m)
     lim, _ = default_channels(m, problem.limits, problem.comfort)
-    ra = simulate(m, case.speed_kmh / 3.6, irr, parameters=design, distance=distance)
+    ra = simulate(m, case.speed_kmh / 3.6, irr, parameters=design, distance=distance,
+                  fade_in=0.0)
     rc = simulate(m, case.speed_kmh / 3.6, irr, parameters=design, distance=distance,
-                  dt=ra.metadata["dt_s"], integrator="cvodes")
+                  fade_in=0.0, dt=ra.metadata["dt_s"], integrator="cvodes")
     diff = max(float(np.max(np.abs(ra[n] - rc[n]))) for n in lim)
     say(f"verify CVODES vs RK4 {case.label} ({distance:g} m): max gap difference "
         f"{1e3 * diff:.2e} mm")

@@ -112,6 +112,12 @@ class TrackIrregularity:
         return self.vertical.is_zero and self.lateral.is_zero
 
     @property
+    def is_faded(self) -> bool:
+        """Whether both profiles are already faded in (made by :meth:`faded`)."""
+        return all(isinstance(p, FadedProfile) or p.is_zero
+                   for p in (self.vertical, self.lateral)) and not self.is_zero
+
+    @property
     def shortest_wavelength(self) -> float | None:
         """Shortest wavelength [m] of the non-zero profiles (``None`` if none has one)."""
         lams = [p.shortest_wavelength for p in (self.vertical, self.lateral)

@@ -196,7 +196,8 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
     start_position : float
         Car-body centre at ``t = 0`` [m].
     fade_in : float, optional
-        Fade length [m]; default :data:`DEFAULT_FADE_IN` without ``x0``, 0 with it.
+        Fade length [m]; default :data:`DEFAULT_FADE_IN` without ``x0``, 0 with it or
+        when the track is already faded (:attr:`TrackIrregularity.is_faded`).
     x0 : array_like, optional
         The run's initial state, if the caller gives one.
 
@@ -206,8 +207,9 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
     """
     from hldesign.irregularity import TrackIrregularity
 
-    if fade_in is None:
-        fade_in = DEFAULT_FADE_IN if x0 is None else 0.0
+    if fade_in is None:  # default: fade a raw track in, unless the caller gave x0 or faded it
+        already = getattr(irregularity, "is_faded", False)
+        fade_in = DEFAULT_FADE_IN if (x0 is None and not already) else 0.0
     if not (isinstance(fade_in, numbers.Real) and math.isfinite(fade_in) and fade_in >= 0):
         raise ParameterError(f"fade_in = {fade_in!r} m must be a number >= 0 (0 disables it)")
     if (fade_in == 0 or not isinstance(irregularity, TrackIrregularity)
@@ -473,7 +475,8 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
         Fade-in length [m] of a TrackIrregularity (half-cosine ramp from 1 m ahead
         of the frontmost magnet, :func:`fade_start`), so the run starts without
         the jolt of the ideal-track equilibrium on an irregular track.  Default
-        :data:`DEFAULT_FADE_IN` (50 m) without ``x0``, 0 with ``x0``; 0 disables it.
+        :data:`DEFAULT_FADE_IN` (50 m) without ``x0``, 0 with ``x0`` or on a track
+        that is already faded (``TrackIrregularity.faded``); 0 disables it.
     record : {"full", "peaks"}
         Every channel's history, or (``"peaks"``: chunks of ``chunk_steps``) only
         ``result.statistics`` per channel, span peaks and the car-body
