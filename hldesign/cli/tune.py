@@ -23,7 +23,11 @@ from hldesign.design.problem import CONSTRAINTS
 
 def register(subparsers):
     p = subparsers.add_parser("tune", help="optimal suspension design against the clearance limits")
-    p.add_argument("output", help="output directory (JSON, tuned parameter set, figures)")
+    p.add_argument("output", nargs="?", default=None, metavar="OUTPUT",
+                   help="output directory (JSON, tuned parameter set, figures); "
+                        "same as --output-dir")
+    p.add_argument("--output-dir", default=None, metavar="DIR",
+                   help="output directory (the same as the positional OUTPUT)")
     p.add_argument("--parameters", default="kisilowski2020", metavar="NAME|FILE.toml",
                    help="built-in parameter set or TOML file (default: kisilowski2020)")
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
@@ -116,6 +120,12 @@ def _check(args):
         from hldesign.resources import set_memory_limit
 
         set_memory_limit(args.memory_limit)
+    if args.output and args.output_dir and args.output != args.output_dir:
+        raise HLDesignError(f"two output directories: {args.output!r} and --output-dir "
+                            f"{args.output_dir!r}; give one")
+    args.output = args.output or args.output_dir
+    if not args.output:
+        raise HLDesignError("no output directory: give OUTPUT or --output-dir DIR")
     return check_writable(args.output, force=args.force)
 
 
