@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from hldesign.design.callbacks import DenseCallback
 from hldesign.design.sensitivity import SensitivityRun
 from hldesign.interrupts import check_interrupt
 
@@ -162,70 +163,24 @@ class RunSet:
         return self._val
 
 
-class TrajectoryCallback(ca.Callback):
+class TrajectoryCallback(DenseCallback):
     """``z -> Y`` of run ``index`` of a :class:`RunSet`, with its exact Jacobian."""
 
     def __init__(self, name, runs: RunSet, index: int):
-        ca.Callback.__init__(self)
-        self.runs, self.index = runs, int(index)
         spec = runs.specs[index]
         self.ny = len(runs.outputs[spec.variant])
         self.M = runs.n_steps[index] + 1
-        self.nz = len(runs.names)
-        self._jac_cb = None
+        super().__init__(len(runs.names), self.ny, self.M)
+        self.runs, self.index = runs, int(index)
         self.construct(name, {})
 
-    def evaluate(self, z):
+    def value_and_jacobian(self, z):
         Y, J, _ = self.runs.evaluate(z)[self.index]
         if Y is None:
             raise RuntimeError(f"run {self.index}: trajectory not kept (reduced in the worker)")
         return Y, J
 
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nz, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.ny, self.M)
-
-    def eval(self, arg):
-        return [self.evaluate(arg[0])[0]]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac_cb = _JacobianCallback(name, self, opts)
-        return self._jac_cb
-
-
-class _JacobianCallback(ca.Callback):
-    def __init__(self, name, parent, opts):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        p = self.parent
-        return ca.Sparsity.dense(p.nz, 1) if i == 0 else ca.Sparsity.dense(p.ny, p.M)
-
-    def get_sparsity_out(self, i):
-        p = self.parent
-        return ca.Sparsity.dense(p.ny * p.M, p.nz)
-
-    def eval(self, arg):
-        return [self.parent.evaluate(arg[0])[1]]
+    evaluate = value_and_jacobian
 
 
 class GaussNewtonHessian(ca.Callback):

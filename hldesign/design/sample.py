@@ -40,9 +40,9 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 
+from hldesign.design.callbacks import DenseCallback
 from hldesign.design.cases import realisation_seeds
 from hldesign.design.formulation import (
     ConstraintBlock,
@@ -285,7 +285,7 @@ def _run_peak(Y, dY, channels, rho, eps):
     return ks, (w / w.sum()) @ de
 
 
-class SampleQuantiles(ca.Callback):
+class SampleQuantiles(DenseCallback):
     """``z -> q``: per (case, group) ``mean + k std + offset`` of the runs' KS peaks.
 
     Each run's peaks and their gradients are computed with NumPy where the run ran
@@ -294,12 +294,14 @@ class SampleQuantiles(ca.Callback):
     """
 
     def __init__(self, name, runs, specs, k):
-        ca.Callback.__init__(self)
+        super().__init__(len(runs.names), len(specs))
         self.runs, self.specs, self.k = runs, specs, float(k)
-        self.nz, self.ng = len(runs.names), len(specs)
+        self.ng = len(specs)
         self._key, self._val = None, None
-        self._jac = None
         self.construct(name, {})
+
+    def value_and_jacobian(self, z):
+        return self._compute(z)[:2]
 
     def _compute(self, z):
         z = np.asarray(z, dtype=float).ravel()
@@ -330,48 +332,3 @@ class SampleQuantiles(ca.Callback):
     def peaks(self, z) -> list:
         """Per row: the KS peak (fraction of the limit) of every realisation."""
         return self._compute(z)[2]
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nz, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.ng, 1)
-
-    def eval(self, arg):
-        return [self._compute(arg[0])[0]]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _QuantileJacobian(name, self, opts)
-        return self._jac
-
-
-class _QuantileJacobian(ca.Callback):
-    def __init__(self, name, parent, opts):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        p = self.parent
-        return ca.Sparsity.dense(p.nz, 1) if i == 0 else ca.Sparsity.dense(p.ng, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.parent.ng, self.parent.nz)
-
-    def eval(self, arg):
-        return [self.parent._compute(arg[0])[1]]
