@@ -1,4 +1,5 @@
-"""Bad-input corpus of issue 13 for ``simulate``, ``study`` and ``linear``.
+"""Bad-input corpus of issue 13 for every command (simulate, study, linear, tune, rig,
+identify, sweep).
 
 Runs every case as its own ``python -m hldesign`` process (address space capped
 with RLIMIT_AS at 6 GiB, ``HLDESIGN_MEMORY_LIMIT`` 3G unless set, wall time capped)
@@ -32,6 +33,8 @@ import time
 from pathlib import Path
 
 PY = sys.executable
+#: A rig log the tests vendor (tests/data): the identify and rig cases read it.
+LOG = Path(__file__).resolve().parents[1] / "tests" / "data" / "rig-logs" / "example_vertical_1.csv"
 MEM_CAP = 6 * 1024**3  # address space of each case [bytes]
 
 
@@ -59,6 +62,10 @@ def cases(tmp: Path) -> list[dict]:
     newline.write_text(ParameterSet(name="nl", values=ps.values, assumptions=ps.assumptions,
                                     meta=dict(ps.meta) | {"notes": 'two\nlines "quoted"'},
                                     source="x").to_toml())
+    bomlog = tmp / "bom.csv"
+    bomlog.write_bytes(b"\xef\xbb\xbf" + LOG.read_bytes())
+    badlog = tmp / "bad.csv"
+    badlog.write_text("# format: hldesign-rig-log 1\n# direction: sideways\nt,zg1\n0,0\n")
     sim = ["simulate", "--set", "guideway.span_count=3"]
     stu = ["study", "clearance", "--set", "guideway.span_count=3", "--no-figures", "--quiet"]
     R, OK, V = {2}, {0}, {0, 1}
@@ -142,6 +149,63 @@ def cases(tmp: Path) -> list[dict]:
                                                          "--no-fail-on-contact"],
              want=OK, output=tmp / "st" / "summary.json"),
         dict(name="python -m hldesign --version", argv=["--version"], want=OK),
+        # --- tune -----------------------------------------------------------------------
+        dict(name="tune --dt 1e-9", argv=["tune", "--dt", "1e-9", "--output-dir",
+                                           str(tmp / "t1")], want=R),
+        dict(name="tune --distance 1e6", argv=["tune", "--distance", "1e6", "--output-dir",
+                                                str(tmp / "t2")], want=R),
+        dict(name="tune into an uncreatable dir",
+             argv=["tune", "--output-dir", str(blocker / "sub")], want=R),
+        dict(name="tune --vertical-limit -1", argv=["tune", "--vertical-limit", "-1",
+                                                     "--output-dir", str(tmp / "t3")], want=R),
+        dict(name="tune --variables nosuch", argv=["tune", "--variables", "nosuch.key",
+                                                    "--output-dir", str(tmp / "t4")], want=R),
+        dict(name="tune without an output directory", argv=["tune"], want=R),
+        # --- rig --------------------------------------------------------------------------
+        dict(name="rig scale --factor 1e300", argv=["rig", "scale", "--factor", "1e300",
+                                                    "--out", str(tmp / "s.toml")], want=R),
+        dict(name="rig scale --factor 0", argv=["rig", "scale", "--factor", "0",
+                                                "--out", str(tmp / "s0.toml")], want=R),
+        dict(name="rig scale onto its input file",
+             argv=["rig", "scale", "--parameters", str(bom), "--out", str(bom)], want=R),
+        dict(name="rig simulate --irregularity-gain 1e6",
+             argv=["rig", "simulate", "--irregularity-gain", "1e6", "--duration", "2",
+                   "--out", str(tmp / "g.csv")], want=R),
+        dict(name="rig simulate --duration 1e9",
+             argv=["rig", "simulate", "--duration", "1e9", "--out", str(tmp / "d.csv")],
+             want=R),
+        dict(name="rig simulate writes a log its own check accepts",
+             argv=["rig", "simulate", "--duration", "3", "--out", str(tmp / "ok.csv")],
+             want=OK, output=tmp / "ok.csv"),
+        dict(name="rig check --carbody-mass 0",
+             argv=["rig", "check", str(LOG), "--carbody-mass", "0"], want=R),
+        dict(name="rig check missing log", argv=["rig", "check", str(tmp / "none.csv")],
+             want=R),
+        # --- identify ---------------------------------------------------------------------
+        dict(name="identify a UTF-8 BOM log", argv=["identify", str(bomlog), "--no-split-half"],
+             want=V),
+        dict(name="identify --json DIR", argv=["identify", str(LOG), "--json", str(tmp)],
+             want=R),
+        dict(name="identify --plots onto an existing file",
+             argv=["identify", str(LOG), "--plots", str(blocker)], want=R),
+        dict(name="identify malformed log", argv=["identify", str(badlog)], want=R),
+        dict(name="identify --free nosuch", argv=["identify", str(LOG), "--free", "nosuch"],
+             want=R),
+        dict(name="identify --max-iter 0", argv=["identify", str(LOG), "--max-iter", "0"],
+             want=R),
+        dict(name="identify writes its JSON",
+             argv=["identify", str(LOG), "--no-split-half", "--json", str(tmp / "id.json")],
+             want=V, output=tmp / "id.json"),
+        # --- sweep ------------------------------------------------------------------------
+        dict(name="sweep bad sweep file", argv=["sweep", str(badtoml)], want=R),
+        dict(name="sweep unknown track",
+             argv=["sweep", "--speeds", "1000", "--tracks", "fra-9", "--dry-run"], want=R),
+        dict(name="sweep unreachable scheduler",
+             argv=["sweep", "--speeds", "1000", "--realisations", "1", "--scheduler",
+                   "tcp://127.0.0.1:9", "--store", str(tmp / "sw.zarr"), "--quiet"], want=R),
+        dict(name="sweep --realisations 1e9 (budget)",
+             argv=["sweep", "--speeds", "1000", "--realisations", "1000000000", "--dry-run"],
+             want=R),
         # --- the memory budget is applied (needs simulate()'s own check, `simcore`) ---
         dict(name="study --memory-limit 1M", argv=["--memory-limit", "1M"] + stu
              + ["--output-dir", str(tmp / "m")], want=R, needs="simcore budget check"),

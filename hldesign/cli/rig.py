@@ -63,6 +63,7 @@ def _scale(args) -> int:
 
 
 def _simulate(args) -> int:
+    from hldesign.resources import check_memory
     from hldesign.rig.from_set import rig_parameters_from_set
     from hldesign.rig.hil import synthetic_log
     from hldesign.rig.logs import check_magnitudes, write_rig_log
@@ -75,8 +76,12 @@ def _simulate(args) -> int:
                              f"{MAX_IRREGULARITY_GAIN:g} (the rig's platform stroke is +-5 mm)")
     params = rig_parameters_from_set(args.parameters, args.direction,
                                      **parse_assignments(args.set, "--set"))
-    if not args.duration > 0:
-        raise ParameterError(f"--duration {args.duration!r} must be > 0 s")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration {args.duration!r} must be a finite number > 0 s")
+    n_samples = args.duration / params.controller_period
+    # ~40 float64 per controller sample: irregularities, plant history, channels, noise
+    check_memory(40 * 8 * n_samples, f"a {args.duration:g} s rig run "
+                 f"({n_samples:.3g} controller samples)", "use a shorter --duration")
     log = synthetic_log(params, args.direction, duration=args.duration, seed=args.seed,
                         irregularity_gain=args.irregularity_gain, delayed=args.delayed,
                         note=f"hldesign rig simulate, seed {args.seed}, params "

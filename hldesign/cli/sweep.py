@@ -198,10 +198,11 @@ def run(args) -> int:
         refuse_existing_file(args.netcdf, args.force)
     plan = plan_sweep(definition)
     d = plan.definition
-    print(f"sweep '{d.name}': {d.n_tasks} crossings ({' x '.join(map(str, d.shape))} speed x "
-          f"track x {d.vary_dim} x realisation); store ~{format_bytes(plan.store_bytes)}; "
-          f"up to {plan.steps} steps, ~{format_bytes(plan.task_bytes)} per crossing",
-          file=sys.stderr)
+    if args.dry_run or not args.quiet:
+        print(f"sweep '{d.name}': {d.n_tasks} crossings ({' x '.join(map(str, d.shape))} "
+              f"speed x track x {d.vary_dim} x realisation); store "
+              f"~{format_bytes(plan.store_bytes)}; up to {plan.steps} steps, "
+              f"~{format_bytes(plan.task_bytes)} per crossing", file=sys.stderr)
     if args.dry_run:
         return 0
     store = args.store
