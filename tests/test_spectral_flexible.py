@@ -102,7 +102,8 @@ def test_refresh_span_passing_moves_the_linearisation_point(flexible):
 
 
 def test_guideway_coupling_limits():
-    """The spans' receptance in the loop: a 1e4 x stiffer guideway gives the rigid result;
+    """The spans' receptance in the loop: a 1e4 x stiffer guideway (E and I both 100 x,
+    each within the parameter set's physical bounds) gives the rigid result;
     coupling=False is exactly the rigid-guideway model; the real spans make the rear gaps
     (span excited by the front magnets) rougher than the front ones."""
     from hldesign.design.spectral import spectral_moments_function
@@ -111,7 +112,8 @@ def test_guideway_coupling_limits():
     case = SpectralCase(1000.0)
     names = ["primary.vertical_damping"]
     ps = load_parameter_set("kisilowski2020")
-    stiff = build_capsule_model(ps.updated({"guideway.youngs_modulus": 3.5748e14}),
+    stiff = build_capsule_model(ps.updated({"guideway.youngs_modulus": 100 * 35.748e9,
+                                            "guideway.second_moment_of_area": 100 * 0.543244}),
                                 layout="vertical", guideway="flexible")
     rigid = build_capsule_model(ps, layout="vertical", guideway="rigid")
     real = build_capsule_model(ps, layout="vertical", guideway="flexible")
