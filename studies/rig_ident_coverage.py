@@ -64,7 +64,8 @@ def run_case(case: dict) -> dict:
     t0 = time.perf_counter()
     res = identify([log])
     dt = time.perf_counter() - t0
-    out = {"case": case, "time_s": dt, "adequate": res.adequate, "params": {}}
+    out = {"case": case, "time_s": dt, "adequate": res.adequate, "model": res.model,
+           "params": {}}
     for n in PARAMS:
         tv = getattr(truth, n)
         lo, hi = res.ci95[n]
@@ -92,6 +93,8 @@ def summarise(results: list[dict]) -> str:
                      f"{covf:>10d}/{len(results):<4d}")
     t = np.array([r["time_s"] for r in results])
     ad = sum(bool(r["adequate"]) for r in results)
+    loop = sum(r.get("model") == "loop" for r in results)
+    lines.append(f"model chosen by model='auto': carbody {len(results) - loop}, loop {loop}")
     lines.append(f"flagged adequate: {ad}/{len(results)};  fit time per log: median "
                  f"{np.median(t):.1f} s, max {np.max(t):.1f} s")
     return "\n".join(lines)
@@ -114,7 +117,7 @@ def main(argv=None) -> int:
         p = r["params"]
         print(f"log {r['case']['seed']:3d}: " + "  ".join(
             f"{n.split('_')[0]} {100 * p[n]['rel_error']:+.2f}% z={p[n]['z']:+.1f}"
-            for n in PARAMS) + f"  adequate={r['adequate']}  {r['time_s']:.1f}s",
+            for n in PARAMS) + f"  adequate={r['adequate']}  {r['model']}  {r['time_s']:.1f}s",
             file=sys.stderr)
     print(summarise(results))
     if args.json:

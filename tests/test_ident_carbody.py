@@ -208,7 +208,7 @@ EXAMPLE_TOL = {"vertical": {"c_secondary": 0.01, "k_secondary": 0.02, "loadcell_
 def test_example_logs_with_the_physical_model(name):
     log = read_rig_log(LOGS / f"{name}.csv")
     truth = json.loads((LOGS / "truth.json").read_text())[log.direction]
-    res = identify([log], split_half=False)
+    res = identify([log], split_half=False, model="carbody")
     for n in PARAMS:
         assert res.estimates[n] == pytest.approx(truth[n], rel=EXAMPLE_TOL[log.direction][n])
 

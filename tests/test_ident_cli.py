@@ -29,7 +29,7 @@ def test_existing_plot_file_is_refused_before_the_fit(tmp_path, capsys, monkeypa
 
 def test_bad_max_iter_and_solver_combination(capsys):
     assert main(["identify", LOG, "--max-iter", "0"]) == 2
-    assert main(["identify", LOG, "--solver", "ipopt"]) == 2  # loop-model option
+    assert main(["identify", LOG, "--model", "carbody", "--solver", "ipopt"]) == 2
     err = capsys.readouterr().err
     assert "--max-iter" in err and "--model loop" in err
 
@@ -45,11 +45,13 @@ def test_free_help_lists_the_valid_names(capsys):
 
 def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
     import hldesign.rig.carbody_fit as cf
+    import hldesign.rig.identify as ident
 
     def interrupted():
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cf, "check_interrupt", interrupted)
+    monkeypatch.setattr(cf, "check_interrupt", interrupted)  # car-body fit
+    monkeypatch.setattr(ident, "check_interrupt", interrupted)  # loop stage of --model auto
     out = tmp_path / "fit.json"
     assert main(["identify", LOG, "--json", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err

@@ -31,7 +31,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "identify", help="identify rig parameters from rig logs",
         description="Fit rig parameters to one or more rig logs of one direction. Default "
-        "model 'carbody': the physical car body and secondary, driven by the measured "
+        "model 'auto': the 'loop' fit if it explains every channel to the spec sensor noise "
+        "(a rig of the example generator's exact structure), otherwise 'carbody'. "
+        "Model 'carbody': the physical car body and secondary, driven by the measured "
         "(smoothed) platform motion, so the platform dynamics, delays, controller rate and "
         "fed-back load-cell noise drop out; the fit is tested for adequacy (residual colour, "
         "friction signature, split halves) and robust (Newey-West) intervals are reported. "
@@ -42,8 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--free", default="c_secondary,k_secondary,loadcell_gain", help=_free_help())
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter (SI units); repeatable")
-    p.add_argument("--model", choices=("carbody", "loop"), default="carbody",
-                   help="rig model (default: carbody)")
+    p.add_argument("--model", choices=("auto", "carbody", "loop"), default="auto",
+                   help="rig model (default: auto = loop if it fits to the sensor noise, "
+                   "else carbody)")
     p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default=None,
                    help="least-squares solver of --model loop (default: ipopt)")
     p.add_argument("--max-iter", type=int, default=100,
@@ -108,7 +111,7 @@ def run(args) -> int:
 
     if args.max_iter < 1:
         raise ParameterError(f"--max-iter {args.max_iter}: must be >= 1")
-    if args.solver is not None and args.model != "loop":
+    if args.solver is not None and args.model == "carbody":
         raise ParameterError("--solver applies to --model loop only")
     _check_outputs(args, [Path(p).name for p in args.logs])
     logs = [read_rig_log(p) for p in args.logs]

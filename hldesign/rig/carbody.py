@@ -225,7 +225,7 @@ def _hermite_eval(z0, v0, z1, v1, h, tau):
     d10 = 3 * s**2 - 4 * s + 1
     d01 = (-6 * s**2 + 6 * s) / h
     d11 = 3 * s**2 - 2 * s
-    v = d00 * z0 + d10 * h * v0 + d01 * z1 + d11 * h * v1
+    v = d00 * z0 + d10 * v0 + d01 * z1 + d11 * v1
     return z, v
 
 

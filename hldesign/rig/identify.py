@@ -611,16 +611,29 @@ def _sha256(path) -> str:
 
 
 #: Models accepted by :func:`identify`.
-MODELS = ("carbody", "loop")
+MODELS = ("auto", "carbody", "loop")
+#: ``model="auto"`` reports the loop fit only if every channel's residual r.m.s. over the
+#: spec sensor noise lies in this range (the loop model then explains the log to the noise).
+LOOP_ACCEPT_RATIO = (0.9, 1.05)
 
 
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
              initial=None, sigma: dict | None = None, scale_covariance: bool = True,
              max_iter: int = 100, tol: float = 1e-10, solver: str | None = None,
-             compile: bool | None = None, model: str = "carbody",
+             compile: bool | None = None, model: str = "auto",
              split_half: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
 
+    ``model="auto"`` (default) first fits the loop model (cheap) when the
+    request and the logs allow it; if it explains every channel to the spec
+    sensor noise (residual r.m.s. / noise within :data:`LOOP_ACCEPT_RATIO`)
+    that fit is reported, otherwise the car-body model's.  A log made by a
+    rig with the loop model's exact structure (the example generator: 20 Hz
+    platform, no delays, no fed-back noise, its 0.1 ms semi-implicit Euler
+    plant) is then fitted by the model that generated it; any other rig
+    (other platform, delays, fed-back noise, decimated log, friction) leaves
+    residuals far above the 1 µm platform noise and gets the physical model.
+    ``solver`` then applies to the loop stage only.
     ``model="carbody"`` (default) fits the physical car body + secondary,
     driven by the measured (smoothed) platform motion, and tests the fit's
     adequacy (:func:`hldesign.rig.identify_physical.identify_carbody`; the
@@ -679,6 +692,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     """
     if model not in MODELS:
         raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
+    if model == "auto":
+        return _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter,
+                              tol, solver, compile, split_half)
     if model == "carbody":
         from hldesign.rig.identify_physical import identify_carbody
 
@@ -689,6 +705,40 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
                                 max_iter=max_iter, split_half=split_half)
     return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
                           solver or "ipopt", compile)
+
+
+def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
+                   solver, compile, split_half) -> IdentificationResult:
+    """``model="auto"``: the loop fit if it explains the logs to the noise, else car body."""
+    from hldesign.rig.identify_physical import identify_carbody
+
+    selection: dict = {"loop_residual_ratio": None, "accept_ratio": list(LOOP_ACCEPT_RATIO)}
+    loop = None
+    names = tuple(free)
+    if not any(n in EXTRA_NAMES for n in names) and solver in (None, "ipopt", "gauss-newton"):
+        try:
+            direction, _ = _check_request(logs, free)
+            _check_loop_logs(logs, fixed or RigParameters.design(direction))
+            loop = _identify_loop(logs, free, fixed, initial, sigma, scale_covariance,
+                                  max_iter, tol, solver or "ipopt", compile)
+        except (ParameterError, SolverError, IdentifiabilityError) as exc:
+            selection["loop_refused"] = str(exc)
+            loop = None
+    if loop is not None:
+        ratio = loop.residual_ratio
+        selection["loop_residual_ratio"] = dict(ratio)
+        lo, hi = LOOP_ACCEPT_RATIO
+        if all(lo <= v <= hi for v in ratio.values()):
+            selection["chosen"] = "loop"
+            loop.adequate = True
+            loop.ci95_fisher = dict(loop.ci95)
+            loop.diagnostics = {"model_selection": selection, "warnings": []}
+            return loop
+    res = identify_carbody(logs, free=free, fixed=fixed, initial=initial,
+                           max_iter=max_iter, split_half=split_half)
+    selection["chosen"] = "carbody"
+    res.diagnostics["model_selection"] = selection
+    return res
 
 
 def _check_loop_logs(logs, fixed: RigParameters) -> None:
