@@ -52,8 +52,9 @@ def carbody() -> None:
                        duration=10.0, seed=1)
     log = generate_log(RigTruth(platform=((30.0, 0.6),), force_delay=2e-3), "vertical",
                        duration=10.0, seed=1)  # second call: numba compiled
-    _fit(log, "carbody (default, with split halves)")
-    _fit(log, "carbody, split_half=False", split_half=False)
+    _fit(log, "auto (default: loop stage + carbody, with split halves)")
+    _fit(log, "carbody, with split halves", model="carbody")
+    _fit(log, "carbody, split_half=False", split_half=False, model="carbody")
     print(f"baseline workload: {_baseline():.2f} s")
 
 

@@ -90,5 +90,7 @@ def test_auto_model_takes_the_physical_model_on_an_independent_rig():
     res = identify([generate_log(truth, "vertical", duration=5.0, seed=3)], split_half=False)
     sel = res.diagnostics["model_selection"]
     assert res.model == "carbody" and sel["chosen"] == "carbody"
-    assert max(sel["loop_residual_ratio"].values()) > LOOP_ACCEPT_RATIO[1]
+    # the loop fit either does not converge in its capped iterations or misses the noise
+    assert ("loop_refused" in sel
+            or max(sel["loop_residual_ratio"].values()) > LOOP_ACCEPT_RATIO[1])
     assert res.estimates["k_secondary"] == pytest.approx(truth.k_secondary, rel=0.02)

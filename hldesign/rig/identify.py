@@ -615,6 +615,9 @@ MODELS = ("auto", "carbody", "loop")
 #: ``model="auto"`` reports the loop fit only if every channel's residual r.m.s. over the
 #: spec sensor noise lies in this range (the loop model then explains the log to the noise).
 LOOP_ACCEPT_RATIO = (0.9, 1.05)
+#: Iteration limit of that loop stage: a log of the loop model's structure converges in
+#: 6-8 iterations; one that does not within this limit gets the car-body model.
+AUTO_LOOP_MAX_ITER = 15
 
 
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
@@ -720,7 +723,8 @@ def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter
             direction, _ = _check_request(logs, free)
             _check_loop_logs(logs, fixed or RigParameters.design(direction))
             loop = _identify_loop(logs, free, fixed, initial, sigma, scale_covariance,
-                                  max_iter, tol, solver or "ipopt", compile)
+                                  min(max_iter, AUTO_LOOP_MAX_ITER), tol, solver or "ipopt",
+                                  compile)
         except (ParameterError, SolverError, IdentifiabilityError) as exc:
             selection["loop_refused"] = str(exc)
             loop = None
