@@ -229,8 +229,15 @@ def test_generator_platform_cascade_has_unit_dc_gain_and_the_right_poles():
 def test_secondary_friction_is_flagged(friction):
     """Smooth Coulomb friction (v0 0.1 mm/s) in both units, absent from the default model:
     the fit must not pass as adequate (friction score test, residual colour, or an
-    incredible bounce damping ratio), and the warning names friction."""
+    incredible bounce damping ratio), the warning names friction, and the reported
+    intervals (envelope with a friction-included refit) cover the true c, k, gain."""
     log = generate_log(RigTruth(friction=friction), "vertical", duration=5.0, seed=8)
     res = identify([log], split_half=False)
     assert res.adequate is False
     assert any("friction" in w for w in res.diagnostics["warnings"])
+    # the reported intervals span the friction-included refit too, and cover the truth
+    truth = RigTruth(friction=friction)
+    assert "friction_fit" in res.diagnostics
+    for n in PARAMS:
+        lo, hi = res.ci95[n]
+        assert lo <= getattr(truth, n) <= hi, n

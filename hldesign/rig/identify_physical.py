@@ -41,6 +41,9 @@ SPLIT_LIMIT = 3.5
 ZETA_LIMIT = 1.0
 #: Largest accepted |t| of the friction score test.
 FRICTION_T_LIMIT = 4.0
+#: Start of the friction-included refit of a friction-flagged fit [N] (from 0.1 N the fit
+#: of a 1 N log ran into a degenerate minimum; 0.01 N recovers 0.05 and 0.2 N logs).
+FRICTION_START = 0.01
 #: Car-body band of the colour test [Hz].
 BAND = (0.5, 30.0)
 _Z95 = 1.959964
@@ -107,6 +110,33 @@ def _adequacy(fit, logs, values):
     return per_log, warnings
 
 
+def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
+    """Refit with smooth Coulomb friction free; return the envelope of both fits' intervals.
+
+    Used when the linear fit is flagged with a friction signature: the damping it
+    reports has absorbed the friction, so the reported interval of every parameter is
+    widened to span the friction-included fit's robust interval too (both models are
+    candidates; the data flagged the linear one).  Returns ``(ci_envelope, info)``;
+    ``ci_envelope`` is ``None`` if the friction fit failed (``info`` says why).
+    """
+    from hldesign.errors import HLDesignError
+
+    vals = dict(values, friction_secondary=FRICTION_START)
+    names = tuple(free) + ("friction_secondary",)
+    try:
+        ff = fit_carbody(logs, names, vals, geometry.unit_offset, geometry.carbody_length,
+                         max_iter=max_iter, motion=fit.motion, sensitivity=False)
+    except HLDesignError as exc:
+        return None, {"error": str(exc)}
+    se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)))
+    est = {n: float(v) for n, v in zip(names, ff.estimates, strict=True)}
+    ci = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(names, se, strict=True)}
+    env = {n: (min(ci_r[n][0], ci[n][0]), max(ci_r[n][1], ci[n][1])) for n in free}
+    info = {"estimates": est, "ci95_robust": ci, "status": ff.status,
+            "start_friction_N": FRICTION_START}
+    return env, info
+
+
 def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
     """Fit the first and second halves of every log; compare the estimates."""
     from hldesign.rig.smoother import slice_motion
@@ -152,7 +182,8 @@ def _check(logs, free, fixed):
 
 
 def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=None,
-                     max_iter: int = 50, split_half: bool = True):
+                     max_iter: int = 50, split_half: bool = True,
+                     friction_refit: bool = True):
     """Fit the car-body model, test its adequacy, return an ``IdentificationResult``.
 
     Parameters
@@ -170,6 +201,11 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         Iteration limit of each Levenberg–Marquardt round.
     split_half : bool
         Run the split-half consistency check (doubles the work).
+    friction_refit : bool
+        When the fit is flagged by the residual-colour, friction-score or
+        damping-ratio test (and friction is not free), refit with friction free
+        and report the envelope of both fits' robust intervals
+        (``diagnostics["friction_fit"]``).
 
     Returns
     -------
@@ -237,6 +273,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         warns.append(f"fitted bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g} is not "
                      "credible for a rubber-spring secondary: friction (or another "
                      "nonlinearity) absorbed into c_secondary? try --free friction_secondary")
+    friction_suspect = (not adequate) and "friction_secondary" not in free
     if split_half:
         sh = _split_half(logs, free, values, fixed, max_iter, se_r, fit.motion)
         diag["split_half"] = sh
@@ -248,6 +285,17 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          "run or the model misses a slow effect")
     if fit.status != "Solve_Succeeded":
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
+    if friction_suspect and friction_refit:
+        env, info = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
+        diag["friction_fit"] = info
+        if env is not None:
+            ci_r = env
+            se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
+            fe = info["estimates"]
+            warns.append("reported intervals span the linear fit and a fit with secondary "
+                         f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
+                         f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
+                         "the damping is uncertain by that much")
     diag["warnings"] = warns
     cov = fit.cov_robust
     sd = np.sqrt(np.diag(cov))
