@@ -241,3 +241,13 @@ def test_secondary_friction_is_flagged(friction):
     for n in PARAMS:
         lo, hi = res.ci95[n]
         assert lo <= getattr(truth, n) <= hi, n
+
+
+def test_a_fit_that_hits_max_iter_is_flagged_not_raised_or_passed_off():
+    """Levenberg-Marquardt stopped by --max-iter: the result is reported as inadequate,
+    with a warning naming --max-iter, and the status says it did not converge."""
+    log = read_rig_log(LOGS / "example_vertical_1.csv")
+    res = identify([log], split_half=False, model="carbody", max_iter=1)
+    assert res.adequate is False
+    warns = " ".join(res.diagnostics["warnings"])
+    assert "--max-iter 1" in warns and "not a fit" in warns

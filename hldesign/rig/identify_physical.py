@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hldesign.errors import ParameterError, SolverError
+from hldesign.errors import ParameterError
 from hldesign.rig.adequacy import band_excess, chi_square, whiteness
 from hldesign.rig.carbody_fit import CARBODY_FREE, CHANNELS, fit_carbody
 from hldesign.rig.logs import RigLog
@@ -231,9 +231,6 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         values[n] = float(v)
     fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length,
                       max_iter=max_iter)
-    if fit.status == "Maximum_Iterations_Exceeded":
-        raise SolverError(f"identify: Levenberg-Marquardt reached --max-iter {max_iter} "
-                          f"without converging for free={list(free)}; raise --max-iter")
     if not fit.jacobian_rank_ok:
         from hldesign.rig.identify import IdentifiabilityError
 
@@ -254,6 +251,11 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
             "colour_limit": COLOUR_LIMIT,
             "input_sensitivity": dict(zip(free, map(float, shift), strict=True))}
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
+    if fit.status == "Maximum_Iterations_Exceeded":  # reported, flagged, never passed off as a fit
+        adequate = False
+        warns.append(f"Levenberg-Marquardt reached --max-iter {max_iter} without converging "
+                     f"for free={list(free)}: the estimates are its last iterate, not a fit; "
+                     "raise --max-iter or fix some parameters")
     if fit.friction_score is not None:
         fs = dict(fit.friction_score, limit=FRICTION_T_LIMIT,
                   ok=bool(abs(fit.friction_score["t"]) <= FRICTION_T_LIMIT))
@@ -283,7 +285,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
             warns.append(f"the two halves of the data disagree on {worst} by "
                          f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
                          "run or the model misses a slow effect")
-    if fit.status != "Solve_Succeeded":
+    if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
     if friction_suspect and friction_refit:
         env, info = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
