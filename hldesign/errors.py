@@ -7,6 +7,26 @@ command-line interface turns these into one line on stderr and exit code 2.
 """
 
 
+def plain_value(x) -> str:
+    """A value for an error message: numbers as plain Python reprs (never ``np.float64(0.1)``).
+
+    Parameters
+    ----------
+    x : object
+        The offending value.
+
+    Returns
+    -------
+    str
+    """
+    try:
+        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
+            return repr(x)
+        return repr(float(x))
+    except (TypeError, ValueError):
+        return repr(x)
+
+
 class HLDesignError(Exception):
     """Base class of all errors hldesign raises on purpose."""
 

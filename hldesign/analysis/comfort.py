@@ -74,16 +74,7 @@ from hldesign.analysis.spectra import (
     amplitude_spectrum,
 )
 from hldesign.errors import ParameterError
-
-
-def _plain(x) -> str:
-    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
-    try:
-        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
-            return repr(x)
-        return repr(float(x))
-    except (TypeError, ValueError):
-        return repr(x)
+from hldesign.errors import plain_value as _plain
 
 __all__ = [
     "ISO2631_PARAMETERS",

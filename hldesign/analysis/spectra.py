@@ -23,6 +23,7 @@ import numpy as np
 from scipy import signal as _sig
 
 from hldesign.errors import ParameterError
+from hldesign.errors import plain_value as _plain
 
 __all__ = [
     "SpectralPeak",
@@ -33,16 +34,6 @@ __all__ = [
 
 _WINDOWS = ("hann", "rect")
 _DETRENDS = ("mean", "linear", None)
-
-
-def _plain(x) -> str:
-    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
-    try:
-        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
-            return repr(x)
-        return repr(float(x))
-    except (TypeError, ValueError):
-        return repr(x)
 
 
 # --------------------------------------------------------------------------

@@ -41,17 +41,8 @@ import control
 import numpy as np
 
 from hldesign.errors import HLDesignError, ParameterError
+from hldesign.errors import plain_value as _plain
 from hldesign.simulation.equilibrium import static_equilibrium
-
-
-def _plain(x) -> str:
-    """A value for a message: numbers as plain Python reprs (never ``np.float64(0.1)``)."""
-    try:
-        if isinstance(x, bool) or not hasattr(x, "__float__") or isinstance(x, str):
-            return repr(x)
-        return repr(float(x))
-    except (TypeError, ValueError):
-        return repr(x)
 
 __all__ = [
     "OperatingPoint",

@@ -16,8 +16,6 @@ and its Fisher intervals are then too narrow.  These tests say so:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.stats import chi2 as _chi2
 
@@ -32,21 +30,24 @@ def _acf(x: np.ndarray, lags: int) -> np.ndarray:
     return ac[1:] / ac[0] if ac[0] > 0 else np.zeros(lags)
 
 
+def _segment_spectrum(x: np.ndarray, dt: float, segments: int):
+    """Frequencies [Hz] and Hann-windowed segment-averaged power of ``x`` (mean removed)."""
+    x = np.asarray(x, float) - np.mean(x)
+    seg = max(64, x.size // segments)
+    win = np.hanning(seg)
+    P = np.zeros(seg // 2 + 1)
+    for i in range(max(1, x.size // seg)):
+        P += np.abs(np.fft.rfft(win * x[i * seg:(i + 1) * seg])) ** 2
+    return np.fft.rfftfreq(seg, dt), P
+
+
 def spectral_excess_frequency(x: np.ndarray, dt: float, segments: int = 16) -> float:
     """Frequency [Hz] where the residual's smoothed spectrum most exceeds its median level.
 
     For white residuals this is noise; for a model mismatch it points at the
     band the model gets wrong (e.g. the platform or a delay near 10–40 Hz).
     """
-    x = np.asarray(x, float) - np.mean(x)
-    n = x.size
-    seg = max(64, n // segments)
-    nseg = max(1, n // seg)
-    win = np.hanning(seg)
-    P = np.zeros(seg // 2 + 1)
-    for i in range(nseg):
-        P += np.abs(np.fft.rfft(win * x[i * seg:(i + 1) * seg])) ** 2
-    f = np.fft.rfftfreq(seg, dt)
+    f, P = _segment_spectrum(x, dt, segments)
     ratio = P[1:] / max(np.median(P[1:]), 1e-300)
     return float(f[1 + int(np.argmax(ratio))])
 
@@ -100,8 +101,6 @@ def chi_square(residuals: dict, sigma: dict) -> dict:
     return out
 
 
-_ = math
-
 
 def band_excess(x: np.ndarray, dt: float, band=(0.5, 30.0), floor_from: float = 0.5,
                 segments: int = 16) -> float:
@@ -112,15 +111,7 @@ def band_excess(x: np.ndarray, dt: float, band=(0.5, 30.0), floor_from: float = 
     misses the car-body dynamics (friction, a wrong mass) leaves its error in
     the 0.5–30 Hz band of the car-body modes and gives values well above 1.
     """
-    x = np.asarray(x, float) - np.mean(x)
-    n = x.size
-    seg = max(64, n // segments)
-    nseg = max(1, n // seg)
-    win = np.hanning(seg)
-    P = np.zeros(seg // 2 + 1)
-    for i in range(nseg):
-        P += np.abs(np.fft.rfft(win * x[i * seg:(i + 1) * seg])) ** 2
-    f = np.fft.rfftfreq(seg, dt)
+    f, P = _segment_spectrum(x, dt, segments)
     fny = 0.5 / dt
     hi = f >= floor_from * fny
     sel = (f >= band[0]) & (f <= band[1])
