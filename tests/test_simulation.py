@@ -355,8 +355,9 @@ def test_peaks_record_matches_the_full_record(capsule, tmp_path):
 
 
 def test_peaks_record_keeps_memory_bounded(capsule_rigid):
-    """tracemalloc (numpy reports its buffers to it): the chunked run's peak does not grow
-    with the run length, the full record's does."""
+    """tracemalloc (numpy reports its buffers to it): the chunked run's peak grows with the
+    run length only by the kept comfort histories (and the time axis), the full record's by
+    every channel."""
     import tracemalloc
 
     def peak_bytes(record, distance):
@@ -367,10 +368,16 @@ def test_peaks_record_keeps_memory_bounded(capsule_rigid):
         tracemalloc.stop()
         return peak
 
+    simulate(capsule_rigid, kmh(2000), None, distance=10.0, dt=1e-4)  # build the simulator
     short, long = peak_bytes("peaks", 400.0), peak_bytes("peaks", 1600.0)
-    full_long = peak_bytes("full", 1600.0)
-    assert long < 1.5 * short
-    assert full_long > 4 * long
+    full_short, full_long = peak_bytes("full", 400.0), peak_bytes("full", 1600.0)
+    from hldesign.simulation.simulate import PEAKS_KEEP_PREFIXES
+
+    kept = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in capsule_rigid.output_names)
+    extra_steps = (1600.0 - 400.0) / kmh(2000) / 1e-4
+    assert long - short < 1.2 * 8 * (kept + 1) * extra_steps
+    assert full_long - full_short > 3 * (long - short)
+    assert full_long > 3 * long
 
 
 def test_absurd_speeds_and_budgets_are_refused(capsule_rigid):

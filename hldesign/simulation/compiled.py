@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign.errors import SolverError
+from hldesign.simulation import crossing, fill
 
 __all__ = ["CompileError", "Simulator", "cache_dir", "cache_key", "compile_cached",
            "have_compiler"]
@@ -227,14 +228,22 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
         cg.add(out)
         cg.generate(tmp + os.sep)
         source = Path(tmp, "hlsim.c").read_text()
-    return source + _DRIVER % {
+    sizes = {
         "step": step.name(), "out": out.name(), "nx": nx, "nU": nU, "nd": max(nd, 1),
-        "nu": nu, "ny": max(ny, 1),
+        "nu": nu, "ny": max(ny, 1), "nd_true": nd, "ny_true": ny,
         "step_w": max(step.sz_w(), 1), "step_iw": max(step.sz_iw(), 1),
         "step_arg": step.sz_arg(), "step_res": step.sz_res(),
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
     }
+    source = "#define _GNU_SOURCE\n" + source + _DRIVER % sizes
+    if _fused(nU, nu):  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
+        source += fill.SOURCE + crossing.DRIVER % sizes
+    return source
+
+
+def _fused(nU: int, nu: int) -> bool:
+    return nU == 3 * nu + 1
 
 
 def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
@@ -242,8 +251,9 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
     if cc is None:
         return None, "no C compiler found"
     source = _generate(step, out, nx, nU, nd, nu, ny)
+    symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if _fused(nU, nu) else ())
     try:
-        lib = compile_cached(source, "hlsim", cc, symbols=("hl_run", "hl_outputs"))
+        lib = compile_cached(source, "hlsim", cc, symbols=symbols)
         handle = ctypes.CDLL(str(lib))
     except (OSError, CompileError) as exc:  # unwritable cache, failed build, bad library
         return None, str(exc)
@@ -252,6 +262,11 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
         f = getattr(handle, name)
         f.restype = ctypes.c_int
         f.argtypes = [ptr, ptr, ptr, ctypes.c_longlong, ptr, ptr][:n]
+    if _fused(nU, nu):
+        ll = ctypes.c_longlong
+        handle.hl_cross.restype = ctypes.c_int
+        handle.hl_cross.argtypes = [ctypes.c_void_p, ptr, ptr, ptr, ll, ptr, ll, ptr, ll, ll, ll,
+                                    ctypes.POINTER(ll)]
     return handle, None
 
 
@@ -283,12 +298,14 @@ class Simulator:
         self.nu = outputs.size1_in(1)
         self.ny = outputs.size1_out(0)
         self._lib = None
+        self.has_cross = False  # the fused crossing driver (hldesign.simulation.crossing)
         self.backend = "casadi-vm"
         if compile is None or compile:
             lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"
+                self.has_cross = _fused(self.nU, self.nu)
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
             else:

@@ -23,12 +23,14 @@ import os
 
 import numpy as np
 
-__all__ = ["library", "shape_inputs", "track_inputs", "usable"]
+__all__ = ["SOURCE", "library", "shape_inputs", "track_inputs", "usable"]
 
 log = logging.getLogger(__name__)
 
-_SOURCE = r"""
+SOURCE = r"""
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <math.h>
 typedef long long ll;
 
@@ -140,7 +142,7 @@ def library():
 
         if have_compiler():
             try:
-                lib = ctypes.CDLL(str(compile_cached(_SOURCE, "hlfill")))
+                lib = ctypes.CDLL(str(compile_cached(SOURCE, "hlfill")))
                 for name in ("hl_shapes", "hl_track"):
                     getattr(lib, name).restype = ctypes.c_int
             except (OSError, RuntimeError, AttributeError) as exc:

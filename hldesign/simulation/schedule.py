@@ -26,8 +26,8 @@ from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 
-__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "grid_step", "make_samplers",
-           "shortest_wavelength", "track_range", "window_slack", "window_start"]
+__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "grid_step",
+           "make_samplers", "shortest_wavelength", "track_range", "window_slack", "window_start"]
 
 
 @dataclass(frozen=True)
@@ -306,7 +306,8 @@ def _fill_inputs(model, X, n0, speed, samplers, out):
     _fill_track(model, X, speed, samplers, idx, out, lib)
 
 
-def _check_step_travel(model: Model, speed: float, dt: float) -> None:
+def check_step_travel(model: Model, speed: float, dt: float) -> None:
+    """Refuse a negative speed and a step [s] that carries the loads out of the beam window."""
     if not (np.isfinite(speed) and speed >= 0):
         raise ParameterError(f"speed = {speed!r} m/s must be finite and >= 0")
     if model.beam is not None:
@@ -379,7 +380,7 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
         Index of the first step (the schedule covers steps ``first_step`` ..
         ``first_step + n_steps - 1``; times ``dt * k``).
     """
-    _check_step_travel(model, speed, dt)
+    check_step_travel(model, speed, dt)
     t = dt * np.arange(first_step, first_step + n_steps + 1)
     X = start_position + speed * t
     Xm = start_position + speed * (t[:-1] + 0.5 * dt)

@@ -20,6 +20,7 @@ from hldesign.errors import ParameterError, SolverError, StepSizeError
 from hldesign.interrupts import check_interrupt
 from hldesign.model.system import Model
 from hldesign.resources import check_memory, memory_limit_bytes
+from hldesign.simulation import crossing
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import cvodes_step, rk4_step
 from hldesign.simulation.result import SimulationResult
@@ -307,15 +308,98 @@ def _outputs(sim, model, X, U0, p):
     return Y
 
 
+def _samplers(model, plan, irregularity):
+    """Track samplers covering the whole run."""
+    X0, speed = plan["X0"], plan["speed"]
+    x_lo, x_hi = track_range(model, X0, X0 + speed * (plan["dt"] * plan["n_steps"]))
+    return make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
+
+
+def _fused_plan(model, sim, plan, samplers):
+    """The :class:`~hldesign.simulation.crossing.CrossingPlan` of an rk4 run, or ``None``."""
+    if plan["integrator"] != "rk4":
+        return None
+    return crossing.plan_for(sim, model, plan["speed"], plan["dt"], plan["X0"], samplers)
+
+
+def _chunk_full(plan, progress):
+    """Steps per block of a ``record="full"`` run (one block unless progress is shown)."""
+    n_steps = plan["n_steps"]
+    if progress is None and plan["integrator"] == "rk4":
+        return n_steps
+    return max(1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+
+
+def _span_results(model, p, plan, n0, X, D, keep_full):
+    """``(full, peak)`` span deflections of a whole run (``None, None`` on a rigid track)."""
+    if model.beam is None:
+        return None, None
+    n_t = n0.size
+    spans = SpanTracker(model, p, plan["dt"], n_t,
+                        keep_full and model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
+    spans.add_times(0, n0, X)
+    spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
+    last = plan["X0"] + plan["speed"] * (plan["dt"] * (n_t - 1))
+    return spans.finish(int(n0[-1]), float(last), X[:, -1])
+
+
+def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
+    """Whole-history run through the fused crossing kernel."""
+    n_steps, dt = plan["n_steps"], plan["dt"]
+    chunk = _chunk_full(plan, progress)
+    X = np.empty((model.nx, n_steps + 1))
+    X[:, 0] = x
+    D = np.empty((max(sim.nd, 1), n_steps))
+    Y = np.empty((sim.ny, n_steps + 1))
+    n0 = np.empty(n_steps + 1, dtype=np.int64)
+    t_int = time.perf_counter()
+    for a in range(0, n_steps, chunk):
+        b = min(n_steps, a + chunk)
+        lo = 0 if a == 0 else 1
+        crossing.run_crossing(sim, cplan, X[:, a], p, a, X[:, a + 1:b + 1], D[:, a:b], n0[a:],
+                              Y[:, a + lo:b + 1], with_start=a == 0)
+        _check_finite(model, plan, X[:, b], Y[:, a + lo:b + 1], dt * b)
+        if progress is not None:
+            progress(b / n_steps)
+    t_int = time.perf_counter() - t_int
+    full, peak = _span_results(model, p, plan, n0, X, D[: sim.nd], True)
+    names = model.output_names
+    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
+    return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
+            "full": full, "peak": peak, "states": X,
+            "timing": {"inputs": t_inputs, "integration": t_int}}
+
+
+def _check_finite(model, plan, x_last, Y, t_end):
+    """Refuse a blown-up run (non-finite state or outputs); honour an interrupt."""
+    if not np.all(np.isfinite(x_last)):
+        raise SolverError(
+            f"the {plan['integrator']} run of {model.name!r} blew up (non-finite state) near "
+            f"t = {t_end:.4g} s with dt = {plan['dt']:g} s; reduce dt")
+    if not np.all(np.isfinite(Y)):
+        raise SolverError(f"non-finite outputs in the run of {model.name!r}; reduce dt")
+    check_interrupt()
+
+
 def _run_full(model, sim, p, plan, irregularity, x, progress):
     """Whole-history run (``record="full"``)."""
+    t0 = time.perf_counter()
+    samplers = _samplers(model, plan, irregularity)
+    cplan = _fused_plan(model, sim, plan, samplers)
+    if cplan is not None:
+        return _run_fused_full(model, sim, p, plan, cplan, x, progress,
+                               time.perf_counter() - t0)
+    return _run_full_schedule(model, sim, p, plan, samplers, x, progress)
+
+
+def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
+    """Whole-history run on an input schedule (cvodes, no compiler, non-smooth tracks)."""
     n_steps, dt = plan["n_steps"], plan["dt"]
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], irregularity)
+    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], samplers=samplers)
     t_inputs = time.perf_counter() - t0
     U = sched.packed()
-    chunk = n_steps if (progress is None and plan["integrator"] == "rk4") else max(
-        1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+    chunk = _chunk_full(plan, progress)
     # states stored time-major, (n_t, nx): the layout the compiled output loop reads
     XT = np.empty((n_steps + 1, model.nx))
     XT[0] = x
@@ -346,48 +430,96 @@ def _run_full(model, sim, p, plan, irregularity, x, progress):
             "states": X, "timing": {"inputs": t_inputs, "integration": t_int}}
 
 
+class _Peaks:
+    """What ``record="peaks"`` keeps of a run, fed block by block."""
+
+    def __init__(self, model, p, plan):
+        n_steps, dt = plan["n_steps"], plan["dt"]
+        names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
+        self.model, self.names = model, names
+        self.rows = [model.output_names.index(n) for n in names]
+        self.keep = [i for i, n in zip(self.rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
+        self.stats = ChannelStatistics(names)
+        self.t = dt * np.arange(n_steps + 1)
+        self.kept = np.empty((len(self.keep), n_steps + 1))
+        self.spans = (SpanTracker(model, p, dt, n_steps + 1, False)
+                      if model.beam is not None else None)
+
+    def add(self, a, lo, b, n0, shift, X, Y, D):
+        """Times ``a + lo .. b`` (states ``X``, outputs ``Y``, windows ``n0``); steps ``a ..``."""
+        self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
+        self.kept[:, a + lo:b + 1] = Y[self.keep]
+        if self.spans is not None:
+            self.spans.add_times(a + lo, n0[lo:], X)
+            self.spans.add_steps(a, n0[:-1], shift, D)
+
+    def finish(self, n0_last, position_last, x_last):
+        peak = None
+        if self.spans is not None:
+            _, peak = self.spans.finish(int(n0_last), float(position_last), x_last)
+        channels = {self.model.output_names[i]: self.kept[j] for j, i in enumerate(self.keep)}
+        return {"t": self.t, "channels": channels, "statistics": self.stats.to_dict(),
+                "full": None, "peak": peak, "states": None}
+
+
+def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
+    """One block on an input schedule: ``(x_end, n0, shift, X, Y, D, t_inputs)``."""
+    t0 = time.perf_counter()
+    sched = build_schedule(model, plan["speed"], plan["dt"], b - a, plan["X0"],
+                           samplers=samplers, first_step=a)
+    t_inputs = time.perf_counter() - t0
+    Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1],
+                      plan["dt"])
+    X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
+    lo = 0 if a == 0 else 1
+    Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
+    return Xc[:, -1], sched.n0, sched.shift, X, Y, Dc, t_inputs
+
+
+class _FusedBlocks:
+    """Reused buffers of ``record="peaks"`` blocks through the fused kernel."""
+
+    def __init__(self, model, sim, plan, cplan):
+        m = min(plan["chunk"], plan["n_steps"])
+        self.model, self.sim, self.plan, self.cplan = model, sim, plan, cplan
+        self.X = np.empty((model.nx, m + 1))
+        self.D = np.empty((max(sim.nd, 1), m))
+        self.Y = np.empty((sim.ny, m + 1))
+        self.n0 = np.empty(m + 1, dtype=np.int64)
+
+    def __call__(self, model, sim, p, plan, samplers, x, a, b):
+        m, lo = b - a, 0 if a == 0 else 1
+        X, Y, n0 = self.X[:, :m + 1], self.Y[:, :m + 1], self.n0[:m + 1]
+        X[:, 0] = x
+        crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
+        _check_finite(model, plan, X[:, m], Y[:, lo:], plan["dt"] * b)
+        return (X[:, m].copy(), n0, np.diff(n0).astype(float), X[:, lo:], Y[:, lo:],
+                self.D[: sim.nd, :m], 0.0)
+
+
 def _run_peaks(model, sim, p, plan, irregularity, x, progress):
     """Chunked run keeping only per-channel statistics and the comfort channels."""
-    n_steps, dt, speed, X0 = plan["n_steps"], plan["dt"], plan["speed"], plan["X0"]
-    chunk = plan["chunk"]
-    t_inputs = t_int = 0.0
+    n_steps, chunk = plan["n_steps"], plan["chunk"]
     t0 = time.perf_counter()
-    x_lo, x_hi = track_range(model, X0, X0 + speed * (dt * n_steps))
-    samplers = make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
-    t_inputs += time.perf_counter() - t0
-    names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
-    rows = [model.output_names.index(n) for n in names]
-    keep = [i for i, n in zip(rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
-    stats = ChannelStatistics(names)
-    t = dt * np.arange(n_steps + 1)
-    kept = np.empty((len(keep), n_steps + 1))
-    spans = SpanTracker(model, p, dt, n_steps + 1, False) if model.beam is not None else None
+    samplers = _samplers(model, plan, irregularity)
+    cplan = _fused_plan(model, sim, plan, samplers)
+    t_inputs = time.perf_counter() - t0
+    block = (_FusedBlocks(model, sim, plan, cplan) if cplan is not None
+             else _peaks_schedule_block)
+    acc = _Peaks(model, p, plan)
+    t_sched = 0.0
+    t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
-        t0 = time.perf_counter()
-        sched = build_schedule(model, speed, dt, b - a, X0, irregularity, samplers=samplers,
-                               first_step=a)
-        t1 = time.perf_counter()
-        Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1], dt)
-        t_int += time.perf_counter() - t1
-        X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
-        lo = 0 if a == 0 else 1
-        Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
-        stats.add(sched.t[lo:], Y[rows])
-        kept[:, a + lo:b + 1] = Y[keep]
-        if spans is not None:
-            spans.add_times(a + lo, sched.n0[lo:], X)
-            spans.add_steps(a, sched.n0[:-1], sched.shift, Dc)
-        x = Xc[:, -1]
-        t_inputs += t1 - t0
+        x, n0, shift, X, Y, D, ti = block(model, sim, p, plan, samplers, x, a, b)
+        acc.add(a, 0 if a == 0 else 1, b, n0, shift, X, Y, D)
+        t_sched += ti
         if progress is not None:
             progress(b / n_steps)
-    peak = None
-    if spans is not None:
-        _, peak = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), x)
-    channels = {model.output_names[i]: kept[j] for j, i in enumerate(keep)}
-    return {"t": t, "channels": channels, "statistics": stats.to_dict(), "full": None,
-            "peak": peak, "states": None, "timing": {"inputs": t_inputs, "integration": t_int}}
+    t_int = time.perf_counter() - t_int - t_sched
+    out = acc.finish(n0[-1], plan["X0"] + plan["speed"] * (plan["dt"] * n_steps), x)
+    out["timing"] = {"inputs": t_inputs + t_sched, "integration": t_int}
+    return out
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,300 @@
+"""The fused compiled crossing: inputs, RK4 steps and outputs in one C loop.
+
+:func:`~hldesign.simulation.schedule.build_schedule` evaluates every model
+input on the half-step grid into a ``(2N + 1) x nu`` array, packs it for the
+compiled loop (:class:`~hldesign.simulation.compiled.Simulator`) and the
+outputs are evaluated in a second pass.  For the constant-speed crossings of
+:func:`~hldesign.simulation.simulate` the driver ``hl_cross`` (compiled with
+the model's step and output Functions) does all three per step instead:
+
+* positions ``X_k = X0 + v (dt k)`` and ``X0 + v (dt k + dt/2)``, the window
+  ``n0_k = floor((X_k - rear_extent) / L)`` (the arithmetic of the schedule);
+* the stage inputs with the C code of :mod:`hldesign.simulation.fill` (mode
+  shapes of the beam window, magnet means of the cubic-spline track): start
+  and middle of step ``k`` and its end in the *old* window ``n0_k`` (as the
+  schedule does after a window shift); the start of step ``k + 1`` is the end
+  of step ``k`` unless the window moves, then it is evaluated in the new one;
+* the CasADi RK4 step and, optionally, the outputs at every output time,
+  written straight into state-major ``X``, ``D`` and output-major ``Y``.
+
+The numbers are those of the schedule path (same formulas, same operations;
+tests compare the two).  Non-smooth profiles (piecewise linear samplers) are
+not handled here: :func:`plan_for` returns ``None`` and the caller uses the
+schedule.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+__all__ = ["DRIVER", "CrossingPlan", "plan_for", "run_crossing"]
+
+#: C driver, formatted with the model's sizes and the Function names (see compiled.py).
+DRIVER = r"""
+typedef struct {
+  double X0, speed, dt, rear, L;
+  ll first, N, beam, nspan, ngs, nmodes;
+  const double* gpar; const ll* grows;
+  ll ntrack[2]; const double* tpar[2]; const ll* trows[2];
+  ll ngrid[2]; const double* grid[2]; const double* c[2]; const double* ca[2];
+  const double* cd[2];
+  ll ncopy; const ll* copy;
+} hl_plan;
+
+static void hl_inputs(const hl_plan* P, ll npts, const double* X, const ll* win, double* u) {
+  /* inputs of npts points (point-major, rows of %(nu)d) in windows win */
+  ll s, j, i;
+  if (P->beam)
+    hl_shapes(npts, X, win, P->speed, P->L, P->nspan, P->ngs, P->gpar, P->nmodes, P->grows,
+              1, %(nu)d, u);
+  for (s = 0; s < 2; ++s)
+    if (P->ntrack[s])
+      hl_track(npts, X, P->speed, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
+               P->ntrack[s], P->tpar[s], P->trows[s], 1, %(nu)d, u);
+  for (j = 0; j < npts; ++j)
+    for (i = 0; i < P->ncopy; ++i)
+      u[j * %(nu)d + P->copy[2 * i]] = u[j * %(nu)d + P->copy[2 * i + 1]];
+}
+
+static ll hl_window(const hl_plan* P, double x) {
+  return P->beam ? (ll)floor((x - P->rear) / P->L) : 0;
+}
+
+#define HL_BLOCK 32
+
+int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll xs,
+             double* D, ll ds, double* Y, ll ys, ll yc, ll with_start, ll* n0out) {
+  casadi_real w[%(step_w)d]; casadi_int iw[%(step_iw)d];
+  const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
+  casadi_real wo[%(out_w)d]; casadi_int iwo[%(out_iw)d];
+  const casadi_real* argo[%(out_arg)d]; casadi_real* reso[%(out_res)d];
+  double U[3 * %(nu)d + 1], us[%(nu)d], xa[%(nx)d], xn[%(nx)d], d[%(nd)d];
+  double yb[HL_BLOCK * %(ny)d];  /* outputs of up to HL_BLOCK times, time-major */
+  double pos[2], xk;
+  ll win[2], n0, n1, j, i, b, col, col0 = 0, nb = 0;
+  memset(U, 0, sizeof(U));
+  memset(us, 0, sizeof(us));
+  memset(d, 0, sizeof(d));
+  memcpy(xa, x0, sizeof(xa));
+  xk = P->X0 + P->speed * (P->dt * (double)P->first);
+  n0 = hl_window(P, xk);
+  hl_inputs(P, 1, &xk, &n0, us);
+  n0out[0] = n0;
+  for (j = 0; j <= P->N; ++j) {
+    col = with_start ? j : j - 1;
+    if (Y && col >= 0) {  /* outputs at time first + j: state and start inputs */
+      argo[0] = xa; argo[1] = us; argo[2] = p; reso[0] = yb + nb * %(ny)d;
+      if (%(out)s(argo, reso, iwo, wo, 0)) return 2;
+      if (nb == 0) col0 = col;
+      if (++nb == HL_BLOCK || j == P->N) {  /* block of times -> output-major Y */
+        for (i = 0; i < %(ny_true)d; ++i)
+          for (b = 0; b < nb; ++b) Y[i * ys + (col0 + b) * yc] = yb[b * %(ny)d + i];
+        nb = 0;
+      }
+    }
+    if (j == P->N) break;
+    double t = P->dt * (double)(P->first + j);
+    pos[0] = P->X0 + P->speed * (t + 0.5 * P->dt);
+    pos[1] = P->X0 + P->speed * (P->dt * (double)(P->first + j + 1));
+    n1 = hl_window(P, pos[1]);
+    win[0] = win[1] = n0;
+    memcpy(U, us, sizeof(us));
+    hl_inputs(P, 2, pos, win, U + %(nu)d);
+    U[3 * %(nu)d] = (double)(n1 - n0);
+    arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
+    if (%(step)s(arg, res, iw, w, 0)) return 1;
+    for (i = 0; i < %(nx)d; ++i) X[i * xs + j] = xn[i];
+    for (i = 0; i < %(nd_true)d; ++i) D[i * ds + j] = d[i];
+    if (n1 == n0) memcpy(us, U + 2 * %(nu)d, sizeof(us));
+    else hl_inputs(P, 1, pos + 1, &n1, us);
+    memcpy(xa, xn, sizeof(xa));
+    n0 = n1;
+    n0out[j + 1] = n1;
+  }
+  return 0;
+}
+"""
+
+_ll = ctypes.c_longlong
+_dp = ctypes.POINTER(ctypes.c_double)
+_lp = ctypes.POINTER(ctypes.c_longlong)
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("X0", ctypes.c_double), ("speed", ctypes.c_double), ("dt", ctypes.c_double),
+                ("rear", ctypes.c_double), ("L", ctypes.c_double),
+                ("first", _ll), ("N", _ll), ("beam", _ll), ("nspan", _ll), ("ngs", _ll),
+                ("nmodes", _ll), ("gpar", _dp), ("grows", _lp),
+                ("ntrack", _ll * 2), ("tpar", _dp * 2), ("trows", _lp * 2),
+                ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
+                ("cd", _dp * 2), ("ncopy", _ll), ("copy", _lp)]
+
+
+def _d(a):
+    return a.ctypes.data_as(_dp)
+
+
+def _l(a):
+    return a.ctypes.data_as(_lp)
+
+
+def _shape_groups(model, idx):
+    beam = model.beam
+    par, rows = [], []
+    for group, offset, length in model.load_points:
+        for s in range(beam.n_slots):
+            par.append((offset, length, s))
+            rows.append([r for k in range(1, beam.n_modes + 1)
+                         for r in (idx[f"shape_{group}_s{s}_m{k}"],
+                                   idx[f"shape_{group}_s{s}_m{k}_rate"])])
+    return np.ascontiguousarray(par, dtype=float), np.ascontiguousarray(rows, dtype=np.int64)
+
+
+def _track_tasks(model, idx):
+    """Per sampler (vertical, lateral): ``[(offset, length, [(row_mean, row_rate), ...])]``.
+
+    Magnet sets reading the same track position (left and right of a frame) share
+    one evaluation (the first rows); the others are copies, as in the schedule.
+    """
+    tasks: list[dict] = [{}, {}]
+    for ch in model.magnets:
+        for s, (kind, inp) in enumerate((("vertical", ch.vertical_input),
+                                         ("lateral", ch.lateral_input))):
+            if inp:
+                rate = inp.replace(f"irr_{kind}", f"irr_{kind}_rate")
+                tasks[s].setdefault((ch.offset, ch.length), []).append((idx[inp], idx[rate]))
+    return tasks
+
+
+class CrossingPlan:
+    """What ``hl_cross`` needs for one run: geometry, window, track coefficients.
+
+    Holds the numpy arrays the C structure points into.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    speed : float
+        Speed [m/s].
+    dt : float
+        Step [s].
+    start_position : float
+        Car-body centre at ``t = 0`` [m].
+    samplers : (TrackSampler, TrackSampler)
+        Smooth (spline) or empty samplers covering the run.
+    """
+
+    def __init__(self, model, speed, dt, start_position, samplers):
+        idx = {n: i for i, n in enumerate(model.input_names)}
+        st = self.struct = _Plan()
+        keep = self._keep = []
+        st.X0, st.speed, st.dt = float(start_position), float(speed), float(dt)
+        beam = model.beam
+        if beam is not None:
+            gpar, grows = _shape_groups(model, idx)
+            keep += [gpar, grows]
+            st.beam, st.rear, st.L = 1, float(beam.rear_extent), float(beam.span_length)
+            st.nspan, st.ngs, st.nmodes = beam.span_count, gpar.shape[0], beam.n_modes
+            st.gpar, st.grows = _d(gpar), _l(grows)
+        else:
+            st.beam, st.rear, st.L = 0, 0.0, 1.0
+        copies = []
+        for s, tasks in enumerate(_track_tasks(model, idx)):
+            sampler = samplers[s]
+            if sampler.profile is None or not tasks:
+                continue  # a zero profile: its inputs stay 0
+            tpar = np.ascontiguousarray([k for k in tasks], dtype=float)
+            trows = np.ascontiguousarray([r[0] for r in tasks.values()], dtype=np.int64)
+            copies += [(rm, r[0][0]) for r in tasks.values() for rm, _ in r[1:]]
+            copies += [(rr, r[0][1]) for r in tasks.values() for _, rr in r[1:]]
+            spl, anti, slope = sampler._spline, sampler._anti, sampler._slope
+            arrs = [np.ascontiguousarray(a, dtype=float)
+                    for a in (spl.x, spl.c, anti.c, slope.c)]
+            keep += [tpar, trows, *arrs]
+            st.ntrack[s], st.tpar[s], st.trows[s] = len(tasks), _d(tpar), _l(trows)
+            st.ngrid[s] = arrs[0].size
+            st.grid[s], st.c[s], st.ca[s], st.cd[s] = (_d(a) for a in arrs)
+        copy = np.ascontiguousarray(copies, dtype=np.int64).reshape(-1)
+        keep.append(copy)
+        st.ncopy, st.copy = len(copies), _l(copy)
+
+
+def plan_for(sim, model, speed, dt, start_position, samplers):
+    """A :class:`CrossingPlan`, or ``None`` if the run needs the schedule path.
+
+    The fused path needs the compiled ``hl_cross`` of ``sim`` and samplers that
+    are empty or smooth (cubic splines).
+    """
+    from hldesign.simulation.schedule import check_step_travel
+
+    check_step_travel(model, speed, dt)
+    if getattr(sim, "_lib", None) is None or not getattr(sim, "has_cross", False):
+        return None
+    if any(s.profile is not None and not s.smooth for s in samplers):
+        return None
+    return CrossingPlan(model, speed, dt, start_position, samplers)
+
+
+def _view_ok(a, rows):
+    return (a.dtype == np.float64 and a.ndim == 2 and a.shape[0] == rows
+            and a.strides[1] == 8 and a.strides[0] % 8 == 0)
+
+
+def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
+                 with_start: bool = True) -> None:
+    """Run steps ``first .. first + m - 1`` (``m = X.shape[1]``) of ``plan``.
+
+    Parameters
+    ----------
+    sim : Simulator
+        Compiled simulator of the model (``sim.has_cross``).
+    plan : CrossingPlan
+        The run.
+    x0 : numpy.ndarray
+        State at step ``first``.
+    p : numpy.ndarray
+        Parameter vector.
+    first : int
+        Index of the first step.
+    X : numpy.ndarray
+        ``(nx, m)`` view with unit column stride: receives the state after each step.
+    D : numpy.ndarray
+        ``(nd, m)`` view (``nd >= 1`` rows): the dropped span state of each step.
+    n0 : numpy.ndarray
+        ``(m + 1,)`` int64: the window start span at times ``first .. first + m``.
+    Y : numpy.ndarray, optional
+        ``(ny, m + 1)`` (``with_start``) or ``(ny, m)``: outputs at times
+        ``first .. first + m`` (or ``first + 1 ..``).
+    with_start : bool
+        Whether ``Y`` has the column of time ``first``.
+
+    Raises
+    ------
+    SolverError
+        The compiled step or output function reported an evaluation error.
+    """
+    from hldesign.errors import SolverError
+
+    m = X.shape[1]
+    if not (_view_ok(X, sim.nx) and _view_ok(D, max(sim.nd, 1)) and D.shape[1] >= m
+            and n0.dtype == np.int64 and n0.flags.c_contiguous and n0.size >= m + 1):
+        raise ValueError("run_crossing: X, D or n0 has the wrong shape or layout")
+    if Y is not None and not (Y.dtype == np.float64 and Y.ndim == 2 and Y.shape[0] == sim.ny
+                              and Y.shape[1] >= m + int(with_start)
+                              and Y.strides[0] % 8 == 0 and Y.strides[1] % 8 == 0):
+        raise ValueError("run_crossing: Y has the wrong shape or layout")
+    plan.struct.first, plan.struct.N = int(first), int(m)
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
+    yp = _d(Y) if Y is not None else None
+    ys, yc = (Y.strides[0] // 8, Y.strides[1] // 8) if Y is not None else (0, 0)
+    rc = sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X), X.strides[0] // 8,
+                           _d(D), D.strides[0] // 8, yp, ys, yc, int(with_start), _l(n0))
+    if rc == 1:
+        raise SolverError("the compiled step function reported an evaluation error "
+                          "(NaN or failed operation in the model)")
+    if rc:
+        raise SolverError("the compiled output function reported an evaluation error")

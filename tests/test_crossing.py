@@ -1,0 +1,157 @@
+"""The fused crossing kernel (hldesign.simulation.crossing) against the schedule path.
+
+The kernel computes the stage inputs, steps and outputs in one C loop; the
+schedule path (build_schedule -> Simulator.run -> evaluate_outputs) is the
+independent reference that every other caller (sensitivities, cvodes, the
+virtual machine) still uses.  Both must give the same run to round-off.
+"""
+
+import numpy as np
+import pytest
+
+from hldesign.irregularity import SettlementStep, SineProfile, TrackIrregularity
+from hldesign.model import build_capsule_model
+from hldesign.simulation import crossing, kmh, simulate
+from hldesign.simulation import schedule as S
+from hldesign.simulation.compiled import have_compiler
+
+pytestmark = pytest.mark.skipif(have_compiler() is None, reason="no C compiler: no fused path")
+
+REL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def capsule():
+    return build_capsule_model("kisilowski2020")
+
+
+@pytest.fixture(scope="module")
+def capsule_rigid():
+    return build_capsule_model("kisilowski2020", guideway="rigid")
+
+
+def _schedule_only(monkeypatch):
+    monkeypatch.setattr(crossing, "plan_for", lambda *a, **k: None)
+
+
+def _close(a, b, what):
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape, what
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+    assert float(np.max(np.abs(a - b))) <= REL * scale, what
+
+
+def _compare(a, b):
+    assert set(a.channels) == set(b.channels)
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in b.channels:
+        _close(a[name], b[name], name)
+    for field in ("span_midspan_deflection", "span_peak_deflection", "states"):
+        fa, fb = getattr(a, field), getattr(b, field)
+        assert (fa is None) == (fb is None), field
+        if fb is not None:
+            _close(fa, fb, field)
+    assert (a.statistics is None) == (b.statistics is None)
+    for name, st in (b.statistics or {}).items():
+        for key, val in st.items():
+            assert a.statistics[name][key] == pytest.approx(val, rel=REL, abs=1e-300), (name, key)
+
+
+def _both(monkeypatch, *args, **kw):
+    fused = simulate(*args, **kw)
+    with monkeypatch.context() as m:
+        _schedule_only(m)
+        plain = simulate(*args, **kw)
+    return fused, plain
+
+
+def test_fused_path_is_used_for_smooth_compiled_rk4_runs(capsule):
+    from hldesign.simulation.simulate import _simulator
+
+    sim = _simulator(capsule, "rk4", 1e-4, None)
+    assert sim.has_cross
+    irr = TrackIrregularity.from_psd("low", seed=3, n_components=100)
+    samplers = S.make_samplers(irr, -20.0, 80.0, S.grid_step(irr))
+    assert crossing.plan_for(sim, capsule, kmh(2000), 1e-4, -14.0, samplers) is not None
+    step = TrackIrregularity(SettlementStep(30.0, -2e-3, 4.0), SineProfile(5e-4, 55.0))
+    samplers = S.make_samplers(step, -20.0, 80.0, S.grid_step(step))
+    assert crossing.plan_for(sim, capsule, kmh(2000), 1e-4, -14.0, samplers) is None
+
+
+def test_flexible_guideway_with_window_shifts_equals_the_schedule(capsule, monkeypatch):
+    """PSD track, 5 spans crossed (window shifts, spans dropped into free vibration),
+    the default fade-in and the whole state history."""
+    irr = TrackIrregularity.from_psd("high", seed=5, n_components=300)
+    fused, plain = _both(monkeypatch, capsule, kmh(1800), irr, distance=130.0, dt=1e-4,
+                         keep_states=True)
+    assert np.count_nonzero(np.diff(fused.states[0])) > 0
+    assert np.sum(np.abs(fused.span_midspan_deflection).max(axis=1) > 0) >= 5
+    _compare(fused, plain)
+
+
+def test_rigid_guideway_equals_the_schedule(capsule_rigid, monkeypatch):
+    irr = TrackIrregularity(SineProfile(2e-3, 40.0), SineProfile(5e-4, 55.0))
+    fused, plain = _both(monkeypatch, capsule_rigid, kmh(1000), irr, distance=60.0, dt=1e-4)
+    assert fused.span_peak_deflection is None
+    _compare(fused, plain)
+
+
+def test_peaks_record_in_chunks_equals_the_schedule(capsule, monkeypatch):
+    irr = TrackIrregularity.from_psd("low", seed=2, n_components=300)
+    fused, plain = _both(monkeypatch, capsule, kmh(2000), irr, distance=150.0, dt=1e-4,
+                         record="peaks", chunk_steps=997)
+    _compare(fused, plain)
+
+
+def test_progress_blocks_equal_one_block(capsule, monkeypatch):
+    """A full record with progress runs in blocks of 20 000 steps; the blocks join exactly."""
+    irr = TrackIrregularity.from_psd("low", seed=7, n_components=100)
+    seen = []
+    kw = dict(distance=1250.0, dt=1e-4)  # 22 500 steps: two blocks
+    blocks = simulate(capsule, kmh(2000), irr, progress=seen.append, **kw)
+    assert len(seen) == 2
+    one = simulate(capsule, kmh(2000), irr, **kw)
+    _compare(blocks, one)
+
+
+def test_non_smooth_track_falls_back_to_the_schedule(capsule, monkeypatch):
+    """A settlement step (piecewise-linear sampler) is run on the schedule."""
+    irr = TrackIrregularity(SettlementStep(30.0, -2e-3, 4.0), SineProfile(5e-4, 55.0))
+    calls = []
+    real = crossing.plan_for
+
+    def spy(*a, **k):
+        calls.append(real(*a, **k))
+        return calls[-1]
+
+    monkeypatch.setattr(crossing, "plan_for", spy)
+    res = simulate(capsule, kmh(1500), irr, distance=60.0, dt=1e-4)
+    assert calls == [None]
+    assert np.max(np.abs(res["gap_vertical_front_left"])) > 0
+
+
+def test_kernel_blocks_and_schedule_agree_step_by_step(capsule):
+    """run_crossing in two pieces equals one call and the schedule + step loop + outputs."""
+    from hldesign.simulation.simulate import _simulator
+
+    v, dt, n, x0 = kmh(2000), 1e-4, 3000, -14.0
+    irr = TrackIrregularity.from_psd("high", seed=4, n_components=300)
+    sim = _simulator(capsule, "rk4", dt, None)
+    lo, hi = S.track_range(capsule, x0, x0 + v * dt * n)
+    samplers = S.make_samplers(irr, lo, hi, S.grid_step(irr))
+    sched = S.build_schedule(capsule, v, dt, n, x0, samplers=samplers)
+    assert sched.shift.sum() >= 2
+    p = capsule.parameter_vector(None)
+    xs = np.zeros(capsule.nx)
+    X, D = sim.run(xs, sched.packed(), p)
+    Y = sim.evaluate_outputs(np.hstack([xs[:, None], X]), sched.u_start, p)
+    plan = crossing.plan_for(sim, capsule, v, dt, x0, samplers)
+    Xf, Df = np.empty((capsule.nx, n)), np.empty((sim.nd, n))
+    Yf, n0 = np.empty((sim.ny, n + 1)), np.empty(n + 1, dtype=np.int64)
+    k = 1234
+    crossing.run_crossing(sim, plan, xs, p, 0, Xf[:, :k], Df[:, :k], n0[:k + 1], Yf[:, :k + 1])
+    crossing.run_crossing(sim, plan, Xf[:, k - 1], p, k, Xf[:, k:], Df[:, k:], n0[k:],
+                          Yf[:, k + 1:], with_start=False)
+    np.testing.assert_array_equal(n0, sched.n0)
+    for a, b, what in ((Xf, X, "X"), (Df, D, "D"), (Yf, Y, "Y")):
+        _close(a, b, what)
