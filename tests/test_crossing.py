@@ -155,3 +155,24 @@ def test_kernel_blocks_and_schedule_agree_step_by_step(capsule):
     np.testing.assert_array_equal(n0, sched.n0)
     for a, b, what in ((Xf, X, "X"), (Df, D, "D"), (Yf, Y, "Y")):
         _close(a, b, what)
+
+
+def test_a_non_finite_state_is_reported_as_a_blow_up(capsule_rigid):
+    from hldesign.errors import SolverError
+    from hldesign.simulation.simulate import _simulator
+
+    sim = _simulator(capsule_rigid, "rk4", 1e-4, None)
+    samplers = S.make_samplers(None, 0.0, 1.0, 0.05)
+    plan = crossing.plan_for(sim, capsule_rigid, kmh(500), 1e-4, 0.0, samplers)
+    x0 = np.zeros(capsule_rigid.nx)
+    n = 50
+    X, D = np.empty((capsule_rigid.nx, n)), np.empty((1, n))
+    Y, n0 = np.empty((sim.ny, n + 1)), np.empty(n + 1, dtype=np.int64)
+    assert crossing.run_crossing(sim, plan, x0, capsule_rigid.parameter_vector(None), 0, X,
+                                 D, n0, Y) == 0
+    x0[0] = np.inf
+    rc = crossing.run_crossing(sim, plan, x0, capsule_rigid.parameter_vector(None), 0, X, D,
+                               n0, Y)
+    assert rc == 3
+    with pytest.raises(SolverError, match="blew up"):
+        crossing.check_rc(rc, capsule_rigid, "rk4", 1e-4, n * 1e-4)

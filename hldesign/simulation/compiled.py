@@ -236,9 +236,12 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
     }
+    # CasADi's helper casadi_sq is an exported function: made static it is inlined instead
+    # of called through the PLT (same arithmetic)
+    source = source.replace("\ncasadi_real casadi_sq(", "\nstatic casadi_real casadi_sq(")
     source = "#define _GNU_SOURCE\n" + source + _DRIVER % sizes
     if _fused(nU, nu):  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
-        source += fill.SOURCE + crossing.DRIVER % sizes
+        source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
 
 

@@ -29,7 +29,9 @@ import ctypes
 
 import numpy as np
 
-__all__ = ["DRIVER", "CrossingPlan", "plan_for", "run_crossing"]
+from hldesign.simulation import fill
+
+__all__ = ["DRIVER", "CrossingPlan", "check_rc", "plan_for", "run_crossing"]
 
 #: C driver, formatted with the model's sizes and the Function names (see compiled.py).
 DRIVER = r"""
@@ -70,27 +72,33 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
   casadi_real wo[%(out_w)d]; casadi_int iwo[%(out_iw)d];
   const casadi_real* argo[%(out_arg)d]; casadi_real* reso[%(out_res)d];
-  double U[3 * %(nu)d + 1], us[%(nu)d], xa[%(nx)d], xn[%(nx)d], d[%(nd)d];
-  double yb[HL_BLOCK * %(ny)d];  /* outputs of up to HL_BLOCK times, time-major */
-  double pos[2], xk;
+  /* U = [u_start; u_mid; u_end; shift]; U[0 .. nu) is also the start of the next step */
+  double U[3 * %(nu)d + 1], xb0[%(nx)d], xb1[%(nx)d], d[%(nd)d];
+  double yb[HL_BLOCK * %(ny)d + 4];  /* outputs of up to HL_BLOCK times, time-major */
+  double c4[4] = {0.0, 0.0, 0.0, 0.0};
+  double pos[2], xk, *xa = xb0, *xn = xb1, *tmp;
   ll win[2], n0, n1, j, i, b, col, col0 = 0, nb = 0;
   memset(U, 0, sizeof(U));
-  memset(us, 0, sizeof(us));
+  memset(yb, 0, sizeof(yb));
   memset(d, 0, sizeof(d));
-  memcpy(xa, x0, sizeof(xa));
+  for (i = 0; i < %(nx)d; ++i) xa[i] = x0[i];
   xk = P->X0 + P->speed * (P->dt * (double)P->first);
   n0 = hl_window(P, xk);
-  hl_inputs(P, 1, &xk, &n0, us);
+  hl_inputs(P, 1, &xk, &n0, U);
   n0out[0] = n0;
   for (j = 0; j <= P->N; ++j) {
     col = with_start ? j : j - 1;
     if (Y && col >= 0) {  /* outputs at time first + j: state and start inputs */
-      argo[0] = xa; argo[1] = us; argo[2] = p; reso[0] = yb + nb * %(ny)d;
+      argo[0] = xa; argo[1] = U; argo[2] = p; reso[0] = yb + nb * %(ny)d;
       if (%(out)s(argo, reso, iwo, wo, 0)) return 2;
       if (nb == 0) col0 = col;
       if (++nb == HL_BLOCK || j == P->N) {  /* block of times -> output-major Y */
         for (i = 0; i < %(ny_true)d; ++i)
           for (b = 0; b < nb; ++b) Y[i * ys + (col0 + b) * yc] = yb[b * %(ny)d + i];
+        for (b = 0; b < nb * %(ny)d; b += 4) {  /* NaN once an output is NaN or infinite */
+          c4[0] += yb[b] * 0.0; c4[1] += yb[b + 1] * 0.0;
+          c4[2] += yb[b + 2] * 0.0; c4[3] += yb[b + 3] * 0.0;
+        }
         nb = 0;
       }
     }
@@ -100,20 +108,20 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     pos[1] = P->X0 + P->speed * (P->dt * (double)(P->first + j + 1));
     n1 = hl_window(P, pos[1]);
     win[0] = win[1] = n0;
-    memcpy(U, us, sizeof(us));
     hl_inputs(P, 2, pos, win, U + %(nu)d);
     U[3 * %(nu)d] = (double)(n1 - n0);
     arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
     if (%(step)s(arg, res, iw, w, 0)) return 1;
     for (i = 0; i < %(nx)d; ++i) X[i * xs + j] = xn[i];
     for (i = 0; i < %(nd_true)d; ++i) D[i * ds + j] = d[i];
-    if (n1 == n0) memcpy(us, U + 2 * %(nu)d, sizeof(us));
-    else hl_inputs(P, 1, pos + 1, &n1, us);
-    memcpy(xa, xn, sizeof(xa));
+    if (n1 == n0) for (i = 0; i < %(nu)d; ++i) U[i] = U[2 * %(nu)d + i];
+    else hl_inputs(P, 1, pos + 1, &n1, U);  /* the window moved: start in the new one */
+    tmp = xa; xa = xn; xn = tmp;
     n0 = n1;
     n0out[j + 1] = n1;
   }
-  return 0;
+  for (i = 0; i < %(nx)d; ++i) if (!(xa[i] - xa[i] == 0.0)) return 3;  /* a blow-up */
+  return c4[0] + c4[1] + c4[2] + c4[3] == 0.0 ? 0 : 4;
 }
 """
 
@@ -149,7 +157,8 @@ def _shape_groups(model, idx):
             rows.append([r for k in range(1, beam.n_modes + 1)
                          for r in (idx[f"shape_{group}_s{s}_m{k}"],
                                    idx[f"shape_{group}_s{s}_m{k}_rate"])])
-    return np.ascontiguousarray(par, dtype=float), np.ascontiguousarray(rows, dtype=np.int64)
+    return (fill.shape_parameters(par, beam.span_length),
+            np.ascontiguousarray(rows, dtype=np.int64))
 
 
 def _track_tasks(model, idx):
@@ -271,13 +280,11 @@ def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
     with_start : bool
         Whether ``Y`` has the column of time ``first``.
 
-    Raises
-    ------
-    SolverError
-        The compiled step or output function reported an evaluation error.
+    Returns
+    -------
+    int
+        0, or the failure code that :func:`check_rc` turns into an error.
     """
-    from hldesign.errors import SolverError
-
     m = X.shape[1]
     if not (_view_ok(X, sim.nx) and _view_ok(D, max(sim.nd, 1)) and D.shape[1] >= m
             and n0.dtype == np.int64 and n0.flags.c_contiguous and n0.size >= m + 1):
@@ -291,10 +298,26 @@ def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
     p = np.ascontiguousarray(p, dtype=float)
     yp = _d(Y) if Y is not None else None
     ys, yc = (Y.strides[0] // 8, Y.strides[1] // 8) if Y is not None else (0, 0)
-    rc = sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X), X.strides[0] // 8,
+    return sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X), X.strides[0] // 8,
                            _d(D), D.strides[0] // 8, yp, ys, yc, int(with_start), _l(n0))
+
+
+def check_rc(rc: int, model, integrator: str, dt: float, t_end: float) -> None:
+    """Turn a non-zero return code of ``hl_cross`` into a :class:`SolverError`.
+
+    1 / 2: the step / output function failed; 3: the state at the end of the block
+    is not finite (a blow-up); 4: an output is not finite.
+    """
+    from hldesign.errors import SolverError
+
     if rc == 1:
         raise SolverError("the compiled step function reported an evaluation error "
                           "(NaN or failed operation in the model)")
-    if rc:
+    if rc == 2:
         raise SolverError("the compiled output function reported an evaluation error")
+    if rc == 3:
+        raise SolverError(
+            f"the {integrator} run of {model.name!r} blew up (non-finite state) near "
+            f"t = {t_end:.4g} s with dt = {dt:g} s; reduce dt")
+    if rc:
+        raise SolverError(f"non-finite outputs in the run of {model.name!r}; reduce dt")

@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import os
 
 import numpy as np
 
-__all__ = ["SOURCE", "library", "shape_inputs", "track_inputs", "usable"]
+__all__ = ["SOURCE", "library", "shape_inputs", "shape_parameters", "track_inputs", "usable"]
 
 log = logging.getLogger(__name__)
 
@@ -69,8 +70,8 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
   double a = M_PI / L;
   for (j = 0; j < npts; ++j) {
     for (g = 0; g < ngs; ++g) {
-      double offset = par[3 * g], len = par[3 * g + 1];
-      ll span = win[j] + (ll)par[3 * g + 2];
+      double offset = par[5 * g], len = par[5 * g + 1];
+      ll span = win[j] + (ll)par[5 * g + 2];
       const ll* r = rows + 2 * nmodes * g;
       double local = X[j] + offset - (double)span * L;
       double ea = local - 0.5 * len, eb = local + 0.5 * len;
@@ -81,10 +82,16 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
       }
       double lo = fmin(fmax(ea, 0.0), L), hi = fmin(fmax(eb, 0.0), L);
       double s1l, c1l, s1h, c1h;          /* sin, cos of a lo and a hi (mode 1) */
-      sincos(a * lo, &s1l, &c1l);
-      sincos(a * hi, &s1h, &c1h);
       /* the rate uses the ends that lie on the span: those equal lo / hi when inside */
       double on_a = (ea > 0 && ea < L) ? 1.0 : 0.0, on_b = (eb > 0 && eb < L) ? 1.0 : 0.0;
+      sincos(a * lo, &s1l, &c1l);
+      if (on_a != 0.0 && on_b != 0.0) {  /* hi = lo + len: rotate by a len (cos, sin given) */
+        double cr = par[5 * g + 3], sr = par[5 * g + 4];
+        s1h = s1l * cr + c1l * sr;
+        c1h = c1l * cr - s1l * sr;
+      } else {
+        sincos(a * hi, &s1h, &c1h);
+      }
       double cl_prev = 1.0, sl_prev = 0.0, ch_prev = 1.0, sh_prev = 0.0;  /* k = 0 */
       double cl = c1l, sl = s1l, ch = c1h, sh = s1h;                       /* k = 1 */
       for (k = 1; k <= nmodes; ++k) {
@@ -167,6 +174,14 @@ def _strides(out: np.ndarray) -> tuple[int, int]:
     return out.strides[0] // 8, out.strides[1] // 8
 
 
+def shape_parameters(groups, L: float) -> np.ndarray:
+    """``(n_groups, 5)`` per-group numbers of ``hl_shapes``: offset [m], length [m], slot,
+    ``cos(pi l / L)``, ``sin(pi l / L)`` (``groups`` as in :func:`shape_inputs`)."""
+    return np.ascontiguousarray(
+        [(g[0], g[1], g[2], math.cos(math.pi / L * g[1]), math.sin(math.pi / L * g[1]))
+         for g in groups], dtype=float)
+
+
 def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
 
@@ -175,7 +190,7 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """
     X = np.ascontiguousarray(X, dtype=float)
     win = np.ascontiguousarray(win, dtype=np.int64)
-    par = np.ascontiguousarray([g[:3] for g in groups], dtype=float)
+    par = shape_parameters(groups, L)
     rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
     rs, ps = _strides(out)
     lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), ctypes.c_double(speed),

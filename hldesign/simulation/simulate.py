@@ -55,6 +55,7 @@ MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 #: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 _SIMULATOR_CACHE: dict = {}
+_RADIUS_CACHE: dict = {}
 
 
 def kmh(speed_kmh: float) -> float:
@@ -220,10 +221,23 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
             float(fade_in))
 
 
+def _probe_radius(model, p, speed, position) -> float:
+    """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed)."""
+    key = (id(model), np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
+    hit = _RADIUS_CACHE.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    probe = build_schedule(model, speed, 1e-12, 1, position, None)
+    rho = spectral_radius(model, p, probe.u_start[:, 0])
+    _RADIUS_CACHE[key] = (model, rho)
+    if len(_RADIUS_CACHE) > 256:
+        _RADIUS_CACHE.pop(next(iter(_RADIUS_CACHE)))
+    return rho
+
+
 def _choose_dt(model, p, speed, duration, X0, irregularity, dt, integrator):
     """``(rho, dt)``: spectral radius [1/s] with the loads mid-run and the checked step [s]."""
-    probe = build_schedule(model, speed, 1e-12, 1, X0 + 0.5 * speed * duration, None)
-    rho = spectral_radius(model, p, probe.u_start[:, 0])
+    rho = _probe_radius(model, p, speed, X0 + 0.5 * speed * duration)
     if dt is None:
         mode_wavelength = (2.0 * model.beam.span_length / model.beam.n_modes
                            if model.beam is not None else None)
@@ -356,9 +370,10 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
         lo = 0 if a == 0 else 1
-        crossing.run_crossing(sim, cplan, X[:, a], p, a, X[:, a + 1:b + 1], D[:, a:b], n0[a:],
-                              Y[:, a + lo:b + 1], with_start=a == 0)
-        _check_finite(model, plan, X[:, b], Y[:, a + lo:b + 1], dt * b)
+        rc = crossing.run_crossing(sim, cplan, X[:, a], p, a, X[:, a + 1:b + 1], D[:, a:b],
+                                   n0[a:], Y[:, a + lo:b + 1], with_start=a == 0)
+        crossing.check_rc(rc, model, plan["integrator"], dt, dt * b)
+        check_interrupt()
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int
@@ -368,17 +383,6 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
     return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
             "full": full, "peak": peak, "states": X,
             "timing": {"inputs": t_inputs, "integration": t_int}}
-
-
-def _check_finite(model, plan, x_last, Y, t_end):
-    """Refuse a blown-up run (non-finite state or outputs); honour an interrupt."""
-    if not np.all(np.isfinite(x_last)):
-        raise SolverError(
-            f"the {plan['integrator']} run of {model.name!r} blew up (non-finite state) near "
-            f"t = {t_end:.4g} s with dt = {plan['dt']:g} s; reduce dt")
-    if not np.all(np.isfinite(Y)):
-        raise SolverError(f"non-finite outputs in the run of {model.name!r}; reduce dt")
-    check_interrupt()
 
 
 def _run_full(model, sim, p, plan, irregularity, x, progress):
@@ -491,8 +495,9 @@ class _FusedBlocks:
         m, lo = b - a, 0 if a == 0 else 1
         X, Y, n0 = self.X[:, :m + 1], self.Y[:, :m + 1], self.n0[:m + 1]
         X[:, 0] = x
-        crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
-        _check_finite(model, plan, X[:, m], Y[:, lo:], plan["dt"] * b)
+        rc = crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
+        crossing.check_rc(rc, model, plan["integrator"], plan["dt"], plan["dt"] * b)
+        check_interrupt()
         return (X[:, m].copy(), n0, np.diff(n0).astype(float), X[:, lo:], Y[:, lo:],
                 self.D[: sim.nd, :m], 0.0)
 

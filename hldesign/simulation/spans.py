@@ -20,6 +20,10 @@ __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 
 #: Keep the full span deflection matrix only up to this many numbers.
 MAX_SPAN_MATRIX = 20_000_000
+#: Largest free-vibration table (numbers) kept between runs in :data:`_TABLES`.
+_MAX_TABLE = 2_000_000
+#: ``(omega, zeta, dt) -> (env cos, env sin)`` tables of recent runs.
+_TABLES: dict = {}
 
 
 class SpanTracker:
@@ -77,12 +81,33 @@ class SpanTracker:
         return (np.exp(-zeta * omega[:, None] * tau[None, :]), np.cos(wd[:, None] * tau),
                 np.sin(wd[:, None] * tau))
 
-    def _history_trig(self, n: int):
-        # the histories after each drop start at tau = 0 on the run's step: one table serves
-        # every span (elementwise the same numbers as evaluating each span's own tau)
-        if getattr(self, "_table", None) is None or self._table[0].shape[1] < n:
-            self._table = self._trig(self.dt * np.arange(self.n_t))
-        return tuple(a[:, :n] for a in self._table)
+    def _history_table(self, n: int):
+        """``(env cos, env sin)`` of every mode at ``tau = 0, dt, ..`` (``>= n`` columns).
+
+        The histories after each drop start at ``tau = 0`` on the run's step: one
+        table serves every span, and runs of the same guideway and step share it
+        (:data:`_TABLES`).
+        """
+        if self._table is None or self._table[0].shape[1] < n:
+            key = (self.omega.tobytes(), float(self.zeta), self.dt)
+            table = _TABLES.get(key)
+            if table is None or table[0].shape[1] < n:
+                env, cos, sin = self._trig(self.dt * np.arange(max(n, self.n_t)))
+                table = (env * cos, env * sin)
+                for a in table:
+                    a.setflags(write=False)
+                if table[0].size <= _MAX_TABLE:
+                    _TABLES[key] = table
+                    while len(_TABLES) > 4:
+                        _TABLES.pop(next(iter(_TABLES)))
+            self._table = table
+        return self._table[0][:, :n], self._table[1][:, :n]
+
+    def _history(self, q0, v0, n: int):
+        """Mid-span deflection [m] at ``tau = 0, dt, .., (n - 1) dt`` after a release."""
+        ec, es = self._history_table(n)
+        b = (v0 + self.zeta * self.omega * q0) / self.wd
+        return (self.factors * q0) @ ec + (self.factors * b) @ es
 
     def add_times(self, k0: int, n0, X) -> None:
         """Record the spans in the window at output times ``k0, k0 + 1, ...``.
@@ -129,9 +154,7 @@ class SpanTracker:
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
             if self.full is not None:
-                m = self.n_t - start
-                self.full[j, start:] = self.free_vibration(D[:nm, k], D[nm:, k], None,
-                                                           self._history_trig(m))
+                self.full[j, start:] = self._history(D[:nm, k], D[nm:, k], self.n_t - start)
             self.peak[j] = min(self.peak[j], self.free_vibration(
                 D[:nm, k], D[nm:, k], self.tau_peak, self._peak_trig).min())
 
