@@ -57,6 +57,21 @@ class _Bluestein:
         return self._post * self._fft.ifft(a * self._b)[: self.m]
 
 
+#: Recent Bluestein plans, keyed by (components, points, theta): realisations of one
+#: spectrum share their wavenumber comb, so a Monte Carlo run reuses one plan.
+_PLANS: dict = {}
+
+
+def _bluestein(n: int, m: int, theta: float) -> _Bluestein:
+    """A (cached) :class:`_Bluestein` transform of ``n`` inputs to ``m`` outputs."""
+    key = (n, m, float(theta))
+    plan = _PLANS.pop(key, None) or _Bluestein(n, m, theta)
+    _PLANS[key] = plan  # most recent last
+    while len(_PLANS) > 8:
+        _PLANS.pop(next(iter(_PLANS)))
+    return plan
+
+
 def _uniform_comb(w: np.ndarray) -> tuple[float, float] | None:
     """``(W0, dW)`` [rad/m] if the wavenumbers are ``W0 + i dW`` (to rounding), else None."""
     n = w.size
@@ -215,7 +230,7 @@ class HarmonicProfile(Profile):
         idx = np.arange(self.n_components)
         out = np.empty(n, dtype=float)
         block = min(n, _CZT_BLOCK)
-        chirp = _Bluestein(self.n_components, block, dw * dx)
+        chirp = _bluestein(self.n_components, block, dw * dx)
         for j0 in range(0, n, block):
             m = min(block, n - j0)
             xs = x0 + dx * j0

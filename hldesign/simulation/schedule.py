@@ -26,7 +26,8 @@ from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 
-__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "grid_step",
+__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "cubic_spline",
+           "grid_step",
            "make_samplers", "shortest_wavelength", "track_range", "window_slack", "window_start"]
 
 
@@ -84,6 +85,80 @@ def _spacing(view: _ProfileView, spacing: float) -> float:
     return spacing
 
 
+def _not_a_knot_slopes(x: np.ndarray, y: np.ndarray, dx: np.ndarray, slope: np.ndarray):
+    """Knot slopes of the not-a-knot cubic spline through ``(x, y)`` (``x.size >= 4``).
+
+    The tridiagonal system of :class:`scipy.interpolate.CubicSpline` (same
+    entries), solved with LAPACK ``gtsv`` as :func:`scipy.linalg.solve_banded` does.
+    """
+    from scipy.linalg.lapack import dgtsv
+
+    n = x.size
+    diag = np.empty(n)
+    upper = np.empty(n - 1)
+    lower = np.empty(n - 1)
+    b = np.empty(n)
+    diag[1:-1] = 2 * (dx[:-1] + dx[1:])
+    upper[1:] = dx[:-1]
+    lower[:-1] = dx[1:]
+    b[1:-1] = 3 * (dx[1:] * slope[:-1] + dx[:-1] * slope[1:])
+    d = x[2] - x[0]
+    diag[0], upper[0] = dx[1], d
+    b[0] = ((dx[0] + 2 * d) * dx[1] * slope[0] + dx[0] ** 2 * slope[1]) / d
+    d = x[-1] - x[-3]
+    diag[-1], lower[-1] = dx[-2], d
+    b[-1] = (dx[-1] ** 2 * slope[-2] + (2 * d + dx[-1]) * dx[-2] * slope[-1]) / d
+    *_, s, info = dgtsv(lower, diag, upper, b, overwrite_dl=True, overwrite_d=True,
+                        overwrite_du=True, overwrite_b=True)
+    if info != 0:
+        raise ParameterError(f"the track spline system is singular (LAPACK gtsv info {info})")
+    return s
+
+
+def cubic_spline(x, y):
+    """Not-a-knot cubic spline through ``(x, y)``, its antiderivative and its derivative.
+
+    The interpolant of ``scipy.interpolate.CubicSpline(x, y)`` (same system, same
+    coefficient formulas) with the antiderivative (zero at ``x[0]``) and derivative
+    coefficients written directly, without the general-purpose ``PPoly`` machinery.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Increasing knots [m], at least 4.
+    y : numpy.ndarray
+        Values at the knots [m].
+
+    Returns
+    -------
+    (spline, antiderivative, derivative) : scipy.interpolate.PPoly
+    """
+    from scipy.interpolate import PPoly
+
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.size < 4:
+        spline = CubicSpline(x, y)
+        return spline, spline.antiderivative(), spline.derivative()
+    dx = np.diff(x)
+    slope = np.diff(y) / dx
+    s = _not_a_knot_slopes(x, y, dx, slope)
+    t = (s[:-1] + s[1:] - 2 * slope) / dx
+    c = np.empty((4, dx.size))
+    c[0] = t / dx
+    c[1] = (slope - s[:-1]) / dx - t
+    c[2] = s[:-1]
+    c[3] = y[:-1]
+    ca = np.empty((5, dx.size))
+    ca[0], ca[1], ca[2], ca[3] = c[0] / 4, c[1] / 3, c[2] / 2, c[3]
+    step = dx * (ca[3] + dx * (ca[2] + dx * (ca[1] + dx * ca[0])))  # integral per interval
+    ca[4, 0] = 0.0
+    np.cumsum(step[:-1], out=ca[4, 1:])
+    cd = np.empty((3, dx.size))
+    cd[0], cd[1], cd[2] = 3 * c[0], 2 * c[1], c[2]
+    return PPoly.construct_fast(c, x), PPoly.construct_fast(ca, x), PPoly.construct_fast(cd, x)
+
+
 class TrackSampler:
     """A profile sampled once on a fine grid, with exact magnet averages.
 
@@ -121,9 +196,7 @@ class TrackSampler:
                 f"irregularity profile {profile!r} returned non-finite or mis-shaped values"
             )
         if self.smooth:
-            self._spline = CubicSpline(grid, z)
-            self._anti = self._spline.antiderivative()
-            self._slope = self._spline.derivative()
+            self._spline, self._anti, self._slope = cubic_spline(grid, z)
         else:
             self._grid, self._z, self._h = grid, z, spacing
             self._cum = np.concatenate([[0.0], np.cumsum(0.5 * spacing * (z[1:] + z[:-1]))])
