@@ -87,6 +87,11 @@ def test_flexible_guideway_with_window_shifts_equals_the_schedule(capsule, monke
     assert np.count_nonzero(np.diff(fused.states[0])) > 0
     assert np.sum(np.abs(fused.span_midspan_deflection).max(axis=1) > 0) >= 5
     _compare(fused, plain)
+    # without the state history the spans are recorded from the mid-span outputs
+    light, _ = _both(monkeypatch, capsule, kmh(1800), irr, distance=130.0, dt=1e-4)
+    assert light.states is None
+    plain.states = None
+    _compare(light, plain)
 
 
 def test_rigid_guideway_equals_the_schedule(capsule_rigid, monkeypatch):
@@ -176,3 +181,18 @@ def test_a_non_finite_state_is_reported_as_a_blow_up(capsule_rigid):
     assert rc == 3
     with pytest.raises(SolverError, match="blew up"):
         crossing.check_rc(rc, capsule_rigid, "rk4", 1e-4, n * 1e-4)
+
+
+def test_track_spline_is_scipys_not_a_knot_spline():
+    """schedule.cubic_spline: the CubicSpline interpolant, its antiderivative (zero at the
+    first knot) and derivative, on a uniform and a non-uniform grid."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(3)
+    for x in (0.05 * np.arange(400) - 3.0, np.cumsum(rng.uniform(0.01, 0.1, 300))):
+        y = np.sin(2.1 * x) + 0.1 * rng.standard_normal(x.size)
+        ref = CubicSpline(x, y)
+        refs = (ref, ref.antiderivative(), ref.derivative())
+        xs = np.linspace(x[0] - 0.2, x[-1] + 0.2, 5001)
+        for mine, theirs in zip(S.cubic_spline(x, y), refs):
+            _close(mine(xs), theirs(xs), "spline")

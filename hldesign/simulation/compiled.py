@@ -268,8 +268,8 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
     if _fused(nU, nu):
         ll = ctypes.c_longlong
         handle.hl_cross.restype = ctypes.c_int
-        handle.hl_cross.argtypes = [ctypes.c_void_p, ptr, ptr, ptr, ll, ptr, ll, ptr, ll, ll, ll,
-                                    ctypes.POINTER(ll)]
+        handle.hl_cross.argtypes = [ctypes.c_void_p, ptr, ptr, ptr, ll, ll, ptr, ll, ptr, ll,
+                                    ll, ll, ctypes.POINTER(ll)]
     return handle, None
 
 

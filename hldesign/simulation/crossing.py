@@ -31,7 +31,7 @@ import numpy as np
 
 from hldesign.simulation import fill
 
-__all__ = ["DRIVER", "CrossingPlan", "check_rc", "plan_for", "run_crossing"]
+__all__ = ["DRIVER", "CrossingPlan", "check_rc", "plan_for", "run_crossing", "smooth_track"]
 
 #: C driver, formatted with the model's sizes and the Function names (see compiled.py).
 DRIVER = r"""
@@ -66,7 +66,7 @@ static ll hl_window(const hl_plan* P, double x) {
 
 #define HL_BLOCK 32
 
-int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll xs,
+int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll xs, ll xc,
              double* D, ll ds, double* Y, ll ys, ll yc, ll with_start, ll* n0out) {
   casadi_real w[%(step_w)d]; casadi_int iw[%(step_iw)d];
   const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
@@ -112,7 +112,7 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     U[3 * %(nu)d] = (double)(n1 - n0);
     arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
     if (%(step)s(arg, res, iw, w, 0)) return 1;
-    for (i = 0; i < %(nx)d; ++i) X[i * xs + j] = xn[i];
+    for (i = 0; i < %(nx)d; ++i) X[i * xs + j * xc] = xn[i];
     for (i = 0; i < %(nd_true)d; ++i) D[i * ds + j] = d[i];
     if (n1 == n0) for (i = 0; i < %(nu)d; ++i) U[i] = U[2 * %(nu)d + i];
     else hl_inputs(P, 1, pos + 1, &n1, U);  /* the window moved: start in the new one */
@@ -231,6 +231,14 @@ class CrossingPlan:
         st.ncopy, st.copy = len(copies), _l(copy)
 
 
+def smooth_track(irregularity) -> bool:
+    """Whether every profile of ``irregularity`` is zero or smooth (a spline sampler)."""
+    from hldesign.simulation.schedule import profile_is_smooth
+
+    return all(profile_is_smooth(getattr(irregularity, c, None))
+               for c in ("vertical", "lateral")) if irregularity is not None else True
+
+
 def plan_for(sim, model, speed, dt, start_position, samplers):
     """A :class:`CrossingPlan`, or ``None`` if the run needs the schedule path.
 
@@ -247,9 +255,10 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
     return CrossingPlan(model, speed, dt, start_position, samplers)
 
 
-def _view_ok(a, rows):
+def _view_ok(a, rows, cols):
     return (a.dtype == np.float64 and a.ndim == 2 and a.shape[0] == rows
-            and a.strides[1] == 8 and a.strides[0] % 8 == 0)
+            and a.shape[1] >= cols and a.strides[0] % 8 == 0 and a.strides[1] % 8 == 0
+            and a.strides[0] >= 0 and a.strides[1] >= 0)
 
 
 def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
@@ -269,7 +278,8 @@ def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
     first : int
         Index of the first step.
     X : numpy.ndarray
-        ``(nx, m)`` view with unit column stride: receives the state after each step.
+        ``(nx, m)`` view: receives the state after each step (a column stride of 0
+        keeps only the last state).
     D : numpy.ndarray
         ``(nd, m)`` view (``nd >= 1`` rows): the dropped span state of each step.
     n0 : numpy.ndarray
@@ -286,20 +296,19 @@ def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
         0, or the failure code that :func:`check_rc` turns into an error.
     """
     m = X.shape[1]
-    if not (_view_ok(X, sim.nx) and _view_ok(D, max(sim.nd, 1)) and D.shape[1] >= m
+    if not (_view_ok(X, sim.nx, m) and _view_ok(D, max(sim.nd, 1), m) and D.strides[1] == 8
             and n0.dtype == np.int64 and n0.flags.c_contiguous and n0.size >= m + 1):
         raise ValueError("run_crossing: X, D or n0 has the wrong shape or layout")
-    if Y is not None and not (Y.dtype == np.float64 and Y.ndim == 2 and Y.shape[0] == sim.ny
-                              and Y.shape[1] >= m + int(with_start)
-                              and Y.strides[0] % 8 == 0 and Y.strides[1] % 8 == 0):
+    if Y is not None and not _view_ok(Y, sim.ny, m + int(with_start)):
         raise ValueError("run_crossing: Y has the wrong shape or layout")
     plan.struct.first, plan.struct.N = int(first), int(m)
     x0 = np.ascontiguousarray(x0, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
     yp = _d(Y) if Y is not None else None
     ys, yc = (Y.strides[0] // 8, Y.strides[1] // 8) if Y is not None else (0, 0)
-    return sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X), X.strides[0] // 8,
-                           _d(D), D.strides[0] // 8, yp, ys, yc, int(with_start), _l(n0))
+    return sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X),
+                             X.strides[0] // 8, X.strides[1] // 8, _d(D), D.strides[0] // 8,
+                             yp, ys, yc, int(with_start), _l(n0))
 
 
 def check_rc(rc: int, model, integrator: str, dt: float, t_end: float) -> None:

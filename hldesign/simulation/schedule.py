@@ -27,8 +27,8 @@ from hldesign.model.system import Model
 from hldesign.simulation import fill
 
 __all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "cubic_spline",
-           "grid_step",
-           "make_samplers", "shortest_wavelength", "track_range", "window_slack", "window_start"]
+           "grid_step", "make_samplers", "profile_is_smooth", "shortest_wavelength",
+           "track_range", "window_slack", "window_start"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,12 @@ def _view(profile) -> _ProfileView | None:
     elif hasattr(profile, "wavelength"):
         lam = float(profile.wavelength)
     return _ProfileView(profile, False, np.asarray(getattr(profile, "x", []), float), lam)
+
+
+def profile_is_smooth(profile) -> bool:
+    """Whether ``profile`` is zero (or ``None``) or sampled by a cubic spline."""
+    view = _view(profile)
+    return view is None or view.smooth
 
 
 #: Finest sampling step [m] of non-smooth profiles (knots closer than 2 x this are merged).

@@ -261,8 +261,40 @@ def _sampler_bytes(model, irregularity, X0, speed, t_end) -> float:
     return 8.0 * 20 * points  # values, spline, antiderivative, slope, evaluation scratch
 
 
-def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> float:
-    """Peak memory [bytes] of a run: schedule, states, outputs (and span history)."""
+def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
+    """Peak memory [bytes] of a run through the fused kernel, without the samplers.
+
+    Full record: outputs, dropped span states, windows and times per output time,
+    the state history only if kept (or needed for the spans), the span tables
+    (5 per mode while the free-vibration table is built) and the span matrix.
+    Peaks: the block buffers (states, dropped, outputs, windows, the statistics'
+    copy of the outputs) and the comfort histories with the time axis.
+    """
+    nx, ny = model.nx, len(model.output_names)
+    beam = model.beam
+    nd = 2 * beam.n_modes if beam is not None else 1
+    n_t = n_steps + 1
+    if record == "full":
+        history = keep_states or (beam is not None and _midspan_rows(model) is None)
+        per_t = ny + nd + 2 + (nx if history else 0)
+        if beam is not None:
+            per_t += 5 * beam.n_modes
+            if beam.span_count * n_t <= MAX_SPAN_MATRIX:
+                per_t += beam.span_count
+        return 8.0 * per_t * n_t
+    keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
+    return 8.0 * (nx + nd + 2 * ny + 1) * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
+
+
+def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
+                    fused: bool = False) -> float:
+    """Peak memory [bytes] of a run: schedule, states, outputs (and span history).
+
+    ``fused``: the run goes through the fused kernel (:mod:`.crossing`), which
+    keeps no schedule.
+    """
+    if fused:
+        return _fused_bytes(model, n_steps, record, keep_states, chunk) + irr_bytes
     nu, nx, ny = model.nu, model.nx, len(model.output_names)
     nd = 2 * model.beam.n_modes if model.beam is not None else 1
     per_step = 2 * nu + (3 * nu + 1) + 3 * nx + 2 * nd + nu + ny  # schedule, X, D, outputs
@@ -277,13 +309,22 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> fl
     return total + irr_bytes
 
 
+def _expect_fused(integrator, compile, irregularity) -> bool:
+    """Whether the run will go through the fused kernel (checked again once compiled)."""
+    from hldesign.simulation.compiled import have_compiler
+
+    return (integrator == "rk4" and compile is not False and have_compiler() is not None
+            and crossing.smooth_track(irregularity))
+
+
 def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, chunk,
-                  irr_bytes):
-    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes)
+                  irr_bytes, fused=False):
+    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused)
     limit = memory_limit_bytes()
     if est <= limit:
         return
-    fixed = irr_bytes + (0.0 if record == "full" else 8.0 * chunk * (3 * model.nu + 3 * model.nx))
+    fixed = irr_bytes + (0.0 if record == "full" else _estimate_bytes(
+        model, min(chunk, n_steps), "full", False, chunk, 0.0, fused))
     ratio = max(1.0, (est - fixed) / max(limit - fixed, 1.0))
     dist = speed * duration
     what = (f"a run of {dist:.4g} m at {3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
@@ -294,7 +335,7 @@ def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states,
     knob = (f"use --dt >= {dt * ratio:.2g} s or {shorter}" if dt * ratio < dt_max
             else f"use {shorter} (a step of {dt * ratio:.2g} s would be unstable)")
     if record == "full" and _estimate_bytes(model, n_steps, "peaks", False, chunk,
-                                            irr_bytes) <= limit:
+                                            irr_bytes, fused) <= limit:
         knob += " (or record='peaks', which keeps only peaks and statistics, and fits)"
     check_memory(est, what, knob)
 
@@ -344,24 +385,49 @@ def _chunk_full(plan, progress):
     return max(1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
 
 
-def _span_results(model, p, plan, n0, X, D, keep_full):
-    """``(full, peak)`` span deflections of a whole run (``None, None`` on a rigid track)."""
+def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
+    """``(full, peak)`` span deflections of a whole run (``None, None`` on a rigid track).
+
+    ``X``: the state history, or ``None`` with ``mids`` (mid-span deflection of each
+    window slot at every output time).
+    """
     if model.beam is None:
         return None, None
     n_t = n0.size
-    spans = SpanTracker(model, p, plan["dt"], n_t,
-                        keep_full and model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
-    spans.add_times(0, n0, X)
+    spans = SpanTracker(model, p, plan["dt"], n_t, model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
+    spans.add_times(0, n0, X, mids)
     spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
     last = plan["X0"] + plan["speed"] * (plan["dt"] * (n_t - 1))
-    return spans.finish(int(n0[-1]), float(last), X[:, -1])
+    return spans.finish(int(n0[-1]), float(last), x_last)
+
+
+def _midspan_rows(model):
+    """Output rows of ``deflection_midspan_slot<s>`` for every window slot, or ``None``."""
+    names = [f"deflection_midspan_slot{s}" for s in range(model.beam.n_slots)] \
+        if model.beam is not None else []
+    if not all(n in model.output_names for n in names):
+        return None
+    return [model.output_names.index(n) for n in names]
+
+
+def _state_buffer(model, n_steps, keep_states):
+    """``(X, history)``: where the kernel writes states (``(nx, N + 1)``, or a zero-stride
+    view of one column that keeps only the current state) and whether it is a history."""
+    if keep_states or _midspan_rows(model) is None:
+        return np.empty((model.nx, n_steps + 1)), True
+    one = np.empty((model.nx, 1))
+    return np.lib.stride_tricks.as_strided(one, (model.nx, n_steps + 1), (8, 0)), False
 
 
 def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
-    """Whole-history run through the fused crossing kernel."""
+    """Whole-history run through the fused crossing kernel.
+
+    The state history is kept only if asked for (``keep_states``) or if the span
+    deflections need it (a model without ``deflection_midspan_slot<s>`` outputs).
+    """
     n_steps, dt = plan["n_steps"], plan["dt"]
     chunk = _chunk_full(plan, progress)
-    X = np.empty((model.nx, n_steps + 1))
+    X, history = _state_buffer(model, n_steps, plan["keep_states"])
     X[:, 0] = x
     D = np.empty((max(sim.nd, 1), n_steps))
     Y = np.empty((sim.ny, n_steps + 1))
@@ -370,18 +436,20 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
         lo = 0 if a == 0 else 1
-        rc = crossing.run_crossing(sim, cplan, X[:, a], p, a, X[:, a + 1:b + 1], D[:, a:b],
-                                   n0[a:], Y[:, a + lo:b + 1], with_start=a == 0)
+        rc = crossing.run_crossing(sim, cplan, X[:, a].copy(), p, a, X[:, a + 1:b + 1],
+                                   D[:, a:b], n0[a:], Y[:, a + lo:b + 1], with_start=a == 0)
         crossing.check_rc(rc, model, plan["integrator"], dt, dt * b)
         check_interrupt()
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int
-    full, peak = _span_results(model, p, plan, n0, X, D[: sim.nd], True)
+    rows = None if history else _midspan_rows(model)
+    full, peak = _span_results(model, p, plan, n0, X if history else None, D[: sim.nd],
+                               X[:, -1].copy(), None if rows is None else [Y[r] for r in rows])
     names = model.output_names
     channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
     return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
-            "full": full, "peak": peak, "states": X,
+            "full": full, "peak": peak, "states": X if history else None,
             "timing": {"inputs": t_inputs, "integration": t_int}}
 
 
@@ -642,12 +710,16 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, int(chunk_steps),
-                  _sampler_bytes(model, track, X0, speed, dt * n_steps))
+    budget = (model, speed, dt, rho, n_steps, duration, record, keep_states, int(chunk_steps),
+              _sampler_bytes(model, track, X0, speed, dt * n_steps))
+    fused = _expect_fused(integrator, compile, track)
+    _check_budget(*budget, fused=fused)
     plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
             "integrator": integrator, "fade_in": faded, "record": record,
-            "chunk": int(chunk_steps)}
+            "chunk": int(chunk_steps), "keep_states": bool(keep_states)}
     sim = _simulator(model, integrator, dt, compile)
+    if fused and not sim.has_cross:  # the compile failed: the schedule path needs more
+        _check_budget(*budget)
     run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
                                                            progress)
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])

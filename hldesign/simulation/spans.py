@@ -109,7 +109,7 @@ class SpanTracker:
         b = (v0 + self.zeta * self.omega * q0) / self.wd
         return (self.factors * q0) @ ec + (self.factors * b) @ es
 
-    def add_times(self, k0: int, n0, X) -> None:
+    def add_times(self, k0: int, n0, X, mids=None) -> None:
         """Record the spans in the window at output times ``k0, k0 + 1, ...``.
 
         Parameters
@@ -118,12 +118,16 @@ class SpanTracker:
             Index of the first output time.
         n0 : numpy.ndarray
             Window start span at those times.
-        X : numpy.ndarray
+        X : numpy.ndarray or None
             ``(nx, m)`` states at those times.
+        mids : sequence of numpy.ndarray, optional
+            Instead of ``X``: the mid-span deflection [m] of each window slot at
+            those times (the model's ``deflection_midspan_slot<s>`` outputs).
         """
         beam = self.beam
-        k_idx = k0 + np.arange(X.shape[1])
-        mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        if mids is None:
+            mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        k_idx = k0 + np.arange(mids[0].size)
         for s in range(beam.n_slots):
             span = n0 + s
             ok = (span >= 0) & (span < self.n_spans)
