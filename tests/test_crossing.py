@@ -196,3 +196,13 @@ def test_track_spline_is_scipys_not_a_knot_spline():
         xs = np.linspace(x[0] - 0.2, x[-1] + 0.2, 5001)
         for mine, theirs in zip(S.cubic_spline(x, y), refs):
             _close(mine(xs), theirs(xs), "spline")
+
+
+def test_short_uniform_grids_of_a_synthesised_profile_match_the_cosine_sum():
+    """The chirp z-transform now also samples short grids (a sweep task's start-state
+    grid): same values as the explicit cosine sum."""
+    prof = TrackIrregularity.from_psd("high", seed=11).vertical
+    for n in (64, 600, 3000):
+        x = -31.0 + 0.05 * np.arange(n)
+        direct = np.cos(np.multiply.outer(x, prof.wavenumbers) + prof.phases) @ prof.amplitudes
+        _close(prof(x), direct, n)

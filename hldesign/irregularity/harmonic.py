@@ -29,6 +29,10 @@ _MAX_CHUNK_ELEMENTS = 2**21
 _UNIFORM_MIN_POINTS = 4096
 
 
+#: Uniform grids of at least this many points are sampled by the chirp z-transform
+#: when the wavenumbers form a comb (synthesised spectra).
+_CZT_MIN_POINTS = 64
+
 #: Points per chirp z-transform block (keeps the chirp phase theta k^2 / 2 below ~1e4 rad).
 _CZT_BLOCK = 8192
 
@@ -85,10 +89,10 @@ def _uniform_comb(w: np.ndarray) -> tuple[float, float] | None:
     return float(w[0]), float(dw)
 
 
-def _uniform_step(flat: np.ndarray) -> float | None:
+def _uniform_step(flat: np.ndarray, min_points: int = _UNIFORM_MIN_POINTS) -> float | None:
     """Return the step [m] if ``flat`` is a uniform grid (to rounding), else None."""
     n = flat.size
-    if n < _UNIFORM_MIN_POINTS or not np.isfinite(flat[0]) or not np.isfinite(flat[-1]):
+    if n < max(min_points, 2) or not np.isfinite(flat[0]) or not np.isfinite(flat[-1]):
         return None
     dx = (flat[-1] - flat[0]) / (n - 1)
     if dx == 0.0:
@@ -170,7 +174,10 @@ class HarmonicProfile(Profile):
         flat = xa.ravel()
         if self.n_components == 0:
             return np.zeros(xa.shape)
-        dx = _uniform_step(flat)
+        # the chirp z-transform pays from a few dozen points (the start-state grid of a
+        # sweep task: ~600 points x 2000 components), the block product from thousands
+        dx = _uniform_step(flat, _CZT_MIN_POINTS if self._comb is not None
+                           else _UNIFORM_MIN_POINTS)
         if dx is not None:
             if self._comb is not None:
                 out = self._evaluate_czt(flat[0], dx, flat.size, derivative)
