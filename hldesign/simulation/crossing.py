@@ -75,7 +75,7 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   /* U = [u_start; u_mid; u_end; shift]; U[0 .. nu) is also the start of the next step */
   double U[3 * %(nu)d + 1], xb0[%(nx)d], xb1[%(nx)d], d[%(nd)d];
   double yb[HL_BLOCK * %(ny)d + 4];  /* outputs of up to HL_BLOCK times, time-major */
-  double c4[4] = {0.0, 0.0, 0.0, 0.0};
+  double c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0;  /* four chains: no add latency stall */
   double pos[2], xk, *xa = xb0, *xn = xb1, *tmp;
   ll win[2], n0, n1, j, i, b, col, col0 = 0, nb = 0;
   memset(U, 0, sizeof(U));
@@ -96,8 +96,8 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
         for (i = 0; i < %(ny_true)d; ++i)
           for (b = 0; b < nb; ++b) Y[i * ys + (col0 + b) * yc] = yb[b * %(ny)d + i];
         for (b = 0; b < nb * %(ny)d; b += 4) {  /* NaN once an output is NaN or infinite */
-          c4[0] += yb[b] * 0.0; c4[1] += yb[b + 1] * 0.0;
-          c4[2] += yb[b + 2] * 0.0; c4[3] += yb[b + 3] * 0.0;
+          c0 += yb[b] * 0.0; c1 += yb[b + 1] * 0.0;
+          c2 += yb[b + 2] * 0.0; c3 += yb[b + 3] * 0.0;
         }
         nb = 0;
       }
@@ -121,7 +121,7 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     n0out[j + 1] = n1;
   }
   for (i = 0; i < %(nx)d; ++i) if (!(xa[i] - xa[i] == 0.0)) return 3;  /* a blow-up */
-  return c4[0] + c4[1] + c4[2] + c4[3] == 0.0 ? 0 : 4;
+  return c0 + c1 + c2 + c3 == 0.0 ? 0 : 4;
 }
 """
 

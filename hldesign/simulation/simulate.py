@@ -522,7 +522,8 @@ class _Peaks:
         self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
         self.kept[:, a + lo:b + 1] = Y[self.keep]
         if self.spans is not None:
-            self.spans.add_times(a + lo, n0[lo:], X)
+            mids = None if X is not None else [Y[r] for r in _midspan_rows(self.model)]
+            self.spans.add_times(a + lo, n0[lo:], X, mids)
             self.spans.add_steps(a, n0[:-1], shift, D)
 
     def finish(self, n0_last, position_last, x_last):
@@ -554,7 +555,8 @@ class _FusedBlocks:
     def __init__(self, model, sim, plan, cplan):
         m = min(plan["chunk"], plan["n_steps"])
         self.model, self.sim, self.plan, self.cplan = model, sim, plan, cplan
-        self.X = np.empty((model.nx, m + 1))
+        # the spans read the mid-span outputs: only the current state is kept
+        self.X, self.history = _state_buffer(model, m, False)
         self.D = np.empty((max(sim.nd, 1), m))
         self.Y = np.empty((sim.ny, m + 1))
         self.n0 = np.empty(m + 1, dtype=np.int64)
@@ -566,8 +568,8 @@ class _FusedBlocks:
         rc = crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
         crossing.check_rc(rc, model, plan["integrator"], plan["dt"], plan["dt"] * b)
         check_interrupt()
-        return (X[:, m].copy(), n0, np.diff(n0).astype(float), X[:, lo:], Y[:, lo:],
-                self.D[: sim.nd, :m], 0.0)
+        return (X[:, m].copy(), n0, np.diff(n0).astype(float),
+                X[:, lo:] if self.history else None, Y[:, lo:], self.D[: sim.nd, :m], 0.0)
 
 
 def _run_peaks(model, sim, p, plan, irregularity, x, progress):
