@@ -12,9 +12,10 @@ Rows:
    of 1 and 2 workers; the workers are started and warmed up (model built,
    compiled code loaded) before the clock starts.  Scaling efficiency =
    rate(2 workers) / (2 rate(1 worker)).
-2. one crossing in this process: ``simulate()`` wall time against its
-   compiled loop alone (``metadata["timing_s"]["integration"]``) and the input
-   schedule (``["inputs"]``); the whole sweep task for comparison.
+2. one crossing in this process: ``simulate()`` wall time against its fused
+   kernel (``metadata["timing_s"]["integration"]``: stage inputs, steps and
+   outputs in C), the track samplers (``["inputs"]``) and the bare compiled step
+   loop on a ready schedule; the whole sweep task (new track each) for comparison.
 3. peak RSS of a 10 km crossing at 2000 km/h (400 spans), measured in a fresh
    subprocess (``ru_maxrss``), with the sweep's memory estimate for it.
 
@@ -63,8 +64,32 @@ def rate(ex, n: int, seed: int, folder: Path) -> float:
     return n / dt
 
 
+def _bare_loop(model, res, irr) -> float:
+    """Best of 15: the compiled step loop alone on a ready input schedule [s]."""
+    import numpy as np
+
+    from hldesign.simulation.schedule import build_schedule
+    from hldesign.simulation.simulate import _simulator
+
+    md = res.metadata
+    sched = build_schedule(model, md["speed_m_s"], md["dt_s"], md["n_steps"],
+                           md["start_position_m"], irr)
+    sim = _simulator(model, "rk4", md["dt_s"], None)
+    U, p, x = sched.packed(), model.parameter_vector(None), np.zeros(model.nx)
+    best = float("inf")
+    for _ in range(15):
+        t0 = time.perf_counter()
+        sim.run(x, U, p)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def single_crossing() -> dict:
-    """simulate() wall vs its compiled loop, best of 5, plus the whole task."""
+    """simulate() wall, its kernel and samplers, best of 5; the bare loop; the whole task.
+
+    ``kernel_s`` is ``metadata["timing_s"]["integration"]``: the fused kernel (stage
+    inputs, steps, outputs) on the default path; ``inputs_s`` the track samplers.
+    """
     from hldesign.model import build_capsule_model
     from hldesign.simulation import kmh, simulate
     from hldesign.study.clearance import initial_state, make_irregularity
@@ -81,11 +106,11 @@ def single_crossing() -> dict:
         if best is None or wall < best[0]:
             best = (wall, res.metadata["timing_s"]["integration"],
                     res.metadata["timing_s"]["inputs"], res.metadata["n_steps"])
-    task = plan_sweep(definition(1, 1)).tasks[0]
-    run_task(task)
-    t_task = min(run_task(task)["values"]["task_seconds"] for _ in range(3))
-    return {"simulate_s": best[0], "loop_s": best[1], "inputs_s": best[2],
-            "n_steps": best[3], "task_s": t_task}
+    tasks = plan_sweep(definition(16, 1)).tasks
+    run_task(tasks[0])
+    t_task = min(run_task(t)["values"]["task_seconds"] for t in tasks[1:])
+    return {"simulate_s": best[0], "kernel_s": best[1], "inputs_s": best[2],
+            "n_steps": best[3], "task_s": t_task, "loop_s": _bare_loop(model, res, irr)}
 
 
 RSS_CHILD = r"""
@@ -122,16 +147,18 @@ def peak_rss() -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--crossings", type=int, default=24, help="crossings per rate row")
-    ap.add_argument("--quick", action="store_true", help="8 crossings per row")
+    ap.add_argument("--crossings", type=int, default=200, help="crossings per rate row")
+    ap.add_argument("--quick", action="store_true", help="40 crossings per row")
     args = ap.parse_args(argv)
-    n = 8 if args.quick else args.crossings
+    n = 40 if args.quick else args.crossings
     print(f"bench_sweep: {os.cpu_count()} cores; {uptime()}")
     single = single_crossing()
     print(f"one crossing ({single['n_steps']} steps): simulate() {single['simulate_s'] * 1e3:.1f}"
-          f" ms = loop {single['loop_s'] * 1e3:.1f} ms + schedule "
-          f"{single['inputs_s'] * 1e3:.1f} ms + rest; simulate/loop = "
-          f"{single['simulate_s'] / single['loop_s']:.1f}; whole sweep task "
+          f" ms = kernel {single['kernel_s'] * 1e3:.1f} ms (inputs + steps + outputs) + "
+          f"samplers {single['inputs_s'] * 1e3:.1f} ms + rest; bare loop on a ready schedule "
+          f"{single['loop_s'] * 1e3:.1f} ms; simulate/loop = "
+          f"{single['simulate_s'] / single['loop_s']:.1f}, simulate/kernel = "
+          f"{single['simulate_s'] / single['kernel_s']:.1f}; whole sweep task (new track) "
           f"{single['task_s'] * 1e3:.1f} ms")
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -8,6 +8,8 @@ compared on the same machine state (``--before DIR`` runs the same measurements
 with ``PYTHONPATH=DIR``, e.g. the main branch):
 
 * ``loop``: the compiled RK4 loop alone (``Simulator.run`` on a ready schedule);
+* ``kernel``: the fused crossing kernel (``hldesign.simulation.crossing``: stage inputs,
+  steps and outputs in one C loop; trees that have it);
 * ``simulate``: the whole ``simulate()`` call on one realisation (warm);
 * ``monte carlo``: ``simulate()`` on a new realisation per crossing
   (``TrackIrregularity.from_psd(seed=i)``, synthesis included), crossings per second;
@@ -56,6 +58,18 @@ def best(fn):
     return b
 out = {"steps": n, "dt": dt, "backend": res.metadata["backend"]}
 out["loop"] = best(lambda: sim.run(np.zeros(model.nx), U, p))
+try:  # the fused kernel (trees that have hldesign.simulation.crossing)
+    from hldesign.simulation import crossing
+    from hldesign.simulation.schedule import make_samplers, track_range, grid_step
+    x0 = res.metadata["start_position_m"]
+    lo, hi = track_range(model, x0, x0 + v * dt * n)
+    plan = crossing.plan_for(sim, model, v, dt, x0, make_samplers(irr, lo, hi, grid_step(irr)))
+    bufs = (np.empty((model.nx, n)), np.empty((sim.nd, n)), np.empty(n + 1, dtype=np.int64),
+            np.empty((sim.ny, n + 1)))
+    out["kernel"] = best(lambda: crossing.run_crossing(sim, plan, np.zeros(model.nx), p, 0,
+                                                       *bufs))
+except ImportError:
+    pass
 out["simulate"] = best(lambda: simulate(model, v, irr, **kw))
 t = simulate(model, v, irr, **kw).metadata["timing_s"]
 out["inputs"], out["integration"] = t["inputs"], t["integration"]
@@ -100,9 +114,14 @@ def report(label: str, tree: str, reps: int) -> None:
     t = run(TIMING, tree, str(reps))
     rss = {r: run(RSS, tree, r)["rss_mib"] for r in ("full", "peaks")}
     print(f"{label}: {tree}  ({t['steps']} steps of {t['dt']:g} s, {t['backend']})")
-    print(f"  compiled loop alone         {1e3 * t['loop']:8.1f} ms")
+    print(f"  compiled loop alone         {1e3 * t['loop']:8.1f} ms   (ready schedule)")
+    if "kernel" in t:
+        print(f"  fused kernel                {1e3 * t['kernel']:8.1f} ms   "
+              f"(inputs + steps + outputs)")
     print(f"  simulate() wall             {1e3 * t['simulate']:8.1f} ms   "
-          f"({t['simulate'] / t['loop']:.1f} x the loop; inputs {1e3 * t['inputs']:.1f} ms, "
+          f"({t['simulate'] / t['loop']:.1f} x the loop"
+          + (f", {t['simulate'] / t['kernel']:.1f} x the kernel" if "kernel" in t else "")
+          + f"; inputs {1e3 * t['inputs']:.1f} ms, "
           f"integration {1e3 * t['integration']:.1f} ms)")
     print(f"  Monte Carlo (new track)     {t['mc_per_s']:8.1f} crossings/s")
     if "peaks" in t:

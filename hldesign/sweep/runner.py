@@ -44,10 +44,24 @@ __all__ = ["SweepOutcome", "run_sweep", "plan_sweep", "SweepPlan"]
 
 log = logging.getLogger(__name__)
 
-#: Bytes per time step per (state + input + 2 outputs + dropped) number in a crossing,
-#: with the analysis temporaries (10 km at 2000 km/h, 180 000 steps: simulate() adds
-#: 590 MiB to the RSS, this estimate gives 700 MiB).
+#: Bytes per time step per (state + input + 2 outputs + dropped) number in a crossing run
+#: on an input schedule (no C compiler), with the analysis temporaries (10 km at 2000
+#: km/h, 180 000 steps: such a task added 550 MiB to the RSS, this estimate gives 700 MiB).
 _BYTES_PER_NUMBER = 8 * 2.5
+#: The same per (2 outputs + dropped) number for the fused compiled kernel (the default
+#: with a C compiler; sweep tracks are synthesised spectra, i.e. smooth): the 10 km task
+#: traces 134 MiB (RSS +139 MiB), this estimate gives 187 MiB.
+_BYTES_PER_NUMBER_FUSED = 8.0
+
+
+def _task_bytes(model, n_steps: int) -> float:
+    """Peak memory [bytes] of one crossing task of ``n_steps`` steps with its analysis."""
+    from hldesign.simulation.compiled import have_compiler
+
+    ny, nd = len(model.output_names), 2 * (model.beam.n_modes if model.beam else 0)
+    if have_compiler() is not None:
+        return n_steps * (2 * ny + nd + 16) * _BYTES_PER_NUMBER_FUSED
+    return n_steps * (model.nx + model.nu + 2 * ny + 16) * _BYTES_PER_NUMBER
 
 
 @dataclass
@@ -159,8 +173,7 @@ def plan_sweep(definition: SweepDefinition) -> SweepPlan:
         magnets = magnets or mags
         n = _estimate_steps(model, d)
         steps = max(steps, n)
-        width = model.nx + model.nu + 2 * len(model.output_names) + 16
-        task_bytes = max(task_bytes, n * width * _BYTES_PER_NUMBER)
+        task_bytes = max(task_bytes, _task_bytes(model, n))
         per_value.append((ps.to_dict(), parameters_key(ps)))
     tasks = []
     for flat in range(d.n_tasks):
