@@ -98,9 +98,14 @@ def cache_dir() -> Path:
 
 def have_compiler() -> str | None:
     """Path of a usable C compiler (``$CC``, gcc, cc, clang) or ``None``."""
-    for cc in (os.environ.get("CC"), "gcc", "cc", "clang"):
-        if cc and shutil.which(cc):
-            return shutil.which(cc)
+    return _find_compiler(os.environ.get("CC"), os.environ.get("PATH"))
+
+
+@functools.lru_cache(maxsize=8)
+def _find_compiler(cc_env, path) -> str | None:
+    for cc in (cc_env, "gcc", "cc", "clang"):
+        if cc and shutil.which(cc, path=path):
+            return shutil.which(cc, path=path)
     return None
 
 
@@ -221,11 +226,15 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
 
 def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
     """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver."""
+    fused = _fused(nU, nu)
+    both = _step_and_outputs(step, out, nu) if fused else None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
         cg.add(step)
         cg.add(out)
+        if fused:
+            cg.add(both)
         cg.generate(tmp + os.sep)
         source = Path(tmp, "hlsim.c").read_text()
     sizes = {
@@ -236,17 +245,41 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
     }
+    if fused:
+        sizes.update({"so": both.name(), "so_w": max(both.sz_w(), 1),
+                      "so_iw": max(both.sz_iw(), 1), "so_arg": both.sz_arg(),
+                      "so_res": both.sz_res()})
     # CasADi's helper casadi_sq is an exported function: made static it is inlined instead
     # of called through the PLT (same arithmetic)
     source = source.replace("\ncasadi_real casadi_sq(", "\nstatic casadi_real casadi_sq(")
     source = "#define _GNU_SOURCE\n" + source + _DRIVER % sizes
-    if _fused(nU, nu):  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
+    if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
         source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
 
 
 def _fused(nU: int, nu: int) -> bool:
     return nU == 3 * nu + 1
+
+
+def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Function:
+    """``(x, U, p) -> (x_next, dropped, y(x, u_start, p))`` with shared subexpressions.
+
+    The outputs at the start of a step read the same state and inputs as the step's
+    first RK stage; in one SX Function the common terms (gaps, forces) are computed
+    once.  Each value is still computed by the same operations, so the numbers are
+    those of the two Functions.
+    """
+    sym = ca.SX if step.is_a("SXFunction") and out.is_a("SXFunction") else ca.MX
+    x = sym.sym("x", step.size1_in(0))
+    U = sym.sym("U", step.size1_in(1))
+    p = sym.sym("p", step.size1_in(2))
+    x_next, dropped = step(x, U, p)
+    y = out(x, U[:nu], p)
+    res = [x_next, dropped, y]
+    if sym is ca.SX:
+        res = ca.cse(res)
+    return ca.Function("step_out", [x, U, p], res, ["x", "U", "p"], ["x_next", "dropped", "y"])
 
 
 def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):

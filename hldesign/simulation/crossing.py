@@ -41,7 +41,7 @@ typedef struct {
   const double* gpar; const ll* grows;
   ll ntrack[2]; const double* tpar[2]; const ll* trows[2];
   ll ngrid[2]; const double* grid[2]; const double* c[2]; const double* ca[2];
-  const double* cd[2];
+  const double* cd[2]; ll ostr[2]; ll kstr[2];
   ll ncopy; const ll* copy;
 } hl_plan;
 
@@ -54,7 +54,7 @@ static void hl_inputs(const hl_plan* P, ll npts, const double* X, const ll* win,
   for (s = 0; s < 2; ++s)
     if (P->ntrack[s])
       hl_track(npts, X, P->speed, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
-               P->ntrack[s], P->tpar[s], P->trows[s], 1, %(nu)d, u);
+               P->ostr[s], P->kstr[s], P->ntrack[s], P->tpar[s], P->trows[s], 1, %(nu)d, u);
   for (j = 0; j < npts; ++j)
     for (i = 0; i < P->ncopy; ++i)
       u[j * %(nu)d + P->copy[2 * i]] = u[j * %(nu)d + P->copy[2 * i + 1]];
@@ -66,18 +66,32 @@ static ll hl_window(const hl_plan* P, double x) {
 
 #define HL_BLOCK 32
 
+static void hl_flush(double* Y, ll ys, ll yc, ll col0, ll nb, const double* yb, double* c4) {
+  /* nb times of outputs (time-major yb) -> output-major Y; finiteness chains */
+  ll i, b;
+  for (i = 0; i < %(ny_true)d; ++i)
+    for (b = 0; b < nb; ++b) Y[i * ys + (col0 + b) * yc] = yb[b * %(ny)d + i];
+  double c0 = c4[0], c1 = c4[1], c2 = c4[2], c3 = c4[3];
+  for (b = 0; b < nb * %(ny)d; b += 4) {  /* NaN once an output is NaN or infinite */
+    c0 += yb[b] * 0.0; c1 += yb[b + 1] * 0.0; c2 += yb[b + 2] * 0.0; c3 += yb[b + 3] * 0.0;
+  }
+  c4[0] = c0; c4[1] = c1; c4[2] = c2; c4[3] = c3;
+}
+
 int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll xs, ll xc,
              double* D, ll ds, double* Y, ll ys, ll yc, ll with_start, ll* n0out) {
   casadi_real w[%(step_w)d]; casadi_int iw[%(step_iw)d];
   const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
   casadi_real wo[%(out_w)d]; casadi_int iwo[%(out_iw)d];
   const casadi_real* argo[%(out_arg)d]; casadi_real* reso[%(out_res)d];
+  casadi_real ws[%(so_w)d]; casadi_int iws[%(so_iw)d];
+  const casadi_real* args[%(so_arg)d]; casadi_real* ress[%(so_res)d];
   /* U = [u_start; u_mid; u_end; shift]; U[0 .. nu) is also the start of the next step */
   double U[3 * %(nu)d + 1], xb0[%(nx)d], xb1[%(nx)d], d[%(nd)d];
   double yb[HL_BLOCK * %(ny)d + 4];  /* outputs of up to HL_BLOCK times, time-major */
-  double c0 = 0.0, c1 = 0.0, c2 = 0.0, c3 = 0.0;  /* four chains: no add latency stall */
+  double c4[4] = {0.0, 0.0, 0.0, 0.0};
   double pos[2], xk, *xa = xb0, *xn = xb1, *tmp;
-  ll win[2], n0, n1, j, i, b, col, col0 = 0, nb = 0;
+  ll win[2], n0, n1, j, i, col, col0 = 0, nb = 0;
   memset(U, 0, sizeof(U));
   memset(yb, 0, sizeof(yb));
   memset(d, 0, sizeof(d));
@@ -86,23 +100,7 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   n0 = hl_window(P, xk);
   hl_inputs(P, 1, &xk, &n0, U);
   n0out[0] = n0;
-  for (j = 0; j <= P->N; ++j) {
-    col = with_start ? j : j - 1;
-    if (Y && col >= 0) {  /* outputs at time first + j: state and start inputs */
-      argo[0] = xa; argo[1] = U; argo[2] = p; reso[0] = yb + nb * %(ny)d;
-      if (%(out)s(argo, reso, iwo, wo, 0)) return 2;
-      if (nb == 0) col0 = col;
-      if (++nb == HL_BLOCK || j == P->N) {  /* block of times -> output-major Y */
-        for (i = 0; i < %(ny_true)d; ++i)
-          for (b = 0; b < nb; ++b) Y[i * ys + (col0 + b) * yc] = yb[b * %(ny)d + i];
-        for (b = 0; b < nb * %(ny)d; b += 4) {  /* NaN once an output is NaN or infinite */
-          c0 += yb[b] * 0.0; c1 += yb[b + 1] * 0.0;
-          c2 += yb[b + 2] * 0.0; c3 += yb[b + 3] * 0.0;
-        }
-        nb = 0;
-      }
-    }
-    if (j == P->N) break;
+  for (j = 0; j < P->N; ++j) {
     double t = P->dt * (double)(P->first + j);
     pos[0] = P->X0 + P->speed * (t + 0.5 * P->dt);
     pos[1] = P->X0 + P->speed * (P->dt * (double)(P->first + j + 1));
@@ -110,8 +108,17 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     win[0] = win[1] = n0;
     hl_inputs(P, 2, pos, win, U + %(nu)d);
     U[3 * %(nu)d] = (double)(n1 - n0);
-    arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
-    if (%(step)s(arg, res, iw, w, 0)) return 1;
+    col = with_start ? j : j - 1;
+    if (Y && col >= 0) {  /* the step and the outputs at its start (time first + j) */
+      args[0] = xa; args[1] = U; args[2] = p;
+      ress[0] = xn; ress[1] = d; ress[2] = yb + nb * %(ny)d;
+      if (%(so)s(args, ress, iws, ws, 0)) return 1;
+      if (nb == 0) col0 = col;
+      if (++nb == HL_BLOCK) { hl_flush(Y, ys, yc, col0, nb, yb, c4); nb = 0; }
+    } else {
+      arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
+      if (%(step)s(arg, res, iw, w, 0)) return 1;
+    }
     for (i = 0; i < %(nx)d; ++i) X[i * xs + j * xc] = xn[i];
     for (i = 0; i < %(nd_true)d; ++i) D[i * ds + j] = d[i];
     if (n1 == n0) for (i = 0; i < %(nu)d; ++i) U[i] = U[2 * %(nu)d + i];
@@ -120,8 +127,16 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     n0 = n1;
     n0out[j + 1] = n1;
   }
+  col = with_start ? P->N : P->N - 1;
+  if (Y && col >= 0) {  /* outputs at the last time */
+    argo[0] = xa; argo[1] = U; argo[2] = p; reso[0] = yb + nb * %(ny)d;
+    if (%(out)s(argo, reso, iwo, wo, 0)) return 2;
+    if (nb == 0) col0 = col;
+    ++nb;
+  }
+  if (Y && nb) hl_flush(Y, ys, yc, col0, nb, yb, c4);
   for (i = 0; i < %(nx)d; ++i) if (!(xa[i] - xa[i] == 0.0)) return 3;  /* a blow-up */
-  return c0 + c1 + c2 + c3 == 0.0 ? 0 : 4;
+  return c4[0] + c4[1] + c4[2] + c4[3] == 0.0 ? 0 : 4;
 }
 """
 
@@ -137,7 +152,8 @@ class _Plan(ctypes.Structure):
                 ("nmodes", _ll), ("gpar", _dp), ("grows", _lp),
                 ("ntrack", _ll * 2), ("tpar", _dp * 2), ("trows", _lp * 2),
                 ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
-                ("cd", _dp * 2), ("ncopy", _ll), ("copy", _lp)]
+                ("cd", _dp * 2), ("ostr", _ll * 2), ("kstr", _ll * 2), ("ncopy", _ll),
+                ("copy", _lp)]
 
 
 def _d(a):
@@ -175,6 +191,21 @@ def _track_tasks(model, idx):
                 rate = inp.replace(f"irr_{kind}", f"irr_{kind}_rate")
                 tasks[s].setdefault((ch.offset, ch.length), []).append((idx[inp], idx[rate]))
     return tasks
+
+
+def _packed_coefficients(sampler):
+    """Grid and ``(intervals, 12)`` coefficients ``[spline 4 | antiderivative 5 | slope 3]``.
+
+    Interleaved per interval, one magnet end reads one or two cache lines instead of
+    twelve rows of the scipy layout (the values and their order of use are the same).
+    """
+    spl, anti, slope = sampler._spline, sampler._anti, sampler._slope
+    grid = np.ascontiguousarray(spl.x, dtype=float)
+    packed = np.empty((grid.size - 1, 12))
+    packed[:, 0:4] = spl.c.T
+    packed[:, 4:9] = anti.c.T
+    packed[:, 9:12] = slope.c.T
+    return grid, packed
 
 
 class CrossingPlan:
@@ -219,13 +250,13 @@ class CrossingPlan:
             trows = np.ascontiguousarray([r[0] for r in tasks.values()], dtype=np.int64)
             copies += [(rm, r[0][0]) for r in tasks.values() for rm, _ in r[1:]]
             copies += [(rr, r[0][1]) for r in tasks.values() for _, rr in r[1:]]
-            spl, anti, slope = sampler._spline, sampler._anti, sampler._slope
-            arrs = [np.ascontiguousarray(a, dtype=float)
-                    for a in (spl.x, spl.c, anti.c, slope.c)]
-            keep += [tpar, trows, *arrs]
+            grid, packed = _packed_coefficients(sampler)
+            keep += [tpar, trows, grid, packed]
             st.ntrack[s], st.tpar[s], st.trows[s] = len(tasks), _d(tpar), _l(trows)
-            st.ngrid[s] = arrs[0].size
-            st.grid[s], st.c[s], st.ca[s], st.cd[s] = (_d(a) for a in arrs)
+            st.ngrid[s], st.grid[s] = grid.size, _d(grid)
+            base = packed.ctypes.data
+            st.c[s], st.ca[s], st.cd[s] = (ctypes.cast(base + 8 * off, _dp) for off in (0, 4, 9))
+            st.ostr[s], st.kstr[s] = 1, packed.shape[1]
         copy = np.ascontiguousarray(copies, dtype=np.int64).reshape(-1)
         keep.append(copy)
         st.ncopy, st.copy = len(copies), _l(copy)

@@ -47,12 +47,14 @@ static ll interval(const knots* g, double x) {
   return k;
 }
 
-static double ppoly(const double* c, int order, ll nint, ll k, double s) {
-  /* sum_m c[order-1-m, k] s^m, accumulated from the lowest power (scipy's order) */
+static double ppoly(const double* c, int order, ll ostr, ll kstr, ll k, double s) {
+  /* sum_m c[order-1-m, k] s^m, accumulated from the lowest power (scipy's order); the
+     coefficient of power order-1-m of interval k is c[m * ostr + k * kstr] (scipy's
+     layout: ostr = intervals, kstr = 1; interleaved per interval: ostr = 1) */
   double res = 0.0, z = 1.0;
   int m;
   for (m = 0; m < order; ++m) {
-    res = res + c[(ll)(order - 1 - m) * nint + k] * z;
+    res = res + c[(ll)(order - 1 - m) * ostr + k * kstr] * z;
     if (m < order - 1) z *= s;
   }
   return res;
@@ -109,10 +111,10 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
 }
 
 int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* grid,
-             const double* c, const double* ca, const double* cd, ll ntask, const double* par,
-             const ll* rows, ll rs, ll ps, double* out) {
+             const double* c, const double* ca, const double* cd, ll ostr, ll kstr,
+             ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
   knots g = {grid, ngrid, grid[0], (double)(ngrid - 1) / (grid[ngrid - 1] - grid[0])};
-  ll t, j, n1 = ngrid - 1;
+  ll t, j;
   for (j = 0; j < npts; ++j) {
     for (t = 0; t < ntask; ++t) {
       double offset = par[2 * t], len = par[2 * t + 1];
@@ -121,15 +123,15 @@ int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* gri
       double x = X[j] + offset;
       if (len <= 0) {
         ll k = interval(&g, x);
-        *mean = ppoly(c, 4, n1, k, x - grid[k]);
-        *rate = speed * ppoly(cd, 3, n1, k, x - grid[k]);
+        *mean = ppoly(c, 4, ostr, kstr, k, x - grid[k]);
+        *rate = speed * ppoly(cd, 3, ostr, kstr, k, x - grid[k]);
         continue;
       }
       double xa = x - 0.5 * len, xb = x + 0.5 * len;
       ll ka = interval(&g, xa), kb = interval(&g, xb);
       double sa = xa - grid[ka], sb = xb - grid[kb];
-      *mean = (ppoly(ca, 5, n1, kb, sb) - ppoly(ca, 5, n1, ka, sa)) / len;
-      *rate = speed * (ppoly(c, 4, n1, kb, sb) - ppoly(c, 4, n1, ka, sa)) / len;
+      *mean = (ppoly(ca, 5, ostr, kstr, kb, sb) - ppoly(ca, 5, ostr, kstr, ka, sa)) / len;
+      *rate = speed * (ppoly(c, 4, ostr, kstr, kb, sb) - ppoly(c, 4, ostr, kstr, ka, sa)) / len;
     }
   }
   return 0;
@@ -216,5 +218,6 @@ def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:
     rs, ps = _strides(out)
     lib.hl_track(ctypes.c_longlong(X.size), _p(X), ctypes.c_double(speed),
                  ctypes.c_longlong(grid.size), _p(grid), _p(c), _p(ca), _p(cd),
+                 ctypes.c_longlong(grid.size - 1), ctypes.c_longlong(1),
                  ctypes.c_longlong(len(tasks)), _p(par), _p(rows), ctypes.c_longlong(rs),
                  ctypes.c_longlong(ps), _p(out))

@@ -57,8 +57,9 @@ def _view(profile) -> _ProfileView | None:
     if isinstance(profile, Profile):
         if profile.is_zero:
             return None
-        return _ProfileView(profile, profile.is_smooth, np.asarray(profile.knots(), float),
-                            profile.shortest_wavelength)
+        smooth = profile.is_smooth  # the knots only matter to non-smooth sampling
+        knots = np.empty(0) if smooth else np.asarray(profile.knots(), float)
+        return _ProfileView(profile, smooth, knots, profile.shortest_wavelength)
     lam = 1.0
     if hasattr(profile, "wavenumbers"):
         k = np.asarray(profile.wavenumbers)

@@ -22,8 +22,10 @@ __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 MAX_SPAN_MATRIX = 20_000_000
 #: Largest free-vibration table (numbers) kept between runs in :data:`_TABLES`.
 _MAX_TABLE = 2_000_000
-#: ``(omega, zeta, dt) -> (env cos, env sin)`` tables of recent runs.
+#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways.
 _TABLES: dict = {}
+#: ``(omega, zeta, dt) -> (env, cos, sin)`` on the free-vibration peak search times.
+_PEAK_TABLES: dict = {}
 
 
 class SpanTracker:
@@ -61,7 +63,12 @@ class SpanTracker:
         period = 2 * math.pi / self.omega[0]
         h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
         self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
-        self._peak_trig = self._trig(self.tau_peak)
+        key = (self.omega.tobytes(), float(self.zeta), self.dt)
+        self._peak_trig = _PEAK_TABLES.get(key)
+        if self._peak_trig is None:
+            self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
+            while len(_PEAK_TABLES) > 16:
+                _PEAK_TABLES.pop(next(iter(_PEAK_TABLES)))
         self._table = None
 
     def free_vibration(self, q0, v0, tau, trig=None):
@@ -98,7 +105,7 @@ class SpanTracker:
                     a.setflags(write=False)
                 if table[0].size <= _MAX_TABLE:
                     _TABLES[key] = table
-                    while len(_TABLES) > 4:
+                    while len(_TABLES) > 2:
                         _TABLES.pop(next(iter(_TABLES)))
             self._table = table
         return self._table[0][:, :n], self._table[1][:, :n]
