@@ -224,9 +224,9 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
     return lib
 
 
-def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
-    """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver."""
-    fused = _fused(nU, nu)
+def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False) -> str:
+    """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver
+    (and, with ``fused``, the ``hl_cross`` crossing driver)."""
     both = _step_and_outputs(step, out, nu) if fused else None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
@@ -282,12 +282,12 @@ def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Functi
     return ca.Function("step_out", [x, U, p], res, ["x", "U", "p"], ["x_next", "dropped", "y"])
 
 
-def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
+def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False):
     cc = have_compiler()
     if cc is None:
         return None, "no C compiler found"
-    source = _generate(step, out, nx, nU, nd, nu, ny)
-    symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if _fused(nU, nu) else ())
+    source = _generate(step, out, nx, nU, nd, nu, ny, fused)
+    symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if fused else ())
     try:
         lib = compile_cached(source, "hlsim", cc, symbols=symbols)
         handle = ctypes.CDLL(str(lib))
@@ -298,7 +298,7 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
         f = getattr(handle, name)
         f.restype = ctypes.c_int
         f.argtypes = [ptr, ptr, ptr, ctypes.c_longlong, ptr, ptr][:n]
-    if _fused(nU, nu):
+    if fused:
         ll = ctypes.c_longlong
         handle.hl_cross.restype = ctypes.c_int
         handle.hl_cross.argtypes = [ctypes.c_void_p, ptr, ptr, ptr, ll, ll, ptr, ll, ptr, ll,
@@ -323,9 +323,14 @@ class Simulator:
         ``True`` to require compiled code (warns and falls back if impossible),
         ``False`` for the CasADi virtual machine, ``None`` (default) compiles when
         a C compiler is available.
+    crossing : bool
+        Also compile the fused crossing driver ``hl_cross``
+        (:mod:`hldesign.simulation.crossing`; needs ``U = [u0; um; u1; shift]``):
+        ``has_cross`` tells whether it is there.
     """
 
-    def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None):
+    def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
+                 crossing: bool = False):
         self.step = step
         self.outputs_fn = outputs
         self.nx = step.size1_in(0)
@@ -337,11 +342,13 @@ class Simulator:
         self.has_cross = False  # the fused crossing driver (hldesign.simulation.crossing)
         self.backend = "casadi-vm"
         if compile is None or compile:
-            lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny)
+            fused = bool(crossing) and _fused(self.nU, self.nu)
+            lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
+                                fused)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"
-                self.has_cross = _fused(self.nU, self.nu)
+                self.has_cross = fused
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
             else:

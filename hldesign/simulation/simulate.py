@@ -117,7 +117,7 @@ def _simulator(model, integrator, dt, compile):
     if sim is None or sim[0] is not model:
         if integrator == "rk4":
             step = rk4_step(model, dt)
-            s = Simulator(step, model.function("outputs"), compile=compile)
+            s = Simulator(step, model.function("outputs"), compile=compile, crossing=True)
         else:
             step = cvodes_step(model, dt)
             s = Simulator(step, model.function("outputs"), compile=False)
