@@ -5,10 +5,13 @@ modes per span, linear magnets, German low-interference irregularity (seed 1),
 2000 km/h, dt = 1e-4 s, the default run (front magnet at the first support to
 the last magnet off the last span: 625 m, 11 250 steps).  Rows:
 
-1. ``simulate`` with the default compiled C loop: integration time
-   (``metadata["timing_s"]["integration"]``), input-schedule time and the whole
-   ``simulate`` wall time; first call with an empty disk cache (C compilation)
-   and with a warm cache (code generation + load of the cached library).
+1. ``simulate`` with the default compiled path: the fused kernel
+   (``metadata["timing_s"]["integration"]``: stage inputs, steps and outputs in
+   one C loop), the track samplers (``["inputs"]``), the bare compiled step loop
+   on a ready input schedule (``Simulator.run``, the like-for-like comparison
+   with the numba loop that reads the same schedule) and the whole ``simulate``
+   wall time; first call with an empty disk cache (C compilation) and with a
+   warm cache (code generation + load of the cached library).
 2. ``simulate(compile=False)``: the same step in CasADi's virtual machine
    (``mapaccum``).
 3. ``scipy.integrate.solve_ivp`` (LSODA, RK45) on ``model.function("rhs")``
@@ -236,10 +239,15 @@ def main(argv=None) -> int:
     N = res.metadata["n_steps"]
     X0 = res.metadata["start_position_m"]
     print(f"   {N} steps of {DT:g} s, backend {res.metadata['backend']}")
-    t_c_int = min(ints)
-    rows += [("hldesign compiled C: integration", t_c_int, "metadata timing_s.integration"),
-             ("hldesign compiled C: input schedule", min(inps), "metadata timing_s.inputs"),
-             ("hldesign compiled C: simulate() wall", min(walls), "schedule + loop + outputs"),
+    sched = build_schedule(model, SPEED, DT, N, X0, irr)
+    sim = sys.modules["hldesign.simulation.simulate"]._simulator(model, "rk4", DT, None)
+    U, pv = sched.packed(), model.parameter_vector(None)
+    t_c_int, _ = best_of(lambda: sim.run(np.zeros(model.nx), U, pv), fast_reps)
+    rows += [("hldesign compiled C: bare loop", t_c_int, "Simulator.run on a ready schedule"),
+             ("hldesign compiled C: fused kernel", min(ints),
+              "timing_s.integration: inputs + steps + outputs"),
+             ("hldesign compiled C: track samplers", min(inps), "metadata timing_s.inputs"),
+             ("hldesign compiled C: simulate() wall", min(walls), "samplers + kernel + spans"),
              ("hldesign first call, empty disk cache", first_cold, "codegen + C compile + run"),
              ("hldesign first call, warm disk cache", first_warm, "codegen + load .so + run")]
 
@@ -366,10 +374,10 @@ def main(argv=None) -> int:
         print(f"numba vs hldesign (same dt): gaps {worst_gap:.1e}, car-body accelerations "
               f"{worst_acc:.1e}, all {len(verify)} channels {worst_all:.1e} ({worst_name})")
     if t_nb:
-        print(f"goal: hldesign integration within 2x of the hand-written loop: "
+        print(f"goal: hldesign bare loop within 2x of the hand-written loop: "
               f"{t_c_int / t_nb:.2f}x -> {'met' if t_c_int <= 2 * t_nb else 'NOT met'}")
     print()
-    print(f"{'spans':>6} {'steps':>8} {'C loop us/step':>15} {'numba us/step':>14} "
+    print(f"{'spans':>6} {'steps':>8} {'C kernel us/st':>15} {'numba us/step':>14} "
           f"{'simulate wall s':>16}")
     for n_spans, n_n, c_step, nb_step, wall in scaling:
         nb = f"{nb_step * 1e6:14.3f}" if nb_step else f"{'-':>14}"
