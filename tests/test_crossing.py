@@ -196,6 +196,10 @@ def test_track_spline_is_scipys_not_a_knot_spline():
         xs = np.linspace(x[0] - 0.2, x[-1] + 0.2, 5001)
         for mine, theirs in zip(S.cubic_spline(x, y), refs):
             _close(mine(xs), theirs(xs), "spline")
+        packed = S._packed_spline(x, y)  # the C version (same formulas, same order)
+        if packed is not None:
+            for mine, theirs in zip(S._ppolys(x, packed), S.cubic_spline(x, y)):
+                np.testing.assert_array_equal(mine.c, theirs.c)
 
 
 def test_short_uniform_grids_of_a_synthesised_profile_match_the_cosine_sum():

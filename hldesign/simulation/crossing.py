@@ -201,6 +201,8 @@ def _packed_coefficients(sampler):
     """
     spl, anti, slope = sampler._spline, sampler._anti, sampler._slope
     grid = np.ascontiguousarray(spl.x, dtype=float)
+    if getattr(sampler, "_packed", None) is not None:  # computed in this layout
+        return grid, sampler._packed
     packed = np.empty((grid.size - 1, 12))
     packed[:, 0:4] = spl.c.T
     packed[:, 4:9] = anti.c.T

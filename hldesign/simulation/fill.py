@@ -110,6 +110,50 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
   return 0;
 }
 
+int hl_spline(ll n, const double* x, const double* y, double* w, double* out) {
+  /* not-a-knot cubic spline through (x, y), n >= 4, as schedule.cubic_spline computes it
+     (CubicSpline's tridiagonal system, eliminated without pivoting as LAPACK gtsv does
+     when no row interchange is needed; here it never is: |pivot| >= |sub-diagonal|),
+     written per interval k as out[12 k ..] = [spline c0..c3 | antiderivative 5 | slope 3],
+     highest power first.  w: 4 n scratch.  Returns 1 if a pivot would be needed. */
+  ll i, m = n - 1;
+  double *d = w, *du = w + n, *b = w + 2 * n, *dx = w + 3 * n;  /* dx: m, slope in out */
+  for (i = 0; i < m; ++i) { dx[i] = x[i + 1] - x[i]; out[12 * i] = (y[i + 1] - y[i]) / dx[i]; }
+#define SL(i) out[12 * (i)]
+  for (i = 1; i < m; ++i) {
+    d[i] = 2 * (dx[i - 1] + dx[i]);
+    du[i] = dx[i - 1];
+    b[i] = 3 * (dx[i] * SL(i - 1) + dx[i - 1] * SL(i));
+  }
+  double dd = x[2] - x[0];
+  d[0] = dx[1]; du[0] = dd;
+  b[0] = ((dx[0] + 2 * dd) * dx[1] * SL(0) + dx[0] * dx[0] * SL(1)) / dd;
+  dd = x[n - 1] - x[n - 3];
+  d[m] = dx[m - 2];
+  double dl_last = dd;
+  b[m] = (dx[m - 1] * dx[m - 1] * SL(m - 2) + (2 * dd + dx[m - 1]) * dx[m - 2] * SL(m - 1)) / dd;
+  for (i = 0; i < m; ++i) {  /* forward elimination; sub-diagonal dl[i] = A[i+1, i] */
+    double dl = (i == m - 1) ? dl_last : dx[i + 1];
+    if (fabs(d[i]) < fabs(dl)) return 1;
+    double fact = dl / d[i];
+    d[i + 1] = d[i + 1] - fact * du[i];
+    b[i + 1] = b[i + 1] - fact * b[i];
+  }
+  b[m] = b[m] / d[m];
+  for (i = m - 1; i >= 0; --i) b[i] = (b[i] - du[i] * b[i + 1]) / d[i];  /* slopes s = b */
+  double acc = 0.0;
+  for (i = 0; i < m; ++i) {
+    double h = dx[i], sl = SL(i), t = (b[i] + b[i + 1] - 2 * sl) / h;
+    double* o = out + 12 * i;
+    o[0] = t / h; o[1] = (sl - b[i]) / h - t; o[2] = b[i]; o[3] = y[i];
+    o[4] = o[0] / 4; o[5] = o[1] / 3; o[6] = o[2] / 2; o[7] = o[3]; o[8] = acc;
+    acc = acc + h * (o[7] + h * (o[6] + h * (o[5] + h * o[4])));
+    o[9] = 3 * o[0]; o[10] = 2 * o[1]; o[11] = o[2];
+  }
+#undef SL
+  return 0;
+}
+
 int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* grid,
              const double* c, const double* ca, const double* cd, ll ostr, ll kstr,
              ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
@@ -152,7 +196,7 @@ def library():
         if have_compiler():
             try:
                 lib = ctypes.CDLL(str(compile_cached(SOURCE, "hlfill")))
-                for name in ("hl_shapes", "hl_track"):
+                for name in ("hl_shapes", "hl_track", "hl_spline"):
                     getattr(lib, name).restype = ctypes.c_int
             except (OSError, RuntimeError, AttributeError) as exc:
                 log.warning("compiled schedule unavailable (%s); using numpy", exc)

@@ -166,6 +166,32 @@ def cubic_spline(x, y):
     return PPoly.construct_fast(c, x), PPoly.construct_fast(ca, x), PPoly.construct_fast(cd, x)
 
 
+def _packed_spline(x: np.ndarray, y: np.ndarray):
+    """``(n - 1, 12)`` coefficients per interval ``[spline 4 | antiderivative 5 | slope 3]``
+    of :func:`cubic_spline`, computed in C (:mod:`.fill`), or ``None`` (no compiler, too
+    few points, or the elimination would need a row interchange)."""
+    import ctypes
+
+    lib = fill.library()
+    if lib is None or x.size < 4:
+        return None
+    x = np.ascontiguousarray(x, dtype=float)
+    y = np.ascontiguousarray(y, dtype=float)
+    out = np.empty((x.size - 1, 12))
+    work = np.empty(4 * x.size)
+    p = [a.ctypes.data_as(ctypes.c_void_p) for a in (x, y, work, out)]
+    if lib.hl_spline(ctypes.c_longlong(x.size), *p):
+        return None
+    return out
+
+
+def _ppolys(x: np.ndarray, packed: np.ndarray):
+    """Spline, antiderivative and derivative ``PPoly`` views of packed coefficients."""
+    from scipy.interpolate import PPoly
+
+    return tuple(PPoly.construct_fast(packed[:, a:b].T, x) for a, b in ((0, 4), (4, 9), (9, 12)))
+
+
 class TrackSampler:
     """A profile sampled once on a fine grid, with exact magnet averages.
 
@@ -203,7 +229,11 @@ class TrackSampler:
                 f"irregularity profile {profile!r} returned non-finite or mis-shaped values"
             )
         if self.smooth:
-            self._spline, self._anti, self._slope = cubic_spline(grid, z)
+            self._packed = _packed_spline(grid, z)
+            if self._packed is not None:
+                self._spline, self._anti, self._slope = _ppolys(grid, self._packed)
+            else:
+                self._spline, self._anti, self._slope = cubic_spline(grid, z)
         else:
             self._grid, self._z, self._h = grid, z, spacing
             self._cum = np.concatenate([[0.0], np.cumsum(0.5 * spacing * (z[1:] + z[:-1]))])
