@@ -210,3 +210,16 @@ def test_short_uniform_grids_of_a_synthesised_profile_match_the_cosine_sum():
         x = -31.0 + 0.05 * np.arange(n)
         direct = np.cos(np.multiply.outer(x, prof.wavenumbers) + prof.phases) @ prof.amplitudes
         _close(prof(x), direct, n)
+
+
+def test_no_compiled_fill_switch_also_switches_off_the_fused_path(capsule, monkeypatch):
+    irr = TrackIrregularity.from_psd("low", seed=8, n_components=100)
+    fused = simulate(capsule, kmh(1500), irr, distance=40.0, dt=1e-4)
+    monkeypatch.setenv("HLDESIGN_NO_COMPILED_FILL", "1")
+    assert not crossing.enabled()
+    calls = []
+    real = crossing.plan_for
+    monkeypatch.setattr(crossing, "plan_for", lambda *a, **k: calls.append(real(*a, **k)))
+    plain = simulate(capsule, kmh(1500), irr, distance=40.0, dt=1e-4)
+    assert calls == [None]
+    _compare(fused, plain)

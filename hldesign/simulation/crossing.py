@@ -20,18 +20,20 @@ the model's step and output Functions) does all three per step instead:
 The numbers are those of the schedule path (same formulas, same operations;
 tests compare the two).  Non-smooth profiles (piecewise linear samplers) are
 not handled here: :func:`plan_for` returns ``None`` and the caller uses the
-schedule.
+schedule (as with ``HLDESIGN_NO_COMPILED_FILL=1``, :func:`enabled`).
 """
 
 from __future__ import annotations
 
 import ctypes
+import os
 
 import numpy as np
 
 from hldesign.simulation import fill
 
-__all__ = ["DRIVER", "CrossingPlan", "check_rc", "plan_for", "run_crossing", "smooth_track"]
+__all__ = ["DRIVER", "CrossingPlan", "check_rc", "enabled", "plan_for", "run_crossing",
+           "smooth_track"]
 
 #: C driver, formatted with the model's sizes and the Function names (see compiled.py).
 DRIVER = r"""
@@ -264,6 +266,12 @@ class CrossingPlan:
         st.ncopy, st.copy = len(copies), _l(copy)
 
 
+def enabled() -> bool:
+    """Whether the fused path may be used (``HLDESIGN_NO_COMPILED_FILL=1`` switches it off
+    with the compiled schedule fill: every input then comes from the numpy formulas)."""
+    return not os.environ.get("HLDESIGN_NO_COMPILED_FILL")
+
+
 def smooth_track(irregularity) -> bool:
     """Whether every profile of ``irregularity`` is zero or smooth (a spline sampler)."""
     from hldesign.simulation.schedule import profile_is_smooth
@@ -281,7 +289,8 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
     from hldesign.simulation.schedule import check_step_travel
 
     check_step_travel(model, speed, dt)
-    if getattr(sim, "_lib", None) is None or not getattr(sim, "has_cross", False):
+    if not enabled() or getattr(sim, "_lib", None) is None or not getattr(sim, "has_cross",
+                                                                          False):
         return None
     if any(s.profile is not None and not s.smooth for s in samplers):
         return None

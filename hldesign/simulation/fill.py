@@ -12,7 +12,9 @@ polynomial evaluation (interval search on the knots, then the powers summed in
 scipy's order; the multiples ``k theta`` of the mode shapes by Chebyshev
 recurrences), so the values agree with the numpy path to ~1e-15.  Without a C compiler (or with
 ``HLDESIGN_NO_COMPILED_FILL=1``) :func:`library` returns ``None`` and the numpy
-path is used.
+path is used.  The same C (``SOURCE``) is compiled into the fused crossing
+driver (:mod:`hldesign.simulation.crossing`), and ``hl_spline`` builds the
+track splines (:func:`hldesign.simulation.schedule.TrackSampler`).
 """
 
 from __future__ import annotations

@@ -313,8 +313,8 @@ def _expect_fused(integrator, compile, irregularity) -> bool:
     """Whether the run will go through the fused kernel (checked again once compiled)."""
     from hldesign.simulation.compiled import have_compiler
 
-    return (integrator == "rk4" and compile is not False and have_compiler() is not None
-            and crossing.smooth_track(irregularity))
+    return (integrator == "rk4" and compile is not False and crossing.enabled()
+            and have_compiler() is not None and crossing.smooth_track(irregularity))
 
 
 def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, chunk,
