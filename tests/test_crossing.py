@@ -223,3 +223,24 @@ def test_no_compiled_fill_switch_also_switches_off_the_fused_path(capsule, monke
     plain = simulate(capsule, kmh(1500), irr, distance=40.0, dt=1e-4)
     assert calls == [None]
     _compare(fused, plain)
+
+
+@pytest.mark.parametrize("record", ["full", "peaks"])
+def test_memory_estimate_of_the_fused_path_bounds_the_traced_peak(capsule, record):
+    """simulate()'s budget estimate for a fused run is above what the run allocates
+    (tracemalloc sees numpy's buffers) and not wildly above it."""
+    import sys
+    import tracemalloc
+
+    sm = sys.modules["hldesign.simulation.simulate"]
+    irr = TrackIrregularity.from_psd("low", seed=9, n_components=300)
+    kw = dict(distance=1500.0, dt=1e-4, record=record, chunk_steps=5000, fade_in=0.0)
+    simulate(capsule, kmh(2000), irr, **{**kw, "distance": 30.0})  # build and compile first
+    tracemalloc.start()
+    res = simulate(capsule, kmh(2000), irr, **kw)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    n, x0 = res.metadata["n_steps"], res.metadata["start_position_m"]
+    est = sm._estimate_bytes(capsule, n, record, False, 5000,
+                             sm._sampler_bytes(capsule, irr, x0, kmh(2000), 1e-4 * n), True)
+    assert peak < est < 2.5 * peak
