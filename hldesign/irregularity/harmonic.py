@@ -55,10 +55,33 @@ class _Bluestein:
         b[size - n + 1:] = np.conj(half[1:n])[::-1]
         self._b = fft.fft(b)
         self._size = size
+        self._factors: dict = {}
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self._fft.fft(x * self._pre, self._size)
         return self._post * self._fft.ifft(a * self._b)[: self.m]
+
+    def comb_block(self, c: np.ndarray, w0: float, dw: float, xs: float, dx: float,
+                   m: int) -> np.ndarray:
+        """``Re sum_i c_i exp(i (w0 + i dw) (xs + j dx))`` for ``j < m`` (``m <= self.m``).
+
+        The comb's phase factors at the block start (``exp(i i dw xs)``, folded into
+        the chirp pre-multiplier) and along the block (``exp(i w0 x_j)``, folded into
+        the post-multiplier) are kept per block, so realisations of one spectrum on
+        one grid (a Monte Carlo run) compute only the two FFTs.
+        """
+        key = (float(w0), float(dw), float(xs), float(dx), int(m))
+        f = self._factors.pop(key, None)
+        if f is None:
+            idx = np.arange(self.n)
+            pre = self._pre * np.exp(1j * (idx * dw) * xs)
+            post = self._post[:m] * np.exp(1j * (w0 * (xs + dx * np.arange(m))))
+            f = (pre, post)
+        self._factors[key] = f
+        while len(self._factors) > 8:
+            self._factors.pop(next(iter(self._factors)))
+        a = self._fft.fft(c * f[0], self._size)
+        return (self._fft.ifft(a * self._b)[:m] * f[1]).real
 
 
 #: Recent Bluestein plans, keyed by (components, points, theta): realisations of one
@@ -234,16 +257,12 @@ class HarmonicProfile(Profile):
         c = self.amplitudes * np.exp(1j * self.phases)
         if derivative:
             c = c * (1j * self.wavenumbers)
-        idx = np.arange(self.n_components)
         out = np.empty(n, dtype=float)
         block = min(n, _CZT_BLOCK)
         chirp = _bluestein(self.n_components, block, dw * dx)
         for j0 in range(0, n, block):
             m = min(block, n - j0)
-            xs = x0 + dx * j0
-            z = chirp(c * np.exp(1j * (idx * dw) * xs))[:m]
-            xj = xs + dx * np.arange(m)
-            out[j0:j0 + m] = (np.exp(1j * (w0 * xj)) * z).real
+            out[j0:j0 + m] = chirp.comb_block(c, w0, dw, x0 + dx * j0, dx, m)
         return out
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
