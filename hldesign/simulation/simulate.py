@@ -309,6 +309,24 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
     return total + irr_bytes
 
 
+def _budget_and_simulator(model, plan, duration, track, compile):
+    """Check the memory budget (before anything big), then get the run's simulator.
+
+    The budget assumes the fused kernel when it will be used; if compiling it
+    fails, the schedule path's larger estimate is checked again.
+    """
+    budget = (model, plan["speed"], plan["dt"], plan["rho"], plan["n_steps"], duration,
+              plan["record"], plan["keep_states"], plan["chunk"],
+              _sampler_bytes(model, track, plan["X0"], plan["speed"],
+                             plan["dt"] * plan["n_steps"]))
+    fused = _expect_fused(plan["integrator"], compile, track)
+    _check_budget(*budget, fused=fused)
+    sim = _simulator(model, plan["integrator"], plan["dt"], compile)
+    if fused and not sim.has_cross:  # the compile failed: the schedule path needs more
+        _check_budget(*budget)
+    return sim
+
+
 def _expect_fused(integrator, compile, irregularity) -> bool:
     """Whether the run will go through the fused kernel (checked again once compiled)."""
     from hldesign.simulation.compiled import have_compiler
@@ -712,16 +730,10 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    budget = (model, speed, dt, rho, n_steps, duration, record, keep_states, int(chunk_steps),
-              _sampler_bytes(model, track, X0, speed, dt * n_steps))
-    fused = _expect_fused(integrator, compile, track)
-    _check_budget(*budget, fused=fused)
     plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
             "integrator": integrator, "fade_in": faded, "record": record,
             "chunk": int(chunk_steps), "keep_states": bool(keep_states)}
-    sim = _simulator(model, integrator, dt, compile)
-    if fused and not sim.has_cross:  # the compile failed: the schedule path needs more
-        _check_budget(*budget)
+    sim = _budget_and_simulator(model, plan, duration, track, compile)
     run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
                                                            progress)
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
