@@ -244,3 +244,26 @@ def test_memory_estimate_of_the_fused_path_bounds_the_traced_peak(capsule, recor
     est = sm._estimate_bytes(capsule, n, record, False, 5000,
                              sm._sampler_bytes(capsule, irr, x0, kmh(2000), 1e-4 * n), True)
     assert peak < est < 2.5 * peak
+
+
+def test_span_records_from_stretches_equal_the_time_by_time_definition(capsule):
+    """SpanTracker.add_times (slices per stretch of a non-decreasing window start, in two
+    pieces) against a plain loop over times and slots."""
+    from hldesign.simulation.spans import SpanTracker
+
+    rng = np.random.default_rng(5)
+    n_t, p = 400, capsule.parameter_vector(None)
+    n0 = np.sort(rng.integers(-2, capsule.beam.span_count + 1, n_t))
+    mids = [rng.standard_normal(n_t) for _ in range(capsule.beam.n_slots)]
+    tr = SpanTracker(capsule, p, 1e-4, n_t, True)
+    tr.add_times(0, n0[:150], None, [m[:150] for m in mids])
+    tr.add_times(150, n0[150:], None, [m[150:] for m in mids])
+    full, peak = np.zeros((capsule.beam.span_count, n_t)), np.zeros(capsule.beam.span_count)
+    for k in range(n_t):
+        for s, m in enumerate(mids):
+            j = n0[k] + s
+            if 0 <= j < capsule.beam.span_count:
+                full[j, k] = m[k]
+                peak[j] = min(peak[j], m[k])
+    np.testing.assert_array_equal(tr.full, full)
+    np.testing.assert_array_equal(tr.peak, peak)

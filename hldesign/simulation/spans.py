@@ -134,6 +134,10 @@ class SpanTracker:
         beam = self.beam
         if mids is None:
             mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        n0 = np.asarray(n0)
+        if n0.size and np.all(n0[1:] >= n0[:-1]):  # a run: each span is one stretch of times
+            self._add_stretches(k0, n0, mids)
+            return
         k_idx = k0 + np.arange(mids[0].size)
         for s in range(beam.n_slots):
             span = n0 + s
@@ -141,6 +145,23 @@ class SpanTracker:
             if self.full is not None:
                 self.full[span[ok], k_idx[ok]] = mids[s][ok]
             np.minimum.at(self.peak, span[ok], mids[s][ok])
+
+    def _add_stretches(self, k0: int, n0, mids) -> None:
+        """:meth:`add_times` for a non-decreasing window start: slices instead of scatters."""
+        cuts = np.flatnonzero(n0[1:] != n0[:-1]) + 1
+        starts = np.concatenate([[0], cuts])
+        ends = np.concatenate([cuts, [n0.size]])
+        for s in range(self.beam.n_slots):
+            mid = mids[s]
+            lows = np.minimum.reduceat(mid, starts)
+            for a, b, low in zip(starts.tolist(), ends.tolist(), lows.tolist()):
+                j = int(n0[a]) + s
+                if not 0 <= j < self.n_spans:
+                    continue
+                if self.full is not None:
+                    self.full[j, k0 + a:k0 + b] = mid[a:b]
+                if low < self.peak[j]:
+                    self.peak[j] = low
 
     def add_steps(self, k0: int, n0, shift, D) -> None:
         """Free vibration of the spans dropped after steps ``k0, k0 + 1, ...``.
