@@ -21,6 +21,7 @@ from hldesign.interrupts import check_interrupt
 from hldesign.model.system import Model
 from hldesign.resources import check_memory, memory_limit_bytes
 from hldesign.simulation import crossing
+from hldesign.simulation._cache import trim
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import cvodes_step, rk4_step
 from hldesign.simulation.result import SimulationResult
@@ -123,8 +124,7 @@ def _simulator(model, integrator, dt, compile):
             s = Simulator(step, model.function("outputs"), compile=False)
         sim = (model, s)
         _SIMULATOR_CACHE[key] = sim
-        if len(_SIMULATOR_CACHE) > 16:
-            _SIMULATOR_CACHE.pop(next(iter(_SIMULATOR_CACHE)))
+        trim(_SIMULATOR_CACHE, 16)
     return sim[1]
 
 
@@ -230,8 +230,7 @@ def _probe_radius(model, p, speed, position) -> float:
     probe = build_schedule(model, speed, 1e-12, 1, position, None)
     rho = spectral_radius(model, p, probe.u_start[:, 0])
     _RADIUS_CACHE[key] = (model, rho)
-    if len(_RADIUS_CACHE) > 256:
-        _RADIUS_CACHE.pop(next(iter(_RADIUS_CACHE)))
+    trim(_RADIUS_CACHE, 256)
     return rho
 
 

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from hldesign.model.guideway import midspan_factor, span_frequencies
+from hldesign.simulation._cache import trim
 
 __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 
@@ -67,8 +68,7 @@ class SpanTracker:
         self._peak_trig = _PEAK_TABLES.get(key)
         if self._peak_trig is None:
             self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
-            while len(_PEAK_TABLES) > 16:
-                _PEAK_TABLES.pop(next(iter(_PEAK_TABLES)))
+            trim(_PEAK_TABLES, 16)
         self._table = None
 
     def free_vibration(self, q0, v0, tau, trig=None):
@@ -105,8 +105,7 @@ class SpanTracker:
                     a.setflags(write=False)
                 if table[0].size <= _MAX_TABLE:
                     _TABLES[key] = table
-                    while len(_TABLES) > 2:
-                        _TABLES.pop(next(iter(_TABLES)))
+                    trim(_TABLES, 2)
             self._table = table
         return self._table[0][:, :n], self._table[1][:, :n]
 
