@@ -29,6 +29,10 @@ _MAX_CHUNK_ELEMENTS = 2**21
 _UNIFORM_MIN_POINTS = 4096
 
 
+#: Uniform grids of at least this many points are sampled by the chirp z-transform
+#: when the wavenumbers form a comb (synthesised spectra).
+_CZT_MIN_POINTS = 64
+
 #: Points per chirp z-transform block (keeps the chirp phase theta k^2 / 2 below ~1e4 rad).
 _CZT_BLOCK = 8192
 
@@ -51,10 +55,56 @@ class _Bluestein:
         b[size - n + 1:] = np.conj(half[1:n])[::-1]
         self._b = fft.fft(b)
         self._size = size
+        self._factors: dict = {}
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         a = self._fft.fft(x * self._pre, self._size)
         return self._post * self._fft.ifft(a * self._b)[: self.m]
+
+    def comb_block(self, c: np.ndarray, w0: float, dw: float, xs: float, dx: float,
+                   m: int) -> np.ndarray:
+        """``Re sum_i c_i exp(i (w0 + i dw) (xs + j dx))`` for ``j < m`` (``m <= self.m``).
+
+        The comb's phase factors at the block start (``exp(i i dw xs)``, folded into
+        the chirp pre-multiplier) and along the block (``exp(i w0 x_j)``, folded into
+        the post-multiplier) are kept per block, so realisations of one spectrum on
+        one grid (a Monte Carlo run) compute only the two FFTs.
+        """
+        key = (float(w0), float(dw), float(xs), float(dx), int(m))
+        f = self._factors.pop(key, None)
+        if f is None:
+            idx = np.arange(self.n)
+            pre = self._pre * np.exp(1j * (idx * dw) * xs)
+            post = self._post[:m] * np.exp(1j * (w0 * (xs + dx * np.arange(m))))
+            f = (pre, post)
+        self._factors[key] = f
+        _trim(self._factors, 8)
+        a = self._fft.fft(c * f[0], self._size)
+        return (self._fft.ifft(a * self._b)[:m] * f[1]).real
+
+
+#: Recent Bluestein plans, keyed by (components, points, theta): realisations of one
+#: spectrum share their wavenumber comb, so a Monte Carlo run reuses one plan.
+_PLANS: dict = {}
+
+
+def _trim(cache: dict, size: int) -> None:
+    """Drop the oldest entries until ``cache`` holds ``size`` (stops if another thread
+    changes it meanwhile)."""
+    while len(cache) > size:
+        try:
+            cache.pop(next(iter(cache)), None)
+        except (RuntimeError, StopIteration):
+            return
+
+
+def _bluestein(n: int, m: int, theta: float) -> _Bluestein:
+    """A (cached) :class:`_Bluestein` transform of ``n`` inputs to ``m`` outputs."""
+    key = (n, m, float(theta))
+    plan = _PLANS.pop(key, None) or _Bluestein(n, m, theta)
+    _PLANS[key] = plan  # most recent last
+    _trim(_PLANS, 8)
+    return plan
 
 
 def _uniform_comb(w: np.ndarray) -> tuple[float, float] | None:
@@ -70,10 +120,10 @@ def _uniform_comb(w: np.ndarray) -> tuple[float, float] | None:
     return float(w[0]), float(dw)
 
 
-def _uniform_step(flat: np.ndarray) -> float | None:
+def _uniform_step(flat: np.ndarray, min_points: int = _UNIFORM_MIN_POINTS) -> float | None:
     """Return the step [m] if ``flat`` is a uniform grid (to rounding), else None."""
     n = flat.size
-    if n < _UNIFORM_MIN_POINTS or not np.isfinite(flat[0]) or not np.isfinite(flat[-1]):
+    if n < max(min_points, 2) or not np.isfinite(flat[0]) or not np.isfinite(flat[-1]):
         return None
     dx = (flat[-1] - flat[0]) / (n - 1)
     if dx == 0.0:
@@ -155,7 +205,10 @@ class HarmonicProfile(Profile):
         flat = xa.ravel()
         if self.n_components == 0:
             return np.zeros(xa.shape)
-        dx = _uniform_step(flat)
+        # the chirp z-transform pays from a few dozen points (the start-state grid of a
+        # sweep task: ~600 points x 2000 components), the block product from thousands
+        dx = _uniform_step(flat, _CZT_MIN_POINTS if self._comb is not None
+                           else _UNIFORM_MIN_POINTS)
         if dx is not None:
             if self._comb is not None:
                 out = self._evaluate_czt(flat[0], dx, flat.size, derivative)
@@ -212,16 +265,12 @@ class HarmonicProfile(Profile):
         c = self.amplitudes * np.exp(1j * self.phases)
         if derivative:
             c = c * (1j * self.wavenumbers)
-        idx = np.arange(self.n_components)
         out = np.empty(n, dtype=float)
         block = min(n, _CZT_BLOCK)
-        chirp = _Bluestein(self.n_components, block, dw * dx)
+        chirp = _bluestein(self.n_components, block, dw * dx)
         for j0 in range(0, n, block):
             m = min(block, n - j0)
-            xs = x0 + dx * j0
-            z = chirp(c * np.exp(1j * (idx * dw) * xs))[:m]
-            xj = xs + dx * np.arange(m)
-            out[j0:j0 + m] = (np.exp(1j * (w0 * xj)) * z).real
+            out[j0:j0 + m] = chirp.comb_block(c, w0, dw, x0 + dx * j0, dx, m)
         return out
 
     def __call__(self, x: np.ndarray) -> np.ndarray:

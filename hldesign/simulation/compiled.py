@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign.errors import SolverError
+from hldesign.simulation import crossing, fill
 
 __all__ = ["CompileError", "Simulator", "cache_dir", "cache_key", "compile_cached",
            "have_compiler"]
@@ -97,9 +98,14 @@ def cache_dir() -> Path:
 
 def have_compiler() -> str | None:
     """Path of a usable C compiler (``$CC``, gcc, cc, clang) or ``None``."""
-    for cc in (os.environ.get("CC"), "gcc", "cc", "clang"):
-        if cc and shutil.which(cc):
-            return shutil.which(cc)
+    return _find_compiler(os.environ.get("CC"), os.environ.get("PATH"))
+
+
+@functools.lru_cache(maxsize=8)
+def _find_compiler(cc_env, path) -> str | None:
+    for cc in (cc_env, "gcc", "cc", "clang"):
+        if cc and shutil.which(cc, path=path):
+            return shutil.which(cc, path=path)
     return None
 
 
@@ -218,32 +224,72 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
     return lib
 
 
-def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny) -> str:
-    """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver."""
+def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False) -> str:
+    """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver
+    (and, with ``fused``, the ``hl_cross`` crossing driver)."""
+    both = _step_and_outputs(step, out, nu) if fused else None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
         cg.add(step)
         cg.add(out)
+        if fused:
+            cg.add(both)
         cg.generate(tmp + os.sep)
         source = Path(tmp, "hlsim.c").read_text()
-    return source + _DRIVER % {
+    sizes = {
         "step": step.name(), "out": out.name(), "nx": nx, "nU": nU, "nd": max(nd, 1),
-        "nu": nu, "ny": max(ny, 1),
+        "nu": nu, "ny": max(ny, 1), "nd_true": nd, "ny_true": ny,
         "step_w": max(step.sz_w(), 1), "step_iw": max(step.sz_iw(), 1),
         "step_arg": step.sz_arg(), "step_res": step.sz_res(),
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
     }
+    if fused:
+        sizes.update({"so": both.name(), "so_w": max(both.sz_w(), 1),
+                      "so_iw": max(both.sz_iw(), 1), "so_arg": both.sz_arg(),
+                      "so_res": both.sz_res()})
+    # CasADi's helper casadi_sq is an exported function: made static it is inlined instead
+    # of called through the PLT (same arithmetic)
+    source = source.replace("\ncasadi_real casadi_sq(", "\nstatic casadi_real casadi_sq(")
+    source = "#define _GNU_SOURCE\n" + source + _DRIVER % sizes
+    if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
+        source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
+    return source
 
 
-def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
+def _fused(nU: int, nu: int) -> bool:
+    return nU == 3 * nu + 1
+
+
+def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Function:
+    """``(x, U, p) -> (x_next, dropped, y(x, u_start, p))`` with shared subexpressions.
+
+    The outputs at the start of a step read the same state and inputs as the step's
+    first RK stage; in one SX Function the common terms (gaps, forces) are computed
+    once.  Each value is still computed by the same operations, so the numbers are
+    those of the two Functions.
+    """
+    sym = ca.SX if step.is_a("SXFunction") and out.is_a("SXFunction") else ca.MX
+    x = sym.sym("x", step.size1_in(0))
+    U = sym.sym("U", step.size1_in(1))
+    p = sym.sym("p", step.size1_in(2))
+    x_next, dropped = step(x, U, p)
+    y = out(x, U[:nu], p)
+    res = [x_next, dropped, y]
+    if sym is ca.SX:
+        res = ca.cse(res)
+    return ca.Function("step_out", [x, U, p], res, ["x", "U", "p"], ["x_next", "dropped", "y"])
+
+
+def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False):
     cc = have_compiler()
     if cc is None:
         return None, "no C compiler found"
-    source = _generate(step, out, nx, nU, nd, nu, ny)
+    source = _generate(step, out, nx, nU, nd, nu, ny, fused)
+    symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if fused else ())
     try:
-        lib = compile_cached(source, "hlsim", cc, symbols=("hl_run", "hl_outputs"))
+        lib = compile_cached(source, "hlsim", cc, symbols=symbols)
         handle = ctypes.CDLL(str(lib))
     except (OSError, CompileError) as exc:  # unwritable cache, failed build, bad library
         return None, str(exc)
@@ -252,6 +298,11 @@ def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny):
         f = getattr(handle, name)
         f.restype = ctypes.c_int
         f.argtypes = [ptr, ptr, ptr, ctypes.c_longlong, ptr, ptr][:n]
+    if fused:
+        ll = ctypes.c_longlong
+        handle.hl_cross.restype = ctypes.c_int
+        handle.hl_cross.argtypes = [ctypes.c_void_p, ptr, ptr, ptr, ll, ll, ptr, ll, ptr, ll,
+                                    ll, ll, ctypes.POINTER(ll)]
     return handle, None
 
 
@@ -272,9 +323,14 @@ class Simulator:
         ``True`` to require compiled code (warns and falls back if impossible),
         ``False`` for the CasADi virtual machine, ``None`` (default) compiles when
         a C compiler is available.
+    crossing : bool
+        Also compile the fused crossing driver ``hl_cross``
+        (:mod:`hldesign.simulation.crossing`; needs ``U = [u0; um; u1; shift]``):
+        ``has_cross`` tells whether it is there.
     """
 
-    def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None):
+    def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
+                 crossing: bool = False):
         self.step = step
         self.outputs_fn = outputs
         self.nx = step.size1_in(0)
@@ -283,12 +339,16 @@ class Simulator:
         self.nu = outputs.size1_in(1)
         self.ny = outputs.size1_out(0)
         self._lib = None
+        self.has_cross = False  # the fused crossing driver (hldesign.simulation.crossing)
         self.backend = "casadi-vm"
         if compile is None or compile:
-            lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny)
+            fused = bool(crossing) and _fused(self.nU, self.nu)
+            lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
+                                fused)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"
+                self.has_cross = fused
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
             else:

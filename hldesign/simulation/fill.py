@@ -12,23 +12,28 @@ polynomial evaluation (interval search on the knots, then the powers summed in
 scipy's order; the multiples ``k theta`` of the mode shapes by Chebyshev
 recurrences), so the values agree with the numpy path to ~1e-15.  Without a C compiler (or with
 ``HLDESIGN_NO_COMPILED_FILL=1``) :func:`library` returns ``None`` and the numpy
-path is used.
+path is used.  The same C (``SOURCE``) is compiled into the fused crossing
+driver (:mod:`hldesign.simulation.crossing`), and ``hl_spline`` builds the
+track splines (:func:`hldesign.simulation.schedule.TrackSampler`).
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
+import math
 import os
 
 import numpy as np
 
-__all__ = ["library", "shape_inputs", "track_inputs", "usable"]
+__all__ = ["SOURCE", "library", "shape_inputs", "shape_parameters", "track_inputs", "usable"]
 
 log = logging.getLogger(__name__)
 
-_SOURCE = r"""
+SOURCE = r"""
+#ifndef _GNU_SOURCE
 #define _GNU_SOURCE
+#endif
 #include <math.h>
 typedef long long ll;
 
@@ -44,12 +49,14 @@ static ll interval(const knots* g, double x) {
   return k;
 }
 
-static double ppoly(const double* c, int order, ll nint, ll k, double s) {
-  /* sum_m c[order-1-m, k] s^m, accumulated from the lowest power (scipy's order) */
+static double ppoly(const double* c, int order, ll ostr, ll kstr, ll k, double s) {
+  /* sum_m c[order-1-m, k] s^m, accumulated from the lowest power (scipy's order); the
+     coefficient of power order-1-m of interval k is c[m * ostr + k * kstr] (scipy's
+     layout: ostr = intervals, kstr = 1; interleaved per interval: ostr = 1) */
   double res = 0.0, z = 1.0;
   int m;
   for (m = 0; m < order; ++m) {
-    res = res + c[(ll)(order - 1 - m) * nint + k] * z;
+    res = res + c[(ll)(order - 1 - m) * ostr + k * kstr] * z;
     if (m < order - 1) z *= s;
   }
   return res;
@@ -67,8 +74,8 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
   double a = M_PI / L;
   for (j = 0; j < npts; ++j) {
     for (g = 0; g < ngs; ++g) {
-      double offset = par[3 * g], len = par[3 * g + 1];
-      ll span = win[j] + (ll)par[3 * g + 2];
+      double offset = par[5 * g], len = par[5 * g + 1];
+      ll span = win[j] + (ll)par[5 * g + 2];
       const ll* r = rows + 2 * nmodes * g;
       double local = X[j] + offset - (double)span * L;
       double ea = local - 0.5 * len, eb = local + 0.5 * len;
@@ -79,10 +86,16 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
       }
       double lo = fmin(fmax(ea, 0.0), L), hi = fmin(fmax(eb, 0.0), L);
       double s1l, c1l, s1h, c1h;          /* sin, cos of a lo and a hi (mode 1) */
-      sincos(a * lo, &s1l, &c1l);
-      sincos(a * hi, &s1h, &c1h);
       /* the rate uses the ends that lie on the span: those equal lo / hi when inside */
       double on_a = (ea > 0 && ea < L) ? 1.0 : 0.0, on_b = (eb > 0 && eb < L) ? 1.0 : 0.0;
+      sincos(a * lo, &s1l, &c1l);
+      if (on_a != 0.0 && on_b != 0.0) {  /* hi = lo + len: rotate by a len (cos, sin given) */
+        double cr = par[5 * g + 3], sr = par[5 * g + 4];
+        s1h = s1l * cr + c1l * sr;
+        c1h = c1l * cr - s1l * sr;
+      } else {
+        sincos(a * hi, &s1h, &c1h);
+      }
       double cl_prev = 1.0, sl_prev = 0.0, ch_prev = 1.0, sh_prev = 0.0;  /* k = 0 */
       double cl = c1l, sl = s1l, ch = c1h, sh = s1h;                       /* k = 1 */
       for (k = 1; k <= nmodes; ++k) {
@@ -99,11 +112,55 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
   return 0;
 }
 
+int hl_spline(ll n, const double* x, const double* y, double* w, double* out) {
+  /* not-a-knot cubic spline through (x, y), n >= 4, as schedule.cubic_spline computes it
+     (CubicSpline's tridiagonal system, eliminated without pivoting as LAPACK gtsv does
+     when no row interchange is needed; here it never is: |pivot| >= |sub-diagonal|),
+     written per interval k as out[12 k ..] = [spline c0..c3 | antiderivative 5 | slope 3],
+     highest power first.  w: 4 n scratch.  Returns 1 if a pivot would be needed. */
+  ll i, m = n - 1;
+  double *d = w, *du = w + n, *b = w + 2 * n, *dx = w + 3 * n;  /* dx: m, slope in out */
+  for (i = 0; i < m; ++i) { dx[i] = x[i + 1] - x[i]; out[12 * i] = (y[i + 1] - y[i]) / dx[i]; }
+#define SL(i) out[12 * (i)]
+  for (i = 1; i < m; ++i) {
+    d[i] = 2 * (dx[i - 1] + dx[i]);
+    du[i] = dx[i - 1];
+    b[i] = 3 * (dx[i] * SL(i - 1) + dx[i - 1] * SL(i));
+  }
+  double dd = x[2] - x[0];
+  d[0] = dx[1]; du[0] = dd;
+  b[0] = ((dx[0] + 2 * dd) * dx[1] * SL(0) + dx[0] * dx[0] * SL(1)) / dd;
+  dd = x[n - 1] - x[n - 3];
+  d[m] = dx[m - 2];
+  double dl_last = dd;
+  b[m] = (dx[m - 1] * dx[m - 1] * SL(m - 2) + (2 * dd + dx[m - 1]) * dx[m - 2] * SL(m - 1)) / dd;
+  for (i = 0; i < m; ++i) {  /* forward elimination; sub-diagonal dl[i] = A[i+1, i] */
+    double dl = (i == m - 1) ? dl_last : dx[i + 1];
+    if (fabs(d[i]) < fabs(dl)) return 1;
+    double fact = dl / d[i];
+    d[i + 1] = d[i + 1] - fact * du[i];
+    b[i + 1] = b[i + 1] - fact * b[i];
+  }
+  b[m] = b[m] / d[m];
+  for (i = m - 1; i >= 0; --i) b[i] = (b[i] - du[i] * b[i + 1]) / d[i];  /* slopes s = b */
+  double acc = 0.0;
+  for (i = 0; i < m; ++i) {
+    double h = dx[i], sl = SL(i), t = (b[i] + b[i + 1] - 2 * sl) / h;
+    double* o = out + 12 * i;
+    o[0] = t / h; o[1] = (sl - b[i]) / h - t; o[2] = b[i]; o[3] = y[i];
+    o[4] = o[0] / 4; o[5] = o[1] / 3; o[6] = o[2] / 2; o[7] = o[3]; o[8] = acc;
+    acc = acc + h * (o[7] + h * (o[6] + h * (o[5] + h * o[4])));
+    o[9] = 3 * o[0]; o[10] = 2 * o[1]; o[11] = o[2];
+  }
+#undef SL
+  return 0;
+}
+
 int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* grid,
-             const double* c, const double* ca, const double* cd, ll ntask, const double* par,
-             const ll* rows, ll rs, ll ps, double* out) {
+             const double* c, const double* ca, const double* cd, ll ostr, ll kstr,
+             ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
   knots g = {grid, ngrid, grid[0], (double)(ngrid - 1) / (grid[ngrid - 1] - grid[0])};
-  ll t, j, n1 = ngrid - 1;
+  ll t, j;
   for (j = 0; j < npts; ++j) {
     for (t = 0; t < ntask; ++t) {
       double offset = par[2 * t], len = par[2 * t + 1];
@@ -112,15 +169,15 @@ int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* gri
       double x = X[j] + offset;
       if (len <= 0) {
         ll k = interval(&g, x);
-        *mean = ppoly(c, 4, n1, k, x - grid[k]);
-        *rate = speed * ppoly(cd, 3, n1, k, x - grid[k]);
+        *mean = ppoly(c, 4, ostr, kstr, k, x - grid[k]);
+        *rate = speed * ppoly(cd, 3, ostr, kstr, k, x - grid[k]);
         continue;
       }
       double xa = x - 0.5 * len, xb = x + 0.5 * len;
       ll ka = interval(&g, xa), kb = interval(&g, xb);
       double sa = xa - grid[ka], sb = xb - grid[kb];
-      *mean = (ppoly(ca, 5, n1, kb, sb) - ppoly(ca, 5, n1, ka, sa)) / len;
-      *rate = speed * (ppoly(c, 4, n1, kb, sb) - ppoly(c, 4, n1, ka, sa)) / len;
+      *mean = (ppoly(ca, 5, ostr, kstr, kb, sb) - ppoly(ca, 5, ostr, kstr, ka, sa)) / len;
+      *rate = speed * (ppoly(c, 4, ostr, kstr, kb, sb) - ppoly(c, 4, ostr, kstr, ka, sa)) / len;
     }
   }
   return 0;
@@ -140,8 +197,8 @@ def library():
 
         if have_compiler():
             try:
-                lib = ctypes.CDLL(str(compile_cached(_SOURCE, "hlfill")))
-                for name in ("hl_shapes", "hl_track"):
+                lib = ctypes.CDLL(str(compile_cached(SOURCE, "hlfill")))
+                for name in ("hl_shapes", "hl_track", "hl_spline"):
                     getattr(lib, name).restype = ctypes.c_int
             except (OSError, RuntimeError, AttributeError) as exc:
                 log.warning("compiled schedule unavailable (%s); using numpy", exc)
@@ -165,6 +222,14 @@ def _strides(out: np.ndarray) -> tuple[int, int]:
     return out.strides[0] // 8, out.strides[1] // 8
 
 
+def shape_parameters(groups, L: float) -> np.ndarray:
+    """``(n_groups, 5)`` per-group numbers of ``hl_shapes``: offset [m], length [m], slot,
+    ``cos(pi l / L)``, ``sin(pi l / L)`` (``groups`` as in :func:`shape_inputs`)."""
+    return np.ascontiguousarray(
+        [(g[0], g[1], g[2], math.cos(math.pi / L * g[1]), math.sin(math.pi / L * g[1]))
+         for g in groups], dtype=float)
+
+
 def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
 
@@ -173,7 +238,7 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """
     X = np.ascontiguousarray(X, dtype=float)
     win = np.ascontiguousarray(win, dtype=np.int64)
-    par = np.ascontiguousarray([g[:3] for g in groups], dtype=float)
+    par = shape_parameters(groups, L)
     rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
     rs, ps = _strides(out)
     lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), ctypes.c_double(speed),
@@ -199,5 +264,6 @@ def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:
     rs, ps = _strides(out)
     lib.hl_track(ctypes.c_longlong(X.size), _p(X), ctypes.c_double(speed),
                  ctypes.c_longlong(grid.size), _p(grid), _p(c), _p(ca), _p(cd),
+                 ctypes.c_longlong(grid.size - 1), ctypes.c_longlong(1),
                  ctypes.c_longlong(len(tasks)), _p(par), _p(rows), ctypes.c_longlong(rs),
                  ctypes.c_longlong(ps), _p(out))

@@ -26,8 +26,9 @@ from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 
-__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "grid_step", "make_samplers",
-           "shortest_wavelength", "track_range", "window_slack", "window_start"]
+__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "cubic_spline",
+           "grid_step", "make_samplers", "profile_is_smooth", "shortest_wavelength",
+           "track_range", "window_slack", "window_start"]
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,9 @@ def _view(profile) -> _ProfileView | None:
     if isinstance(profile, Profile):
         if profile.is_zero:
             return None
-        return _ProfileView(profile, profile.is_smooth, np.asarray(profile.knots(), float),
-                            profile.shortest_wavelength)
+        smooth = profile.is_smooth  # the knots only matter to non-smooth sampling
+        knots = np.empty(0) if smooth else np.asarray(profile.knots(), float)
+        return _ProfileView(profile, smooth, knots, profile.shortest_wavelength)
     lam = 1.0
     if hasattr(profile, "wavenumbers"):
         k = np.asarray(profile.wavenumbers)
@@ -65,6 +67,12 @@ def _view(profile) -> _ProfileView | None:
     elif hasattr(profile, "wavelength"):
         lam = float(profile.wavelength)
     return _ProfileView(profile, False, np.asarray(getattr(profile, "x", []), float), lam)
+
+
+def profile_is_smooth(profile) -> bool:
+    """Whether ``profile`` is zero (or ``None``) or sampled by a cubic spline."""
+    view = _view(profile)
+    return view is None or view.smooth
 
 
 #: Finest sampling step [m] of non-smooth profiles (knots closer than 2 x this are merged).
@@ -82,6 +90,106 @@ def _spacing(view: _ProfileView, spacing: float) -> float:
         if gaps.size:
             spacing = min(spacing, 0.5 * float(np.min(gaps)))
     return spacing
+
+
+def _not_a_knot_slopes(x: np.ndarray, y: np.ndarray, dx: np.ndarray, slope: np.ndarray):
+    """Knot slopes of the not-a-knot cubic spline through ``(x, y)`` (``x.size >= 4``).
+
+    The tridiagonal system of :class:`scipy.interpolate.CubicSpline` (same
+    entries), solved with LAPACK ``gtsv`` as :func:`scipy.linalg.solve_banded` does.
+    """
+    from scipy.linalg.lapack import dgtsv
+
+    n = x.size
+    diag = np.empty(n)
+    upper = np.empty(n - 1)
+    lower = np.empty(n - 1)
+    b = np.empty(n)
+    diag[1:-1] = 2 * (dx[:-1] + dx[1:])
+    upper[1:] = dx[:-1]
+    lower[:-1] = dx[1:]
+    b[1:-1] = 3 * (dx[1:] * slope[:-1] + dx[:-1] * slope[1:])
+    d = x[2] - x[0]
+    diag[0], upper[0] = dx[1], d
+    b[0] = ((dx[0] + 2 * d) * dx[1] * slope[0] + dx[0] ** 2 * slope[1]) / d
+    d = x[-1] - x[-3]
+    diag[-1], lower[-1] = dx[-2], d
+    b[-1] = (dx[-1] ** 2 * slope[-2] + (2 * d + dx[-1]) * dx[-2] * slope[-1]) / d
+    *_, s, info = dgtsv(lower, diag, upper, b, overwrite_dl=True, overwrite_d=True,
+                        overwrite_du=True, overwrite_b=True)
+    if info != 0:
+        raise ParameterError(f"the track spline system is singular (LAPACK gtsv info {info})")
+    return s
+
+
+def cubic_spline(x, y):
+    """Not-a-knot cubic spline through ``(x, y)``, its antiderivative and its derivative.
+
+    The interpolant of ``scipy.interpolate.CubicSpline(x, y)`` (same system, same
+    coefficient formulas) with the antiderivative (zero at ``x[0]``) and derivative
+    coefficients written directly, without the general-purpose ``PPoly`` machinery.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Increasing knots [m], at least 4.
+    y : numpy.ndarray
+        Values at the knots [m].
+
+    Returns
+    -------
+    (spline, antiderivative, derivative) : scipy.interpolate.PPoly
+    """
+    from scipy.interpolate import PPoly
+
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.size < 4:
+        spline = CubicSpline(x, y)
+        return spline, spline.antiderivative(), spline.derivative()
+    dx = np.diff(x)
+    slope = np.diff(y) / dx
+    s = _not_a_knot_slopes(x, y, dx, slope)
+    t = (s[:-1] + s[1:] - 2 * slope) / dx
+    c = np.empty((4, dx.size))
+    c[0] = t / dx
+    c[1] = (slope - s[:-1]) / dx - t
+    c[2] = s[:-1]
+    c[3] = y[:-1]
+    ca = np.empty((5, dx.size))
+    ca[0], ca[1], ca[2], ca[3] = c[0] / 4, c[1] / 3, c[2] / 2, c[3]
+    step = dx * (ca[3] + dx * (ca[2] + dx * (ca[1] + dx * ca[0])))  # integral per interval
+    ca[4, 0] = 0.0
+    np.cumsum(step[:-1], out=ca[4, 1:])
+    cd = np.empty((3, dx.size))
+    cd[0], cd[1], cd[2] = 3 * c[0], 2 * c[1], c[2]
+    return PPoly.construct_fast(c, x), PPoly.construct_fast(ca, x), PPoly.construct_fast(cd, x)
+
+
+def _packed_spline(x: np.ndarray, y: np.ndarray):
+    """``(n - 1, 12)`` coefficients per interval ``[spline 4 | antiderivative 5 | slope 3]``
+    of :func:`cubic_spline`, computed in C (:mod:`.fill`), or ``None`` (no compiler, too
+    few points, or the elimination would need a row interchange)."""
+    import ctypes
+
+    lib = fill.library()
+    if lib is None or x.size < 4:
+        return None
+    x = np.ascontiguousarray(x, dtype=float)
+    y = np.ascontiguousarray(y, dtype=float)
+    out = np.empty((x.size - 1, 12))
+    work = np.empty(4 * x.size)
+    p = [a.ctypes.data_as(ctypes.c_void_p) for a in (x, y, work, out)]
+    if lib.hl_spline(ctypes.c_longlong(x.size), *p):
+        return None
+    return out
+
+
+def _ppolys(x: np.ndarray, packed: np.ndarray):
+    """Spline, antiderivative and derivative ``PPoly`` views of packed coefficients."""
+    from scipy.interpolate import PPoly
+
+    return tuple(PPoly.construct_fast(packed[:, a:b].T, x) for a, b in ((0, 4), (4, 9), (9, 12)))
 
 
 class TrackSampler:
@@ -121,9 +229,11 @@ class TrackSampler:
                 f"irregularity profile {profile!r} returned non-finite or mis-shaped values"
             )
         if self.smooth:
-            self._spline = CubicSpline(grid, z)
-            self._anti = self._spline.antiderivative()
-            self._slope = self._spline.derivative()
+            self._packed = _packed_spline(grid, z)
+            if self._packed is not None:
+                self._spline, self._anti, self._slope = _ppolys(grid, self._packed)
+            else:
+                self._spline, self._anti, self._slope = cubic_spline(grid, z)
         else:
             self._grid, self._z, self._h = grid, z, spacing
             self._cum = np.concatenate([[0.0], np.cumsum(0.5 * spacing * (z[1:] + z[:-1]))])
@@ -306,7 +416,8 @@ def _fill_inputs(model, X, n0, speed, samplers, out):
     _fill_track(model, X, speed, samplers, idx, out, lib)
 
 
-def _check_step_travel(model: Model, speed: float, dt: float) -> None:
+def check_step_travel(model: Model, speed: float, dt: float) -> None:
+    """Refuse a negative speed and a step [s] that carries the loads out of the beam window."""
     if not (np.isfinite(speed) and speed >= 0):
         raise ParameterError(f"speed = {speed!r} m/s must be finite and >= 0")
     if model.beam is not None:
@@ -379,7 +490,7 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
         Index of the first step (the schedule covers steps ``first_step`` ..
         ``first_step + n_steps - 1``; times ``dt * k``).
     """
-    _check_step_travel(model, speed, dt)
+    check_step_travel(model, speed, dt)
     t = dt * np.arange(first_step, first_step + n_steps + 1)
     X = start_position + speed * t
     Xm = start_position + speed * (t[:-1] + 0.5 * dt)

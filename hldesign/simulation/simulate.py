@@ -20,6 +20,8 @@ from hldesign.errors import ParameterError, SolverError, StepSizeError
 from hldesign.interrupts import check_interrupt
 from hldesign.model.system import Model
 from hldesign.resources import check_memory, memory_limit_bytes
+from hldesign.simulation import crossing
+from hldesign.simulation._cache import trim
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import cvodes_step, rk4_step
 from hldesign.simulation.result import SimulationResult
@@ -54,6 +56,7 @@ MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 #: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 _SIMULATOR_CACHE: dict = {}
+_RADIUS_CACHE: dict = {}
 
 
 def kmh(speed_kmh: float) -> float:
@@ -115,14 +118,13 @@ def _simulator(model, integrator, dt, compile):
     if sim is None or sim[0] is not model:
         if integrator == "rk4":
             step = rk4_step(model, dt)
-            s = Simulator(step, model.function("outputs"), compile=compile)
+            s = Simulator(step, model.function("outputs"), compile=compile, crossing=True)
         else:
             step = cvodes_step(model, dt)
             s = Simulator(step, model.function("outputs"), compile=False)
         sim = (model, s)
         _SIMULATOR_CACHE[key] = sim
-        if len(_SIMULATOR_CACHE) > 16:
-            _SIMULATOR_CACHE.pop(next(iter(_SIMULATOR_CACHE)))
+        trim(_SIMULATOR_CACHE, 16)
     return sim[1]
 
 
@@ -219,10 +221,22 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
             float(fade_in))
 
 
+def _probe_radius(model, p, speed, position) -> float:
+    """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed)."""
+    key = (id(model), np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
+    hit = _RADIUS_CACHE.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    probe = build_schedule(model, speed, 1e-12, 1, position, None)
+    rho = spectral_radius(model, p, probe.u_start[:, 0])
+    _RADIUS_CACHE[key] = (model, rho)
+    trim(_RADIUS_CACHE, 256)
+    return rho
+
+
 def _choose_dt(model, p, speed, duration, X0, irregularity, dt, integrator):
     """``(rho, dt)``: spectral radius [1/s] with the loads mid-run and the checked step [s]."""
-    probe = build_schedule(model, speed, 1e-12, 1, X0 + 0.5 * speed * duration, None)
-    rho = spectral_radius(model, p, probe.u_start[:, 0])
+    rho = _probe_radius(model, p, speed, X0 + 0.5 * speed * duration)
     if dt is None:
         mode_wavelength = (2.0 * model.beam.span_length / model.beam.n_modes
                            if model.beam is not None else None)
@@ -246,8 +260,40 @@ def _sampler_bytes(model, irregularity, X0, speed, t_end) -> float:
     return 8.0 * 20 * points  # values, spline, antiderivative, slope, evaluation scratch
 
 
-def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> float:
-    """Peak memory [bytes] of a run: schedule, states, outputs (and span history)."""
+def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
+    """Peak memory [bytes] of a run through the fused kernel, without the samplers.
+
+    Full record: outputs, dropped span states, windows and times per output time,
+    the state history only if kept (or needed for the spans), the span tables
+    (5 per mode while the free-vibration table is built) and the span matrix.
+    Peaks: the block buffers (states, dropped, outputs, windows, the statistics'
+    copy of the outputs) and the comfort histories with the time axis.
+    """
+    nx, ny = model.nx, len(model.output_names)
+    beam = model.beam
+    nd = 2 * beam.n_modes if beam is not None else 1
+    n_t = n_steps + 1
+    if record == "full":
+        history = keep_states or (beam is not None and _midspan_rows(model) is None)
+        per_t = ny + nd + 2 + (nx if history else 0)
+        if beam is not None:
+            per_t += 5 * beam.n_modes
+            if beam.span_count * n_t <= MAX_SPAN_MATRIX:
+                per_t += beam.span_count
+        return 8.0 * per_t * n_t
+    keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
+    return 8.0 * (nx + nd + 2 * ny + 1) * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
+
+
+def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
+                    fused: bool = False) -> float:
+    """Peak memory [bytes] of a run: schedule, states, outputs (and span history).
+
+    ``fused``: the run goes through the fused kernel (:mod:`.crossing`), which
+    keeps no schedule.
+    """
+    if fused:
+        return _fused_bytes(model, n_steps, record, keep_states, chunk) + irr_bytes
     nu, nx, ny = model.nu, model.nx, len(model.output_names)
     nd = 2 * model.beam.n_modes if model.beam is not None else 1
     per_step = 2 * nu + (3 * nu + 1) + 3 * nx + 2 * nd + nu + ny  # schedule, X, D, outputs
@@ -262,13 +308,40 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes) -> fl
     return total + irr_bytes
 
 
+def _budget_and_simulator(model, plan, duration, track, compile):
+    """Check the memory budget (before anything big), then get the run's simulator.
+
+    The budget assumes the fused kernel when it will be used; if compiling it
+    fails, the schedule path's larger estimate is checked again.
+    """
+    budget = (model, plan["speed"], plan["dt"], plan["rho"], plan["n_steps"], duration,
+              plan["record"], plan["keep_states"], plan["chunk"],
+              _sampler_bytes(model, track, plan["X0"], plan["speed"],
+                             plan["dt"] * plan["n_steps"]))
+    fused = _expect_fused(plan["integrator"], compile, track)
+    _check_budget(*budget, fused=fused)
+    sim = _simulator(model, plan["integrator"], plan["dt"], compile)
+    if fused and not sim.has_cross:  # the compile failed: the schedule path needs more
+        _check_budget(*budget)
+    return sim
+
+
+def _expect_fused(integrator, compile, irregularity) -> bool:
+    """Whether the run will go through the fused kernel (checked again once compiled)."""
+    from hldesign.simulation.compiled import have_compiler
+
+    return (integrator == "rk4" and compile is not False and crossing.enabled()
+            and have_compiler() is not None and crossing.smooth_track(irregularity))
+
+
 def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, chunk,
-                  irr_bytes):
-    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes)
+                  irr_bytes, fused=False):
+    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused)
     limit = memory_limit_bytes()
     if est <= limit:
         return
-    fixed = irr_bytes + (0.0 if record == "full" else 8.0 * chunk * (3 * model.nu + 3 * model.nx))
+    fixed = irr_bytes + (0.0 if record == "full" else _estimate_bytes(
+        model, min(chunk, n_steps), "full", False, chunk, 0.0, fused))
     ratio = max(1.0, (est - fixed) / max(limit - fixed, 1.0))
     dist = speed * duration
     what = (f"a run of {dist:.4g} m at {3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
@@ -279,7 +352,7 @@ def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states,
     knob = (f"use --dt >= {dt * ratio:.2g} s or {shorter}" if dt * ratio < dt_max
             else f"use {shorter} (a step of {dt * ratio:.2g} s would be unstable)")
     if record == "full" and _estimate_bytes(model, n_steps, "peaks", False, chunk,
-                                            irr_bytes) <= limit:
+                                            irr_bytes, fused) <= limit:
         knob += " (or record='peaks', which keeps only peaks and statistics, and fits)"
     check_memory(est, what, knob)
 
@@ -307,15 +380,115 @@ def _outputs(sim, model, X, U0, p):
     return Y
 
 
+def _samplers(model, plan, irregularity):
+    """Track samplers covering the whole run."""
+    X0, speed = plan["X0"], plan["speed"]
+    x_lo, x_hi = track_range(model, X0, X0 + speed * (plan["dt"] * plan["n_steps"]))
+    return make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
+
+
+def _fused_plan(model, sim, plan, samplers):
+    """The :class:`~hldesign.simulation.crossing.CrossingPlan` of an rk4 run, or ``None``."""
+    if plan["integrator"] != "rk4":
+        return None
+    return crossing.plan_for(sim, model, plan["speed"], plan["dt"], plan["X0"], samplers)
+
+
+def _chunk_full(plan, progress):
+    """Steps per block of a ``record="full"`` run (one block unless progress is shown)."""
+    n_steps = plan["n_steps"]
+    if progress is None and plan["integrator"] == "rk4":
+        return n_steps
+    return max(1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+
+
+def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
+    """``(full, peak)`` span deflections of a whole run (``None, None`` on a rigid track).
+
+    ``X``: the state history, or ``None`` with ``mids`` (mid-span deflection of each
+    window slot at every output time).
+    """
+    if model.beam is None:
+        return None, None
+    n_t = n0.size
+    spans = SpanTracker(model, p, plan["dt"], n_t, model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
+    spans.add_times(0, n0, X, mids)
+    spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
+    last = plan["X0"] + plan["speed"] * (plan["dt"] * (n_t - 1))
+    return spans.finish(int(n0[-1]), float(last), x_last)
+
+
+def _midspan_rows(model):
+    """Output rows of ``deflection_midspan_slot<s>`` for every window slot, or ``None``."""
+    names = [f"deflection_midspan_slot{s}" for s in range(model.beam.n_slots)] \
+        if model.beam is not None else []
+    if not all(n in model.output_names for n in names):
+        return None
+    return [model.output_names.index(n) for n in names]
+
+
+def _state_buffer(model, n_steps, keep_states):
+    """``(X, history)``: where the kernel writes states (``(nx, N + 1)``, or a zero-stride
+    view of one column that keeps only the current state) and whether it is a history."""
+    if keep_states or _midspan_rows(model) is None:
+        return np.empty((model.nx, n_steps + 1)), True
+    one = np.empty((model.nx, 1))
+    return np.lib.stride_tricks.as_strided(one, (model.nx, n_steps + 1), (8, 0)), False
+
+
+def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
+    """Whole-history run through the fused crossing kernel.
+
+    The state history is kept only if asked for (``keep_states``) or if the span
+    deflections need it (a model without ``deflection_midspan_slot<s>`` outputs).
+    """
+    n_steps, dt = plan["n_steps"], plan["dt"]
+    chunk = _chunk_full(plan, progress)
+    X, history = _state_buffer(model, n_steps, plan["keep_states"])
+    X[:, 0] = x
+    D = np.empty((max(sim.nd, 1), n_steps))
+    Y = np.empty((sim.ny, n_steps + 1))
+    n0 = np.empty(n_steps + 1, dtype=np.int64)
+    t_int = time.perf_counter()
+    for a in range(0, n_steps, chunk):
+        b = min(n_steps, a + chunk)
+        lo = 0 if a == 0 else 1
+        rc = crossing.run_crossing(sim, cplan, X[:, a].copy(), p, a, X[:, a + 1:b + 1],
+                                   D[:, a:b], n0[a:], Y[:, a + lo:b + 1], with_start=a == 0)
+        crossing.check_rc(rc, model, plan["integrator"], dt, dt * b)
+        check_interrupt()
+        if progress is not None:
+            progress(b / n_steps)
+    t_int = time.perf_counter() - t_int
+    rows = None if history else _midspan_rows(model)
+    full, peak = _span_results(model, p, plan, n0, X if history else None, D[: sim.nd],
+                               X[:, -1].copy(), None if rows is None else [Y[r] for r in rows])
+    names = model.output_names
+    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
+    return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
+            "full": full, "peak": peak, "states": X if history else None,
+            "timing": {"inputs": t_inputs, "integration": t_int}}
+
+
 def _run_full(model, sim, p, plan, irregularity, x, progress):
     """Whole-history run (``record="full"``)."""
+    t0 = time.perf_counter()
+    samplers = _samplers(model, plan, irregularity)
+    cplan = _fused_plan(model, sim, plan, samplers)
+    if cplan is not None:
+        return _run_fused_full(model, sim, p, plan, cplan, x, progress,
+                               time.perf_counter() - t0)
+    return _run_full_schedule(model, sim, p, plan, samplers, x, progress)
+
+
+def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
+    """Whole-history run on an input schedule (cvodes, no compiler, non-smooth tracks)."""
     n_steps, dt = plan["n_steps"], plan["dt"]
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], irregularity)
+    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], samplers=samplers)
     t_inputs = time.perf_counter() - t0
     U = sched.packed()
-    chunk = n_steps if (progress is None and plan["integrator"] == "rk4") else max(
-        1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+    chunk = _chunk_full(plan, progress)
     # states stored time-major, (n_t, nx): the layout the compiled output loop reads
     XT = np.empty((n_steps + 1, model.nx))
     XT[0] = x
@@ -346,48 +519,99 @@ def _run_full(model, sim, p, plan, irregularity, x, progress):
             "states": X, "timing": {"inputs": t_inputs, "integration": t_int}}
 
 
+class _Peaks:
+    """What ``record="peaks"`` keeps of a run, fed block by block."""
+
+    def __init__(self, model, p, plan):
+        n_steps, dt = plan["n_steps"], plan["dt"]
+        names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
+        self.model, self.names = model, names
+        self.rows = [model.output_names.index(n) for n in names]
+        self.keep = [i for i, n in zip(self.rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
+        self.stats = ChannelStatistics(names)
+        self.t = dt * np.arange(n_steps + 1)
+        self.kept = np.empty((len(self.keep), n_steps + 1))
+        self.spans = (SpanTracker(model, p, dt, n_steps + 1, False)
+                      if model.beam is not None else None)
+
+    def add(self, a, lo, b, n0, shift, X, Y, D):
+        """Times ``a + lo .. b`` (states ``X``, outputs ``Y``, windows ``n0``); steps ``a ..``."""
+        self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
+        self.kept[:, a + lo:b + 1] = Y[self.keep]
+        if self.spans is not None:
+            mids = None if X is not None else [Y[r] for r in _midspan_rows(self.model)]
+            self.spans.add_times(a + lo, n0[lo:], X, mids)
+            self.spans.add_steps(a, n0[:-1], shift, D)
+
+    def finish(self, n0_last, position_last, x_last):
+        peak = None
+        if self.spans is not None:
+            _, peak = self.spans.finish(int(n0_last), float(position_last), x_last)
+        channels = {self.model.output_names[i]: self.kept[j] for j, i in enumerate(self.keep)}
+        return {"t": self.t, "channels": channels, "statistics": self.stats.to_dict(),
+                "full": None, "peak": peak, "states": None}
+
+
+def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
+    """One block on an input schedule: ``(x_end, n0, shift, X, Y, D, t_inputs)``."""
+    t0 = time.perf_counter()
+    sched = build_schedule(model, plan["speed"], plan["dt"], b - a, plan["X0"],
+                           samplers=samplers, first_step=a)
+    t_inputs = time.perf_counter() - t0
+    Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1],
+                      plan["dt"])
+    X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
+    lo = 0 if a == 0 else 1
+    Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
+    return Xc[:, -1], sched.n0, sched.shift, X, Y, Dc, t_inputs
+
+
+class _FusedBlocks:
+    """Reused buffers of ``record="peaks"`` blocks through the fused kernel."""
+
+    def __init__(self, model, sim, plan, cplan):
+        m = min(plan["chunk"], plan["n_steps"])
+        self.model, self.sim, self.plan, self.cplan = model, sim, plan, cplan
+        # the spans read the mid-span outputs: only the current state is kept
+        self.X, self.history = _state_buffer(model, m, False)
+        self.D = np.empty((max(sim.nd, 1), m))
+        self.Y = np.empty((sim.ny, m + 1))
+        self.n0 = np.empty(m + 1, dtype=np.int64)
+
+    def __call__(self, model, sim, p, plan, samplers, x, a, b):
+        m, lo = b - a, 0 if a == 0 else 1
+        X, Y, n0 = self.X[:, :m + 1], self.Y[:, :m + 1], self.n0[:m + 1]
+        X[:, 0] = x
+        rc = crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
+        crossing.check_rc(rc, model, plan["integrator"], plan["dt"], plan["dt"] * b)
+        check_interrupt()
+        return (X[:, m].copy(), n0, np.diff(n0).astype(float),
+                X[:, lo:] if self.history else None, Y[:, lo:], self.D[: sim.nd, :m], 0.0)
+
+
 def _run_peaks(model, sim, p, plan, irregularity, x, progress):
     """Chunked run keeping only per-channel statistics and the comfort channels."""
-    n_steps, dt, speed, X0 = plan["n_steps"], plan["dt"], plan["speed"], plan["X0"]
-    chunk = plan["chunk"]
-    t_inputs = t_int = 0.0
+    n_steps, chunk = plan["n_steps"], plan["chunk"]
     t0 = time.perf_counter()
-    x_lo, x_hi = track_range(model, X0, X0 + speed * (dt * n_steps))
-    samplers = make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
-    t_inputs += time.perf_counter() - t0
-    names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
-    rows = [model.output_names.index(n) for n in names]
-    keep = [i for i, n in zip(rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
-    stats = ChannelStatistics(names)
-    t = dt * np.arange(n_steps + 1)
-    kept = np.empty((len(keep), n_steps + 1))
-    spans = SpanTracker(model, p, dt, n_steps + 1, False) if model.beam is not None else None
+    samplers = _samplers(model, plan, irregularity)
+    cplan = _fused_plan(model, sim, plan, samplers)
+    t_inputs = time.perf_counter() - t0
+    block = (_FusedBlocks(model, sim, plan, cplan) if cplan is not None
+             else _peaks_schedule_block)
+    acc = _Peaks(model, p, plan)
+    t_sched = 0.0
+    t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
-        t0 = time.perf_counter()
-        sched = build_schedule(model, speed, dt, b - a, X0, irregularity, samplers=samplers,
-                               first_step=a)
-        t1 = time.perf_counter()
-        Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1], dt)
-        t_int += time.perf_counter() - t1
-        X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
-        lo = 0 if a == 0 else 1
-        Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
-        stats.add(sched.t[lo:], Y[rows])
-        kept[:, a + lo:b + 1] = Y[keep]
-        if spans is not None:
-            spans.add_times(a + lo, sched.n0[lo:], X)
-            spans.add_steps(a, sched.n0[:-1], sched.shift, Dc)
-        x = Xc[:, -1]
-        t_inputs += t1 - t0
+        x, n0, shift, X, Y, D, ti = block(model, sim, p, plan, samplers, x, a, b)
+        acc.add(a, 0 if a == 0 else 1, b, n0, shift, X, Y, D)
+        t_sched += ti
         if progress is not None:
             progress(b / n_steps)
-    peak = None
-    if spans is not None:
-        _, peak = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), x)
-    channels = {model.output_names[i]: kept[j] for j, i in enumerate(keep)}
-    return {"t": t, "channels": channels, "statistics": stats.to_dict(), "full": None,
-            "peak": peak, "states": None, "timing": {"inputs": t_inputs, "integration": t_int}}
+    t_int = time.perf_counter() - t_int - t_sched
+    out = acc.finish(n0[-1], plan["X0"] + plan["speed"] * (plan["dt"] * n_steps), x)
+    out["timing"] = {"inputs": t_inputs + t_sched, "integration": t_int}
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -505,12 +729,10 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, int(chunk_steps),
-                  _sampler_bytes(model, track, X0, speed, dt * n_steps))
     plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
             "integrator": integrator, "fade_in": faded, "record": record,
-            "chunk": int(chunk_steps)}
-    sim = _simulator(model, integrator, dt, compile)
+            "chunk": int(chunk_steps), "keep_states": bool(keep_states)}
+    sim = _budget_and_simulator(model, plan, duration, track, compile)
     run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
                                                            progress)
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])

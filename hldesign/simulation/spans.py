@@ -15,11 +15,18 @@ import math
 import numpy as np
 
 from hldesign.model.guideway import midspan_factor, span_frequencies
+from hldesign.simulation._cache import trim
 
 __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 
 #: Keep the full span deflection matrix only up to this many numbers.
 MAX_SPAN_MATRIX = 20_000_000
+#: Largest free-vibration table (numbers) kept between runs in :data:`_TABLES`.
+_MAX_TABLE = 2_000_000
+#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways.
+_TABLES: dict = {}
+#: ``(omega, zeta, dt) -> (env, cos, sin)`` on the free-vibration peak search times.
+_PEAK_TABLES: dict = {}
 
 
 class SpanTracker:
@@ -57,7 +64,11 @@ class SpanTracker:
         period = 2 * math.pi / self.omega[0]
         h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
         self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
-        self._peak_trig = self._trig(self.tau_peak)
+        key = (self.omega.tobytes(), float(self.zeta), self.dt)
+        self._peak_trig = _PEAK_TABLES.get(key)
+        if self._peak_trig is None:
+            self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
+            trim(_PEAK_TABLES, 16)
         self._table = None
 
     def free_vibration(self, q0, v0, tau, trig=None):
@@ -77,14 +88,34 @@ class SpanTracker:
         return (np.exp(-zeta * omega[:, None] * tau[None, :]), np.cos(wd[:, None] * tau),
                 np.sin(wd[:, None] * tau))
 
-    def _history_trig(self, n: int):
-        # the histories after each drop start at tau = 0 on the run's step: one table serves
-        # every span (elementwise the same numbers as evaluating each span's own tau)
-        if getattr(self, "_table", None) is None or self._table[0].shape[1] < n:
-            self._table = self._trig(self.dt * np.arange(self.n_t))
-        return tuple(a[:, :n] for a in self._table)
+    def _history_table(self, n: int):
+        """``(env cos, env sin)`` of every mode at ``tau = 0, dt, ..`` (``>= n`` columns).
 
-    def add_times(self, k0: int, n0, X) -> None:
+        The histories after each drop start at ``tau = 0`` on the run's step: one
+        table serves every span, and runs of the same guideway and step share it
+        (:data:`_TABLES`).
+        """
+        if self._table is None or self._table[0].shape[1] < n:
+            key = (self.omega.tobytes(), float(self.zeta), self.dt)
+            table = _TABLES.get(key)
+            if table is None or table[0].shape[1] < n:
+                env, cos, sin = self._trig(self.dt * np.arange(max(n, self.n_t)))
+                table = (env * cos, env * sin)
+                for a in table:
+                    a.setflags(write=False)
+                if table[0].size <= _MAX_TABLE:
+                    _TABLES[key] = table
+                    trim(_TABLES, 2)
+            self._table = table
+        return self._table[0][:, :n], self._table[1][:, :n]
+
+    def _history(self, q0, v0, n: int):
+        """Mid-span deflection [m] at ``tau = 0, dt, .., (n - 1) dt`` after a release."""
+        ec, es = self._history_table(n)
+        b = (v0 + self.zeta * self.omega * q0) / self.wd
+        return (self.factors * q0) @ ec + (self.factors * b) @ es
+
+    def add_times(self, k0: int, n0, X, mids=None) -> None:
         """Record the spans in the window at output times ``k0, k0 + 1, ...``.
 
         Parameters
@@ -93,18 +124,43 @@ class SpanTracker:
             Index of the first output time.
         n0 : numpy.ndarray
             Window start span at those times.
-        X : numpy.ndarray
+        X : numpy.ndarray or None
             ``(nx, m)`` states at those times.
+        mids : sequence of numpy.ndarray, optional
+            Instead of ``X``: the mid-span deflection [m] of each window slot at
+            those times (the model's ``deflection_midspan_slot<s>`` outputs).
         """
         beam = self.beam
-        k_idx = k0 + np.arange(X.shape[1])
-        mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        if mids is None:
+            mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+        n0 = np.asarray(n0)
+        if n0.size and np.all(n0[1:] >= n0[:-1]):  # a run: each span is one stretch of times
+            self._add_stretches(k0, n0, mids)
+            return
+        k_idx = k0 + np.arange(mids[0].size)
         for s in range(beam.n_slots):
             span = n0 + s
             ok = (span >= 0) & (span < self.n_spans)
             if self.full is not None:
                 self.full[span[ok], k_idx[ok]] = mids[s][ok]
             np.minimum.at(self.peak, span[ok], mids[s][ok])
+
+    def _add_stretches(self, k0: int, n0, mids) -> None:
+        """:meth:`add_times` for a non-decreasing window start: slices instead of scatters."""
+        cuts = np.flatnonzero(n0[1:] != n0[:-1]) + 1
+        starts = np.concatenate([[0], cuts])
+        ends = np.concatenate([cuts, [n0.size]])
+        for s in range(self.beam.n_slots):
+            mid = mids[s]
+            lows = np.minimum.reduceat(mid, starts)
+            for a, b, low in zip(starts.tolist(), ends.tolist(), lows.tolist()):
+                j = int(n0[a]) + s
+                if not 0 <= j < self.n_spans:
+                    continue
+                if self.full is not None:
+                    self.full[j, k0 + a:k0 + b] = mid[a:b]
+                if low < self.peak[j]:
+                    self.peak[j] = low
 
     def add_steps(self, k0: int, n0, shift, D) -> None:
         """Free vibration of the spans dropped after steps ``k0, k0 + 1, ...``.
@@ -129,9 +185,7 @@ class SpanTracker:
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
             if self.full is not None:
-                m = self.n_t - start
-                self.full[j, start:] = self.free_vibration(D[:nm, k], D[nm:, k], None,
-                                                           self._history_trig(m))
+                self.full[j, start:] = self._history(D[:nm, k], D[nm:, k], self.n_t - start)
             self.peak[j] = min(self.peak[j], self.free_vibration(
                 D[:nm, k], D[nm:, k], self.tau_peak, self._peak_trig).min())
 
