@@ -10,11 +10,19 @@ and the fraction of logs whose reported (robust) and Fisher 95 % intervals
 contain the truth.
 
 Run:  python studies/rig_ident_coverage.py --logs 40 [--workers 2] [--lateral]
+      [--seed-offset 40] [--friction 1.0] [--free c_secondary,k_secondary,loadcell_gain,
+      friction_secondary]
+
+``--seed-offset N`` draws rigs ``N .. N + logs - 1`` (a block never used for tuning:
+the default block is 0-39).  With friction the table also counts the parameters
+reported as not identified (interval = the rig's physical bounds) and the logs
+whose friction-included refit was accepted.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -49,7 +57,7 @@ def draw_case(i: int, direction: str = "vertical", friction: float = 0.0) -> dic
     }
 
 
-def run_case(case: dict) -> dict:
+def run_case(case: dict, free=None) -> dict:
     """Generate the log of ``case``, identify it, return errors and interval checks."""
     d = RigParameters.design(case["direction"])
     truth = RigTruth(
@@ -62,12 +70,16 @@ def run_case(case: dict) -> dict:
         noise={"zb": 1e-6, "F": case["noise_F"], "ac": 2e-3})
     log = generate_log(truth, case["direction"], duration=10.0, seed=case["seed"])
     t0 = time.perf_counter()
-    res = identify([log])
+    res = identify([log]) if free is None else identify([log], free=free)
     dt = time.perf_counter() - t0
+    ff = res.diagnostics.get("friction_fit") or {}
     out = {"case": case, "time_s": dt, "adequate": res.adequate, "model": res.model,
-           "params": {}}
-    for n in PARAMS:
-        tv = getattr(truth, n)
+           "params": {}, "kind": dict(res.interval_kind),
+           "friction_fit_accepted": bool(ff.get("estimates")) and "rejected" not in ff,
+           "friction_fit": ff.get("estimates")}
+    names = PARAMS + (("friction_secondary",) if "friction_secondary" in res.names else ())
+    for n in names:
+        tv = truth.friction if n == "friction_secondary" else getattr(truth, n)
         lo, hi = res.ci95[n]
         flo, fhi = res.ci95_fisher[n]
         out["params"][n] = {"truth": tv, "estimate": res.estimates[n],
@@ -91,6 +103,20 @@ def summarise(results: list[dict]) -> str:
         lines.append(f"{n:<15}{100 * np.max(np.abs(e)):>12.3f}{100 * np.sqrt(np.mean(e**2)):>11.3f}"
                      f"{ok:>8d}/{len(results):<5d}{cov:>5d}/{len(results):<4d}"
                      f"{covf:>10d}/{len(results):<4d}")
+    nid = {n: sum(r["kind"].get(n, "").startswith("physical") for r in results)
+           for n in PARAMS + ("friction_secondary",)}
+    if any(nid.values()):
+        lines.append("reported as not identified (interval = physical bounds): " + ", ".join(
+            f"{n} {v}/{len(results)}" for n, v in nid.items() if v))
+    acc = sum(r.get("friction_fit_accepted", False) for r in results)
+    if acc:
+        lines.append(f"friction-included refit accepted (envelope reported): {acc}/{len(results)}")
+    fr = [r["params"]["friction_secondary"] for r in results
+          if "friction_secondary" in r["params"]]
+    if fr:
+        e = np.array([p["rel_error"] for p in fr])
+        lines.append(f"friction_secondary: max |err| {100 * np.max(np.abs(e)):.2f} %, covered "
+                     f"{sum(p['covered'] for p in fr)}/{len(fr)}")
     t = np.array([r["time_s"] for r in results])
     ad = sum(bool(r["adequate"]) for r in results)
     loop = sum(r.get("model") == "loop" for r in results)
@@ -106,18 +132,24 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--lateral", action="store_true", help="lateral logs instead")
     ap.add_argument("--friction", type=float, default=0.0, help="secondary friction [N]")
+    ap.add_argument("--seed-offset", type=int, default=0,
+                    help="first rig of the block (default 0: rigs 0 .. logs-1)")
+    ap.add_argument("--free", help="comma-separated free parameters (default identify's)")
     ap.add_argument("--json", help="write every result to this JSON file")
     args = ap.parse_args(argv)
     cases = [draw_case(i, "lateral" if args.lateral else "vertical", args.friction)
-             for i in range(args.logs)]
+             for i in range(args.seed_offset, args.seed_offset + args.logs)]
+    free = tuple(args.free.split(",")) if args.free else None
     ex = make_executor("serial" if args.workers <= 1 else "processes", workers=args.workers)
     results = []
-    for r in ex.map(run_case, cases):
+    for r in ex.map(functools.partial(run_case, free=free), cases):
         results.append(r)
         p = r["params"]
         print(f"log {r['case']['seed']:3d}: " + "  ".join(
             f"{n.split('_')[0]} {100 * p[n]['rel_error']:+.2f}% z={p[n]['z']:+.1f}"
-            for n in PARAMS) + f"  adequate={r['adequate']}  {r['model']}  {r['time_s']:.1f}s",
+            for n in PARAMS) + "".join(
+            f" [{n.split('_')[0]}: {k}]" for n, k in r["kind"].items() if k != "robust")
+            + f"  adequate={r['adequate']}  {r['model']}  {r['time_s']:.1f}s",
             file=sys.stderr)
     print(summarise(results))
     if args.json:

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.interrupts import check_interrupt
-from hldesign.rig.carbody import CarBodyInput, simulate
+from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+from hldesign.rig.lm import levenberg_marquardt
 from hldesign.rig.smoother import smooth_motion
 
 __all__ = ["CARBODY_FREE", "CHANNELS", "CarBodyFit", "fit_carbody", "newey_west"]
@@ -135,6 +135,37 @@ class _Problem:
         y[2] = -(Fs[0] + Fs[1]) / v["m_carbody"] + off[2]
         return y
 
+    def _friction_jacobian(self, j, v, x0, Fs, w):
+        """Exact Jacobian of log ``j`` for the friction model (forward sensitivities)."""
+        inp = self.inputs[j]
+        n = inp.n
+        m = v["m_carbody"]
+        _, S = simulate_friction_sensitivity(inp, m, m * self.length**2 / 12.0,
+                                             v["k_secondary"], v["c_secondary"],
+                                             v["friction_secondary"], x0=x0)
+        g = v["loadcell_gain"]
+        J = np.zeros((n, 3, self.np))
+        cols = {"k_secondary": 0, "c_secondary": 1, "friction_secondary": 2}
+        for i, name in enumerate(self.free):
+            if name == "loadcell_gain":
+                J[:, 0, i] = Fs[0] * self.theta0[i]
+                J[:, 1, i] = Fs[1] * self.theta0[i]
+                continue
+            d = S[:, :, cols[name]] * self.theta0[i]
+            J[:, 0, i] = g * d[0]
+            J[:, 1, i] = g * d[1]
+            J[:, 2, i] = -(d[0] + d[1]) / m
+        base = self.nf + 7 * j
+        for c in range(4):
+            d = S[:, :, 3 + c] * self.lin_scale[j][c]
+            J[:, 0, base + c] = g * d[0]
+            J[:, 1, base + c] = g * d[1]
+            J[:, 2, base + c] = -(d[0] + d[1]) / m
+        for c in range(3):
+            J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+        J *= w[None, :, None]
+        return J.reshape(n * 3, self.np)
+
     def residual_jacobian(self, q, w, jac: bool = True):
         """Weighted residuals ``r`` and ``J = dr/dq`` (stacked over logs, time-major)."""
         self.evaluations += 1
@@ -150,6 +181,9 @@ class _Problem:
             if not jac:
                 continue
             n = inp.n
+            if v.get("friction_secondary", 0.0) > 0 and "m_carbody" not in self.free:
+                Js.append(self._friction_jacobian(j, v, x0, Fs, w))
+                continue
             J = np.zeros((n, 3, self.np))
             for i, name in enumerate(self.free):
                 if name == "loadcell_gain":
@@ -187,38 +221,23 @@ class _Problem:
 
 
 def _lm(problem: _Problem, q, w, max_iter: int, tol: float):
-    """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``."""
-    r, J = problem.residual_jacobian(q, w)
-    cost = 0.5 * float(r @ r)
-    lam = 1e-4
+    """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``.
+
+    The physical parameters stay positive (scaled lower bound ``1e-3``);
+    converged when the largest relative step of a physical parameter is below
+    ``1e-7`` and the relative cost decrease below ``tol``.
+    """
     nf = problem.nf
-    for it in range(1, max_iter + 1):
-        check_interrupt()
-        g = J.T @ r
-        H = J.T @ J
-        d = np.sqrt(np.diag(H)) + 1e-300
-        accepted = False
-        for _ in range(25):
-            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
-            qn = q + step
-            qn[:nf] = np.maximum(qn[:nf], 1e-3)  # physical parameters stay positive
-            rn, _ = problem.residual_jacobian(qn, w, jac=False)
-            cn = 0.5 * float(rn @ rn)
-            if np.isfinite(cn) and cn <= cost:
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted:
-            return q, r, J, "Solved_To_Acceptable_Level", it
-        dec = (cost - cn) / max(cost, 1e-300)
+    lower = np.full(q.size, -np.inf)
+    lower[:nf] = 1e-3
+
+    def converged(q, qn, step, dec):
         rel = float(np.max(np.abs(step[:nf]) / np.maximum(np.abs(q[:nf]), 1e-2))) if nf else 0.0
-        q = qn
-        r, J = problem.residual_jacobian(q, w)
-        cost = 0.5 * float(r @ r)
-        lam = max(lam / 10.0, 1e-12)
-        if rel < 1e-7 and dec < tol:
-            return q, r, J, "Solve_Succeeded", it
-    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+        return rel < 1e-7 and dec < tol
+
+    return levenberg_marquardt(lambda qq, jac: problem.residual_jacobian(qq, w, jac=jac), q,
+                               max_iter=max_iter, converged=converged, lower=lower,
+                               lam0=1e-4, max_tries=25)
 
 
 def newey_west(J: np.ndarray, r: np.ndarray, n_time: list, lags: int) -> np.ndarray:

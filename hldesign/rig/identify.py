@@ -123,6 +123,12 @@ class IdentificationResult:
         one reported (``interval``).
     interval : str
         ``"fisher"`` or ``"robust"``: which interval ``ci95``/``stderr`` are.
+    interval_kind : dict
+        Per parameter, where its reported interval comes from when that differs
+        by parameter (car-body model): ``"robust"``, ``"newton"`` (load-cell gain
+        from Newton's law on the car body) or ``"physical bounds (not
+        identified)"`` (the data do not determine it; ``ci95`` is the rig's
+        credible range, ``estimate`` the fit's last value).
     nuisance : dict
         Estimated nuisance parameters (per-log initial state and offsets, ...).
     """
@@ -155,6 +161,7 @@ class IdentificationResult:
     ci95_robust: dict = field(default_factory=dict)
     interval: str = "fisher"
     nuisance: dict = field(default_factory=dict)
+    interval_kind: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -189,6 +196,7 @@ class IdentificationResult:
             "model": self.model,
             "adequate": self.adequate,
             "interval": self.interval,
+            "interval_kind": dict(self.interval_kind),
             "ci95_fisher": {k: [float(v[0]), float(v[1])] for k, v in self.ci95_fisher.items()},
             "ci95_robust": {k: [float(v[0]), float(v[1])] for k, v in self.ci95_robust.items()},
             "diagnostics": self.diagnostics,
@@ -553,36 +561,20 @@ def _gauss_newton(rj, nf: int, max_iter: int = 100, tol: float = 1e-10,
     """Damped Gauss-Newton (Levenberg-Marquardt) on ``0.5 |r(q)|^2`` from ``q = 1``.
 
     Returns ``(q, r, J, status, iterations)``; converged when the relative step
-    and the relative decrease of the cost are both below ``tol`` (or the
-    scaled gradient is below ``tol``).
+    or the relative decrease of the cost is below its tolerance
+    (:func:`hldesign.rig.lm.levenberg_marquardt`).
     """
-    q = np.ones(nf)
-    r, J = rj(q)
-    cost = 0.5 * float(r @ r)
-    lam = 1e-6
-    for it in range(1, max_iter + 1):
-        g = J.T @ r
-        H = J.T @ J
-        d = np.sqrt(np.diag(H)) + 1e-300
-        accepted = False
-        for _ in range(30):
-            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
-            qn = np.clip(q + step, lower, upper)
-            rn, Jn = rj(qn)
-            cn = 0.5 * float(rn @ rn)
-            if np.isfinite(cn) and cn <= cost:
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted:
-            return q, r, J, "Solved_To_Acceptable_Level", it
-        dec = (cost - cn) / max(cost, 1e-300)
+    from hldesign.rig.lm import levenberg_marquardt
+
+    step_tol = max(tol, 1e-12) ** 0.5 * 1e-2
+
+    def converged(q, qn, step, dec):
         rel = float(np.max(np.abs(qn - q) / np.maximum(np.abs(q), 1e-12)))
-        q, r, J, cost = qn, rn, Jn, cn
-        lam = max(lam / 10.0, 1e-12)
-        if rel < max(tol, 1e-12) ** 0.5 * 1e-2 or dec < tol:
-            return q, r, J, "Solve_Succeeded", it
-    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+        return rel < step_tol or dec < tol
+
+    return levenberg_marquardt(lambda q, jac: rj(q), np.ones(nf), max_iter=max_iter,
+                               converged=converged, lower=lower, upper=upper, lam0=1e-6,
+                               max_tries=30)
 
 
 def _initial(free, fixed, initial):

@@ -27,9 +27,19 @@ import numpy as np
 
 from hldesign.errors import ParameterError
 from hldesign.rig.adequacy import band_excess, chi_square, whiteness
+from hldesign.rig.carbody import FRICTION_VELOCITY
 from hldesign.rig.carbody_fit import CARBODY_FREE, CHANNELS, fit_carbody
 from hldesign.rig.logs import RigLog
-from hldesign.rig.parameters import RigParameters
+from hldesign.rig.newton_gain import NEWTON_BAND, newton_gain
+from hldesign.rig.parameters import RigParameters, gravity
+from hldesign.rig.secondary_checks import (
+    MOTION_LIMIT,
+    STIFFNESS_FACTOR,
+    ZETA_LIMIT,
+    physical_bounds,
+    plausibility,
+    secondary_motion,
+)
 
 __all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
 
@@ -37,13 +47,16 @@ __all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
 COLOUR_LIMIT = 1.5
 #: Largest accepted split-half discrepancy [combined robust standard errors].
 SPLIT_LIMIT = 3.5
-#: Largest credible bounce damping ratio ``c / sqrt(2 k m_carbody)`` of the secondary [-].
-ZETA_LIMIT = 1.0
 #: Largest accepted |t| of the friction score test.
 FRICTION_T_LIMIT = 4.0
 #: Start of the friction-included refit of a friction-flagged fit [N] (from 0.1 N the fit
 #: of a 1 N log ran into a degenerate minimum; 0.01 N recovers 0.05 and 0.2 N logs).
 FRICTION_START = 0.01
+#: Iteration limit of each round of that refit (bounds its time: ~0.1-0.3 s per iteration).
+FRICTION_MAX_ITER = 30
+#: A friction-model parameter counts as determined if its robust standard error is below
+#: this fraction of its value (its 95 % interval then stays clear of zero).
+REL_SE_LIMIT = 0.5
 #: Car-body band of the colour test [Hz].
 BAND = (0.5, 30.0)
 _Z95 = 1.959964
@@ -116,8 +129,11 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     Used when the linear fit is flagged with a friction signature: the damping it
     reports has absorbed the friction, so the reported interval of every parameter is
     widened to span the friction-included fit's robust interval too (both models are
-    candidates; the data flagged the linear one).  Returns ``(ci_envelope, info)``;
-    ``ci_envelope`` is ``None`` if the friction fit failed (``info`` says why).
+    candidates; the data flagged the linear one).  The refit is limited to
+    ``FRICTION_MAX_ITER`` iterations per round and two weighting rounds (its
+    Jacobian needs ten simulations of the nonlinear model).  Returns
+    ``(ci_envelope, info, ff)``; ``ci_envelope`` is ``None`` if the friction fit
+    failed or does not determine the secondary (``info`` says why).
     """
     from hldesign.errors import HLDesignError
 
@@ -125,16 +141,68 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     names = tuple(free) + ("friction_secondary",)
     try:
         ff = fit_carbody(logs, names, vals, geometry.unit_offset, geometry.carbody_length,
-                         max_iter=max_iter, motion=fit.motion, sensitivity=False)
+                         max_iter=min(max_iter, FRICTION_MAX_ITER), motion=fit.motion,
+                         sensitivity=False, reweight_rounds=2)
     except HLDesignError as exc:
-        return None, {"error": str(exc)}
+        return None, {"error": str(exc)}, None
     se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)))
     est = {n: float(v) for n, v in zip(names, ff.estimates, strict=True)}
     ci = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(names, se, strict=True)}
-    env = {n: (min(ci_r[n][0], ci[n][0]), max(ci_r[n][1], ci[n][1])) for n in free}
     info = {"estimates": est, "ci95_robust": ci, "status": ff.status,
-            "start_friction_N": FRICTION_START}
-    return env, info
+            "iterations": ff.iterations, "start_friction_N": FRICTION_START}
+    checks = _secondary_checks(ff, logs, dict(values, **est), geometry, True)
+    info["secondary_checks"] = checks
+    if ff.status == "Maximum_Iterations_Exceeded" or checks["not_identified"]:
+        info["rejected"] = ("the friction fit does not determine the secondary either: "
+                            + "; ".join(checks["reasons"] or [ff.status]))
+        return None, info, ff
+    env = {n: (min(ci_r[n][0], ci[n][0]), max(ci_r[n][1], ci[n][1])) for n in free}
+    return env, info, ff
+
+
+def _secondary_checks(fit, logs, fitted: dict, geometry, friction_free: bool) -> dict:
+    """Motion across the units and plausibility of a fit's secondary (see secondary_checks).
+
+    Returns the two test results, ``reasons`` (one line each) and ``not_identified``
+    (names whose value the data do not determine).
+    """
+    motion = secondary_motion(fit.motion, fit.nuisance, fitted, [lg.dt for lg in logs],
+                              geometry.unit_offset, geometry.carbody_length)
+    plaus = plausibility(fitted, geometry.k_secondary, gravity())
+    reasons, lost = [], []
+    if not motion["ok"]:
+        reasons.append(f"the secondary barely moves relative to the platform (relative "
+                       f"velocity r.m.s. {motion['dv_rms']:.2g} m/s, "
+                       f"{motion['ratio_resolution']:.2f} x the platform-velocity "
+                       f"resolution {motion['velocity_resolution']:.2g} m/s; limit "
+                       f"{MOTION_LIMIT:g} x): the units are stuck (friction) or blocked, "
+                       "and c_secondary and k_secondary are not determined by the data")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if not plaus["stiffness_ok"]:
+        reasons.append(f"fitted k_secondary {fitted['k_secondary']:.4g} N/m is "
+                       f"{plaus['stiffness_ratio']:.3g} x the design value (static deflection "
+                       f"m g / 2k {1e3 * plaus['static_deflection_m']:.3g} mm against "
+                       f"{1e3 * plaus['design_static_deflection_m']:.3g} mm; credible within "
+                       f"{STIFFNESS_FACTOR:g} x): a stuck or blocked unit, not a spring")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if not plaus["zeta_ok"]:
+        reasons.append(f"fitted bounce damping ratio {plaus['zeta']:.2f} > {ZETA_LIMIT:g} is "
+                       "not credible for a rubber-spring secondary: friction (or another "
+                       "nonlinearity) absorbed into c_secondary")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if friction_free:  # friction and c separate only through the tanh's curvature
+        se = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+        for n, e, sd in zip(fit.names, fit.estimates, se, strict=True):
+            if n in ("c_secondary", "k_secondary", "friction_secondary") and \
+                    not sd < REL_SE_LIMIT * abs(e):
+                reasons.append(f"{n} {e:.4g} +- {sd:.2g} is not determined by the data (relative "
+                               f"standard error above {REL_SE_LIMIT:g}; relative velocity r.m.s. "
+                               f"{motion['ratio_friction']:.2f} x the friction velocity scale "
+                               f"{FRICTION_VELOCITY:g} m/s, below which friction acts as a "
+                               "viscous damper friction / v0 indistinguishable from c)")
+                lost.append(n)
+    return {"motion": motion, "plausibility": plaus, "reasons": reasons,
+            "not_identified": sorted(set(lost))}
 
 
 def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
@@ -162,6 +230,88 @@ def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
            "ok": bool(np.all(z <= SPLIT_LIMIT)), "limit": SPLIT_LIMIT}
     _ = full_se
     return out
+
+
+def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, stuck,
+                    diag, warns):
+    """The friction refit of a friction-suspect fit; returns ``(ci, se, lost)``."""
+    if stuck:
+        diag["friction_fit"] = {"skipped": "the units do not slip relative to the platform, "
+                                "so a fit with friction cannot separate it from c_secondary "
+                                "and k_secondary either"}
+        return ci_r, se_r, lost
+    env, info, _ = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
+    diag["friction_fit"] = info
+    if env is None:
+        if "rejected" in info:
+            warns.append(info["rejected"])
+        return ci_r, se_r, lost
+    se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
+    fe = info["estimates"]
+    warns.append("reported intervals span the linear fit and a fit with secondary "
+                 f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
+                 f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
+                 "the damping is uncertain by that much")
+    return env, se_r, set()
+
+
+def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns,
+                        adequate: bool) -> bool:
+    """Run the split-half check, record it in ``diag``, return the updated verdict."""
+    sh = _split_half(logs, free, values, geometry, max_iter, None, fit.motion)
+    diag["split_half"] = sh
+    if sh["ok"]:
+        return adequate
+    worst = max(sh["z"], key=sh["z"].get)
+    warns.append(f"the two halves of the data disagree on {worst} by "
+                 f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
+                 "run or the model misses a slow effect")
+    return False
+
+
+def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, diag, warns):
+    """Reported estimates and intervals of a flagged fit.
+
+    * names in ``lost`` (not determined by the data): the interval is the rig's
+      physical bounds (:func:`hldesign.rig.secondary_checks.physical_bounds`),
+      ``kinds[name] = "physical bounds (not identified)"``;
+    * ``loadcell_gain`` of a fit flagged inadequate (with ``m_carbody`` fixed): the
+      estimate and interval of Newton's law on the car body
+      (:func:`hldesign.rig.newton_gain.newton_gain`), which needs no model of the
+      secondary, ``kinds[name] = "newton"``; the model fit's value stays in the
+      diagnostics.  Always computed and recorded in ``diag["newton_gain"]``.
+    """
+    est, ci, se = dict(est), dict(ci), np.array(se, float)
+    idx = {n: i for i, n in enumerate(free)}
+    if "m_carbody" not in free:
+        ng = newton_gain(logs, fixed.m_carbody)
+        diag["newton_gain"] = ng
+        if "loadcell_gain" in free and not adequate and math.isfinite(ng["estimate"]):
+            diag["model_loadcell_gain"] = {"estimate": est["loadcell_gain"],
+                                           "ci95": ci["loadcell_gain"]}
+            est["loadcell_gain"] = ng["estimate"]
+            ci["loadcell_gain"] = ng["ci95"]
+            se[idx["loadcell_gain"]] = ng["stderr"]
+            kinds["loadcell_gain"] = "newton"
+            warns.append(f"loadcell_gain reported from Newton's law on the car body "
+                         f"(F1 + F2 against m_carbody * ac, {NEWTON_BAND[0]:g}-"
+                         f"{NEWTON_BAND[1]:g} Hz; no model of the secondary): "
+                         f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}")
+    bounds = physical_bounds(fixed.k_secondary, fixed.m_carbody, gravity())
+    nid = {}
+    for n in sorted(lost):
+        if n not in bounds:
+            continue
+        nid[n] = {"fit_estimate": est[n], "fit_ci95": ci[n], "physical_bounds": bounds[n]}
+        ci[n] = bounds[n]
+        se[idx[n]] = (bounds[n][1] - bounds[n][0]) / (2 * _Z95)
+        kinds[n] = "physical bounds (not identified)"
+    if nid:
+        diag["not_identified"] = nid
+        warns.append("not determined by the data: " + ", ".join(
+            f"{n} (reported interval = the rig's physical bounds [{b['physical_bounds'][0]:.4g}, "
+            f"{b['physical_bounds'][1]:.4g}])" for n, b in nid.items()))
+    return est, ci, se
 
 
 def _check(logs, free, fixed):
@@ -266,38 +416,32 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
                          "has friction; refit with --free friction_secondary (intervals "
                          "reported are the robust ones)")
-    zeta = fitted_values["c_secondary"] / math.sqrt(
-        2 * fitted_values["k_secondary"] * fitted_values["m_carbody"])
-    diag["bounce_damping_ratio"] = {"value": zeta, "limit": ZETA_LIMIT,
-                                    "ok": bool(zeta <= ZETA_LIMIT)}
-    if zeta > ZETA_LIMIT:
+    checks = _secondary_checks(fit, logs, fitted_values, fixed, "friction_secondary" in free)
+    diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
+    diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
+                                    "limit": ZETA_LIMIT,
+                                    "ok": checks["plausibility"]["zeta_ok"]}
+    if checks["reasons"]:
         adequate = False
-        warns.append(f"fitted bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g} is not "
-                     "credible for a rubber-spring secondary: friction (or another "
-                     "nonlinearity) absorbed into c_secondary? try --free friction_secondary")
+        warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
+                       else "") for r in checks["reasons"]]
     friction_suspect = (not adequate) and "friction_secondary" not in free
-    if split_half:
-        sh = _split_half(logs, free, values, fixed, max_iter, se_r, fit.motion)
-        diag["split_half"] = sh
-        if not sh["ok"]:
-            adequate = False
-            worst = max(sh["z"], key=sh["z"].get)
-            warns.append(f"the two halves of the data disagree on {worst} by "
-                         f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
-                         "run or the model misses a slow effect")
+    stuck = not (checks["motion"]["ok"] and checks["plausibility"]["stiffness_ok"])
+    if split_half and adequate:
+        adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
+                                       adequate)
+    elif split_half:  # it could only add a warning to a fit already flagged
+        diag["split_half"] = {"skipped": "the fit is already flagged inadequate"}
     if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
+    lost = set(checks["not_identified"]) & set(free)
     if friction_suspect and friction_refit:
-        env, info = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
-        diag["friction_fit"] = info
-        if env is not None:
-            ci_r = env
-            se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
-            fe = info["estimates"]
-            warns.append("reported intervals span the linear fit and a fit with secondary "
-                         f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
-                         f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
-                         "the damping is uncertain by that much")
+        ci_r, se_r, lost = _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r,
+                                           se_r, lost, stuck, diag, warns)
+    kinds = {n: "robust" for n in free}
+    ci_model = dict(ci_r)
+    est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,
+                                        kinds, diag, warns)
     diag["warnings"] = warns
     cov = fit.cov_robust
     sd = np.sqrt(np.diag(cov))
@@ -318,7 +462,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         covariance_scaled=True, fit_time_s=time.perf_counter() - t0,
         solver="levenberg-marquardt", backend="numpy", evaluations=fit.evaluations,
         model="carbody", adequate=bool(adequate), diagnostics=diag, ci95_fisher=ci_f,
-        ci95_robust=ci_r, interval="robust",
+        ci95_robust=ci_model, interval="robust", interval_kind=kinds,
         nuisance={lg.name if lg.path else f"log{j}": fit.nuisance[j]
                   for j, lg in enumerate(logs)})
     res._residuals = fit.residuals  # for plots

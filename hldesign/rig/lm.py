@@ -1,0 +1,86 @@
+"""Levenberg–Marquardt (damped Gauss–Newton) for least squares ``min 0.5 |r(q)|^2``.
+
+The one implementation used by both rig estimators: the loop model's
+``solver="gauss-newton"`` (:mod:`hldesign.rig.identify`) and the car-body
+model (:mod:`hldesign.rig.carbody_fit`).  Marquardt's scaling: the damping
+term is ``lam * diag(J^T J)``; ``lam`` grows tenfold on a rejected step and
+shrinks tenfold after an accepted one.  Steps are projected on box bounds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from hldesign.interrupts import check_interrupt
+
+__all__ = ["levenberg_marquardt"]
+
+
+def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable,
+                        lower=-np.inf, upper=np.inf, lam0: float = 1e-4,
+                        max_tries: int = 25):
+    """Minimise ``0.5 |r(q)|^2`` from ``q0``.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(q, jac) -> (r, J)``: residual vector and, if ``jac`` is true,
+        its Jacobian ``dr/dq`` (``J`` may be ``None`` when ``jac`` is false; a
+        Jacobian returned for a trial point is reused when the step is accepted).
+    q0 : array_like
+        Start.
+    max_iter : int
+        Iteration limit.
+    converged : callable
+        ``converged(q, q_new, step, decrease) -> bool`` after an accepted step;
+        ``decrease`` is the relative cost decrease ``(cost - cost_new) / cost``.
+    lower, upper : float or array_like
+        Box bounds; each trial point is clipped to them.
+    lam0 : float
+        Initial Marquardt parameter.
+    max_tries : int
+        Rejected steps (each with ``lam`` x 10) before the iteration gives up.
+
+    Returns
+    -------
+    q, r, J : numpy.ndarray
+        Last accepted point, its residuals and Jacobian.
+    status : str
+        ``"Solve_Succeeded"``, ``"Solved_To_Acceptable_Level"`` (no step decreases
+        the cost) or ``"Maximum_Iterations_Exceeded"``.
+    iterations : int
+    """
+    q = np.array(q0, float)
+    r, J = fun(q, True)
+    cost = 0.5 * float(r @ r)
+    lam = lam0
+    for it in range(1, max_iter + 1):
+        check_interrupt()
+        g = J.T @ r
+        H = J.T @ J
+        d = np.sqrt(np.diag(H)) + 1e-300
+        accepted = False
+        for _ in range(max_tries):
+            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
+            qn = np.clip(q + step, lower, upper)
+            rn, Jn = fun(qn, False)
+            cn = 0.5 * float(rn @ rn)
+            if np.isfinite(cn) and cn <= cost:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            return q, r, J, "Solved_To_Acceptable_Level", it
+        dec = (cost - cn) / max(cost, 1e-300)
+        done = converged(q, qn, step, dec)
+        q = qn
+        if Jn is None:
+            rn, Jn = fun(q, True)
+            cn = 0.5 * float(rn @ rn)
+        r, J, cost = rn, Jn, cn
+        lam = max(lam / 10.0, 1e-12)
+        if done:
+            return q, r, J, "Solve_Succeeded", it
+    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
