@@ -43,8 +43,12 @@ CARBODY_FREE = ("c_secondary", "k_secondary", "loadcell_gain", "m_carbody",
 #: Output channels of the car-body model.
 CHANNELS = ("F1", "F2", "ac")
 _NONLIN = ("k_secondary", "c_secondary", "m_carbody", "friction_secondary")
-#: Initial values of parameters that have none in RigParameters.
-_DEFAULT_FRICTION = 0.1
+#: A fit stopped by its iteration/evaluation limit counts as (acceptably) converged if the
+#: remaining Gauss-Newton step of every physical parameter is below this many standard errors.
+ACCEPT_STEP_SE = 0.1
+#: Initial friction level [N] when none is given: a continuation from (almost) the linear
+#: model; from 0.1 N fits of 0.2 N logs ran into c -> 0 (measured, docs/identification.md).
+_DEFAULT_FRICTION = 0.01
 
 
 @dataclass
@@ -67,6 +71,7 @@ class CarBodyFit:
     fisher: np.ndarray
     friction_score: dict | None = None
     input_sensitivity: np.ndarray | None = None
+    remaining_step_se: float = 0.0
 
 
 class _Problem:
@@ -220,12 +225,13 @@ class _Problem:
         return (r, np.vstack(Js)) if jac else (r, None)
 
 
-def _lm(problem: _Problem, q, w, max_iter: int, tol: float):
+def _lm(problem: _Problem, q, w, max_iter: int, tol: float, step_tol: float = 1e-7,
+        max_evaluations: int | None = None):
     """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``.
 
     The physical parameters stay positive (scaled lower bound ``1e-3``);
     converged when the largest relative step of a physical parameter is below
-    ``1e-7`` and the relative cost decrease below ``tol``.
+    ``step_tol`` and the relative cost decrease below ``tol``.
     """
     nf = problem.nf
     lower = np.full(q.size, -np.inf)
@@ -233,11 +239,11 @@ def _lm(problem: _Problem, q, w, max_iter: int, tol: float):
 
     def converged(q, qn, step, dec):
         rel = float(np.max(np.abs(step[:nf]) / np.maximum(np.abs(q[:nf]), 1e-2))) if nf else 0.0
-        return rel < 1e-7 and dec < tol
+        return rel < step_tol and dec < tol
 
     return levenberg_marquardt(lambda qq, jac: problem.residual_jacobian(qq, w, jac=jac), q,
                                max_iter=max_iter, converged=converged, lower=lower,
-                               lam0=1e-4, max_tries=25)
+                               lam0=1e-4, max_tries=25, max_evaluations=max_evaluations)
 
 
 def newey_west(J: np.ndarray, r: np.ndarray, n_time: list, lags: int) -> np.ndarray:
@@ -300,7 +306,8 @@ def _hac_lags(residuals: list) -> int:
 def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: float,
                 max_iter: int = 50, tol: float = 1e-10, sigma0: dict | None = None,
                 reweight_rounds: int = 4, motion=None,
-                sensitivity: bool = True) -> CarBodyFit:
+                sensitivity: bool = True, step_tol: float = 1e-7,
+                max_evaluations: int | None = None) -> CarBodyFit:
     """Fit the car-body model to ``logs`` (see the module docstring).
 
     Parameters
@@ -325,6 +332,11 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         Precomputed smoothed platform motion per log (e.g. slices of a longer log's).
     sensitivity : bool
         Compute the input-reconstruction sensitivity (:func:`input_sensitivity`).
+    step_tol : float
+        Largest relative step of a physical parameter taken as converged.
+    max_evaluations : int, optional
+        Budget of model evaluations over all rounds (bounds the time of a fit with
+        friction); when spent the fit stops with ``"Maximum_Iterations_Exceeded"``.
 
     Returns
     -------
@@ -347,7 +359,8 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     total_it = 0
     status = "Solve_Succeeded"
     for rnd in range(reweight_rounds):
-        q, r, J, status, it = _lm(problem, q, w, max_iter, tol)
+        left = None if max_evaluations is None else max_evaluations - problem.evaluations
+        q, r, J, status, it = _lm(problem, q, w, max_iter, tol, step_tol, left)
         total_it += it
         res = _unweighted(problem, r, w)
         new_sig = np.sqrt(np.mean(np.hstack(res) ** 2, axis=1))
@@ -363,10 +376,17 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     d = np.sqrt(np.diag(A))
     rank_ok = bool(np.all(d > 0)) and np.linalg.cond(A / np.outer(d, d)) < 1e12
     Ai = np.linalg.pinv(A)
+    nf = problem.nf
+    gn = -(Ai @ (J.T @ r))[:nf]
+    step_se = float(np.max(np.abs(gn) / np.sqrt(np.maximum(np.diag(Ai)[:nf], 1e-300)))) \
+        if nf else 0.0
+    if status == "Maximum_Iterations_Exceeded" and step_se < ACCEPT_STEP_SE:
+        # stopped by the limit where one more Gauss-Newton step would move every physical
+        # parameter by less than ACCEPT_STEP_SE standard errors: statistically converged
+        status = "Solved_To_Acceptable_Level"
     lags = _hac_lags(res)
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai
-    nf = problem.nf
     shift = input_sensitivity(problem, q, w, J, Ai) if sensitivity else None
     fscore = None if "friction_secondary" in free else friction_score(problem, q, w, J, r, lags)
     D = np.diag(problem.theta0)
@@ -382,7 +402,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
         iterations=total_it, evaluations=problem.evaluations, hac_lags=lags,
         smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
-        friction_score=fscore, input_sensitivity=shift,
+        friction_score=fscore, input_sensitivity=shift, remaining_step_se=step_se,
         fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
     fit.motion = problem.motion
     return fit

@@ -52,8 +52,16 @@ FRICTION_T_LIMIT = 4.0
 #: Start of the friction-included refit of a friction-flagged fit [N] (from 0.1 N the fit
 #: of a 1 N log ran into a degenerate minimum; 0.01 N recovers 0.05 and 0.2 N logs).
 FRICTION_START = 0.01
-#: Iteration limit of each round of that refit (bounds its time: ~0.1-0.3 s per iteration).
+#: Iteration limit of each of the two weighting rounds of a fit with friction (that refit,
+#: or ``friction_secondary`` free): bounds its time (~0.05-0.1 s per iteration, 10 s log).
 FRICTION_MAX_ITER = 30
+#: Budget of model evaluations of a fit with friction (each ~15-35 ms for a 10 s log).
+FRICTION_MAX_EVALUATIONS = 120
+#: Relative step of the physical parameters taken as converged in a fit with friction.
+FRICTION_STEP_TOL = 1e-4
+#: One-sided friction score below which an otherwise adequate fit is probed with a
+#: friction refit (friction > 0 gives t < 0); friction found there flags the fit.
+FRICTION_T_PROBE = 2.0
 #: A friction-model parameter counts as determined if its robust standard error is below
 #: this fraction of its value (its 95 % interval then stays clear of zero).
 REL_SE_LIMIT = 0.5
@@ -123,15 +131,23 @@ def _adequacy(fit, logs, values):
     return per_log, warnings
 
 
+def _friction_fit_options(max_iter: int) -> dict:
+    """Options of every fit with friction: bounded work, a looser (but still far below
+    the standard errors) step tolerance, two weighting rounds."""
+    return {"max_iter": min(max_iter, FRICTION_MAX_ITER), "reweight_rounds": 2,
+            "step_tol": FRICTION_STEP_TOL, "tol": 1e-8,
+            "max_evaluations": FRICTION_MAX_EVALUATIONS}
+
+
 def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     """Refit with smooth Coulomb friction free; return the envelope of both fits' intervals.
 
     Used when the linear fit is flagged with a friction signature: the damping it
     reports has absorbed the friction, so the reported interval of every parameter is
     widened to span the friction-included fit's robust interval too (both models are
-    candidates; the data flagged the linear one).  The refit is limited to
-    ``FRICTION_MAX_ITER`` iterations per round and two weighting rounds (its
-    Jacobian needs ten simulations of the nonlinear model).  Returns
+    candidates; the data flagged the linear one).  The refit's time is bounded
+    (:func:`_friction_fit_options`); its intervals include the input-smoothing
+    systematic term like the linear fit's.  Returns
     ``(ci_envelope, info, ff)``; ``ci_envelope`` is ``None`` if the friction fit
     failed or does not determine the secondary (``info`` says why).
     """
@@ -141,11 +157,11 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     names = tuple(free) + ("friction_secondary",)
     try:
         ff = fit_carbody(logs, names, vals, geometry.unit_offset, geometry.carbody_length,
-                         max_iter=min(max_iter, FRICTION_MAX_ITER), motion=fit.motion,
-                         sensitivity=False, reweight_rounds=2)
+                         motion=fit.motion, **_friction_fit_options(max_iter))
     except HLDesignError as exc:
         return None, {"error": str(exc)}, None
-    se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)))
+    shift = np.asarray(ff.input_sensitivity)
+    se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)) + shift**2)
     est = {n: float(v) for n, v in zip(names, ff.estimates, strict=True)}
     ci = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(names, se, strict=True)}
     info = {"estimates": est, "ci95_robust": ci, "status": ff.status,
@@ -233,26 +249,38 @@ def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
 
 
 def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, stuck,
-                    diag, warns):
-    """The friction refit of a friction-suspect fit; returns ``(ci, se, lost)``."""
+                    diag, warns, probe: bool = False):
+    """The friction refit of a friction-suspect fit; returns ``(ci, se, lost, found)``.
+
+    ``probe``: the linear fit passed every test but its friction score is suggestive;
+    ``found`` says whether the friction fit determines a friction (then the fit is
+    flagged and the envelope reported).
+    """
     if stuck:
         diag["friction_fit"] = {"skipped": "the units do not slip relative to the platform, "
                                 "so a fit with friction cannot separate it from c_secondary "
                                 "and k_secondary either"}
-        return ci_r, se_r, lost
+        return ci_r, se_r, lost, False
     env, info, _ = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
+    info["probe"] = probe
     diag["friction_fit"] = info
     if env is None:
-        if "rejected" in info:
+        if "rejected" in info and not probe:
             warns.append(info["rejected"])
-        return ci_r, se_r, lost
+        return ci_r, se_r, lost, False
     se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
     fe = info["estimates"]
+    lo, hi = info["ci95_robust"]["friction_secondary"]
+    if probe:
+        warns.append(f"a fit with secondary friction finds {fe['friction_secondary']:.3g} N "
+                     f"per unit (95 % [{lo:.3g}, {hi:.3g}]; friction score t = "
+                     f"{fit.friction_score['t']:.1f}): the secondary has friction; refit with "
+                     "--free friction_secondary")
     warns.append("reported intervals span the linear fit and a fit with secondary "
                  f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
                  f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
                  "the damping is uncertain by that much")
-    return env, se_r, set()
+    return env, se_r, set(), True
 
 
 def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns,
@@ -379,8 +407,9 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         if not (math.isfinite(float(v)) and float(v) > 0):
             raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
         values[n] = float(v)
-    fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length,
-                      max_iter=max_iter)
+    opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
+            else {"max_iter": max_iter})
+    fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length, **opts)
     if not fit.jacobian_rank_ok:
         from hldesign.rig.identify import IdentifiabilityError
 
@@ -403,7 +432,10 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
     if fit.status == "Maximum_Iterations_Exceeded":  # reported, flagged, never passed off as a fit
         adequate = False
-        warns.append(f"Levenberg-Marquardt reached --max-iter {max_iter} without converging "
+        limit = (f"--max-iter {max_iter}" if "friction_secondary" not in free else
+                 f"the friction fit's limit ({min(max_iter, FRICTION_MAX_ITER)} iterations, "
+                 f"{FRICTION_MAX_EVALUATIONS} evaluations)")
+        warns.append(f"Levenberg-Marquardt reached {limit} without converging "
                      f"for free={list(free)}: the estimates are its last iterate, not a fit; "
                      "raise --max-iter or fix some parameters")
     if fit.friction_score is not None:
@@ -425,8 +457,15 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         adequate = False
         warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
                        else "") for r in checks["reasons"]]
-    friction_suspect = (not adequate) and "friction_secondary" not in free
+    t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
+    probe = adequate and t < -FRICTION_T_PROBE
+    friction_suspect = (not adequate or probe) and "friction_secondary" not in free
     stuck = not (checks["motion"]["ok"] and checks["plausibility"]["stiffness_ok"])
+    lost = set(checks["not_identified"]) & set(free)
+    if friction_suspect and friction_refit:
+        ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,
+                                                  ci_r, se_r, lost, stuck, diag, warns, probe)
+        adequate = adequate and not found
     if split_half and adequate:
         adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
                                        adequate)
@@ -434,10 +473,6 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         diag["split_half"] = {"skipped": "the fit is already flagged inadequate"}
     if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
-    lost = set(checks["not_identified"]) & set(free)
-    if friction_suspect and friction_refit:
-        ci_r, se_r, lost = _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r,
-                                           se_r, lost, stuck, diag, warns)
     kinds = {n: "robust" for n in free}
     ci_model = dict(ci_r)
     est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,

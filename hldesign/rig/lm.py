@@ -20,7 +20,7 @@ __all__ = ["levenberg_marquardt"]
 
 def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable,
                         lower=-np.inf, upper=np.inf, lam0: float = 1e-4,
-                        max_tries: int = 25):
+                        max_tries: int = 25, max_evaluations: int | None = None):
     """Minimise ``0.5 |r(q)|^2`` from ``q0``.
 
     Parameters
@@ -42,6 +42,10 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         Initial Marquardt parameter.
     max_tries : int
         Rejected steps (each with ``lam`` x 10) before the iteration gives up.
+    max_evaluations : int, optional
+        Budget of calls of ``fun``; when spent, the last accepted point is
+        returned with status ``"Maximum_Iterations_Exceeded"`` (bounds the time of
+        expensive models whatever the number of rejected steps).
 
     Returns
     -------
@@ -53,11 +57,20 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
     iterations : int
     """
     q = np.array(q0, float)
-    r, J = fun(q, True)
+    calls = [0]
+
+    def f(qq, jac):
+        calls[0] += 1
+        return fun(qq, jac)
+
+    budget = np.inf if max_evaluations is None else max_evaluations
+    r, J = f(q, True)
     cost = 0.5 * float(r @ r)
     lam = lam0
     for it in range(1, max_iter + 1):
         check_interrupt()
+        if calls[0] >= budget:
+            return q, r, J, "Maximum_Iterations_Exceeded", it - 1
         g = J.T @ r
         H = J.T @ J
         d = np.sqrt(np.diag(H)) + 1e-300
@@ -65,7 +78,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         for _ in range(max_tries):
             step = -np.linalg.solve(H + lam * np.diag(d * d), g)
             qn = np.clip(q + step, lower, upper)
-            rn, Jn = fun(qn, False)
+            rn, Jn = f(qn, False)
             cn = 0.5 * float(rn @ rn)
             if np.isfinite(cn) and cn <= cost:
                 accepted = True
@@ -77,7 +90,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         done = converged(q, qn, step, dec)
         q = qn
         if Jn is None:
-            rn, Jn = fun(q, True)
+            rn, Jn = f(q, True)
             cn = 0.5 * float(rn @ rn)
         r, J, cost = rn, Jn, cn
         lam = max(lam / 10.0, 1e-12)
