@@ -58,9 +58,32 @@ def carbody() -> None:
     print(f"baseline workload: {_baseline():.2f} s")
 
 
+def friction() -> None:
+    """Friction logs (10 s, 1 kHz, generator): a stuck 1 N rig, a 0.2 N rig with the
+    default request (linear fit flagged, friction refit) and with friction free.  The
+    first friction fit in a process compiles the numba kernels (timed separately)."""
+    import numpy as np
+
+    from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+    from hldesign.rig.generator import RigTruth, generate_log
+
+    t0 = time.perf_counter()
+    z = np.zeros(10)
+    inp = CarBodyInput(z, z, z, z, 1e-3, 0.9)
+    simulate(inp, 10.0, 5.6, 12500.0, 200.0, 0.1)
+    simulate_friction_sensitivity(inp, 10.0, 5.6, 12500.0, 200.0, 0.1)
+    print(f"{'numba compile of the friction kernels':<42} {time.perf_counter() - t0:6.2f} s")
+    free = ("c_secondary", "k_secondary", "loadcell_gain", "friction_secondary")
+    for fr in (1.0, 0.2):
+        log = generate_log(RigTruth(friction=fr), "vertical", duration=10.0, seed=8)
+        _fit(log, f"friction {fr:g} N, default request")
+        _fit(log, f"friction {fr:g} N, --free ...,friction_secondary", free=free)
+
+
 def main() -> None:
     """Generate the log, fit c_secondary, k_secondary, loadcell_gain, print the timings."""
     carbody()
+    friction()
     truth = RigParameters.design("vertical", c_secondary=200.0)
     t0 = time.perf_counter()
     log = synthetic_log(truth, "vertical", duration=10.0, seed=1, irregularity_gain=0.06)

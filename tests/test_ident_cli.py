@@ -44,13 +44,13 @@ def test_free_help_lists_the_valid_names(capsys):
 
 
 def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import hldesign.rig.carbody_fit as cf
+    import hldesign.rig.lm as lm
     import hldesign.rig.identify as ident
 
     def interrupted():
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cf, "check_interrupt", interrupted)  # car-body fit
+    monkeypatch.setattr(lm, "check_interrupt", interrupted)  # car-body fit (shared LM)
     monkeypatch.setattr(ident, "check_interrupt", interrupted)  # loop stage of --model auto
     out = tmp_path / "fit.json"
     assert main(["identify", LOG, "--json", str(out)]) == 130

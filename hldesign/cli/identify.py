@@ -88,10 +88,16 @@ def _print_result(res, n_logs: int) -> None:
           f"{res.solver} [{res.backend}] {res.status} ({res.iterations} iterations, "
           f"{res.fit_time_s:.1f} s)")
     print(f"{'parameter':<20}{'estimate':>14}{'stderr':>12}{'95 % CI (' + kind + ')':>40}")
+    kinds = getattr(res, "interval_kind", {}) or {}
     for n in res.names:
         lo, hi = res.ci95[n]
         ci = "[" + format(lo, ".6g") + ", " + format(hi, ".6g") + "]"
-        print(f"{n:<20}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}{ci:>40}")
+        k = kinds.get(n, "")
+        if k.startswith("physical"):  # the data do not determine it: say so, no stderr
+            print(f"{n:<20}{'not identified':>26}{ci:>40}  physical bounds")
+            continue
+        note = "  Newton's law on the car body" if k == "newton" else ""
+        print(f"{n:<20}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}{ci:>40}{note}")
     if res.ci95_fisher and res.interval != "fisher":
         print("Fisher 95 % CI: " + ", ".join(
             f"{n} [{res.ci95_fisher[n][0]:.6g}, {res.ci95_fisher[n][1]:.6g}]"

@@ -307,7 +307,8 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
                 max_iter: int = 50, tol: float = 1e-10, sigma0: dict | None = None,
                 reweight_rounds: int = 4, motion=None,
                 sensitivity: bool = True, step_tol: float = 1e-7,
-                max_evaluations: int | None = None) -> CarBodyFit:
+                max_evaluations: int | None = None,
+                accept_step_se: float | None = None) -> CarBodyFit:
     """Fit the car-body model to ``logs`` (see the module docstring).
 
     Parameters
@@ -337,6 +338,11 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     max_evaluations : int, optional
         Budget of model evaluations over all rounds (bounds the time of a fit with
         friction); when spent the fit stops with ``"Maximum_Iterations_Exceeded"``.
+    accept_step_se : float, optional
+        A fit stopped by a limit whose remaining Gauss–Newton step moves every
+        physical parameter by less than this many standard errors is reported as
+        ``"Solved_To_Acceptable_Level"`` (statistically converged); e.g.
+        :data:`ACCEPT_STEP_SE`.  ``None``: a stopped fit stays stopped.
 
     Returns
     -------
@@ -380,9 +386,10 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     gn = -(Ai @ (J.T @ r))[:nf]
     step_se = float(np.max(np.abs(gn) / np.sqrt(np.maximum(np.diag(Ai)[:nf], 1e-300)))) \
         if nf else 0.0
-    if status == "Maximum_Iterations_Exceeded" and step_se < ACCEPT_STEP_SE:
+    if status == "Maximum_Iterations_Exceeded" and accept_step_se is not None \
+            and step_se < accept_step_se:
         # stopped by the limit where one more Gauss-Newton step would move every physical
-        # parameter by less than ACCEPT_STEP_SE standard errors: statistically converged
+        # parameter by less than accept_step_se standard errors: statistically converged
         status = "Solved_To_Acceptable_Level"
     lags = _hac_lags(res)
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)

@@ -28,7 +28,7 @@ import numpy as np
 from hldesign.errors import ParameterError
 from hldesign.rig.adequacy import band_excess, chi_square, whiteness
 from hldesign.rig.carbody import FRICTION_VELOCITY
-from hldesign.rig.carbody_fit import CARBODY_FREE, CHANNELS, fit_carbody
+from hldesign.rig.carbody_fit import ACCEPT_STEP_SE, CARBODY_FREE, CHANNELS, fit_carbody
 from hldesign.rig.logs import RigLog
 from hldesign.rig.newton_gain import NEWTON_BAND, newton_gain
 from hldesign.rig.parameters import RigParameters, gravity
@@ -55,6 +55,9 @@ FRICTION_START = 0.01
 #: Iteration limit of each of the two weighting rounds of a fit with friction (that refit,
 #: or ``friction_secondary`` free): bounds its time (~0.05-0.1 s per iteration, 10 s log).
 FRICTION_MAX_ITER = 30
+#: Budget of model evaluations of the linear fit (a converging fit needs 20-40; a stuck
+#: secondary drives c and k towards a rigid joint for hundreds): bounds its time.
+LINEAR_MAX_EVALUATIONS = 200
 #: Budget of model evaluations of a fit with friction (each ~15-35 ms for a 10 s log).
 FRICTION_MAX_EVALUATIONS = 120
 #: Relative step of the physical parameters taken as converged in a fit with friction.
@@ -87,7 +90,8 @@ def split_log(log: RigLog, part: int, parts: int = 2) -> RigLog:
 def _expected_excess(fit, j: int, values: dict, dt: float, floor_density: float) -> float:
     """Band excess that the platform-smoothing error alone would cause (channel F)."""
     sm = fit.smoothing[j]
-    k, c = values["k_secondary"], values["c_secondary"]
+    # with friction the unit's local damping is c + friction sech^2(dv / v0) / v0
+    k, c = values["k_secondary"], values.get("c_effective", values["c_secondary"])
     var = np.mean([(k * s["sigma_z"]) ** 2 + (c * s["sigma_v"]) ** 2 for s in sm.values()])
     band_width = BAND[1] - BAND[0]
     return 1.0 + var / max(floor_density * band_width, 1e-300)
@@ -136,7 +140,7 @@ def _friction_fit_options(max_iter: int) -> dict:
     the standard errors) step tolerance, two weighting rounds."""
     return {"max_iter": min(max_iter, FRICTION_MAX_ITER), "reweight_rounds": 2,
             "step_tol": FRICTION_STEP_TOL, "tol": 1e-8,
-            "max_evaluations": FRICTION_MAX_EVALUATIONS}
+            "max_evaluations": FRICTION_MAX_EVALUATIONS, "accept_step_se": ACCEPT_STEP_SE}
 
 
 def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
@@ -207,7 +211,8 @@ def _secondary_checks(fit, logs, fitted: dict, geometry, friction_free: bool) ->
                        "nonlinearity) absorbed into c_secondary")
         lost += ["c_secondary", "k_secondary", "friction_secondary"]
     if friction_free:  # friction and c separate only through the tanh's curvature
-        se = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+        with np.errstate(invalid="ignore"):
+            se = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
         for n, e, sd in zip(fit.names, fit.estimates, se, strict=True):
             if n in ("c_secondary", "k_secondary", "friction_secondary") and \
                     not sd < REL_SE_LIMIT * abs(e):
@@ -303,6 +308,8 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
     * names in ``lost`` (not determined by the data): the interval is the rig's
       physical bounds (:func:`hldesign.rig.secondary_checks.physical_bounds`),
       ``kinds[name] = "physical bounds (not identified)"``;
+    * the other secondary parameters of a flagged fit: the interval is clipped to the
+      physical bounds (``kinds[name] += ", clipped to physical bounds"``);
     * ``loadcell_gain`` of a fit flagged inadequate (with ``m_carbody`` fixed): the
       estimate and interval of Newton's law on the car body
       (:func:`hldesign.rig.newton_gain.newton_gain`), which needs no model of the
@@ -334,6 +341,18 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
         ci[n] = bounds[n]
         se[idx[n]] = (bounds[n][1] - bounds[n][0]) / (2 * _Z95)
         kinds[n] = "physical bounds (not identified)"
+    for n in free:  # a flagged fit's interval never reaches beyond the credible range
+        if adequate or n in nid or n not in bounds:
+            continue
+        lo, hi = max(ci[n][0], bounds[n][0]), min(ci[n][1], bounds[n][1])
+        if lo >= hi:  # entirely outside: the data do not place it in the credible range
+            nid[n] = {"fit_estimate": est[n], "fit_ci95": ci[n], "physical_bounds": bounds[n]}
+            lo, hi = bounds[n]
+            kinds[n] = "physical bounds (not identified)"
+        elif (lo, hi) != tuple(ci[n]):
+            kinds[n] = kinds[n] + ", clipped to physical bounds"
+        ci[n] = (lo, hi)
+        se[idx[n]] = (hi - lo) / (2 * _Z95)
     if nid:
         diag["not_identified"] = nid
         warns.append("not determined by the data: " + ", ".join(
@@ -408,21 +427,26 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
             raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
         values[n] = float(v)
     opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
-            else {"max_iter": max_iter})
+            else {"max_iter": max_iter, "max_evaluations": LINEAR_MAX_EVALUATIONS})
     fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length, **opts)
-    if not fit.jacobian_rank_ok:
+    est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
+    fitted_values = dict(values, **est)
+    checks = _secondary_checks(fit, logs, fitted_values, fixed, "friction_secondary" in free)
+    if not fit.jacobian_rank_ok and not checks["reasons"]:
         from hldesign.rig.identify import IdentifiabilityError
 
         raise IdentifiabilityError(f"identify: the logs cannot separate {list(free)} "
                                    "(near-singular information matrix); fix some of them")
-    est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
-    se_f = np.sqrt(np.diag(fit.cov_fisher))
-    shift = (np.zeros(len(free)) if fit.input_sensitivity is None
-             else np.asarray(fit.input_sensitivity))
-    se_r = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)) + shift**2)
+    # a singular fit of a stuck/implausible secondary is reported (flagged), not refused
+    with np.errstate(invalid="ignore"):
+        se_f = np.sqrt(np.abs(np.diag(fit.cov_fisher)))
+        shift = (np.zeros(len(free)) if fit.input_sensitivity is None
+                 else np.asarray(fit.input_sensitivity))
+        se_r = np.sqrt(np.abs(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+                       + shift**2)
     ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
     ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
-    fitted_values = dict(values, **est)
+    fitted_values["c_effective"] = checks["motion"]["c_effective"]
     per_log, warns = _adequacy(fit, logs, fitted_values)
     diag = {"per_log": per_log, "hac_lags": fit.hac_lags,
             "platform_smoothing": [dict(log=lg.name, **s) for lg, s in
@@ -432,7 +456,8 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
     if fit.status == "Maximum_Iterations_Exceeded":  # reported, flagged, never passed off as a fit
         adequate = False
-        limit = (f"--max-iter {max_iter}" if "friction_secondary" not in free else
+        limit = (f"--max-iter {max_iter} (or its budget of {LINEAR_MAX_EVALUATIONS} model "
+                 "evaluations)" if "friction_secondary" not in free else
                  f"the friction fit's limit ({min(max_iter, FRICTION_MAX_ITER)} iterations, "
                  f"{FRICTION_MAX_EVALUATIONS} evaluations)")
         warns.append(f"Levenberg-Marquardt reached {limit} without converging "
@@ -448,7 +473,6 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
                          "has friction; refit with --free friction_secondary (intervals "
                          "reported are the robust ones)")
-    checks = _secondary_checks(fit, logs, fitted_values, fixed, "friction_secondary" in free)
     diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
     diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
                                     "limit": ZETA_LIMIT,
@@ -460,7 +484,10 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
     probe = adequate and t < -FRICTION_T_PROBE
     friction_suspect = (not adequate or probe) and "friction_secondary" not in free
-    stuck = not (checks["motion"]["ok"] and checks["plausibility"]["stiffness_ok"])
+    # stuck: no relative motion, or a joint far stiffer than any credible spring (a fitted
+    # k far *below* the design is a damper absorbing a sliding friction: refit that)
+    stuck = (not checks["motion"]["ok"]
+             or checks["plausibility"]["stiffness_ratio"] > STIFFNESS_FACTOR)
     lost = set(checks["not_identified"]) & set(free)
     if friction_suspect and friction_refit:
         ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,

@@ -83,22 +83,27 @@ def secondary_motion(motion, nuisance, values: dict, dt_list, unit_offset: float
         ``dv_rms`` [m/s] (all logs, both units), ``velocity_resolution`` [m/s] (the
         largest posterior standard deviation of a smoothed platform velocity),
         ``ratio_resolution = dv_rms / velocity_resolution``, ``ratio_friction =
-        dv_rms / FRICTION_VELOCITY``, ``ok`` (``ratio_resolution >= MOTION_LIMIT``).
+        dv_rms / FRICTION_VELOCITY``, ``ok`` (``ratio_resolution >= MOTION_LIMIT``),
+        ``c_effective`` [N s/m]: the mean local damping ``c + friction sech^2(dv / v0) / v0``.
     """
     m = values["m_carbody"]
-    sq, cnt, res = 0.0, 0, 0.0
+    sq, cnt, res, sech2 = 0.0, 0, 0.0, 0.0
+    fr = values.get("friction_secondary", 0.0)
     for (s1, s2), nu, dt in zip(motion, nuisance, dt_list, strict=True):
         inp = CarBodyInput(s1.z, s1.v, s2.z, s2.v, dt, unit_offset)
         _, dv = simulate(inp, m, m * length**2 / 12.0, values["k_secondary"],
                          values["c_secondary"], values.get("friction_secondary", 0.0),
                          x0=nu["initial_state"], with_dv=True)
         sq += float(np.sum(dv * dv))
+        if fr > 0:
+            sech2 += float(np.sum(1.0 - np.tanh(dv / FRICTION_VELOCITY) ** 2))
         cnt += dv.size
         res = max(res, s1.sigma_v, s2.sigma_v)
     dv_rms = math.sqrt(sq / max(cnt, 1))
     ratio = dv_rms / res if res > 0 else math.inf
     return {"dv_rms": dv_rms, "velocity_resolution": res, "ratio_resolution": ratio,
             "ratio_friction": dv_rms / FRICTION_VELOCITY, "limit": MOTION_LIMIT,
+            "c_effective": values["c_secondary"] + fr * sech2 / max(cnt, 1) / FRICTION_VELOCITY,
             "ok": bool(ratio >= MOTION_LIMIT)}
 
 
