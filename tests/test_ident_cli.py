@@ -44,8 +44,8 @@ def test_free_help_lists_the_valid_names(capsys):
 
 
 def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import hldesign.rig.lm as lm
     import hldesign.rig.identify as ident
+    import hldesign.rig.lm as lm
 
     def interrupted():
         raise KeyboardInterrupt

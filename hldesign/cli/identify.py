@@ -96,7 +96,7 @@ def _print_result(res, n_logs: int) -> None:
         if k.startswith("physical"):  # the data do not determine it: say so, no stderr
             print(f"{n:<20}{'not identified':>26}{ci:>40}  physical bounds")
             continue
-        note = "  Newton's law on the car body" if k == "newton" else ""
+        note = "  Newton's law on the car body" if k.startswith("newton") else ""
         print(f"{n:<20}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}{ci:>40}{note}")
     if res.ci95_fisher and res.interval != "fisher":
         print("Fisher 95 % CI: " + ", ".join(

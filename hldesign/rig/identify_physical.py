@@ -172,7 +172,11 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
             "iterations": ff.iterations, "start_friction_N": FRICTION_START}
     checks = _secondary_checks(ff, logs, dict(values, **est), geometry, True)
     info["secondary_checks"] = checks
-    if ff.status == "Maximum_Iterations_Exceeded" or checks["not_identified"]:
+    bounds = physical_bounds(geometry.k_secondary, geometry.m_carbody, gravity())
+    outside = [f"{n} {est[n]:.4g} outside the rig's physical bounds [{b[0]:.4g}, {b[1]:.4g}]"
+               for n, b in bounds.items() if n in est and not b[0] <= est[n] <= b[1]]
+    checks["reasons"] += outside
+    if ff.status == "Maximum_Iterations_Exceeded" or checks["not_identified"] or outside:
         info["rejected"] = ("the friction fit does not determine the secondary either: "
                             + "; ".join(checks["reasons"] or [ff.status]))
         return None, info, ff
@@ -313,8 +317,10 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
     * ``loadcell_gain`` of a fit flagged inadequate (with ``m_carbody`` fixed): the
       estimate and interval of Newton's law on the car body
       (:func:`hldesign.rig.newton_gain.newton_gain`), which needs no model of the
-      secondary, ``kinds[name] = "newton"``; the model fit's value stays in the
-      diagnostics.  Always computed and recorded in ``diag["newton_gain"]``.
+      secondary, ``kinds[name] = "newton"``; unless the secondary is not identified,
+      the interval spans the model fit's too (``"newton, envelope with the model
+      fit"``); the model fit's value stays in the diagnostics.  Always computed and
+      recorded in ``diag["newton_gain"]``.
     """
     est, ci, se = dict(est), dict(ci), np.array(se, float)
     idx = {n: i for i, n in enumerate(free)}
@@ -324,14 +330,19 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
         if "loadcell_gain" in free and not adequate and math.isfinite(ng["estimate"]):
             diag["model_loadcell_gain"] = {"estimate": est["loadcell_gain"],
                                            "ci95": ci["loadcell_gain"]}
-            est["loadcell_gain"] = ng["estimate"]
-            ci["loadcell_gain"] = ng["ci95"]
-            se[idx["loadcell_gain"]] = ng["stderr"]
+            lo, hi = ng["ci95"]
             kinds["loadcell_gain"] = "newton"
+            if not lost:  # the secondary model is still a candidate: span both intervals
+                lo, hi = min(lo, ci["loadcell_gain"][0]), max(hi, ci["loadcell_gain"][1])
+                kinds["loadcell_gain"] = "newton, envelope with the model fit"
+            est["loadcell_gain"] = ng["estimate"]
+            ci["loadcell_gain"] = (lo, hi)
+            se[idx["loadcell_gain"]] = (hi - lo) / (2 * _Z95)
             warns.append(f"loadcell_gain reported from Newton's law on the car body "
                          f"(F1 + F2 against m_carbody * ac, {NEWTON_BAND[0]:g}-"
                          f"{NEWTON_BAND[1]:g} Hz; no model of the secondary): "
-                         f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}")
+                         f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}, reported 95 % "
+                         f"[{lo:.5g}, {hi:.5g}] ({kinds['loadcell_gain']})")
     bounds = physical_bounds(fixed.k_secondary, fixed.m_carbody, gravity())
     nid = {}
     for n in sorted(lost):
