@@ -242,8 +242,10 @@ def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
             n = lg.n_samples
             a, b = n * part // 2, n * (part + 1) // 2
             mot.append((slice_motion(m1, a, b), slice_motion(m2, a, b)))
+        opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
+                else {"max_iter": max_iter})
         f = fit_carbody(sub, free, values, geometry.unit_offset, geometry.carbody_length,
-                        max_iter=max_iter, motion=mot, sensitivity=False)
+                        motion=mot, sensitivity=False, **opts)
         halves.append(f)
     a, b = halves
     se = np.sqrt(np.maximum(np.diag(a.cov_robust), np.diag(a.cov_fisher))
