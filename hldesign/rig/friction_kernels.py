@@ -173,6 +173,9 @@ def sensitivity_run(Z, V, dt, p, x0, substeps):
         if kk > 0:
             for jj in range(substeps):
                 _sens_rk4(y, Z, V, kk - 1, dt, jj * h, h, p, F, dF, K, yt, U)
+            for r in range(4, 32):  # a decayed sensitivity would go subnormal (100x slower)
+                if abs(y[r]) < 1e-200:
+                    y[r] = 0.0
         _sens_forces(y, Z[:, kk], V[:, kk], p[0], p[1], p[2], p[3], p[4], F, dF)
         Fs[:, kk] = F
         S[:, kk, :] = dF
