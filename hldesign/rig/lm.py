@@ -78,8 +78,9 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         for _ in range(max_tries):
             step = -np.linalg.solve(H + lam * np.diag(d * d), g)
             qn = np.clip(q + step, lower, upper)
-            rn, Jn = f(qn, False)
-            cn = 0.5 * float(rn @ rn)
+            with np.errstate(over="ignore", invalid="ignore"):  # a blown-up trial: rejected
+                rn, Jn = f(qn, False)
+                cn = 0.5 * float(rn @ rn)
             if np.isfinite(cn) and cn <= cost:
                 accepted = True
                 break
