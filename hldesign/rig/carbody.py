@@ -169,7 +169,7 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
         initial state (linear model only).
     with_dv : bool
         Return ``(Fs, dv)`` with the relative velocity across each unit
-        ``dv (2, n)`` [m/s] instead (linear model only).
+        ``dv (2, n)`` [m/s] instead.
 
     Returns
     -------
@@ -177,7 +177,8 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
     basis : numpy.ndarray, (2, n, 4), only with ``with_basis``
     """
     if friction > 0:
-        return _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0)
+        Fs, dv = _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0)
+        return (Fs, dv) if with_dv else Fs
     a = inp.a
     n = inp.n
     me_b = m_carbody / 2.0
@@ -229,97 +230,68 @@ def _hermite_eval(z0, v0, z1, v1, h, tau):
     return z, v
 
 
-_FRICTION_KERNEL: list = []
-
-
 def _friction_kernel():
     """Compiled (numba) RK4 of the car body with smooth Coulomb friction."""
-    if _FRICTION_KERNEL:
-        return _FRICTION_KERNEL[0]
+    return _kernels().friction_run
+
+
+def _kernels():
+    """:mod:`hldesign.rig.friction_kernels` (numba), with a clear error without numba."""
     try:
-        import numba
+        from hldesign.rig import friction_kernels
     except ImportError:
         from hldesign.errors import ParameterError
 
         raise ParameterError("friction_secondary needs numba (pip install numba; it is in "
                              "the 'test' and 'bench' extras)") from None
-
-    @numba.njit(cache=False)
-    def forces(x, zu, vu, a, k, c, fr, v0, out):
-        for i in range(2):
-            s = 1.0 if i == 0 else -1.0
-            dz = x[0] + s * a * x[2] - zu[i]
-            dv = x[1] + s * a * x[3] - vu[i]
-            out[i] = k * dz + c * dv + fr * math.tanh(dv / v0)
-
-    @numba.njit(cache=False)
-    def rhs(x, zu, vu, a, k, c, fr, v0, mc, inertia, f, dx):
-        forces(x, zu, vu, a, k, c, fr, v0, f)
-        dx[0] = x[1]
-        dx[1] = -(f[0] + f[1]) / mc
-        dx[2] = x[3]
-        dx[3] = -a * (f[0] - f[1]) / inertia
-
-    @numba.njit(cache=False)
-    def herm(z0, v0, z1, v1, h, tau, zo, vo):
-        s = tau / h
-        for i in range(2):
-            zo[i] = ((2 * s**3 - 3 * s**2 + 1) * z0[i] + (s**3 - 2 * s**2 + s) * h * v0[i]
-                     + (-2 * s**3 + 3 * s**2) * z1[i] + (s**3 - s**2) * h * v1[i])
-            vo[i] = ((6 * s**2 - 6 * s) / h * z0[i] + (3 * s**2 - 4 * s + 1) * v0[i]
-                     + (-6 * s**2 + 6 * s) / h * z1[i] + (3 * s**2 - 2 * s) * v1[i])
-
-    @numba.njit(cache=False)
-    def run(Z, V, dt, a, mc, inertia, k, c, fr, v0, x0, substeps):
-        n = Z.shape[1]
-        x = x0.copy()
-        Fs = np.zeros((2, n))
-        f = np.zeros(2)
-        k1 = np.zeros(4)
-        k2 = np.zeros(4)
-        k3 = np.zeros(4)
-        k4 = np.zeros(4)
-        za = np.zeros(2)
-        va = np.zeros(2)
-        zm = np.zeros(2)
-        vm = np.zeros(2)
-        ze = np.zeros(2)
-        ve = np.zeros(2)
-        h = dt / substeps
-        forces(x, Z[:, 0], V[:, 0], a, k, c, fr, v0, f)
-        Fs[0, 0] = f[0]
-        Fs[1, 0] = f[1]
-        for kk in range(n - 1):
-            z0 = Z[:, kk]
-            w0 = V[:, kk]
-            z1 = Z[:, kk + 1]
-            w1 = V[:, kk + 1]
-            for j in range(substeps):
-                herm(z0, w0, z1, w1, dt, j * h, za, va)
-                herm(z0, w0, z1, w1, dt, j * h + 0.5 * h, zm, vm)
-                herm(z0, w0, z1, w1, dt, j * h + h, ze, ve)
-                rhs(x, za, va, a, k, c, fr, v0, mc, inertia, f, k1)
-                rhs(x + 0.5 * h * k1, zm, vm, a, k, c, fr, v0, mc, inertia, f, k2)
-                rhs(x + 0.5 * h * k2, zm, vm, a, k, c, fr, v0, mc, inertia, f, k3)
-                rhs(x + h * k3, ze, ve, a, k, c, fr, v0, mc, inertia, f, k4)
-                x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            forces(x, z1, w1, a, k, c, fr, v0, f)
-            Fs[0, kk + 1] = f[0]
-            Fs[1, kk + 1] = f[1]
-        return Fs
-
-    _FRICTION_KERNEL.append(run)
-    return run
+    return friction_kernels
 
 
 def _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0, substeps: int = 4):
     """RK4 (``substeps`` per sample, Hermite input) of the car body with smooth Coulomb
-    friction ``friction * tanh(v_rel / FRICTION_VELOCITY)`` in each unit (compiled)."""
+    friction ``friction * tanh(v_rel / FRICTION_VELOCITY)`` in each unit (compiled).
+
+    Returns the forces ``Fs (2, n)`` [N] and relative velocities ``dv (2, n)`` [m/s]."""
     run = _friction_kernel()
     x = np.zeros(4) if x0 is None else np.asarray(x0, float)
     return run(np.ascontiguousarray(inp.z), np.ascontiguousarray(inp.v), inp.dt, inp.a,
                float(m_carbody), float(inertia), float(k), float(c), float(friction),
                FRICTION_VELOCITY, x, int(substeps))
+
+
+#: Directions of :func:`simulate_friction_sensitivity`: ``k, c, friction`` then ``x0[0..3]``.
+SENSITIVITY_DIRECTIONS = ("k_secondary", "c_secondary", "friction_secondary",
+                          "z_c", "v_c", "theta", "omega")
+
+
+def _sensitivity_kernel():
+    """Compiled RK4 of the friction model together with its forward sensitivities."""
+    return _kernels().sensitivity_run
+
+
+def simulate_friction_sensitivity(inp: CarBodyInput, m_carbody: float, inertia: float,
+                                  k: float, c: float, friction: float, x0=None,
+                                  substeps: int = 4):
+    """Forces of the friction model and their exact derivatives (forward sensitivities).
+
+    The same RK4 scheme as :func:`simulate` with ``friction > 0``, applied to the
+    state and its tangent, so the derivatives are those of the discrete map
+    (exact, no finite differences).
+
+    Returns
+    -------
+    Fs : numpy.ndarray, (2, n)
+        True unit forces [N].
+    dFs : numpy.ndarray, (2, n, 7)
+        Their derivatives along :data:`SENSITIVITY_DIRECTIONS` (``k`` [N/m],
+        ``c`` [N s/m], ``friction`` [N], then the initial state ``z_c, v_c,
+        theta, omega``).
+    """
+    run = _sensitivity_kernel()
+    x = np.zeros(4) if x0 is None else np.asarray(x0, float)
+    p = np.array([inp.a, k, c, friction, FRICTION_VELOCITY, m_carbody, inertia], float)
+    return run(np.ascontiguousarray(inp.z), np.ascontiguousarray(inp.v), inp.dt, p, x,
+               int(substeps))
 
 
 def plate_inertia(m_carbody: float, length: float) -> float:

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.interrupts import check_interrupt
-from hldesign.rig.carbody import CarBodyInput, simulate
+from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+from hldesign.rig.lm import levenberg_marquardt
 from hldesign.rig.smoother import smooth_motion
 
 __all__ = ["CARBODY_FREE", "CHANNELS", "CarBodyFit", "fit_carbody", "newey_west"]
@@ -43,8 +43,12 @@ CARBODY_FREE = ("c_secondary", "k_secondary", "loadcell_gain", "m_carbody",
 #: Output channels of the car-body model.
 CHANNELS = ("F1", "F2", "ac")
 _NONLIN = ("k_secondary", "c_secondary", "m_carbody", "friction_secondary")
-#: Initial values of parameters that have none in RigParameters.
-_DEFAULT_FRICTION = 0.1
+#: A fit stopped by its iteration/evaluation limit counts as (acceptably) converged if the
+#: remaining Gauss-Newton step of every physical parameter is below this many standard errors.
+ACCEPT_STEP_SE = 0.1
+#: Initial friction level [N] when none is given: a continuation from (almost) the linear
+#: model; from 0.1 N fits of 0.2 N logs ran into c -> 0 (measured, docs/identification.md).
+_DEFAULT_FRICTION = 0.01
 
 
 @dataclass
@@ -67,6 +71,7 @@ class CarBodyFit:
     fisher: np.ndarray
     friction_score: dict | None = None
     input_sensitivity: np.ndarray | None = None
+    remaining_step_se: float = 0.0
 
 
 class _Problem:
@@ -135,6 +140,37 @@ class _Problem:
         y[2] = -(Fs[0] + Fs[1]) / v["m_carbody"] + off[2]
         return y
 
+    def _friction_jacobian(self, j, v, x0, Fs, w):
+        """Exact Jacobian of log ``j`` for the friction model (forward sensitivities)."""
+        inp = self.inputs[j]
+        n = inp.n
+        m = v["m_carbody"]
+        _, S = simulate_friction_sensitivity(inp, m, m * self.length**2 / 12.0,
+                                             v["k_secondary"], v["c_secondary"],
+                                             v["friction_secondary"], x0=x0)
+        g = v["loadcell_gain"]
+        J = np.zeros((n, 3, self.np))
+        cols = {"k_secondary": 0, "c_secondary": 1, "friction_secondary": 2}
+        for i, name in enumerate(self.free):
+            if name == "loadcell_gain":
+                J[:, 0, i] = Fs[0] * self.theta0[i]
+                J[:, 1, i] = Fs[1] * self.theta0[i]
+                continue
+            d = S[:, :, cols[name]] * self.theta0[i]
+            J[:, 0, i] = g * d[0]
+            J[:, 1, i] = g * d[1]
+            J[:, 2, i] = -(d[0] + d[1]) / m
+        base = self.nf + 7 * j
+        for c in range(4):
+            d = S[:, :, 3 + c] * self.lin_scale[j][c]
+            J[:, 0, base + c] = g * d[0]
+            J[:, 1, base + c] = g * d[1]
+            J[:, 2, base + c] = -(d[0] + d[1]) / m
+        for c in range(3):
+            J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+        J *= w[None, :, None]
+        return J.reshape(n * 3, self.np)
+
     def residual_jacobian(self, q, w, jac: bool = True):
         """Weighted residuals ``r`` and ``J = dr/dq`` (stacked over logs, time-major)."""
         self.evaluations += 1
@@ -150,6 +186,9 @@ class _Problem:
             if not jac:
                 continue
             n = inp.n
+            if v.get("friction_secondary", 0.0) > 0 and "m_carbody" not in self.free:
+                Js.append(self._friction_jacobian(j, v, x0, Fs, w))
+                continue
             J = np.zeros((n, 3, self.np))
             for i, name in enumerate(self.free):
                 if name == "loadcell_gain":
@@ -186,39 +225,25 @@ class _Problem:
         return (r, np.vstack(Js)) if jac else (r, None)
 
 
-def _lm(problem: _Problem, q, w, max_iter: int, tol: float):
-    """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``."""
-    r, J = problem.residual_jacobian(q, w)
-    cost = 0.5 * float(r @ r)
-    lam = 1e-4
+def _lm(problem: _Problem, q, w, max_iter: int, tol: float, step_tol: float = 1e-7,
+        max_evaluations: int | None = None):
+    """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``.
+
+    The physical parameters stay positive (scaled lower bound ``1e-3``);
+    converged when the largest relative step of a physical parameter is below
+    ``step_tol`` and the relative cost decrease below ``tol``.
+    """
     nf = problem.nf
-    for it in range(1, max_iter + 1):
-        check_interrupt()
-        g = J.T @ r
-        H = J.T @ J
-        d = np.sqrt(np.diag(H)) + 1e-300
-        accepted = False
-        for _ in range(25):
-            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
-            qn = q + step
-            qn[:nf] = np.maximum(qn[:nf], 1e-3)  # physical parameters stay positive
-            rn, _ = problem.residual_jacobian(qn, w, jac=False)
-            cn = 0.5 * float(rn @ rn)
-            if np.isfinite(cn) and cn <= cost:
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted:
-            return q, r, J, "Solved_To_Acceptable_Level", it
-        dec = (cost - cn) / max(cost, 1e-300)
+    lower = np.full(q.size, -np.inf)
+    lower[:nf] = 1e-3
+
+    def converged(q, qn, step, dec):
         rel = float(np.max(np.abs(step[:nf]) / np.maximum(np.abs(q[:nf]), 1e-2))) if nf else 0.0
-        q = qn
-        r, J = problem.residual_jacobian(q, w)
-        cost = 0.5 * float(r @ r)
-        lam = max(lam / 10.0, 1e-12)
-        if rel < 1e-7 and dec < tol:
-            return q, r, J, "Solve_Succeeded", it
-    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+        return rel < step_tol and dec < tol
+
+    return levenberg_marquardt(lambda qq, jac: problem.residual_jacobian(qq, w, jac=jac), q,
+                               max_iter=max_iter, converged=converged, lower=lower,
+                               lam0=1e-4, max_tries=25, max_evaluations=max_evaluations)
 
 
 def newey_west(J: np.ndarray, r: np.ndarray, n_time: list, lags: int) -> np.ndarray:
@@ -281,7 +306,9 @@ def _hac_lags(residuals: list) -> int:
 def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: float,
                 max_iter: int = 50, tol: float = 1e-10, sigma0: dict | None = None,
                 reweight_rounds: int = 4, motion=None,
-                sensitivity: bool = True) -> CarBodyFit:
+                sensitivity: bool = True, step_tol: float = 1e-7,
+                max_evaluations: int | None = None,
+                accept_step_se: float | None = None) -> CarBodyFit:
     """Fit the car-body model to ``logs`` (see the module docstring).
 
     Parameters
@@ -306,6 +333,16 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         Precomputed smoothed platform motion per log (e.g. slices of a longer log's).
     sensitivity : bool
         Compute the input-reconstruction sensitivity (:func:`input_sensitivity`).
+    step_tol : float
+        Largest relative step of a physical parameter taken as converged.
+    max_evaluations : int, optional
+        Budget of model evaluations over all rounds (bounds the time of a fit with
+        friction); when spent the fit stops with ``"Maximum_Iterations_Exceeded"``.
+    accept_step_se : float, optional
+        A fit stopped by a limit whose remaining Gauss–Newton step moves every
+        physical parameter by less than this many standard errors is reported as
+        ``"Solved_To_Acceptable_Level"`` (statistically converged); e.g.
+        :data:`ACCEPT_STEP_SE`.  ``None``: a stopped fit stays stopped.
 
     Returns
     -------
@@ -328,7 +365,8 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     total_it = 0
     status = "Solve_Succeeded"
     for rnd in range(reweight_rounds):
-        q, r, J, status, it = _lm(problem, q, w, max_iter, tol)
+        left = None if max_evaluations is None else max_evaluations - problem.evaluations
+        q, r, J, status, it = _lm(problem, q, w, max_iter, tol, step_tol, left)
         total_it += it
         res = _unweighted(problem, r, w)
         new_sig = np.sqrt(np.mean(np.hstack(res) ** 2, axis=1))
@@ -344,10 +382,18 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     d = np.sqrt(np.diag(A))
     rank_ok = bool(np.all(d > 0)) and np.linalg.cond(A / np.outer(d, d)) < 1e12
     Ai = np.linalg.pinv(A)
+    nf = problem.nf
+    gn = -(Ai @ (J.T @ r))[:nf]
+    step_se = float(np.max(np.abs(gn) / np.sqrt(np.maximum(np.diag(Ai)[:nf], 1e-300)))) \
+        if nf else 0.0
+    if status == "Maximum_Iterations_Exceeded" and accept_step_se is not None \
+            and step_se < accept_step_se:
+        # stopped by the limit where one more Gauss-Newton step would move every physical
+        # parameter by less than accept_step_se standard errors: statistically converged
+        status = "Solved_To_Acceptable_Level"
     lags = _hac_lags(res)
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai
-    nf = problem.nf
     shift = input_sensitivity(problem, q, w, J, Ai) if sensitivity else None
     fscore = None if "friction_secondary" in free else friction_score(problem, q, w, J, r, lags)
     D = np.diag(problem.theta0)
@@ -363,7 +409,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         sigma={c: float(1.0 / w[i]) for i, c in enumerate(CHANNELS)}, status=status,
         iterations=total_it, evaluations=problem.evaluations, hac_lags=lags,
         smoothing=problem.smoothing, nuisance=nuis, jacobian_rank_ok=rank_ok,
-        friction_score=fscore, input_sensitivity=shift,
+        friction_score=fscore, input_sensitivity=shift, remaining_step_se=step_se,
         fisher=D @ A[:nf, :nf] @ D if nf else np.zeros((0, 0)))
     fit.motion = problem.motion
     return fit

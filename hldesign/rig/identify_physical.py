@@ -27,9 +27,19 @@ import numpy as np
 
 from hldesign.errors import ParameterError
 from hldesign.rig.adequacy import band_excess, chi_square, whiteness
-from hldesign.rig.carbody_fit import CARBODY_FREE, CHANNELS, fit_carbody
+from hldesign.rig.carbody import FRICTION_VELOCITY
+from hldesign.rig.carbody_fit import ACCEPT_STEP_SE, CARBODY_FREE, CHANNELS, fit_carbody
 from hldesign.rig.logs import RigLog
-from hldesign.rig.parameters import RigParameters
+from hldesign.rig.newton_gain import NEWTON_BAND, newton_gain
+from hldesign.rig.parameters import RigParameters, gravity
+from hldesign.rig.secondary_checks import (
+    MOTION_LIMIT,
+    STIFFNESS_FACTOR,
+    ZETA_LIMIT,
+    physical_bounds,
+    plausibility,
+    secondary_motion,
+)
 
 __all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
 
@@ -37,13 +47,27 @@ __all__ = ["identify_carbody", "split_log", "COLOUR_LIMIT", "SPLIT_LIMIT"]
 COLOUR_LIMIT = 1.5
 #: Largest accepted split-half discrepancy [combined robust standard errors].
 SPLIT_LIMIT = 3.5
-#: Largest credible bounce damping ratio ``c / sqrt(2 k m_carbody)`` of the secondary [-].
-ZETA_LIMIT = 1.0
 #: Largest accepted |t| of the friction score test.
 FRICTION_T_LIMIT = 4.0
 #: Start of the friction-included refit of a friction-flagged fit [N] (from 0.1 N the fit
 #: of a 1 N log ran into a degenerate minimum; 0.01 N recovers 0.05 and 0.2 N logs).
 FRICTION_START = 0.01
+#: Iteration limit of each of the two weighting rounds of a fit with friction (that refit,
+#: or ``friction_secondary`` free): bounds its time (~0.05-0.1 s per iteration, 10 s log).
+FRICTION_MAX_ITER = 30
+#: Budget of model evaluations of the linear fit (a converging fit needs 20-40; a stuck
+#: secondary drives c and k towards a rigid joint for hundreds): bounds its time.
+LINEAR_MAX_EVALUATIONS = 200
+#: Budget of model evaluations of a fit with friction (each ~15-35 ms for a 10 s log).
+FRICTION_MAX_EVALUATIONS = 120
+#: Relative step of the physical parameters taken as converged in a fit with friction.
+FRICTION_STEP_TOL = 1e-4
+#: One-sided friction score below which an otherwise adequate fit is probed with a
+#: friction refit (friction > 0 gives t < 0); friction found there flags the fit.
+FRICTION_T_PROBE = 2.0
+#: A friction-model parameter counts as determined if its robust standard error is below
+#: this fraction of its value (its 95 % interval then stays clear of zero).
+REL_SE_LIMIT = 0.5
 #: Car-body band of the colour test [Hz].
 BAND = (0.5, 30.0)
 _Z95 = 1.959964
@@ -66,7 +90,8 @@ def split_log(log: RigLog, part: int, parts: int = 2) -> RigLog:
 def _expected_excess(fit, j: int, values: dict, dt: float, floor_density: float) -> float:
     """Band excess that the platform-smoothing error alone would cause (channel F)."""
     sm = fit.smoothing[j]
-    k, c = values["k_secondary"], values["c_secondary"]
+    # with friction the unit's local damping is c + friction sech^2(dv / v0) / v0
+    k, c = values["k_secondary"], values.get("c_effective", values["c_secondary"])
     var = np.mean([(k * s["sigma_z"]) ** 2 + (c * s["sigma_v"]) ** 2 for s in sm.values()])
     band_width = BAND[1] - BAND[0]
     return 1.0 + var / max(floor_density * band_width, 1e-300)
@@ -110,14 +135,25 @@ def _adequacy(fit, logs, values):
     return per_log, warnings
 
 
+def _friction_fit_options(max_iter: int) -> dict:
+    """Options of every fit with friction: bounded work, a looser (but still far below
+    the standard errors) step tolerance, two weighting rounds."""
+    return {"max_iter": min(max_iter, FRICTION_MAX_ITER), "reweight_rounds": 2,
+            "step_tol": FRICTION_STEP_TOL, "tol": 1e-8,
+            "max_evaluations": FRICTION_MAX_EVALUATIONS, "accept_step_se": ACCEPT_STEP_SE}
+
+
 def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     """Refit with smooth Coulomb friction free; return the envelope of both fits' intervals.
 
     Used when the linear fit is flagged with a friction signature: the damping it
     reports has absorbed the friction, so the reported interval of every parameter is
     widened to span the friction-included fit's robust interval too (both models are
-    candidates; the data flagged the linear one).  Returns ``(ci_envelope, info)``;
-    ``ci_envelope`` is ``None`` if the friction fit failed (``info`` says why).
+    candidates; the data flagged the linear one).  The refit's time is bounded
+    (:func:`_friction_fit_options`); its intervals include the input-smoothing
+    systematic term like the linear fit's.  Returns
+    ``(ci_envelope, info, ff)``; ``ci_envelope`` is ``None`` if the friction fit
+    failed or does not determine the secondary (``info`` says why).
     """
     from hldesign.errors import HLDesignError
 
@@ -125,16 +161,73 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     names = tuple(free) + ("friction_secondary",)
     try:
         ff = fit_carbody(logs, names, vals, geometry.unit_offset, geometry.carbody_length,
-                         max_iter=max_iter, motion=fit.motion, sensitivity=False)
+                         motion=fit.motion, **_friction_fit_options(max_iter))
     except HLDesignError as exc:
-        return None, {"error": str(exc)}
-    se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)))
+        return None, {"error": str(exc)}, None
+    shift = np.asarray(ff.input_sensitivity)
+    se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)) + shift**2)
     est = {n: float(v) for n, v in zip(names, ff.estimates, strict=True)}
     ci = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(names, se, strict=True)}
-    env = {n: (min(ci_r[n][0], ci[n][0]), max(ci_r[n][1], ci[n][1])) for n in free}
     info = {"estimates": est, "ci95_robust": ci, "status": ff.status,
-            "start_friction_N": FRICTION_START}
-    return env, info
+            "iterations": ff.iterations, "start_friction_N": FRICTION_START}
+    checks = _secondary_checks(ff, logs, dict(values, **est), geometry, True)
+    info["secondary_checks"] = checks
+    bounds = physical_bounds(geometry.k_secondary, geometry.m_carbody, gravity())
+    outside = [f"{n} {est[n]:.4g} outside the rig's physical bounds [{b[0]:.4g}, {b[1]:.4g}]"
+               for n, b in bounds.items() if n in est and not b[0] <= est[n] <= b[1]]
+    checks["reasons"] += outside
+    if ff.status == "Maximum_Iterations_Exceeded" or checks["not_identified"] or outside:
+        info["rejected"] = ("the friction fit does not determine the secondary either: "
+                            + "; ".join(checks["reasons"] or [ff.status]))
+        return None, info, ff
+    env = {n: (min(ci_r[n][0], ci[n][0]), max(ci_r[n][1], ci[n][1])) for n in free}
+    return env, info, ff
+
+
+def _secondary_checks(fit, logs, fitted: dict, geometry, friction_free: bool) -> dict:
+    """Motion across the units and plausibility of a fit's secondary (see secondary_checks).
+
+    Returns the two test results, ``reasons`` (one line each) and ``not_identified``
+    (names whose value the data do not determine).
+    """
+    motion = secondary_motion(fit.motion, fit.nuisance, fitted, [lg.dt for lg in logs],
+                              geometry.unit_offset, geometry.carbody_length)
+    plaus = plausibility(fitted, geometry.k_secondary, gravity())
+    reasons, lost = [], []
+    if not motion["ok"]:
+        reasons.append(f"the secondary barely moves relative to the platform (relative "
+                       f"velocity r.m.s. {motion['dv_rms']:.2g} m/s, "
+                       f"{motion['ratio_resolution']:.2f} x the platform-velocity "
+                       f"resolution {motion['velocity_resolution']:.2g} m/s; limit "
+                       f"{MOTION_LIMIT:g} x): the units are stuck (friction) or blocked, "
+                       "and c_secondary and k_secondary are not determined by the data")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if not plaus["stiffness_ok"]:
+        reasons.append(f"fitted k_secondary {fitted['k_secondary']:.4g} N/m is "
+                       f"{plaus['stiffness_ratio']:.3g} x the design value (static deflection "
+                       f"m g / 2k {1e3 * plaus['static_deflection_m']:.3g} mm against "
+                       f"{1e3 * plaus['design_static_deflection_m']:.3g} mm; credible within "
+                       f"{STIFFNESS_FACTOR:g} x): a stuck or blocked unit, not a spring")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if not plaus["zeta_ok"]:
+        reasons.append(f"fitted bounce damping ratio {plaus['zeta']:.2f} > {ZETA_LIMIT:g} is "
+                       "not credible for a rubber-spring secondary: friction (or another "
+                       "nonlinearity) absorbed into c_secondary")
+        lost += ["c_secondary", "k_secondary", "friction_secondary"]
+    if friction_free:  # friction and c separate only through the tanh's curvature
+        with np.errstate(invalid="ignore"):
+            se = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+        for n, e, sd in zip(fit.names, fit.estimates, se, strict=True):
+            if n in ("c_secondary", "k_secondary", "friction_secondary") and \
+                    not sd < REL_SE_LIMIT * abs(e):
+                reasons.append(f"{n} {e:.4g} +- {sd:.2g} is not determined by the data (relative "
+                               f"standard error above {REL_SE_LIMIT:g}; relative velocity r.m.s. "
+                               f"{motion['ratio_friction']:.2f} x the friction velocity scale "
+                               f"{FRICTION_VELOCITY:g} m/s, below which friction acts as a "
+                               "viscous damper friction / v0 indistinguishable from c)")
+                lost.append(n)
+    return {"motion": motion, "plausibility": plaus, "reasons": reasons,
+            "not_identified": sorted(set(lost))}
 
 
 def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
@@ -149,8 +242,10 @@ def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
             n = lg.n_samples
             a, b = n * part // 2, n * (part + 1) // 2
             mot.append((slice_motion(m1, a, b), slice_motion(m2, a, b)))
+        opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
+                else {"max_iter": max_iter})
         f = fit_carbody(sub, free, values, geometry.unit_offset, geometry.carbody_length,
-                        max_iter=max_iter, motion=mot, sensitivity=False)
+                        motion=mot, sensitivity=False, **opts)
         halves.append(f)
     a, b = halves
     se = np.sqrt(np.maximum(np.diag(a.cov_robust), np.diag(a.cov_fisher))
@@ -162,6 +257,121 @@ def _split_half(logs, free, values, geometry, max_iter, full_se, motion):
            "ok": bool(np.all(z <= SPLIT_LIMIT)), "limit": SPLIT_LIMIT}
     _ = full_se
     return out
+
+
+def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, stuck,
+                    diag, warns, probe: bool = False):
+    """The friction refit of a friction-suspect fit; returns ``(ci, se, lost, found)``.
+
+    ``probe``: the linear fit passed every test but its friction score is suggestive;
+    ``found`` says whether the friction fit determines a friction (then the fit is
+    flagged and the envelope reported).
+    """
+    if stuck:
+        diag["friction_fit"] = {"skipped": "the units do not slip relative to the platform, "
+                                "so a fit with friction cannot separate it from c_secondary "
+                                "and k_secondary either"}
+        return ci_r, se_r, lost, False
+    env, info, _ = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
+    info["probe"] = probe
+    diag["friction_fit"] = info
+    if env is None:
+        if "rejected" in info and not probe:
+            warns.append(info["rejected"])
+        return ci_r, se_r, lost, False
+    se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
+    fe = info["estimates"]
+    lo, hi = info["ci95_robust"]["friction_secondary"]
+    if probe:
+        warns.append(f"a fit with secondary friction finds {fe['friction_secondary']:.3g} N "
+                     f"per unit (95 % [{lo:.3g}, {hi:.3g}]; friction score t = "
+                     f"{fit.friction_score['t']:.1f}): the secondary has friction; refit with "
+                     "--free friction_secondary")
+    warns.append("reported intervals span the linear fit and a fit with secondary "
+                 f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
+                 f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
+                 "the damping is uncertain by that much")
+    return env, se_r, set(), True
+
+
+def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns,
+                        adequate: bool) -> bool:
+    """Run the split-half check, record it in ``diag``, return the updated verdict."""
+    sh = _split_half(logs, free, values, geometry, max_iter, None, fit.motion)
+    diag["split_half"] = sh
+    if sh["ok"]:
+        return adequate
+    worst = max(sh["z"], key=sh["z"].get)
+    warns.append(f"the two halves of the data disagree on {worst} by "
+                 f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
+                 "run or the model misses a slow effect")
+    return False
+
+
+def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, diag, warns):
+    """Reported estimates and intervals of a flagged fit.
+
+    * names in ``lost`` (not determined by the data): the interval is the rig's
+      physical bounds (:func:`hldesign.rig.secondary_checks.physical_bounds`),
+      ``kinds[name] = "physical bounds (not identified)"``;
+    * the other secondary parameters of a flagged fit: the interval is clipped to the
+      physical bounds (``kinds[name] += ", clipped to physical bounds"``);
+    * ``loadcell_gain`` of a fit flagged inadequate (with ``m_carbody`` fixed): the
+      estimate and interval of Newton's law on the car body
+      (:func:`hldesign.rig.newton_gain.newton_gain`), which needs no model of the
+      secondary, ``kinds[name] = "newton"``; unless the secondary is not identified,
+      the interval spans the model fit's too (``"newton, envelope with the model
+      fit"``); the model fit's value stays in the diagnostics.  Always computed and
+      recorded in ``diag["newton_gain"]``.
+    """
+    est, ci, se = dict(est), dict(ci), np.array(se, float)
+    idx = {n: i for i, n in enumerate(free)}
+    if "m_carbody" not in free:
+        ng = newton_gain(logs, fixed.m_carbody)
+        diag["newton_gain"] = ng
+        if "loadcell_gain" in free and not adequate and math.isfinite(ng["estimate"]):
+            diag["model_loadcell_gain"] = {"estimate": est["loadcell_gain"],
+                                           "ci95": ci["loadcell_gain"]}
+            lo, hi = ng["ci95"]
+            kinds["loadcell_gain"] = "newton"
+            if not lost:  # the secondary model is still a candidate: span both intervals
+                lo, hi = min(lo, ci["loadcell_gain"][0]), max(hi, ci["loadcell_gain"][1])
+                kinds["loadcell_gain"] = "newton, envelope with the model fit"
+            est["loadcell_gain"] = ng["estimate"]
+            ci["loadcell_gain"] = (lo, hi)
+            se[idx["loadcell_gain"]] = (hi - lo) / (2 * _Z95)
+            warns.append(f"loadcell_gain reported from Newton's law on the car body "
+                         f"(F1 + F2 against m_carbody * ac, {NEWTON_BAND[0]:g}-"
+                         f"{NEWTON_BAND[1]:g} Hz; no model of the secondary): "
+                         f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}, reported 95 % "
+                         f"[{lo:.5g}, {hi:.5g}] ({kinds['loadcell_gain']})")
+    bounds = physical_bounds(fixed.k_secondary, fixed.m_carbody, gravity())
+    nid = {}
+    for n in sorted(lost):
+        if n not in bounds:
+            continue
+        nid[n] = {"fit_estimate": est[n], "fit_ci95": ci[n], "physical_bounds": bounds[n]}
+        ci[n] = bounds[n]
+        se[idx[n]] = (bounds[n][1] - bounds[n][0]) / (2 * _Z95)
+        kinds[n] = "physical bounds (not identified)"
+    for n in free:  # a flagged fit's interval never reaches beyond the credible range
+        if adequate or n in nid or n not in bounds:
+            continue
+        lo, hi = max(ci[n][0], bounds[n][0]), min(ci[n][1], bounds[n][1])
+        if lo >= hi:  # entirely outside: the data do not place it in the credible range
+            nid[n] = {"fit_estimate": est[n], "fit_ci95": ci[n], "physical_bounds": bounds[n]}
+            lo, hi = bounds[n]
+            kinds[n] = "physical bounds (not identified)"
+        elif (lo, hi) != tuple(ci[n]):
+            kinds[n] = kinds[n] + ", clipped to physical bounds"
+        ci[n] = (lo, hi)
+        se[idx[n]] = (hi - lo) / (2 * _Z95)
+    if nid:
+        diag["not_identified"] = nid
+        warns.append("not determined by the data: " + ", ".join(
+            f"{n} (reported interval = the rig's physical bounds [{b['physical_bounds'][0]:.4g}, "
+            f"{b['physical_bounds'][1]:.4g}])" for n, b in nid.items()))
+    return est, ci, se
 
 
 def _check(logs, free, fixed):
@@ -229,21 +439,27 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         if not (math.isfinite(float(v)) and float(v) > 0):
             raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
         values[n] = float(v)
-    fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length,
-                      max_iter=max_iter)
-    if not fit.jacobian_rank_ok:
+    opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
+            else {"max_iter": max_iter, "max_evaluations": LINEAR_MAX_EVALUATIONS})
+    fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length, **opts)
+    est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
+    fitted_values = dict(values, **est)
+    checks = _secondary_checks(fit, logs, fitted_values, fixed, "friction_secondary" in free)
+    if not fit.jacobian_rank_ok and not checks["reasons"]:
         from hldesign.rig.identify import IdentifiabilityError
 
         raise IdentifiabilityError(f"identify: the logs cannot separate {list(free)} "
                                    "(near-singular information matrix); fix some of them")
-    est = {n: float(v) for n, v in zip(free, fit.estimates, strict=True)}
-    se_f = np.sqrt(np.diag(fit.cov_fisher))
-    shift = (np.zeros(len(free)) if fit.input_sensitivity is None
-             else np.asarray(fit.input_sensitivity))
-    se_r = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)) + shift**2)
+    # a singular fit of a stuck/implausible secondary is reported (flagged), not refused
+    with np.errstate(invalid="ignore"):
+        se_f = np.sqrt(np.abs(np.diag(fit.cov_fisher)))
+        shift = (np.zeros(len(free)) if fit.input_sensitivity is None
+                 else np.asarray(fit.input_sensitivity))
+        se_r = np.sqrt(np.abs(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+                       + shift**2)
     ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
     ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
-    fitted_values = dict(values, **est)
+    fitted_values["c_effective"] = checks["motion"]["c_effective"]
     per_log, warns = _adequacy(fit, logs, fitted_values)
     diag = {"per_log": per_log, "hac_lags": fit.hac_lags,
             "platform_smoothing": [dict(log=lg.name, **s) for lg, s in
@@ -253,7 +469,11 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
     if fit.status == "Maximum_Iterations_Exceeded":  # reported, flagged, never passed off as a fit
         adequate = False
-        warns.append(f"Levenberg-Marquardt reached --max-iter {max_iter} without converging "
+        limit = (f"--max-iter {max_iter} (or its budget of {LINEAR_MAX_EVALUATIONS} model "
+                 "evaluations)" if "friction_secondary" not in free else
+                 f"the friction fit's limit ({min(max_iter, FRICTION_MAX_ITER)} iterations, "
+                 f"{FRICTION_MAX_EVALUATIONS} evaluations)")
+        warns.append(f"Levenberg-Marquardt reached {limit} without converging "
                      f"for free={list(free)}: the estimates are its last iterate, not a fit; "
                      "raise --max-iter or fix some parameters")
     if fit.friction_score is not None:
@@ -266,38 +486,37 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
                          "has friction; refit with --free friction_secondary (intervals "
                          "reported are the robust ones)")
-    zeta = fitted_values["c_secondary"] / math.sqrt(
-        2 * fitted_values["k_secondary"] * fitted_values["m_carbody"])
-    diag["bounce_damping_ratio"] = {"value": zeta, "limit": ZETA_LIMIT,
-                                    "ok": bool(zeta <= ZETA_LIMIT)}
-    if zeta > ZETA_LIMIT:
+    diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
+    diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
+                                    "limit": ZETA_LIMIT,
+                                    "ok": checks["plausibility"]["zeta_ok"]}
+    if checks["reasons"]:
         adequate = False
-        warns.append(f"fitted bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g} is not "
-                     "credible for a rubber-spring secondary: friction (or another "
-                     "nonlinearity) absorbed into c_secondary? try --free friction_secondary")
-    friction_suspect = (not adequate) and "friction_secondary" not in free
-    if split_half:
-        sh = _split_half(logs, free, values, fixed, max_iter, se_r, fit.motion)
-        diag["split_half"] = sh
-        if not sh["ok"]:
-            adequate = False
-            worst = max(sh["z"], key=sh["z"].get)
-            warns.append(f"the two halves of the data disagree on {worst} by "
-                         f"{sh['z'][worst]:.1f} standard errors: the rig changed during the "
-                         "run or the model misses a slow effect")
+        warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
+                       else "") for r in checks["reasons"]]
+    t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
+    probe = adequate and t < -FRICTION_T_PROBE
+    friction_suspect = (not adequate or probe) and "friction_secondary" not in free
+    # stuck: no relative motion, or a joint far stiffer than any credible spring (a fitted
+    # k far *below* the design is a damper absorbing a sliding friction: refit that)
+    stuck = (not checks["motion"]["ok"]
+             or checks["plausibility"]["stiffness_ratio"] > STIFFNESS_FACTOR)
+    lost = set(checks["not_identified"]) & set(free)
+    if friction_suspect and friction_refit:
+        ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,
+                                                  ci_r, se_r, lost, stuck, diag, warns, probe)
+        adequate = adequate and not found
+    if split_half and adequate:
+        adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
+                                       adequate)
+    elif split_half:  # it could only add a warning to a fit already flagged
+        diag["split_half"] = {"skipped": "the fit is already flagged inadequate"}
     if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
-    if friction_suspect and friction_refit:
-        env, info = _friction_envelope(logs, free, values, fixed, max_iter, fit, ci_r)
-        diag["friction_fit"] = info
-        if env is not None:
-            ci_r = env
-            se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
-            fe = info["estimates"]
-            warns.append("reported intervals span the linear fit and a fit with secondary "
-                         f"friction ({fe['friction_secondary']:.3g} N per unit; c_secondary "
-                         f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
-                         "the damping is uncertain by that much")
+    kinds = {n: "robust" for n in free}
+    ci_model = dict(ci_r)
+    est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,
+                                        kinds, diag, warns)
     diag["warnings"] = warns
     cov = fit.cov_robust
     sd = np.sqrt(np.diag(cov))
@@ -318,7 +537,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         covariance_scaled=True, fit_time_s=time.perf_counter() - t0,
         solver="levenberg-marquardt", backend="numpy", evaluations=fit.evaluations,
         model="carbody", adequate=bool(adequate), diagnostics=diag, ci95_fisher=ci_f,
-        ci95_robust=ci_r, interval="robust",
+        ci95_robust=ci_model, interval="robust", interval_kind=kinds,
         nuisance={lg.name if lg.path else f"log{j}": fit.nuisance[j]
                   for j, lg in enumerate(logs)})
     res._residuals = fit.residuals  # for plots
