@@ -17,14 +17,29 @@ Workers keep expensive objects (built and compiled models) between tasks with
 processes (the variables are in the workers' environment before they start,
 so OpenBLAS reads them when numpy loads).
 
+Batches
+-------
+A Dask round trip costs a few milliseconds per task (client, scheduler and
+pickling), as much as a short crossing.  The ``"processes"`` and ``"dask"``
+executors therefore send several items per task (a *batch*) and yield each
+item's result separately.  ``batch_size="auto"`` (the default) starts with
+single items and then sizes each batch from the measured per-item time on
+the workers so that a task lasts about ``target_seconds`` (default
+:data:`TARGET_TASK_S`), never more than :data:`MAX_BATCH` items, and at
+most a ``1 / (2 workers)`` share of the items not yet submitted (so that the
+last tasks stay balanced); an integer fixes the batch size.  The serial
+executor runs item by item.
+
 Robustness
 ----------
-* At most ``in_flight`` tasks are submitted at a time (default four per
-  worker), so a million-task sweep does not build a million futures.
+* At most ``in_flight`` tasks (batches) are submitted at a time (default four
+  per worker), so a million-task sweep does not build a million futures.
 * A worker process that dies (killed, out of memory, lost node) does not lose
   its task: Dask reschedules it on another worker; the ``"processes"`` pool is
   restarted and the unfinished tasks are resubmitted (at most
-  ``max_restarts`` times).  Every item is yielded exactly once.
+  ``max_restarts`` times).  A batch is yielded only once all its items are
+  finished, so a lost batch is redone whole and every item is yielded
+  exactly once.
 * ``KeyboardInterrupt`` (Ctrl-C) cancels every pending task; ``close()``
   stops worker pools this executor started within seconds.
 * An unreachable scheduler is a one-line :class:`~hldesign.errors.ParameterError`.
@@ -43,13 +58,17 @@ import contextlib
 import logging
 import os
 import signal
+import statistics
 import threading
+import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from hldesign.errors import HLDesignError, ParameterError
 
-__all__ = ["EXECUTOR_KINDS", "ExecutionError", "Executor", "make_executor", "worker_cache"]
+__all__ = ["EXECUTOR_KINDS", "ExecutionError", "Executor", "make_executor", "worker_cache",
+           "TARGET_TASK_S", "MAX_BATCH", "check_batch_size"]
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +82,12 @@ KILLED_LIMIT_TEXT = "distributed.scheduler.allowed-failures + 1"
 
 #: Seconds to wait for a Dask scheduler before giving up.
 CONNECT_TIMEOUT_S = 10.0
+
+#: Target duration of one batched task with ``batch_size="auto"`` [s].
+TARGET_TASK_S = 0.3
+
+#: Most items in one automatically sized batch.
+MAX_BATCH = 256
 
 _WORKER_CACHE: dict = {}
 
@@ -104,6 +129,122 @@ def _pin_threads() -> None:
 
 def _getpid(_=None) -> int:
     return os.getpid()
+
+
+#: glibc ``mallopt`` parameters, and the values :func:`_tune_malloc` sets [bytes].
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MALLOC_MMAP_THRESHOLD = 32 << 20
+MALLOC_TRIM_THRESHOLD = 64 << 20
+
+#: ``None`` until :func:`_tune_malloc` ran in this process, then whether it changed glibc.
+_MALLOC_TUNED: bool | None = None
+
+
+def _tune_malloc() -> bool:
+    """Undo a fixed ``MALLOC_TRIM_THRESHOLD_`` in this (worker) process, once.
+
+    Dask nannies start workers with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``).  Any fixed threshold switches off
+    glibc's dynamic mmap threshold, so every array above 128 KiB becomes a fresh
+    ``mmap`` with its page faults: measured, a sweep task took 30-32 ms in such
+    a process instead of 20-21 ms.  This sets the thresholds to the ceiling the
+    dynamic rule reaches by itself (mmap above 32 MiB, trim above 64 MiB of free
+    heap top), which gives the 20 ms back and still returns memory to the OS.
+    Nothing is changed when the variable is unset or the C library is not glibc.
+
+    Returns
+    -------
+    bool
+        Whether the thresholds were changed (now or earlier in this process).
+    """
+    global _MALLOC_TUNED
+    if _MALLOC_TUNED is None:
+        _MALLOC_TUNED = False
+        if os.environ.get("MALLOC_TRIM_THRESHOLD_"):
+            try:
+                import ctypes
+
+                libc = ctypes.CDLL(None)
+                _MALLOC_TUNED = bool(libc.mallopt(_M_MMAP_THRESHOLD, MALLOC_MMAP_THRESHOLD)
+                                     and libc.mallopt(_M_TRIM_THRESHOLD,
+                                                      MALLOC_TRIM_THRESHOLD))
+            except (OSError, AttributeError):
+                pass
+    return _MALLOC_TUNED
+
+
+def _run_batch(fn: Callable, items: list) -> tuple[list, float]:
+    """Worker side of a batch: ``([fn(x) for x in items], seconds)``."""
+    _tune_malloc()
+    t0 = time.perf_counter()
+    out = [fn(x) for x in items]
+    return out, time.perf_counter() - t0
+
+
+def check_batch_size(batch_size) -> None:
+    """Raise :class:`~hldesign.errors.ParameterError` unless a positive integer or ``"auto"``."""
+    if batch_size == "auto":
+        return
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ParameterError(f"batch_size = {batch_size!r} must be a positive integer "
+                             "or 'auto'")
+
+
+class _Batcher:
+    """Cuts ``enumerate(items)`` into batches of a fixed or a measured size.
+
+    Parameters
+    ----------
+    items : iterable
+        The items (``len()`` is used when it has one).
+    batch_size : int or "auto"
+        Items per batch, or sized from the measured per-item time.
+    target_seconds : float
+        Target compute time of an automatic batch [s].
+    workers : int
+        Workers sharing the items (caps automatic batches near the end).
+    """
+
+    def __init__(self, items: Iterable, batch_size, target_seconds: float, workers: int):
+        check_batch_size(batch_size)
+        self._source = iter(enumerate(items))
+        self.remaining = len(items) if hasattr(items, "__len__") else None
+        self.fixed = None if batch_size == "auto" else batch_size
+        self.target_seconds = float(target_seconds)
+        self.workers = max(int(workers), 1)
+        #: per-item seconds of the last finished batches (the first ones include
+        #: the workers' model builds; the median forgets them)
+        self._per_item: deque = deque(maxlen=8)
+
+    def record(self, n_items: int, seconds: float) -> None:
+        """Remember that a batch of ``n_items`` took ``seconds`` on its worker."""
+        if n_items > 0:
+            self._per_item.append(seconds / n_items)
+
+    def size(self) -> int:
+        """Items in the next batch."""
+        if self.fixed is not None:
+            return self.fixed
+        n = 1
+        if self._per_item:
+            per_item = statistics.median(self._per_item)
+            n = MAX_BATCH if per_item <= 0 else int(self.target_seconds / per_item)
+            n = min(max(n, 1), MAX_BATCH)
+        if self.remaining is not None:
+            n = min(n, max(1, -(-self.remaining // (2 * self.workers))))
+        return n
+
+    def next(self) -> list:
+        """The next batch of ``(index, item)`` pairs (empty when the items are used up)."""
+        batch = []
+        for _ in range(self.size()):
+            nxt = next(self._source, None)
+            if nxt is None:
+                break
+            batch.append(nxt)
+        if self.remaining is not None:
+            self.remaining -= len(batch)
+        return batch
 
 
 @contextlib.contextmanager
@@ -182,66 +323,88 @@ class Executor:
     workers : int
         Number of workers (1 for serial).
     in_flight : int
-        Most tasks submitted at a time.
+        Most tasks (batches) submitted at a time.
     max_restarts : int
         How often a broken ``"processes"`` pool is restarted in one run.
+    batch_size : int or "auto"
+        Items per task for ``"processes"`` and ``"dask"`` (see the module notes).
+    target_seconds : float
+        Target duration of an automatic batch [s].
     """
 
     def __init__(self, kind: str, workers: int, backend=None, owned=(),
-                 in_flight: int | None = None, max_restarts: int = 3):
+                 in_flight: int | None = None, max_restarts: int = 3,
+                 batch_size: int | str = "auto", target_seconds: float = TARGET_TASK_S):
+        check_batch_size(batch_size)
         self.kind = kind
         self.workers = workers
         self._backend = backend
         self._owned = list(owned)
         self.in_flight = in_flight or max(4 * workers, 8)
         self.max_restarts = max_restarts
+        self.batch_size = batch_size
+        self.target_seconds = target_seconds
         self._abandoned = False
 
     # -- running ------------------------------------------------------------------
-    def as_completed(self, fn: Callable, items: Iterable) -> Iterator[tuple[int, Any]]:
+    def as_completed(self, fn: Callable, items: Iterable,
+                     batch_size: int | str | None = None) -> Iterator[tuple[int, Any]]:
         """Yield ``(index, fn(items[index]))`` as tasks finish (any order).
 
         Each index is yielded exactly once, also when worker processes die
         on the way.  An exception raised by ``fn`` is re-raised here (the
         remaining tasks are cancelled).
+
+        Parameters
+        ----------
+        fn : callable
+            Module-level function of one argument.
+        items : iterable
+            Task arguments (picklable).
+        batch_size : int or "auto", optional
+            Items per task (default: the executor's :attr:`batch_size`);
+            ignored by the serial executor.
         """
         if self.kind == "serial":
             for i, item in enumerate(items):
                 yield i, fn(item)
             return
+        batches = _Batcher(items, self.batch_size if batch_size is None else batch_size,
+                           self.target_seconds, self.workers)
         if self.kind == "processes":
-            yield from self._as_completed_processes(fn, items)
+            yield from self._as_completed_processes(fn, batches)
             return
-        yield from self._as_completed_dask(fn, items)
+        yield from self._as_completed_dask(fn, batches)
 
-    def _as_completed_processes(self, fn, items):
+    def _as_completed_processes(self, fn, batches: _Batcher):
         import concurrent.futures as cf
         from concurrent.futures.process import BrokenProcessPool
 
-        source = iter(enumerate(items))
-        pending: dict = {}          # future -> (index, item)
-        lost: list = []             # (index, item) to resubmit after a restart
+        pending: dict = {}          # future -> batch of (index, item)
+        lost: list = []             # batches to resubmit after a restart
         restarts = 0
 
         def fill():
             while len(pending) < self.in_flight:
-                nxt = lost.pop() if lost else next(source, None)
-                if nxt is None:
+                batch = lost.pop() if lost else batches.next()
+                if not batch:
                     return
-                pending[self._backend.submit(fn, nxt[1])] = nxt
+                pending[self._backend.submit(_run_batch, fn, [x for _, x in batch])] = batch
 
         try:
             fill()
             while pending:
                 done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
                 for fut in done:
-                    i, item = pending.pop(fut)
+                    batch = pending.pop(fut)
                     try:
-                        value = fut.result()
+                        values, seconds = fut.result()
                     except BrokenProcessPool:
-                        lost.append((i, item))
+                        lost.append(batch)
                         continue
-                    yield i, value
+                    batches.record(len(batch), seconds)
+                    for (i, _), value in zip(batch, values):
+                        yield i, value
                 if lost:
                     restarts += 1
                     lost.extend(pending.values())
@@ -265,19 +428,18 @@ class Executor:
         self._backend = _process_pool(self.workers)
         self._owned = [self._backend if o is old else o for o in self._owned]
 
-    def _as_completed_dask(self, fn, items):
+    def _as_completed_dask(self, fn, batches: _Batcher):
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
-        source = iter(enumerate(items))
-        live: dict = {}             # key -> (index, future)
+        live: dict = {}             # key -> (batch of (index, item), future)
         stream = as_completed(loop=self._backend.loop)
 
         def submit_one() -> None:
-            nxt = next(source, None)
-            if nxt is not None:
-                fut = self._backend.submit(fn, nxt[1], pure=False)
-                live[fut.key] = (nxt[0], fut)
+            batch = batches.next()
+            if batch:
+                fut = self._backend.submit(_run_batch, fn, [x for _, x in batch], pure=False)
+                live[fut.key] = (batch, fut)
                 stream.add(fut)
 
         try:
@@ -285,13 +447,16 @@ class Executor:
                 submit_one()
             for fut in stream:
                 try:
-                    value = fut.result()
+                    values, seconds = fut.result()
                 except KilledWorker as exc:
+                    first = live[fut.key][0][0][0]
                     raise ExecutionError(
-                        f"task {live[fut.key][0]} was running on {KILLED_LIMIT_TEXT} workers "
+                        f"task {first} was running on {KILLED_LIMIT_TEXT} workers "
                         f"that died ({str(exc)[:200]})") from None
-                i, _ = live.pop(fut.key)
-                yield i, value
+                batch, _ = live.pop(fut.key)
+                batches.record(len(batch), seconds)
+                for (i, _), value in zip(batch, values):
+                    yield i, value
                 submit_one()
         finally:
             if live:
@@ -299,7 +464,8 @@ class Executor:
                 with contextlib.suppress(Exception):
                     self._backend.cancel([f for _, f in live.values()])
 
-    def map(self, fn: Callable, items: Iterable, progress: Callable | None = None) -> list:
+    def map(self, fn: Callable, items: Iterable, progress: Callable | None = None,
+            batch_size: int | str | None = None) -> list:
         """Return ``[fn(item) for item in items]`` in order.
 
         Parameters
@@ -309,11 +475,14 @@ class Executor:
         items : iterable
             Task arguments (picklable).
         progress : callable, optional
-            Called as ``progress(done, total)`` after each finished task.
+            Called as ``progress(done, total)`` after each finished item.
+        batch_size : int or "auto", optional
+            Items per task (default: the executor's :attr:`batch_size`).
         """
         items = list(items)
         out: list = [None] * len(items)
-        for done, (i, value) in enumerate(self.as_completed(fn, items), start=1):
+        for done, (i, value) in enumerate(self.as_completed(fn, items, batch_size),
+                                          start=1):
             out[i] = value
             if progress is not None:
                 progress(done, len(items))
@@ -394,7 +563,8 @@ def _local_cluster(n: int):
 
 def make_executor(kind: str | Executor | None = "serial", workers: int | None = None,
                   scheduler: str | None = None,
-                  timeout: float | None = None) -> Executor:
+                  timeout: float | None = None,
+                  batch_size: int | str = "auto") -> Executor:
     """Return an :class:`Executor`.
 
     Parameters
@@ -409,14 +579,26 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
         (implies ``"dask"``; refused with ``"processes"``).
     timeout : float, optional
         Seconds to wait for the scheduler [s] (default :data:`CONNECT_TIMEOUT_S`).
+    batch_size : int or "auto"
+        Items per task for ``"processes"`` and ``"dask"``; ``"auto"`` sizes
+        batches to about :data:`TARGET_TASK_S` of work (see the module notes).
+        Not applied to an :class:`Executor` passed as ``kind``.
 
     Raises
     ------
     ParameterError
-        Unknown kind, bad worker count, dask not installed or scheduler unreachable.
+        Unknown kind, bad worker count or batch size, dask not installed or
+        scheduler unreachable.
     """
     if isinstance(kind, Executor):
         return kind
+    check_batch_size(batch_size)
+    ex = _make(kind, workers, scheduler, timeout)
+    ex.batch_size = batch_size
+    return ex
+
+
+def _make(kind, workers, scheduler, timeout) -> Executor:
     if scheduler is not None:
         if kind == "processes":
             raise ParameterError(f"executor = {kind!r} cannot use a scheduler address; "

@@ -11,7 +11,13 @@ import psutil
 import pytest
 
 from hldesign.errors import HLDesignError, ParameterError
-from hldesign.execution import ExecutionError, make_executor, worker_cache
+from hldesign.execution import (
+    MAX_BATCH,
+    ExecutionError,
+    _Batcher,
+    make_executor,
+    worker_cache,
+)
 
 _BUILDS = {"n": 0}
 
@@ -67,16 +73,25 @@ def procs2():
     ex.close()
 
 
-@pytest.mark.parametrize("kind", ["serial", "processes", "dask"])
-def test_map_is_ordered_and_equals_the_loop(kind, dask2, procs2):
+def malloc_tuned(_):
+    import hldesign.execution
+
+    return os.getpid(), hldesign.execution._MALLOC_TUNED       # set before the batch ran
+
+
+@pytest.mark.parametrize("kind, batch", [("serial", "auto"), ("processes", "auto"),
+                                         ("processes", 5), ("dask", "auto"), ("dask", 1),
+                                         ("dask", 7)])
+def test_map_is_ordered_and_equals_the_loop(kind, batch, dask2, procs2):
     ex = {"serial": make_executor("serial"), "processes": procs2, "dask": dask2}[kind]
     items = list(range(-20, 37))
     seen = []
-    assert ex.map(square, items, progress=lambda d, n: seen.append((d, n))) == \
-        [x * x for x in items]
+    assert ex.map(square, items, progress=lambda d, n: seen.append((d, n)),
+                  batch_size=batch) == [x * x for x in items]
+    # progress per item, also when items travel in batches
     assert seen == [(k, len(items)) for k in range(1, len(items) + 1)]
     # as_completed: every index exactly once, with its own value
-    pairs = list(ex.as_completed(square, items))
+    pairs = list(ex.as_completed(square, iter(items), batch_size=batch))
     assert sorted(i for i, _ in pairs) == list(range(len(items)))
     assert all(v == items[i] ** 2 for i, v in pairs)
 
@@ -96,6 +111,46 @@ def test_workers_have_one_blas_thread_and_build_once(kind, dask2, procs2):
     assert all(len(v) == 1 for v in per_worker.values())
 
 
+def test_a_batch_runs_on_one_worker(dask2):
+    """One batch of all items is one task: every item on the same worker process."""
+    pids = dask2.map(environment, range(10), batch_size=10)
+    assert len({p for p, *_ in pids}) == 1
+    assert {p for p, *_ in pids} <= set(dask2.worker_pids())
+
+
+def test_automatic_batch_size_follows_the_measured_task_time():
+    b = _Batcher(range(10_000), "auto", target_seconds=0.3, workers=2)
+    assert b.size() == 1                      # nothing measured yet
+    b.record(1, 2.0)                          # a first task that built the model
+    assert b.size() == 1
+    b.record(1, 0.02)
+    b.record(1, 0.02)                         # the median forgets the build
+    assert b.size() == 15                     # 0.3 s / 0.02 s
+    for _ in range(4):
+        b.record(15, 15 * 1e-6)               # much faster tasks: capped
+    assert b.size() == MAX_BATCH
+    # near the end at most a 1 / (2 workers) share of what is left
+    b = _Batcher(list(range(40)), "auto", target_seconds=0.3, workers=2)
+    for _ in range(3):
+        b.record(10, 0.001)
+    sizes = []
+    while batch := b.next():
+        sizes.append(len(batch))
+    assert sum(sizes) == 40 and sizes[:3] == [10, 8, 6] and sizes[-1] == 1
+    fixed = _Batcher(range(10), 4, target_seconds=0.3, workers=2)
+    assert [[i for i, _ in fixed.next()] for _ in range(4)] == \
+        [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9], []]
+
+
+@pytest.mark.skipif(not hasattr(os, "confstr") or not os.confstr("CS_GNU_LIBC_VERSION"),
+                    reason="glibc only")
+def test_dask_workers_get_glibc_dynamic_allocation_back(dask2):
+    """The nanny's fixed MALLOC_TRIM_THRESHOLD_ is undone in the workers, not here."""
+    tuned = dask2.map(malloc_tuned, range(4), batch_size=1)
+    assert all(t for _, t in tuned)
+    assert os.getpid() not in {p for p, _ in tuned}
+
+
 def test_parent_environment_is_left_alone(procs2):
     assert procs2.workers == 2
     before = os.environ.get("OPENBLAS_NUM_THREADS")
@@ -104,10 +159,11 @@ def test_parent_environment_is_left_alone(procs2):
     assert os.environ.get("OPENBLAS_NUM_THREADS") == before
 
 
-@pytest.mark.parametrize("kind", ["processes", "dask"])
-def test_a_killed_worker_loses_no_task_and_duplicates_none(kind, tmp_path):
+@pytest.mark.parametrize("kind, batch", [("processes", 1), ("processes", 4), ("dask", 1),
+                                         ("dask", 4)])
+def test_a_killed_worker_loses_no_task_and_duplicates_none(kind, batch, tmp_path):
     marker = str(tmp_path / "died")
-    with make_executor(kind, workers=2) as ex:
+    with make_executor(kind, workers=2, batch_size=batch) as ex:
         pairs = list(ex.as_completed(die_once, [(x, marker) for x in range(12)]))
     assert Path(marker).exists()             # a worker really died mid-run
     assert sorted(i for i, _ in pairs) == list(range(12))
@@ -121,9 +177,9 @@ def test_a_task_that_always_kills_its_worker_ends_in_one_error():
         list(ex.as_completed(always_die, range(3)))
 
 
-@pytest.mark.parametrize("kind", ["processes", "dask"])
-def test_interrupt_cancels_pending_tasks_and_stops_workers(kind, tmp_path):
-    ex = make_executor(kind, workers=2)
+@pytest.mark.parametrize("kind, batch", [("processes", "auto"), ("dask", "auto"), ("dask", 2)])
+def test_interrupt_cancels_pending_tasks_and_stops_workers(kind, batch, tmp_path):
+    ex = make_executor(kind, workers=2, batch_size=batch)
     pids = ex.worker_pids()
     items = [(x, str(tmp_path)) for x in range(40)]
     with pytest.raises(KeyboardInterrupt):
@@ -154,6 +210,8 @@ def test_unreachable_scheduler_is_one_line_parameter_error():
     ({"kind": "processes", "workers": 0}, "positive integer"),
     ({"kind": "processes", "workers": 1.5}, "positive integer"),
     ({"kind": "processes", "scheduler": "tcp://127.0.0.1:9"}, "cannot use a scheduler"),
+    ({"kind": "serial", "batch_size": 0}, "batch_size = 0 must be a positive integer"),
+    ({"kind": "serial", "batch_size": "big"}, "or 'auto'"),
 ])
 def test_bad_executor_options(kwargs, match):
     with pytest.raises(HLDesignError, match=match):

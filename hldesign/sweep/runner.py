@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.execution import Executor, make_executor
+from hldesign.execution import Executor, check_batch_size, make_executor
 from hldesign.interrupts import interruptible
 from hldesign.resources import check_memory, format_bytes
 from hldesign.simulation import kmh
@@ -219,8 +219,8 @@ class _Progress:
 def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "serial",
               workers: int | None = None, scheduler: str | None = None,
               progress=None, force: bool = False, flush_every: int = 64,
-              flush_seconds: float = 2.0, on_record=None, plan: SweepPlan | None = None
-              ) -> SweepOutcome:
+              flush_seconds: float = 2.0, on_record=None, plan: SweepPlan | None = None,
+              batch_size: int | str | None = None) -> SweepOutcome:
     """Run (or resume) a sweep into a Zarr store.
 
     Parameters
@@ -245,6 +245,10 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
         Called with each finished record before it is committed (tests, monitors).
     plan : SweepPlan, optional
         From :func:`plan_sweep` (computed if not given).
+    batch_size : int or "auto", optional
+        Crossings per worker task (default: the executor's, ``"auto"``: tasks of
+        about :data:`hldesign.execution.TARGET_TASK_S`); progress, ``on_record``
+        and commits stay per crossing.
 
     Returns
     -------
@@ -259,6 +263,8 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
         Ctrl-C / SIGTERM: finished records are committed first.
     """
     t0 = time.perf_counter()
+    if batch_size is not None:
+        check_batch_size(batch_size)
     plan = plan or plan_sweep(definition)
     d = plan.definition
     if executor == "serial" or scheduler is not None:
@@ -285,8 +291,8 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
             todo = _order([plan.tasks[i] for i in st.pending()])
             if todo and ex is None:
                 ex = make_executor(executor, workers=workers, scheduler=scheduler)
-            n_run = _execute(st, todo, ex, progress, flush_every, flush_seconds, on_record,
-                             errors)
+            n_run = _execute(st, todo, ex, progress, (flush_every, flush_seconds), on_record,
+                             errors, batch_size)
     finally:
         if ex is not None and not isinstance(executor, Executor):
             ex.close()
@@ -313,11 +319,15 @@ def _may_have_pending(path: Path, d: SweepDefinition) -> bool:
         return True
 
 
-def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush_every: int,
-             flush_seconds: float, on_record, errors: list) -> int:
-    """Run ``todo`` through the executor, committing records in batches."""
+def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush: tuple,
+             on_record, errors: list, batch_size) -> int:
+    """Run ``todo`` through the executor, committing records in batches.
+
+    ``flush`` is ``(records, seconds)``: commit after this many records or seconds.
+    """
     if not todo:
         return 0
+    flush_every, flush_seconds = flush
     from hldesign.sweep.task import run_task
 
     meter = _Progress(len(todo), progress)
@@ -326,7 +336,7 @@ def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush_every: in
     last = time.perf_counter()
     try:
         with interruptible():
-            for _, rec in ex.as_completed(run_task, todo):
+            for _, rec in ex.as_completed(run_task, todo, batch_size=batch_size):
                 if rec["index"] in seen:        # never twice (defensive)
                     continue
                 seen.add(rec["index"])
