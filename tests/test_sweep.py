@@ -118,16 +118,26 @@ def test_store_layout_and_attributes(reference):
 
 
 # -- execution: same numbers everywhere, workers that die, interrupts, resume ----------
-def test_localcluster_of_two_workers_equals_serial_bit_for_bit(reference, cluster, tmp_path):
-    out = run_sweep(small(), tmp_path / "dask.zarr", executor=cluster)
+@pytest.mark.parametrize("batch", ["auto", 1, 5])
+def test_localcluster_of_two_workers_equals_serial_bit_for_bit(reference, cluster, tmp_path,
+                                                               batch):
+    seen: list = []
+    out = run_sweep(small(), tmp_path / "dask.zarr", executor=cluster, batch_size=batch,
+                    on_record=lambda rec: seen.append(rec["index"]),
+                    progress=lambda done, *_: seen.append(-done), flush_every=2)
     assert out.n_run == 12
+    assert sorted(i for i in seen if i >= 0) == list(range(12))
+    # progress per crossing, also when crossings travel in batches: the last call says 12
+    assert [-i for i in seen if i < 0][-1] == 12
     assert_same_records(out.dataset, reference)
 
 
-def test_killed_worker_mid_sweep_loses_nothing_and_duplicates_nothing(reference, tmp_path):
+@pytest.mark.parametrize("batch", ["auto", 4])
+def test_killed_worker_mid_sweep_loses_nothing_and_duplicates_nothing(reference, tmp_path,
+                                                                      batch):
     seen: list = []
     killed: list = []
-    with make_executor("dask", workers=2) as ex:
+    with make_executor("dask", workers=2, batch_size=batch) as ex:
         def kill_after_two(rec):
             seen.append(rec["index"])
             if len(seen) == 2 and not killed:
@@ -223,6 +233,12 @@ def test_budget_is_checked_before_anything_is_written(tmp_path, monkeypatch):
     with pytest.raises(ResourceLimitError, match="concurrent crossing"):
         run_sweep(small(), tmp_path / "big.zarr")
     assert not (tmp_path / "big.zarr").exists()
+
+
+def test_bad_batch_size_is_refused_before_anything_is_written(tmp_path):
+    with pytest.raises(ParameterError, match="batch_size = 0"):
+        run_sweep(small(), tmp_path / "b.zarr", batch_size=0)
+    assert not (tmp_path / "b.zarr").exists()
 
 
 def test_span_length_axis_changes_the_guideway(tmp_path):
