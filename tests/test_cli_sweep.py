@@ -115,6 +115,27 @@ def test_contact_exit_codes_resume_and_netcdf(hl, tmp_path):
     assert code == 2 and "exists" in one_line_error(err)
 
 
+@pytest.mark.parametrize("value", ["0", "-3", "many", "2.5"])
+def test_bad_batch_exits_2_with_one_line(hl, tmp_path, value):
+    code, _, err = hl("--speeds", "500", "--tracks", "none", *SMALL, "--batch", value,
+                      "--store", tmp_path / "b.zarr")
+    assert code == 2
+    assert f"--batch {value}" in one_line_error(err)
+    assert not (tmp_path / "b.zarr").exists()
+
+
+def test_batched_processes_sweep_equals_serial(hl, tmp_path):
+    args = ["--speeds", "700", "1400", "--tracks", "fra-5", "--realisations", "3", *SMALL,
+            "--quiet", "--no-fail-on-contact"]
+    assert hl(*args, "--executor", "serial", "--store", tmp_path / "s.zarr")[0] == 0
+    assert hl(*args, "--executor", "processes", "--workers", "2", "--batch", "2",
+              "--store", tmp_path / "p.zarr")[0] == 0
+    a, b = open_sweep(tmp_path / "s.zarr"), open_sweep(tmp_path / "p.zarr")
+    assert np.all(b["status"].values == STATUS["done"])
+    for name in REPRODUCIBLE:
+        np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
 def test_clean_sweep_exits_0_and_dry_run_writes_nothing(hl, tmp_path):
     code, _, err = hl("--speeds", "500", "--tracks", "none", *SMALL,
                       "--store", tmp_path / "dry.zarr", "--dry-run")

@@ -83,6 +83,10 @@ def register(subparsers) -> None:
                         "--workers 1; dask with --scheduler)")
     e.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: one per core)")
+    e.add_argument("--batch", default="auto", metavar="N|auto",
+                   help="crossings per worker task with processes / dask (default auto: "
+                        "tasks of about 0.3 s, sized from the measured crossing time; a "
+                        "Dask round trip costs a few ms per task)")
     e.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running Dask scheduler (e.g. tcp://host:8786)")
     e.add_argument("--store", type=Path, default=DEFAULT_STORE, metavar="DIR.zarr",
@@ -153,6 +157,19 @@ def _progress(quiet: bool):
     return show
 
 
+def _batch(text: str):
+    """``--batch`` as a positive integer or ``"auto"``."""
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ParameterError(f"--batch {text}: must be a positive integer or 'auto'")
+    return n
+
+
 def _executor(args):
     if args.scheduler:
         return "dask"
@@ -189,6 +206,7 @@ def run(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
+    batch = _batch(args.batch)
     if args.commit_every < 1:
         raise ParameterError(f"--commit-every {args.commit_every}: must be >= 1")
     if not 0 < args.p_max < 1:
@@ -213,7 +231,8 @@ def run(args) -> int:
                              f"({exc.strerror})") from None
     out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
                     scheduler=args.scheduler, progress=_progress(args.quiet),
-                    force=args.force, plan=plan, flush_every=args.commit_every)
+                    force=args.force, plan=plan, flush_every=args.commit_every,
+                    batch_size=batch)
     print(f"sweep '{d.name}': {out.n_run} crossings run, {out.n_skipped} already in "
           f"{out.store}; {out.n_contact} in contact, {out.n_failed} failed "
           f"({out.seconds:.1f} s)", file=sys.stderr)
