@@ -10,8 +10,14 @@ Rows:
    Zarr store: track synthesis, start state, ``simulate``, clearance and
    comfort analysis, commit), for the serial executor and a Dask LocalCluster
    of 1 and 2 workers; the workers are started and warmed up (model built,
-   compiled code loaded) before the clock starts.  Scaling efficiency =
-   rate(2 workers) / (2 rate(1 worker)).
+   compiled code loaded) and the sweep path imported (xarray, zarr: a tiny
+   sweep) before the clock starts.  Scaling efficiency =
+   rate(2 workers) / (2 rate(1 worker)).  Three Dask variants, each on fresh
+   workers: ``before`` = one crossing per task with the nanny's fixed
+   ``MALLOC_TRIM_THRESHOLD_`` left alone (as before batching), ``batch 1`` =
+   one crossing per task with glibc's allocation thresholds restored in the
+   workers, ``auto`` = the default (batches of ~0.3 s, same thresholds).
+   ``--targets 0.1 0.3 1`` adds ``auto`` rows for other target task durations.
 2. one crossing in this process: ``simulate()`` wall time against its fused
    kernel (``metadata["timing_s"]["integration"]``: stage inputs, steps and
    outputs in C), the track samplers (``["inputs"]``) and the bare compiled step
@@ -53,15 +59,39 @@ def definition(n: int, seed: int) -> SweepDefinition:
                            seed=seed, name="bench").validated()
 
 
-def rate(ex, n: int, seed: int, folder: Path) -> float:
+def rate(ex, n: int, seed: int, folder: Path, batch=None) -> float:
     """Crossings per second of an n-crossing sweep (after two warm-up tasks per worker)."""
     warm = plan_sweep(definition(max(ex.workers, 1) * 2, seed + 100_000))
-    ex.map(run_task, warm.tasks)
+    ex.map(run_task, warm.tasks, batch_size=1)
     t0 = time.perf_counter()
-    out = run_sweep(definition(n, seed), folder / f"{seed}.zarr", executor=ex)
+    out = run_sweep(definition(n, seed), folder / f"{seed}.zarr", executor=ex,
+                    batch_size=batch)
     dt = time.perf_counter() - t0
     assert out.n_run == n
     return n / dt
+
+
+def _keep_nanny_malloc() -> None:
+    """Run on the workers before any batch: leave MALLOC_TRIM_THRESHOLD_ as the nanny set it."""
+    import hldesign.execution
+
+    hldesign.execution._MALLOC_TUNED = False
+
+
+def dask_rates(w: int, n: int, folder: Path, targets=()) -> dict:
+    """``before``, ``batch 1`` and ``auto`` (and per-target) rates on ``w`` fresh workers."""
+    out = {}
+    with make_executor("dask", workers=w) as ex:
+        ex._backend.run(_keep_nanny_malloc)
+        out["before"] = rate(ex, n, 20_000 * w, folder, batch=1)
+    with make_executor("dask", workers=w) as ex:
+        out["batch 1"] = rate(ex, n, 20_000 * w + 1000, folder, batch=1)
+        out["auto"] = rate(ex, n, 20_000 * w + 2000, folder, batch="auto")
+        out["auto_batch"] = ex.last_batches.n_items / ex.last_batches.n_batches
+        for k, t in enumerate(targets):
+            ex.target_seconds = t
+            out[f"auto {t:g} s"] = rate(ex, n, 20_000 * w + 3000 + 1000 * k, folder, "auto")
+    return out
 
 
 def _bare_loop(model, res, irr) -> float:
@@ -149,6 +179,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--crossings", type=int, default=200, help="crossings per rate row")
     ap.add_argument("--quick", action="store_true", help="40 crossings per row")
+    ap.add_argument("--targets", type=float, nargs="*", default=(), metavar="S",
+                    help="also time batches sized to these target task durations [s]")
+    ap.add_argument("--no-rss", action="store_true", help="skip the 10 km peak-RSS row")
     args = ap.parse_args(argv)
     n = 40 if args.quick else args.crossings
     print(f"bench_sweep: {os.cpu_count()} cores; {uptime()}")
@@ -160,17 +193,22 @@ def main(argv=None) -> int:
           f"{single['simulate_s'] / single['loop_s']:.1f}, simulate/kernel = "
           f"{single['simulate_s'] / single['kernel_s']:.1f}; whole sweep task (new track) "
           f"{single['task_s'] * 1e3:.1f} ms")
-    rates = {}
     with tempfile.TemporaryDirectory() as tmp:
-        rates["serial"] = rate(make_executor("serial"), n, 10_000, Path(tmp))
-        for w in (1, 2):
-            with make_executor("dask", workers=w) as ex:
-                rates[f"dask{w}"] = rate(ex, n, 20_000 * w, Path(tmp))
-    for k, v in rates.items():
-        print(f"{k:>8}: {v:6.2f} crossings/s ({n} crossings, end to end)")
-    eff = rates["dask2"] / (2 * rates["dask1"])
-    print(f"scaling efficiency 1 -> 2 workers: {100 * eff:.0f} %  "
-          f"(dask1 / serial = {rates['dask1'] / rates['serial']:.2f})")
+        # first use of the sweep path imports xarray, zarr, control (~1 s): not in a row
+        run_sweep(definition(2, 1), Path(tmp) / "warm.zarr")
+        serial = rate(make_executor("serial"), n, 10_000, Path(tmp))
+        dask = {w: dask_rates(w, n, Path(tmp), args.targets) for w in (1, 2)}
+    print(f"{'serial':>16}: {serial:6.2f} crossings/s ({n} crossings per row, end to end)")
+    for label in [k for k in dask[1] if k != "auto_batch"]:
+        r1, r2 = dask[1][label], dask[2][label]
+        extra = (f"; mean batch {dask[1]['auto_batch']:.1f} / {dask[2]['auto_batch']:.1f}"
+                 if label == "auto" else "")
+        print(f"{'dask ' + label:>16}: 1 worker {r1:6.2f}/s ({r1 / serial:.2f} x serial), "
+              f"2 workers {r2:6.2f}/s ({r2 / serial:.2f} x serial); scaling efficiency "
+              f"{100 * r2 / (2 * r1):.0f} %{extra}")
+    if args.no_rss:
+        print(f"bench_sweep: done; {uptime()}")
+        return 0
     rss = peak_rss()
     if "error" in rss:
         print(f"peak RSS: failed ({rss['error']})")

@@ -215,6 +215,8 @@ class _Batcher:
         #: per-item seconds of the last finished batches (the first ones include
         #: the workers' model builds; the median forgets them)
         self._per_item: deque = deque(maxlen=8)
+        #: batches and items handed out so far
+        self.n_batches = self.n_items = 0
 
     def record(self, n_items: int, seconds: float) -> None:
         """Remember that a batch of ``n_items`` took ``seconds`` on its worker."""
@@ -244,6 +246,9 @@ class _Batcher:
             batch.append(nxt)
         if self.remaining is not None:
             self.remaining -= len(batch)
+        if batch:
+            self.n_batches += 1
+            self.n_items += len(batch)
         return batch
 
 
@@ -330,6 +335,9 @@ class Executor:
         Items per task for ``"processes"`` and ``"dask"`` (see the module notes).
     target_seconds : float
         Target duration of an automatic batch [s].
+    last_batches : object or None
+        Batching of the last ``as_completed`` / ``map`` run (``n_batches``,
+        ``n_items``); None before the first and for ``"serial"``.
     """
 
     def __init__(self, kind: str, workers: int, backend=None, owned=(),
@@ -344,6 +352,8 @@ class Executor:
         self.max_restarts = max_restarts
         self.batch_size = batch_size
         self.target_seconds = target_seconds
+        #: the batching of the last run (``n_batches``, ``n_items``; None when serial)
+        self.last_batches = None
         self._abandoned = False
 
     # -- running ------------------------------------------------------------------
@@ -369,8 +379,9 @@ class Executor:
             for i, item in enumerate(items):
                 yield i, fn(item)
             return
-        batches = _Batcher(items, self.batch_size if batch_size is None else batch_size,
-                           self.target_seconds, self.workers)
+        batches = self.last_batches = _Batcher(
+            items, self.batch_size if batch_size is None else batch_size,
+            self.target_seconds, self.workers)
         if self.kind == "processes":
             yield from self._as_completed_processes(fn, batches)
             return
