@@ -190,3 +190,56 @@ def test_sperling_invalid():
         sperling_weighting(-1.0)
     with pytest.raises(ParameterError, match="no spectral line"):
         sperling_wz(x[:8], DT, fmin=0.5, fmax=30.0)
+
+
+# -- the fast paths (cached weights, band-only spectrum) against the plain definitions ----
+def _wz_from_amplitude_spectrum(x, dt, direction, fmin=0.5, fmax=30.0, axis=-1):
+    """Sperling Wz (both forms) from the general amplitude spectrum, no caching."""
+    from hldesign.analysis import amplitude_spectrum
+
+    f, amp = amplitude_spectrum(x, dt, window="rect", detrend="mean", axis=axis)
+    sel = (f >= fmin) & (f <= fmax)
+    ab = np.compress(sel, amp, axis=axis) * 100.0
+    b = sperling_weighting(f[sel], direction)
+    ab = ab * (b if axis in (-1, ab.ndim - 1) else b[:, None])
+    return np.sum(ab**3, axis=axis) ** 0.1, np.sum(ab**2, axis=axis) ** 0.15
+
+
+def _weighted_by_direct_response(x, dt, name):
+    """ISO weighting by zero-padded FFT with W(j 2 pi f) evaluated afresh (numpy FFT)."""
+    from scipy import fft
+
+    n = x.shape[-1]
+    nfft = fft.next_fast_len(2 * n, real=True)
+    f = np.fft.rfftfreq(nfft, dt)
+    b, a = iso2631_weighting(name)
+    _, h = signal.freqs(b, a, worN=2 * np.pi * f)
+    return np.fft.irfft(np.fft.rfft(x, n=nfft) * h, n=nfft)[..., :n]
+
+
+@pytest.mark.parametrize("n, dt", [(11251, 0.0001), (4000, 0.002), (4001, 0.002)])
+def test_sperling_fast_path_equals_the_amplitude_spectrum_definition(n, dt):
+    rng = np.random.default_rng(n)
+    x = rng.standard_normal((2, n)) + 0.3      # broadband, with a mean to remove
+    for direction in ("vertical", "lateral"):
+        spec, rms = _wz_from_amplitude_spectrum(x, dt, direction)
+        np.testing.assert_allclose(sperling_wz(x, dt, direction), spec, rtol=1e-12)
+        np.testing.assert_allclose(sperling_wz(x, dt, direction, method="rms"), rms,
+                                   rtol=1e-12)
+        # time along axis 0, and one channel at a time (same cache entries)
+        np.testing.assert_allclose(sperling_wz(x.T, dt, direction, axis=0), spec, rtol=1e-12)
+        assert sperling_wz(x[1], dt, direction) == pytest.approx(spec[1], rel=1e-12)
+    # a narrower band is its own cache entry, not the previous one
+    narrow, _ = _wz_from_amplitude_spectrum(x, dt, "vertical", fmin=2.0, fmax=8.0)
+    np.testing.assert_allclose(sperling_wz(x, dt, fmin=2.0, fmax=8.0), narrow, rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["Wk", "Wd", "Wb"])
+def test_cached_weighting_equals_a_fresh_response(name):
+    rng = np.random.default_rng(3)
+    for n, dt in [(3000, 0.001), (3000, 0.0005), (2999, 0.001), (3000, 0.001)]:
+        x = rng.standard_normal(n)
+        ref = _weighted_by_direct_response(x, dt, name)
+        y = iso2631_weighted_signal(x, dt, name)
+        np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+        assert y.flags.writeable and y.shape == (n,)

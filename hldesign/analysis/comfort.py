@@ -61,6 +61,7 @@ print 0.2777 instead of 0.277 in ``B_s``; the difference in ``Wz`` is below
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -71,7 +72,6 @@ from hldesign.analysis.spectra import (
     _check_choice,
     _check_dt,
     _check_signal,
-    amplitude_spectrum,
 )
 from hldesign.errors import ParameterError
 from hldesign.errors import plain_value as _plain
@@ -183,6 +183,47 @@ def _response(name: str, f: np.ndarray) -> np.ndarray:
     return h
 
 
+@functools.lru_cache(maxsize=16)
+def _response_on_grid(name: str, nfft: int, dt: float) -> np.ndarray:
+    """``W(j 2π f)`` on the ``rfft`` grid of ``nfft`` samples at ``dt`` (read-only, cached).
+
+    A sweep evaluates thousands of records of the same length and step.
+    """
+    h = _response(name, np.fft.rfftfreq(nfft, dt))
+    h.flags.writeable = False
+    return h
+
+
+@functools.lru_cache(maxsize=16)
+def _sperling_band(n: int, dt: float, fmin: float, fmax: float, direction: str):
+    """``(first, stop, B)``: the rfft bins ``first:stop`` of ``n`` samples in [fmin, fmax]
+    and ``B(f)`` on them (read-only, cached); ``first == stop`` for an empty band."""
+    f = np.fft.rfftfreq(n, dt)
+    idx = np.flatnonzero((f >= fmin) & (f <= fmax))
+    if idx.size == 0:
+        return 0, 0, np.zeros(0)
+    b = sperling_weighting(f[idx[0]:idx[-1] + 1], direction)
+    b.flags.writeable = False
+    return int(idx[0]), int(idx[-1]) + 1, b
+
+
+def _band_amplitudes(x: np.ndarray, first: int, stop: int, axis: int) -> np.ndarray:
+    """One-sided amplitudes of bins ``first:stop`` of ``x`` with its mean removed.
+
+    The same numbers as ``amplitude_spectrum(x, dt, window="rect", detrend="mean")``
+    restricted to those bins (up to round-off): ``|X_k| / n``, doubled except at
+    DC and, for even ``n``, the Nyquist bin.
+    """
+    n = x.shape[axis]
+    spec = _fft.rfft(x - np.mean(x, axis=axis, keepdims=True), axis=axis)
+    amp = np.abs(np.take(spec, np.arange(first, stop), axis=axis)) / n
+    k = np.arange(first, stop)
+    scale = np.where((k == 0) | ((n % 2 == 0) & (k == n // 2)), 1.0, 2.0)
+    shape = [1] * x.ndim
+    shape[axis] = scale.size
+    return amp * scale.reshape(shape)
+
+
 def weighting_magnitude(name: str, f) -> np.ndarray:
     """Modulus ``|W(j 2π f)|`` of an ISO 2631-1 weighting.
 
@@ -240,12 +281,12 @@ def iso2631_weighted_signal(
     n = x.shape[axis]
     if method == "fft":
         nfft = _fft.next_fast_len(2 * n, real=True)
-        spec = np.fft.rfft(x, n=nfft, axis=axis)
-        h = _response(weighting, np.fft.rfftfreq(nfft, dt))
+        spec = _fft.rfft(x, n=nfft, axis=axis)
+        h = _response_on_grid(weighting, nfft, dt)
         shape = [1] * x.ndim
         shape[axis] = h.size
-        y = np.fft.irfft(spec * h.reshape(shape), n=nfft, axis=axis)
-        return np.take(y, np.arange(n), axis=axis)
+        y = _fft.irfft(spec * h.reshape(shape), n=nfft, axis=axis)
+        return y[(slice(None),) * axis + (slice(0, n),)]
     fs = 1.0 / dt
     sos = []
     for bs, as_, fc in _sections(weighting):
@@ -387,15 +428,13 @@ def sperling_wz(
         raise ParameterError(f"need 0 <= fmin < fmax (Hz), got fmin={_plain(fmin)}, "
                              f"fmax={_plain(fmax)}")
     x, axis = _check_signal(acc, "acc", 4, axis)
-    f, amp = amplitude_spectrum(x, dt, window="rect", detrend="mean", axis=axis)
-    sel = (f >= fmin) & (f <= fmax)
-    if not np.any(sel):
+    first, stop, b = _sperling_band(x.shape[axis], dt, float(fmin), float(fmax), direction)
+    if first == stop:
         raise ParameterError(
             f"no spectral line in [{fmin}, {fmax}] Hz: the record of "
             f"{x.shape[axis]} samples at dt={dt} s is too short or too coarse"
         )
-    a_cm = np.compress(sel, amp, axis=axis) * 100.0  # m/s² -> cm/s²
-    b = sperling_weighting(f[sel], direction)
+    a_cm = _band_amplitudes(x, first, stop, axis) * 100.0  # m/s² -> cm/s²
     shape = [1] * a_cm.ndim
     shape[axis] = b.size
     ab = a_cm * b.reshape(shape)
