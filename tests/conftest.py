@@ -4,6 +4,8 @@ import matplotlib
 import pytest
 from _shared import SHARED
 
+from hldesign.model import build_capsule_model
+
 matplotlib.use("Agg")
 
 
@@ -16,3 +18,15 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         pytest.skip(f"shared/ folder not found at {SHARED}")
     return SHARED
+
+
+@pytest.fixture(scope="session")
+def capsule():
+    """The seed-000 capsule (Table 1 parameters) on the flexible guideway."""
+    return build_capsule_model("kisilowski2020")
+
+
+@pytest.fixture(scope="session")
+def capsule_rigid():
+    """The seed-000 capsule on a rigid guideway."""
+    return build_capsule_model("kisilowski2020", guideway="rigid")

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from hldesign.irregularity import SettlementStep, SineProfile, TrackIrregularity
-from hldesign.model import build_capsule_model
 from hldesign.simulation import crossing, kmh, simulate
 from hldesign.simulation import schedule as S
 from hldesign.simulation.compiled import have_compiler
@@ -18,16 +17,6 @@ from hldesign.simulation.compiled import have_compiler
 pytestmark = pytest.mark.skipif(have_compiler() is None, reason="no C compiler: no fused path")
 
 REL = 1e-12
-
-
-@pytest.fixture(scope="module")
-def capsule():
-    return build_capsule_model("kisilowski2020")
-
-
-@pytest.fixture(scope="module")
-def capsule_rigid():
-    return build_capsule_model("kisilowski2020", guideway="rigid")
 
 
 def _schedule_only(monkeypatch):

@@ -19,16 +19,6 @@ UNDAMPED = {"primary.vertical_damping": 0.0, "primary.lateral_damping": 0.0,
             "guideway.damping_ratio": 0.0}
 
 
-@pytest.fixture(scope="module")
-def capsule():
-    return build_capsule_model("kisilowski2020")
-
-
-@pytest.fixture(scope="module")
-def capsule_rigid():
-    return build_capsule_model("kisilowski2020", guideway="rigid")
-
-
 def test_undamped_free_vibration_conserves_energy(capsule):
     """At rest on the flexible guideway, released from the rigid-track equilibrium."""
     x0 = np.zeros(capsule.nx)
