@@ -557,8 +557,10 @@ def _local_cluster(n: int):
 
     try:
         with _children_ignore_sigint():
+            # dashboard on a free port: None does not switch it off (dask/distributed#8136)
+            # and the default 8787 warns when another cluster holds it
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, env=dict(SINGLE_THREAD_ENV),
+                                   dashboard_address=":0", env=dict(SINGLE_THREAD_ENV),
                                    silence_logs=logging.ERROR)
     except (RuntimeError, OSError, TimeoutError) as exc:
         raise ExecutionError(
