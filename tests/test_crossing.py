@@ -256,3 +256,32 @@ def test_span_records_from_stretches_equal_the_time_by_time_definition(capsule):
                 peak[j] = min(peak[j], m[k])
     np.testing.assert_array_equal(tr.full, full)
     np.testing.assert_array_equal(tr.peak, peak)
+
+
+@pytest.mark.parametrize("options", [
+    {"magnets": "ems"},
+    {"layout": "vertical", "modes_per_span": 1},
+    {"layout": "lateral", "guideway": "rigid"},
+])
+def test_other_model_variants_equal_the_schedule(options, monkeypatch):
+    """EMS magnets (controller states), one mode per span, a lateral-only rigid model:
+    the kernel's input layout follows the model, so each variant must agree too."""
+    from hldesign.model import build_capsule_model
+
+    model = build_capsule_model("kisilowski2020", **options)
+    irr = TrackIrregularity.from_psd("low", seed=11, n_components=200)
+    calls = []
+    real = crossing.run_crossing
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    with monkeypatch.context() as m:
+        m.setattr(crossing, "run_crossing", counted)
+        fused = simulate(model, kmh(1500), irr, distance=90.0, dt=1e-4)
+    assert calls, "the fused kernel was not used"
+    with monkeypatch.context() as m:
+        _schedule_only(m)
+        plain = simulate(model, kmh(1500), irr, distance=90.0, dt=1e-4)
+    _compare(fused, plain)
