@@ -83,7 +83,7 @@ def run_case(case: dict, free=None) -> dict:
         lo, hi = res.ci95[n]
         flo, fhi = res.ci95_fisher[n]
         out["params"][n] = {"truth": tv, "estimate": res.estimates[n],
-                            "rel_error": (res.estimates[n] - tv) / tv,
+                            "rel_error": (res.estimates[n] - tv) / tv if tv else float("nan"),
                             "z": (res.estimates[n] - tv) / res.stderr[n],
                             "covered": bool(lo <= tv <= hi),
                             "covered_fisher": bool(flo <= tv <= fhi)}

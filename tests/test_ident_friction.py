@@ -126,3 +126,64 @@ def test_friction_identified_with_friction_free_on_a_sliding_rig():
         assert abs(res.estimates[n] / tv - 1) < lim, n
         lo, hi = res.ci95[n]
         assert lo <= tv <= hi, n
+
+
+def test_friction_kernels_compile_without_a_disk_cache(monkeypatch):
+    """A read-only install without a writable home: numba refuses ``cache=True`` at
+    decoration ("no locator available"); the kernels must still load and compute."""
+    import importlib
+
+    import numba
+
+    import hldesign.rig.friction_kernels as fk
+
+    real = numba.njit
+
+    def refusing(*args, **kw):
+        if kw.get("cache"):
+            def deco(fn):
+                raise RuntimeError(f"cannot cache function {fn.__name__!r}: no locator available")
+            return deco
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", refusing)
+    try:
+        mod = importlib.reload(fk)
+        out = np.zeros(4)
+        x = np.array([1e-3, 0.0, 0.0, 0.0])
+        mod._fr_forces(x, np.zeros(2), np.zeros(2), 0.9, 1000.0, 10.0, 0.0, 1e-4, out)
+        assert out[:2] == pytest.approx([1.0, 1.0])  # k * dz on both units, no friction
+    finally:
+        monkeypatch.undo()
+        importlib.reload(fk)
+
+
+def test_lm_converges_with_a_parameter_on_its_bound():
+    """The unconstrained minimum of (q0 + 1)^2 + (q1 - 2)^2 is outside q0 >= 1e-3: the
+    solution sits on the bound, where the clipped step is zero but the raw Gauss-Newton
+    step stays large; convergence must be judged on the step taken."""
+    def fun(q, jac):
+        r = np.array([q[0] + 1.0, q[1] - 2.0])
+        return r, (np.eye(2) if jac else None)
+
+    def converged(q, qn, step, dec):
+        return float(np.max(np.abs(step))) < 1e-10
+
+    q, r, _, status, it = levenberg_marquardt(fun, [1.0, 0.0], max_iter=100,
+                                              converged=converged, lower=[1e-3, -np.inf])
+    assert status == "Solve_Succeeded" and it < 20
+    assert q == pytest.approx([1e-3, 2.0])
+
+
+def test_frictionless_rig_with_friction_free_is_adequate():
+    """No friction in the rig, friction_secondary free: the fit pins friction near zero
+    (95 % upper limit far below a newton) and must not call it 'not identified'."""
+    truth = RigTruth(friction=0.0)
+    log = generate_log(truth, "vertical", duration=5.0, seed=3)
+    res = identify([log], split_half=False, free=FREE_FRICTION)
+    lo, hi = res.ci95["friction_secondary"]
+    assert res.interval_kind["friction_secondary"] != "physical bounds (not identified)"
+    assert lo <= 0.0 + 1e-12 and hi < 0.01
+    assert res.adequate is True
+    for n in ("c_secondary", "k_secondary"):
+        assert abs(res.estimates[n] / getattr(truth, n) - 1) < 0.05

@@ -225,6 +225,30 @@ class _Problem:
         return (r, np.vstack(Js)) if jac else (r, None)
 
 
+#: Lower bound of the scaled physical parameters (value / start) in the fits.
+_LOWER = 1e-3
+
+
+def _remaining_step_se(A, Ai, g, q, nf: int) -> float:
+    """Largest remaining Gauss-Newton step of a physical parameter in standard errors.
+
+    A parameter on its lower bound (e.g. friction ~ 0) whose step points out of the
+    box is held there and the step of the others is recomputed without it (the
+    active set), so a fit converged on a bound looks converged.
+    """
+    if not nf:
+        return 0.0
+    step = -(Ai @ g)
+    held = np.zeros(q.size, bool)
+    held[:nf] = (q[:nf] <= _LOWER * (1 + 1e-9)) & (step[:nf] < 0)
+    if held.any():
+        keep = ~held
+        step = np.zeros(q.size)
+        step[keep] = -(np.linalg.pinv(A[np.ix_(keep, keep)]) @ g[keep])
+    se = np.sqrt(np.maximum(np.diag(Ai)[:nf], 1e-300))
+    return float(np.max(np.abs(step[:nf]) / se))
+
+
 def _lm(problem: _Problem, q, w, max_iter: int, tol: float, step_tol: float = 1e-7,
         max_evaluations: int | None = None):
     """Levenberg–Marquardt on ``0.5 |r|^2``; returns ``(q, r, J, status, iterations)``.
@@ -235,7 +259,7 @@ def _lm(problem: _Problem, q, w, max_iter: int, tol: float, step_tol: float = 1e
     """
     nf = problem.nf
     lower = np.full(q.size, -np.inf)
-    lower[:nf] = 1e-3
+    lower[:nf] = _LOWER
 
     def converged(q, qn, step, dec):
         rel = float(np.max(np.abs(step[:nf]) / np.maximum(np.abs(q[:nf]), 1e-2))) if nf else 0.0
@@ -383,9 +407,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     rank_ok = bool(np.all(d > 0)) and np.linalg.cond(A / np.outer(d, d)) < 1e12
     Ai = np.linalg.pinv(A)
     nf = problem.nf
-    gn = -(Ai @ (J.T @ r))[:nf]
-    step_se = float(np.max(np.abs(gn) / np.sqrt(np.maximum(np.diag(Ai)[:nf], 1e-300)))) \
-        if nf else 0.0
+    step_se = _remaining_step_se(A, Ai, J.T @ r, q, nf)
     if status == "Maximum_Iterations_Exceeded" and accept_step_se is not None \
             and step_se < accept_step_se:
         # stopped by the limit where one more Gauss-Newton step would move every physical

@@ -68,6 +68,10 @@ FRICTION_T_PROBE = 2.0
 #: A friction-model parameter counts as determined if its robust standard error is below
 #: this fraction of its value (its 95 % interval then stays clear of zero).
 REL_SE_LIMIT = 0.5
+#: Friction [N] whose 95 % upper limit is below this is determined too: negligible (a
+#: frictionless rig fitted with friction free has an estimate ~0 with a relative error
+#: that the REL_SE_LIMIT rule could never pass).
+FRICTION_NEGLIGIBLE = 0.01
 #: Car-body band of the colour test [Hz].
 BAND = (0.5, 30.0)
 _Z95 = 1.959964
@@ -218,8 +222,9 @@ def _secondary_checks(fit, logs, fitted: dict, geometry, friction_free: bool) ->
         with np.errstate(invalid="ignore"):
             se = np.sqrt(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
         for n, e, sd in zip(fit.names, fit.estimates, se, strict=True):
+            negligible = n == "friction_secondary" and e + _Z95 * sd < FRICTION_NEGLIGIBLE
             if n in ("c_secondary", "k_secondary", "friction_secondary") and \
-                    not sd < REL_SE_LIMIT * abs(e):
+                    not (sd < REL_SE_LIMIT * abs(e) or negligible):
                 reasons.append(f"{n} {e:.4g} +- {sd:.2g} is not determined by the data (relative "
                                f"standard error above {REL_SE_LIMIT:g}; relative velocity r.m.s. "
                                f"{motion['ratio_friction']:.2f} x the friction velocity scale "

@@ -34,7 +34,8 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
     max_iter : int
         Iteration limit.
     converged : callable
-        ``converged(q, q_new, step, decrease) -> bool`` after an accepted step;
+        ``converged(q, q_new, step, decrease) -> bool`` after an accepted step (``step``
+        = ``q_new - q``, the step taken after clipping to the bounds);
         ``decrease`` is the relative cost decrease ``(cost - cost_new) / cost``.
     lower, upper : float or array_like
         Box bounds; each trial point is clipped to them.
@@ -64,6 +65,8 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         return fun(qq, jac)
 
     budget = np.inf if max_evaluations is None else max_evaluations
+    step_lower = np.broadcast_to(np.asarray(lower, float), q.shape)
+    step_upper = np.broadcast_to(np.asarray(upper, float), q.shape)
     r, J = f(q, True)
     cost = 0.5 * float(r @ r)
     lam = lam0
@@ -73,10 +76,13 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
             return q, r, J, "Maximum_Iterations_Exceeded", it - 1
         g = J.T @ r
         H = J.T @ J
-        d = np.sqrt(np.diag(H)) + 1e-300
+        h = np.diag(H)  # Marquardt scaling, floored so that a zero column stays solvable
+        scale = np.diag(np.maximum(h, 1e-12 * max(float(np.max(h, initial=0.0)), 1e-300)))
         accepted = False
         for _ in range(max_tries):
-            step = -np.linalg.solve(H + lam * np.diag(d * d), g)
+            if calls[0] >= budget:
+                return q, r, J, "Maximum_Iterations_Exceeded", it - 1
+            step = _held_step(H + lam * scale, g, q, step_lower, step_upper)
             qn = np.clip(q + step, lower, upper)
             with np.errstate(over="ignore", invalid="ignore"):  # a blown-up trial: rejected
                 rn, Jn = f(qn, False)
@@ -88,7 +94,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         if not accepted:
             return q, r, J, "Solved_To_Acceptable_Level", it
         dec = (cost - cn) / max(cost, 1e-300)
-        done = converged(q, qn, step, dec)
+        done = converged(q, qn, qn - q, dec)  # the step taken (clipped to the bounds)
         q = qn
         if Jn is None:
             rn, Jn = f(q, True)
@@ -98,3 +104,18 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         if done:
             return q, r, J, "Solve_Succeeded", it
     return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+
+
+def _held_step(M, g, q, lower, upper):
+    """Solve ``M step = -g`` with the parameters that sit on a bound and would step out
+    of the box held there (their step 0, the rest solved without them), so that the
+    others still take their full step (a clipped step would crawl along the bound)."""
+    step = -np.linalg.solve(M, g)
+    held = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
+    if held.any() and not held.all():
+        free = ~held
+        step = np.zeros_like(step)
+        step[free] = -np.linalg.solve(M[np.ix_(free, free)], g[free])
+    elif held.all():
+        step = np.zeros_like(step)
+    return step
