@@ -1,8 +1,10 @@
 """Compiled (numba) kernels of the car-body model with smooth Coulomb friction.
 
 Module-level functions so that numba can cache the machine code on disk
-(``cache=True``: in ``__pycache__`` or ``NUMBA_CACHE_DIR``); a new process then
-loads them instead of compiling for seconds.  Imported only when friction is
+(``cache=True``: in ``__pycache__``, the user's cache folder or ``NUMBA_CACHE_DIR``); a new
+process then loads them instead of compiling for seconds.  Where numba finds no writable
+cache location (a read-only install without a writable home) the kernels are compiled
+in memory in every process instead (:func:`_jit`).  Imported only when friction is
 used (numba is an optional dependency).  The Python wrappers are in
 :mod:`hldesign.rig.carbody` (``simulate`` with ``friction > 0`` and
 ``simulate_friction_sensitivity``).
@@ -15,7 +17,17 @@ import numpy as np
 
 __all__ = ["friction_run", "sensitivity_run"]
 
-@numba.njit(cache=True)
+
+def _jit(fn):
+    """``numba.njit(cache=True)``, or without the disk cache where numba has no place to
+    write it (it then refuses at decoration: "cannot cache function ...")."""
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:
+        return numba.njit(cache=False)(fn)
+
+
+@_jit
 def _fr_forces(x, zu, vu, a, k, c, fr, v0, out):
     for i in range(2):
         s = 1.0 if i == 0 else -1.0
@@ -25,7 +37,7 @@ def _fr_forces(x, zu, vu, a, k, c, fr, v0, out):
         out[2 + i] = dv
 
 
-@numba.njit(cache=True)
+@_jit
 def _fr_rhs(x, zu, vu, a, k, c, fr, v0, mc, inertia, f, dx):
     _fr_forces(x, zu, vu, a, k, c, fr, v0, f)
     dx[0] = x[1]
@@ -34,7 +46,7 @@ def _fr_rhs(x, zu, vu, a, k, c, fr, v0, mc, inertia, f, dx):
     dx[3] = -a * (f[0] - f[1]) / inertia
 
 
-@numba.njit(cache=True)
+@_jit
 def _herm(z0, v0, z1, v1, h, tau, zo, vo):
     s = tau / h
     for i in range(2):
@@ -44,13 +56,13 @@ def _herm(z0, v0, z1, v1, h, tau, zo, vo):
                  + (-6 * s**2 + 6 * s) / h * z1[i] + (3 * s**2 - 2 * s) * v1[i])
 
 
-@numba.njit(cache=True)
+@_jit
 def _axpy(x, h, kk, out):
     for i in range(4):
         out[i] = x[i] + h * kk[i]
 
 
-@numba.njit(cache=True)
+@_jit
 def friction_run(Z, V, dt, a, mc, inertia, k, c, fr, v0, x0, substeps):
     n = Z.shape[1]
     x = x0.copy()
@@ -100,7 +112,7 @@ def friction_run(Z, V, dt, a, mc, inertia, k, c, fr, v0, x0, substeps):
     return Fs, DV
 
 
-@numba.njit(cache=True)
+@_jit
 def _sens_forces(y, zu, vu, a, k, c, fr, v0, F, dF):
     # F[i] and dF[i, j] (direction j) of unit i at the augmented state y
     for i in range(2):
@@ -119,7 +131,7 @@ def _sens_forces(y, zu, vu, a, k, c, fr, v0, F, dF):
         dF[i, 2] += th
 
 
-@numba.njit(cache=True)
+@_jit
 def _sens_rhs(y, zu, vu, p, F, dF, dy):
     a, k, c, fr, v0, mc, inertia = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     _sens_forces(y, zu, vu, a, k, c, fr, v0, F, dF)
@@ -135,7 +147,7 @@ def _sens_rhs(y, zu, vu, p, F, dF, dy):
         dy[b + 3] = -a * (dF[0, j] - dF[1, j]) / inertia
 
 
-@numba.njit(cache=True)
+@_jit
 def _sens_rk4(y, Z, V, kk, dt, tau, h, p, F, dF, K, yt, U):
     # one RK4 substep from tau in sample interval kk; K (4, m) stages, U (6, 2) inputs
     z0, w0, z1, w1 = Z[:, kk], V[:, kk], Z[:, kk + 1], V[:, kk + 1]
@@ -154,7 +166,7 @@ def _sens_rk4(y, Z, V, kk, dt, tau, h, p, F, dF, K, yt, U):
         y[r] += h / 6.0 * (K[0, r] + 2 * K[1, r] + 2 * K[2, r] + K[3, r])
 
 
-@numba.njit(cache=True)
+@_jit
 def sensitivity_run(Z, V, dt, p, x0, substeps):
     n = Z.shape[1]
     y = np.zeros(32)
