@@ -56,6 +56,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
+import numbers
 import os
 import signal
 import statistics
@@ -185,7 +187,8 @@ def check_batch_size(batch_size) -> None:
     """Raise :class:`~hldesign.errors.ParameterError` unless a positive integer or ``"auto"``."""
     if batch_size == "auto":
         return
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+    if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) \
+            or batch_size < 1:
         raise ParameterError(f"batch_size = {batch_size!r} must be a positive integer "
                              "or 'auto'")
 
@@ -344,6 +347,10 @@ class Executor:
                  in_flight: int | None = None, max_restarts: int = 3,
                  batch_size: int | str = "auto", target_seconds: float = TARGET_TASK_S):
         check_batch_size(batch_size)
+        if not (isinstance(target_seconds, numbers.Real) and math.isfinite(target_seconds)
+                and target_seconds > 0):
+            raise ParameterError(f"target_seconds = {target_seconds!r} s must be a finite "
+                                 "number > 0")
         self.kind = kind
         self.workers = workers
         self._backend = backend

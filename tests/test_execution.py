@@ -7,6 +7,7 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 
@@ -216,3 +217,14 @@ def test_unreachable_scheduler_is_one_line_parameter_error():
 def test_bad_executor_options(kwargs, match):
     with pytest.raises(HLDesignError, match=match):
         make_executor(**kwargs)
+
+
+def test_batch_options_validated_up_front():
+    """A numpy integer is a batch size; a non-finite or non-positive task target is
+    refused at construction (it used to fail after the first batch)."""
+    from hldesign.execution import Executor, check_batch_size
+
+    check_batch_size(np.int64(4))
+    for bad in (float("nan"), float("inf"), 0.0, -1.0):
+        with pytest.raises(ParameterError, match="target_seconds"):
+            Executor("serial", 1, target_seconds=bad)

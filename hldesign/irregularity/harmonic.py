@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from hldesign._cache import trim
 from hldesign.errors import ParameterError
 from hldesign.irregularity._checks import (
     _as_float_array,
@@ -78,7 +79,7 @@ class _Bluestein:
             post = self._post[:m] * np.exp(1j * (w0 * (xs + dx * np.arange(m))))
             f = (pre, post)
         self._factors[key] = f
-        _trim(self._factors, 8)
+        trim(self._factors, 8)
         a = self._fft.fft(c * f[0], self._size)
         return (self._fft.ifft(a * self._b)[:m] * f[1]).real
 
@@ -88,22 +89,12 @@ class _Bluestein:
 _PLANS: dict = {}
 
 
-def _trim(cache: dict, size: int) -> None:
-    """Drop the oldest entries until ``cache`` holds ``size`` (stops if another thread
-    changes it meanwhile)."""
-    while len(cache) > size:
-        try:
-            cache.pop(next(iter(cache)), None)
-        except (RuntimeError, StopIteration):
-            return
-
-
 def _bluestein(n: int, m: int, theta: float) -> _Bluestein:
     """A (cached) :class:`_Bluestein` transform of ``n`` inputs to ``m`` outputs."""
     key = (n, m, float(theta))
     plan = _PLANS.pop(key, None) or _Bluestein(n, m, theta)
     _PLANS[key] = plan  # most recent last
-    _trim(_PLANS, 8)
+    trim(_PLANS, 8)
     return plan
 
 

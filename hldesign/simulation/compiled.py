@@ -345,6 +345,11 @@ class Simulator:
             fused = bool(crossing) and _fused(self.nU, self.nu)
             lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
                                 fused)
+            if lib is None and fused:  # keep the plain compiled loop without hl_cross
+                log.warning("fused crossing driver unavailable (%s); using the schedule", why)
+                fused = False
+                lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu,
+                                    self.ny, False)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"

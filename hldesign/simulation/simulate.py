@@ -11,17 +11,18 @@ import math
 import numbers
 import platform
 import time
+import weakref
 
 import casadi as ca
 import numpy as np
 
 from hldesign import __version__
+from hldesign._cache import trim
 from hldesign.errors import ParameterError, SolverError, StepSizeError
 from hldesign.interrupts import check_interrupt
 from hldesign.model.system import Model
 from hldesign.resources import check_memory, memory_limit_bytes
 from hldesign.simulation import crossing
-from hldesign.simulation._cache import trim
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import cvodes_step, rk4_step
 from hldesign.simulation.result import SimulationResult
@@ -56,7 +57,9 @@ MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 #: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 _SIMULATOR_CACHE: dict = {}
-_RADIUS_CACHE: dict = {}
+#: Spectral radius per model (weakly held: a deleted model frees its entries), then per
+#: (parameters, speed, probe position).
+_RADIUS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def kmh(speed_kmh: float) -> float:
@@ -223,14 +226,17 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
 
 def _probe_radius(model, p, speed, position) -> float:
     """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed)."""
-    key = (id(model), np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
-    hit = _RADIUS_CACHE.get(key)
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    probe = build_schedule(model, speed, 1e-12, 1, position, None)
-    rho = spectral_radius(model, p, probe.u_start[:, 0])
-    _RADIUS_CACHE[key] = (model, rho)
-    trim(_RADIUS_CACHE, 256)
+    key = (np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
+    try:
+        per_model = _RADIUS_CACHE.setdefault(model, {})
+    except TypeError:  # a model that cannot be weakly referenced: no caching
+        per_model = {}
+    rho = per_model.get(key)
+    if rho is None:
+        probe = build_schedule(model, speed, 1e-12, 1, position, None)
+        rho = spectral_radius(model, p, probe.u_start[:, 0])
+        per_model[key] = rho
+        trim(per_model, 64)
     return rho
 
 

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
+from hldesign._cache import trim
 from hldesign.model.guideway import midspan_factor, span_frequencies
-from hldesign.simulation._cache import trim
 
 __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 

@@ -56,10 +56,13 @@ _BYTES_PER_NUMBER_FUSED = 8.0
 
 def _task_bytes(model, n_steps: int) -> float:
     """Peak memory [bytes] of one crossing task of ``n_steps`` steps with its analysis."""
+    from hldesign.simulation import crossing
     from hldesign.simulation.compiled import have_compiler
 
     ny, nd = len(model.output_names), 2 * (model.beam.n_modes if model.beam else 0)
-    if have_compiler() is not None:
+    # the fused kernel's estimate only where it will run (a compiler here, not switched off;
+    # Dask workers are assumed to be set up like the client)
+    if have_compiler() is not None and crossing.enabled():
         return n_steps * (2 * ny + nd + 16) * _BYTES_PER_NUMBER_FUSED
     return n_steps * (model.nx + model.nu + 2 * ny + 16) * _BYTES_PER_NUMBER
 

@@ -1,4 +1,4 @@
-"""Bounded per-process caches shared by the simulation modules."""
+"""Bounded per-process caches (simulation, irregularity synthesis)."""
 
 from __future__ import annotations
 
