@@ -285,3 +285,38 @@ def test_other_model_variants_equal_the_schedule(options, monkeypatch):
         _schedule_only(m)
         plain = simulate(model, kmh(1500), irr, distance=90.0, dt=1e-4)
     _compare(fused, plain)
+
+
+def test_failed_fused_build_keeps_the_compiled_loop(capsule_rigid, monkeypatch, caplog):
+    """If the fused driver does not compile, the simulator keeps the plain compiled loop
+    (not the virtual machine) and says so; simulate() then takes the schedule path."""
+    from hldesign.simulation.compiled import Simulator
+    from hldesign.simulation.integrators import rk4_step
+
+    monkeypatch.setattr(crossing, "DRIVER", crossing.DRIVER + "\n#error broken driver\n")
+    step = rk4_step(capsule_rigid, 1e-4)
+    sim = Simulator(step, capsule_rigid.function("outputs"), crossing=True)
+    assert sim.backend == "compiled-c" and not sim.has_cross
+    assert "fused crossing driver unavailable" in caplog.text
+
+
+def test_radius_cache_does_not_keep_models_alive():
+    """The spectral-radius cache holds models weakly (the bounded simulator cache, 16
+    entries, is the only strong holder)."""
+    import gc
+    import sys
+    import weakref
+
+    from hldesign.model import build_capsule_model
+
+    sim_module = sys.modules["hldesign.simulation.simulate"]  # the module, not the function
+    model = build_capsule_model("kisilowski2020", layout="vertical", guideway="rigid")
+    simulate(model, kmh(500), None, distance=5.0, dt=1e-4)
+    assert id(model) in sim_module._RADIUS_CACHE
+    key = id(model)
+    ref = weakref.ref(model)
+    for key in [k for k, v in sim_module._SIMULATOR_CACHE.items() if v[0] is model]:
+        del sim_module._SIMULATOR_CACHE[key]
+    del model
+    gc.collect()
+    assert ref() is None and key not in sim_module._RADIUS_CACHE

@@ -57,9 +57,9 @@ MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 #: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 _SIMULATOR_CACHE: dict = {}
-#: Spectral radius per model (weakly held: a deleted model frees its entries), then per
-#: (parameters, speed, probe position).
-_RADIUS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: Spectral radius per model: ``id(model) -> (weakref to it, {(parameters, speed, probe
+#: position): radius})``; a collected model's entry is dropped (weakref.finalize).
+_RADIUS_CACHE: dict = {}
 
 
 def kmh(speed_kmh: float) -> float:
@@ -227,10 +227,13 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
 def _probe_radius(model, p, speed, position) -> float:
     """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed)."""
     key = (np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
-    try:
-        per_model = _RADIUS_CACHE.setdefault(model, {})
-    except TypeError:  # a model that cannot be weakly referenced: no caching
-        per_model = {}
+    entry = _RADIUS_CACHE.get(id(model))
+    if entry is None or entry[0]() is not model:
+        # models are unhashable: keyed by id, dropped when the model is collected
+        entry = (weakref.ref(model), {})
+        _RADIUS_CACHE[id(model)] = entry
+        weakref.finalize(model, _RADIUS_CACHE.pop, id(model), None)
+    per_model = entry[1]
     rho = per_model.get(key)
     if rho is None:
         probe = build_schedule(model, speed, 1e-12, 1, position, None)
