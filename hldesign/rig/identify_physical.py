@@ -507,10 +507,15 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     stuck = (not checks["motion"]["ok"]
              or checks["plausibility"]["stiffness_ratio"] > STIFFNESS_FACTOR)
     lost = set(checks["not_identified"]) & set(free)
+    kinds = {n: "robust" for n in free}
+    ci_model = dict(ci_r)  # the linear fit's own robust intervals (JSON ci95_robust)
     if friction_suspect and friction_refit:
         ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,
                                                   ci_r, se_r, lost, stuck, diag, warns, probe)
         adequate = adequate and not found
+        if found:
+            kinds.update({n: "robust, envelope with the friction fit" for n in free
+                          if ci_r[n] != ci_model[n]})
     if split_half and adequate:
         adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
                                        adequate)
@@ -518,8 +523,6 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         diag["split_half"] = {"skipped": "the fit is already flagged inadequate"}
     if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
-    kinds = {n: "robust" for n in free}
-    ci_model = dict(ci_r)
     est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,
                                         kinds, diag, warns)
     diag["warnings"] = warns
