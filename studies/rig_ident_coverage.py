@@ -75,7 +75,8 @@ def run_case(case: dict, free=None) -> dict:
     ff = res.diagnostics.get("friction_fit") or {}
     out = {"case": case, "time_s": dt, "adequate": res.adequate, "model": res.model,
            "params": {}, "kind": dict(res.interval_kind),
-           "friction_fit_accepted": bool(ff.get("estimates")) and "rejected" not in ff,
+           "friction_fit_accepted": (bool(ff.get("estimates")) and "rejected" not in ff
+                                  and "negligible" not in ff),
            "friction_fit": ff.get("estimates")}
     names = PARAMS + (("friction_secondary",) if "friction_secondary" in res.names else ())
     for n in names:

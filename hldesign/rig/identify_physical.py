@@ -284,9 +284,13 @@ def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, 
         if "rejected" in info and not probe:
             warns.append(info["rejected"])
         return ci_r, se_r, lost, False
-    se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
     fe = info["estimates"]
     lo, hi = info["ci95_robust"]["friction_secondary"]
+    if hi < FRICTION_NEGLIGIBLE:  # the friction fit finds none: nothing to flag or widen
+        info["negligible"] = (f"friction below {FRICTION_NEGLIGIBLE:g} N per unit (95 % upper "
+                              f"limit {hi:.2g} N): the secondary has no friction to speak of")
+        return ci_r, se_r, lost, False
+    se_r = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
     if probe:
         warns.append(f"a fit with secondary friction finds {fe['friction_secondary']:.3g} N "
                      f"per unit (95 % [{lo:.3g}, {hi:.3g}]; friction score t = "
