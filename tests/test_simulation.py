@@ -214,6 +214,9 @@ def test_compiled_and_virtual_machine_paths_agree(capsule, monkeypatch, tmp_path
     from hldesign.simulation import compiled
 
     sim_mod = importlib.import_module("hldesign.simulation.simulate")
+    # a private simulator cache: the virtual-machine simulators built below must not
+    # outlive the test (the capsule fixture is shared by the whole session)
+    monkeypatch.setattr(sim_mod, "_SIMULATOR_CACHE", {})
 
     a = simulate(capsule, kmh(1500), SINE, distance=40.0, dt=1e-4, compile=False)
     assert a.metadata["backend"] == "casadi-vm"
