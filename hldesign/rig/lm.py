@@ -112,10 +112,9 @@ def _held_step(M, g, q, lower, upper):
     others still take their full step (a clipped step would crawl along the bound)."""
     step = -np.linalg.solve(M, g)
     held = ((q <= lower) & (step < 0)) | ((q >= upper) & (step > 0))
-    if held.any() and not held.all():
+    if held.any():
         free = ~held
         step = np.zeros_like(step)
-        step[free] = -np.linalg.solve(M[np.ix_(free, free)], g[free])
-    elif held.all():
-        step = np.zeros_like(step)
+        if free.any():
+            step[free] = -np.linalg.solve(M[np.ix_(free, free)], g[free])
     return step
