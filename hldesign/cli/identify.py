@@ -53,6 +53,9 @@ def register(subparsers) -> None:
                    help="iteration limit of the solver (default: 100)")
     p.add_argument("--no-split-half", action="store_true",
                    help="skip the split-half adequacy check (halves the work)")
+    p.add_argument("--no-prediction-error", action="store_true",
+                   help="car-body model: report the output-error fit, without the "
+                        "prediction-error refinement on a commanded platform")
     p.add_argument("--json", type=Path, help="write the result as JSON")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write fit plots to DIR")
     p.add_argument("--force", action="store_true",
@@ -135,7 +138,8 @@ def run(args) -> int:
               file=sys.stderr)
     with interruptible():
         res = identify(logs, free=free, fixed=fixed, solver=args.solver, model=args.model,
-                       max_iter=args.max_iter, split_half=not args.no_split_half)
+                       max_iter=args.max_iter, split_half=not args.no_split_half,
+                       prediction_error=not args.no_prediction_error)
     _print_result(res, len(logs))
     for w in res.diagnostics.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)

@@ -616,7 +616,7 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
              initial=None, sigma: dict | None = None, scale_covariance: bool = True,
              max_iter: int = 100, tol: float = 1e-10, solver: str | None = None,
              compile: bool | None = None, model: str = "auto",
-             split_half: bool = True) -> IdentificationResult:
+             split_half: bool = True, prediction_error: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
 
     ``model="auto"`` (default) first fits the loop model (cheap) when the
@@ -671,6 +671,11 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
         IPOPT solver only: ``None`` compiles the residual recursion to C when a
         compiler is found (cached on disk), ``False`` uses the CasADi virtual
         machine, ``True`` warns if compilation is impossible.
+    split_half : bool
+        Car-body model: run the split-half consistency check.
+    prediction_error : bool
+        Car-body model: refine an adequate fit by the prediction-error fit on a
+        commanded platform (:mod:`hldesign.rig.pem_stage`).
 
     Returns
     -------
@@ -689,7 +694,7 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
         raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
     if model == "auto":
         return _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter,
-                              tol, solver, compile, split_half)
+                              tol, solver, compile, split_half, prediction_error)
     if model == "carbody":
         from hldesign.rig.identify_physical import identify_carbody
 
@@ -697,13 +702,14 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
             raise ParameterError(f"identify: solver {solver!r} is for model='loop'; the "
                                  "car-body model uses 'levenberg-marquardt'")
         return identify_carbody(logs, free=free, fixed=fixed, initial=initial,
-                                max_iter=max_iter, split_half=split_half)
+                                max_iter=max_iter, split_half=split_half,
+                                prediction_error=prediction_error)
     return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
                           solver or "ipopt", compile)
 
 
 def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
-                   solver, compile, split_half) -> IdentificationResult:
+                   solver, compile, split_half, prediction_error=True) -> IdentificationResult:
     """``model="auto"``: the loop fit if it explains the logs to the noise, else car body."""
     from hldesign.rig.identify_physical import identify_carbody
 
@@ -731,7 +737,8 @@ def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter
             loop.diagnostics = {"model_selection": selection, "warnings": []}
             return loop
     res = identify_carbody(logs, free=free, fixed=fixed, initial=initial,
-                           max_iter=max_iter, split_half=split_half)
+                           max_iter=max_iter, split_half=split_half,
+                           prediction_error=prediction_error)
     selection["chosen"] = "carbody"
     res.diagnostics["model_selection"] = selection
     return res

@@ -32,6 +32,8 @@ from hldesign.rig.carbody_fit import ACCEPT_STEP_SE, CARBODY_FREE, CHANNELS, fit
 from hldesign.rig.logs import RigLog
 from hldesign.rig.newton_gain import NEWTON_BAND, newton_gain
 from hldesign.rig.parameters import RigParameters, gravity
+from hldesign.rig.pem_stage import eligible as pem_eligible
+from hldesign.rig.pem_stage import prediction_error_stage
 from hldesign.rig.secondary_checks import (
     MOTION_LIMIT,
     STIFFNESS_FACTOR,
@@ -383,6 +385,33 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
     return est, ci, se
 
 
+def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, diag, warns,
+                      max_iter, determined: bool, enabled: bool):
+    """Apply :func:`hldesign.rig.pem_stage.prediction_error_stage` to an adequate fit
+    (``determined``: adequate, secondary identified); return ``est, ci, se, cov``."""
+    if not enabled:
+        diag["prediction_error"] = {"skipped": "switched off (prediction_error=False)"}
+        return est, ci, se, cov
+    why = (pem_eligible(free, logs) if determined else
+           "the output-error fit is flagged inadequate or its secondary not identified")
+    if why is not None:
+        diag["prediction_error"] = {"skipped": why}
+        return est, ci, se, cov
+    ok, e2, se2, cov2, rec = prediction_error_stage(logs, free, fitted, fixed, fit, se,
+                                                    max(max_iter, 40))
+    diag["prediction_error"] = rec
+    if not ok:
+        warns.append("prediction-error refinement not used (" + rec["rejected"] + "); the "
+                     "output-error estimates are reported (their stiffness can carry the "
+                     "platform-velocity bias, docs/identification.md)")
+        return est, ci, se, cov
+    est = dict(est, **e2)
+    ci = dict(ci, **rec["ci95"])
+    for n in free:
+        kinds[n] = "robust, prediction error"
+    return est, ci, np.asarray(se2, float), cov2
+
+
 def _check(logs, free, fixed):
     from hldesign.rig.identify import _check_request
 
@@ -402,7 +431,7 @@ def _check(logs, free, fixed):
 
 def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=None,
                      max_iter: int = 50, split_half: bool = True,
-                     friction_refit: bool = True):
+                     friction_refit: bool = True, prediction_error: bool = True):
     """Fit the car-body model, test its adequacy, return an ``IdentificationResult``.
 
     Parameters
@@ -425,6 +454,11 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         damping-ratio test (and friction is not free), refit with friction free
         and report the envelope of both fits' robust intervals
         (``diagnostics["friction_fit"]``).
+    prediction_error : bool
+        Refine an adequate fit by the prediction-error fit on a commanded platform
+        (:mod:`hldesign.rig.pem_stage`); its estimates and intervals are reported when
+        it converges and agrees with the output-error fit (``interval_kind``
+        ``"robust, prediction error"``; ``diagnostics["prediction_error"]``).
 
     Returns
     -------
@@ -529,8 +563,11 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
     est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,
                                         kinds, diag, warns)
-    diag["warnings"] = warns
     cov = fit.cov_robust
+    est, ci_r, se_r, cov = _prediction_error(logs, free, dict(values, **est), fixed, fit, est,
+                                             ci_r, se_r, cov, kinds, diag, warns, max_iter,
+                                             adequate and not lost, prediction_error)
+    diag["warnings"] = warns
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))
     R = np.hstack(fit.residuals)

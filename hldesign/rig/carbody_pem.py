@@ -1,0 +1,462 @@
+"""Prediction-error (Kalman) fit of the car body on a digitally commanded platform.
+
+The output-error fit of :mod:`hldesign.rig.carbody_fit` drives the car body with the
+platform motion reconstructed from its displacement readings alone.  A platform that
+follows a held (zero-order-hold) command has an acceleration jump at every controller
+tick, and no smooth reconstruction from displacement samples gets its velocity at the
+samples right; through ``c v_rel`` the error reads as stiffness (up to +2.4 % in k on
+a 28 Hz, 500 Hz-log rig; docs/identification.md).  This fit instead treats the
+platform as part of a stochastic model (:mod:`hldesign.rig.platform_kalman`: car body
++ second-order servo + held command + smooth commanded motion) and maximises the
+likelihood of the steady-state Kalman innovations of *all* channels.  The load-cell
+forces then inform the platform velocity too, and the held command is modelled as
+what it is.  Unknowns:
+
+* shared: the requested physical parameters (``k_secondary``, ``c_secondary``,
+  ``loadcell_gain``);
+* per log (nuisance): the offsets of ``F1 + F2``, ``F1 - F2`` and ``ac``; the
+  noise standard deviations of ``zb``, ``F`` and ``ac``; the commanded-motion jerk
+  intensities of both modes; the platform's natural frequency and damping ratio and
+  the phase of the controller ticks between samples.
+
+Solved by Fisher scoring with Levenberg damping (innovation
+sensitivities by forward differences; the Fisher information of Gaussian innovations
+``sum de' S^-1 de + n/2 tr(S^-1 dS S^-1 dS)``).  Covariances: Fisher, and a
+Newey–West sandwich of the per-sample scores (honest under a misspecified noise
+model).  The platform frequency, damping and tick phase start from the best point
+of a small grid (the likelihood has other local minima).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hldesign.rig.platform_kalman import (
+    N_STATES,
+    gaussian_nll,
+    innovations,
+    mode_transition,
+    steady_predictor,
+)
+from hldesign.rig.smoother import smooth_motion
+
+__all__ = ["PEM_FREE", "NUISANCE", "PEMError", "PEMFit", "fit_carbody_pem",
+           "controller_decimation"]
+
+#: Physical parameters the prediction-error fit estimates.
+PEM_FREE = ("k_secondary", "c_secondary", "loadcell_gain")
+#: Per-log nuisance parameters (internal coordinates).
+NUISANCE = ("offset_F_sum", "offset_F_diff", "offset_ac", "log_sigma_zb", "log_sigma_F",
+            "log_sigma_ac", "log_q_sym", "log_q_anti", "log_platform_omega",
+            "log_platform_zeta", "tick_phase", "log_qa_sym", "log_qa_anti")
+_NN = len(NUISANCE)
+#: Central-difference steps of the internal coordinates.
+_STEP = np.array([1e-5] * 3 + [1e-4] * 10)  # offsets scaled by _OFFSET_SCALE
+_OFFSET_SCALE = 1e-2
+#: Nuisance coordinates each mode depends on (the others are skipped in the derivatives).
+_RELEVANT = {"sym": (0, 2, 3, 4, 5, 6, 8, 9, 10, 11), "anti": (1, 3, 4, 7, 8, 9, 10, 12)}
+_MAX_STEP = np.array([100.0] * 3 + [2.0] * 7 + [0.25] + [2.0] * 2)
+#: Start grid of the platform: natural frequency [Hz], damping ratio, tick phase.
+GRID_HZ = (10.0, 14.0, 20.0, 28.0, 40.0)
+GRID_ZETA = (0.4, 0.7, 1.0)
+GRID_PHASE = (0.125, 0.375, 0.625, 0.875)
+#: Start of the white-acceleration intensity: the jerk intensity / (2 pi f)^2 at this
+#: corner frequency [Hz] (where both spectra are equal).
+QA_CORNER_HZ = 200.0
+#: Platform damping-ratio range kept by the solver.
+ZETA_RANGE = (0.05, 5.0)
+#: Converged when every step is below this many (Fisher) standard errors.
+STEP_SE_TOL = 1e-3
+#: ... or the physical steps below this many standard errors and the log-likelihood gain
+#: of the step below :data:`NLL_TOL`.
+PHYS_STEP_SE_TOL = 1e-2
+NLL_TOL = 1e-2
+
+
+def controller_decimation(log) -> int:
+    """Controller ticks per logged sample, from ``controller_rate_hz`` (default 1).
+
+    Raises
+    ------
+    ValueError
+        The ratio is not a positive integer (within 1e-6).
+    """
+    rate = (log.metadata or {}).get("controller_rate_hz")
+    if rate is None:
+        return 1
+    ratio = float(rate) / float(log.sample_rate_hz)
+    D = int(round(ratio))
+    if D < 1 or abs(ratio - D) > 1e-6 * max(ratio, 1.0):
+        raise ValueError(f"{log.name}: controller_rate_hz {float(rate):g} is not an integer "
+                         f"multiple of sample_rate_hz {float(log.sample_rate_hz):g}")
+    return D
+
+
+class PEMError(RuntimeError):
+    """The prediction-error fit cannot be evaluated at its start."""
+
+
+@dataclass
+class PEMFit:
+    """Outcome of :func:`fit_carbody_pem`.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Free physical parameters.
+    estimates : numpy.ndarray
+        Their estimates (SI).
+    cov_fisher, cov_robust : numpy.ndarray
+        Their Fisher and Newey–West sandwich covariances.
+    nuisance : list of dict
+        Per log: platform frequency [Hz], damping, tick phase, noise levels, offsets.
+    whiteness : list of dict
+        Per log and channel: lag-1..20 autocorrelation of the normalised innovations
+        (max |rho|) and the Ljung–Box statistic.
+    nll : float
+        Negative log-likelihood at the estimate (constant dropped).
+    status : str
+        ``"Solve_Succeeded"`` or ``"Maximum_Iterations_Exceeded"``.
+    iterations, evaluations : int
+        Scoring iterations and likelihood evaluations.
+    """
+
+    names: tuple
+    estimates: np.ndarray
+    cov_fisher: np.ndarray
+    cov_robust: np.ndarray
+    nuisance: list
+    whiteness: list
+    nll: float
+    status: str
+    iterations: int
+    evaluations: int
+
+
+class _Log:
+    """The mode signals of one log."""
+
+    def __init__(self, lg, a: float):
+        self.name = lg.name
+        self.h = lg.dt
+        self.D = controller_decimation(lg)
+        zb1, zb2 = np.asarray(lg.zb1, float), np.asarray(lg.zb2, float)
+        F1, F2 = np.asarray(lg.F1, float), np.asarray(lg.F2, float)
+        self.ys = np.column_stack([0.5 * (zb1 + zb2), F1 + F2, np.asarray(lg.ac, float)])
+        self.yd = np.column_stack([(zb1 - zb2) / (2 * a), F1 - F2])
+        self.n = zb1.size
+        self.skip = min(100, self.n // 20)
+
+
+class _Problem:
+    def __init__(self, logs, free, values: dict, a: float, length: float):
+        self.free = tuple(free)
+        self.values = dict(values)
+        self.a = float(a)
+        self.m = float(values["m_carbody"])
+        self.inertia = self.m * float(length) ** 2 / 12.0
+        self.logs = [_Log(lg, a) for lg in logs]
+        self.theta0 = np.array([float(values[n]) for n in self.free])
+        self.nf = len(self.free)
+        self.np = self.nf + _NN * len(self.logs)
+        self.evaluations = 0
+        #: Largest step per iteration of every coordinate (a log-intensity the data do
+        #: not determine, e.g. of an unexcited mode, must not run away).
+        self.max_step = np.r_[np.full(self.nf, 0.2), np.tile(_MAX_STEP, len(self.logs))]
+
+    # ---- parameters -------------------------------------------------------------------
+    def physical(self, q) -> dict:
+        v = dict(self.values)
+        for i, n in enumerate(self.free):
+            v[n] = float(q[i] * self.theta0[i])
+        return v
+
+    def _log_index(self, j: int) -> np.ndarray:
+        return np.r_[np.arange(self.nf), self.nf + _NN * j + np.arange(_NN)]
+
+    # ---- model ------------------------------------------------------------------------
+    def mode_terms(self, v: dict, nu: np.ndarray, L: _Log, which: str):
+        """Innovations ``e`` (after the transient) and covariance ``S`` of one mode."""
+        k, c, g = v["k_secondary"], v["c_secondary"], v["loadcell_gain"]
+        sz, sF, sa = math.exp(nu[3]), math.exp(nu[4]), math.exp(nu[5])
+        omega, zeta, phase = math.exp(nu[8]), math.exp(nu[9]), float(nu[10])
+        b = np.zeros(N_STATES)
+        b[:4] = (k, c, -k, -c)
+        if which == "sym":
+            me, lever, q, qa = self.m, 1.0, math.exp(nu[6]), math.exp(nu[11])
+        else:
+            me, lever, q, qa = self.inertia, self.a, math.exp(nu[7]), math.exp(nu[12])
+        kk, kc = 2 * lever**2 * k / me, 2 * lever**2 * c / me
+        Phi, Q = mode_transition(kk, kc, omega, zeta, q, qa, L.h, L.D, phase)
+        pos = np.zeros(N_STATES)
+        pos[2] = 1.0
+        if which == "sym":
+            C = np.vstack([pos, 2 * g * b, -2 * b / self.m])
+            R = np.diag([sz**2 / 2, 2 * sF**2, sa**2])
+            d = np.array([0.0, nu[0] * _OFFSET_SCALE, nu[2] * _OFFSET_SCALE])
+            y = L.ys
+        else:
+            C = np.vstack([pos, 2 * self.a * g * b])
+            R = np.diag([sz**2 / (2 * self.a**2), 2 * sF**2])
+            d = np.array([0.0, nu[1] * _OFFSET_SCALE])
+            y = L.yd
+        PhiK, S = steady_predictor(Phi, Q, C, R)
+        e = innovations(y, Phi, PhiK, C, d)[L.skip:]
+        return e, S
+
+    def log_terms(self, q, j: int):
+        self.evaluations += 1
+        v = self.physical(q)
+        nu = q[self.nf + _NN * j: self.nf + _NN * (j + 1)]
+        L = self.logs[j]
+        return [self.mode_terms(v, nu, L, w) for w in ("sym", "anti")]
+
+    def nll(self, q) -> float:
+        if not self.admissible(q):
+            return math.inf
+        try:
+            return sum(gaussian_nll(e, S) for j in range(len(self.logs))
+                       for e, S in self.log_terms(q, j))
+        except (np.linalg.LinAlgError, ValueError, OverflowError):
+            return math.inf
+
+    def admissible(self, q) -> bool:
+        if np.any(q[:self.nf] <= 0) or not np.all(np.isfinite(q)):
+            return False
+        for j in range(len(self.logs)):
+            z = math.exp(q[self.nf + _NN * j + 9])
+            if not ZETA_RANGE[0] <= z <= ZETA_RANGE[1]:
+                return False
+        return True
+
+    # ---- derivatives --------------------------------------------------------------------
+    def derivatives(self, q):
+        """Negative log-likelihood, its gradient, the Fisher information and the
+        per-log per-sample scores at ``q`` (forward differences of the innovations)."""
+        grad = np.zeros(self.np)
+        info = np.zeros((self.np, self.np))
+        scores = []
+        total = 0.0
+        steps = np.r_[np.full(self.nf, 1e-5), np.tile(_STEP, len(self.logs))]
+        v0 = self.physical(q)
+        for j, L in enumerate(self.logs):
+            self.evaluations += 1
+            b0 = self.nf + _NN * j
+            nu0 = q[b0: b0 + _NN]
+            idx_log = self._log_index(j)
+            n = L.n - L.skip
+            s_log = np.zeros((n, idx_log.size))
+            for mode in ("sym", "anti"):
+                rel = np.r_[np.arange(self.nf), b0 + np.asarray(_RELEVANT[mode])]
+                e, S = self.mode_terms(v0, nu0, L, mode)
+                total += gaussian_nll(e, S)
+                de, dS = [], []
+                for i in rel:  # forward differences (the Fisher matrix needs no more)
+                    qq = q.copy()
+                    qq[i] += steps[i]
+                    e1, S1 = self.mode_terms(self.physical(qq), qq[b0: b0 + _NN], L, mode)
+                    de.append((e1 - e) / steps[i])
+                    dS.append((S1 - S) / steps[i])
+                Si = np.linalg.inv(S)
+                eSi = e @ Si
+                cols = np.searchsorted(idx_log, rel)
+                for a in range(rel.size):
+                    SidS = Si @ dS[a]
+                    s_log[:, cols[a]] += (np.einsum("ki,ki->k", eSi, de[a])
+                                          - 0.5 * np.einsum("ki,ij,kj->k", eSi, dS[a], eSi)
+                                          + 0.5 * np.trace(SidS))
+                    deSi = de[a] @ Si
+                    for b in range(a, rel.size):
+                        val = (float(np.einsum("ki,ki->", deSi, de[b]))
+                               + 0.5 * n * float(np.trace(SidS @ Si @ dS[b])))
+                        info[rel[a], rel[b]] += val
+                        if b != a:
+                            info[rel[b], rel[a]] += val
+            grad[idx_log] += s_log.sum(axis=0)
+            scores.append((idx_log, s_log))
+        return total, grad, info, scores
+
+
+def _hac(s: np.ndarray, lags: int) -> np.ndarray:
+    """Newey–West long-run covariance of the rows of ``s`` (Bartlett weights)."""
+    B = s.T @ s
+    for lag in range(1, lags + 1):
+        G = s[lag:].T @ s[:-lag]
+        B += (1.0 - lag / (lags + 1.0)) * (G + G.T)
+    return B
+
+
+def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
+    """Initial vector: physical values, offsets/noise from the output-error fit, jerk
+    intensities from the smoother, platform from the best grid point."""
+    q = np.r_[np.ones(problem.nf), np.zeros(_NN * len(problem.logs))]
+    for j, L in enumerate(problem.logs):
+        b = problem.nf + _NN * j
+        o = offsets[j] if offsets else (0.0, 0.0, 0.0)
+        q[b: b + 3] = np.array([o[0] + o[1], o[0] - o[1], o[2]]) / _OFFSET_SCALE
+        sz, sF, sa = sigmas[j] if sigmas else (1e-6, 1e-2, 2e-3)
+        q[b + 3: b + 6] = np.log([max(sz, 1e-12), max(sF, 1e-9), max(sa, 1e-9)])
+        for col, y in ((6, L.ys[:, 0]), (7, L.yd[:, 0])):
+            q[b + col] = math.log(max(smooth_motion(y, L.h).jerk_intensity, 1e-30))
+            q[b + col + 5] = q[b + col] - 2 * math.log(2 * math.pi * QA_CORNER_HZ)
+        v = problem.physical(q)
+        best = (math.inf, None)
+        for f in GRID_HZ:
+            for z in GRID_ZETA:
+                for ph in GRID_PHASE:
+                    nu = q[b: b + _NN].copy()
+                    nu[8], nu[9], nu[10] = math.log(2 * math.pi * f), math.log(z), ph
+                    try:
+                        val = gaussian_nll(*problem.mode_terms(v, nu, L, "sym"))
+                    except (np.linalg.LinAlgError, ValueError):
+                        continue
+                    if val < best[0]:
+                        best = (val, nu)
+        if best[1] is not None:
+            q[b: b + _NN] = best[1]
+    return q
+
+
+def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length: float,
+                    offsets=None, sigmas=None, max_iter: int = 40,
+                    hac_lags: int = 20) -> PEMFit:
+    """Maximum-likelihood (prediction-error) fit of the car body on a commanded platform.
+
+    Parameters
+    ----------
+    logs : list of RigLog
+        Logs of one direction (``controller_rate_hz`` an integer multiple of the sample
+        rate, or absent).
+    free : sequence of str
+        Names from :data:`PEM_FREE`.
+    values : dict
+        Starting values of the free names and the fixed ``m_carbody`` [kg] (SI).
+    unit_offset, carbody_length : float
+        Geometry [m].
+    offsets : list of (float, float, float), optional
+        Per log, starting offsets of ``F1, F2`` [N] and ``ac`` [m/s^2].
+    sigmas : list of (float, float, float), optional
+        Per log, starting noise levels of ``zb`` [m], ``F`` [N], ``ac`` [m/s^2].
+    max_iter : int
+        Iteration limit of the scoring.
+    hac_lags : int
+        Bartlett window of the sandwich covariance [samples].
+
+    Returns
+    -------
+    PEMFit
+    """
+    bad = [n for n in free if n not in PEM_FREE]
+    if bad:
+        raise ValueError(f"fit_carbody_pem: cannot estimate {bad}; free names: {PEM_FREE}")
+    problem = _Problem(logs, free, values, unit_offset, carbody_length)
+    q = _start(problem, offsets, sigmas)
+    lam = 1e-3
+    status = "Maximum_Iterations_Exceeded"
+    iterations = 0
+    try:
+        total, grad, info, scores = problem.derivatives(q)
+    except (np.linalg.LinAlgError, ValueError, OverflowError) as exc:
+        raise PEMError(f"prediction-error fit: the start point is not admissible ({exc})"
+                       ) from exc
+    for it in range(1, max_iter + 1):
+        iterations = it
+        D = np.diag(np.maximum(np.diag(info), 1e-12 * np.max(np.diag(info))))
+        accepted = False
+        for _ in range(12):
+            try:
+                step = np.linalg.solve(info + lam * D, -grad)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            step = np.clip(step, -problem.max_step, problem.max_step)
+            qn = q + step
+            fn = problem.nll(qn)
+            if fn < total:
+                accepted = True
+                break
+            lam *= 4.0
+        if not accepted:  # no decrease along the damped step: converged if it is tiny
+            status = ("Solve_Succeeded" if _converged(step, info, problem.nf, 0.0)
+                      else "Stalled")
+            break
+        decrease = total - fn
+        try:
+            new = problem.derivatives(qn)
+        except (np.linalg.LinAlgError, ValueError, OverflowError):
+            lam *= 10.0  # a perturbation left the admissible set: a shorter step
+            continue
+        q = qn
+        lam = max(lam / 3.0, 1e-9)
+        total, grad, info, scores = new
+        if _converged(step, info, problem.nf, decrease):
+            status = "Solve_Succeeded"
+            break
+    return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+
+
+def _inverse(info: np.ndarray) -> np.ndarray:
+    """Inverse of the Fisher matrix, equilibrated; a direction the data do not determine
+    at all (e.g. the tick phase of an unexcited mode) gets zero, not a failure."""
+    d = np.sqrt(np.maximum(np.diag(info), 1e-300))
+    return np.linalg.pinv(info / np.outer(d, d), rcond=1e-13, hermitian=True) / np.outer(d, d)
+
+
+def _converged(step, info, nf: int, decrease: float) -> bool:
+    """Every step below :data:`STEP_SE_TOL` standard errors, or the physical ones below
+    :data:`PHYS_STEP_SE_TOL` with a log-likelihood gain below :data:`NLL_TOL` (nuisance
+    directions the data hardly determine then do not hold the fit up)."""
+    se = np.sqrt(np.abs(np.diag(_inverse(info))))
+    ratio = np.abs(step) / np.maximum(se, 1e-300)
+    if np.all(ratio <= STEP_SE_TOL):
+        return True
+    return bool(np.all(ratio[:nf] <= PHYS_STEP_SE_TOL) and decrease < NLL_TOL)
+
+
+def _result(problem: _Problem, q, total, info, scores, status, iterations, lags) -> PEMFit:
+    nf = problem.nf
+    Ii = _inverse(info)
+    B = np.zeros_like(info)
+    for idx, s in scores:
+        B[np.ix_(idx, idx)] += _hac(s, lags)
+    scale = np.r_[problem.theta0, np.ones(problem.np - nf)]
+    cov_f = Ii * np.outer(scale, scale)
+    cov_r = (Ii @ B @ Ii) * np.outer(scale, scale)
+    v = problem.physical(q)
+    nuis, white = [], []
+    for j, L in enumerate(problem.logs):
+        nu = q[nf + _NN * j: nf + _NN * (j + 1)]
+        nuis.append({
+            "log": L.name, "decimation": L.D,
+            "platform_hz": math.exp(nu[8]) / (2 * math.pi),
+            "platform_zeta": math.exp(nu[9]),
+            "tick_phase": float(nu[10] % 1.0),
+            "sigma": {"zb": math.exp(nu[3]), "F": math.exp(nu[4]), "ac": math.exp(nu[5])},
+            "jerk_intensity": {"sym": math.exp(nu[6]), "anti": math.exp(nu[7])},
+            "acceleration_intensity": {"sym": math.exp(nu[11]), "anti": math.exp(nu[12])},
+            "offsets": {"F1": 0.5 * (nu[0] + nu[1]) * _OFFSET_SCALE,
+                        "F2": 0.5 * (nu[0] - nu[1]) * _OFFSET_SCALE,
+                        "ac": float(nu[2]) * _OFFSET_SCALE}})
+        w = {}
+        for (e, S), chans in zip(problem.log_terms(q, j),
+                                 (("zb", "F_sum", "ac"), ("zb_diff", "F_diff")), strict=True):
+            for i, ch in enumerate(chans):
+                x = e[:, i] / math.sqrt(S[i, i])
+                w[ch] = _ljung_box(x)
+        white.append(w)
+    return PEMFit(names=problem.free, estimates=np.array([v[n] for n in problem.free]),
+                  cov_fisher=cov_f[:nf, :nf], cov_robust=cov_r[:nf, :nf], nuisance=nuis,
+                  whiteness=white, nll=float(total), status=status, iterations=iterations,
+                  evaluations=problem.evaluations)
+
+
+def _ljung_box(x: np.ndarray, lags: int = 20) -> dict:
+    x = x - x.mean()
+    n = x.size
+    d = float(x @ x)
+    rho = np.array([float(x[k:] @ x[:-k]) / d for k in range(1, lags + 1)])
+    Q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, lags + 1))))
+    return {"max_abs_rho": float(np.max(np.abs(rho))), "ljung_box": Q, "lags": lags}

@@ -1,0 +1,123 @@
+"""The prediction-error stage of :func:`hldesign.rig.identify_physical.identify_carbody`.
+
+An adequate output-error fit of the car body (:mod:`hldesign.rig.carbody_fit`) is
+refined by the prediction-error fit of :mod:`hldesign.rig.carbody_pem` (car body on a
+digitally commanded platform, Kalman innovations of all channels), which removes the
+stiffness bias of the reconstructed platform velocity.  The refined estimates and
+their intervals are reported when the refinement converged and agrees with the
+output-error fit within its own robust uncertainty (:data:`AGREE_SE`); otherwise the
+output-error result stands and a warning says why.  Both are in the diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from hldesign.rig.carbody_fit import CHANNELS
+from hldesign.rig.carbody_pem import PEM_FREE, PEMError, fit_carbody_pem
+
+__all__ = ["AGREE_SE", "prediction_error_stage", "eligible"]
+
+#: The refined estimate is used when it lies within this many robust standard errors of
+#: the output-error fit's (the two differ by the velocity bias, ~1 of those; more means
+#: the platform model found a different optimum).
+AGREE_SE = 4.0
+_Z95 = 1.959964
+
+
+def eligible(free, logs) -> str | None:
+    """``None`` if the stage applies to this request, else the reason it does not."""
+    bad = [n for n in free if n not in PEM_FREE]
+    if bad:
+        return f"not for free parameters {bad} (only {', '.join(PEM_FREE)})"
+    for lg in logs:
+        rate = (lg.metadata or {}).get("controller_rate_hz")
+        if rate is not None:
+            ratio = float(rate) / float(lg.sample_rate_hz)
+            if ratio < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+                return (f"{lg.name}: controller_rate_hz {float(rate):g} is not an integer "
+                        f"multiple of sample_rate_hz {float(lg.sample_rate_hz):g}")
+    return None
+
+
+def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter: int):
+    """Run the refinement; return ``(accepted, estimates, se, cov, record)``.
+
+    Parameters
+    ----------
+    logs : list of RigLog
+    free : tuple of str
+    fitted : dict
+        The output-error estimates and the fixed values (SI).
+    fixed : RigParameters
+        Geometry.
+    fit : hldesign.rig.carbody_fit.CarBodyFit
+        The output-error fit (starting offsets and noise levels).
+    se_oe : numpy.ndarray
+        Its reported (robust) standard errors.
+    max_iter : int
+        Scoring iteration limit.
+
+    Returns
+    -------
+    accepted : bool
+    estimates : dict
+    se : numpy.ndarray
+        ``sqrt(max(robust, Fisher))`` variances of the refinement.
+    cov : numpy.ndarray
+        Its robust covariance (Fisher where that is larger on the diagonal).
+    record : dict
+        For ``diagnostics["prediction_error"]``.
+    """
+    t0 = time.perf_counter()
+    offsets = [tuple(fit.nuisance[j]["offsets"][c] for c in CHANNELS) for j in range(len(logs))]
+    sigmas = []
+    for j in range(len(logs)):
+        R = fit.residuals[j]
+        sm = fit.smoothing[j]
+        sigmas.append((0.5 * (sm["zb1"]["sigma_meas"] + sm["zb2"]["sigma_meas"]),
+                       float(np.std(np.r_[R[0], R[1]])), float(np.std(R[2]))))
+    values = {n: float(fitted[n]) for n in free}
+    values["m_carbody"] = float(fitted["m_carbody"])
+    try:
+        pem = fit_carbody_pem(logs, free, values, fixed.unit_offset, fixed.carbody_length,
+                              offsets=offsets, sigmas=sigmas, max_iter=max_iter)
+    except PEMError as exc:
+        est = {n: float(fitted[n]) for n in free}
+        return False, est, np.asarray(se_oe, float), np.diag(np.asarray(se_oe) ** 2), {
+            "rejected": str(exc), "time_s": time.perf_counter() - t0}
+    var = np.maximum(np.diag(pem.cov_robust), np.diag(pem.cov_fisher))
+    se = np.sqrt(var)
+    cov = pem.cov_robust.copy()
+    sd_r = np.sqrt(np.abs(np.diag(cov)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd_r, sd_r)
+    cov = corr * np.outer(se, se) if np.all(sd_r > 0) else np.diag(var)
+    est = {n: float(v) for n, v in zip(free, pem.estimates, strict=True)}
+    shift = {n: (est[n] - fitted[n]) / s for n, s in zip(free, se_oe, strict=True)}
+    record = {
+        "estimates": est,
+        "stderr": {n: float(s) for n, s in zip(free, se, strict=True)},
+        "ci95": {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se,
+                                                                         strict=True)},
+        "output_error_estimates": {n: float(fitted[n]) for n in free},
+        "shift_in_output_error_se": {n: float(v) for n, v in shift.items()},
+        "agree_limit_se": AGREE_SE,
+        "platform": pem.nuisance, "innovation_whiteness": pem.whiteness,
+        "status": pem.status, "iterations": pem.iterations,
+        "evaluations": pem.evaluations, "nll": pem.nll,
+        "time_s": time.perf_counter() - t0,
+    }
+    ok_num = all(math.isfinite(v) and v > 0 for v in est.values()) and np.all(np.isfinite(se))
+    if pem.status != "Solve_Succeeded" or not ok_num:
+        record["rejected"] = f"the scoring did not converge ({pem.status})"
+        return False, est, se, cov, record
+    worst = max(abs(v) for v in shift.values())
+    if worst > AGREE_SE:
+        record["rejected"] = (f"it moved {worst:.1f} output-error standard errors (limit "
+                              f"{AGREE_SE:g}): the platform model found another optimum")
+        return False, est, se, cov, record
+    return True, est, se, cov, record

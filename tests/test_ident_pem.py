@@ -1,0 +1,201 @@
+"""The prediction-error (Kalman) fit of the car body on a commanded platform.
+
+References: a brute-force fine-step integration of the continuous model with the held
+command (for the exact discretisation), the closed-form covariance of integrated white
+noise, the innovation property of the Kalman predictor (white, covariance S) on data
+drawn from the state-space model, central differences of the likelihood (for the
+scores), and logs of the independent rig generator (:mod:`hldesign.rig.generator`).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from hldesign.rig import pem_stage
+from hldesign.rig.carbody_pem import _NN, _Problem, controller_decimation, fit_carbody_pem
+from hldesign.rig.generator import RigTruth, generate_log
+from hldesign.rig.identify import identify
+from hldesign.rig.platform_kalman import (
+    _continuous,
+    gaussian_nll,
+    innovations,
+    mode_transition,
+    steady_predictor,
+)
+
+PARAMS = ("k_secondary", "c_secondary", "loadcell_gain")
+
+
+def _rk4_held(kk, kc, w, z, h, D, phi, x0, substeps=400):
+    """Deterministic part by classical RK4 on a fine grid, command reset at the ticks."""
+    A = _continuous(kk, kc, w, z)
+    T = h / D
+    ticks = [phi * T + i * T for i in range(D)]
+    x = np.array(x0, float)
+    dt = h / (D * substeps * 3)
+    edges = sorted(set([0.0] + ticks + [h]))
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if any(abs(a - tk) < 1e-15 for tk in ticks):
+            x[4] = x[5]
+        n = max(1, int(round((b - a) / dt)))
+        s = (b - a) / n
+        for _ in range(n):
+            k1 = A @ x
+            k2 = A @ (x + 0.5 * s * k1)
+            k3 = A @ (x + 0.5 * s * k2)
+            k4 = A @ (x + s * k3)
+            x = x + s / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    if any(abs(h - tk) < 1e-15 for tk in ticks):
+        x[4] = x[5]
+    return x
+
+
+@pytest.mark.parametrize("D,phi", [(1, 0.0), (1, 0.37), (2, 0.8)])
+def test_transition_matches_fine_integration_with_held_command(D, phi):
+    kk, kc, w, z, h = 2500.0, 25.0, 2 * math.pi * 28, 0.44, 2e-3
+    Phi, Q = mode_transition(kk, kc, w, z, 0.0, 0.0, h, D, phi)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x0 = rng.normal(size=8)
+        np.testing.assert_allclose(Phi @ x0, _rk4_held(kk, kc, w, z, h, D, phi, x0),
+                                   rtol=1e-8, atol=1e-9)
+    assert np.all(Q == 0)
+
+
+def test_process_noise_of_the_commanded_motion_is_integrated_white_noise(monkeypatch):
+    """The (s, s', s'') block of Q over one interval equals the closed form of white jerk
+    (intensity q) plus white acceleration (intensity qa) through a triple integrator
+    (without the integrators' 0.05 Hz leak, which the closed form does not have)."""
+    from hldesign.rig import platform_kalman
+
+    monkeypatch.setattr(platform_kalman, "LEAK", 0.0)
+    q, qa, h = 3.0, 0.5, 1e-3
+    _, Q = mode_transition(100.0, 1.0, 100.0, 0.7, q, qa, h, 1, 0.5)
+    ref = q * np.array([[h**5 / 20, h**4 / 8, h**3 / 6],
+                        [h**4 / 8, h**3 / 3, h**2 / 2],
+                        [h**3 / 6, h**2 / 2, h]])
+    ref[:2, :2] += qa * np.array([[h**3 / 3, h**2 / 2], [h**2 / 2, h]])
+    np.testing.assert_allclose(Q[5:, 5:], ref, rtol=1e-9)
+    # the held command got s at the tick: its variance is s's at that instant
+    assert Q[4, 4] == pytest.approx(q * (h / 2) ** 5 / 20 + qa * (h / 2) ** 3 / 3, rel=1e-9)
+
+
+def test_predictor_innovations_are_white_with_covariance_S():
+    """Data drawn from the discrete model itself: innovations uncorrelated in time and
+    with sample covariance S (the defining property of the steady-state predictor)."""
+    Phi, Q = mode_transition(2500.0, 25.0, 2 * math.pi * 20, 0.7, 1e-2, 1e-7, 1e-3, 1, 0.3)
+    C = np.zeros((3, 8))
+    C[0, 2] = 1.0
+    C[1, :4] = (2.5e4, 500.0, -2.5e4, -500.0)
+    C[2, :4] = (-2.5e3, -50.0, 2.5e3, 50.0)
+    R = np.diag([5e-13, 2e-4, 4e-6])
+    rng = np.random.default_rng(7)
+    n = 40000
+    Lq = np.linalg.cholesky(Q + 1e-30 * np.eye(8))
+    x = np.zeros(8)
+    y = np.empty((n, 3))
+    for k in range(n):
+        y[k] = C @ x + rng.normal(size=3) * np.sqrt(np.diag(R))
+        x = Phi @ x + Lq @ rng.normal(size=8)
+    PhiK, S = steady_predictor(Phi, Q, C, R)
+    e = innovations(y, Phi, PhiK, C, np.zeros(3))[500:]
+    Se = e.T @ e / e.shape[0]
+    np.testing.assert_allclose(np.diag(Se), np.diag(S), rtol=0.05)
+    Li = np.linalg.inv(np.linalg.cholesky(S))
+    u = e @ Li.T
+    for lag in (1, 2, 5):
+        rho = (u[lag:].T @ u[:-lag]) / u.shape[0]
+        assert np.max(np.abs(rho)) < 4.5 / math.sqrt(u.shape[0]), lag
+
+
+@pytest.fixture(scope="module")
+def fast_platform_log():
+    """The rig that biased the output-error stiffness most (28 Hz / 0.44 platform, 500 Hz
+    log of a 1 kHz controller, delays, fed-back noise)."""
+    truth = RigTruth(k_secondary=14591.8, c_secondary=236.3, loadcell_gain=1.0473,
+                     platform=((27.99, 0.441),), force_delay=1.25e-3, command_delay=1.84e-3,
+                     decimation=2, noise={"zb": 1e-6, "F": 0.0287, "ac": 2e-3})
+    return truth, generate_log(truth, "vertical", duration=10.0, seed=501)
+
+
+def test_scores_match_central_differences_of_the_likelihood(fast_platform_log):
+    truth, lg = fast_platform_log
+    vals = dict(m_carbody=10.0, **{n: getattr(truth, n) for n in PARAMS})
+    pr = _Problem([lg], PARAMS, vals, 0.9, 2.6)
+    q = np.r_[np.ones(3), np.zeros(_NN)]
+    nu = q[3:]
+    nu[3:6] = np.log([1e-6, 0.03, 2e-3])
+    nu[6], nu[7] = math.log(0.02), math.log(2e-5)
+    nu[8], nu[9], nu[10] = math.log(2 * math.pi * 25), math.log(0.4), 0.3
+    nu[11], nu[12] = nu[6] - 14, nu[7] - 14
+    total, grad, info, scores = pr.derivatives(q)
+    assert total == pytest.approx(pr.nll(q), rel=1e-12)
+    for i in (0, 1, 2, 3 + 4, 3 + 8):
+        h = 1e-4 if i < 3 else 1e-3
+        dq = np.zeros_like(q)
+        dq[i] = h
+        fd = (pr.nll(q + dq) - pr.nll(q - dq)) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=2e-3, abs=1e-3 * np.sqrt(info[i, i])), i
+    # per-sample scores sum to the gradient; Fisher information is positive definite
+    np.testing.assert_allclose(scores[0][1].sum(axis=0), grad[scores[0][0]], rtol=1e-12)
+    assert np.all(np.linalg.eigvalsh(info) > 0)
+
+
+def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
+    """Output error on this log: k +2.38 % (over the 2 % limit; docs).  The prediction-error
+    fit is reported, k within 1.5 % and c, gain within their limits, truth covered."""
+    truth, lg = fast_platform_log
+    res = identify([lg], split_half=False)
+    assert res.adequate is True
+    pe = res.diagnostics["prediction_error"]
+    assert "rejected" not in pe and pe["status"] == "Solve_Succeeded"
+    for n, tol in zip(PARAMS, (0.015, 0.05, 0.02), strict=True):
+        t = getattr(truth, n)
+        assert res.interval_kind[n] == "robust, prediction error"
+        assert res.estimates[n] == pytest.approx(t, rel=tol), n
+        lo, hi = res.ci95[n]
+        assert lo <= t <= hi, (n, res.estimates[n], res.ci95[n])
+    oe = pe["output_error_estimates"]["k_secondary"]
+    assert abs(res.estimates["k_secondary"] / truth.k_secondary - 1) < abs(
+        oe / truth.k_secondary - 1)
+
+
+def test_refinement_that_disagrees_is_not_used(fast_platform_log, monkeypatch):
+    truth, lg = fast_platform_log
+    monkeypatch.setattr(pem_stage, "AGREE_SE", 0.0)
+    res = identify([lg], split_half=False)
+    pe = res.diagnostics["prediction_error"]
+    assert "output-error standard errors" in pe["rejected"]
+    assert res.interval_kind["k_secondary"] == "robust"
+    assert res.estimates["k_secondary"] == pe["output_error_estimates"]["k_secondary"]
+    assert any("prediction-error refinement not used" in w
+               for w in res.diagnostics["warnings"])
+
+
+def test_controller_decimation_from_metadata():
+    lg = generate_log(RigTruth(decimation=2), "vertical", duration=0.5, seed=1)
+    assert controller_decimation(lg) == 2
+    lg.metadata["controller_rate_hz"] = "750"
+    with pytest.raises(ValueError, match="750 is not an integer multiple of "
+                                         "sample_rate_hz 500"):
+        controller_decimation(lg)
+    assert "not an integer multiple" in pem_stage.eligible(PARAMS, [lg])
+    lg.metadata.pop("controller_rate_hz")
+    assert controller_decimation(lg) == 1
+
+
+def test_fit_refuses_parameters_it_cannot_estimate(fast_platform_log):
+    _, lg = fast_platform_log
+    with pytest.raises(ValueError, match="cannot estimate.*m_carbody"):
+        fit_carbody_pem([lg], ("m_carbody",), {"m_carbody": 10.0}, 0.9, 2.6)
+    assert "not for free parameters" in pem_stage.eligible(("m_carbody",), [lg])
+
+
+def test_gaussian_nll_is_the_log_density():
+    rng = np.random.default_rng(0)
+    S = np.array([[2.0, 0.3], [0.3, 0.5]])
+    e = rng.normal(size=(50, 2))
+    ref = -sum(  # scipy-free multivariate normal log density, constants removed
+        -0.5 * ek @ np.linalg.solve(S, ek) - 0.5 * math.log(np.linalg.det(S)) for ek in e)
+    assert gaussian_nll(e, S) == pytest.approx(ref, rel=1e-12)
