@@ -55,6 +55,13 @@ def carbody() -> None:
     _fit(log, "auto (default: loop stage + carbody, with split halves)")
     _fit(log, "carbody, with split halves", model="carbody")
     _fit(log, "carbody, split_half=False", split_half=False, model="carbody")
+    res = _fit(log, "carbody, split_half=False, no prediction error", split_half=False,
+               model="carbody", prediction_error=False)
+    pe = _fit(log, "carbody, split_half=False (prediction error)", split_half=False,
+              model="carbody").diagnostics["prediction_error"]
+    print(f"  prediction-error stage alone: {pe.get('time_s', float('nan')):.2f} s, "
+          f"{pe.get('iterations')} scoring iterations ({pe.get('status')}); output error "
+          f"{res.fit_time_s:.2f} s")
     print(f"baseline workload: {_baseline():.2f} s")
 
 

@@ -79,6 +79,8 @@ def run_case(case: dict, free=None) -> dict:
                                   and "negligible" not in ff),
            "friction_fit": ff.get("estimates")}
     names = PARAMS + (("friction_secondary",) if "friction_secondary" in res.names else ())
+    pe = res.diagnostics.get("prediction_error") or {}
+    out["prediction_error_used"] = "ci95" in pe and "rejected" not in pe
     for n in names:
         tv = truth.friction if n == "friction_secondary" else getattr(truth, n)
         lo, hi = res.ci95[n]
@@ -88,6 +90,12 @@ def run_case(case: dict, free=None) -> dict:
                             "z": (res.estimates[n] - tv) / res.stderr[n],
                             "covered": bool(lo <= tv <= hi),
                             "covered_fisher": bool(flo <= tv <= fhi)}
+        if n in pe.get("output_error_estimates", {}):  # the fit before the refinement
+            olo, ohi = pe["output_error_ci95_robust"][n] if out["prediction_error_used"] \
+                else (lo, hi)
+            oe = pe["output_error_estimates"][n]
+            out["params"][n].update(rel_error_output_error=(oe - tv) / tv,
+                                    covered_output_error=bool(olo <= tv <= ohi))
     return out
 
 
@@ -109,6 +117,17 @@ def summarise(results: list[dict]) -> str:
     if any(nid.values()):
         lines.append("reported as not identified (interval = physical bounds): " + ", ".join(
             f"{n} {v}/{len(results)}" for n, v in nid.items() if v))
+    used = [r for r in results if r.get("prediction_error_used")]
+    if used:
+        lines.append(f"prediction-error refinement used: {len(used)}/{len(results)}; on those "
+                     "logs the output-error fit it refined had:")
+        for n in PARAMS:
+            e = np.array([r["params"][n]["rel_error_output_error"] for r in used])
+            cov = sum(r["params"][n]["covered_output_error"] for r in used)
+            lines.append(f"  {n:<15}max |err| {100 * np.max(np.abs(e)):.3f} %, rms "
+                         f"{100 * np.sqrt(np.mean(e**2)):.3f} %, within limit "
+                         f"{np.sum(np.abs(e) <= LIMITS[n])}/{len(used)}, covered "
+                         f"{cov}/{len(used)}")
     acc = sum(r.get("friction_fit_accepted", False) for r in results)
     if acc:
         lines.append(f"friction-included refit accepted (envelope reported): {acc}/{len(results)}")
@@ -149,7 +168,9 @@ def main(argv=None) -> int:
         print(f"log {r['case']['seed']:3d}: " + "  ".join(
             f"{n.split('_')[0]} {100 * p[n]['rel_error']:+.2f}% z={p[n]['z']:+.1f}"
             for n in PARAMS) + "".join(
-            f" [{n.split('_')[0]}: {k}]" for n, k in r["kind"].items() if k != "robust")
+            f" [{n.split('_')[0]}: {k}]" for n, k in r["kind"].items()
+            if k not in ("robust", "robust, prediction error"))
+            + (" pe" if r.get("prediction_error_used") else "")
             + f"  adequate={r['adequate']}  {r['model']}  {r['time_s']:.1f}s",
             file=sys.stderr)
     print(summarise(results))

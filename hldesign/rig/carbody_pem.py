@@ -74,6 +74,9 @@ STEP_SE_TOL = 1e-3
 #: of the step below :data:`NLL_TOL`.
 PHYS_STEP_SE_TOL = 1e-2
 NLL_TOL = 1e-2
+#: A scoring that can no longer decrease the likelihood is acceptably converged when the
+#: remaining step of every physical parameter is below this many standard errors.
+ACCEPT_STEP_SE = 0.1
 
 
 def controller_decimation(log) -> int:
@@ -119,7 +122,9 @@ class PEMFit:
     nll : float
         Negative log-likelihood at the estimate (constant dropped).
     status : str
-        ``"Solve_Succeeded"`` or ``"Maximum_Iterations_Exceeded"``.
+        ``"Solve_Succeeded"``, ``"Solved_To_Acceptable_Level"`` (no further decrease,
+        remaining physical steps below :data:`ACCEPT_STEP_SE` standard errors),
+        ``"Stalled"`` or ``"Maximum_Iterations_Exceeded"``.
     iterations, evaluations : int
         Scoring iterations and likelihood evaluations.
     """
@@ -381,7 +386,7 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
             lam *= 4.0
         if not accepted:  # no decrease along the damped step: converged if it is tiny
             status = ("Solve_Succeeded" if _converged(step, info, problem.nf, 0.0)
-                      else "Stalled")
+                      else _stalled(grad, info, problem.nf))
             break
         decrease = total - fn
         try:
@@ -396,6 +401,17 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
             status = "Solve_Succeeded"
             break
     return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+
+
+def _stalled(grad, info, nf: int) -> str:
+    """Status of a scoring that found no decrease: acceptable if the remaining (undamped)
+    step of every physical parameter is below :data:`ACCEPT_STEP_SE` standard errors (the
+    forward-difference gradient's own error then stops the line search)."""
+    Ii = _inverse(info)
+    newton = -Ii @ grad
+    se = np.sqrt(np.abs(np.diag(Ii)))[:nf]
+    ok = np.all(np.abs(newton[:nf]) <= ACCEPT_STEP_SE * np.maximum(se, 1e-300))
+    return "Solved_To_Acceptable_Level" if ok else "Stalled"
 
 
 def _inverse(info: np.ndarray) -> np.ndarray:

@@ -386,9 +386,14 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
 
 
 def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, diag, warns,
-                      max_iter, determined: bool, enabled: bool):
+                      max_iter, determined: bool, enabled: bool, own_intervals):
     """Apply :func:`hldesign.rig.pem_stage.prediction_error_stage` to an adequate fit
-    (``determined``: adequate, secondary identified); return ``est, ci, se, cov``."""
+    (``determined``: adequate, secondary identified); return ``est, ci, se, cov``.
+
+    When the refinement is used, ``own_intervals`` (the dicts reported as ``ci95_fisher``
+    and ``ci95_robust``) are updated in place to the refinement's; the output-error ones
+    stay in ``diag["prediction_error"]``.
+    """
     if not enabled:
         diag["prediction_error"] = {"skipped": "switched off (prediction_error=False)"}
         return est, ci, se, cov
@@ -405,6 +410,10 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
                      "output-error estimates are reported (their stiffness can carry the "
                      "platform-velocity bias, docs/identification.md)")
         return est, ci, se, cov
+    rec["output_error_ci95_fisher"] = {n: own_intervals[0][n] for n in free}
+    rec["output_error_ci95_robust"] = {n: own_intervals[1][n] for n in free}
+    own_intervals[0].update(rec["ci95_fisher"])
+    own_intervals[1].update(rec["ci95_robust"])
     est = dict(est, **e2)
     ci = dict(ci, **rec["ci95"])
     for n in free:
@@ -566,7 +575,8 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     cov = fit.cov_robust
     est, ci_r, se_r, cov = _prediction_error(logs, free, dict(values, **est), fixed, fit, est,
                                              ci_r, se_r, cov, kinds, diag, warns, max_iter,
-                                             adequate and not lost, prediction_error)
+                                             adequate and not lost, prediction_error,
+                                             (ci_f, ci_model))
     diag["warnings"] = warns
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))

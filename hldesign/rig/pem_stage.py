@@ -26,6 +26,13 @@ __all__ = ["AGREE_SE", "prediction_error_stage", "eligible"]
 #: the platform model found a different optimum).
 AGREE_SE = 4.0
 _Z95 = 1.959964
+#: Scoring outcomes whose estimates are used.
+ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def _ci(est: dict, free, se) -> dict:
+    return {n: (est[n] - _Z95 * float(s), est[n] + _Z95 * float(s))
+            for n, s in zip(free, se, strict=True)}
 
 
 def eligible(free, logs) -> str | None:
@@ -101,8 +108,10 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     record = {
         "estimates": est,
         "stderr": {n: float(s) for n, s in zip(free, se, strict=True)},
-        "ci95": {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se,
-                                                                         strict=True)},
+        "ci95": _ci(est, free, se),
+        "ci95_fisher": _ci(est, free, np.sqrt(np.diag(pem.cov_fisher))),
+        "ci95_sandwich": _ci(est, free, np.sqrt(np.diag(pem.cov_robust))),
+        "ci95_robust": _ci(est, free, se),  # never narrower than Fisher
         "output_error_estimates": {n: float(fitted[n]) for n in free},
         "shift_in_output_error_se": {n: float(v) for n, v in shift.items()},
         "agree_limit_se": AGREE_SE,
@@ -112,7 +121,7 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
         "time_s": time.perf_counter() - t0,
     }
     ok_num = all(math.isfinite(v) and v > 0 for v in est.values()) and np.all(np.isfinite(se))
-    if pem.status != "Solve_Succeeded" or not ok_num:
+    if pem.status not in ACCEPTED_STATUS or not ok_num:
         record["rejected"] = f"the scoring did not converge ({pem.status})"
         return False, est, se, cov, record
     worst = max(abs(v) for v in shift.values())
