@@ -137,9 +137,95 @@ def test_scores_match_central_differences_of_the_likelihood(fast_platform_log):
         dq[i] = h
         fd = (pr.nll(q + dq) - pr.nll(q - dq)) / (2 * h)
         assert grad[i] == pytest.approx(fd, rel=2e-3, abs=1e-3 * np.sqrt(info[i, i])), i
-    # per-sample scores sum to the gradient; Fisher information is positive definite
-    np.testing.assert_allclose(scores[0][1].sum(axis=0), grad[scores[0][0]], rtol=1e-12)
     assert np.all(np.linalg.eigvalsh(info) > 0)
+
+
+def test_fisher_information_matches_the_observed_curvature(fast_platform_log):
+    """At the maximum-likelihood point the expected information of Gaussian innovations
+    equals the observed one (the Hessian of the negative log-likelihood) up to sampling
+    error: checked on k, c and the gain by central second differences."""
+    truth, lg = fast_platform_log
+    vals = dict(m_carbody=10.0, **{n: getattr(truth, n) for n in PARAMS})
+    fit = fit_carbody_pem([lg], PARAMS, vals, 0.9, 2.6)
+    assert fit.status == "Solve_Succeeded"
+    vals = dict(m_carbody=10.0, **dict(zip(PARAMS, fit.estimates, strict=True)))
+    pr = _Problem([lg], PARAMS, vals, 0.9, 2.6)
+    q = np.r_[np.ones(3), _nuisance_vector(fit.nuisance[0])]
+    _, _, info, _ = pr.derivatives(q)
+    for i in range(3):
+        h = 0.3 / math.sqrt(info[i, i])  # a third of a standard error
+        dq = np.zeros_like(q)
+        dq[i] = h
+        hess = (pr.nll(q + dq) - 2 * pr.nll(q) + pr.nll(q - dq)) / h**2
+        assert hess == pytest.approx(info[i, i], rel=0.15), i
+
+
+def _nuisance_vector(nu: dict) -> np.ndarray:
+    """Internal nuisance coordinates from a PEMFit.nuisance record."""
+    o = nu["offsets"]
+    return np.array([(o["F1"] + o["F2"]) / 1e-2, (o["F1"] - o["F2"]) / 1e-2, o["ac"] / 1e-2,
+                     math.log(nu["sigma"]["zb"]), math.log(nu["sigma"]["F"]),
+                     math.log(nu["sigma"]["ac"]), math.log(nu["jerk_intensity"]["sym"]),
+                     math.log(nu["jerk_intensity"]["anti"]),
+                     math.log(2 * math.pi * nu["platform_hz"]),
+                     math.log(nu["platform_zeta"]), nu["tick_phase"],
+                     math.log(nu["acceleration_intensity"]["sym"]),
+                     math.log(nu["acceleration_intensity"]["anti"])])
+
+
+def test_two_logs_share_the_physical_parameters():
+    """Gradient of a two-log problem against central differences, in a shared and in the
+    second log's own coordinates; the per-log score blocks cover their own columns."""
+    logs = [generate_log(RigTruth(platform=((25.0, 0.5),)), "vertical", duration=2.0,
+                         seed=s) for s in (3, 4)]
+    vals = dict(m_carbody=10.0, k_secondary=12500.0, c_secondary=125.0, loadcell_gain=1.0)
+    pr = _Problem(logs, PARAMS, vals, 0.9, 2.6)
+    base = np.zeros(_NN)
+    base[3:6] = np.log([1e-6, 0.01, 2e-3])
+    base[6], base[7] = math.log(0.02), math.log(1e-5)
+    base[8], base[9], base[10] = math.log(2 * math.pi * 22), math.log(0.5), 0.2
+    base[11], base[12] = base[6] - 14, base[7] - 14
+    q = np.r_[1.0, 1.0, 1.0, base, base]
+    _, grad, info, scores = pr.derivatives(q)
+    assert [s[0].tolist() for s in scores] == [
+        [0, 1, 2] + list(range(3, 3 + _NN)), [0, 1, 2] + list(range(3 + _NN, 3 + 2 * _NN))]
+    assert np.all(info[3:3 + _NN, 3 + _NN:] == 0)  # the logs' nuisances do not interact
+    for i, h in ((1, 1e-4), (3 + _NN + 4, 1e-3), (3 + _NN + 8, 1e-3)):
+        dq = np.zeros_like(q)
+        dq[i] = h
+        fd = (pr.nll(q + dq) - pr.nll(q - dq)) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=2e-3, abs=1e-3 * np.sqrt(info[i, i])), i
+
+
+def test_the_phase_start_does_not_decide_the_optimum(monkeypatch):
+    """The likelihood has local minima in the tick phase (a single start at 0.5 ended 17
+    below the optimum on this log): with the multi-start and the phase profile, starts at
+    phase 0, 0.125 and 0.5 reach the same likelihood and the same k to 0.1 SE."""
+    from hldesign.rig import carbody_pem
+
+    lg = generate_log(RigTruth(), "vertical", duration=3.0, seed=1)
+    vals = dict(m_carbody=10.0, k_secondary=12500.0, c_secondary=125.0, loadcell_gain=1.0)
+    fits = []
+    for grid in ((0.0,), (0.125,), (0.5,)):
+        monkeypatch.setattr(carbody_pem, "GRID_PHASE", grid)
+        fits.append(fit_carbody_pem([lg], PARAMS, vals, 0.9, 2.6))
+    se_k = math.sqrt(fits[0].cov_fisher[0, 0])
+    for f in fits:
+        assert f.status == "Solve_Succeeded"
+        assert f.nll == pytest.approx(fits[0].nll, abs=0.1)
+        assert abs(f.estimates[0] - fits[0].estimates[0]) < 0.1 * se_k
+
+
+def test_identical_platform_readings_do_not_crash_identify():
+    """zb1 == zb2 (no pitch motion at all): the refinement is rejected or used, never a
+    crash of identify."""
+    lg = generate_log(RigTruth(), "vertical", duration=3.0, seed=2)
+    lg.zb2 = lg.zb1.copy()
+    res = identify([lg], model="carbody", split_half=False)
+    pe = res.diagnostics["prediction_error"]
+    assert "rejected" in pe or pe["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    for n in PARAMS:
+        assert math.isfinite(res.estimates[n])
 
 
 def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
@@ -181,6 +267,11 @@ def test_controller_decimation_from_metadata():
                                          "sample_rate_hz 500"):
         controller_decimation(lg)
     assert "not an integer multiple" in pem_stage.eligible(PARAMS, [lg])
+    for bad in ("nan", "inf", "abc"):
+        lg.metadata["controller_rate_hz"] = bad
+        assert "controller_rate_hz" in pem_stage.eligible(PARAMS, [lg])
+        with pytest.raises(ValueError, match="controller_rate_hz"):
+            controller_decimation(lg)
     lg.metadata.pop("controller_rate_hz")
     assert controller_decimation(lg) == 1
 

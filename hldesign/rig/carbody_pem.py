@@ -59,21 +59,35 @@ _OFFSET_SCALE = 1e-2
 #: Nuisance coordinates each mode depends on (the others are skipped in the derivatives).
 _RELEVANT = {"sym": (0, 2, 3, 4, 5, 6, 8, 9, 10, 11), "anti": (1, 3, 4, 7, 8, 9, 10, 12)}
 _MAX_STEP = np.array([100.0] * 3 + [2.0] * 7 + [0.25] + [2.0] * 2)
+#: Log-intensity coordinates (jerk and acceleration of both modes) and their box half-width
+#: around the start (e^14: ~1e6 either way).
+_INTENSITIES = (6, 7, 11, 12)
+INTENSITY_RANGE = 14.0
 #: Start grid of the platform: natural frequency [Hz], damping ratio, tick phase.
 GRID_HZ = (10.0, 14.0, 20.0, 28.0, 40.0)
 GRID_ZETA = (0.4, 0.7, 1.0)
-GRID_PHASE = (0.125, 0.375, 0.625, 0.875)
+GRID_PHASE = (0.0, 0.25, 0.5, 0.75)
 #: Start of the white-acceleration intensity: the jerk intensity / (2 pi f)^2 at this
 #: corner frequency [Hz] (where both spectra are equal).
 QA_CORNER_HZ = 200.0
 #: Platform damping-ratio range kept by the solver.
 ZETA_RANGE = (0.05, 5.0)
-#: Converged when every step is below this many (Fisher) standard errors.
-STEP_SE_TOL = 1e-3
-#: ... or the physical steps below this many standard errors and the log-likelihood gain
-#: of the step below :data:`NLL_TOL`.
-PHYS_STEP_SE_TOL = 1e-2
-NLL_TOL = 1e-2
+#: Converged when the Newton step from the current point moves every physical parameter
+#: by less than PHYS_STEP_SE_TOL standard errors and the last step gained less than
+#: NLL_TOL in log-likelihood.
+PHYS_STEP_SE_TOL = 0.05
+NLL_TOL = 0.1
+#: Tick phases of the profile run after the scoring (the likelihood has local minima in
+#: the phase: a start at 0.5 ended 17 below the optimum near 0 on a 3 s log).
+PROFILE_PHASES = 8
+#: Starts of the scoring (the best grid points) and the iterations each gets before the
+#: best one is continued (on a 3 s log the best grid point alone led to a minimum 17
+#: below the best in log-likelihood).
+STARTS = 3
+EXPLORE_ITER = 6
+#: Stagnation exit of the scoring (see :func:`_stagnant`).
+STAGNANT_SE = 0.01
+STAGNANT_NLL = 0.01
 #: A scoring that can no longer decrease the likelihood is acceptably converged when the
 #: remaining step of every physical parameter is below this many standard errors.
 ACCEPT_STEP_SE = 0.1
@@ -90,7 +104,12 @@ def controller_decimation(log) -> int:
     rate = (log.metadata or {}).get("controller_rate_hz")
     if rate is None:
         return 1
-    ratio = float(rate) / float(log.sample_rate_hz)
+    try:
+        ratio = float(rate) / float(log.sample_rate_hz)
+    except (TypeError, ValueError):
+        raise ValueError(f"{log.name}: controller_rate_hz {rate!r} is not a number") from None
+    if not math.isfinite(ratio):
+        raise ValueError(f"{log.name}: controller_rate_hz {rate!r} is not finite")
     D = int(round(ratio))
     if D < 1 or abs(ratio - D) > 1e-6 * max(ratio, 1.0):
         raise ValueError(f"{log.name}: controller_rate_hz {float(rate):g} is not an integer "
@@ -171,6 +190,21 @@ class _Problem:
         #: Largest step per iteration of every coordinate (a log-intensity the data do
         #: not determine, e.g. of an unexcited mode, must not run away).
         self.max_step = np.r_[np.full(self.nf, 0.2), np.tile(_MAX_STEP, len(self.logs))]
+
+    def set_bounds(self, q0) -> None:
+        """Box of the log-intensities: start +- :data:`INTENSITY_RANGE` (an unexcited
+        mode's intensity otherwise runs to zero, i.e. -inf, without converging)."""
+        self.lower = np.full(self.np, -np.inf)
+        self.upper = np.full(self.np, np.inf)
+        for j in range(len(self.logs)):
+            for c in _INTENSITIES:
+                i = self.nf + _NN * j + c
+                self.lower[i], self.upper[i] = q0[i] - INTENSITY_RANGE, q0[i] + INTENSITY_RANGE
+
+    def held(self, q, newton) -> np.ndarray:
+        """Coordinates on a bound that the Newton step pushes further out."""
+        return (((q <= self.lower + 1e-12) & (newton < 0))
+                | ((q >= self.upper - 1e-12) & (newton > 0)))
 
     # ---- parameters -------------------------------------------------------------------
     def physical(self, q) -> dict:
@@ -295,9 +329,11 @@ def _hac(s: np.ndarray, lags: int) -> np.ndarray:
 
 
 def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
-    """Initial vector: physical values, offsets/noise from the output-error fit, jerk
-    intensities from the smoother, platform from the best grid point."""
+    """Initial vectors: physical values, offsets/noise from the output-error fit, jerk
+    intensities from the smoother; the platform from the :data:`STARTS` best grid points
+    (of the bounce mode's likelihood)."""
     q = np.r_[np.ones(problem.nf), np.zeros(_NN * len(problem.logs))]
+    per_log = []
     for j, L in enumerate(problem.logs):
         b = problem.nf + _NN * j
         o = offsets[j] if offsets else (0.0, 0.0, 0.0)
@@ -305,10 +341,11 @@ def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
         sz, sF, sa = sigmas[j] if sigmas else (1e-6, 1e-2, 2e-3)
         q[b + 3: b + 6] = np.log([max(sz, 1e-12), max(sF, 1e-9), max(sa, 1e-9)])
         for col, y in ((6, L.ys[:, 0]), (7, L.yd[:, 0])):
-            q[b + col] = math.log(max(smooth_motion(y, L.h).jerk_intensity, 1e-30))
+            jerk = (smooth_motion(y, L.h).jerk_intensity if np.ptp(y) > 0 else 0.0)
+            q[b + col] = math.log(max(jerk, 1e-30))  # an unmoving mode: the floor
             q[b + col + 5] = q[b + col] - 2 * math.log(2 * math.pi * QA_CORNER_HZ)
         v = problem.physical(q)
-        best = (math.inf, None)
+        ranked = []
         for f in GRID_HZ:
             for z in GRID_ZETA:
                 for ph in GRID_PHASE:
@@ -318,15 +355,20 @@ def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
                         val = gaussian_nll(*problem.mode_terms(v, nu, L, "sym"))
                     except (np.linalg.LinAlgError, ValueError):
                         continue
-                    if val < best[0]:
-                        best = (val, nu)
-        if best[1] is not None:
-            q[b: b + _NN] = best[1]
-    return q
+                    ranked.append((val, len(ranked), nu))
+        per_log.append([nu for _, _, nu in sorted(ranked)[:STARTS]])
+    starts = []
+    for i in range(min(len(c) for c in per_log) if per_log else 0):
+        qi = q.copy()
+        for j, cands in enumerate(per_log):
+            b = problem.nf + _NN * j
+            qi[b: b + _NN] = cands[i]
+        starts.append(qi)
+    return starts or [q]
 
 
 def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length: float,
-                    offsets=None, sigmas=None, max_iter: int = 40,
+                    offsets=None, sigmas=None, max_iter: int = 60,
                     hac_lags: int = 20) -> PEMFit:
     """Maximum-likelihood (prediction-error) fit of the car body on a commanded platform.
 
@@ -358,15 +400,56 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
     if bad:
         raise ValueError(f"fit_carbody_pem: cannot estimate {bad}; free names: {PEM_FREE}")
     problem = _Problem(logs, free, values, unit_offset, carbody_length)
-    q = _start(problem, offsets, sigmas)
+    try:
+        starts = _start(problem, offsets, sigmas)
+        problem.set_bounds(starts[0])
+    except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError) as exc:
+        raise PEMError(f"prediction-error fit: no admissible start point ({exc})") from exc
+    best, iterations = None, 0
+    for q0 in starts:  # a few iterations from each start, then the best one on
+        try:
+            total, grad, info, scores = problem.derivatives(q0)
+        except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError):
+            continue
+        run = _scoring(problem, q0, total, grad, info, scores, EXPLORE_ITER)
+        iterations += run[5]
+        if best is None or run[1] < best[1]:
+            best = run
+    if best is None:
+        raise PEMError("prediction-error fit: no admissible start point")
+    q, total, info, scores, status, _ = best
+    if status != "Solve_Succeeded":
+        total, grad, info, scores = problem.derivatives(q)
+        q, total, info, scores, status, more = _scoring(problem, q, total, grad, info,
+                                                        scores, max(max_iter - iterations, 5))
+        iterations += more
+    jump = _phase_profile(problem, q, total)
+    if jump is not None:  # a better phase basin: start again from there
+        try:
+            total, grad, info, scores = problem.derivatives(jump)
+            q, total, info, scores, status, more = _scoring(problem, jump, total, grad, info,
+                                                            scores, max(max_iter // 2, 5))
+            iterations += more
+        except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError):
+            pass
+    return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+
+
+def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
+    """Fisher scoring with Levenberg damping and a per-coordinate step limit; the tick
+    phase's limit halves whenever its clipped step changes sign (with a fixed limit it
+    cycled across its 0/1 wrap; scaling the whole step instead let an undetermined
+    intensity running to its bound hold every other coordinate back)."""
+    radius = problem.max_step.copy()
+    phase = np.zeros(problem.np, bool)
+    phase[problem.nf + 10::_NN] = True
+    last = np.zeros_like(q)
     lam = 1e-3
     status = "Maximum_Iterations_Exceeded"
     iterations = 0
-    try:
-        total, grad, info, scores = problem.derivatives(q)
-    except (np.linalg.LinAlgError, ValueError, OverflowError) as exc:
-        raise PEMError(f"prediction-error fit: the start point is not admissible ({exc})"
-                       ) from exc
+    decrease = math.inf
+    if _converged(grad, info, problem, q, decrease):
+        return q, total, info, scores, "Solve_Succeeded", 0
     for it in range(1, max_iter + 1):
         iterations = it
         D = np.diag(np.maximum(np.diag(info), 1e-12 * np.max(np.diag(info))))
@@ -375,32 +458,65 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
             try:
                 step = np.linalg.solve(info + lam * D, -grad)
             except np.linalg.LinAlgError:
-                lam *= 10
+                lam *= 10.0
                 continue
-            step = np.clip(step, -problem.max_step, problem.max_step)
+            clipped = np.abs(step) > radius
+            step = np.clip(q + np.clip(step, -radius, radius), problem.lower,
+                           problem.upper) - q
             qn = q + step
             fn = problem.nll(qn)
             if fn < total:
                 accepted = True
                 break
             lam *= 4.0
-        if not accepted:  # no decrease along the damped step: converged if it is tiny
-            status = ("Solve_Succeeded" if _converged(step, info, problem.nf, 0.0)
-                      else _stalled(grad, info, problem.nf))
+        if not accepted:  # no decrease along any damped step
+            status = _stalled(grad, info, problem.nf)
             break
-        decrease = total - fn
         try:
             new = problem.derivatives(qn)
-        except (np.linalg.LinAlgError, ValueError, OverflowError):
+        except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError):
             lam *= 10.0  # a perturbation left the admissible set: a shorter step
             continue
+        decrease = total - fn
         q = qn
         lam = max(lam / 3.0, 1e-9)
         total, grad, info, scores = new
-        if _converged(step, info, problem.nf, decrease):
+        flip = phase & clipped & (np.sign(step) == -np.sign(last))
+        radius[flip] *= 0.5
+        last = step
+        if (_converged(grad, info, problem, q, decrease)
+                or _stagnant(step, info, problem.nf, decrease)):
             status = "Solve_Succeeded"
             break
-    return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+    return q, total, info, scores, status, iterations
+
+
+def _stagnant(step, info, nf: int, decrease: float) -> bool:
+    """The last step moved every physical parameter by less than :data:`STAGNANT_SE`
+    standard errors and gained less than :data:`STAGNANT_NLL`: nothing left to gain that
+    matters (the Newton test of :func:`_converged` can stay unmet where the likelihood
+    along a nuisance coordinate is far from quadratic; the phase profile after the
+    scoring still checks the other phase basins)."""
+    se = np.sqrt(np.abs(np.diag(_inverse(info))))[:nf]
+    return bool(decrease < STAGNANT_NLL
+                and np.all(np.abs(step[:nf]) <= STAGNANT_SE * np.maximum(se, 1e-300)))
+
+
+def _phase_profile(problem: _Problem, q, total: float):
+    """``q`` with the tick phase of each log moved to the best of :data:`PROFILE_PHASES`
+    values, if that gains more than 1 in log-likelihood; else ``None``."""
+    best, best_q = total - 1.0, None
+    for j in range(len(problem.logs)):
+        i = problem.nf + _NN * j + 10
+        for k in range(PROFILE_PHASES):
+            qq = (q if best_q is None else best_q).copy()
+            qq[i] = (q[i] % 1.0) + k / PROFILE_PHASES
+            if k == 0:
+                continue
+            val = problem.nll(qq)
+            if val < best:
+                best, best_q = val, qq
+    return best_q
 
 
 def _stalled(grad, info, nf: int) -> str:
@@ -421,15 +537,21 @@ def _inverse(info: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(info / np.outer(d, d), rcond=1e-13, hermitian=True) / np.outer(d, d)
 
 
-def _converged(step, info, nf: int, decrease: float) -> bool:
-    """Every step below :data:`STEP_SE_TOL` standard errors, or the physical ones below
-    :data:`PHYS_STEP_SE_TOL` with a log-likelihood gain below :data:`NLL_TOL` (nuisance
-    directions the data hardly determine then do not hold the fit up)."""
-    se = np.sqrt(np.abs(np.diag(_inverse(info))))
-    ratio = np.abs(step) / np.maximum(se, 1e-300)
-    if np.all(ratio <= STEP_SE_TOL):
-        return True
-    return bool(np.all(ratio[:nf] <= PHYS_STEP_SE_TOL) and decrease < NLL_TOL)
+def _converged(grad, info, problem: _Problem, q, decrease: float) -> bool:
+    """The undamped Newton step from here moves no physical parameter by more than
+    :data:`PHYS_STEP_SE_TOL` standard errors (it includes the nuisance coordinates'
+    pull through their correlations; intensities held on their bound are left out) and
+    the last step gained less than :data:`NLL_TOL` in log-likelihood.  Not a test of the
+    Fisher-predicted gain: along an intensity of an unexcited mode the likelihood is far
+    from quadratic, and that gain never settled (while k, c and the gain had)."""
+    nf = problem.nf
+    free = ~problem.held(q, -_inverse(info) @ grad)
+    Ii = np.zeros_like(info)
+    Ii[np.ix_(free, free)] = _inverse(info[np.ix_(free, free)])
+    newton = -Ii @ grad
+    se = np.sqrt(np.abs(np.diag(Ii)))[:nf]
+    return bool(decrease < NLL_TOL
+                and np.all(np.abs(newton[:nf]) <= PHYS_STEP_SE_TOL * np.maximum(se, 1e-300)))
 
 
 def _result(problem: _Problem, q, total, info, scores, status, iterations, lags) -> PEMFit:

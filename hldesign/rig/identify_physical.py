@@ -403,7 +403,7 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
         diag["prediction_error"] = {"skipped": why}
         return est, ci, se, cov
     ok, e2, se2, cov2, rec = prediction_error_stage(logs, free, fitted, fixed, fit, se,
-                                                    max(max_iter, 40))
+                                                    max(max_iter, 60))
     diag["prediction_error"] = rec
     if not ok:
         warns.append("prediction-error refinement not used (" + rec["rejected"] + "); the "

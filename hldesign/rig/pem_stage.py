@@ -43,8 +43,11 @@ def eligible(free, logs) -> str | None:
     for lg in logs:
         rate = (lg.metadata or {}).get("controller_rate_hz")
         if rate is not None:
-            ratio = float(rate) / float(lg.sample_rate_hz)
-            if ratio < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+            try:
+                ratio = float(rate) / float(lg.sample_rate_hz)
+            except (TypeError, ValueError):
+                return f"{lg.name}: controller_rate_hz {rate!r} is not a number"
+            if not math.isfinite(ratio) or ratio < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
                 return (f"{lg.name}: controller_rate_hz {float(rate):g} is not an integer "
                         f"multiple of sample_rate_hz {float(lg.sample_rate_hz):g}")
     return None
@@ -92,7 +95,8 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     try:
         pem = fit_carbody_pem(logs, free, values, fixed.unit_offset, fixed.carbody_length,
                               offsets=offsets, sigmas=sigmas, max_iter=max_iter)
-    except PEMError as exc:
+    except (PEMError, np.linalg.LinAlgError, ValueError, OverflowError,
+            FloatingPointError) as exc:  # never a crash of identify: the stage is rejected
         est = {n: float(fitted[n]) for n in free}
         return False, est, np.asarray(se_oe, float), np.diag(np.asarray(se_oe) ** 2), {
             "rejected": str(exc), "time_s": time.perf_counter() - t0}
