@@ -80,6 +80,18 @@ BAD = {
                       "line 2.*bad direction 'roll'"),
     "bad rate": (GOOD_HEAD.replace("1000", "1k") + HEADER + _rows(),
                  "line 4.*bad number '1k'"),
+    "bad controller rate": (GOOD_HEAD.replace("# sample_rate_hz: 1000\n",
+                                              "# sample_rate_hz: 1000\n"
+                                              "# controller_rate_hz: fast\n") + HEADER + _rows(),
+                            "line 5.*'controller_rate_hz': bad number 'fast'"),
+    "nan controller rate": (GOOD_HEAD.replace("# sample_rate_hz: 1000\n",
+                                              "# sample_rate_hz: 1000\n"
+                                              "# controller_rate_hz: nan\n") + HEADER + _rows(),
+                            "line 5.*'controller_rate_hz': not a finite number"),
+    "zero controller rate": (GOOD_HEAD.replace("# sample_rate_hz: 1000\n",
+                                               "# sample_rate_hz: 1000\n"
+                                               "# controller_rate_hz: 0\n") + HEADER + _rows(),
+                             "line 5.*controller_rate_hz must be > 0"),
     "missing column": (GOOD_HEAD + HEADER.replace(",ac", "") + _rows(),
                        "line 7.*(missing column|expected)"),
     "duplicate column": (GOOD_HEAD + HEADER.replace("zb2", "zb1") + _rows(),

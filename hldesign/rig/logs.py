@@ -217,6 +217,12 @@ def read_rig_log(path) -> RigLog:
                         metadata["sample_rate_hz"])
     if rate <= 0:
         raise _err(path, meta_lines["sample_rate_hz"], f"sample_rate_hz must be > 0, got {rate}")
+    if "controller_rate_hz" in metadata:
+        crate = _parse_float(path, meta_lines["controller_rate_hz"], "controller_rate_hz",
+                             metadata["controller_rate_hz"])
+        if crate <= 0:
+            raise _err(path, meta_lines["controller_rate_hz"],
+                       f"controller_rate_hz must be > 0, got {crate}")
     scale = None
     if "scale" in metadata:
         scale = _parse_float(path, meta_lines["scale"], "scale", metadata["scale"])
