@@ -169,7 +169,8 @@ def main(argv=None) -> int:
             f"{n.split('_')[0]} {100 * p[n]['rel_error']:+.2f}% z={p[n]['z']:+.1f}"
             for n in PARAMS) + "".join(
             f" [{n.split('_')[0]}: {k}]" for n, k in r["kind"].items()
-            if k not in ("robust", "robust, prediction error"))
+            if k not in ("robust", "robust, prediction error",
+                         "robust, prediction error, envelope with the output-error fit"))
             + (" pe" if r.get("prediction_error_used") else "")
             + f"  adequate={r['adequate']}  {r['model']}  {r['time_s']:.1f}s",
             file=sys.stderr)

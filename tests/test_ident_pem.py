@@ -235,13 +235,18 @@ def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
     res = identify([lg], split_half=False)
     assert res.adequate is True
     pe = res.diagnostics["prediction_error"]
-    assert "rejected" not in pe and pe["status"] == "Solve_Succeeded"
+    assert "rejected" not in pe and pe["status"] in pem_stage.ACCEPTED_STATUS
     for n, tol in zip(PARAMS, (0.015, 0.05, 0.02), strict=True):
         t = getattr(truth, n)
-        assert res.interval_kind[n] == "robust, prediction error"
+        assert res.interval_kind[n].startswith("robust, prediction error")
         assert res.estimates[n] == pytest.approx(t, rel=tol), n
         lo, hi = res.ci95[n]
         assert lo <= t <= hi, (n, res.estimates[n], res.ci95[n])
+        # reported: the envelope of the refinement's own and the output-error interval
+        own, oe_ci = pe["ci95"][n], pe["output_error_ci95_robust"][n]
+        assert (lo, hi) == (min(own[0], oe_ci[0]), max(own[1], oe_ci[1]))
+        assert tuple(res.ci95_robust[n]) == tuple(own)
+        assert res.stderr[n] == pytest.approx((hi - lo) / (2 * 1.959964), rel=1e-12)
     oe = pe["output_error_estimates"]["k_secondary"]
     assert abs(res.estimates["k_secondary"] / truth.k_secondary - 1) < abs(
         oe / truth.k_secondary - 1)

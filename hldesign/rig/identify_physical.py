@@ -390,8 +390,14 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
     """Apply :func:`hldesign.rig.pem_stage.prediction_error_stage` to an adequate fit
     (``determined``: adequate, secondary identified); return ``est, ci, se, cov``.
 
-    When the refinement is used, ``own_intervals`` (the dicts reported as ``ci95_fisher``
-    and ``ci95_robust``) are updated in place to the refinement's; the output-error ones
+    When the refinement is used, its estimates are reported with the envelope of its own
+    interval and the output-error fit's robust one (``interval_kind`` ``"robust,
+    prediction error, envelope with the output-error fit"``): the two models pass the
+    same adequacy tests and differ only in what they assume of the platform motion
+    between samples, so the spread between them is structural uncertainty (the
+    refinement's own intervals covered c on 36/40 and 37/40 coverage rigs, the envelope
+    38/40 and 39/40).  ``own_intervals`` (the dicts reported as ``ci95_fisher`` and
+    ``ci95_robust``) are updated in place to the refinement's own; the output-error ones
     stay in ``diag["prediction_error"]``.
     """
     if not enabled:
@@ -415,10 +421,16 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
     own_intervals[0].update(rec["ci95_fisher"])
     own_intervals[1].update(rec["ci95_robust"])
     est = dict(est, **e2)
-    ci = dict(ci, **rec["ci95"])
+    env = {n: (min(rec["ci95"][n][0], ci[n][0]), max(rec["ci95"][n][1], ci[n][1]))
+           for n in free}
+    rec["envelope_ci95"] = env
+    se2 = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
+    sd = np.sqrt(np.abs(np.diag(cov2)))
+    cov2 = (cov2 / np.outer(sd, sd)) * np.outer(se2, se2) if np.all(sd > 0) else np.diag(se2**2)
     for n in free:
-        kinds[n] = "robust, prediction error"
-    return est, ci, np.asarray(se2, float), cov2
+        kinds[n] = ("robust, prediction error, envelope with the output-error fit"
+                    if env[n] != tuple(rec["ci95"][n]) else "robust, prediction error")
+    return est, dict(ci, **env), se2, cov2
 
 
 def _check(logs, free, fixed):
