@@ -77,9 +77,12 @@ ZETA_RANGE = (0.05, 5.0)
 #: NLL_TOL in log-likelihood.
 PHYS_STEP_SE_TOL = 0.05
 NLL_TOL = 0.1
-#: Tick phases of the profile run after the scoring (the likelihood has local minima in
-#: the phase: a start at 0.5 ended 17 below the optimum near 0 on a 3 s log).
+#: Tick phases of the search grid (the likelihood has local minima in the phase: a start
+#: at 0.5 ended 17 below the optimum near 0 on a 3 s log).
 PROFILE_PHASES = 8
+#: Rounds of (scoring, phase search) and the phase resolution of the search.
+PHASE_ROUNDS = 3
+PHASE_TOL = 2e-3
 #: Starts of the scoring (the best grid points) and the iterations each gets before the
 #: best one is continued (on a 3 s log the best grid point alone led to a minimum 17
 #: below the best in log-likelihood).
@@ -430,51 +433,45 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
     if best is None:
         raise PEMError("prediction-error fit: no admissible start point")
     q, total, info, scores, status, _ = best
-    if status != "Solve_Succeeded":
-        total, grad, info, scores = problem.derivatives(q)
-        q, total, info, scores, status, more = _scoring(problem, q, total, grad, info,
-                                                        scores, max(max_iter - iterations, 5))
-        iterations += more
-    jump = _phase_profile(problem, q, total)
-    if jump is not None:  # a better phase basin: start again from there
-        try:
-            total, grad, info, scores = problem.derivatives(jump)
-            q, total, info, scores, status, more = _scoring(problem, jump, total, grad, info,
-                                                            scores, max(max_iter // 2, 5))
+    for _ in range(PHASE_ROUNDS):  # scoring with the phases held, then a phase search
+        q_phase, moved = _phase_search(problem, q, total)
+        if moved or status != "Solve_Succeeded":
+            total, grad, info, scores = problem.derivatives(q_phase)
+            q, total, info, scores, status, more = _scoring(
+                problem, q_phase, total, grad, info, scores, max(max_iter - iterations, 5))
             iterations += more
-        except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError):
-            pass
+        if not moved:
+            break
     return _result(problem, q, total, info, scores, status, iterations, hac_lags)
 
 
 def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
-    """Fisher scoring with Levenberg damping and a per-coordinate step limit; the tick
-    phase's limit halves whenever its clipped step changes sign (with a fixed limit it
-    cycled across its 0/1 wrap; scaling the whole step instead let an undetermined
-    intensity running to its bound hold every other coordinate back)."""
-    radius = problem.max_step.copy()
-    phase = np.zeros(problem.np, bool)
-    phase[problem.nf + 10::_NN] = True
-    last = np.zeros_like(q)
+    """Fisher scoring with Levenberg damping and a per-coordinate step limit, the tick
+    phases held (they are searched in one dimension by :func:`_phase_search`: scored
+    with the rest, the phase cycled across its 0/1 wrap and the fit reported success
+    0.43 SE off the optimum)."""
+    held = np.zeros(problem.np, bool)
+    held[problem.nf + 10::_NN] = True
     lam = 1e-3
     status = "Maximum_Iterations_Exceeded"
     iterations = 0
-    decrease = math.inf
-    if _converged(grad, info, problem, q, decrease):
+    if _converged(grad, info, problem, q, math.inf):
         return q, total, info, scores, "Solve_Succeeded", 0
     for it in range(1, max_iter + 1):
         iterations = it
-        D = np.diag(np.maximum(np.diag(info), 1e-12 * np.max(np.diag(info))))
+        free = ~held
+        Iff = info[np.ix_(free, free)]
+        D = np.diag(np.maximum(np.diag(Iff), 1e-12 * np.max(np.diag(Iff))))
         accepted = False
+        step = np.zeros_like(q)
         for _ in range(12):
             try:
-                step = np.linalg.solve(info + lam * D, -grad)
+                step[free] = np.linalg.solve(Iff + lam * D, -grad[free])
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
-            clipped = np.abs(step) > radius
-            step = np.clip(q + np.clip(step, -radius, radius), problem.lower,
-                           problem.upper) - q
+            step = np.clip(q + np.clip(step, -problem.max_step, problem.max_step),
+                           problem.lower, problem.upper) - q
             qn = q + step
             fn = problem.nll(qn)
             if fn < total:
@@ -490,7 +487,7 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
                     continue
                 except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError):
                     pass
-            status = _stalled(grad, info, problem.nf)
+            status = _stalled(grad, info, problem, q)
             break
         try:
             new = problem.derivatives(qn)
@@ -501,14 +498,49 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
         q = qn
         lam = max(lam / 3.0, 1e-9)
         total, grad, info, scores = new
-        flip = phase & clipped & (np.sign(step) == -np.sign(last))
-        radius[flip] *= 0.5
-        last = step
         if (_converged(grad, info, problem, q, decrease)
                 or _stagnant(step, info, problem.nf, decrease)):
             status = "Solve_Succeeded"
             break
     return q, total, info, scores, status, iterations
+
+
+def _phase_search(problem: _Problem, q, total: float):
+    """Each log's tick phase minimised alone: the best of :data:`PROFILE_PHASES` values
+    around the circle, refined by golden section within one grid step.  Returns the new
+    vector and whether any phase moved by more than :data:`PHASE_TOL`."""
+    q = q.copy()
+    moved = False
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    for j in range(len(problem.logs)):
+        i = problem.nf + _NN * j + 10
+
+        def f(ph, i=i):
+            qq = q.copy()
+            qq[i] = ph
+            return problem.nll(qq)
+
+        p0 = q[i] % 1.0
+        grid = [p0 + k / PROFILE_PHASES for k in range(PROFILE_PHASES)]
+        vals = [total] + [f(p) for p in grid[1:]]
+        k = int(np.argmin(vals))
+        a, b = grid[k] - 1.0 / PROFILE_PHASES, grid[k] + 1.0 / PROFILE_PHASES
+        c, d = b - gr * (b - a), a + gr * (b - a)
+        fc, fd = f(c), f(d)
+        while b - a > PHASE_TOL:
+            if fc < fd:
+                b, d, fd = d, c, fc
+                c = b - gr * (b - a)
+                fc = f(c)
+            else:
+                a, c, fc = c, d, fd
+                d = a + gr * (b - a)
+                fd = f(d)
+        ph, val = (c, fc) if fc < fd else (d, fd)
+        if val < vals[0] and abs(((ph - p0) + 0.5) % 1.0 - 0.5) > PHASE_TOL:
+            q[i] = ph % 1.0
+            moved = True
+    return q, moved
 
 
 def _stagnant(step, info, nf: int, decrease: float) -> bool:
@@ -522,28 +554,15 @@ def _stagnant(step, info, nf: int, decrease: float) -> bool:
                 and np.all(np.abs(step[:nf]) <= STAGNANT_SE * np.maximum(se, 1e-300)))
 
 
-def _phase_profile(problem: _Problem, q, total: float):
-    """``q`` with the tick phase of each log moved to the best of :data:`PROFILE_PHASES`
-    values, if that gains more than 1 in log-likelihood; else ``None``."""
-    best, best_q = total - 1.0, None
-    for j in range(len(problem.logs)):
-        i = problem.nf + _NN * j + 10
-        for k in range(PROFILE_PHASES):
-            qq = (q if best_q is None else best_q).copy()
-            qq[i] = (q[i] % 1.0) + k / PROFILE_PHASES
-            if k == 0:
-                continue
-            val = problem.nll(qq)
-            if val < best:
-                best, best_q = val, qq
-    return best_q
-
-
-def _stalled(grad, info, nf: int) -> str:
+def _stalled(grad, info, problem: _Problem, q) -> str:
     """Status of a scoring that found no decrease: acceptable if the remaining (undamped)
     step of every physical parameter is below :data:`ACCEPT_STEP_SE` standard errors (the
     forward-difference gradient's own error then stops the line search)."""
-    Ii = _inverse(info)
+    nf = problem.nf
+    free = np.ones(problem.np, bool)
+    free[nf + 10::_NN] = False  # the phases: searched apart
+    Ii = np.zeros_like(info)
+    Ii[np.ix_(free, free)] = _inverse(info[np.ix_(free, free)])
     newton = -Ii @ grad
     se = np.sqrt(np.abs(np.diag(Ii)))[:nf]
     gain = -0.5 * float(grad @ newton)
@@ -568,6 +587,7 @@ def _converged(grad, info, problem: _Problem, q, decrease: float) -> bool:
     from quadratic, and that gain never settled (while k, c and the gain had)."""
     nf = problem.nf
     free = ~problem.held(q, -_inverse(info) @ grad)
+    free[nf + 10::_NN] = False  # the phases: searched apart
     Ii = np.zeros_like(info)
     Ii[np.ix_(free, free)] = _inverse(info[np.ix_(free, free)])
     newton = -Ii @ grad
