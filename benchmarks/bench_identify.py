@@ -12,12 +12,17 @@ third reloads it from the disk cache (as a new process would).
 """
 
 import os
-import tempfile
-import time
 
-from hldesign.rig import identify as ident
-from hldesign.rig.hil import synthetic_log
-from hldesign.rig.parameters import RigParameters
+# one BLAS thread (before numpy loads), as the CLI and the executor's workers have: the
+# small matrices of the identification only contend for threads (docs/identification.md)
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+from hldesign.rig import identify as ident  # noqa: E402
+from hldesign.rig.hil import synthetic_log  # noqa: E402
+from hldesign.rig.parameters import RigParameters  # noqa: E402
 
 
 def _fit(log, label, **kw):

@@ -22,18 +22,24 @@ whose friction-included refit was accepted.
 from __future__ import annotations
 
 import argparse
-import functools
-import json
-import math
-import sys
-import time
+import os
 
-import numpy as np
+# one BLAS thread (before numpy loads), as the CLI and the executor's workers have: the
+# small matrices of the identification only contend for threads (docs/identification.md)
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+import functools  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
 
-from hldesign.execution import make_executor
-from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
-from hldesign.rig.parameters import RigParameters
+import numpy as np  # noqa: E402
+
+from hldesign.execution import make_executor  # noqa: E402
+from hldesign.rig.generator import RigTruth, generate_log  # noqa: E402
+from hldesign.rig.identify import identify  # noqa: E402
+from hldesign.rig.parameters import RigParameters  # noqa: E402
 
 PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")
 #: Accuracy limits of the acceptance [relative].

@@ -56,3 +56,24 @@ def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys,
     assert main(["identify", LOG, "--json", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_cli_pins_blas_to_one_thread_unless_told_otherwise():
+    """The CLI sets one BLAS thread before numpy loads (small matrices only contend for
+    threads: the prediction-error fit of a 10 s log took 19.5 s instead of 6.6 s on a
+    busy machine); a user's own setting is kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hldesign.cli.main, os, sys; "
+            "print('numpy' in sys.modules, os.environ['OPENBLAS_NUM_THREADS'])")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["False", "1"]
+    env["OPENBLAS_NUM_THREADS"] = "3"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["False", "3"]

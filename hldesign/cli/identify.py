@@ -99,8 +99,17 @@ def _print_result(res, n_logs: int) -> None:
         if k.startswith("physical"):  # the data do not determine it: say so, no stderr
             print(f"{n:<20}{'not identified':>26}{ci:>40}  physical bounds")
             continue
-        note = "  Newton's law on the car body" if k.startswith("newton") else ""
+        note = ("  Newton's law on the car body" if k.startswith("newton") else
+                "  prediction error" + (", envelope with output error" if "envelope" in k
+                                        else "") if k.startswith("robust, prediction")
+                else "")
         print(f"{n:<20}{res.estimates[n]:>14.6g}{res.stderr[n]:>12.3g}{ci:>40}{note}")
+    pe = (res.diagnostics or {}).get("prediction_error") or {}
+    if "output_error_estimates" in pe and "rejected" not in pe:
+        print("output-error fit (before the prediction-error refinement): " + ", ".join(
+            f"{n} {v:.6g}" for n, v in pe["output_error_estimates"].items())
+            + f"; refinement {pe['status']}, {pe['iterations']} iterations, "
+            f"{pe['time_s']:.1f} s")
     if res.ci95_fisher and res.interval != "fisher":
         print("Fisher 95 % CI: " + ", ".join(
             f"{n} [{res.ci95_fisher[n][0]:.6g}, {res.ci95_fisher[n][1]:.6g}]"

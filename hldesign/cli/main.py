@@ -22,8 +22,16 @@ import os
 import signal
 import sys
 
-from hldesign import __version__
-from hldesign.errors import HLDesignError
+# One BLAS/OpenMP thread per process, set before numpy is first imported (the subcommand
+# modules load it): every linear-algebra workload here is small matrices, where OpenBLAS
+# threads only contend (the prediction-error fit of a 10 s log took 19.5 s instead of
+# 6.6 s on a busy 2-core machine); parallel work goes through hldesign.execution, whose
+# workers are pinned the same way.  Set the variables to override.
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+from hldesign import __version__  # noqa: E402
+from hldesign.errors import HLDesignError  # noqa: E402
 
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = ("simulate", "study", "linear", "tune", "rig", "identify", "sweep")
