@@ -281,6 +281,17 @@ def test_controller_decimation_from_metadata():
     assert controller_decimation(lg) == 1
 
 
+def test_a_log_too_long_for_the_refinement_is_skipped_with_the_reason(fast_platform_log,
+                                                                     monkeypatch):
+    _, lg = fast_platform_log
+    monkeypatch.setattr(pem_stage, "MAX_SAMPLES", lg.n_samples - 1)
+    why = pem_stage.eligible(PARAMS, [lg])
+    assert f"a log of {lg.n_samples} samples" in why and "split it" in why
+    res = identify([lg], split_half=False)
+    assert res.diagnostics["prediction_error"] == {"skipped": why}
+    assert res.interval_kind["k_secondary"] == "robust"
+
+
 def test_fit_refuses_parameters_it_cannot_estimate(fast_platform_log):
     _, lg = fast_platform_log
     with pytest.raises(ValueError, match="cannot estimate.*m_carbody"):

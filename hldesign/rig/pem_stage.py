@@ -26,6 +26,11 @@ __all__ = ["AGREE_SE", "prediction_error_stage", "eligible"]
 #: the platform model found a different optimum).
 AGREE_SE = 4.0
 _Z95 = 1.959964
+#: Longest log the stage takes [samples] and its memory per sample [bytes]: the innovation
+#: sensitivities of one mode (up to 13 coordinates x 3 channels), the other mode's and
+#: the per-sample scores (16), in float64, with a factor 2 for temporaries.
+MAX_SAMPLES = 1_000_000
+BYTES_PER_SAMPLE = 2 * 8 * (13 * 3 + 11 * 2 + 16)
 #: Scoring outcomes whose estimates are used.
 ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -40,6 +45,12 @@ def eligible(free, logs) -> str | None:
     bad = [n for n in free if n not in PEM_FREE]
     if bad:
         return f"not for free parameters {bad} (only {', '.join(PEM_FREE)})"
+    longest = max((lg.n_samples for lg in logs), default=0)
+    if longest > MAX_SAMPLES:
+        mib = longest * BYTES_PER_SAMPLE / 2**20
+        return (f"a log of {longest} samples needs ~{mib:.0f} MiB of innovation "
+                f"sensitivities (limit {MAX_SAMPLES} samples per log): split it into "
+                "shorter logs (they are fitted jointly)")
     for lg in logs:
         rate = (lg.metadata or {}).get("controller_rate_hz")
         if rate is not None:
