@@ -23,8 +23,9 @@ Solved by Fisher scoring with Levenberg damping (innovation
 sensitivities by forward differences; the Fisher information of Gaussian innovations
 ``sum de' S^-1 de + n/2 tr(S^-1 dS S^-1 dS)``).  Covariances: Fisher, and a
 Newey–West sandwich of the per-sample scores (honest under a misspecified noise
-model).  The platform frequency, damping and tick phase start from the best point
-of a small grid (the likelihood has other local minima).
+model).  The likelihood has other local minima: the platform frequency and damping start
+from the three best points of a small grid (a few iterations each, the best continued),
+and the tick phase is held in the scoring and searched in one dimension.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ NUISANCE = ("offset_F_sum", "offset_F_diff", "offset_ac", "log_sigma_zb", "log_s
             "log_sigma_ac", "log_q_sym", "log_q_anti", "log_platform_omega",
             "log_platform_zeta", "tick_phase", "log_qa_sym", "log_qa_anti")
 _NN = len(NUISANCE)
-#: Central-difference steps of the internal coordinates.
+#: Difference steps of the internal coordinates (forward; central once the scoring stalls).
 _STEP = np.array([1e-5] * 3 + [1e-4] * 10)  # offsets scaled by _OFFSET_SCALE
 _OFFSET_SCALE = 1e-2
 #: Nuisance coordinates each mode depends on (the others are skipped in the derivatives).

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from hldesign.rig.carbody_fit import CHANNELS
-from hldesign.rig.carbody_pem import PEM_FREE, PEMError, fit_carbody_pem
+from hldesign.rig.carbody_pem import PEM_FREE, PEMError, controller_decimation, fit_carbody_pem
 
 __all__ = ["AGREE_SE", "prediction_error_stage", "eligible"]
 
@@ -52,15 +52,10 @@ def eligible(free, logs) -> str | None:
                 f"sensitivities (limit {MAX_SAMPLES} samples per log): split it into "
                 "shorter logs (they are fitted jointly)")
     for lg in logs:
-        rate = (lg.metadata or {}).get("controller_rate_hz")
-        if rate is not None:
-            try:
-                ratio = float(rate) / float(lg.sample_rate_hz)
-            except (TypeError, ValueError):
-                return f"{lg.name}: controller_rate_hz {rate!r} is not a number"
-            if not math.isfinite(ratio) or ratio < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
-                return (f"{lg.name}: controller_rate_hz {float(rate):g} is not an integer "
-                        f"multiple of sample_rate_hz {float(lg.sample_rate_hz):g}")
+        try:
+            controller_decimation(lg)
+        except ValueError as exc:
+            return str(exc)
     return None
 
 
