@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign.errors import ParameterError
+from hldesign.model.eds import set_run_speed
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import rk4_step
 from hldesign.simulation.schedule import build_schedule
@@ -108,7 +109,7 @@ class SensitivityRun:
         if dist is None:
             raise ParameterError(f"model {model.name!r} has no guideway length: give distance=")
         self.n_steps = max(1, int(np.ceil(dist / (self.speed * dt) - 1e-9)))
-        rho = spectral_radius(model, model.parameter_values,
+        rho = spectral_radius(model, set_run_speed(model, model.parameter_values, self.speed),
                               build_schedule(model, self.speed, 1e-6, 1,
                                              start + 0.5 * dist, None).u_start[:, 0])
         check_step(model, dt, rho)
@@ -124,7 +125,7 @@ class SensitivityRun:
         ``p`` is the full model parameter vector; ``dY[..., j]`` is
         ``dY / d ln p_j`` (log) or ``dY / d (p_j / p0_j)`` (linear).
         """
-        p = np.asarray(p, dtype=float)
+        p = set_run_speed(self.model, np.asarray(p, dtype=float), self.speed)
         nx, nth, ny = self.model.nx, len(self.idx), len(self.outputs)
         x0 = np.zeros(nx * (1 + nth))
         X, _ = self._sim.run(x0, self._U, p)

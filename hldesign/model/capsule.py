@@ -12,8 +12,10 @@ parameter set:
   (or sway and yaw) of the car body, one coordinate per bogie, per-bogie springs;
 * ``guideway="flexible"`` (series of simply supported Euler-Bernoulli spans,
   vertical) or ``"rigid"``;
-* ``magnets="linear"`` (equivalent spring-damper per magnet) or ``"ems"``
-  (force law, coil dynamics and gap controller of :mod:`hldesign.model.ems`).
+* ``magnets="linear"`` (equivalent spring-damper per magnet), ``"ems"``
+  (force law, coil dynamics and gap controller of :mod:`hldesign.model.ems`) or
+  ``"eds"`` (SC-EDS induced-current circuit levitation with landing wheels and
+  null-flux guidance, :mod:`hldesign.model.eds`).
 
 Coordinates: x forward, y left, z up; all vehicle coordinates are deviations
 from static equilibrium on a rigid, straight guideway.  See ``docs/model.md``.
@@ -32,6 +34,8 @@ from hldesign.errors import ParameterError
 from hldesign.model.components import (
     CapsuleContext,
     CarBody,
+    EdsGuidance,
+    EdsLevitation,
     EmsLevitation,
     FlexibleGuideway,
     Frames,
@@ -50,7 +54,7 @@ __all__ = ["build_capsule_model", "capsule_components", "assemble_capsule_model"
 
 LAYOUTS = ("3d", "vertical", "lateral")
 GUIDEWAYS = ("flexible", "rigid")
-MAGNET_MODELS = ("linear", "ems")
+MAGNET_MODELS = ("linear", "ems", "eds")
 
 #: Motions of each layout (see :data:`hldesign.model.components.MOTIONS`).
 LAYOUT_MOTIONS = {
@@ -88,6 +92,11 @@ def _check_options(ps: ParameterSet, layout, guideway, magnets, modes_per_span) 
             f"{ps.source}: magnets='ems' needs an [ems] section, which parameter set "
             f"{ps.name!r} does not have"
         )
+    if magnets == "eds" and not ps.has_section("eds"):
+        raise ParameterError(
+            f"{ps.source}: magnets='eds' needs an [eds] section, which parameter set "
+            f"{ps.name!r} does not have"
+        )
     if not (isinstance(modes_per_span, int) and modes_per_span >= 1):
         raise ParameterError(f"modes_per_span = {modes_per_span!r} must be an integer >= 1")
 
@@ -108,10 +117,12 @@ def capsule_components(layout: str = "3d", guideway: str = "flexible",
         fixes the order of states, inputs, parameters and outputs.
     """
     motions = LAYOUT_MOTIONS[layout]
-    levitation = None
+    levitation = guidance = None
     if "vertical" in motions:
-        levitation = EmsLevitation() if magnets == "ems" else LinearLevitation()
-    guidance = LinearGuidance() if "lateral" in motions else None
+        levitation = {"ems": EmsLevitation, "eds": EdsLevitation}.get(magnets,
+                                                                      LinearLevitation)()
+    if "lateral" in motions:
+        guidance = EdsGuidance() if magnets == "eds" else LinearGuidance()
     track = FlexibleGuideway(modes_per_span) if guideway == "flexible" else RigidGuideway()
     return [CarBody(), Frames(), track, MagnetSets(levitation, guidance), Secondary()]
 
@@ -171,8 +182,9 @@ def build_capsule_model(
         Degrees of freedom (see the module docstring).
     guideway : {"flexible", "rigid"}
         Flexible spans (vertical bending, needs a ``[guideway]`` section) or rigid.
-    magnets : {"linear", "ems"}
-        Levitation magnet model; guidance magnets are linear in both cases.
+    magnets : {"linear", "ems", "eds"}
+        Primary model; guidance magnets are linear with "linear" and "ems", SC-EDS
+        null-flux guidance with "eds" (needs an ``[eds]`` section).
     modes_per_span : int
         Bending modes per span (flexible guideway only).
     name : str, optional
@@ -190,6 +202,9 @@ def build_capsule_model(
         [m] with their ``_rate`` [m/s] (irregularity averaged over the magnet
         length).  EMS models also have ``gap_reference_<set>`` [m], the gap
         controller's set point relative to the nominal gap (zero by default).
+        EDS models have the parameter ``run.speed`` [m/s] (default
+        ``eds.design_speed``), which :func:`~hldesign.simulation.simulate` sets to
+        the run's speed.
     """
     ps: ParameterSet = load_parameter_set(parameters)
     _check_options(ps, layout, guideway, magnets, modes_per_span)

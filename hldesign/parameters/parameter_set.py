@@ -51,6 +51,10 @@ PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
     "ohm": (1e-6, 1e6),
     "1/m": (1e-3, 1e9),
     "s/m": (None, 1e6),
+    "m/s": (1e-3, 1e4),
+    "T": (1e-3, 20.0),
+    "A": (1e-3, 1e6),
+    "V": (1e-3, 1e6),
 }
 
 #: Upper bound of whole-number fields (span count, coil turns).
@@ -163,6 +167,12 @@ def _cross_checks(values, where: str) -> None:
                 f"{where}: magnets.{kind}_clearance = {c!r} m exceeds magnets.nominal_{kind}_gap"
                 f" = {g!r} m: the magnet would touch before reaching its clearance limit"
             )
+    eds = values.get("eds", {})
+    wg, g0 = eds.get("wheel_gap"), mag.get("nominal_vertical_gap")
+    if wg is not None and g0 is not None and not wg < g0:
+        raise ParameterError(
+            f"{where}: eds.wheel_gap = {wg!r} m must be smaller than magnets.nominal_vertical_gap"
+            f" = {g0!r} m: the landing wheels would carry the capsule at its nominal gap")
     length, half = mag.get("length"), veh.get("frame_half_spacing")
     if length is not None and half is not None and length > 2 * half:
         raise ParameterError(

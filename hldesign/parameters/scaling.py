@@ -38,6 +38,7 @@ SCALE_EXPONENTS: dict[str, float] = {
     "s/m": -0.5,
     "-": 0.0,
     "1": 0.0,
+    "T": 0.5,  # force B^2 A / mu0 ~ phi^3 with A ~ phi^2
 }
 
 #: Quantities a similarity law cannot carry (electrical design is redone at each scale).

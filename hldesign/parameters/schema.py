@@ -98,6 +98,28 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "rate_gain": _f("s/m", "gap controller derivative gain, current per m/s of gap rate "
                                "divided by the nominal current", "nonnegative"),
         "current_loop_bandwidth": _f("Hz", "bandwidth of the coil current control loop"),
+        "max_current": _f("A", "largest coil current of one levitation magnet set (supply / "
+                               "thermal limit)", required=False),
+        "max_voltage": _f("V", "largest coil voltage of one levitation magnet set (chopper "
+                               "supply)", required=False),
+    },
+    "eds": {  # SC-EDS primary (hldesign.model.eds): induced-current circuit, landing wheels
+        "design_speed": _f("m/s", "speed at which the static load is carried at the nominal "
+                                  "gap with the primary.* stiffness (the linearised values)"),
+        "characteristic_speed": _f("m/s", "characteristic speed v_c = R / (L k) of the track "
+                                          "circuit (lift/drag = v / v_c)"),
+        "wheel_gap": _f("m", "levitation air gap at which the landing wheels touch"),
+        "wheel_stiffness": _f("N/m", "landing-wheel contact stiffness per frame"),
+        "wheel_damping": _f("N s/m", "landing-wheel contact damping per frame", "nonnegative"),
+    },
+    "capacity": {  # magnet force capacity (hldesign.analysis.forces)
+        "saturation_flux_density": _f(
+            "T", "largest air-gap flux density of the EMS magnet iron (saturation with "
+                 "margin): force capacity B_sat^2 A / mu0", required=False),
+        "levitation_pole_area": _f(
+            "m^2", "pole area of one levitation magnet set for the capacity (default "
+                   "ems.pole_area)", required=False),
+        "guidance_pole_area": _f("m^2", "pole area of one guidance magnet set", required=False),
     },
     "guideway": {
         "span_length": _f("m", "length of one simply supported span", structural=True),
@@ -122,6 +144,9 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "magnet_dynamic_force_fraction": _f(
             "-", "largest dynamic levitation force of a magnet set as a fraction of its "
                  "static load (magnet capacity above the operating point)", required=False),
+        "magnet_force_capacity": _f(
+            "-", "1: force demand <= capacity per magnet set and direction is a tuning "
+                 "constraint (attraction only for EMS); 0: off", "nonnegative", required=False),
     },
     "environment": {
         "gravity": _f("m/s^2", "gravitational acceleration"),
@@ -129,7 +154,7 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
 }
 
 #: Sections a parameter set may leave out (a model that needs one says so).
-OPTIONAL_SECTIONS = frozenset({"ems", "guideway", "design"})
+OPTIONAL_SECTIONS = frozenset({"ems", "eds", "capacity", "guideway", "design"})
 
 #: Dotted names of the structural fields.
 STRUCTURAL_FIELDS = frozenset(

@@ -20,6 +20,7 @@ from hldesign import __version__
 from hldesign._cache import trim
 from hldesign.errors import ParameterError, SolverError, StepSizeError
 from hldesign.interrupts import check_interrupt
+from hldesign.model.eds import set_run_speed
 from hldesign.model.system import Model
 from hldesign.resources import check_memory, memory_limit_bytes
 from hldesign.simulation import crossing
@@ -732,7 +733,7 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     """
     _check_options(integrator, record, chunk_steps)
     speed = _check_speed(speed)
-    p = model.parameter_vector(parameters)
+    p = set_run_speed(model, model.parameter_vector(parameters), speed, parameters)
     X0, duration = _run_length(model, speed, distance, duration, start_position)
     x = _initial_state(model, x0)
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)

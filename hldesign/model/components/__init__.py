@@ -14,6 +14,8 @@ from hldesign.model.components.base import (
 )
 from hldesign.model.components.bodies import CarBody, Frames
 from hldesign.model.components.primary import (
+    EdsGuidance,
+    EdsLevitation,
     EmsLevitation,
     LinearGuidance,
     LinearLevitation,
@@ -25,5 +27,6 @@ from hldesign.model.components.track import FlexibleGuideway, RigidGuideway
 __all__ = [
     "MOTIONS", "CapsuleContext", "Component", "MagnetSet", "assemble",
     "CarBody", "Frames", "MagnetSets", "LinearLevitation", "EmsLevitation",
-    "LinearGuidance", "Secondary", "RigidGuideway", "FlexibleGuideway",
+    "LinearGuidance", "EdsLevitation", "EdsGuidance", "Secondary", "RigidGuideway",
+    "FlexibleGuideway",
 ]

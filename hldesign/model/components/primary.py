@@ -9,7 +9,10 @@ object:
 * levitation: :class:`LinearLevitation` (equivalent spring-damper, Table 1) or
   :class:`EmsLevitation` (force law, coil and gap controller of
   :mod:`hldesign.model.ems`, one extra state per set: the coil current);
-* guidance: :class:`LinearGuidance` (spring-damper).
+  or :class:`EdsLevitation` (SC-EDS induced-current circuit of :mod:`hldesign.model.eds`,
+  two extra states per set and a landing-wheel contact);
+* guidance: :class:`LinearGuidance` (spring-damper) or :class:`EdsGuidance` (SC-EDS
+  null-flux guidance, two extra states per set).
 
 Gap excursions (positive when the gap opens): vertical
 ``w_bar + r_v - (z_f + y_m phi_f)`` with ``w_bar`` the guideway deflection under
@@ -29,10 +32,18 @@ import math
 import casadi as ca
 
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
+from hldesign.model.eds import (
+    RUN_SPEED,
+    WHEEL_SMOOTHING,
+    eds_lift_constants,
+    speed_factor,
+    wheel_force,
+)
 from hldesign.model.ems import ems_force, ems_inductance, ems_nominal_current
 from hldesign.model.system import MagnetChannel
 
-__all__ = ["MagnetSets", "LinearLevitation", "EmsLevitation", "LinearGuidance"]
+__all__ = ["MagnetSets", "LinearLevitation", "EmsLevitation", "LinearGuidance",
+           "EdsLevitation", "EdsGuidance", "RUN_SPEED"]
 
 
 class LinearLevitation:
@@ -96,6 +107,123 @@ class EmsLevitation:
         return force
 
 
+def _eds_common(ctx: CapsuleContext, static_load):
+    """``(v [m/s], v_c [m/s], v_design [m/s], k [1/m])`` shared by the EDS elements of a model."""
+    P, n = ctx.P, ctx.n_sides
+    v_d = P("eds.design_speed")
+    v = ctx.builder.parameter(RUN_SPEED, ctx.ps["eds.design_speed"])
+    v_c = P("eds.characteristic_speed")
+    k = P("primary.vertical_stiffness") / n / (2.0 * static_load)
+    return v, v_c, v_d, k
+
+
+class EdsLevitation:
+    """SC-EDS levitation: induced-current circuit over the track coils, landing wheels.
+
+    Needs the ``[eds]`` parameter section.  The static load is carried at the nominal
+    gap at ``eds.design_speed`` with the linearised stiffness ``primary.vertical_stiffness``
+    (per set); at the run speed (model parameter ``run.speed`` [m/s], set by the
+    simulation) the equilibrium air gap is ``nominal + u_eq`` (lower at low speed; on
+    the landing wheels below the lift-off speed), and the coordinates are deviations
+    from that equilibrium.  Adds the states ``eds_lift_re_<set>``, ``eds_lift_im_<set>``
+    (dimensionless induced-current phasor, deviation from its equilibrium) and the
+    outputs ``airgap_vertical_<set>`` [m], ``force_wheel_<set>`` [N]; the drag goes to
+    ``drag_<set>`` [N].  Not conservative (no energy output).
+
+    The EDS magnet rides *above* its track coils, so the air gap is
+    ``delta = nominal + u_eq - gap``: the gap coordinate keeps the EMS sign of
+    :class:`MagnetSets` (positive when the magnet moves down relative to the track).
+    """
+
+    newton_iterations = 12
+
+    def declare(self, ctx: CapsuleContext, static_load) -> None:
+        """Declare the ``eds.*`` parameters and the run speed; ``static_load`` [N] per set."""
+        P, n = ctx.P, ctx.n_sides
+        self.v, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
+        self.gap0 = P("magnets.nominal_vertical_gap")
+        self.wheel_open = P("eds.wheel_gap") - self.gap0  # wheel-touch gap change (< 0)
+        self.k_w = P("eds.wheel_stiffness") / n
+        self.c_w = P("eds.wheel_damping") / n
+        self.eps = WHEEL_SMOOTHING * self.gap0
+        self._eq = None
+
+    def equilibrium(self, static_load, F_c):
+        """Gap change ``u_eq`` [m] at which lift + wheel force carry ``static_load`` [N].
+
+        ``h(u) = F_c s(v) exp(-2 k u) + F_wheel(u) - F0`` is convex and decreasing, so
+        Newton's method from a point left of the root (the magnet-only root, or the
+        gap at which the wheels alone carry the load) converges monotonically.
+        """
+        k, s = self.k, speed_factor(self.v, self.v_c)
+        u_m = ca.log(ca.fmax(s, 1e-300) * F_c / static_load) / (2.0 * k)
+        u = ca.fmax(u_m, self.wheel_open - static_load / self.k_w)
+        for _ in range(self.newton_iterations):
+            lift = F_c * s * ca.exp(-2.0 * k * u)
+            x = (self.wheel_open - u) / self.eps
+            wheel = wheel_force(self.wheel_open - u, 0.0, self.k_w, 0.0, self.eps)
+            slope = -2.0 * k * lift - self.k_w * 0.5 * (1.0 + ca.tanh(0.5 * x))
+            u = u - (lift + wheel - static_load) / slope
+        return u
+
+    def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
+        """Add circuit states, lift, drag, wheels along ``gap`` [m]; return the force [N]."""
+        b, sname = ctx.builder, mset.name
+        static = primary.static_load
+        F_c, k = eds_lift_constants(static, primary.kv, self.v_d, self.v_c)
+        w, wc = k * self.v, k * self.v_c
+        if self._eq is None:
+            self._eq = self.equilibrium(static, F_c)
+        u_eq = self._eq
+        g0 = ca.exp(-k * u_eq)
+        jr0 = -w**2 * g0 / (w**2 + wc**2)
+        ji0 = w * wc * g0 / (w**2 + wc**2)
+        dr = b.extra_state(f"eds_lift_re_{sname}")
+        di = b.extra_state(f"eds_lift_im_{sname}")
+        jr, ji = jr0 + dr, ji0 + di
+        u = u_eq - gap  # air-gap change from nominal (the magnet rides above its coils)
+        u_rate = -gap_rate
+        g = ca.exp(-k * u)
+        b.set_extra_rhs(f"eds_lift_re_{sname}", -wc * jr - w * ji + k * g * u_rate)
+        b.set_extra_rhs(f"eds_lift_im_{sname}", w * jr - wc * ji + w * g)
+        lift = -F_c * g * jr
+        wheel = wheel_force(self.wheel_open - u, -u_rate, self.k_w, self.c_w, self.eps)
+        force = lift + wheel - static
+        b.force_along(gap, force)
+        primary.drag.setdefault(sname, []).append(F_c * g * ji)
+        b.add_output(f"airgap_vertical_{sname}", self.gap0 + u, "m")
+        b.add_output(f"force_wheel_{sname}", wheel, "N")
+        return force
+
+
+class EdsGuidance:
+    """SC-EDS null-flux guidance: a speed-dependent spring from the induced-current circuit.
+
+    Needs the ``[eds]`` section.  ``primary.lateral_stiffness`` is the linearised
+    guidance stiffness per frame at ``eds.design_speed``.  Adds the states
+    ``eds_guidance_re_<set>`` [m], ``eds_guidance_im_<set>`` [m]; its drag goes to
+    ``drag_<set>`` [N].
+    """
+
+    def declare(self, ctx: CapsuleContext, static_load) -> None:
+        """Declare the ``eds.*`` parameters and the run speed."""
+        self.v, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
+
+    def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
+        """Add the circuit states and the guidance force along ``gap`` [m]; return it [N]."""
+        b, sname = ctx.builder, mset.name
+        k_inf = primary.kl / speed_factor(self.v_d, self.v_c)
+        w, wc = self.k * self.v, self.k * self.v_c
+        jr = b.extra_state(f"eds_guidance_re_{sname}")
+        ji = b.extra_state(f"eds_guidance_im_{sname}")
+        b.set_extra_rhs(f"eds_guidance_re_{sname}", -wc * jr - w * ji - gap_rate)
+        b.set_extra_rhs(f"eds_guidance_im_{sname}", w * jr - wc * ji + w * gap)
+        force = -k_inf * jr  # along the gap: steady state k_inf s(v) gap (a spring)
+        b.force_along(gap, force)
+        primary.drag.setdefault(sname, []).append(k_inf * self.k * gap * ji)
+        return force
+
+
 class LinearGuidance:
     """Guidance magnet as a spring-damper: ``k_pl`` [N/m], ``c_pl`` [N s/m] per set."""
 
@@ -134,6 +262,7 @@ class MagnetSets(Component):
 
     def _declare(self, ctx: CapsuleContext) -> None:
         P, n = ctx.P, ctx.n_sides
+        self.drag = {}
         self.static_load = (P("environment.gravity") * (0.5 * P("vehicle.carbody_mass")
                                                         + P("vehicle.frame_mass")) / n)
         if self.levitation is not None:
@@ -155,6 +284,8 @@ class MagnetSets(Component):
             lin = self._lateral(ctx, mset) if self.guidance is not None else None
             ctx.magnets.append(MagnetChannel(mset.name, mset.offset, ctx.magnet_length,
                                              vin, lin))
+            if mset.name in self.drag:
+                ctx.builder.add_output(f"drag_{mset.name}", sum(self.drag[mset.name]), "N")
 
     @staticmethod
     def _irregularity(ctx: CapsuleContext, direction: str, sname: str):
