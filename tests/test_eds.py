@@ -20,6 +20,7 @@ import pytest
 
 from hldesign.model import build_capsule_model
 from hldesign.model.eds import (
+    WHEEL_SMOOTHING,
     eds_dynamic_stiffness,
     eds_equivalent_damping,
     eds_liftoff_speed,
@@ -235,7 +236,7 @@ def test_liftoff_speed_and_landing_wheels():
         -2 * k * (gap - ps["magnets.nominal_vertical_gap"]))
     assert lift + wheel == pytest.approx(F0, rel=1e-9)
     assert 0.1 * F0 < wheel < F0
-    eps = 0.01 * ps["magnets.nominal_vertical_gap"]
+    eps = WHEEL_SMOOTHING * ps["magnets.nominal_vertical_gap"]
     gap, wheel = eq(v_lo)  # at lift-off the gap is the wheel gap (within the smoothing)
     assert abs(gap - ps["eds.wheel_gap"]) < 2 * eps
     gap, wheel = eq(2 * v_lo)  # airborne

@@ -66,7 +66,7 @@ __all__ = ["speed_factor", "eds_steady_lift", "eds_steady_drag", "eds_dynamic_st
 RUN_SPEED = "run.speed"
 
 #: Smoothing length of the landing-wheel contact as a fraction of the nominal gap [-].
-WHEEL_SMOOTHING = 0.01
+WHEEL_SMOOTHING = 0.002
 
 
 def _lib(x):
