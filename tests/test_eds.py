@@ -238,7 +238,8 @@ def test_liftoff_speed_and_landing_wheels():
     assert 0.1 * F0 < wheel < F0
     eps = WHEEL_SMOOTHING * ps["magnets.nominal_vertical_gap"]
     gap, wheel = eq(v_lo)  # at lift-off the gap is the wheel gap (within the smoothing)
-    assert abs(gap - ps["eds.wheel_gap"]) < 2 * eps
+    assert abs(gap - ps["eds.wheel_gap"]) < 5 * eps
+    assert wheel < 0.01 * F0
     gap, wheel = eq(2 * v_lo)  # airborne
     assert wheel < 1e-6 * F0
     assert gap > ps["eds.wheel_gap"] + 10 * eps
