@@ -15,6 +15,7 @@ from hldesign.analysis.comfort import (
     sperling_wz,
     weighting_magnitude,
 )
+from hldesign.analysis.forces import ForceCapacity, ForceReport, force_report, magnet_capacity
 from hldesign.analysis.spectra import (
     SpectralPeak,
     amplitude_spectrum,
@@ -23,6 +24,7 @@ from hldesign.analysis.spectra import (
 )
 
 __all__ = [
+    "ForceCapacity", "ForceReport", "force_report", "magnet_capacity",
     "ISO2631_PARAMETERS",
     "ChannelClearance",
     "ClearanceReport",

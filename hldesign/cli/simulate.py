@@ -24,8 +24,9 @@ def register(subparsers) -> None:
                     "(3-D model, start at rest on the irregular track) and print the peak "
                     "gap excursion of every magnet against its clearance limit.  With --out "
                     "the result is saved as .npz (SimulationResult.load) or .csv (one speed "
-                    "only).  Exit code: 0 no contact, 1 contact (0 with "
-                    "--no-fail-on-contact), 2 bad input, 130 interrupted.",
+                    "only).  It also prints the magnet force demand of every set against its "
+                    "capacity.  Exit code: 0 no contact, 1 contact or a magnet force beyond "
+                    "capacity (0 with --no-fail-on-contact), 2 bad input, 130 interrupted.",
     )
     add_speeds_option(p, default=None, required=True, alias=True)
     add_model_options(p)
@@ -58,7 +59,8 @@ def _save(res, path: Path, force: bool) -> Path:
 def run(args) -> int:
     """Simulate, print the clearance table, optionally save.
 
-    Returns 0 without contact, 1 with contact (unless ``--no-fail-on-contact``).
+    Returns 0 without contact, 1 with contact or a magnet force beyond capacity (unless
+    ``--no-fail-on-contact``).
     """
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
@@ -97,7 +99,12 @@ def run(args) -> int:
               f"{w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm (margin {w.margin_percent:.1f} %)")
         if res.span_peak_deflection is not None:
             print(f"peak guideway deflection {res.span_peak_deflection.max() * 1e3:.3f} mm")
-        contact |= bool(rep.any_contact)
+        forces = res.force_demand()
+        print(forces.table())
+        if forces.capacity is not None:
+            print("MAGNET FORCE BEYOND CAPACITY" if forces.any_exceedance else
+                  "magnet forces within capacity")
+        contact |= bool(rep.any_contact) or forces.any_exceedance
         if args.out is not None:
             print(f"wrote {_save(res, args.out, args.force)}", file=sys.stderr)
     return violation_exit_code(contact, args.fail_on_contact)

@@ -51,9 +51,10 @@ def add_model_options(p) -> None:
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible simply supported spans (modal) or a rigid guideway "
                         "(default: flexible)")
-    p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
-                   help="equivalent linear primary (Table 1) or EMS electromagnets with gap "
-                        "control (default: linear)")
+    p.add_argument("--magnets", choices=("linear", "ems", "eds"), default="linear",
+                   help="equivalent linear primary (Table 1), EMS electromagnets with gap "
+                        "control, or SC-EDS (induced-current circuit, needs an [eds] section) "
+                        "(default: linear)")
     p.add_argument("--irregularity", type=_irregularity, default="german-low", metavar="NAME",
                    help="guideway irregularity (vertical profile and lateral alignment), one of "
                         f"{', '.join(IRREGULARITY_CHOICES)} (default: german-low, the German "
@@ -133,7 +134,10 @@ def run_clearance(args) -> int:
     print(verdict(study.summary))
     print(f"report: {out / 'report.md'}")
     print(f"summary: {out / 'summary.json'}   ({time.perf_counter() - t0:.1f} s)")
-    if study.any_contact and args.fail_on_contact:
-        print("exit code 1: contact (use --no-fail-on-contact to report it with exit code 0)",
+    violated = study.any_contact or study.any_force_exceedance
+    if violated and args.fail_on_contact:
+        what = " and ".join(w for w, f in (("contact", study.any_contact), (
+            "magnet force beyond capacity", study.any_force_exceedance)) if f)
+        print(f"exit code 1: {what} (use --no-fail-on-contact to report it with exit code 0)",
               file=sys.stderr)
-    return violation_exit_code(study.any_contact, args.fail_on_contact)
+    return violation_exit_code(violated, args.fail_on_contact)

@@ -64,6 +64,20 @@ class SimulationResult:
         self[name]  # raises KeyError naming the channels
         raise KeyError(name)  # pragma: no cover
 
+    def force_demand(self):
+        """Magnet force demand per set against its capacity.
+
+        Returns
+        -------
+        hldesign.analysis.forces.ForceReport
+            Peak force / capacity per magnet set, vertical and lateral (``None``
+            capacity when the parameter set has no capacity data); ``any_exceedance``
+            is flagged like gap contact.
+        """
+        from hldesign.analysis.forces import force_report
+
+        return force_report(self)
+
     def __getitem__(self, name: str) -> np.ndarray:
         try:
             return self.channels[name]

@@ -91,6 +91,12 @@ class ClearanceStudy:
         """True if any gap reaches its clearance at any speed."""
         return any(s["clearance"]["any_contact"] for s in self.summary["speeds"].values())
 
+    @property
+    def any_force_exceedance(self) -> bool:
+        """True if any magnet set's force demand leaves its capacity at any speed."""
+        return any(s.get("forces", {}).get("any_exceedance", False)
+                   for s in self.summary["speeds"].values())
+
 
 def initial_state(model, irregularity, start_position: float | None = None) -> np.ndarray:
     """Start state: vehicle at rest on the irregular track, guideway undeformed.

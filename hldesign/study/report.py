@@ -136,9 +136,53 @@ def verdict(summary: dict) -> str:
     contact = [s["speed_kmh"] for s in summary["speeds"].values() if s["clearance"]["any_contact"]]
     head = ("CONTACT at " + ", ".join(f"{v:g}" for v in contact) + " km/h: a gap reaches its "
             "clearance" if contact else "clearance holds at every speed")
-    return (f"{head}; worst {worst['name']} {worst['peak'] * 1e3:.3f} mm of "
+    text = (f"{head}; worst {worst['name']} {worst['peak'] * 1e3:.3f} mm of "
             f"{worst['limit'] * 1e3:g} mm at {worst['speed_kmh']:g} km/h "
             f"(margin {worst['margin_percent']:.1f} %)")
+    return text + force_verdict(summary)
+
+
+def _force_rows(summary: dict):
+    for s in summary["speeds"].values():
+        for mset, dd in (s.get("forces") or {}).get("sets", {}).items():
+            for direction, d in dd.items():
+                yield s["speed_kmh"], mset, direction, d
+
+
+def force_verdict(summary: dict) -> str:
+    """``"; magnet force ..."``: the largest force demand / capacity (empty without capacity)."""
+    rows = list(_force_rows(summary))
+    if not rows:
+        return ""
+    v, mset, direction, d = max(rows, key=lambda r: r[3]["usage"])
+    over = [r for r in rows if r[3]["exceeded"]]
+    head = ("magnet force demand EXCEEDS capacity" + (" (an attractive magnet would push)"
+                                                      if any(r[3].get("sign_change")
+                                                             for r in over) else "")
+            if over else "magnet forces within capacity")
+    return (f"; {head}: largest usage {d['usage']:.2f} ({mset} {direction} at {v:g} km/h, "
+            f"force {d['min_N'] / 1e3:.1f}..{d['max_N'] / 1e3:.1f} kN of "
+            f"{d['low_N'] / 1e3:.1f}..{d['high_N'] / 1e3:.1f} kN)")
+
+
+def force_table(summary: dict) -> list[str]:
+    """Markdown lines: per speed, set and direction the force range against its capacity."""
+    rows = list(_force_rows(summary))
+    if not rows:
+        return []
+    law = next(iter(summary["speeds"].values()))["forces"].get("law")
+    lines = ["## Magnet force demand", "",
+             f"Capacity from the {str(law).upper()} law of the parameter set "
+             "(docs/model.md, \"Magnet force capacity\"): vertical = total force, lateral = "
+             "dynamic guidance force; usage >= 1 is flagged like contact.", "",
+             "| speed [km/h] | set | direction | min [kN] | max [kN] | capacity [kN] | "
+             "peak / capacity | usage | flag |", "|---|---|---|---|---|---|---|---|---|"]
+    for v, mset, direction, d in rows:
+        flag = ("sign change" if d.get("sign_change") else "EXCEEDED") if d["exceeded"] else "ok"
+        lines.append(f"| {v:g} | {mset} | {direction} | {d['min_N'] / 1e3:.1f} | "
+                     f"{d['max_N'] / 1e3:.1f} | {d['low_N'] / 1e3:.1f}..{d['high_N'] / 1e3:.1f} | "
+                     f"{d['peak_over_capacity']:.3f} | {d['usage']:.3f} | {flag} |")
+    return lines + [""]
 
 
 def speed_paragraph(s: dict) -> str:
@@ -229,6 +273,7 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
         lines.append("Parameter overrides: " + ", ".join(
             f"`{k} = {v:g}`" for k, v in o["overrides"].items()) + ".")
     lines += ["", "## Peak gap excursions", "", clearance_table(summary, markdown=True), ""]
+    lines += force_table(summary)
     lines += ["## Results per speed", ""]
     for s in summary["speeds"].values():
         lines += [speed_paragraph(s), ""]

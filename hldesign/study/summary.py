@@ -296,6 +296,7 @@ def evaluate_result(result, static_deflection_m: float | None = None,
         if n in result:
             acc[n] = _stats(result[n]) | {"unit": result.units.get(n, "m/s^2")}
     out["accelerations"] = acc
+    out["forces"] = result.force_demand().to_dict()
     comfort = {}
     for label, zc, yc in COMFORT_POINTS:
         if zc in result and yc in result:
@@ -375,7 +376,9 @@ def build_summary(results: dict, static_deflection_m: float | None = None,
         speed has ``clearance`` (``magnets[<set>][vertical|lateral]`` with
         ``peak_mm``, ``limit_mm``, ``margin_percent``, ``contact``, and the full
         :meth:`ClearanceReport.to_dict` channels), ``accelerations`` (peak and
-        r.m.s. [m/s²]), ``comfort`` (Sperling Wz and ISO 2631-1 weighted r.m.s.
+        r.m.s. [m/s²]), ``forces`` (:meth:`ForceReport.to_dict`: per magnet set and
+        direction the force range, capacity, ``peak_over_capacity``, ``usage`` and
+        flags), ``comfort`` (Sperling Wz and ISO 2631-1 weighted r.m.s.
         at the car-body centre and above each frame), ``guideway`` (peak
         deflection [m], static deflection [m], dynamic amplification,
         alpha = v / (2 f1 L)), ``passing_frequencies_hz``, ``spectral_peaks``
@@ -396,6 +399,7 @@ def build_summary(results: dict, static_deflection_m: float | None = None,
         "vehicle_modes": list(vehicle_modes or []),
         "guideway_frequencies_hz": guideway_frequencies(first),
         "any_contact": any(s["clearance"]["any_contact"] for s in speeds.values()),
+        "any_force_exceedance": any(s["forces"]["any_exceedance"] for s in speeds.values()),
         "speeds": speeds,
     }
 
