@@ -345,7 +345,7 @@ def _design_section(ps) -> dict:
     out = {}
     for key in ("secondary_static_deflection", "carbody_frequency_min", "carbody_frequency_max",
                 "secondary_vertical_stroke", "secondary_lateral_stroke",
-                "magnet_dynamic_force_fraction"):
+                "magnet_dynamic_force_fraction", "magnet_force_capacity"):
         try:
             out[key] = float(ps[f"design.{key}"])
         except (KeyError, TypeError, ValueError):

@@ -162,14 +162,16 @@ class SampleFormulation(ConstraintFormulation):
             cap = data["magnet_dynamic_force_fraction"] * static
             groups.append(("magnet force vertical",
                            [(n, {n: 1.0}, cap) for n in forces]))
+        if data.get("magnet_force_capacity", 0.0) > 0.0:
+            groups += _capacity_groups(model, [n for n in model.output_names if n in names])
         return [g for g in groups if g[1]]
 
     def extra_outputs(self, nlp, model):
         lim, _ = nlp._channels(model)
         outs = []
         for _g, ch in self._groups(nlp, model, lim):
-            for _n, comb, _L in ch:
-                outs += [o for o in comb if o not in lim and o not in outs]
+            for c in ch:
+                outs += [o for o in c[1] if o not in lim and o not in outs]
         return outs
 
     # ---- build ------------------------------------------------------------------------
@@ -201,7 +203,7 @@ class SampleFormulation(ConstraintFormulation):
         direction = "alignment" if "lateral" in group else "vertical"
         length = max((c.length for c in m.magnets), default=0.0)
         sigma = omitted_band_sigma(case.level, direction, case.wavelength_min, lam_tune, length)
-        L = min(limit for _n, _c, limit in channels)
+        L = min(ch[2] for ch in channels)
         return gumbel_factor(self.p_group) * sigma / L
 
     def _row_specs(self, nlp):
@@ -211,15 +213,15 @@ class SampleFormulation(ConstraintFormulation):
             runs = [i for i, r in enumerate(nlp.runs_info) if r["case_index"] == ci]
             outs = nlp.runs_info[runs[0]]["outputs"]
             for group, channels in self.groups[case.variant]:
-                chans = [([(outs.index(o), c) for o, c in comb.items()], L, "force" in group)
-                         for _n, comb, L in channels]
+                chans = [([(outs.index(o), c) for o, c in ch[1].items()], ch[2],
+                          ch[3] if len(ch) > 3 else "force" in group) for ch in channels]
                 bound = 1.0 - pr.margin if group.startswith("gap") else 1.0
                 band = self._band_margin(nlp, case, group, channels)
                 gap = group.startswith("gap")
                 specs.append({"runs": runs, "channels": chans, "offset": band,
                               "scale": 1.0 / bound, "k": self.k if gap else self.k_design})
                 rows.append({"case": case.label, "channel": group, "kind": "sample",
-                             "limit": min(L for _n, _c, L in channels), "bound": bound,
+                             "limit": min(ch[2] for ch in channels), "bound": bound,
                              "band_margin": band,
                              "info": {"speed_kmh": case.speed_kmh, "seed": None,
                                       "variant": case.variant}})
@@ -258,6 +260,41 @@ class SampleFormulation(ConstraintFormulation):
         return out
 
 
+def _capacity_groups(model, names):
+    """Force demand <= capacity per magnet set and direction (``design.magnet_force_capacity``).
+
+    Each channel is the band ``low <= F <= high`` of :func:`~hldesign.analysis.forces.
+    capacity_of_model` written as ``|F - centre| <= half-width`` (both signs enter the KS
+    peak): vertical on the total magnet force (static + dynamic, without an EDS run's
+    landing-wheel force; ``low = 0``: an attractive EMS magnet cannot push, a repulsive EDS
+    magnet cannot pull), lateral on the dynamic guidance force.  The EDS capacity is taken
+    at ``eds.design_speed``.
+    """
+    from hldesign.analysis.forces import capacity_of_model
+
+    cap = capacity_of_model(model)
+    if cap is None:
+        return []
+    groups = []
+    for direction, band in (("vertical", cap.vertical), ("lateral", cap.lateral)):
+        if band is None:
+            continue
+        low, high = band
+        centre, half = 0.5 * (low + high), 0.5 * (high - low)
+        ch = []
+        for n in names:
+            if not n.startswith(f"force_{direction}_"):
+                continue
+            comb = {n: 1.0}
+            wheel = f"force_wheel_{n[len(f'force_{direction}_'):]}"
+            if direction == "vertical" and wheel in names:
+                comb[wheel] = -1.0
+            ch.append((f"magnet capacity {direction} {n}", comb, half, centre))
+        if ch:
+            groups.append((f"magnet capacity {direction}", ch))
+    return groups
+
+
 def _run_peaks(Y, dY, groups, rho, eps):
     """``[(KS peak, gradient)]`` of one run for each group's channels (worker side)."""
     return [_run_peak(Y, dY, ch, rho, eps) for ch in groups]
@@ -269,8 +306,10 @@ def _run_peak(Y, dY, channels, rho, eps):
     for terms, L, relative in channels:
         sig = sum(c * Y[i] for i, c in terms) / L
         dsig = sum(c * dY[:, i, :] for i, c in terms) / L
-        if relative:  # force: the excursion from the static load at t = 0
+        if relative is True:  # force: the excursion from the static load at t = 0
             sig, dsig = sig - sig[0], dsig - dsig[0]
+        elif relative is not False:  # a band [centre - L, centre + L] (force capacity)
+            sig = sig - float(relative) / L
         d2 = sig[2:] - 2 * sig[1:-1] + sig[:-2]
         dd2 = dsig[2:] - 2 * dsig[1:-1] + dsig[:-2]
         root = np.sqrt(d2**2 + eps**2)
