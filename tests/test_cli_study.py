@@ -14,8 +14,10 @@ from hldesign.simulation.result import SimulationResult
 @pytest.fixture(scope="module")
 def study_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("clr") / "out"
+    # the default design's linear magnets are asked for more than their capacity (a
+    # finding, exit code 1 by default: tests/test_force_capacity.py); these tests read files
     rc = main(["study", "clearance", "--speeds", "1000", "--set", "guideway.span_count=3",
-               "--output-dir", str(out), "--quiet"])
+               "--output-dir", str(out), "--quiet", "--no-fail-on-contact"])
     assert rc == 0
     return out
 
@@ -76,7 +78,8 @@ def test_refuses_non_empty_output_dir_without_force(tmp_path, capsys):
     out.mkdir()
     (out / "summary.json").write_text("{}")
     args = ["study", "clearance", "--speeds", "1000", "--set", "guideway.span_count=3",
-            "--guideway", "rigid", "--output-dir", str(out), "--no-figures", "--quiet"]
+            "--guideway", "rigid", "--output-dir", str(out), "--no-figures", "--quiet",
+            "--no-fail-on-contact"]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not empty" in err[0] and "--force" in err[0]
@@ -137,6 +140,7 @@ def test_simulate_prints_gaps_and_saves(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "limit[mm]" in text and "no contact" in text
+    assert "magnet forces within capacity" in text  # at rest on ideal track: F0 per set
     res = SimulationResult.load(out)
     assert res.metadata["speed_kmh"] == pytest.approx(1000.0)
     assert np.max(np.abs(res["gap_vertical_front_left"])) < 1e-12
@@ -146,8 +150,11 @@ def test_simulate_prints_gaps_and_saves(tmp_path, capsys):
 
 
 # --- exit codes, staging, reproducibility, interrupts ----------------------------------
-FAST = ["study", "clearance", "--speeds", "1000", "--set", "guideway.span_count=3",
-        "--guideway", "rigid", "--no-figures", "--quiet"]
+GATED = ["study", "clearance", "--speeds", "1000", "--set", "guideway.span_count=3",
+         "--guideway", "rigid", "--no-figures", "--quiet"]
+# the default design exceeds its magnet force capacity (exit 1 when gated); the staging,
+# reproducibility and interrupt tests below are about files and exit codes 0 / 130
+FAST = GATED + ["--no-fail-on-contact"]
 
 
 def _tight_lateral(args):
@@ -156,14 +163,14 @@ def _tight_lateral(args):
 
 
 def test_contact_exits_1_unless_no_fail_on_contact(tmp_path, capsys):
-    rc = main(_tight_lateral(FAST) + ["--output-dir", str(tmp_path / "a")])
+    rc = main(_tight_lateral(GATED) + ["--output-dir", str(tmp_path / "a")])
     cap = capsys.readouterr()
     assert rc == 1
     assert "CONTACT at 1000 km/h" in cap.out and "--no-fail-on-contact" in cap.err
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["any_contact"] is True  # the result is written although the exit code is 1
-    rc = main(_tight_lateral(FAST) + ["--output-dir", str(tmp_path / "b"),
-                                      "--no-fail-on-contact"])
+    rc = main(_tight_lateral(GATED) + ["--output-dir", str(tmp_path / "b"),
+                                       "--no-fail-on-contact"])
     assert rc == 0 and "CONTACT" in capsys.readouterr().out
 
 
