@@ -66,6 +66,10 @@ def register(subparsers):
                    help="lateral clearance limit [mm] (default magnets.lateral_clearance)")
     p.add_argument("--no-design-limits", action="store_true",
                    help="ignore the [design] limits of the parameter set")
+    p.add_argument("--no-force-capacity", action="store_true",
+                   help="keep the other [design] limits but not the magnet force capacity "
+                        "(design.magnet_force_capacity: force demand <= capacity per magnet set "
+                        "and direction, an attractive magnet cannot push)")
     p.add_argument("--comfort", choices=("iso2631", "sperling"), default="iso2631",
                    help="objective: ISO 2631-1 weighted r.m.s. (default) or Sperling Wz")
     p.add_argument("--hessian", choices=("gauss-newton", "limited-memory"),
@@ -157,6 +161,7 @@ def _problem(args):
                          hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort,
                          realisations=args.realisations, probability=args.probability,
                          sample_seed=args.seed, design_limits=not args.no_design_limits,
+                         force_capacity=not args.no_force_capacity,
                          max_rounds=args.max_rounds, max_seconds=args.max_seconds,
                          executor=args.executor, workers=args.workers)
 

@@ -245,6 +245,9 @@ class TuningProblem:
         Route of the statistical cases [m] (default: the modelled guideway).
     design_limits : bool
         Apply the designer limits of the parameter set's ``[design]`` section.
+    force_capacity : bool
+        With ``design_limits``: apply ``design.magnet_force_capacity`` (magnet force
+        demand <= capacity per set and direction) when the set has it.
     executor, workers : str, int
         Where the per-realisation simulations run (:func:`hldesign.execution.make_executor`;
         ``"processes"`` only when the models are built from the problem).
@@ -319,6 +322,7 @@ class TuningProblem:
     sample_seed: int = 0
     route_length: float | None = None
     design_limits: bool = True
+    force_capacity: bool = True
     executor: str = "serial"
     workers: int | None = None
     limits: dict | None = None

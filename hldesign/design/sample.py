@@ -126,10 +126,10 @@ class SampleFormulation(ConstraintFormulation):
         if other:
             groups.append(("gap", [(n, {n: 1.0}, lim[n]) for n in other]))
         if nlp.problem.design_limits:
-            groups += self._designer_groups(model)
+            groups += self._designer_groups(model, nlp.problem.force_capacity)
         return groups
 
-    def _designer_groups(self, model):
+    def _designer_groups(self, model, force_capacity=True):
         data = _design_section(model.parameter_set)
         names = set(model.output_names)
         groups = []
@@ -162,7 +162,7 @@ class SampleFormulation(ConstraintFormulation):
             cap = data["magnet_dynamic_force_fraction"] * static
             groups.append(("magnet force vertical",
                            [(n, {n: 1.0}, cap) for n in forces]))
-        if data.get("magnet_force_capacity", 0.0) > 0.0:
+        if force_capacity and data.get("magnet_force_capacity", 0.0) > 0.0:
             groups += _capacity_groups(model, [n for n in model.output_names if n in names])
         return [g for g in groups if g[1]]
 
