@@ -136,3 +136,21 @@ def test_tuning_rows_bound_the_force_of_every_realisation():
         f = np.concatenate([r[n] for n in r.channels if n.startswith("force_vertical_")])
         band = np.max(np.abs(f - 0.5 * (lo + hi))) / (0.5 * (hi - lo))
         assert band <= acc <= band * 1.05  # KS + interpolation bound: conservative, close
+
+
+def test_capacity_groups_are_the_bands_and_can_be_switched_off():
+    from hldesign.design.sample import SampleFormulation
+
+    m = build_capsule_model("kisilowski2020", layout="3d", guideway="rigid")
+    cap = capacity_of_model(m)
+    on = dict(SampleFormulation()._designer_groups(m, True))
+    off = dict(SampleFormulation()._designer_groups(m, False))
+    assert "magnet capacity vertical" in on and "magnet capacity lateral" in on
+    assert not any(g.startswith("magnet capacity") for g in off)
+    for direction, (low, high) in (("vertical", cap.vertical), ("lateral", cap.lateral)):
+        chans = on[f"magnet capacity {direction}"]
+        assert len(chans) == 4  # every magnet set
+        for name, comb, half, centre in chans:
+            assert list(comb) == [name.split()[-1]] and name.split()[-1].startswith(
+                f"force_{direction}_")
+            assert centre - half == pytest.approx(low) and centre + half == pytest.approx(high)
