@@ -17,6 +17,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_simpson
 
 from hldesign.model import build_capsule_model
 from hldesign.model.eds import (
@@ -203,11 +204,11 @@ def test_energy_balance_of_the_circuit_and_the_vehicle():
         assert np.max(r[f"force_wheel_{frame}"]) < 1e-6 * F0  # wheels never touch
     total = total + e_mech
     dt = r.t[1] - r.t[0]
-    work = np.concatenate([[0.0], np.cumsum(0.5 * (supplied[1:] + supplied[:-1]) * dt)])
+    work = cumulative_simpson(supplied, dx=dt, initial=0.0)
     drift = total - work - (total[0] - work[0])
     exchanged = np.max(e_mech) - np.min(e_mech)  # energy moved through the suspension
     assert exchanged > 100.0
-    assert np.max(np.abs(drift)) < 1e-3 * exchanged
+    assert np.max(np.abs(drift)) < 1e-6 * exchanged  # measured 6e-8
 
 
 def test_liftoff_speed_and_landing_wheels():
