@@ -244,3 +244,29 @@ def test_liftoff_speed_and_landing_wheels():
     gap, wheel = eq(2 * v_lo)  # airborne
     assert wheel < 1e-6 * F0
     assert gap > ps["eds.wheel_gap"] + 10 * eps
+
+
+def test_eds_needs_its_section_with_a_clear_message(capsys):
+    from hldesign.cli.main import main
+    from hldesign.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=r"magnets='eds' needs an \[eds\] section"):
+        build_capsule_model("kisilowski2020", magnets="eds")
+    assert main(["simulate", "--speeds", "1000", "--magnets", "eds"]) == 2
+    assert "[eds] section" in capsys.readouterr().err
+
+
+def test_eds_run_reports_drag_and_force_demand():
+    m, ps = _model()
+    from hldesign.irregularity import SineProfile, TrackIrregularity
+
+    v = 2 * V1000
+    r = simulate(m, v, TrackIrregularity(vertical=SineProfile(0.002, 50.0)), distance=500.0)
+    F0, F_c, k, v_c = _constants(ps)
+    # at 2000 km/h the gap hardly moves from its equilibrium: drag ~ F0 v_c / v
+    assert np.mean(r["drag_front"]) == pytest.approx(F0 * v_c / v, rel=0.02)
+    rep = r.force_demand()
+    assert rep.capacity.law == "eds"
+    assert rep.capacity.vertical[1] == pytest.approx(
+        F_c * speed_factor(v, v_c) * math.exp(-2 * k * (ps["eds.wheel_gap"] - 0.05)))
+    assert set(rep.sets) == {"front", "rear"}
