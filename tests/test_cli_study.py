@@ -308,3 +308,20 @@ def test_an_interrupt_swallowed_by_native_code_still_stops_with_130(tmp_path, mo
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     monkeypatch.undo()
     assert main(FAST + ["--output-dir", str(tmp_path / "p")]) == 0  # the flag was cleared
+
+
+def test_summary_and_report_state_the_magnet_force_demand(study_dir):
+    s = json.loads((study_dir / "summary.json").read_text())
+    res = SimulationResult.load(study_dir / "result_1000kmh.npz")
+    f = s["speeds"]["1000"]["forces"]
+    assert f["law"] == "ems" and set(f["sets"]) == {"front_left", "front_right", "rear_left",
+                                                    "rear_right"}
+    for mset, d in f["sets"].items():
+        x = res[f"force_vertical_{mset}"]
+        assert d["vertical"]["min_N"] == pytest.approx(float(np.min(x)))
+        assert d["vertical"]["peak_over_capacity"] == pytest.approx(
+            float(np.max(x)) / d["vertical"]["high_N"])
+    assert s["any_force_exceedance"] == any(
+        d[k]["exceeded"] for d in f["sets"].values() for k in d)
+    text = (study_dir / "report.md").read_text()
+    assert "## Magnet force demand" in text and "magnet force" in text.split("\n")[2]
