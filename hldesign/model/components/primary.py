@@ -135,7 +135,7 @@ class EdsLevitation:
     :class:`MagnetSets` (positive when the magnet moves down relative to the track).
     """
 
-    newton_iterations = 12
+    newton_iterations = 8
 
     def declare(self, ctx: CapsuleContext, static_load) -> None:
         """Declare the ``eds.*`` parameters and the run speed; ``static_load`` [N] per set."""
