@@ -109,7 +109,29 @@ def eds_steady_drag(u, v, F_c, k, v_c):
 
 
 def eds_dynamic_stiffness(s, u, v, F_c, k, v_c):
-    """Dynamic stiffness ``K(s) = -dF_z/du`` [N/m] of the linearised circuit (``s`` [1/s])."""
+    """Dynamic stiffness ``K(s) = -dF_z/du`` [N/m] of the linearised levitation circuit.
+
+    Parameters
+    ----------
+    s : complex or numpy.ndarray
+        Laplace variable [1/s] (``1j * Omega`` for a frequency response).
+    u : float
+        Air-gap change from nominal at the operating point [m] (positive: open).
+    v : float
+        Speed [m/s].
+    F_c : float
+        Force constant [N] (:func:`eds_lift_constants`).
+    k : float
+        Wavenumber of the coil pitch [1/m].
+    v_c : float
+        Characteristic speed [m/s].
+
+    Returns
+    -------
+    complex or numpy.ndarray
+        ``F_c k g^2 [w^2/(w^2+w_c^2) + (s^2 + s w_c + w^2)/((s+w_c)^2 + w^2)]`` [N/m],
+        ``g = exp(-k u)``, ``w = k v``, ``w_c = k v_c``.
+    """
     import numpy as np
 
     g2 = np.exp(-2.0 * k * u)
@@ -128,10 +150,22 @@ def eds_equivalent_damping(u, v, F_c, k, v_c):
 
 
 def eds_liftoff_speed(static_load, F_c, k, v_c, wheel_opening):
-    """Speed [m/s] at which the steady lift at the wheel-touch gap carries ``static_load`` [N].
+    """Speed [m/s] at which the steady lift at the wheel-touch gap carries ``static_load``.
 
-    ``wheel_opening`` [m] is ``wheel_gap - nominal_gap`` (< 0).  Below this speed the
-    capsule rests on its landing wheels.
+    Parameters
+    ----------
+    static_load : float
+        Static load of the set [N].
+    F_c, k, v_c : float
+        Force constant [N], wavenumber [1/m], characteristic speed [m/s].
+    wheel_opening : float
+        ``wheel_gap - nominal_gap`` [m] (< 0).
+
+    Returns
+    -------
+    float
+        ``v_c sqrt(s / (1 - s))`` with ``s = F0 / (F_c exp(-2 k opening))`` [m/s]; ``inf``
+        if the lift never carries the load.  Below it the capsule rests on its wheels.
     """
     s = static_load / (F_c * math.exp(-2.0 * k * wheel_opening))
     if s >= 1.0:
