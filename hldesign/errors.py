@@ -53,3 +53,22 @@ class OutputExistsError(HLDesignError, FileExistsError):
 
 class ResourceLimitError(HLDesignError, MemoryError):
     """Work that would exceed the time or memory budget (names the estimate and the knob)."""
+
+
+class OutputWriteError(HLDesignError, OSError):
+    """Writing an output file failed (full disk, lost folder); nothing was left at the target.
+
+    Parameters
+    ----------
+    message : str
+        One line naming the file and the reason.
+    path : pathlib.Path, optional
+        The target file.
+    """
+
+    def __init__(self, message: str, path=None):
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""

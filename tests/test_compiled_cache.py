@@ -64,7 +64,7 @@ def test_processes_on_an_empty_cache_all_succeed_with_one_compile(tmp_path):
     assert len(log.read_text().split()) == 1          # the compiler ran once
     # nothing temporary is left behind: the library, its source and the lock file
     names = sorted(p.suffix for p in cache.iterdir())
-    assert names == [".c", ".lock", ".so"], names
+    assert names == [".c", ".lock", ".so", ".sum"], names
 
 
 def _has_symbol_in_fresh_process(lib: Path, name: str) -> bool:

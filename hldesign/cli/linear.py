@@ -7,6 +7,7 @@ import json
 import math
 import sys
 
+from hldesign.atomic import save_figure_atomic, write_atomic
 from hldesign.cli.common import (
     add_modes_option,
     add_output_dir_option,
@@ -136,13 +137,10 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
                 fig = bode_figure(tr, names, title=f"{model.name}: track {direction} profile -> "
                                   f"{kind.replace('_', ' ')} at {v:g} km/h")
                 path = out / f"bode_{direction}_{kind}_{v:g}kmh.png"
-                try:
-                    fig.savefig(path, dpi=110)
-                except OSError as exc:
-                    raise ParameterError(f"cannot write {path} ({exc.strerror or exc})") from None
+                save_figure_atomic(fig, path, dpi=110)
                 written.append(path)
     path = out / "linear.json"
-    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    write_atomic(path, json.dumps(data, indent=1) + "\n")
     written.append(path)
     for pth in written:
         print(f"wrote {pth}")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hldesign.atomic import write_atomic
 from hldesign.cli.common import parse_assignments, refuse_existing_file
 from hldesign.errors import LogFormatError, ParameterError
 
@@ -57,7 +58,7 @@ def _scale(args) -> int:
           f"{args.factor ** 0.5:.6g}, accelerations by 1")
     if args.out:
         out = Path(args.out)
-        out.write_text(scaled.to_toml(), encoding="utf-8")
+        write_atomic(out, scaled.to_toml())
         print(f"wrote {out}")
     return 0
 
@@ -151,8 +152,8 @@ def _check(args) -> int:
         worst = max(worst, 0 if rep.ok else 1)
     if args.json:
         out = Path(args.json)
-        out.write_text(json.dumps({"log": str(args.log), "reports": reports}, indent=2,
-                                  default=float))
+        write_atomic(out, json.dumps({"log": str(args.log), "reports": reports}, indent=2,
+                                     default=float))
         print(f"wrote {out}")
     print("all platform limits respected" if worst == 0 else
           "platform limits exceeded (exit code 1)", file=sys.stderr)

@@ -38,21 +38,33 @@ def register(subparsers) -> None:
 
 
 def _save(res, path: Path, force: bool) -> Path:
-    """Save; if the target went away meanwhile, keep the result next to the working dir."""
+    """Save atomically; if the target cannot be written, keep the result next to the working dir.
+
+    A failed write leaves nothing at ``path`` (:mod:`hldesign.atomic`); the message is
+    one line saying where the result went, or that it could not be kept anywhere.
+    """
+    from hldesign.atomic import write_error
+    from hldesign.errors import OutputWriteError
+
+    def write(target, overwrite):
+        if target.suffix == ".npz":
+            return res.save(target, overwrite=overwrite)
+        return res.to_csv(target, overwrite=overwrite)
+
     try:
-        if path.suffix == ".npz":
-            res.save(path, overwrite=force)
-        else:
-            res.to_csv(path, overwrite=force)
-        return path
+        return write(path, force)
     except OSError as exc:
+        first = exc if isinstance(exc, OutputWriteError) else write_error(path, exc)
         rescue = Path.cwd() / f"hldesign-rescued-{path.name}"
-        if path.suffix == ".npz":
-            res.save(rescue, overwrite=True)
-        else:
-            res.to_csv(rescue, overwrite=True)
-        raise ParameterError(f"--out {path}: cannot write ({exc.strerror or exc}); the result "
-                             f"was saved to {rescue} instead") from None
+        if rescue.resolve() != path.resolve():
+            try:
+                write(rescue, True)
+            except OSError:
+                pass
+            else:
+                raise ParameterError(f"--out {first}; the result was saved to {rescue} "
+                                     "instead") from None
+        raise ParameterError(f"--out {first}") from None
 
 
 def run(args) -> int:

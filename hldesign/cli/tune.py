@@ -248,12 +248,14 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
         files = save_result(res, out, force=True, figures=not args.no_figures,
                             parameters=args.parameters)
         if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+            from hldesign.atomic import save_figure_atomic
             from hldesign.design.plots import peak_distribution_figure
             from hldesign.design.verify import spectral_overlay
 
             f = out / "verification_peaks.png"
             pred = spectral_overlay(res.optimum, pr)
-            peak_distribution_figure(res.verification["monte_carlo"], pred).savefig(f, dpi=100)
+            save_figure_atomic(peak_distribution_figure(res.verification["monte_carlo"], pred),
+                               f, dpi=100)
             files.append(f)
         for f in files:
             print(f"wrote {f}")

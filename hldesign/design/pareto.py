@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hldesign.atomic import save_figure_atomic, write_atomic
 from hldesign.design.cases import build_models
 from hldesign.design.channels import default_channels
 from hldesign.design.tune import tune
@@ -77,7 +78,7 @@ def plot_pareto(sweep: dict, outdir, force: bool = False):
     if (outdir / "pareto.json").exists() and not force:
         raise OutputExistsError(f"{outdir / 'pareto.json'} exists; use force=True")
     outdir.mkdir(parents=True, exist_ok=True)
-    (outdir / "pareto.json").write_text(json.dumps(sweep, indent=2))
+    write_atomic(outdir / "pareto.json", json.dumps(sweep, indent=2))
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.subplots()
     lim = 1e3 * np.array(sweep["limits_m"])
@@ -90,5 +91,5 @@ def plot_pareto(sweep: dict, outdir, force: bool = False):
     ax.set_xlabel(f"{sweep['which']} clearance limit [mm]")
     ax.set_ylabel("optimal ISO 2631 weighted r.m.s. acceleration [m/s²]")
     ax.grid(alpha=0.3)
-    fig.savefig(outdir / "pareto.png", dpi=110)
+    save_figure_atomic(fig, outdir / "pareto.png", dpi=110)
     return [outdir / "pareto.json", outdir / "pareto.png"]

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from hldesign.atomic import save_figure_atomic
+
 __all__ = ["gap_figure", "save_gap_figures", "peak_distribution_figure"]
 
 
@@ -42,7 +44,7 @@ def save_gap_figures(result, outdir) -> list:
     files = []
     for label, h in result.histories.items():
         f = Path(outdir) / f"gaps_{label}.png"
-        gap_figure(label, h).savefig(f, dpi=100)
+        save_figure_atomic(gap_figure(label, h), f, dpi=100)
         files.append(f)
     return files
 

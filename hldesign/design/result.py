@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hldesign.atomic import write_atomic
 from hldesign.design.channels import limit_key, objective_label
 from hldesign.errors import OutputExistsError, ParameterError
 
@@ -255,16 +256,16 @@ def tuned_parameter_set(result: TuningResult, parameters=None):
 def _write_all(result, outdir, figures, parameters):
     files = []
     target = outdir / RESULT_FILE
-    target.write_text(json.dumps(result.to_dict(provenance=False), indent=2, sort_keys=True)
-                      + "\n")
+    write_atomic(target, json.dumps(result.to_dict(provenance=False), indent=2, sort_keys=True)
+                 + "\n")
     files.append(target)
     prov = {"timing": result.timing, "written_unix_s": math.floor(time.time()),
             "hldesign_version": _version()}
-    (outdir / PROVENANCE_FILE).write_text(json.dumps(prov, indent=2, default=_jsonable) + "\n")
+    write_atomic(outdir / PROVENANCE_FILE, json.dumps(prov, indent=2, default=_jsonable) + "\n")
     files.append(outdir / PROVENANCE_FILE)
     try:
         ps = tuned_parameter_set(result, parameters)
-        (outdir / PARAMETERS_FILE).write_text(ps.to_toml())
+        write_atomic(outdir / PARAMETERS_FILE, ps.to_toml())
         files.append(outdir / PARAMETERS_FILE)
     except (ParameterError, KeyError, TypeError) as exc:
         log.warning("no tuned parameter set written: %s", exc)

@@ -224,11 +224,10 @@ class IdentificationResult:
             raise OutputExistsError(f"{path}: is a directory; give a file name for the JSON")
         if path.exists() and not overwrite:
             raise OutputExistsError(f"{path}: exists; refusing to overwrite")
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2, default=_jsonable) + "\n",
-                       encoding="utf-8")
-        os.replace(tmp, path)
-        return path
+        from hldesign.atomic import write_atomic
+
+        return write_atomic(path, json.dumps(self.to_dict(), indent=2, default=_jsonable)
+                            + "\n")
 
 
 def _jsonable(obj):
@@ -889,7 +888,9 @@ def plot_fit(result: IdentificationResult, logs: list[RigLog], outdir) -> list[P
         fig = _fit_figure(log, fitted, result)
         name = Path(log.name).stem if log.path else f"log{i}"
         path = outdir / f"{name}_fit.png"
-        fig.savefig(path, dpi=90)
+        from hldesign.atomic import save_figure_atomic
+
+        save_figure_atomic(fig, path, dpi=90)
         written.append(path)
     return written
 

@@ -381,5 +381,7 @@ def write_rig_log(log: RigLog, path, overwrite: bool = False) -> Path:
     data = log.as_array()
     for row in data:
         out.append(",".join(f"{v:.9g}" for v in row))
-    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    from hldesign.atomic import write_atomic
+
+    write_atomic(path, "\n".join(out) + "\n")  # complete at `path`, or nothing there
     return path

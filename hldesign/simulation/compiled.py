@@ -18,6 +18,10 @@ published only complete and checked:
 * the source and the library are written under unique temporary names,
   the library is loaded and its symbols are checked, and only then is it
   renamed (atomically) to its cache name;
+* the size and SHA-256 of each library are recorded beside it (``.sum``) when
+  it is written and compared before it is loaded: a damaged (e.g. truncated)
+  library is rebuilt instead of mapped (a truncated ``.so`` kills the process
+  with SIGBUS when it is loaded);
 * a cached library that cannot be loaded or lacks a symbol is rebuilt.
 
 Compiler failures raise :class:`CompileError` (an
@@ -127,8 +131,52 @@ def cache_key(source: str, cc: str, flags=_FLAGS) -> str:
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:24]
 
 
-def _check_library(path: Path, symbols) -> str | None:
-    """Why the library at ``path`` is unusable (cannot load, missing symbol), or ``None``."""
+def _record(lib: Path) -> Path:
+    """The file beside ``lib`` that records its size and SHA-256 (written with the library)."""
+    return lib.with_suffix(".sum")
+
+
+def _digest(path: Path) -> str:
+    """``"<size> <sha256>"`` of the file at ``path``."""
+    h = hashlib.sha256()
+    size = 0
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+            size += len(block)
+    return f"{size} {h.hexdigest()}"
+
+
+def _intact(lib: Path) -> str | None:
+    """Why the cached ``lib`` must not be loaded (no record, size or checksum differ), or None.
+
+    Checked *before* the library is mapped: loading a truncated shared object
+    can kill the process with SIGBUS instead of raising.
+    """
+    try:
+        expected = _record(lib).read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError):
+        return f"{lib.name} has no size/checksum record"
+    try:
+        size = lib.stat().st_size
+        if expected.split(" ")[0] != str(size):
+            return f"{lib.name} is {size} bytes, {expected.split(' ')[0]} were written"
+        if _digest(lib) != expected:
+            return f"{lib.name} does not match its checksum"
+    except OSError as exc:
+        return f"cannot read {lib.name}: {exc.strerror or exc}"
+    return None
+
+
+def _check_library(path: Path, symbols, verify: bool = False) -> str | None:
+    """Why the library at ``path`` is unusable (damaged, cannot load, missing symbol), or None.
+
+    ``verify`` first compares it with its size/checksum record (:func:`_intact`).
+    """
+    if verify:
+        why = _intact(path)
+        if why is not None:
+            return why
     try:
         handle = ctypes.CDLL(str(path))
     except OSError as exc:
@@ -157,6 +205,9 @@ def _build(cc: str, flags, source: str, folder: Path, lib: Path, symbols) -> Non
         if why is not None:
             raise CompileError(f"the C compiler {cc} produced an unusable library: {why}")
         os.replace(src, lib.with_suffix(".c"))
+        from hldesign.atomic import write_atomic
+
+        write_atomic(_record(lib), _digest(tmp_lib) + "\n")  # the record first, then the lib
         os.replace(tmp_lib, lib)
     finally:
         src.unlink(missing_ok=True)
@@ -205,17 +256,19 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
     key = cache_key(source, cc, flags)
     folder = cache_dir()
     lib = folder / f"{prefix}_{key}.so"
-    if lib.exists() and _check_library(lib, symbols) is None:
+    if lib.exists() and _check_library(lib, symbols, verify=True) is None:
         return lib
     folder.mkdir(parents=True, exist_ok=True)
     lock = FileLock(str(folder / f"{prefix}_{key}.lock"), timeout=LOCK_TIMEOUT_S)
     try:
         with lock:
             if lib.exists():
-                why = _check_library(lib, symbols)
+                why = _check_library(lib, symbols, verify=True)
                 if why is None:
                     return lib
-                log.warning("rebuilding cached library: %s", why)
+                # an entry of an older hldesign (no record) is rebuilt quietly
+                (log.info if "no size/checksum record" in why else log.warning)(
+                    "rebuilding cached library: %s", why)
             log.info("compiling %s with %s", lib.name, cc)
             _build(cc, tuple(flags), source, folder, lib, symbols)
     except Timeout:

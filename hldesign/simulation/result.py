@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -102,6 +104,8 @@ class SimulationResult:
         ------
         OutputExistsError
             If ``path`` exists and ``overwrite`` is false.
+        OutputWriteError
+            The write failed (e.g. a full disk); nothing is left at ``path``.
         """
         path = Path(path)
         if path.exists() and not overwrite:
@@ -115,7 +119,9 @@ class SimulationResult:
             arrays["states"] = self.states
         meta = {"metadata": self.metadata, "units": self.units, "state_names": self.state_names,
                 "statistics": self.statistics}
-        with open(path, "wb") as fh:
+        from hldesign.atomic import atomic_file
+
+        with atomic_file(path, "wb") as fh:  # complete at `path`, or nothing there
             np.savez_compressed(fh, t=self.t, _meta=np.array(json.dumps(meta)), **arrays)
         return path
 
@@ -139,18 +145,25 @@ class SimulationResult:
         """
         path = Path(path)
         try:
-            data = np.load(path, allow_pickle=False)
-            meta = json.loads(str(data["_meta"]))
-        except (OSError, KeyError, ValueError) as exc:
-            raise HLDesignError(f"{path}: not an hldesign result file ({exc})") from exc
-        channels = {k[3:]: data[k] for k in data.files if k.startswith("ch:")}
-        get = lambda k: data[k] if k in data.files else None  # noqa: E731
-        return cls(t=data["t"], channels=channels, units=meta["units"],
-                   metadata=meta["metadata"],
-                   span_midspan_deflection=get("span_midspan_deflection"),
-                   span_peak_deflection=get("span_peak_deflection"), states=get("states"),
-                   state_names=meta.get("state_names", []),
-                   statistics=meta.get("statistics"))
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["_meta"]))
+                arrays = {k: data[k] for k in data.files}  # read now: a damaged member fails here
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            why = (exc.strerror or str(exc) if isinstance(exc, OSError) and exc.errno else
+                   "no hldesign metadata" if isinstance(exc, KeyError) else
+                   "damaged, or not an .npz archive")
+            raise HLDesignError(f"{path}: not an hldesign result file ({why})") from None
+        channels = {k[3:]: v for k, v in arrays.items() if k.startswith("ch:")}
+        get = arrays.get
+        try:
+            return cls(t=arrays["t"], channels=channels, units=meta["units"],
+                       metadata=meta["metadata"],
+                       span_midspan_deflection=get("span_midspan_deflection"),
+                       span_peak_deflection=get("span_peak_deflection"), states=get("states"),
+                       state_names=meta.get("state_names", []),
+                       statistics=meta.get("statistics"))
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise HLDesignError(f"{path}: not an hldesign result file (missing {exc})") from None
 
     def to_csv(self, path, channels=None, overwrite: bool = False) -> Path:
         """Write time and channels as CSV, with ``# key: value`` provenance lines.
@@ -175,7 +188,9 @@ class SimulationResult:
         names = list(channels or self.channels)
         for n in names:
             self[n]
-        with open(path, "w", newline="") as fh:
+        from hldesign.atomic import atomic_file
+
+        with atomic_file(path, "w", newline="") as fh:  # complete at `path`, or nothing
             fh.write(f"# model: {self.metadata.get('model')}\n")
             fh.write(f"# speed_m_s: {self.metadata.get('speed_m_s')}\n")
             fh.write(f"# versions: {json.dumps(self.metadata.get('versions'))}\n")

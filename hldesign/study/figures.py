@@ -42,6 +42,7 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from hldesign.analysis import amplitude_spectrum
+from hldesign.atomic import save_figure_atomic
 from hldesign.study.summary import (
     guideway_frequencies,
     passing_frequencies,
@@ -146,7 +147,8 @@ def _legend(ax, **kw):
 def save_figure(fig: Figure, path) -> Path:
     """Write ``fig`` as PNG to ``path`` and return the path."""
     path = Path(path)
-    fig.savefig(path, dpi=_DPI, metadata={"Software": None}, pil_kwargs={"compress_level": 2})
+    save_figure_atomic(fig, path, dpi=_DPI, metadata={"Software": None},
+                       pil_kwargs={"compress_level": 2})
     return path
 
 

@@ -21,6 +21,7 @@ import subprocess
 from pathlib import Path
 
 from hldesign import __version__
+from hldesign.atomic import write_atomic
 from hldesign.errors import OutputExistsError, ParameterError
 from hldesign.study.figures import FIGURE_CAPTIONS, plot_study
 from hldesign.study.summary import clearance_table, speed_key
@@ -279,7 +280,7 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
         lines += ["## Data", "", f"Results (reload with `SimulationResult.load`): {files}; "
                   "evaluated numbers: `summary.json`.", ""]
     path = out_dir / "report.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
+    write_atomic(path, "\n".join(lines))
     return path
 
 
@@ -320,12 +321,11 @@ def write_study(study, out_dir, force: bool = False, figures: bool = True,
     figs = plot_study(study, out, progress=progress) if figures else {}
     timings = dict(timings or {}) | {"write_s": time.perf_counter() - t0}
     summary_path = out / "summary.json"
-    summary_path.write_text(json.dumps(_clean(study.summary), indent=1, default=_json_default,
-                                       sort_keys=False) + "\n", encoding="utf-8")
+    write_atomic(summary_path, json.dumps(_clean(study.summary), indent=1,
+                                          default=_json_default, sort_keys=False) + "\n")
     prov = provenance(study, timings)
     prov_path = out / "provenance.json"
-    prov_path.write_text(json.dumps(_clean(prov), indent=1, default=_json_default) + "\n",
-                         encoding="utf-8")
+    write_atomic(prov_path, json.dumps(_clean(prov), indent=1, default=_json_default) + "\n")
     report = write_report(study.summary, figs, out, prov)
     log.info("study written to %s", out)
     return {"dir": out, "summary": summary_path, "provenance": prov_path, "report": report,

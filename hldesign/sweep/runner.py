@@ -31,7 +31,13 @@ from hldesign.simulation.schedule import build_schedule, shortest_wavelength, wi
 from hldesign.simulation.simulate import default_run, versions
 from hldesign.simulation.stability import choose_step, spectral_radius
 from hldesign.sweep.definition import SweepDefinition, make_irregularity
-from hldesign.sweep.store import SweepStore, check_disk, estimate_store_bytes, open_sweep
+from hldesign.sweep.store import (
+    SweepStore,
+    check_disk,
+    estimate_store_bytes,
+    open_sweep,
+    refuse_foreign,
+)
 from hldesign.sweep.task import (
     STATUS,
     Task,
@@ -280,6 +286,7 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
                  f"{n_local} concurrent crossing(s) of up to {plan.steps} steps",
                  "use a shorter distance, a larger dt or fewer --workers")
     check_disk(Path(store), plan.store_bytes)
+    refuse_foreign(store)   # before any worker starts; --force never replaces a foreign folder
     log.info("sweep %s: %d tasks, store ~%s, ~%s per crossing", d.name, d.n_tasks,
              format_bytes(plan.store_bytes), format_bytes(plan.task_bytes))
     errors: list = []

@@ -17,8 +17,10 @@ interrupt at any moment (Ctrl-C, kill -9 of the driver, a lost node) leaves
 complete records and pending ones, never a partial record; the rerun
 recomputes exactly the pending ones and rewrites their values.
 
-A lock file (``.sweep.lock`` inside the store) keeps a second driver from
-writing to the same store at the same time.
+A lock file (``.<store name>.lock`` beside the store) keeps a second driver
+from creating or writing to the same store at the same time.  The marker file
+``.hldesign-sweep`` inside a store says hldesign wrote it: ``force`` replaces
+only such a folder, never another directory.
 """
 
 from __future__ import annotations
@@ -43,6 +45,9 @@ __all__ = ["SweepStore", "open_sweep", "FORMAT", "estimate_store_bytes"]
 FORMAT = "hldesign-sweep/1"
 DIMS = ("speed", "track", None, "realisation")   # None: the varied parameter
 LOCK_NAME = ".sweep.lock"
+#: File in every store hldesign creates: only such a folder may be replaced (``--force``).
+MARKER_NAME = ".hldesign-sweep"
+MARKER_TEXT = f"{FORMAT}: written by hldesign sweep; --force may replace this folder\n"
 
 
 def _dims(definition: SweepDefinition) -> tuple[str, ...]:
@@ -126,39 +131,50 @@ class SweepStore:
                          force: bool = False) -> SweepStore:
         """Open the store at ``path`` for ``definition``, creating it if needed.
 
+        The lock (``.<name>.lock`` beside the store) is taken before the store is
+        looked at or created, so two drivers started on one new store never
+        race: the second is refused with one line.  ``force`` replaces only a
+        store hldesign wrote (its :data:`MARKER_NAME` file, or hldesign's
+        format in ``zarr.json``), never another directory.
+
         Raises
         ------
         OutputExistsError
-            ``path`` holds something else (a file, another sweep, a non-sweep
-            folder) and ``force`` is false.
+            ``path`` holds something else (a file, a folder hldesign did not
+            write, or, without ``force``, another sweep).
         ParameterError
             The folder is not writable, or another sweep writes to the store.
         """
         from filelock import FileLock, Timeout
 
         path = Path(path)
+        parent = path.parent if str(path.parent) else Path(".")
         if path.exists() and not path.is_dir():
             raise OutputExistsError(f"{path} exists and is not a sweep store (a file)")
-        if path.exists():
-            _check_existing(path, definition, force)
-        parent = path.parent if str(path.parent) else Path(".")
         if not parent.is_dir():
             raise ParameterError(f"--store {path}: folder {parent} does not exist")
         if not os.access(parent, os.W_OK):
             raise ParameterError(f"--store {path}: folder {parent} is not writable")
-        if not (path / "zarr.json").exists():
-            if path.exists():   # forced replacement of another sweep (checked above)
-                shutil.rmtree(path)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                _template(definition, magnets, versions).to_zarr(
-                    str(path), compute=False, mode="w-", consolidated=False)
-        lock = FileLock(str(path / LOCK_NAME), timeout=0)
+        lock = FileLock(str(parent / f".{path.name}.lock"), timeout=0)
         try:
             lock.acquire()
         except Timeout:
             raise ParameterError(f"another hldesign sweep is writing to {path} "
-                                 f"(lock {path / LOCK_NAME})") from None
+                                 f"(lock {lock.lock_file})") from None
+        try:
+            if path.exists():
+                _check_existing(path, definition, force)
+            if not (path / "zarr.json").exists():
+                if path.exists():   # forced replacement of hldesign's own store (checked)
+                    shutil.rmtree(path)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    _template(definition, magnets, versions).to_zarr(
+                        str(path), compute=False, mode="w-", consolidated=False)
+                (path / MARKER_NAME).write_text(MARKER_TEXT, encoding="utf-8")
+        except BaseException:
+            lock.release()
+            raise
         return cls(path, definition, magnets, lock)
 
     def close(self) -> None:
@@ -201,24 +217,58 @@ class SweepStore:
                                                      dtype="i1")
 
 
-def _check_existing(path: Path, definition: SweepDefinition, force: bool) -> None:
-    """An existing folder must be this sweep's store (or empty, or ``force``)."""
-    meta = path / "zarr.json"
-    if not meta.exists():
-        if any(p.name != LOCK_NAME for p in path.iterdir()) and not force:
-            raise OutputExistsError(f"{path} exists and is not a sweep store; use another "
-                                    "--store or --force to replace it")
+def written_by_hldesign(path: Path) -> bool:
+    """Whether the folder ``path`` is a sweep store hldesign wrote (marker or format)."""
+    if (path / MARKER_NAME).is_file():
+        return True
+    try:
+        attrs = json.loads((path / "zarr.json").read_text()).get("attributes", {})
+    except (OSError, ValueError, AttributeError):
+        return False
+    return isinstance(attrs, dict) and attrs.get("format") == FORMAT
+
+
+def refuse_foreign(path) -> None:
+    """Refuse a ``path`` that is a file or a non-empty folder hldesign did not write.
+
+    Checked before any worker starts; ``force`` never changes the answer.
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` is a file, or a non-empty folder without hldesign's marker.
+    """
+    path = Path(path)
+    if not path.exists():
         return
+    if not path.is_dir():
+        raise OutputExistsError(f"{path} exists and is not a sweep store (a file)")
+    if not any(p.name != LOCK_NAME for p in path.iterdir()):
+        return                                   # empty: created in it
+    if not written_by_hldesign(path):
+        raise OutputExistsError(
+            f"{path} exists and is not a sweep store hldesign wrote (no {MARKER_NAME}); "
+            "refusing to replace it, even with --force; choose another --store")
+
+
+def _check_existing(path: Path, definition: SweepDefinition, force: bool) -> None:
+    """An existing folder must be this sweep's store (or empty, or hldesign's and ``force``)."""
+    if not any(p.name != LOCK_NAME for p in path.iterdir()):
+        return                                   # empty: created in it
+    refuse_foreign(path)
+    meta = path / "zarr.json"
+    if not meta.exists():       # hldesign's store, interrupted while it was created
+        if force:
+            return
+        raise OutputExistsError(f"{path} is an incomplete sweep store; use --force to "
+                                "replace it")
     try:
         attrs = json.loads(meta.read_text()).get("attributes", {})
     except (OSError, ValueError) as exc:
-        raise OutputExistsError(f"{path}: unreadable store metadata ({exc})") from None
-    if attrs.get("format") != FORMAT:
         if force:
-            shutil.rmtree(path)
             return
-        raise OutputExistsError(f"{path} is not an hldesign sweep store (format "
-                                f"{attrs.get('format')!r}); use --force to replace it")
+        raise OutputExistsError(f"{path}: unreadable store metadata ({exc}); use --force "
+                                "to replace it") from None
     if attrs.get("fingerprint") == definition.fingerprint():
         return
     if force:
