@@ -2,7 +2,11 @@
 
 import sys
 
-from hldesign.cli.main import main
+from hldesign.interrupts import install_early_handlers
+
+install_early_handlers()  # a signal during the imports below still ends in exit code 130
+
+from hldesign.cli.main import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main())

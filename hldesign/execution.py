@@ -61,6 +61,7 @@ import numbers
 import os
 import signal
 import statistics
+import sys
 import threading
 import time
 from collections import deque
@@ -123,10 +124,48 @@ def worker_cache(key, factory: Callable[[], Any]):
         return value
 
 
+#: Set in the environment of the workers this module starts: they die with their driver.
+DIE_WITH_PARENT_ENV = "HLDESIGN_DIE_WITH_PARENT"
+_PR_SET_PDEATHSIG = 1
+_DEATH_SIGNAL_SET = False
+
+
+def die_with_parent() -> bool:
+    """Make this (worker) process die with SIGKILL when its parent dies (Linux).
+
+    ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through :mod:`ctypes`; a driver killed
+    with ``kill -9`` then leaves no orphan workers.  If the parent is already
+    gone (it died before this call), the process exits at once.  Elsewhere than
+    Linux nothing is done.
+
+    Returns
+    -------
+    bool
+        Whether the death signal is set (now or earlier in this process).
+    """
+    global _DEATH_SIGNAL_SET
+    if _DEATH_SIGNAL_SET or not sys.platform.startswith("linux"):
+        return _DEATH_SIGNAL_SET
+    import ctypes
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        _DEATH_SIGNAL_SET = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if parent is not None and parent.pid is not None and os.getppid() != parent.pid:
+        os._exit(1)    # the driver died before the death signal was set
+    return _DEATH_SIGNAL_SET
+
+
 def _pin_threads() -> None:
-    """Initializer of ``"processes"`` workers: one BLAS thread, Ctrl-C left to the parent."""
+    """Initializer of ``"processes"`` workers: one BLAS thread, Ctrl-C left to the parent,
+    death with the parent."""
     os.environ.update(SINGLE_THREAD_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
 
 
 def _getpid(_=None) -> int:
@@ -178,6 +217,8 @@ def _tune_malloc() -> bool:
 def _run_batch(fn: Callable, items: list) -> tuple[list, float]:
     """Worker side of a batch: ``([fn(x) for x in items], seconds)``."""
     _tune_malloc()
+    if os.environ.get(DIE_WITH_PARENT_ENV):    # a LocalCluster's worker (restarted ones too)
+        die_with_parent()
     t0 = time.perf_counter()
     out = [fn(x) for x in items]
     return out, time.perf_counter() - t0
@@ -272,18 +313,21 @@ def _single_thread_environ():
 
 @contextlib.contextmanager
 def _children_ignore_sigint():
-    """Processes spawned inside inherit SIGINT ignored: Ctrl-C is the driver's to handle.
+    """Processes spawned inside start with SIGINT blocked: Ctrl-C is the driver's to handle.
 
     (A terminal sends Ctrl-C to the whole process group; workers that died of it
     would print tracebacks and lose their tasks while the driver shuts down.)
+    SIGINT is *blocked* in this thread meanwhile, not ignored: the children
+    inherit the mask, and a SIGINT that reaches the driver in the window is
+    delivered when the block ends (never lost).
     """
     main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if main else None
     try:
         yield
     finally:
         if main:
-            signal.signal(signal.SIGINT, old)
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _process_pool(n: int):
@@ -291,11 +335,17 @@ def _process_pool(n: int):
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    with _single_thread_environ(), _children_ignore_sigint():
-        pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
-                                      initializer=_pin_threads)
-        # start every worker now, while the environment is pinned
-        list(pool.map(_getpid, range(n)))
+    pool = None
+    try:
+        with _single_thread_environ(), _children_ignore_sigint():
+            pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                                          initializer=_pin_threads)
+            # start every worker now, while the environment is pinned
+            list(pool.map(_getpid, range(n)))
+    except BaseException:   # an interrupt while the workers start: stop them
+        if pool is not None:
+            _kill_pool(pool)
+        raise
     return pool
 
 
@@ -562,21 +612,26 @@ def _connect(scheduler: str, timeout: float):
 def _local_cluster(n: int):
     from distributed import Client, LocalCluster
 
+    cluster = None
     try:
         with _children_ignore_sigint():
             # dashboard on a free port: None does not switch it off (dask/distributed#8136)
             # and the default 8787 warns when another cluster holds it
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", env=dict(SINGLE_THREAD_ENV),
+                                   dashboard_address=":0",
+                                   env=dict(SINGLE_THREAD_ENV, **{DIE_WITH_PARENT_ENV: "1"}),
                                    silence_logs=logging.ERROR)
-    except (RuntimeError, OSError, TimeoutError) as exc:
-        raise ExecutionError(
-            f"cannot start a Dask LocalCluster of {n} worker(s): {exc} (a script that starts "
-            "one needs an `if __name__ == '__main__':` guard)") from None
-    try:
         client = Client(cluster, set_as_default=False)
-    except BaseException:
-        cluster.close(timeout=5)
+        client.run(die_with_parent)   # the workers die with this driver (kill -9 included)
+    except BaseException as exc:      # an interrupt while the workers start: stop them
+        if cluster is not None:
+            _kill_cluster_workers(cluster)
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=5)
+        if isinstance(exc, (RuntimeError, OSError, TimeoutError)):
+            raise ExecutionError(
+                f"cannot start a Dask LocalCluster of {n} worker(s): {exc} (a script that "
+                "starts one needs an `if __name__ == '__main__':` guard)") from None
         raise
     return Executor("dask", n, client, owned=[client, cluster])
 

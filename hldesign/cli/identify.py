@@ -7,11 +7,12 @@ stderr; robust intervals reported), 2 bad input / refused / no convergence,
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 from hldesign.cli.common import parse_assignments, refuse_existing_file
-from hldesign.errors import OutputExistsError, ParameterError
+from hldesign.errors import OutputExistsError, OutputWriteError, ParameterError
 
 _LOOP_ONLY = ("m_bogie", "k_primary")
 
@@ -79,8 +80,6 @@ def _check_outputs(args, log_names) -> None:
                 raise OutputExistsError(f"--plots: {target} exists; refusing to overwrite "
                                         "it (use --force)")
         parent = args.plots if args.plots.exists() else args.plots.parent
-        import os
-
         if not os.access(parent if str(parent) else ".", os.W_OK):
             raise ParameterError(f"--plots {args.plots}: {parent} is not writable")
 
@@ -120,6 +119,50 @@ def _print_result(res, n_logs: int) -> None:
         print(f"model adequate: {'yes' if res.adequate else 'NO'}")
 
 
+def _write_outputs(args, res, logs, plot_fit) -> None:
+    """Plots first, the JSON last (atomically): a JSON file means a complete run.
+
+    An interrupt while the plots are written removes this run's plot files and
+    writes no JSON, so nothing complete-looking is left behind.
+    """
+    from hldesign.interrupts import check_interrupt
+
+    planned = []
+    if args.plots is not None:
+        planned = [args.plots / f"{Path(lg.name).stem if lg.path else f'log{i}'}_fit.png"
+                   for i, lg in enumerate(logs)]
+    try:
+        check_interrupt()
+        written = plot_fit(res, logs, args.plots) if args.plots is not None else []
+        check_interrupt()
+    except KeyboardInterrupt:
+        for path in planned:
+            Path(path).unlink(missing_ok=True)
+        raise
+    if args.json is not None:
+        try:
+            res.to_json(args.json, overwrite=args.force)
+            print(f"wrote {args.json}")
+        except OSError as exc:  # never lose a finished fit
+            import tempfile
+
+            from hldesign.atomic import write_error
+
+            msg = str(exc) if isinstance(exc, OutputWriteError) else str(write_error(args.json,
+                                                                                     exc))
+            fd, name = tempfile.mkstemp(prefix="hldesign-identify-", suffix=".json")
+            os.close(fd)
+            try:
+                res.to_json(name, overwrite=True)
+            except OSError:
+                Path(name).unlink(missing_ok=True)
+                raise ParameterError(f"--json {msg}") from None
+            print(f"identify: --json {msg}; the result was saved to {name} instead",
+                  file=sys.stderr)
+    for path in written:
+        print(f"wrote {path}")
+
+
 def run(args) -> int:
     """Run the fit, print the table, write JSON/plots; return the exit code."""
     from hldesign.interrupts import interruptible
@@ -156,18 +199,5 @@ def run(args) -> int:
         print("warning: the fit is flagged inadequate; the reported intervals are the "
               "misfit-robust ones; treat the estimates with care (exit code 1)",
               file=sys.stderr)
-    if args.json is not None:
-        try:
-            res.to_json(args.json, overwrite=args.force)
-            print(f"wrote {args.json}")
-        except OSError as exc:  # never lose a finished fit
-            import tempfile
-
-            fallback = Path(tempfile.mkstemp(prefix="hldesign-identify-", suffix=".json")[1])
-            res.to_json(fallback, overwrite=True)
-            print(f"identify: could not write {args.json} ({exc}); result saved to "
-                  f"{fallback}", file=sys.stderr)
-    if args.plots is not None:
-        for path in plot_fit(res, logs, args.plots):
-            print(f"wrote {path}")
+    _write_outputs(args, res, logs, plot_fit)
     return 1 if res.adequate is False else 0

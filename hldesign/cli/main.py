@@ -131,8 +131,60 @@ def _on_signal(signum, frame):  # noqa: ARG001 - signal handler signature
     raise KeyboardInterrupt
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the ``hldesign`` command line and return its exit code."""
+def _install_handlers() -> dict:
+    """SIGINT and SIGTERM -> :func:`_on_signal`; returns the previous handlers (main thread)."""
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, _on_signal)
+        except ValueError:  # not the main thread (e.g. called from a test worker)
+            pass
+    return previous
+
+
+def _guess_prog(argv) -> str:
+    """``hldesign <command>`` from the raw arguments (the first subcommand name in them)."""
+    for item in argv:
+        if item in SUBCOMMAND_MODULES:
+            return f"hldesign {item}"
+    return "hldesign"
+
+
+def _interrupted(prog: str) -> int:
+    """One line and 130; a second signal meanwhile is ignored (no traceback on the way out)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+    print(f"{prog}: interrupted", file=sys.stderr)
+    _forget_unhandled_interrupt()
+    return 130
+
+
+def _forget_unhandled_interrupt() -> None:
+    """Keep exit code 130 although a KeyboardInterrupt passed through embedded Python code.
+
+    CPython (3.11) sets ``_Py_UnhandledKeyboardInterrupt`` when a KeyboardInterrupt
+    leaves code run by ``PyRun_*`` (extension modules use it while they import),
+    even if the interrupt is caught later; at exit it then kills itself with
+    SIGINT (exit status -2) instead of returning 130.  The interrupt *was*
+    handled here, so the flag is reset.
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (ImportError, ValueError, AttributeError, OSError):
+        pass
+
+
+def _run(argv, state: dict) -> int:
+    """Parse and run; ``state["prog"]`` / ``state["args"]`` are filled in on the way."""
+    from hldesign import interrupts
+
+    if interrupts.pop_early():   # arrived while ``python -m hldesign`` imported this
+        raise KeyboardInterrupt
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -142,49 +194,67 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    prog = getattr(args, "prog_name", f"hldesign {args.command}")
+    state["args"] = args
+    state["prog"] = getattr(args, "prog_name", f"hldesign {args.command}")
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    from hldesign.resources import set_memory_limit
+
+    if args.memory_limit is not None:
+        set_memory_limit(args.memory_limit)
+    with interrupts.quiet_native_interrupt_messages():
+        code = int(args.func(args) or 0)
+    interrupts.check_interrupt()  # an interrupt a native solver swallowed still stops
+    return code
+
+
+def _internal_error(prog: str, exc: Exception) -> int:
+    first = (str(exc).strip().splitlines() or [""])[0][:300]
+    print(f"{prog}: internal error: {type(exc).__name__}: {first} "
+          "(a bug, please report it; HLDESIGN_DEBUG=1 shows the traceback)", file=sys.stderr)
+    return EXIT_INTERNAL_ERROR
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``hldesign`` command line and return its exit code.
+
+    SIGINT and SIGTERM are handled from the first moment (before the subcommands'
+    heavy imports and model builds): either ends the command with exit code 130
+    and one line ``interrupted``.  An error raised after an interrupt arrived
+    (a native solver or a CasADi callback turning the interrupt into its own
+    exception) is the interrupt, not an internal error.
+    """
     from hldesign import interrupts
 
+    previous = _install_handlers()
     interrupts.clear()
-    previous = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            previous[sig] = signal.signal(sig, _on_signal)
-        except ValueError:  # not the main thread (e.g. called from a test worker)
-            pass
+    argv = sys.argv[1:] if argv is None else list(argv)
+    state = {"prog": _guess_prog(argv), "args": None}  # prog: for an interrupt before parsing
     try:
-        from hldesign.resources import set_memory_limit
-
-        if args.memory_limit is not None:
-            set_memory_limit(args.memory_limit)
-        code = int(args.func(args) or 0)
-        interrupts.check_interrupt()  # an interrupt a native solver swallowed still stops
-        return code
-    except HLDesignError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+        return _run(argv, state)
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted(state["prog"])
+    except HLDesignError as exc:
+        if interrupts.interrupted():  # e.g. "IPOPT stopped: User_Requested_Stop"
+            return _interrupted(state["prog"])
+        print(f"{state['prog']}: error: {exc}", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # output piped into head & co.
         return 0
     except MemoryError:
-        print(f"{prog}: error: out of memory; lower the problem size or set "
+        print(f"{state['prog']}: error: out of memory; lower the problem size or set "
               "--memory-limit so that the work is refused before it allocates", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug: one line, the traceback on request
+        if interrupts.interrupted():  # RuntimeError: Error in Function::call ... (CasADi)
+            return _interrupted(state["prog"])
         if os.environ.get("HLDESIGN_DEBUG"):
             raise
-        print(f"{prog}: internal error: {type(exc).__name__}: {exc} "
-              "(a bug, please report it; HLDESIGN_DEBUG=1 shows the traceback)",
-              file=sys.stderr)
-        return EXIT_INTERNAL_ERROR
+        return _internal_error(state["prog"], exc)
     finally:
-        from hldesign.resources import set_memory_limit
+        if getattr(state["args"], "memory_limit", None) is not None:
+            from hldesign.resources import set_memory_limit
 
-        if args.memory_limit is not None:
             set_memory_limit(None)
         for sig, old in previous.items():
             signal.signal(sig, old)

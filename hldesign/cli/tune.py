@@ -235,6 +235,7 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
 
     res = tune(pr, progress=say, executor=ex)
     rc = 0 if res.feasible else 1
+    interrupted = False
     try:
         if args.verify:
             from hldesign.design.verify import verify
@@ -243,11 +244,22 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
                          executor=ex)
             if ver.get("monte_carlo", {}).get("any_contact"):
                 rc = 1
-    finally:  # the tuning result is written even if the verification is interrupted
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:  # the tuning result is written even if the verification is interrupted,
+        # without figures (exit within 2 s) and marked: it does not look complete
         print(table(res))
-        files = save_result(res, out, force=True, figures=not args.no_figures,
+        files = save_result(res, out, force=True, figures=not (args.no_figures or interrupted),
                             parameters=args.parameters)
-        if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+        if interrupted:
+            from hldesign.atomic import write_atomic
+            from hldesign.cli.common import INCOMPLETE_MARKER
+
+            files.append(write_atomic(out / INCOMPLETE_MARKER,
+                                      "the verification was interrupted: the tuning result "
+                                      "is complete, its verification is not\n"))
+        elif args.verify and not args.no_figures and res.verification.get("monte_carlo"):
             from hldesign.atomic import save_figure_atomic
             from hldesign.design.plots import peak_distribution_figure
             from hldesign.design.verify import spectral_overlay
