@@ -1,4 +1,4 @@
-"""Bad-input corpus of issue 13 for every command (simulate, study, linear, tune, rig,
+"""Bad-input corpus of issues 13 and 23 for every command (simulate, study, linear, tune, rig,
 identify, sweep).
 
 Runs every case as its own ``python -m hldesign`` process (address space capped
@@ -66,6 +66,22 @@ def cases(tmp: Path) -> list[dict]:
     bomlog.write_bytes(b"\xef\xbb\xbf" + LOG.read_bytes())
     badlog = tmp / "bad.csv"
     badlog.write_text("# format: hldesign-rig-log 1\n# direction: sideways\nt,zg1\n0,0\n")
+    foreign = tmp / "thesis"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("\\documentclass{book}\n")
+    zerolog = tmp / "zero.csv"
+    rows, header = [], False
+    for line in LOG.read_text().splitlines():
+        if line.startswith("#") or not header:
+            header = header or not line.startswith("#")
+            rows.append(line)
+        else:
+            first, *rest = line.split(",")
+            rows.append(",".join([first] + ["0"] * len(rest)))
+    zerolog.write_text("\n".join(rows) + "\n")
+    loop = tmp / "loop-a.csv"
+    loop.symlink_to(tmp / "loop-b.csv")
+    (tmp / "loop-b.csv").symlink_to(loop)
     sim = ["simulate", "--set", "guideway.span_count=3"]
     stu = ["study", "clearance", "--set", "guideway.span_count=3", "--no-figures", "--quiet"]
     R, OK, V = {2}, {0}, {0, 1}
@@ -206,6 +222,50 @@ def cases(tmp: Path) -> list[dict]:
         dict(name="sweep --realisations 1e9 (budget)",
              argv=["sweep", "--speeds", "1000", "--realisations", "1000000000", "--dry-run"],
              want=R),
+        # --- issue 23: absurd inputs at every entry point, data never lost -------------
+        dict(name="sweep --force onto a foreign folder",
+             argv=["sweep", "--speeds", "1000", "--tracks", "none", "--realisations", "1",
+                   "--workers", "1", "--store", str(foreign), "--force", "--quiet"], want=R),
+        dict(name="tune --vertical-limit 8000 (mm for m)",
+             argv=["tune", "--vertical-limit", "8000", "--output-dir", str(tmp / "t5")], want=R),
+        dict(name="tune --vertical-limit 1e300",
+             argv=["tune", "--vertical-limit", "1e300", "--output-dir", str(tmp / "t6")], want=R),
+        dict(name="tune --probability 1e-300",
+             argv=["tune", "--probability", "1e-300", "--output-dir", str(tmp / "t7")], want=R),
+        dict(name="tune --workers 100000",
+             argv=["tune", "--workers", "100000", "--output-dir", str(tmp / "t8")], want=R),
+        dict(name="tune duplicated --variables",
+             argv=["tune", "--variables", "primary.vertical_stiffness",
+                   "primary.vertical_stiffness", "--output-dir", str(tmp / "t9")], want=R),
+        dict(name="tune --verify-realisations 0",
+             argv=["tune", "--verify", "--verify-realisations", "0", "--output-dir",
+                   str(tmp / "t10")], want=R),
+        dict(name="tune --seed with 171 digits",
+             argv=["tune", "--seed", "1" + "0" * 170, "--output-dir", str(tmp / "t11")],
+             want=R),
+        dict(name="sweep two --vary", argv=["sweep", "--speeds", "1000", "--vary",
+                                             "guideway.span_length=20,25", "--vary",
+                                             "primary.vertical_damping=1,2", "--dry-run"],
+             want=R),
+        dict(name="sweep --realisations with 171 digits",
+             argv=["sweep", "--speeds", "1000", "--realisations", "1" + "0" * 170,
+                   "--dry-run"], want=R),
+        dict(name="sweep --scheduler notaurl",
+             argv=["sweep", "--speeds", "1000", "--scheduler", "notaurl", "--store",
+                   str(tmp / "sw2.zarr")], want=R),
+        dict(name="simulate frame outside a 25 m body",
+             argv=sim + ["--speeds", "1000", "--set", "vehicle.frame_half_spacing=100"],
+             want=R),
+        dict(name="simulate secondary stiffness 1e-6",
+             argv=sim + ["--speeds", "1000", "--set", "secondary.vertical_stiffness=1e-6"],
+             want=R),
+        dict(name="rig check --workspace 5 (m for mm)",
+             argv=["rig", "check", str(LOG), "--workspace", "5"], want=R),
+        dict(name="rig simulate --duration 0.0005",
+             argv=["rig", "simulate", "--duration", "0.0005", "--out", str(tmp / "s.csv")],
+             want=R),
+        dict(name="identify an all-zero log", argv=["identify", str(zerolog)], want=R),
+        dict(name="rig check a symlink loop", argv=["rig", "check", str(loop)], want=R),
         # --- the memory budget is applied (needs simulate()'s own check, `simcore`) ---
         dict(name="study --memory-limit 1M", argv=["--memory-limit", "1M"] + stu
              + ["--output-dir", str(tmp / "m")], want=R, needs="simcore budget check"),

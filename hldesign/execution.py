@@ -71,7 +71,8 @@ from typing import Any
 from hldesign.errors import HLDesignError, ParameterError
 
 __all__ = ["EXECUTOR_KINDS", "ExecutionError", "Executor", "make_executor", "worker_cache",
-           "TARGET_TASK_S", "MAX_BATCH", "check_batch_size"]
+           "TARGET_TASK_S", "MAX_BATCH", "check_batch_size", "check_local_workers",
+           "die_with_parent", "max_local_workers", "check_scheduler_address"]
 
 log = logging.getLogger(__name__)
 
@@ -595,9 +596,42 @@ class Executor:
         return f"Executor(kind={self.kind!r}, workers={self.workers})"
 
 
+def check_scheduler_address(scheduler: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse a malformed or unreachable Dask scheduler address in one line.
+
+    Checked before a :class:`distributed.Client` is made: a client that fails to
+    connect prints a traceback when it is garbage collected.  ``tcp://`` (and
+    scheme-less) addresses are also probed with a TCP connection.
+
+    Raises
+    ------
+    ParameterError
+        The address does not parse (``notaurl``: no port) or nothing listens there.
+    """
+    import socket
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    text = str(scheduler)
+    try:
+        scheme, location = parse_address(text, strict=False)
+        host, port = (parse_host_port(location) if scheme in ("tcp", "tls") else (None, None))
+    except (ValueError, TypeError) as exc:
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise ParameterError(f"scheduler address {text!r} is not an address like "
+                             f"tcp://host:8786 ({why})") from None
+    if scheme == "tcp" and port:
+        try:
+            socket.create_connection((host, int(port)), timeout=timeout).close()
+        except OSError as exc:
+            raise ParameterError(f"cannot reach the Dask scheduler at {text!r} within "
+                                 f"{timeout:g} s ({exc.strerror or exc})") from None
+
+
 def _connect(scheduler: str, timeout: float):
     from distributed import Client
 
+    check_scheduler_address(scheduler, timeout)
     try:
         client = Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
@@ -673,6 +707,34 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
     return ex
 
 
+#: Most local worker processes per core (more only contend for the cores and memory).
+MAX_WORKERS_PER_CORE = 4
+
+
+def max_local_workers() -> int:
+    """The most local worker processes :func:`make_executor` starts (4 per core, at least 8)."""
+    return max(MAX_WORKERS_PER_CORE * (os.cpu_count() or 1), 8)
+
+
+def check_local_workers(workers, name: str = "workers") -> int:
+    """Refuse a local worker count that is not a positive integer or far above the cores.
+
+    Raises
+    ------
+    ParameterError
+        ``workers`` < 1, not an integer, or above :func:`max_local_workers`.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise ParameterError(f"{name} = {workers!r} must be a positive integer")
+    cap = max_local_workers()
+    if workers > cap:
+        raise ParameterError(
+            f"{name} = {int(workers)}: at most {cap} local worker processes on this machine "
+            f"({os.cpu_count() or 1} cores; each worker holds its own compiled models); use a "
+            "Dask scheduler (--scheduler) for more")
+    return int(workers)
+
+
 def _make(kind, workers, scheduler, timeout) -> Executor:
     if scheduler is not None:
         if kind == "processes":
@@ -682,9 +744,11 @@ def _make(kind, workers, scheduler, timeout) -> Executor:
     kind = kind or "serial"
     if kind not in EXECUTOR_KINDS:
         raise ParameterError(f"executor = {kind!r} is not one of {', '.join(EXECUTOR_KINDS)}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise ParameterError(f"workers = {workers!r} must be a positive integer")
+    if workers is not None:
+        if scheduler is None and kind != "serial":
+            check_local_workers(workers)
+        elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ParameterError(f"workers = {workers!r} must be a positive integer")
     n = workers or os.cpu_count() or 1
     if kind == "serial":
         return Executor("serial", 1)

@@ -64,9 +64,20 @@ MAX_MODES_PER_SPAN = 20
 
 
 def fmt(value) -> str:
-    """A number for a message: ``np.float64(0.1)`` -> ``0.1`` (never a numpy repr)."""
+    """A number for a message: ``np.float64(0.1)`` -> ``0.1`` (never a numpy repr).
+
+    Whole numbers below 1e15 are written out (``4294967295``), larger ones and
+    floats with ``%g`` (``1e+170``, never 170 digits).
+    """
+    import numbers
+
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool) \
+            and abs(int(value)) < 10**15:
+        return str(int(value))
     try:
         return f"{float(value):g}"
+    except OverflowError:
+        return "a number beyond 1e308"
     except (TypeError, ValueError):
         return str(value)
 

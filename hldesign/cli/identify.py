@@ -84,6 +84,19 @@ def _check_outputs(args, log_names) -> None:
             raise ParameterError(f"--plots {args.plots}: {parent} is not writable")
 
 
+def _check_excited(log) -> None:
+    """Refuse a log whose responses do not move (all zero or constant): nothing to fit."""
+    import numpy as np
+
+    from hldesign.errors import LogFormatError
+
+    moving = ("zb1", "zb2", "F1", "F2", "ac")
+    data = np.column_stack([log.column(c) for c in moving])
+    if data.size and np.all(np.ptp(data, axis=0) == 0):
+        raise LogFormatError(f"{log.path or log.name}: the channels {', '.join(moving)} are "
+                             "constant (e.g. all zero): the log holds no response to fit")
+
+
 def _print_result(res, n_logs: int) -> None:
     kind = "robust (Newey-West)" if res.interval == "robust" else "Fisher"
     print(f"direction: {res.direction}   logs: {n_logs}   model: {res.model}   solver: "
@@ -176,6 +189,8 @@ def run(args) -> int:
         raise ParameterError("--solver applies to --model loop only")
     _check_outputs(args, [Path(p).name for p in args.logs])
     logs = [read_rig_log(p) for p in args.logs]
+    for lg in logs:
+        _check_excited(lg)
     free = tuple(n.strip() for n in args.free.split(",") if n.strip())
     fixed = RigParameters.design(logs[0].direction)
     fix = parse_assignments(args.fix, "--fix")

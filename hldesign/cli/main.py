@@ -36,6 +36,18 @@ from hldesign.errors import HLDesignError  # noqa: E402
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMAND_MODULES = ("simulate", "study", "linear", "tune", "rig", "identify", "sweep")
 
+#: The one-line help of each subcommand, as its module registers it (``hldesign --help``
+#: lists these without importing the modules, which pull numpy, CasADi, scipy ...).
+COMMAND_HELP = {
+    "simulate": "simulate one crossing per speed",
+    "study": "design studies (clearance at 1000/2000 km/h)",
+    "linear": "modes and frequency responses of the linearised model",
+    "tune": "optimal suspension design against the clearance limits",
+    "rig": "reduced-scale rig: scaling, synthetic logs, platform checks",
+    "identify": "identify rig parameters from rig logs",
+    "sweep": "Monte Carlo / parameter sweeps of crossings (serial, processes, Dask)",
+}
+
 EXIT_INTERNAL_ERROR = 3
 
 
@@ -97,10 +109,41 @@ def _add_to_leaves(parser: argparse.ArgumentParser) -> None:
             "--memory-limit" in a.option_strings for a in parser._actions):
         parser.add_argument("--memory-limit", type=_memory_limit, default=argparse.SUPPRESS,
                             metavar="SIZE", help=_MEMORY_HELP)
+    leaf = not subs and parser.prog != "hldesign"
+    options = {o for a in parser._actions for o in a.option_strings}
+    if leaf and "--quiet" not in options:
+        parser.add_argument("--quiet", action="store_true",
+                            help="no progress lines or warnings on stderr (errors still)")
+    if leaf and "--verbose" not in options:
+        parser.add_argument("--verbose", action="store_true",
+                            help="more detail on stderr (what is built, compiled, cached)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the top-level argument parser with every available subcommand."""
+def _wanted_command(argv) -> str | None:
+    """The subcommand named in ``argv`` (its first token that is one), or None."""
+    for item in argv or ():
+        if item in SUBCOMMAND_MODULES:
+            return item
+    return None
+
+
+def _available(name: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(f"hldesign.cli.{name}") is not None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """Return the top-level argument parser.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line about to be parsed.  Only the subcommand it names is
+        imported and registered in full; the others are listed by name and help
+        (so ``hldesign --version`` and ``hldesign --help`` import none of the
+        numerical libraries).  Without ``argv`` every subcommand is registered.
+    """
     parser = HLDesignArgumentParser(
         prog="hldesign",
         description="Dynamics and design of Hyperloop / maglev capsules on flexible guideways. "
@@ -111,7 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--memory-limit", type=_memory_limit, default=None, metavar="SIZE",
                         help=_MEMORY_HELP)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = _wanted_command(argv) if argv is not None else None
     for name in SUBCOMMAND_MODULES:
+        if argv is not None and name != wanted:
+            if _available(name):   # listed, not imported
+                subparsers.add_parser(name, help=COMMAND_HELP.get(name), add_help=False)
+            continue
         try:
             module = importlib.import_module(f"hldesign.cli.{name}")
         except ModuleNotFoundError as exc:  # subcommand not built yet
@@ -185,7 +233,7 @@ def _run(argv, state: dict) -> int:
 
     if interrupts.pop_early():   # arrived while ``python -m hldesign`` imported this
         raise KeyboardInterrupt
-    parser = build_parser()
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except UsageError as exc:
@@ -198,6 +246,7 @@ def _run(argv, state: dict) -> int:
     state["prog"] = getattr(args, "prog_name", f"hldesign {args.command}")
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    _set_verbosity(args)
     from hldesign.resources import set_memory_limit
 
     if args.memory_limit is not None:
@@ -206,6 +255,35 @@ def _run(argv, state: dict) -> int:
         code = int(args.func(args) or 0)
     interrupts.check_interrupt()  # an interrupt a native solver swallowed still stops
     return code
+
+
+def plain_message(exc) -> str:
+    """An error message as one line of plain text.
+
+    Only the first line is kept, ``np.float64(0.1)``-style reprs become ``0.1`` and a
+    run of 16 or more digits (an integer typed with 170 digits) becomes ``1e+170``.
+    """
+    import re
+
+    text = (str(exc).strip().splitlines() or [""])[0]
+    text = re.sub(r"np\.(?:float|int|uint)\d*\(([^()]*)\)", r"\1", text)
+
+    def short(m):
+        digits = m.group(0)
+        return f"{float(digits):.3g}" if len(digits) < 309 else "a number beyond 1e308"
+
+    return re.sub(r"(?<![\w.])\d{16,}(?![\w.])", short, text)
+
+
+def _set_verbosity(args) -> None:
+    """``--verbose``: hldesign's INFO messages; ``--quiet``: only errors (every command)."""
+    if getattr(args, "verbose", False) and getattr(args, "quiet", False):
+        raise UsageError(getattr(args, "prog_name", "hldesign"),
+                         "--quiet and --verbose exclude each other")
+    level = (logging.INFO if getattr(args, "verbose", False) else
+             logging.ERROR if getattr(args, "quiet", False) else None)
+    if level is not None:
+        logging.getLogger("hldesign").setLevel(level)
 
 
 def _internal_error(prog: str, exc: Exception) -> int:
@@ -234,10 +312,13 @@ def main(argv: list[str] | None = None) -> int:
         return _run(argv, state)
     except KeyboardInterrupt:
         return _interrupted(state["prog"])
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     except HLDesignError as exc:
         if interrupts.interrupted():  # e.g. "IPOPT stopped: User_Requested_Stop"
             return _interrupted(state["prog"])
-        print(f"{state['prog']}: error: {exc}", file=sys.stderr)
+        print(f"{state['prog']}: error: {plain_message(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into head & co.
         return 0
@@ -256,6 +337,7 @@ def main(argv: list[str] | None = None) -> int:
             from hldesign.resources import set_memory_limit
 
             set_memory_limit(None)
+        logging.getLogger("hldesign").setLevel(logging.NOTSET)
         for sig, old in previous.items():
             signal.signal(sig, old)
 

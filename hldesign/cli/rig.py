@@ -17,6 +17,20 @@ from hldesign.errors import LogFormatError, ParameterError
 #: scaled masses (phi^3) and frequencies (phi^-0.5) leave every physical meaning
 #: (a 1e-4 model of a 30 m capsule is 3 mm long) and overflow double precision.
 FACTOR_RANGE = (1e-4, 1e4)
+#: Upper bounds of the ``rig check`` limits: (bound, unit, why).  The KRRI platforms have
+#: a 5 mm workspace, a 10 mm stroke and 70 / 210 N actuators; the bounds admit a full-scale
+#: platform and refuse mm typed for m (``--workspace 5``).
+CHECK_BOUNDS = {
+    "workspace": (1.0, "m", "the workspace is in m (5 mm is 0.005)"),
+    "stroke": (2.0, "m", "the stroke is in m (10 mm is 0.01)"),
+    "continuous_force": (1e6, "N", "not an actuator force"),
+    "peak_force": (1e6, "N", "not an actuator force"),
+    "carbody_mass": (1e5, "kg", "heavier than a full-scale car body"),
+    "moving_mass": (1e5, "kg", "heavier than a full-scale car body"),
+    "static_load": (1e7, "N", "not a platform load"),
+}
+#: Fewest controller samples a ``rig simulate`` log has (a shorter one is not a run).
+MIN_LOG_SAMPLES = 10
 #: Largest irregularity gain ``rig simulate`` accepts before it checks the log [-].
 MAX_IRREGULARITY_GAIN = 1e3
 
@@ -79,6 +93,11 @@ def _simulate(args) -> int:
                                      **parse_assignments(args.set, "--set"))
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError(f"--duration {args.duration!r} must be a finite number > 0 s")
+    shortest = MIN_LOG_SAMPLES * params.controller_period
+    if args.duration < shortest:
+        raise ParameterError(f"--duration {args.duration:g} s is shorter than "
+                             f"{MIN_LOG_SAMPLES} controller samples ({shortest:g} s at "
+                             f"{1 / params.controller_period:g} Hz): no usable log")
     n_samples = args.duration / params.controller_period
     # ~40 float64 per controller sample: irregularities, plant history, channels, noise
     check_memory(40 * 8 * n_samples, f"a {args.duration:g} s rig run "
@@ -112,6 +131,11 @@ def _check(args) -> int:
 
     for opt in ("workspace", "stroke", "continuous_force", "peak_force", "carbody_mass"):
         _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, (hi, unit, hint) in CHECK_BOUNDS.items():
+        value = getattr(args, opt)
+        if value is not None and value > hi:
+            raise ParameterError(f"--{opt.replace('_', '-')} {value:g} {unit} is above "
+                                 f"{hi:g} {unit}: {hint}")
     _positive(args.moving_mass, "--moving-mass", allow_zero=True)
     if args.static_load is not None:
         _positive(args.static_load, "--static-load", allow_zero=True)

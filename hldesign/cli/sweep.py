@@ -58,7 +58,7 @@ def register(subparsers) -> None:
     g.add_argument("--speeds", nargs="+", metavar="KMH", help="speeds in km/h")
     g.add_argument("--tracks", nargs="+", metavar="NAME",
                    help="german-low | german-high | fra-1..fra-6 | none")
-    g.add_argument("--vary", metavar="NAME=V1,V2,...",
+    g.add_argument("--vary", action="append", metavar="NAME=V1,V2,...",
                    help="the parameter axis, e.g. guideway.span_length=20,25,30 (SI; default: "
                         "the span length at its set value)")
     g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -129,7 +129,10 @@ def definition_from_args(args):
     if args.tracks:
         changes["tracks"] = tuple(args.tracks)
     if args.vary:
-        changes["vary"], changes["values"] = _vary(args.vary)
+        if len(args.vary) > 1:   # a second --vary must not silently replace the first
+            raise ParameterError(f"--vary given {len(args.vary)} times ({'; '.join(args.vary)}): "
+                                 "a sweep has one parameter axis; run one sweep per parameter")
+        changes["vary"], changes["values"] = _vary(args.vary[0])
     if args.set:
         changes["overrides"] = dict(base.overrides) | parse_assignments(args.set, "--set")
     for opt, attr in (("realisations", "realisations"), ("seed", "seed"),
@@ -206,6 +209,14 @@ def run(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
+    if args.scheduler is not None:   # a bad address is refused before the plan is printed
+        from hldesign.execution import check_scheduler_address
+
+        check_scheduler_address(args.scheduler)
+    if args.workers is not None and args.scheduler is None:
+        from hldesign.execution import check_local_workers
+
+        check_local_workers(args.workers, "--workers")
     batch = _batch(args.batch)
     if args.commit_every < 1:
         raise ParameterError(f"--commit-every {args.commit_every}: must be >= 1")

@@ -18,7 +18,22 @@ from __future__ import annotations
 
 import sys
 
+from hldesign.cli.common import fmt
 from hldesign.design.problem import CONSTRAINTS
+
+#: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
+#: rig's 0.02 mm up to 100 mm (8000 is metres typed as mm, or a typo).
+LIMIT_RANGE_MM = (1e-3, 100.0)
+#: Ranges of the numeric options (checked before any work; a value outside is a typo).
+TUNE_BOUNDS = {
+    "speeds": (1.0, 4000.0), "seed": (0, 2**32 - 1), "seeds": (0, 2**32 - 1),
+    "realisations": (3, 10_000), "verify_realisations": (1, 1_000_000),
+    "max_iter": (1, 100_000), "max_rounds": (1, 1000), "max_seconds": (1e-3, 1e7),
+    "dt": (1e-7, 0.1), "verify_dt": (1e-7, 0.1), "distance": (1e-3, 1e6),
+    "margin": (0.0, 0.99),
+}
+#: Smallest admissible contact probability per crossing [-].
+MIN_PROBABILITY = 1e-9
 
 
 def register(subparsers):
@@ -102,7 +117,7 @@ def _check(args):
               (args.max_rounds >= 1, f"--max-rounds {args.max_rounds}: must be >= 1"),
               (args.max_seconds > 0, f"--max-seconds {args.max_seconds:g}: must be > 0"),
               (0 < args.probability < 0.5,
-               f"--probability {args.probability:g}: must be in (0, 0.5)"),
+               f"--probability {fmt(args.probability)}: must be in (0, 0.5)"),
               (args.realisations >= 3, f"--realisations {args.realisations}: must be >= 3"),
               (args.verify_realisations >= 1,
                f"--verify-realisations {args.verify_realisations}: must be >= 1"),
@@ -110,12 +125,36 @@ def _check(args):
               (all(v > 0 for v in args.speeds), "--speeds: speeds must be > 0 km/h"),
               (args.distance is None or args.distance > 0,
                f"--distance {args.distance}: must be > 0 m")]
+    for opt, (lo, hi) in TUNE_BOUNDS.items():   # whole ranges: 1e300, nan, 170 digits
+        v = getattr(args, opt)
+        values = v if isinstance(v, list) else [v]
+        for x in values:
+            if x is not None and not (lo <= x <= hi):   # False for nan
+                raise HLDesignError(f"--{opt.replace('_', '-')} {fmt(x)}: must lie in "
+                                    f"{fmt(lo)}..{fmt(hi)}")
+    lo, hi = LIMIT_RANGE_MM
     for opt in ("vertical_limit", "lateral_limit"):
         v = getattr(args, opt)
-        checks.append((v is None or v > 0, f"--{opt.replace('_', '-')} {v}: must be > 0 mm"))
+        checks.append((v is None or lo <= v <= hi,
+                       f"--{opt.replace('_', '-')} {fmt(v)}: a clearance limit in mm must lie in "
+                       f"{lo:g}..{hi:g} mm (the built-in magnets: 8 mm vertical, 2 mm lateral; "
+                       "give mm, not m or um)"))
+    plo = MIN_PROBABILITY
+    checks.append((args.probability >= plo,
+                   f"--probability {fmt(args.probability)}: below {plo:g} per crossing no "
+                   "sample or spectral estimate resolves it; give a probability in "
+                   f"[{plo:g}, 0.5)"))
+    if args.variables:
+        seen = [n for i, n in enumerate(args.variables) if n in args.variables[:i]]
+        checks.append((not seen, f"--variables: {seen[0] if seen else ''} given twice; "
+                                 "give each design variable once"))
     for ok, msg in checks:
         if not ok:
             raise HLDesignError(msg)
+    if args.executor != "serial" and args.workers is not None:
+        from hldesign.execution import check_local_workers
+
+        check_local_workers(args.workers, "--workers")
     if args.memory_limit is not None:
         from hldesign.resources import set_memory_limit
 

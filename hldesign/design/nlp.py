@@ -69,6 +69,7 @@ class TuningNLP:
                  progress=None, executor=None):
         self.problem, self.models = problem, models
         self.say = progress or (lambda _line: None)
+        self.progress_enabled = progress is not None
         self.verbose = verbose
         self.user_opts = {(k if k.startswith("ipopt.") else "ipopt." + k): v
                           for k, v in (ipopt_options or {}).items()}
@@ -246,6 +247,17 @@ class TuningNLP:
         return max(self.formulation.violation(self, z), self.block_violation(z))
 
     # ---- solving ------------------------------------------------------------------------
+    def _progress(self, opts, label, nx, lbg, ubg, scale):
+        """``opts`` plus an IPOPT iteration callback that reports progress (if any is wanted)."""
+        if self.progress_enabled and "iteration_callback" not in self.user_opts:
+            from hldesign.design.progress import IterationProgress
+
+            cb = IterationProgress(self.say, int(nx), len(np.asarray(lbg).reshape(-1)), lbg,
+                                   ubg, scale, label)
+            self._keep.append(cb)
+            opts = dict(opts, iteration_callback=cb)
+        return opts
+
     def _options(self, phase1=False):
         pr = self.problem
         opts = {"ipopt.max_iter": pr.max_iter, "ipopt.tol": 1e-6,
@@ -282,7 +294,10 @@ class TuningNLP:
         """One IPOPT solve on the current rows from ``z0``; returns the round record."""
         tr = time.perf_counter()
         solver = ca.nlpsol("tune", "ipopt", {"x": self.z, "f": self.J / self.J0,
-                                             "g": self.block.g}, self._options())
+                                             "g": self.block.g},
+                           self._progress(self._options(), f"round {len(self.rounds) + 1}",
+                                          self.z.numel(), self.block.lbg, self.block.ubg,
+                                          self.J0))
         kw = {} if lam_x0 is None else {"lam_x0": lam_x0}
         with interruptible():
             sol = solver(x0=z0, lbx=self.lbz, ubx=self.ubz, lbg=self.block.lbg,
@@ -314,9 +329,12 @@ class TuningNLP:
         g0 = self.block_values(z0)
         s0 = float(max(0.0, np.max(g0[fin_u] - ubg[fin_u], initial=0),
                        np.max(lbg[fin_l] - g0[fin_l], initial=0))) + 1e-3
+        lbg1 = np.concatenate([-np.inf * np.ones(int(fin_u.sum())), lbg[fin_l]])
+        ubg1 = np.concatenate([ubg[fin_u], np.inf * np.ones(int(fin_l.sum()))])
         solver = ca.nlpsol("phase1", "ipopt", {"x": ca.vertcat(self.z, s), "f": s / s0,
                                                "g": ca.vertcat(gu, gl)},
-                           self._options(phase1=True))
+                           self._progress(self._options(phase1=True), "phase 1",
+                                          self.z.numel() + 1, lbg1, ubg1, s0))
         with interruptible():
             sol = solver(x0=np.concatenate([z0, [s0]]),
                          lbx=np.concatenate([self.lbz, [0.0]]),

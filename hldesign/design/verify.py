@@ -127,7 +127,10 @@ def monte_carlo(design: dict, problem, n: int = 200, dt: float = 1e-4, root: int
         for ci, case in enumerate(stat.cases()):
             seeds = realisation_seeds(ci, n, root, stream=VERIFY_STREAM)
             tasks = [(stat, case.variant, case, s, dict(design), dt) for s in seeds]
-            peaks = ex.map(_mc_task, tasks)
+            from hldesign.design.progress import crossings_eta
+
+            peaks = ex.map(_mc_task, tasks, progress=crossings_eta(progress,
+                                                                   f"verify {case.label}"))
             lim, _ = default_channels(models[case.variant], stat.limits, stat.comfort)
             sp = _speed_summary(case, seeds, peaks, lim)
             out["speeds"].append(sp)

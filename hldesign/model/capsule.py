@@ -60,6 +60,10 @@ LAYOUT_MOTIONS = {
 }
 
 
+#: Most bending modes per span (as the command line's ``--modes``).
+MAX_MODES_PER_SPAN = 20
+
+
 def _choice(name, value, allowed):
     if value not in allowed:
         raise ParameterError(f"{name} = {value!r} is not one of {', '.join(allowed)}")
@@ -90,6 +94,10 @@ def _check_options(ps: ParameterSet, layout, guideway, magnets, modes_per_span) 
         )
     if not (isinstance(modes_per_span, int) and modes_per_span >= 1):
         raise ParameterError(f"modes_per_span = {modes_per_span!r} must be an integer >= 1")
+    if modes_per_span > MAX_MODES_PER_SPAN:  # 10000 modes: a symbolic model that never builds
+        raise ParameterError(
+            f"modes_per_span = {modes_per_span}: at most {MAX_MODES_PER_SPAN} bending modes per "
+            f"span (mode n bends at n^2 f1: mode {MAX_MODES_PER_SPAN} is above 1.6 kHz)")
 
 
 def capsule_components(layout: str = "3d", guideway: str = "flexible",

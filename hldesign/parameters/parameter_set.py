@@ -153,6 +153,37 @@ def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
     return values
 
 
+#: A car body shorter than this is a point-like placeholder (the reference beam models):
+#: the frame-position check does not apply to it [m].
+POINT_BODY_M = 1e-3
+#: Lowest natural frequency of a suspension stage on the mass it carries [Hz]: below it the
+#: static deflection under gravity (g / omega^2) exceeds 2.5 km: the value is a typo.
+MIN_SUSPENSION_HZ = 0.01
+
+
+def _suspension_checks(values, where: str) -> None:
+    """Refuse a suspension stiffness that cannot carry its mass (e.g. 1e-6 N/m)."""
+    veh = values.get("vehicle", {})
+    body, frame = veh.get("carbody_mass"), veh.get("frame_mass")
+    if body is None or frame is None:
+        return
+    g = values.get("environment", {}).get("gravity", 9.81)
+    for stage, mass, carries in (("secondary", body / 2, "half the car body"),
+                                 ("primary", frame + body / 2, "a frame and half the car body")):
+        for direction in ("vertical", "lateral"):
+            k = values.get(stage, {}).get(f"{direction}_stiffness")
+            if k is None:
+                continue
+            omega = math.sqrt(k / mass)
+            if omega / (2 * math.pi) < MIN_SUSPENSION_HZ:
+                raise ParameterError(
+                    f"{where}: {stage}.{direction}_stiffness = {_num(k)} N/m carrying "
+                    f"{carries} ({mass:g} kg) gives a natural frequency of "
+                    f"{omega / (2 * math.pi):.3g} Hz, below {MIN_SUSPENSION_HZ:g} Hz "
+                    f"(static deflection {g / omega ** 2:.3g} m): not a suspension; check "
+                    "the unit (N/m)")
+
+
 def _cross_checks(values, where: str) -> None:
     """Consistency between fields (each alone may be valid)."""
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
@@ -163,7 +194,13 @@ def _cross_checks(values, where: str) -> None:
                 f"{where}: magnets.{kind}_clearance = {c!r} m exceeds magnets.nominal_{kind}_gap"
                 f" = {g!r} m: the magnet would touch before reaching its clearance limit"
             )
-    length, half = mag.get("length"), veh.get("frame_half_spacing")
+    body, half = veh.get("carbody_length"), veh.get("frame_half_spacing")
+    if body is not None and half is not None and body >= POINT_BODY_M and half > body / 2:
+        raise ParameterError(
+            f"{where}: vehicle.frame_half_spacing = {_num(half)} m puts the frames outside the "
+            f"car body (vehicle.carbody_length = {_num(body)} m, so at most {_num(body / 2)} m)")
+    _suspension_checks(values, where)
+    length = mag.get("length")
     if length is not None and half is not None and length > 2 * half:
         raise ParameterError(
             f"{where}: magnets.length = {length!r} m is longer than the frame spacing "

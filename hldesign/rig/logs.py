@@ -171,6 +171,8 @@ def read_rig_log(path) -> RigLog:
         raise _err(path, None, "is a directory, not a rig log file") from None
     except UnicodeDecodeError as exc:
         raise _err(path, None, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:  # a symlink loop, no permission, an I/O error
+        raise _err(path, None, f"cannot read it ({exc.strerror or exc})") from None
     lines = text.splitlines()
 
     metadata: dict[str, str] = {}

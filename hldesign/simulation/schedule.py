@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
@@ -145,6 +144,8 @@ def cubic_spline(x, y):
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     if x.size < 4:
+        from scipy.interpolate import CubicSpline  # imported here: scipy.interpolate costs ~1 s
+
         spline = CubicSpline(x, y)
         return spline, spline.antiderivative(), spline.derivative()
     dx = np.diff(x)

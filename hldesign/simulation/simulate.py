@@ -74,7 +74,15 @@ def kmh(speed_kmh: float) -> float:
     -------
     float
         Speed [m/s].
+
+    Raises
+    ------
+    ParameterError
+        ``speed_kmh`` is not a finite number.
     """
+    if isinstance(speed_kmh, bool) or not isinstance(speed_kmh, numbers.Real) \
+            or not math.isfinite(speed_kmh):
+        raise ParameterError(f"kmh({speed_kmh!r}): the speed must be a finite number of km/h")
     return speed_kmh / 3.6
 
 
@@ -86,11 +94,16 @@ def versions() -> dict:
     dict
         ``{"hldesign", "casadi", "numpy", "scipy", "control", "python"}`` version strings.
     """
-    import control
-    import scipy
+    from importlib.metadata import PackageNotFoundError, version
+
+    def installed(name):  # the version string, without importing the package (control: ~2 s)
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
 
     return {"hldesign": __version__, "casadi": ca.__version__, "numpy": np.__version__,
-            "scipy": scipy.__version__, "control": control.__version__,
+            "scipy": installed("scipy"), "control": installed("control"),
             "python": platform.python_version()}
 
 
@@ -730,6 +743,9 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
     ResourceLimitError
         Estimated memory above the budget; names the ``dt`` / distance that fit.
     """
+    from hldesign.simulation._inputs import check_inputs
+
+    check_inputs(model, speed, irregularity, start_position, MAX_SPEED)  # one-line refusals
     _check_options(integrator, record, chunk_steps)
     speed = _check_speed(speed)
     p = model.parameter_vector(parameters)

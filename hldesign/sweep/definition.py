@@ -64,6 +64,11 @@ _KEYS = {"name", "parameters", "speeds", "tracks", "realisations", "seed", "mode
          "magnets", "guideway", "distance", "dt", "start", "vary", "set", "components"}
 _NAME = re.compile(r"^[a-z_]+\.[a-z0-9_]+$")
 _MAX_TASKS = 100_000_000
+#: Bounds of the run options (as the command line's; beyond them a crossing is not physics
+#: or does not fit in memory): bending modes per span, cosines per track profile, run length.
+MAX_MODES = 20
+MAX_COMPONENTS = 100_000
+MAX_DISTANCE_M = 1e6
 
 
 @dataclass(frozen=True)
@@ -160,8 +165,9 @@ class SweepDefinition:
         """Return a normalised copy; raises :class:`ParameterError` naming field and value."""
         src = self.source
         speeds = _numbers(self.speeds_kmh, f"{src}: speeds", positive=True)
-        if any(v >= 1e5 for v in speeds):
-            raise ParameterError(f"{src}: speeds = {list(speeds)!r} km/h: each must be < 1e5")
+        if any(not 1.0 <= v <= 4000.0 for v in speeds):
+            bad = next(v for v in speeds if not 1.0 <= v <= 4000.0)
+            raise ParameterError(f"{src}: speeds: {bad:g} km/h is outside 1..4000 km/h")
         tracks = _strings(self.tracks, f"{src}: tracks")
         for t in tracks:
             if t not in TRACK_NAMES:
@@ -177,21 +183,27 @@ class SweepDefinition:
             raise ParameterError(f"{src}: {self.vary} is both varied and set")
         out = replace(self, speeds_kmh=speeds, tracks=tracks, values=values,
                       overrides=overrides,
-                      realisations=_integer(self.realisations, f"{src}: realisations", 1),
-                      seed=_integer(self.seed, f"{src}: seed", 0),
-                      components=_integer(self.components, f"{src}: components", 1),
-                      modes=_integer(self.modes, f"{src}: modes", 1),
+                      realisations=_integer(self.realisations, f"{src}: realisations", 1,
+                                            _MAX_TASKS),
+                      seed=_integer(self.seed, f"{src}: seed", 0, 2**32 - 1),
+                      components=_integer(self.components, f"{src}: components", 1,
+                                          MAX_COMPONENTS),
+                      modes=_integer(self.modes, f"{src}: modes", 1, MAX_MODES),
                       magnets=_choice(self.magnets, ("linear", "ems"), f"{src}: magnets"),
                       guideway=_choice(self.guideway, ("flexible", "rigid"),
                                        f"{src}: guideway"),
                       start=_choice(self.start, ("track-equilibrium", "ideal"),
                                     f"{src}: start"),
-                      distance=_optional_positive(self.distance, f"{src}: distance"),
-                      dt=_optional_positive(self.dt, f"{src}: dt"),
+                      distance=_optional_positive(self.distance, f"{src}: distance",
+                                                  (1e-3, MAX_DISTANCE_M, "m")),
+                      dt=_optional_positive(self.dt, f"{src}: dt", (1e-7, 0.1, "s")),
                       parameters=_string(self.parameters, f"{src}: parameters"),
                       name=_string(self.name, f"{src}: name"))
+        if out.seed + out.realisations - 1 >= 2**32:
+            raise ParameterError(f"{src}: seeds {out.seed}..{out.seed + out.realisations - 1} "
+                                 f"go beyond {2**32 - 1}; use a smaller seed")
         if out.n_tasks > _MAX_TASKS:
-            raise ParameterError(f"{src}: {out.n_tasks} tasks is above {_MAX_TASKS}")
+            raise ParameterError(f"{src}: {_shown(out.n_tasks)} tasks is above {_MAX_TASKS}")
         return out
 
     def with_values(self, values) -> SweepDefinition:
@@ -271,9 +283,9 @@ def _numbers(values, where: str, positive: bool = False) -> tuple[float, ...]:
     out = []
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParameterError(f"{where}: {v!r} is not a finite number")
+            raise ParameterError(f"{where}: {_shown(v)} is not a finite number")
         if positive and not v > 0:
-            raise ParameterError(f"{where}: {v!r} must be > 0")
+            raise ParameterError(f"{where}: {_shown(v)} must be > 0")
         out.append(float(v))
     if not out:
         raise ParameterError(f"{where} is empty")
@@ -305,9 +317,20 @@ def _string(value, where: str) -> str:
     return value.strip()
 
 
-def _integer(value, where: str, minimum: int) -> int:
+def _shown(value) -> str:
+    """A value for a message: numbers plainly, a huge integer as ``1e+170``."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**15:
+        return f"{float(value):.3g}" if abs(value) < 10**308 else "a number beyond 1e308"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)
+
+
+def _integer(value, where: str, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ParameterError(f"{where} = {value!r} must be an integer >= {minimum}")
+        raise ParameterError(f"{where} = {_shown(value)} must be an integer >= {minimum}")
+    if maximum is not None and value > maximum:
+        raise ParameterError(f"{where} = {_shown(value)} is above {maximum}")
     return int(value)
 
 
@@ -317,12 +340,15 @@ def _choice(value, allowed, where: str) -> str:
     return value
 
 
-def _optional_positive(value, where: str) -> float | None:
+def _optional_positive(value, where: str, bounds=None) -> float | None:
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
             math.isfinite(value) and value > 0):
-        raise ParameterError(f"{where} = {value!r} must be a positive number")
+        raise ParameterError(f"{where} = {_shown(value)} must be a positive number")
+    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+        raise ParameterError(f"{where} = {_shown(value)} is outside {bounds[0]:g}..{bounds[1]:g}"
+                             f" {bounds[2]}")
     return float(value)
 
 

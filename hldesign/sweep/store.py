@@ -151,8 +151,11 @@ class SweepStore:
         parent = path.parent if str(path.parent) else Path(".")
         if path.exists() and not path.is_dir():
             raise OutputExistsError(f"{path} exists and is not a sweep store (a file)")
-        if not parent.is_dir():
-            raise ParameterError(f"--store {path}: folder {parent} does not exist")
+        try:   # as the command line does: the store's folder is created
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ParameterError(f"--store {path}: cannot create folder {parent} "
+                                 f"({exc.strerror or exc})") from None
         if not os.access(parent, os.W_OK):
             raise ParameterError(f"--store {path}: folder {parent} is not writable")
         lock = FileLock(str(parent / f".{path.name}.lock"), timeout=0)
