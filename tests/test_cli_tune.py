@@ -87,6 +87,11 @@ def test_cli_result_is_byte_reproducible_and_a_parameter_set(run, tmp_path):
 def test_cli_refuses_huge_work_before_allocating(tmp_path, capsys):
     rc = main(["tune", str(tmp_path / "o"), *ARGS, "--dt", "1e-9", "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
+    # below the 1e-7 s of docs/cli.md: refused by its range before the budget is estimated
+    assert rc == 2 and len(err) == 1 and "--dt 1e-09" in err[0]
+    rc = main(["tune", str(tmp_path / "o1"), *ARGS, "--dt", "1e-7", "--distance", "1e6",
+               "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "steps" in err[0] and "--dt" in err[0]
     from hldesign.resources import set_memory_limit
 

@@ -78,7 +78,7 @@ def test_tune_refuses_absurd_options_before_any_work(tmp_path, monkeypatch, extr
     ("vehicle.frame_half_spacing=100",
      ["vehicle.frame_half_spacing = 100", "outside the car body"]),
     ("secondary.vertical_stiffness=1e-6", ["secondary.vertical_stiffness = 1e-06", "Hz"]),
-    ("primary.lateral_stiffness=1e-3", ["primary.lateral_stiffness = 0.001"]),
+    ("secondary.lateral_stiffness=1e-3", ["secondary.lateral_stiffness = 0.001"]),
 ])
 def test_parameter_cross_checks_on_every_command(tmp_path, cmd, setting, needles):
     argv = cmd + ["--set", setting]

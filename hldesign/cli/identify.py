@@ -183,8 +183,10 @@ def run(args) -> int:
     from hldesign.rig.logs import read_rig_log
     from hldesign.rig.parameters import RigParameters
 
-    if args.max_iter < 1:
-        raise ParameterError(f"--max-iter {args.max_iter}: must be >= 1")
+    if not 1 <= args.max_iter <= 100_000:
+        from hldesign.cli.common import fmt
+
+        raise ParameterError(f"--max-iter {fmt(args.max_iter)}: must lie in 1..100000")
     if args.solver is not None and args.model == "carbody":
         raise ParameterError("--solver applies to --model loop only")
     _check_outputs(args, [Path(p).name for p in args.logs])

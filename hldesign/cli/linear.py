@@ -20,6 +20,9 @@ from hldesign.cli.common import (
 )
 from hldesign.errors import ParameterError, SolverError
 
+#: Largest car-body position ``--position`` accepts [m] (the parameter reader's length bound).
+MAX_POSITION_M = 1e5
+
 
 def _position(text: str) -> float:
     try:
@@ -28,6 +31,9 @@ def _position(text: str) -> float:
         raise argparse.ArgumentTypeError(f"position must be a number in m, got {text!r}") from None
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"position must be finite, got {text!r}")
+    if abs(v) > MAX_POSITION_M:
+        raise argparse.ArgumentTypeError(
+            f"position {v:g} m is beyond +-{MAX_POSITION_M:g} m (no guideway is that long)")
     return v
 
 

@@ -237,7 +237,7 @@ def _run(argv, state: dict) -> int:
     try:
         args = parser.parse_args(argv)
     except UsageError as exc:
-        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        print(f"{exc.prog}: error: {plain_message(exc)}", file=sys.stderr)
         return 2
     if not getattr(args, "func", None):
         parser.print_help()
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _interrupted(state["prog"])
     except UsageError as exc:
-        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        print(f"{exc.prog}: error: {plain_message(exc)}", file=sys.stderr)
         return 2
     except HLDesignError as exc:
         if interrupts.interrupted():  # e.g. "IPOPT stopped: User_Requested_Stop"

@@ -58,20 +58,20 @@ def register(subparsers):
     p.add_argument("--constraint", choices=CONSTRAINTS, default="sample",
                    help="constraint formulation: sample (robust, default), spectral, path "
                         "(every sample of --seeds), ks (KS aggregate of --seeds)")
-    p.add_argument("--probability", type=float, default=1e-3,
+    p.add_argument("--probability", metavar="P", type=float, default=1e-3,
                    help="admissible P(any gap reaches its clearance) per crossing "
                         "(default: 1e-3)")
-    p.add_argument("--realisations", type=int, default=10,
+    p.add_argument("--realisations", metavar="N", type=int, default=10,
                    help="sample formulation: track realisations per speed (default: 10)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", metavar="N", type=int, default=0,
                    help="root of the sample realisations' seeds (default: 0)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="SEED",
                    help="path / ks formulations: the fixed realisations (default: 0 1)")
-    p.add_argument("--margin", type=float, default=0.0,
+    p.add_argument("--margin", metavar="FRACTION", type=float, default=0.0,
                    help="fraction of each clearance kept free, 0..1 (default: 0)")
-    p.add_argument("--dt", type=float, default=5e-4,
+    p.add_argument("--dt", metavar="S", type=float, default=5e-4,
                    help="RK4 step of the tuning runs in s (default: 5e-4)")
-    p.add_argument("--distance", type=float, default=None,
+    p.add_argument("--distance", metavar="M", type=float, default=None,
                    help="run length [m] (default: the whole guideway)")
     p.add_argument("--variables", nargs="+", default=None, metavar="NAME",
                    help="design variables (default: primary and secondary stiffness/damping)")
@@ -85,21 +85,23 @@ def register(subparsers):
                    help="objective: ISO 2631-1 weighted r.m.s. (default) or Sperling Wz")
     p.add_argument("--hessian", choices=("gauss-newton", "limited-memory"),
                    default="gauss-newton", help="IPOPT Hessian of the objective")
-    p.add_argument("--max-iter", type=int, default=60,
+    p.add_argument("--max-iter", metavar="N", type=int, default=60,
                    help="IPOPT iterations per round (default: 60)")
-    p.add_argument("--max-rounds", type=int, default=8, help="IPOPT rounds at most (default: 8)")
-    p.add_argument("--max-seconds", type=float, default=300.0,
+    p.add_argument("--max-rounds", metavar="N", type=int, default=8,
+                   help="IPOPT rounds at most (default: 8)")
+    p.add_argument("--max-seconds", metavar="S", type=float, default=300.0,
                    help="no new IPOPT round after this many seconds (default: 300)")
     p.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
                    help="where the crossings run (default: processes)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    p.add_argument("--workers", metavar="N", type=int, default=None,
+                   help="worker processes (default: cores)")
     p.add_argument("--memory-limit", default=None, metavar="SIZE",
                    help="memory budget, e.g. 4G (default: half the available memory)")
     p.add_argument("--verify", action="store_true",
                    help="Monte Carlo on unseen realisations (and CVODES vs RK4)")
     p.add_argument("--verify-realisations", type=int, default=200, metavar="M",
                    help="unseen realisations per speed for --verify (default: 200)")
-    p.add_argument("--verify-dt", type=float, default=1e-4,
+    p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -288,6 +290,9 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
         raise
     finally:  # the tuning result is written even if the verification is interrupted,
         # without figures (exit within 2 s) and marked: it does not look complete
+        from hldesign.interrupts import interrupted as signal_arrived
+
+        interrupted = interrupted or signal_arrived()
         print(table(res))
         files = save_result(res, out, force=True, figures=not (args.no_figures or interrupted),
                             parameters=args.parameters)

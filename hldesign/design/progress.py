@@ -100,7 +100,7 @@ def crossings_eta(say, what: str, min_interval: float = MIN_INTERVAL_S):
     if say is None:
         return None
     t0 = time.monotonic()
-    last = [t0]
+    last = [-float("inf")]   # the first crossing is reported (with a first ETA)
 
     def progress(done: int, total: int) -> None:
         now = time.monotonic()

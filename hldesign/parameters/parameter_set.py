@@ -162,14 +162,15 @@ MIN_SUSPENSION_HZ = 0.01
 
 
 def _suspension_checks(values, where: str) -> None:
-    """Refuse a suspension stiffness that cannot carry its mass (e.g. 1e-6 N/m)."""
+    """Refuse a secondary stiffness that cannot carry the car body (e.g. 1e-6 N/m)."""
     veh = values.get("vehicle", {})
-    body, frame = veh.get("carbody_mass"), veh.get("frame_mass")
-    if body is None or frame is None:
+    body = veh.get("carbody_mass")
+    if body is None:
         return
     g = values.get("environment", {}).get("gravity", 9.81)
-    for stage, mass, carries in (("secondary", body / 2, "half the car body"),
-                                 ("primary", frame + body / 2, "a frame and half the car body")):
+    # the secondary only: a near-zero primary (magnet) stiffness is a legitimate way to
+    # decouple the vehicle from a flexible guideway in a frozen linear analysis
+    for stage, mass, carries in (("secondary", body / 2, "half the car body"),):
         for direction in ("vertical", "lateral"):
             k = values.get(stage, {}).get(f"{direction}_stiffness")
             if k is None:
