@@ -618,8 +618,8 @@ def check_scheduler_address(scheduler: str, timeout: float = CONNECT_TIMEOUT_S) 
         host, port = (parse_host_port(location) if scheme in ("tcp", "tls") else (None, None))
     except (ValueError, TypeError) as exc:
         why = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-        raise ParameterError(f"scheduler address {text!r} is not an address like "
-                             f"tcp://host:8786 ({why})") from None
+        raise ParameterError(f"cannot reach the Dask scheduler at {text!r}: not an address "
+                             f"like tcp://host:8786 ({why})") from None
     if scheme == "tcp" and port:
         try:
             socket.create_connection((host, int(port)), timeout=timeout).close()
