@@ -7,6 +7,7 @@ import json
 import math
 import sys
 
+from hldesign.atomic import save_figure_atomic, write_atomic
 from hldesign.cli.common import (
     add_modes_option,
     add_output_dir_option,
@@ -19,6 +20,9 @@ from hldesign.cli.common import (
 )
 from hldesign.errors import ParameterError, SolverError
 
+#: Largest car-body position ``--position`` accepts [m] (the parameter reader's length bound).
+MAX_POSITION_M = 1e5
+
 
 def _position(text: str) -> float:
     try:
@@ -27,6 +31,9 @@ def _position(text: str) -> float:
         raise argparse.ArgumentTypeError(f"position must be a number in m, got {text!r}") from None
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"position must be finite, got {text!r}")
+    if abs(v) > MAX_POSITION_M:
+        raise argparse.ArgumentTypeError(
+            f"position {v:g} m is beyond +-{MAX_POSITION_M:g} m (no guideway is that long)")
     return v
 
 
@@ -136,13 +143,10 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
                 fig = bode_figure(tr, names, title=f"{model.name}: track {direction} profile -> "
                                   f"{kind.replace('_', ' ')} at {v:g} km/h")
                 path = out / f"bode_{direction}_{kind}_{v:g}kmh.png"
-                try:
-                    fig.savefig(path, dpi=110)
-                except OSError as exc:
-                    raise ParameterError(f"cannot write {path} ({exc.strerror or exc})") from None
+                save_figure_atomic(fig, path, dpi=110)
                 written.append(path)
     path = out / "linear.json"
-    path.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    write_atomic(path, json.dumps(data, indent=1) + "\n")
     written.append(path)
     for pth in written:
         print(f"wrote {pth}")

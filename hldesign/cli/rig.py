@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hldesign.atomic import write_atomic
 from hldesign.cli.common import parse_assignments, refuse_existing_file
 from hldesign.errors import LogFormatError, ParameterError
 
@@ -16,6 +17,20 @@ from hldesign.errors import LogFormatError, ParameterError
 #: scaled masses (phi^3) and frequencies (phi^-0.5) leave every physical meaning
 #: (a 1e-4 model of a 30 m capsule is 3 mm long) and overflow double precision.
 FACTOR_RANGE = (1e-4, 1e4)
+#: Upper bounds of the ``rig check`` limits: (bound, unit, why).  The KRRI platforms have
+#: a 5 mm workspace, a 10 mm stroke and 70 / 210 N actuators; the bounds admit a full-scale
+#: platform and refuse mm typed for m (``--workspace 5``).
+CHECK_BOUNDS = {
+    "workspace": (1.0, "m", "the workspace is in m (5 mm is 0.005)"),
+    "stroke": (2.0, "m", "the stroke is in m (10 mm is 0.01)"),
+    "continuous_force": (1e6, "N", "not an actuator force"),
+    "peak_force": (1e6, "N", "not an actuator force"),
+    "carbody_mass": (1e5, "kg", "heavier than a full-scale car body"),
+    "moving_mass": (1e5, "kg", "heavier than a full-scale car body"),
+    "static_load": (1e7, "N", "not a platform load"),
+}
+#: Fewest controller samples a ``rig simulate`` log has (a shorter one is not a run).
+MIN_LOG_SAMPLES = 10
 #: Largest irregularity gain ``rig simulate`` accepts before it checks the log [-].
 MAX_IRREGULARITY_GAIN = 1e3
 
@@ -57,7 +72,7 @@ def _scale(args) -> int:
           f"{args.factor ** 0.5:.6g}, accelerations by 1")
     if args.out:
         out = Path(args.out)
-        out.write_text(scaled.to_toml(), encoding="utf-8")
+        write_atomic(out, scaled.to_toml())
         print(f"wrote {out}")
     return 0
 
@@ -78,6 +93,11 @@ def _simulate(args) -> int:
                                      **parse_assignments(args.set, "--set"))
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError(f"--duration {args.duration!r} must be a finite number > 0 s")
+    shortest = MIN_LOG_SAMPLES * params.controller_period
+    if args.duration < shortest:
+        raise ParameterError(f"--duration {args.duration:g} s is shorter than "
+                             f"{MIN_LOG_SAMPLES} controller samples ({shortest:g} s at "
+                             f"{1 / params.controller_period:g} Hz): no usable log")
     n_samples = args.duration / params.controller_period
     # ~40 float64 per controller sample: irregularities, plant history, channels, noise
     check_memory(40 * 8 * n_samples, f"a {args.duration:g} s rig run "
@@ -111,6 +131,11 @@ def _check(args) -> int:
 
     for opt in ("workspace", "stroke", "continuous_force", "peak_force", "carbody_mass"):
         _positive(getattr(args, opt), "--" + opt.replace("_", "-"))
+    for opt, (hi, unit, hint) in CHECK_BOUNDS.items():
+        value = getattr(args, opt)
+        if value is not None and value > hi:
+            raise ParameterError(f"--{opt.replace('_', '-')} {value:g} {unit} is above "
+                                 f"{hi:g} {unit}: {hint}")
     _positive(args.moving_mass, "--moving-mass", allow_zero=True)
     if args.static_load is not None:
         _positive(args.static_load, "--static-load", allow_zero=True)
@@ -151,8 +176,8 @@ def _check(args) -> int:
         worst = max(worst, 0 if rep.ok else 1)
     if args.json:
         out = Path(args.json)
-        out.write_text(json.dumps({"log": str(args.log), "reports": reports}, indent=2,
-                                  default=float))
+        write_atomic(out, json.dumps({"log": str(args.log), "reports": reports}, indent=2,
+                                     default=float))
         print(f"wrote {out}")
     print("all platform limits respected" if worst == 0 else
           "platform limits exceeded (exit code 1)", file=sys.stderr)
@@ -183,7 +208,7 @@ def register(subparsers) -> None:
                        "integrated by RK4 at 1 kHz from the measured load-cell force, "
                        "platforms with a 20 Hz lag, physical car body) on the German "
                        "low-interference spectrum and write a rig log "
-                       "(shared/specs/rig-log-format.md).")
+                       "(hldesign-rig-log 1: docs/rig.md, Logs).")
     m.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
                    help="direction of the run (default: vertical)")
     m.add_argument("--duration", type=float, default=10.0, help="run length [s] (default: 10)")

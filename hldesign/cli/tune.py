@@ -18,7 +18,22 @@ from __future__ import annotations
 
 import sys
 
+from hldesign.cli.common import fmt
 from hldesign.design.problem import CONSTRAINTS
+
+#: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
+#: rig's 0.02 mm up to 100 mm (8000 is metres typed as mm, or a typo).
+LIMIT_RANGE_MM = (1e-3, 100.0)
+#: Ranges of the numeric options (checked before any work; a value outside is a typo).
+TUNE_BOUNDS = {
+    "speeds": (1.0, 4000.0), "seed": (0, 2**32 - 1), "seeds": (0, 2**32 - 1),
+    "realisations": (3, 10_000), "verify_realisations": (1, 1_000_000),
+    "max_iter": (1, 100_000), "max_rounds": (1, 1000), "max_seconds": (1e-3, 1e7),
+    "dt": (1e-7, 0.1), "verify_dt": (1e-7, 0.1), "distance": (1e-3, 1e6),
+    "margin": (0.0, 0.99),
+}
+#: Smallest admissible contact probability per crossing [-].
+MIN_PROBABILITY = 1e-9
 
 
 def register(subparsers):
@@ -43,20 +58,20 @@ def register(subparsers):
     p.add_argument("--constraint", choices=CONSTRAINTS, default="sample",
                    help="constraint formulation: sample (robust, default), spectral, path "
                         "(every sample of --seeds), ks (KS aggregate of --seeds)")
-    p.add_argument("--probability", type=float, default=1e-3,
+    p.add_argument("--probability", metavar="P", type=float, default=1e-3,
                    help="admissible P(any gap reaches its clearance) per crossing "
                         "(default: 1e-3)")
-    p.add_argument("--realisations", type=int, default=10,
+    p.add_argument("--realisations", metavar="N", type=int, default=10,
                    help="sample formulation: track realisations per speed (default: 10)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", metavar="N", type=int, default=0,
                    help="root of the sample realisations' seeds (default: 0)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="SEED",
                    help="path / ks formulations: the fixed realisations (default: 0 1)")
-    p.add_argument("--margin", type=float, default=0.0,
+    p.add_argument("--margin", metavar="FRACTION", type=float, default=0.0,
                    help="fraction of each clearance kept free, 0..1 (default: 0)")
-    p.add_argument("--dt", type=float, default=5e-4,
+    p.add_argument("--dt", metavar="S", type=float, default=5e-4,
                    help="RK4 step of the tuning runs in s (default: 5e-4)")
-    p.add_argument("--distance", type=float, default=None,
+    p.add_argument("--distance", metavar="M", type=float, default=None,
                    help="run length [m] (default: the whole guideway)")
     p.add_argument("--variables", nargs="+", default=None, metavar="NAME",
                    help="design variables (default: primary and secondary stiffness/damping)")
@@ -74,21 +89,23 @@ def register(subparsers):
                    help="objective: ISO 2631-1 weighted r.m.s. (default) or Sperling Wz")
     p.add_argument("--hessian", choices=("gauss-newton", "limited-memory"),
                    default="gauss-newton", help="IPOPT Hessian of the objective")
-    p.add_argument("--max-iter", type=int, default=60,
+    p.add_argument("--max-iter", metavar="N", type=int, default=60,
                    help="IPOPT iterations per round (default: 60)")
-    p.add_argument("--max-rounds", type=int, default=8, help="IPOPT rounds at most (default: 8)")
-    p.add_argument("--max-seconds", type=float, default=300.0,
+    p.add_argument("--max-rounds", metavar="N", type=int, default=8,
+                   help="IPOPT rounds at most (default: 8)")
+    p.add_argument("--max-seconds", metavar="S", type=float, default=300.0,
                    help="no new IPOPT round after this many seconds (default: 300)")
     p.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
                    help="where the crossings run (default: processes)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
+    p.add_argument("--workers", metavar="N", type=int, default=None,
+                   help="worker processes (default: cores)")
     p.add_argument("--memory-limit", default=None, metavar="SIZE",
                    help="memory budget, e.g. 4G (default: half the available memory)")
     p.add_argument("--verify", action="store_true",
                    help="Monte Carlo on unseen realisations (and CVODES vs RK4)")
     p.add_argument("--verify-realisations", type=int, default=200, metavar="M",
                    help="unseen realisations per speed for --verify (default: 200)")
-    p.add_argument("--verify-dt", type=float, default=1e-4,
+    p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -106,7 +123,7 @@ def _check(args):
               (args.max_rounds >= 1, f"--max-rounds {args.max_rounds}: must be >= 1"),
               (args.max_seconds > 0, f"--max-seconds {args.max_seconds:g}: must be > 0"),
               (0 < args.probability < 0.5,
-               f"--probability {args.probability:g}: must be in (0, 0.5)"),
+               f"--probability {fmt(args.probability)}: must be in (0, 0.5)"),
               (args.realisations >= 3, f"--realisations {args.realisations}: must be >= 3"),
               (args.verify_realisations >= 1,
                f"--verify-realisations {args.verify_realisations}: must be >= 1"),
@@ -114,12 +131,36 @@ def _check(args):
               (all(v > 0 for v in args.speeds), "--speeds: speeds must be > 0 km/h"),
               (args.distance is None or args.distance > 0,
                f"--distance {args.distance}: must be > 0 m")]
+    for opt, (lo, hi) in TUNE_BOUNDS.items():   # whole ranges: 1e300, nan, 170 digits
+        v = getattr(args, opt)
+        values = v if isinstance(v, list) else [v]
+        for x in values:
+            if x is not None and not (lo <= x <= hi):   # False for nan
+                raise HLDesignError(f"--{opt.replace('_', '-')} {fmt(x)}: must lie in "
+                                    f"{fmt(lo)}..{fmt(hi)}")
+    lo, hi = LIMIT_RANGE_MM
     for opt in ("vertical_limit", "lateral_limit"):
         v = getattr(args, opt)
-        checks.append((v is None or v > 0, f"--{opt.replace('_', '-')} {v}: must be > 0 mm"))
+        checks.append((v is None or lo <= v <= hi,
+                       f"--{opt.replace('_', '-')} {fmt(v)}: a clearance limit in mm must lie in "
+                       f"{lo:g}..{hi:g} mm (the built-in magnets: 8 mm vertical, 2 mm lateral; "
+                       "give mm, not m or um)"))
+    plo = MIN_PROBABILITY
+    checks.append((args.probability >= plo,
+                   f"--probability {fmt(args.probability)}: below {plo:g} per crossing no "
+                   "sample or spectral estimate resolves it; give a probability in "
+                   f"[{plo:g}, 0.5)"))
+    if args.variables:
+        seen = [n for i, n in enumerate(args.variables) if n in args.variables[:i]]
+        checks.append((not seen, f"--variables: {seen[0] if seen else ''} given twice; "
+                                 "give each design variable once"))
     for ok, msg in checks:
         if not ok:
             raise HLDesignError(msg)
+    if args.executor != "serial" and args.workers is not None:
+        from hldesign.execution import check_local_workers
+
+        check_local_workers(args.workers, "--workers")
     if args.memory_limit is not None:
         from hldesign.resources import set_memory_limit
 
@@ -240,6 +281,7 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
 
     res = tune(pr, progress=say, executor=ex)
     rc = 0 if res.feasible else 1
+    interrupted = False
     try:
         if args.verify:
             from hldesign.design.verify import verify
@@ -248,17 +290,33 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
                          executor=ex)
             if ver.get("monte_carlo", {}).get("any_contact"):
                 rc = 1
-    finally:  # the tuning result is written even if the verification is interrupted
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:  # the tuning result is written even if the verification is interrupted,
+        # without figures (exit within 2 s) and marked: it does not look complete
+        from hldesign.interrupts import interrupted as signal_arrived
+
+        interrupted = interrupted or signal_arrived()
         print(table(res))
-        files = save_result(res, out, force=True, figures=not args.no_figures,
+        files = save_result(res, out, force=True, figures=not (args.no_figures or interrupted),
                             parameters=args.parameters)
-        if args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+        if interrupted:
+            from hldesign.atomic import write_atomic
+            from hldesign.cli.common import INCOMPLETE_MARKER
+
+            files.append(write_atomic(out / INCOMPLETE_MARKER,
+                                      "the verification was interrupted: the tuning result "
+                                      "is complete, its verification is not\n"))
+        elif args.verify and not args.no_figures and res.verification.get("monte_carlo"):
+            from hldesign.atomic import save_figure_atomic
             from hldesign.design.plots import peak_distribution_figure
             from hldesign.design.verify import spectral_overlay
 
             f = out / "verification_peaks.png"
             pred = spectral_overlay(res.optimum, pr)
-            peak_distribution_figure(res.verification["monte_carlo"], pred).savefig(f, dpi=100)
+            save_figure_atomic(peak_distribution_figure(res.verification["monte_carlo"], pred),
+                               f, dpi=100)
             files.append(f)
         for f in files:
             print(f"wrote {f}")

@@ -157,6 +157,38 @@ def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
     return values
 
 
+#: A car body shorter than this is a point-like placeholder (the reference beam models):
+#: the frame-position check does not apply to it [m].
+POINT_BODY_M = 1e-3
+#: Lowest natural frequency of a suspension stage on the mass it carries [Hz]: below it the
+#: static deflection under gravity (g / omega^2) exceeds 2.5 km: the value is a typo.
+MIN_SUSPENSION_HZ = 0.01
+
+
+def _suspension_checks(values, where: str) -> None:
+    """Refuse a secondary stiffness that cannot carry the car body (e.g. 1e-6 N/m)."""
+    veh = values.get("vehicle", {})
+    body = veh.get("carbody_mass")
+    if body is None:
+        return
+    g = values.get("environment", {}).get("gravity", 9.81)
+    # the secondary only: a near-zero primary (magnet) stiffness is a legitimate way to
+    # decouple the vehicle from a flexible guideway in a frozen linear analysis
+    for stage, mass, carries in (("secondary", body / 2, "half the car body"),):
+        for direction in ("vertical", "lateral"):
+            k = values.get(stage, {}).get(f"{direction}_stiffness")
+            if k is None:
+                continue
+            omega = math.sqrt(k / mass)
+            if omega / (2 * math.pi) < MIN_SUSPENSION_HZ:
+                raise ParameterError(
+                    f"{where}: {stage}.{direction}_stiffness = {_num(k)} N/m carrying "
+                    f"{carries} ({mass:g} kg) gives a natural frequency of "
+                    f"{omega / (2 * math.pi):.3g} Hz, below {MIN_SUSPENSION_HZ:g} Hz "
+                    f"(static deflection {g / omega ** 2:.3g} m): not a suspension; check "
+                    "the unit (N/m)")
+
+
 def _cross_checks(values, where: str) -> None:
     """Consistency between fields (each alone may be valid)."""
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
@@ -171,9 +203,15 @@ def _cross_checks(values, where: str) -> None:
     wg, g0 = eds.get("wheel_gap"), mag.get("nominal_vertical_gap")
     if wg is not None and g0 is not None and not wg < g0:
         raise ParameterError(
-            f"{where}: eds.wheel_gap = {wg!r} m must be smaller than magnets.nominal_vertical_gap"
-            f" = {g0!r} m: the landing wheels would carry the capsule at its nominal gap")
-    length, half = mag.get("length"), veh.get("frame_half_spacing")
+            f"{where}: eds.wheel_gap = {_num(wg)} m must be smaller than magnets.nominal_vertical_gap"
+            f" = {_num(g0)} m: the landing wheels would carry the capsule at its nominal gap")
+    body, half = veh.get("carbody_length"), veh.get("frame_half_spacing")
+    if body is not None and half is not None and body >= POINT_BODY_M and half > body / 2:
+        raise ParameterError(
+            f"{where}: vehicle.frame_half_spacing = {_num(half)} m puts the frames outside the "
+            f"car body (vehicle.carbody_length = {_num(body)} m, so at most {_num(body / 2)} m)")
+    _suspension_checks(values, where)
+    length = mag.get("length")
     if length is not None and half is not None and length > 2 * half:
         raise ParameterError(
             f"{where}: magnets.length = {length!r} m is longer than the frame spacing "

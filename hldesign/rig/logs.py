@@ -171,6 +171,8 @@ def read_rig_log(path) -> RigLog:
         raise _err(path, None, "is a directory, not a rig log file") from None
     except UnicodeDecodeError as exc:
         raise _err(path, None, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:  # a symlink loop, no permission, an I/O error
+        raise _err(path, None, f"cannot read it ({exc.strerror or exc})") from None
     lines = text.splitlines()
 
     metadata: dict[str, str] = {}
@@ -381,5 +383,7 @@ def write_rig_log(log: RigLog, path, overwrite: bool = False) -> Path:
     data = log.as_array()
     for row in data:
         out.append(",".join(f"{v:.9g}" for v in row))
-    path.write_text("\n".join(out) + "\n", encoding="utf-8")
+    from hldesign.atomic import write_atomic
+
+    write_atomic(path, "\n".join(out) + "\n")  # complete at `path`, or nothing there
     return path
