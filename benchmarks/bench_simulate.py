@@ -1,7 +1,9 @@
 """Benchmark of issue 2: the seed-000 crossing at 2000 km/h, hldesign vs scipy vs numba.
 
 Case: ``kisilowski2020`` 3d capsule, flexible guideway of 24 x 25 m spans with 3
-modes per span, linear magnets, German low-interference irregularity (seed 1),
+modes per span, laterally rigid (``transverse_modes_per_span=0``: the model the
+hand-written numba loop codes; ``bench_guideway3d.py`` times the 3-D guideway),
+linear magnets, German low-interference irregularity (seed 1),
 2000 km/h, dt = 1e-4 s, the default run (front magnet at the first support to
 the last magnet off the last span: 625 m, 11 250 steps).  Rows:
 
@@ -216,11 +218,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as cold:
         os.environ["HLDESIGN_CACHE"] = cold
         try:
-            model = build_capsule_model(ps, layout="3d")
+            model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)
             t0 = time.perf_counter()
             simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
             first_cold = time.perf_counter() - t0
-            model = build_capsule_model(ps, layout="3d")  # new object: no in-memory simulator
+            model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)  # new object
             t0 = time.perf_counter()
             res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
             first_warm = time.perf_counter() - t0
@@ -330,7 +332,8 @@ def main(argv=None) -> int:
     print("5. time per step vs guideway length", flush=True)
     scaling = []
     for n_spans in ((6, 24) if args.quick else (6, 24, 240)):
-        m_n = build_capsule_model(ps.updated({"guideway.span_count": n_spans}), layout="3d")
+        m_n = build_capsule_model(ps.updated({"guideway.span_count": n_spans}), layout="3d",
+                                  transverse_modes_per_span=0)
         simulate(m_n, SPEED, irr, dt=DT, fade_in=0.0)
         ts, walls = [], []
         for _ in range(fast_reps if n_spans <= 24 else reps):

@@ -286,7 +286,8 @@ class HandwrittenCapsule:
     Parameters
     ----------
     model : hldesign.model.system.Model
-        A ``layout="3d", guideway="flexible", magnets="linear", modes_per_span=3`` model
+        A ``layout="3d", guideway="flexible", magnets="linear", modes_per_span=3,
+        transverse_modes_per_span=0`` model
         (only its parameter names/values and geometry are read, never its equations).
     schedule : hldesign.simulation.schedule.InputSchedule
         The schedule of the run (irregularity averages; shape functions when
@@ -305,9 +306,11 @@ class HandwrittenCapsule:
         ps = model.parameter_set
         opts = model.options
         if (opts.get("layout"), opts.get("guideway"), opts.get("magnets"),
-                opts.get("modes_per_span")) != ("3d", "flexible", "linear", 3):
+                opts.get("modes_per_span"), opts.get("transverse_modes_per_span", 0)) != (
+                    "3d", "flexible", "linear", 3, 0):
             raise ValueError("the hand-written loop implements the 3d / flexible / linear / "
-                             "3-mode model only")
+                             "3-mode model with laterally rigid spans only "
+                             "(transverse_modes_per_span=0)")
         val = dict(zip(model.parameter_names, model.parameter_vector(parameters)))
         flat = ps.flat()
 

@@ -26,7 +26,8 @@ hw = pytest.importorskip("handwritten_numba", reason="numba (the 'bench' extra) 
 
 @pytest.fixture(scope="module")
 def model():
-    return build_capsule_model("kisilowski2020", layout="3d")
+    # the hand-written loop codes the laterally rigid spans (vertical bending only)
+    return build_capsule_model("kisilowski2020", layout="3d", transverse_modes_per_span=0)
 
 
 def _compare(model, speed, irr, distance, dt, parameters=None):

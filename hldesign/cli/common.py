@@ -7,6 +7,7 @@ Option builders (use them so that every command spells its options the same way)
 ``add_speeds_option(p)``       ``--speeds 1000 2000`` (km/h, a list; ``1000,2000`` also read;
                                ``--speed`` kept as a hidden alias where it existed)
 ``add_modes_option(p)``        ``--modes N`` (bending modes per span, 1..MAX_MODES_PER_SPAN)
+``add_transverse_modes_option(p)``  ``--transverse-modes N`` (lateral / torsion modes, 0 = rigid)
 ``add_seed_option(p)``         ``--seed N`` (non-negative integer)
 ``add_dt_option(p)``           ``--dt S`` (time step, s)
 ``add_output_dir_option(p)``   ``--output-dir DIR`` and ``--force``
@@ -41,6 +42,7 @@ __all__ = [
     "EXIT_OK", "EXIT_VIOLATION", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED",
     "MAX_MODES_PER_SPAN", "SPEED_RANGE_KMH",
     "add_dt_option", "add_fail_on_contact_option", "add_modes_option",
+    "add_transverse_modes_option",
     "add_output_dir_option", "add_parameters_option", "add_quiet_option", "add_seed_option",
     "add_set_option", "add_speeds_option", "check_modes", "check_output_dir",
     "check_writable_dir", "fmt", "parse_assignments", "parse_speed_list",
@@ -164,6 +166,26 @@ def add_modes_option(p, default: int = 3, alias: str | None = None) -> None:
                         f"1..{MAX_MODES_PER_SPAN} (default: {default})")
     if alias:
         p.add_argument(alias, dest="modes", type=_modes_value, help=argparse.SUPPRESS)
+
+
+def _transverse_value(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--transverse-modes {text!r}: need a whole number") from None
+    if not 0 <= n <= MAX_MODES_PER_SPAN:
+        raise argparse.ArgumentTypeError(
+            f"--transverse-modes {n}: need 0 (laterally rigid spans) .. {MAX_MODES_PER_SPAN}")
+    return n
+
+
+def add_transverse_modes_option(p) -> None:
+    """``--transverse-modes N`` -> ``args.transverse_modes`` (``None``: as many as ``--modes``)."""
+    p.add_argument("--transverse-modes", type=_transverse_value, default=None, metavar="N",
+                   help="lateral-bending and torsion modes per span of the flexible guideway "
+                        "(default: as many as --modes when the parameter set has the "
+                        "transverse [guideway] fields; 0: laterally rigid spans)")
 
 
 def _seed_value(text: str) -> int:

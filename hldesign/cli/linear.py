@@ -13,6 +13,7 @@ from hldesign.cli.common import (
     add_parameters_option,
     add_set_option,
     add_speeds_option,
+    add_transverse_modes_option,
     check_output_dir,
     check_writable_dir,
     parse_assignments,
@@ -47,6 +48,7 @@ def register(subparsers) -> None:
     p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
                    help="equivalent linear primary or EMS magnets (default: linear)")
     add_modes_option(p, alias="--modes-per-span")
+    add_transverse_modes_option(p)
     p.add_argument("--position", type=_position, default=None, metavar="X_M",
                    help="car-body position [m] the flexible guideway is frozen at "
                         "(default: mid-guideway)")
@@ -97,7 +99,8 @@ def run(args) -> int:
         check_writable_dir(out)  # before the work
     ps = load_parameter_set(args.parameters, parse_assignments(args.set))
     model = build_capsule_model(ps, layout=args.layout, guideway=args.guideway,
-                                magnets=args.magnets, modes_per_span=args.modes)
+                                magnets=args.magnets, modes_per_span=args.modes,
+                                transverse_modes_per_span=args.transverse_modes)
     sys_ = linearize(model, position=args.position)
     modes = modal_analysis(sys_)
     _check_modes_physical(modes)

@@ -78,7 +78,8 @@ def run(args) -> int:
     ps = load_parameter_set(args.parameters, parse_assignments(args.set, form="SECTION.KEY=VALUE"))
     irr = make_irregularity(args.irregularity, args.seed)
     model = build_capsule_model(ps, layout="3d", guideway=args.guideway, magnets=args.magnets,
-                                modes_per_span=args.modes)
+                                modes_per_span=args.modes,
+                                transverse_modes_per_span=getattr(args, "transverse_modes", None))
     x0 = initial_state(model, irr)
     contact = False
     for i, speed in enumerate(args.speeds):

@@ -17,6 +17,7 @@ from hldesign.cli.common import (
     add_seed_option,
     add_set_option,
     add_speeds_option,
+    add_transverse_modes_option,
     check_output_dir,
     parse_assignments,
     parse_speed_list,
@@ -61,6 +62,7 @@ def add_model_options(p) -> None:
                         "FRA track class N; none is an ideal guideway)")
     add_seed_option(p)
     add_modes_option(p)
+    add_transverse_modes_option(p)
     add_dt_option(p)
     p.add_argument("--integrator", choices=("rk4", "cvodes"), default="rk4",
                    help="fixed-step RK4 (fast) or CVODES (reference) (default: rk4)")
@@ -120,6 +122,7 @@ def run_clearance(args) -> int:
                                     guideway=args.guideway, magnets=args.magnets,
                                     irregularity=args.irregularity, seed=args.seed,
                                     modes_per_span=args.modes, progress=progress,
+                                    transverse_modes_per_span=args.transverse_modes,
                                     integrator=args.integrator, dt=args.dt)
         study.summary["options"]["overrides"] = overrides
         t_run = time.perf_counter() - t0

@@ -411,7 +411,7 @@ def guideway_receptance(model, speed, omega, n_tau: int = 3000, n_s: int = 240):
     from hldesign.model.guideway import magnet_mode_shape, span_frequencies
 
     beam = model.beam
-    L, nm = beam.span_length, beam.n_modes
+    L, nm = beam.span_length, int(beam.columns("vertical").size)  # vertical modes only
     val = {n: model.parameter_values[model.parameter_index(n)] for n in (
         "guideway.mass_per_length", "guideway.youngs_modulus",
         "guideway.second_moment_of_area", "guideway.damping_ratio")}

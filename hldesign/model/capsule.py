@@ -10,8 +10,10 @@ parameter set:
 * ``layout="vertical"`` / ``"lateral"`` - the planar car body + two bogie models
   of seed 001 (eqs. 5-6 with the corrections of DESIGN.md): bounce and pitch
   (or sway and yaw) of the car body, one coordinate per bogie, per-bogie springs;
-* ``guideway="flexible"`` (series of simply supported Euler-Bernoulli spans,
-  vertical) or ``"rigid"``;
+* ``guideway="flexible"`` (series of simply supported Euler-Bernoulli spans:
+  vertical bending, and with the transverse ``[guideway]`` fields lateral
+  bending and St Venant torsion; ``transverse_modes_per_span=0`` keeps them
+  laterally rigid) or ``"rigid"``;
 * ``magnets="linear"`` (equivalent spring-damper per magnet) or ``"ems"``
   (force law, coil dynamics and gap controller of :mod:`hldesign.model.ems`).
 
@@ -46,7 +48,8 @@ from hldesign.model.system import Model, SystemBuilder
 from hldesign.parameters import ParameterSet, load_parameter_set
 
 __all__ = ["build_capsule_model", "capsule_components", "assemble_capsule_model",
-           "LAYOUTS", "GUIDEWAYS", "MAGNET_MODELS", "LAYOUT_MOTIONS"]
+           "LAYOUTS", "GUIDEWAYS", "MAGNET_MODELS", "LAYOUT_MOTIONS", "TRANSVERSE_FIELDS",
+           "has_transverse_data", "resolve_transverse_modes"]
 
 LAYOUTS = ("3d", "vertical", "lateral")
 GUIDEWAYS = ("flexible", "rigid")
@@ -66,16 +69,53 @@ def _choice(name, value, allowed):
     return value
 
 
-def _check_options(ps: ParameterSet, layout, guideway, magnets, modes_per_span) -> None:
-    """Raise :class:`ParameterError` for an unknown or inconsistent option."""
+#: Fields a parameter set needs for laterally bending and twisting spans.
+TRANSVERSE_FIELDS = ("guideway.lateral_second_moment_of_area", "guideway.shear_modulus",
+                     "guideway.torsion_constant", "guideway.torsional_inertia",
+                     "guideway.guidance_height")
+
+
+def has_transverse_data(ps: ParameterSet) -> bool:
+    """Whether ``ps`` describes laterally bending and twisting spans (all of
+    :data:`TRANSVERSE_FIELDS`)."""
+    return all(f in ps for f in TRANSVERSE_FIELDS)
+
+
+def resolve_transverse_modes(ps: ParameterSet, guideway, modes_per_span,
+                             transverse_modes_per_span) -> int:
+    """Lateral-bending and torsion modes per span the options select [-].
+
+    ``None``: ``modes_per_span`` when the guideway is flexible and ``ps`` has the
+    transverse fields, else 0 (laterally rigid spans); an integer is checked.
+    """
+    n = transverse_modes_per_span
+    if n is not None and not (isinstance(n, int) and not isinstance(n, bool) and n >= 0):
+        raise ParameterError(
+            f"transverse_modes_per_span = {n!r} must be an integer >= 0 (0: laterally rigid "
+            "spans)")
+    if guideway != "flexible":
+        return 0
+    if n is None:
+        return modes_per_span if has_transverse_data(ps) else 0
+    if n > 0 and not has_transverse_data(ps):
+        missing = [f for f in TRANSVERSE_FIELDS if f not in ps]
+        raise ParameterError(
+            f"{ps.source}: transverse_modes_per_span = {n} (laterally bending, twisting spans) "
+            f"needs {', '.join(missing)}, which parameter set {ps.name!r} does not define "
+            "(use transverse_modes_per_span=0 for laterally rigid spans)")
+    return n
+
+
+def _check_options(ps: ParameterSet, layout, guideway, magnets, modes_per_span,
+                   transverse_modes_per_span=None) -> int:
+    """Raise :class:`ParameterError` for an unknown or inconsistent option.
+
+    Returns the number of transverse modes per span (:func:`resolve_transverse_modes`).
+    """
     _choice("layout", layout, LAYOUTS)
     _choice("guideway", guideway, GUIDEWAYS)
     _choice("magnets", magnets, MAGNET_MODELS)
     vertical = "vertical" in LAYOUT_MOTIONS[layout]
-    if guideway == "flexible" and not vertical:
-        raise ParameterError(
-            "guideway='flexible' bends vertically only; the lateral layout needs guideway='rigid'"
-        )
     if guideway == "flexible" and not ps.has_section("guideway"):
         raise ParameterError(
             f"{ps.source}: guideway='flexible' needs a [guideway] section, which parameter set "
@@ -90,16 +130,28 @@ def _check_options(ps: ParameterSet, layout, guideway, magnets, modes_per_span) 
         )
     if not (isinstance(modes_per_span, int) and modes_per_span >= 1):
         raise ParameterError(f"modes_per_span = {modes_per_span!r} must be an integer >= 1")
+    n_t = resolve_transverse_modes(ps, guideway, modes_per_span, transverse_modes_per_span)
+    if guideway == "flexible" and not vertical and n_t == 0:
+        raise ParameterError(
+            "guideway='flexible' in the lateral layout needs laterally bending spans "
+            f"(the transverse [guideway] fields {', '.join(TRANSVERSE_FIELDS)} and "
+            "transverse_modes_per_span >= 1); otherwise use guideway='rigid'")
+    return n_t
 
 
 def capsule_components(layout: str = "3d", guideway: str = "flexible",
-                       magnets: str = "linear", modes_per_span: int = 3) -> list:
+                       magnets: str = "linear", modes_per_span: int = 3,
+                       transverse_modes_per_span: int | None = None) -> list:
     """The components :func:`build_capsule_model` composes for these options.
 
     Parameters
     ----------
     layout, guideway, magnets, modes_per_span
         As :func:`build_capsule_model` (not validated here).
+    transverse_modes_per_span : int, optional
+        Lateral-bending and torsion modes per span (0: laterally rigid spans;
+        ``None``: ``modes_per_span`` if the parameter set has the transverse
+        fields, else 0, decided when the model is assembled).
 
     Returns
     -------
@@ -112,7 +164,8 @@ def capsule_components(layout: str = "3d", guideway: str = "flexible",
     if "vertical" in motions:
         levitation = EmsLevitation() if magnets == "ems" else LinearLevitation()
     guidance = LinearGuidance() if "lateral" in motions else None
-    track = FlexibleGuideway(modes_per_span) if guideway == "flexible" else RigidGuideway()
+    track = (FlexibleGuideway(modes_per_span, transverse_modes_per_span)
+             if guideway == "flexible" else RigidGuideway())
     return [CarBody(), Frames(), track, MagnetSets(levitation, guidance), Secondary()]
 
 
@@ -160,6 +213,7 @@ def build_capsule_model(
     magnets: str = "linear",
     modes_per_span: int = 3,
     name: str | None = None,
+    transverse_modes_per_span: int | None = None,
 ) -> Model:
     """Build the symbolic capsule-guideway model.
 
@@ -170,13 +224,21 @@ def build_capsule_model(
     layout : {"3d", "vertical", "lateral"}
         Degrees of freedom (see the module docstring).
     guideway : {"flexible", "rigid"}
-        Flexible spans (vertical bending, needs a ``[guideway]`` section) or rigid.
+        Flexible spans (needs a ``[guideway]`` section) or rigid.  Flexible spans
+        bend vertically in the layouts with vertical motion, and when the set has
+        the transverse fields (:data:`TRANSVERSE_FIELDS`) they also bend laterally
+        (layouts with lateral motion) and twist (the 3-D layout).
     magnets : {"linear", "ems"}
         Levitation magnet model; guidance magnets are linear in both cases.
     modes_per_span : int
         Bending modes per span (flexible guideway only).
     name : str, optional
         Model name.
+    transverse_modes_per_span : int, optional
+        Lateral-bending and torsion modes per span each (flexible guideway).
+        Default: ``modes_per_span`` if the parameter set has the transverse fields,
+        else 0.  0 gives laterally rigid spans (vertical bending only: the model
+        before lateral flexibility, for comparisons).
 
     Returns
     -------
@@ -192,9 +254,10 @@ def build_capsule_model(
         controller's set point relative to the nominal gap (zero by default).
     """
     ps: ParameterSet = load_parameter_set(parameters)
-    _check_options(ps, layout, guideway, magnets, modes_per_span)
+    n_t = _check_options(ps, layout, guideway, magnets, modes_per_span,
+                         transverse_modes_per_span)
     options = {"layout": layout, "guideway": guideway, "magnets": magnets,
-               "modes_per_span": modes_per_span}
+               "modes_per_span": modes_per_span, "transverse_modes_per_span": n_t}
     return assemble_capsule_model(
-        ps, layout, capsule_components(layout, guideway, magnets, modes_per_span),
+        ps, layout, capsule_components(layout, guideway, magnets, modes_per_span, n_t),
         name=name or f"{ps.name}-{layout}-{guideway}-{magnets}", options=options)

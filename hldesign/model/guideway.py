@@ -1,4 +1,4 @@
-"""Euler-Bernoulli guideway spans: modal properties and moving-load shape functions.
+"""Euler-Bernoulli / St Venant guideway spans: modal properties and moving-load shapes.
 
 Each span is simply supported, of length ``L``, with deflection (positive up)
 ``w(x, t) = sum_k q_k(t) sin(k pi x / L)``.  Mode ``k`` has modal mass
@@ -7,6 +7,14 @@ A magnet of length ``l`` centred at ``s`` distributes its force uniformly over
 ``[s - l/2, s + l/2]`` (seed 000 eq. 10 windows); its generalised force on mode
 ``k`` of a span, and equally the mean deflection under the magnet, use the
 shape function :func:`magnet_mode_shape`.
+
+The spans may also bend laterally and twist (:data:`FAMILIES`): lateral bending
+of the shear-centre line ``v = sum_k q_k sin(k pi x / L)`` (simply supported,
+``EI_lateral``) and St Venant torsion ``theta = sum_k q_k sin(k pi x / L)``
+(fork supports: no twist, free warping at the ends; ``GJ``, torsional mass
+moment of inertia per length ``I_t`` about the shear centre, modal inertia
+``I_t L / 2``, ``omega_k = (k pi / L) sqrt(G J / I_t)``).  All three families
+have the same mode shapes, so one set of shape-function inputs serves them all.
 """
 
 from __future__ import annotations
@@ -17,7 +25,11 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
+    "FAMILIES",
+    "add_beam_families",
     "add_beam_window",
+    "family_frequencies",
+    "family_modal_mass",
     "beam_modal_terms",
     "span_frequencies",
     "magnet_mode_shape",
@@ -48,6 +60,55 @@ def span_frequencies(span_length, mass_per_length, youngs_modulus, second_moment
     """
     c = (youngs_modulus * second_moment / mass_per_length) ** 0.5
     return [(k * math.pi / span_length) ** 2 * c for k in range(1, n_modes + 1)]
+
+
+#: Mode families of a span, in state order: vertical bending, lateral bending, torsion.
+FAMILIES = ("vertical", "lateral", "torsion")
+
+#: Parameters each family needs beyond ``guideway.mass_per_length`` / ``youngs_modulus``.
+FAMILY_PARAMETERS = {
+    "vertical": ("guideway.second_moment_of_area",),
+    "lateral": ("guideway.lateral_second_moment_of_area",),
+    "torsion": ("guideway.shear_modulus", "guideway.torsion_constant",
+                "guideway.torsional_inertia"),
+}
+
+
+def family_frequencies(family, span_length, value, n_modes):
+    """Circular natural frequencies [rad/s] of one mode family of a span.
+
+    Parameters
+    ----------
+    family : {"vertical", "lateral", "torsion"}
+        Mode family.
+    span_length : float
+        Span length L [m].
+    value : callable
+        ``value(dotted_name)`` -> parameter value (float or casadi.SX) in SI units.
+    n_modes : int
+        Number of modes.
+
+    Returns
+    -------
+    list
+        Bending: ``(k pi / L)^2 sqrt(E I / m)`` with the vertical or lateral I;
+        torsion: ``(k pi / L) sqrt(G J / I_t)``; k = 1..n_modes.
+    """
+    if family == "torsion":
+        c = (value("guideway.shear_modulus") * value("guideway.torsion_constant")
+             / value("guideway.torsional_inertia")) ** 0.5
+        return [(k * math.pi / span_length) * c for k in range(1, n_modes + 1)]
+    second = ("guideway.second_moment_of_area" if family == "vertical"
+              else "guideway.lateral_second_moment_of_area")
+    return span_frequencies(span_length, value("guideway.mass_per_length"),
+                            value("guideway.youngs_modulus"), value(second), n_modes)
+
+
+def family_modal_mass(family, span_length, value):
+    """Modal mass ``m L / 2`` [kg] (bending) or modal inertia ``I_t L / 2`` [kg m^2] (torsion)."""
+    per_length = value("guideway.torsional_inertia" if family == "torsion"
+                       else "guideway.mass_per_length")
+    return 0.5 * per_length * span_length
 
 
 def magnet_mode_shape(centre, magnet_length, span_length, k):
@@ -121,7 +182,7 @@ def beam_modal_terms(P, span_length, n_modes):
 
 
 def add_beam_window(builder, P, ps, n_modes, groups, extent, rear_extent):
-    """Add the sliding window of span modes to a :class:`~hldesign.model.system.SystemBuilder`.
+    """Add the sliding window of vertical span modes to a ``SystemBuilder``.
 
     Parameters
     ----------
@@ -148,39 +209,76 @@ def add_beam_window(builder, P, ps, n_modes, groups, extent, rear_extent):
     shapes : dict[(group, slot, mode), casadi.SX]
         Shape-function inputs.
     """
+    beam, slot_q, shapes = add_beam_families(builder, P, ps, [("vertical", n_modes)], groups,
+                                             extent, rear_extent)
+    return beam, slot_q["vertical"], shapes
+
+
+def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
+    """Add the sliding window of span modes of several families (:data:`FAMILIES`).
+
+    Parameters
+    ----------
+    builder, P, ps, groups, extent, rear_extent
+        As :func:`add_beam_window`.
+    families : sequence of (str, int)
+        ``(family, modes per span)`` in state order, e.g.
+        ``[("vertical", 3), ("lateral", 3), ("torsion", 3)]``.  Every family uses
+        the same shape-function inputs ``shape_<group>_s<slot>_m<k>``
+        (k = 1 .. the largest mode count): the mode shapes are the same.
+
+    Returns
+    -------
+    beam : BeamWindow
+        ``q_index`` has one column per modal coordinate of a slot, families in
+        order; ``omega`` and ``mode_family`` per column.
+    slot_q : dict[str, list[list[casadi.SX]]]
+        Per family: modal coordinates [m or rad] per slot and mode.
+    shapes : dict[(group, slot, mode), casadi.SX]
+        Shape-function inputs (dimensionless).
+    """
     from hldesign.model.system import BeamWindow
 
     L = ps["guideway.span_length"]
     n_spans = int(ps["guideway.span_count"])
     n_slots = int(math.floor(extent / L)) + 2
-    modal_mass, omegas = beam_modal_terms(P, L, n_modes)
+    n_shape = max(n for _, n in families)
+    terms = {fam: (family_modal_mass(fam, L, P), family_frequencies(fam, L, P, n))
+             for fam, n in families}
     zeta = P("guideway.damping_ratio")
     shapes = {}
     for group in groups:
         for s in range(n_slots):
-            for k in range(n_modes):
+            for k in range(n_shape):
                 name = f"shape_{group}_s{s}_m{k + 1}"
                 shapes[group, s, k] = builder.input(name)
                 builder.set_rate(name, builder.input(f"{name}_rate"))
-    q_index = np.zeros((n_slots, n_modes), dtype=int)
-    slot_q = []
+    n_cols = sum(n for _, n in families)
+    q_index = np.zeros((n_slots, n_cols), dtype=int)
+    slot_q = {fam: [] for fam, _ in families}
     for s in range(n_slots):
-        row = []
-        for k in range(n_modes):
-            dof_name = f"beam_slot{s}_mode{k + 1}"
-            q_index[s, k] = len(builder.q_sym)
-            q, qd = builder.dof(dof_name, modal_mass)
-            w = omegas[k]
-            builder.direct_force(dof_name, -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
-                                 potential=0.5 * modal_mass * w**2 * q**2)
-            row.append(q)
-        slot_q.append(row)
+        col = 0
+        for fam, n in families:
+            modal_mass, omegas = terms[fam]
+            row = []
+            for k in range(n):
+                dof_name = (f"beam_slot{s}_mode{k + 1}" if fam == "vertical"
+                            else f"beam_slot{s}_{fam}{k + 1}")
+                q_index[s, col] = len(builder.q_sym)
+                q, qd = builder.dof(dof_name, modal_mass)
+                w = omegas[k]
+                builder.direct_force(dof_name, -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
+                                     potential=0.5 * modal_mass * w**2 * q**2)
+                row.append(q)
+                col += 1
+            slot_q[fam].append(row)
     nominal = ps.flat()
-    omega_nom = np.array(span_frequencies(
-        L, nominal["guideway.mass_per_length"], nominal["guideway.youngs_modulus"],
-        nominal["guideway.second_moment_of_area"], n_modes))
-    beam = BeamWindow(n_slots, n_modes, L, n_spans, rear_extent, q_index, omega_nom,
-                      nominal["guideway.damping_ratio"])
+    omega_nom = np.concatenate([family_frequencies(fam, L, nominal.__getitem__, n)
+                                for fam, n in families])
+    beam = BeamWindow(n_slots, n_shape, L, n_spans, rear_extent, q_index, omega_nom,
+                      nominal["guideway.damping_ratio"],
+                      mode_family=tuple(fam for fam, n in families for _ in range(n)),
+                      mode_number=tuple(k + 1 for _, n in families for k in range(n)))
     return beam, slot_q, shapes
 
 

@@ -4,17 +4,21 @@
   spans (Fryba's problem; DESIGN.md's dynamic amplification table).
 * :func:`build_sprung_mass_model` - a single sprung mass crossing the spans
   (Biggs; Yang & Yau), with no damping.
+* :func:`build_eccentric_load_model` - a constant vertical force at a lateral
+  offset from the shear centre: vertical bending and St Venant torsion of
+  fork-supported spans.
 
 Both use the same beam window, shape functions and engine as the capsule.
 """
 
 from __future__ import annotations
 
-from hldesign.model.guideway import add_beam_window, mean_deflection, midspan_factor
+from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
 from hldesign.model.system import MagnetChannel, Model, SystemBuilder
 from hldesign.parameters import ParameterSet
 
-__all__ = ["build_moving_force_model", "build_sprung_mass_model", "beam_parameter_set"]
+__all__ = ["build_moving_force_model", "build_sprung_mass_model", "build_eccentric_load_model",
+           "beam_parameter_set"]
 
 #: Length of a "point" load, relative to the span length (the shape functions average
 #: over the load; 1e-4 L reproduces a point load to ~1e-9).
@@ -22,8 +26,14 @@ POINT_LOAD_FRACTION = 1e-4
 
 
 def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_moment,
-                       damping_ratio=0.0, span_count=1, gravity=9.81, name="beam"):
-    """A minimal :class:`ParameterSet` holding a guideway (vehicle fields are placeholders)."""
+                       damping_ratio=0.0, span_count=1, gravity=9.81, name="beam",
+                       transverse=None):
+    """A minimal :class:`ParameterSet` holding a guideway (vehicle fields are placeholders).
+
+    ``transverse``: optional ``{field: value}`` of the transverse ``[guideway]`` fields
+    (``lateral_second_moment_of_area`` [m^4], ``shear_modulus`` [Pa],
+    ``torsion_constant`` [m^4], ``torsional_inertia`` [kg m], ``guidance_height`` [m]).
+    """
     raw = {
         "vehicle": {"carbody_mass": 1.0, "carbody_pitch_inertia": 1.0, "carbody_length": 1e-9,
                     "frame_mass": 1.0, "frame_half_spacing": POINT_LOAD_FRACTION * span_length},
@@ -36,44 +46,73 @@ def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_mome
                     "lateral_clearance": 1.0},
         "guideway": {"span_length": span_length, "span_count": span_count,
                      "mass_per_length": mass_per_length, "youngs_modulus": youngs_modulus,
-                     "second_moment_of_area": second_moment, "damping_ratio": damping_ratio},
+                     "second_moment_of_area": second_moment, "damping_ratio": damping_ratio,
+                     **dict(transverse or {})},
         "environment": {"gravity": gravity},
         "meta": {"name": name},
     }
     return ParameterSet.from_dict(raw, name=name)
 
 
-def _beam_model(ps: ParameterSet, n_modes: int, name: str, add_load):
+def _beam_model(ps: ParameterSet, n_modes: int, name: str, add_load, families=("vertical",)):
     b = SystemBuilder(name)
 
     def P(dotted):
         return b.parameter(dotted, ps[dotted])
 
     length = ps["magnets.length"]
-    beam, slot_q, shapes = add_beam_window(b, P, ps, n_modes=n_modes, groups=["load"],
-                                           extent=length, rear_extent=0.5 * length)
-    w_bar = mean_deflection(slot_q, shapes, "load")
-    add_load(b, P, w_bar)
-    for s, row in enumerate(slot_q):
-        b.add_output(f"deflection_midspan_slot{s}",
-                     sum(midspan_factor(k + 1) * q for k, q in enumerate(row)), "m")
-    b.add_output("deflection_under_load", w_bar, "m")
+    beam, family_q, shapes = add_beam_families(b, P, ps, [(f, n_modes) for f in families],
+                                               groups=["load"], extent=length,
+                                               rear_extent=0.5 * length)
+    means = {f: mean_deflection(rows, shapes, "load") for f, rows in family_q.items()}
+    add_load(b, P, means[families[0]] if len(families) == 1 else means)
+    prefix = {"vertical": "deflection_midspan_slot", "lateral": "deflection_lateral_midspan_slot",
+              "torsion": "twist_midspan_slot"}
+    for fam, rows in family_q.items():
+        for s, row in enumerate(rows):
+            b.add_output(f"{prefix[fam]}{s}",
+                         sum(midspan_factor(k + 1) * q for k, q in enumerate(row)),
+                         "rad" if fam == "torsion" else "m")
+    if len(families) == 1:
+        b.add_output("deflection_under_load", means[families[0]], "m")
     b.freeze_accelerations()
     channel = MagnetChannel("load", 0.0, length, None, None)
     return b.build(beam=beam, magnets=[channel], options={"modes_per_span": n_modes},
                    parameter_set=ps, load_points=[("load", 0.0, length)])
 
 
-def build_moving_force_model(ps: ParameterSet, force: float, n_modes: int = 10) -> Model:
-    """A constant downward force ``force`` [N] crossing the spans of ``ps``.
+def build_moving_force_model(ps: ParameterSet, force: float, n_modes: int = 10,
+                             family: str = "vertical") -> Model:
+    """A constant force ``force`` [N] crossing the spans of ``ps``.
 
     The force is the parameter ``load.force``; the reference point is the force itself.
+    ``family="vertical"``: downward on vertically bending spans; ``"lateral"``: toward
+    ``-y`` (right) on laterally bending spans (needs the transverse fields of ``ps``).
     """
     def add_load(b, P, w_bar):
         f = b.parameter("load.force", force)
         b.force_along(w_bar, f)
 
-    return _beam_model(ps, n_modes, "moving-force", add_load)
+    return _beam_model(ps, n_modes, f"moving-force-{family}", add_load, (family,))
+
+
+def build_eccentric_load_model(ps: ParameterSet, force: float, eccentricity: float,
+                               n_modes: int = 10) -> Model:
+    """A constant downward force ``force`` [N] at ``eccentricity`` [m] left of the shear centre.
+
+    The spans bend vertically and twist (St Venant, fork supports): the force acts
+    along the track height at the load, ``w_bar + e theta_bar``, so it loads the
+    torsion modes with its moment ``force * e`` about the shear centre.
+    Parameters ``load.force``, ``load.eccentricity``.
+    """
+    def add_load(b, P, means):
+        f = b.parameter("load.force", force)
+        e = b.parameter("load.eccentricity", eccentricity)
+        z = means["vertical"] + e * means["torsion"]
+        b.force_along(z, f, f * z)
+        b.add_output("deflection_under_load", z, "m")
+
+    return _beam_model(ps, n_modes, "eccentric-load", add_load, ("vertical", "torsion"))
 
 
 def build_sprung_mass_model(ps: ParameterSet, mass: float, stiffness: float,

@@ -63,7 +63,9 @@ class BeamWindow:
     n_slots : int
         Spans in the window.
     n_modes : int
-        Modes per span.
+        Shape functions per span (mode numbers 1..n_modes): the largest mode count
+        of the families (:data:`~hldesign.model.guideway.FAMILIES`), which all read
+        the same shape-function inputs.
     span_length : float
         [m]
     span_count : int
@@ -71,11 +73,16 @@ class BeamWindow:
     rear_extent : float
         Distance from the car-body centre back to the rear end of the rearmost magnet [m].
     q_index : numpy.ndarray
-        ``(n_slots, n_modes)`` indices of the modal coordinates within ``q``.
+        ``(n_slots, n_coords)`` indices of the modal coordinates of each slot within
+        ``q``, families in order (vertical, lateral, torsion, those present).
     omega : numpy.ndarray
-        Nominal circular frequencies of the modes [rad/s].
+        ``(n_coords,)`` nominal circular frequencies of the columns [rad/s].
     damping_ratio : float
         Nominal modal damping ratio.
+    mode_family : tuple of str
+        Family of each column (default: all ``"vertical"``).
+    mode_number : tuple of int
+        Mode number k of each column (default: 1..n_coords).
     """
 
     n_slots: int
@@ -86,6 +93,29 @@ class BeamWindow:
     q_index: np.ndarray
     omega: np.ndarray
     damping_ratio: float
+    mode_family: tuple = ()
+    mode_number: tuple = ()
+
+    def __post_init__(self):
+        n = int(np.shape(self.q_index)[1])
+        if not self.mode_family:
+            object.__setattr__(self, "mode_family", ("vertical",) * n)
+        if not self.mode_number:
+            object.__setattr__(self, "mode_number", tuple(range(1, n + 1)))
+
+    @property
+    def n_coords(self) -> int:
+        """Modal coordinates per slot (all families) [-]."""
+        return int(self.q_index.shape[1])
+
+    @property
+    def families(self) -> tuple:
+        """Families present, in column order (e.g. ``("vertical", "lateral", "torsion")``)."""
+        return tuple(dict.fromkeys(self.mode_family))
+
+    def columns(self, family: str) -> np.ndarray:
+        """Column indices (into ``q_index``, ``omega``) of ``family``'s modes (maybe empty)."""
+        return np.array([i for i, f in enumerate(self.mode_family) if f == family], dtype=int)
 
 
 @dataclass

@@ -21,7 +21,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from hldesign.errors import ParameterError
-from hldesign.parameters.schema import OPTIONAL_SECTIONS, SCHEMA, FieldSpec
+from hldesign.parameters.schema import FIELD_GROUPS, OPTIONAL_SECTIONS, SCHEMA, FieldSpec
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -51,6 +51,12 @@ PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
     "ohm": (1e-6, 1e6),
     "1/m": (1e-3, 1e9),
     "s/m": (None, 1e6),
+    "kg m": (1e-9, 1e8),
+}
+
+#: Bounds ``(low, high)`` of single fields that the unit's bounds do not fit (signed lengths).
+FIELD_RANGES: dict[str, tuple[float, float]] = {
+    "guideway.guidance_height": (-20.0, 20.0),
 }
 
 #: Upper bound of whole-number fields (span count, coil turns).
@@ -99,7 +105,7 @@ def _check_range(where: str, dotted: str, spec: FieldSpec, value: float) -> None
         raise ParameterError(
             f"{where}: {dotted} = {_num(value)} is above the sane bound "
             f"{_num(MAX_COUNT[dotted])} ({spec.description})")
-    low, high = PHYSICAL_RANGES.get(spec.unit, (None, None))
+    low, high = FIELD_RANGES.get(dotted) or PHYSICAL_RANGES.get(spec.unit, (None, None))
     if value == 0 and spec.kind == "nonnegative":
         return
     if low is not None and value < low:
@@ -155,6 +161,20 @@ def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
 
 def _cross_checks(values, where: str) -> None:
     """Consistency between fields (each alone may be valid)."""
+    for what, names in FIELD_GROUPS.items():
+        have = [n for n in names if n.partition(".")[2] in values.get(n.partition(".")[0], {})]
+        if have and len(have) != len(names):
+            missing = [n for n in names if n not in have]
+            raise ParameterError(
+                f"{where}: {what} needs all of {', '.join(names)}; {', '.join(missing)} "
+                f"missing (give all of them, or none for laterally rigid spans)")
+    gw = values.get("guideway", {})
+    e_mod, g_mod = gw.get("youngs_modulus"), gw.get("shear_modulus")
+    if e_mod is not None and g_mod is not None and not e_mod / 3.0 <= g_mod <= e_mod / 2.0:
+        raise ParameterError(
+            f"{where}: guideway.shear_modulus = {g_mod!r} Pa is not between E/3 and E/2 "
+            f"(E = guideway.youngs_modulus = {e_mod!r} Pa): the Poisson ratio E/(2G) - 1 = "
+            f"{e_mod / (2.0 * g_mod) - 1.0:.3g} of an isotropic material lies in [0, 0.5]")
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
     for kind in ("vertical", "lateral"):
         c, g = mag.get(f"{kind}_clearance"), mag.get(f"nominal_{kind}_gap")

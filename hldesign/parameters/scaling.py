@@ -22,6 +22,7 @@ SCALE_EXPONENTS: dict[str, float] = {
     "m": 1.0,
     "kg": 3.0,
     "kg m^2": 5.0,
+    "kg m": 4.0,  # kg m^2 per m (torsional inertia per length)
     "kg/m": 2.0,
     "N/m": 2.0,
     "N s/m": 2.5,

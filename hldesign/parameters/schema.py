@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["FieldSpec", "SCHEMA", "OPTIONAL_SECTIONS", "STRUCTURAL_FIELDS"]
+__all__ = ["FieldSpec", "SCHEMA", "OPTIONAL_SECTIONS", "STRUCTURAL_FIELDS", "FIELD_GROUPS"]
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,19 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "youngs_modulus": _f("Pa", "Young's modulus E"),
         "second_moment_of_area": _f("m^4", "second moment of area I (vertical bending)"),
         "damping_ratio": _f("-", "modal damping ratio of every span mode", "ratio"),
+        # transverse flexibility (lateral bending + St Venant torsion about the shear
+        # centre); a set without these fields has laterally rigid spans
+        "lateral_second_moment_of_area": _f(
+            "m^4", "second moment of area I_lateral (lateral bending, about the vertical axis)",
+            required=False),
+        "shear_modulus": _f("Pa", "shear modulus G", required=False),
+        "torsion_constant": _f("m^4", "St Venant torsion constant J", required=False),
+        "torsional_inertia": _f(
+            "kg m", "torsional mass moment of inertia per length about the shear centre "
+                    "(kg m^2 per m)", required=False),
+        "guidance_height": _f(
+            "m", "height of the guidance-force line (guidance rails) above the shear centre "
+                 "(negative: below)", kind="real", required=False),
     },
     "design": {  # the suspension designer's limits (hldesign.design), with their source
         "secondary_static_deflection": _f(
@@ -130,6 +143,14 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
 
 #: Sections a parameter set may leave out (a model that needs one says so).
 OPTIONAL_SECTIONS = frozenset({"ems", "guideway", "design"})
+
+#: Fields that come together: a set has all of them or none (``transverse`` spans).
+FIELD_GROUPS = {
+    "guideway transverse flexibility": (
+        "guideway.lateral_second_moment_of_area", "guideway.shear_modulus",
+        "guideway.torsion_constant", "guideway.torsional_inertia",
+        "guideway.guidance_height"),
+}
 
 #: Dotted names of the structural fields.
 STRUCTURAL_FIELDS = frozenset(

@@ -31,7 +31,7 @@ def shift_matrix(model: Model) -> np.ndarray:
     for offset in (0, model.n_q):  # positions, then rates
         qi = beam.q_index + offset
         for s in range(beam.n_slots):
-            for k in range(beam.n_modes):
+            for k in range(beam.n_coords):
                 i = qi[s, k]
                 S[i, :] = 0.0
                 if s + 1 < beam.n_slots:

@@ -280,13 +280,13 @@ def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
     """
     nx, ny = model.nx, len(model.output_names)
     beam = model.beam
-    nd = 2 * beam.n_modes if beam is not None else 1
+    nd = 2 * beam.n_coords if beam is not None else 1
     n_t = n_steps + 1
     if record == "full":
         history = keep_states or (beam is not None and _midspan_rows(model) is None)
         per_t = ny + nd + 2 + (nx if history else 0)
         if beam is not None:
-            per_t += 5 * beam.n_modes
+            per_t += 5 * beam.n_coords
             if beam.span_count * n_t <= MAX_SPAN_MATRIX:
                 per_t += beam.span_count
         return 8.0 * per_t * n_t
@@ -304,7 +304,7 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
     if fused:
         return _fused_bytes(model, n_steps, record, keep_states, chunk) + irr_bytes
     nu, nx, ny = model.nu, model.nx, len(model.output_names)
-    nd = 2 * model.beam.n_modes if model.beam is not None else 1
+    nd = 2 * model.beam.n_coords if model.beam is not None else 1
     per_step = 2 * nu + (3 * nu + 1) + 3 * nx + 2 * nd + nu + ny  # schedule, X, D, outputs
     n_t = n_steps + 1
     if record == "full":

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from hldesign._cache import trim
-from hldesign.model.guideway import midspan_factor, span_frequencies
+from hldesign.model.guideway import family_frequencies, midspan_factor
 
 __all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
 
@@ -44,17 +44,30 @@ class SpanTracker:
         Number of output times of the whole run.
     keep_full : bool
         Keep the ``(n_spans, n_t)`` history (else only the peaks).
+    family : {"vertical", "lateral", "torsion"}, optional
+        Mode family whose mid-span value is tracked: vertical deflection [m]
+        (default, or the first family of a beam without vertical modes), lateral
+        deflection [m] or twist [rad].  The peak is the largest
+        downward (vertical) or, for the other families, the largest negative
+        value; :meth:`finish` returns it positive.
     """
 
-    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool,
+                 family: str | None = None) -> None:
         beam = model.beam
+        if family is None:
+            family = "vertical" if "vertical" in beam.families else beam.families[0]
+        self.family = family
         self.model, self.beam, self.dt, self.n_t = model, beam, float(dt), int(n_t)
         val = dict(zip(model.parameter_names, p))
-        self.omega = np.array(span_frequencies(
-            beam.span_length, val["guideway.mass_per_length"], val["guideway.youngs_modulus"],
-            val["guideway.second_moment_of_area"], beam.n_modes))
+        self.cols = beam.columns(family)
+        if self.cols.size == 0:
+            raise ValueError(f"model {model.name!r} has no {family} span modes")
+        n_fam = int(self.cols.size)
+        self.omega = np.array(family_frequencies(family, beam.span_length, val.__getitem__,
+                                                 n_fam))
         self.zeta = val["guideway.damping_ratio"]
-        self.factors = np.array([midspan_factor(k + 1) for k in range(beam.n_modes)])
+        self.factors = np.array([midspan_factor(k + 1) for k in range(n_fam)])
         self.n_spans = beam.span_count
         self.full = np.zeros((self.n_spans, self.n_t)) if keep_full else None
         self.peak = np.zeros(self.n_spans)
@@ -132,7 +145,7 @@ class SpanTracker:
         """
         beam = self.beam
         if mids is None:
-            mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+            mids = [self.factors @ X[beam.q_index[s, self.cols], :] for s in range(beam.n_slots)]
         n0 = np.asarray(n0)
         if n0.size and np.all(n0[1:] >= n0[:-1]):  # a run: each span is one stretch of times
             self._add_stretches(k0, n0, mids)
@@ -174,9 +187,11 @@ class SpanTracker:
         shift : numpy.ndarray
             1.0 where the window moved on after the step.
         D : numpy.ndarray
-            ``(2 n_modes, steps)`` modal state of the dropped span after each step.
+            ``(2 n_coords, steps)`` modal state (all families: positions, then rates)
+            of the dropped span after each step.
         """
-        nm = self.beam.n_modes
+        nc = self.beam.n_coords
+        rows_q, rows_v = self.cols, nc + self.cols
         for k in np.nonzero(shift > 0.5)[0]:
             j = n0[k]
             if not (0 <= j < self.n_spans):
@@ -185,9 +200,10 @@ class SpanTracker:
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
             if self.full is not None:
-                self.full[j, start:] = self._history(D[:nm, k], D[nm:, k], self.n_t - start)
+                self.full[j, start:] = self._history(D[rows_q, k], D[rows_v, k],
+                                                     self.n_t - start)
             self.peak[j] = min(self.peak[j], self.free_vibration(
-                D[:nm, k], D[nm:, k], self.tau_peak, self._peak_trig).min())
+                D[rows_q, k], D[rows_v, k], self.tau_peak, self._peak_trig).min())
 
     def finish(self, n0_last: int, position_last: float, x_last):
         """Close the run: spans still in the window but left by every load vibrate on.
@@ -204,7 +220,7 @@ class SpanTracker:
         for s in range(beam.n_slots):
             j = n0_last + s
             if 0 <= j < self.n_spans and (j + 1) * beam.span_length <= rear_end:
-                qi = beam.q_index[s]
+                qi = beam.q_index[s, self.cols]
                 w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak,
                                         self._peak_trig)
                 self.peak[j] = min(self.peak[j], w.min())

@@ -159,7 +159,8 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
                         irregularity="german-low", seed: int = 1, modes_per_span: int = 3,
                         progress=None, overrides: dict | None = None,
                         integrator: str = "rk4", dt: float | None = None,
-                        start: str = "track-equilibrium") -> ClearanceStudy:
+                        start: str = "track-equilibrium",
+                        transverse_modes_per_span: int | None = None) -> ClearanceStudy:
     """Simulate one crossing per speed and evaluate gaps, accelerations, comfort, spectra.
 
     Parameters
@@ -194,6 +195,10 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         ideal track (zero state; :func:`~hldesign.simulation.simulate` then
         fades the irregularity in over its default length, so there is no
         start-up step either).
+    transverse_modes_per_span : int, optional
+        Lateral-bending and torsion modes per span (flexible guideway); default
+        as many as ``modes_per_span`` when the set has the transverse fields, 0
+        for laterally rigid spans (:func:`~hldesign.model.build_capsule_model`).
 
     Returns
     -------
@@ -206,7 +211,8 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         raise ParameterError(f"start = {start!r} is not one of track-equilibrium, ideal")
     ps = load_parameter_set(parameters, overrides)
     model = build_capsule_model(ps, layout="3d", guideway=guideway, magnets=magnets,
-                                modes_per_span=modes_per_span)
+                                modes_per_span=modes_per_span,
+                                transverse_modes_per_span=transverse_modes_per_span)
     irr = make_irregularity(irregularity, seed)
     irr_name = irregularity if isinstance(irregularity, str) or irregularity is None else "custom"
     options = {
@@ -219,6 +225,7 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         "irregularity": irr_name if irr_name is not None else "none",
         "seed": int(seed),
         "modes_per_span": int(modes_per_span),
+        "transverse_modes_per_span": int(model.options.get("transverse_modes_per_span", 0)),
         "integrator": integrator,
         "start": start,
     }

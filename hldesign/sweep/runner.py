@@ -59,7 +59,7 @@ def _task_bytes(model, n_steps: int) -> float:
     from hldesign.simulation import crossing
     from hldesign.simulation.compiled import have_compiler
 
-    ny, nd = len(model.output_names), 2 * (model.beam.n_modes if model.beam else 0)
+    ny, nd = len(model.output_names), 2 * (model.beam.n_coords if model.beam else 0)
     # the fused kernel's estimate only where it will run (a compiler here, not switched off;
     # Dask workers are assumed to be set up like the client)
     if have_compiler() is not None and crossing.enabled():

@@ -8,11 +8,10 @@ irregularity excluded), and what the set's static load does to it.
 * :class:`RigidGuideway` - no deflection; the static load is carried by the
   ground (it cancels gravity and does nothing).
 * :class:`FlexibleGuideway` - simply supported Euler-Bernoulli spans bending
-  vertically (modal, sliding window; :mod:`hldesign.model.guideway`); each
-  magnet set presses its static load on the spans.  Laterally rigid.
-
-A guideway that also bends laterally is a new class whose ``track_lateral``
-returns the lateral deflection; nothing else changes.
+  vertically and (optionally) laterally, and twisting (St Venant, fork
+  supports) about their shear centre (modal, sliding window;
+  :mod:`hldesign.model.guideway`); each magnet set presses its static load on
+  the spans.
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ from __future__ import annotations
 import casadi as ca
 
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
-from hldesign.model.guideway import add_beam_window, mean_deflection, midspan_factor
+from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
 
 __all__ = ["RigidGuideway", "FlexibleGuideway"]
 
@@ -50,40 +49,104 @@ class RigidGuideway(Component):
 
 
 class FlexibleGuideway(RigidGuideway):
-    """Flexible spans (vertical bending, ``modes_per_span`` modes) under the frames.
+    """Flexible spans under the frames: vertical bending, and lateral bending and torsion.
 
-    Needs the ``[guideway]`` parameter section.  Outputs
-    ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot.
+    Needs the ``[guideway]`` parameter section; lateral bending and torsion also
+    its transverse fields (``lateral_second_moment_of_area``, ``shear_modulus``,
+    ``torsion_constant``, ``torsional_inertia``, ``guidance_height``).  The mode
+    families follow the layout's motions: vertical bending with vertical motion,
+    lateral bending with lateral motion, torsion with roll (the 3-D layout), the
+    transverse ones only when ``transverse_modes > 0``.  All families use the same
+    shape-function inputs (the mode shapes ``sin(k pi x / L)`` are the same).
+
+    Kinematics (small rotations, shear centre at height 0, y left, z up): the
+    track under a levitation magnet at ``y = +-b`` (``magnets.half_track``) is at
+    ``w_bar +- b theta_bar``; the guidance-rail line at height ``h_g``
+    (``guideway.guidance_height``) is displaced laterally by ``v_bar - h_g theta_bar``
+    (bars: means over the magnet).  The element forces along these expressions load
+    the modes with the forces and their moments about the shear centre.
+
+    Outputs ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot,
+    and with transverse modes ``deflection_lateral_midspan_slot<s>`` [m] (shear
+    centre, positive left) and ``twist_midspan_slot<s>`` [rad] (about x, positive
+    left side up).
 
     Parameters
     ----------
     modes_per_span : int
-        Bending modes per span.
+        Vertical bending modes per span.
+    transverse_modes : int, optional
+        Lateral bending and torsion modes per span each (0: laterally rigid spans,
+        the model before lateral flexibility; ``None``: ``modes_per_span`` when the
+        parameter set has the transverse fields, else 0).
     """
 
-    def __init__(self, modes_per_span: int):
+    def __init__(self, modes_per_span: int, transverse_modes: int | None = 0):
         self.modes_per_span = modes_per_span
+        self.transverse_modes = transverse_modes
         self.slot_q = []
+        self.family_q = {}
         self.shapes = {}
+
+    def families(self, ctx: CapsuleContext) -> list:
+        """``[(family, modes per span), ...]`` of this layout, in state order."""
+        from hldesign.model.capsule import resolve_transverse_modes
+
+        n_t = resolve_transverse_modes(ctx.ps, "flexible", self.modes_per_span,
+                                       self.transverse_modes)
+        fams = []
+        if ctx.has("vertical"):
+            fams.append(("vertical", self.modes_per_span))
+        if n_t > 0:
+            if ctx.has("lateral"):
+                fams.append(("lateral", n_t))
+            if ctx.has("roll"):
+                fams.append(("torsion", n_t))
+        return fams
 
     def add_coordinates(self, ctx: CapsuleContext) -> None:
         """Declare the window's shape-function inputs and modal coordinates."""
         ctx.provide("guideway", self)
         x_f, l_m = ctx.frame_half_spacing, ctx.magnet_length
-        ctx.beam, self.slot_q, self.shapes = add_beam_window(
-            ctx.builder, ctx.P, ctx.ps, n_modes=self.modes_per_span,
+        ctx.beam, self.family_q, self.shapes = add_beam_families(
+            ctx.builder, ctx.P, ctx.ps, self.families(ctx),
             groups=[f for f, _ in ctx.frames], extent=2.0 * x_f + l_m,
             rear_extent=x_f + 0.5 * l_m)
+        self.slot_q = self.family_q.get("vertical", [])
         ctx.load_points = [(fname, x_off, l_m) for fname, x_off in ctx.frames]
 
+    def _mean(self, family: str, mset: MagnetSet):
+        rows = self.family_q.get(family)
+        return mean_deflection(rows, self.shapes, mset.frame) if rows else None
+
     def track_vertical(self, ctx: CapsuleContext, mset: MagnetSet, static_load):
-        """Mean span deflection under ``mset`` [m]; its ``static_load`` [N] loads the span."""
-        w_bar = mean_deflection(self.slot_q, self.shapes, mset.frame)
-        ctx.builder.constant_force(w_bar, static_load)
-        return w_bar
+        """Mean track height under ``mset`` [m], ``w_bar +- b theta_bar``; its
+        ``static_load`` [N] loads the span there."""
+        z = self._mean("vertical", mset)
+        twist = self._mean("torsion", mset)
+        if twist is not None and mset.sign:
+            z = z + mset.sign * ctx.P("magnets.half_track") * twist
+        ctx.builder.constant_force(z, static_load)
+        return z
+
+    def track_lateral(self, ctx: CapsuleContext, mset: MagnetSet):
+        """Mean lateral displacement of the guidance-rail line beside ``mset`` [m],
+        ``v_bar - h_g theta_bar`` (positive left; zero on laterally rigid spans)."""
+        y = self._mean("lateral", mset)
+        if y is None:
+            return ca.SX(0)
+        twist = self._mean("torsion", mset)
+        if twist is not None:
+            y = y - ctx.P("guideway.guidance_height") * twist
+        return y
 
     def add_outputs(self, ctx: CapsuleContext, acc) -> None:
-        """Mid-span deflection of every slot [m]."""
-        for s, row in enumerate(self.slot_q):
-            mid = sum(midspan_factor(k + 1) * q for k, q in enumerate(row))
-            ctx.builder.add_output(f"deflection_midspan_slot{s}", mid, "m")
+        """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot."""
+        names = {"vertical": ("deflection_midspan_slot", "m"),
+                 "lateral": ("deflection_lateral_midspan_slot", "m"),
+                 "torsion": ("twist_midspan_slot", "rad")}
+        for fam, rows in self.family_q.items():
+            prefix, unit = names[fam]
+            for s, row in enumerate(rows):
+                mid = sum(midspan_factor(k + 1) * q for k, q in enumerate(row))
+                ctx.builder.add_output(f"{prefix}{s}", mid, unit)
