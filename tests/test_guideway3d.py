@@ -71,19 +71,20 @@ def test_lateral_moving_force_matches_fryba_series(alpha):
     dt = 2e-5
     res = simulate(model, v, distance=1.6 * L, start_position=0.0, dt=dt)
     t = res.t
-    sim = -res.span_midspan_deflection[0]  # the force pushes toward -y
+    assert res.span_midspan_deflection is None  # no vertical modes
+    sim = -res.span_midspan_lateral[0]  # the force pushes toward -y
     ref = fryba_midspan(t, v, n)
     scale = np.abs(ref).max()
     assert np.abs(sim - ref).max() < 1e-3 * scale
     # the peak (free vibration after exit included) against the series' peak
     tt = np.linspace(0, 1.6 * L / v + 3.0 / f1, 200001)
-    assert res.span_peak_deflection[0] == pytest.approx(np.abs(fryba_midspan(tt, v, n)).max(),
-                                                        rel=1e-3)
+    assert res.span_peak_lateral[0] == pytest.approx(np.abs(fryba_midspan(tt, v, n)).max(),
+                                                     rel=1e-3)
     # and Fryba's tabulated dynamic amplification (same problem, vertical): many modes
     daf = {0.3: 1.4105, 0.5: 1.7054}.get(alpha)
     if daf is not None:
         static = FORCE * L**3 / (48 * E * I_L)
-        assert res.span_peak_deflection[0] / static == pytest.approx(daf, rel=0.01)
+        assert res.span_peak_lateral[0] / static == pytest.approx(daf, rel=0.01)
 
 
 def test_static_torsion_under_an_eccentric_load():
@@ -161,8 +162,8 @@ def test_undamped_capsule_on_3d_guideway_conserves_energy(capsule3d):
     res = simulate(m, 0.0, duration=0.5, start_position=12.5, dt=5e-5, parameters=UNDAMPED,
                    x0=x0)
     e = res["energy"]
-    assert np.ptp(res["twist_midspan_slot0"]) > 1e-7  # the span really twists
-    assert np.ptp(res["deflection_lateral_midspan_slot0"]) > 1e-7  # and bends laterally
+    assert np.ptp(res.span_midspan_twist) > 1e-7  # the spans really twist
+    assert np.ptp(res.span_midspan_lateral) > 1e-7  # and bend laterally
     assert np.max(np.abs(e - e[0])) < 1e-7 * np.abs(e).max()
 
 
@@ -171,10 +172,13 @@ def test_symmetric_vertical_excitation_excites_no_transverse_motion(capsule3d):
     res = simulate(capsule3d, kmh(2000), irr, distance=120.0)
     scale = np.abs(res["gap_vertical_front_left"]).max()
     assert scale > 1e-4
-    for name in ("twist_midspan_slot0", "twist_midspan_slot1",
-                 "deflection_lateral_midspan_slot0", "gap_lateral_front_left",
-                 "gap_lateral_rear_right", "disp_carbody_roll"):
+    for name in ("gap_lateral_front_left", "gap_lateral_rear_right", "disp_carbody_roll",
+                 "disp_frame_roll_front"):
         assert np.abs(res[name]).max() < 1e-12 * scale, name
+    assert np.abs(res.span_midspan_twist).max() < 1e-12 * scale
+    assert np.abs(res.span_midspan_lateral).max() < 1e-12 * scale
+    assert res.span_peak_twist.max() < 1e-12 * scale
+    assert res.span_peak_deflection.max() > 1e-4
     np.testing.assert_allclose(res["gap_vertical_front_left"], res["gap_vertical_front_right"],
                                rtol=0, atol=1e-14 * scale)
 
@@ -184,12 +188,16 @@ def test_lateral_excitation_bends_and_twists_the_spans(capsule3d):
     sign -h_g * (lateral load); the rigid-lateral model has neither."""
     irr = TrackIrregularity(lateral=SineProfile(0.001, 45.0))
     res = simulate(capsule3d, kmh(1000), irr, distance=100.0)
-    v = res["deflection_lateral_midspan_slot0"]
-    th = res["twist_midspan_slot0"]
+    v, th = res.span_midspan_lateral, res.span_midspan_twist
     assert np.abs(v).max() > 1e-7 and np.abs(th).max() > 1e-9
+    np.testing.assert_allclose(res.span_peak_lateral, np.abs(v).max(axis=1), rtol=0.05)
+    # a lateral load at h_g < 0 below the shear centre: twist theta ~ -h_g * v / ... has the
+    # sign of the lateral deflection times -h_g (> 0 here) on the loaded span
+    j = int(np.argmax(np.abs(v[1])))
+    assert np.sign(th[1, j]) == np.sign(v[1, j])
     rigid = build_capsule_model("kisilowski2020", transverse_modes_per_span=0)
     res0 = simulate(rigid, kmh(1000), irr, distance=100.0)
-    assert "twist_midspan_slot0" not in res0.channels
+    assert res0.span_midspan_twist is None and res0.span_peak_lateral is None
     assert np.abs(res["gap_lateral_front_left"] - res0["gap_lateral_front_left"]).max() > 0
 
 
@@ -209,7 +217,8 @@ def test_fused_kernel_equals_schedule_path_on_3d_guideway(capsule3d, monkeypatch
     for name in plain.channels:
         a, b = fused[name], plain[name]
         assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1e-300), name
-    for field in ("span_midspan_deflection", "span_peak_deflection"):
+    for field in ("span_midspan_deflection", "span_peak_deflection", "span_midspan_lateral",
+                  "span_peak_lateral", "span_midspan_twist", "span_peak_twist"):
         a, b = getattr(fused, field), getattr(plain, field)
         assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), field
 
@@ -217,7 +226,7 @@ def test_fused_kernel_equals_schedule_path_on_3d_guideway(capsule3d, monkeypatch
 def test_transverse_parameters_are_validated():
     ps = load_parameter_set("kisilowski2020")
     with pytest.raises(ParameterError, match="shear_modulus"):
-        ps.updated({"guideway.shear_modulus": 0.45 * ps["guideway.youngs_modulus"] * 2})
+        ps.updated({"guideway.shear_modulus": -1.0})
     raw = ps.to_dict()
     del raw["guideway"]["torsion_constant"]
     from hldesign.parameters import ParameterSet
@@ -230,3 +239,44 @@ def test_transverse_parameters_are_validated():
     seed001 = load_parameter_set("krri2021_full")
     with pytest.raises(ParameterError, match="transverse"):
         build_capsule_model(seed001, guideway="rigid", transverse_modes_per_span=-1)
+
+
+def test_peaks_record_keeps_the_transverse_span_peaks(capsule3d, tmp_path):
+    irr = TrackIrregularity(vertical=SineProfile(0.002, 41.0), lateral=SineProfile(0.0007, 53.0))
+    full = simulate(capsule3d, kmh(2000), irr, distance=80.0)
+    peaks = simulate(capsule3d, kmh(2000), irr, distance=80.0, record="peaks", chunk_steps=97)
+    for field in ("span_peak_deflection", "span_peak_lateral", "span_peak_twist"):
+        np.testing.assert_allclose(getattr(peaks, field), getattr(full, field), rtol=1e-12,
+                                   atol=0)
+    from hldesign.simulation import SimulationResult
+
+    back = SimulationResult.load(full.save(tmp_path / "r.npz"))
+    np.testing.assert_array_equal(back.span_midspan_twist, full.span_midspan_twist)
+    np.testing.assert_array_equal(back.span_peak_lateral, full.span_peak_lateral)
+
+
+@pytest.mark.parametrize("name", ["guideway.torsion_constant", "guideway.guidance_height",
+                                  "guideway.lateral_second_moment_of_area"])
+def test_sensitivity_to_transverse_parameters_matches_finite_differences(capsule3d, name):
+    """AD through the whole run (mapaccum) against central differences."""
+    import casadi as ca
+
+    from hldesign.simulation.trajectory import trajectory_function
+
+    irr = TrackIrregularity(lateral=SineProfile(0.0005, 55.0))
+    traj = trajectory_function(capsule3d, kmh(1000), irr, dt=2e-4, distance=30.0,
+                               outputs=["gap_lateral_rear_left", "gap_vertical_front_left"])
+    p = ca.MX.sym("p", capsule3d.p.numel())
+    Y = traj.function(p)
+    J = ca.sumsqr(Y[0, :]) + 10.0 * ca.sumsqr(Y[1, :])
+    f = ca.Function("f", [p], [J, ca.gradient(J, p)])
+    p0 = capsule3d.parameter_values
+    i = capsule3d.parameter_index(name)
+    grad = float(f(p0)[1][i])
+    h = 1e-4 * abs(p0[i])
+    up, dn = p0.copy(), p0.copy()
+    up[i] += h
+    dn[i] -= h
+    fd = (float(f(up)[0]) - float(f(dn)[0])) / (2 * h)
+    assert abs(grad) > 0
+    assert grad == pytest.approx(fd, rel=1e-5)

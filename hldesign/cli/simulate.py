@@ -98,6 +98,9 @@ def run(args) -> int:
               f"{w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm (margin {w.margin_percent:.1f} %)")
         if res.span_peak_deflection is not None:
             print(f"peak guideway deflection {res.span_peak_deflection.max() * 1e3:.3f} mm")
+        if res.span_peak_lateral is not None:
+            print(f"peak guideway lateral deflection {res.span_peak_lateral.max() * 1e3:.3f} mm, "
+                  f"twist {res.span_peak_twist.max() * 1e3:.4f} mrad")
         contact |= bool(rep.any_contact)
         if args.out is not None:
             print(f"wrote {_save(res, args.out, args.force)}", file=sys.stderr)

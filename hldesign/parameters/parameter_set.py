@@ -168,13 +168,6 @@ def _cross_checks(values, where: str) -> None:
             raise ParameterError(
                 f"{where}: {what} needs all of {', '.join(names)}; {', '.join(missing)} "
                 f"missing (give all of them, or none for laterally rigid spans)")
-    gw = values.get("guideway", {})
-    e_mod, g_mod = gw.get("youngs_modulus"), gw.get("shear_modulus")
-    if e_mod is not None and g_mod is not None and not e_mod / 3.0 <= g_mod <= e_mod / 2.0:
-        raise ParameterError(
-            f"{where}: guideway.shear_modulus = {g_mod!r} Pa is not between E/3 and E/2 "
-            f"(E = guideway.youngs_modulus = {e_mod!r} Pa): the Poisson ratio E/(2G) - 1 = "
-            f"{e_mod / (2.0 * g_mod) - 1.0:.3g} of an isotropic material lies in [0, 0.5]")
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
     for kind in ("vertical", "lateral"):
         c, g = mag.get(f"{kind}_clearance"), mag.get(f"nominal_{kind}_gap")

@@ -13,6 +13,10 @@ from hldesign.errors import HLDesignError, OutputExistsError
 
 __all__ = ["SimulationResult"]
 
+#: Per-span arrays a result may hold (saved and loaded under these names).
+_SPAN_ARRAYS = ("span_midspan_deflection", "span_peak_deflection", "span_midspan_lateral",
+                "span_peak_lateral", "span_midspan_twist", "span_peak_twist")
+
 
 @dataclass
 class SimulationResult:
@@ -35,6 +39,12 @@ class SimulationResult:
         rigid guideway or when too large to keep (see ``span_peak_deflection``).
     span_peak_deflection : numpy.ndarray or None
         Largest downward mid-span deflection of each span [m] (positive number).
+    span_midspan_lateral, span_peak_lateral : numpy.ndarray or None
+        As ``span_midspan_deflection`` / ``span_peak_deflection`` for the lateral
+        deflection of the shear centre [m] (positive left; peak: largest
+        magnitude); ``None`` on laterally rigid spans.
+    span_midspan_twist, span_peak_twist : numpy.ndarray or None
+        The same for the twist about x [rad] (positive: left side up).
     states : numpy.ndarray or None
         ``(nx, n_t)`` state history if requested (``keep_states=True``).
     state_names : list of str
@@ -54,6 +64,10 @@ class SimulationResult:
     states: np.ndarray | None = None
     state_names: list = field(default_factory=list)
     statistics: dict | None = None
+    span_midspan_lateral: np.ndarray | None = None
+    span_peak_lateral: np.ndarray | None = None
+    span_midspan_twist: np.ndarray | None = None
+    span_peak_twist: np.ndarray | None = None
 
     def peak(self, name: str) -> float:
         """Largest absolute value of a channel [its unit], from its history or statistics."""
@@ -109,8 +123,9 @@ class SimulationResult:
         arrays = {f"ch:{k}": v for k, v in self.channels.items()}
         if self.span_midspan_deflection is not None:
             arrays["span_midspan_deflection"] = self.span_midspan_deflection
-        if self.span_peak_deflection is not None:
-            arrays["span_peak_deflection"] = self.span_peak_deflection
+        for name in _SPAN_ARRAYS[1:]:
+            if getattr(self, name) is not None:
+                arrays[name] = getattr(self, name)
         if self.states is not None:
             arrays["states"] = self.states
         meta = {"metadata": self.metadata, "units": self.units, "state_names": self.state_names,
@@ -147,8 +162,7 @@ class SimulationResult:
         get = lambda k: data[k] if k in data.files else None  # noqa: E731
         return cls(t=data["t"], channels=channels, units=meta["units"],
                    metadata=meta["metadata"],
-                   span_midspan_deflection=get("span_midspan_deflection"),
-                   span_peak_deflection=get("span_peak_deflection"), states=get("states"),
+                   states=get("states"), **{k: get(k) for k in _SPAN_ARRAYS},
                    state_names=meta.get("state_names", []),
                    statistics=meta.get("statistics"))
 

@@ -35,7 +35,7 @@ from hldesign.simulation.schedule import (
     track_range,
     window_slack,
 )
-from hldesign.simulation.spans import MAX_SPAN_MATRIX, SpanTracker
+from hldesign.simulation.spans import MAX_SPAN_MATRIX, MIDSPAN_PREFIX, SpanTrackers
 from hldesign.simulation.stability import (
     RK4_STABILITY_LIMIT,
     check_accuracy,
@@ -288,7 +288,7 @@ def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
         if beam is not None:
             per_t += 5 * beam.n_coords
             if beam.span_count * n_t <= MAX_SPAN_MATRIX:
-                per_t += beam.span_count
+                per_t += beam.span_count * len(beam.families)
         return 8.0 * per_t * n_t
     keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
     return 8.0 * (nx + nd + 2 * ny + 1) * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
@@ -310,7 +310,7 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
     if record == "full":
         total = 8.0 * per_step * n_t + (8.0 * nx * n_t if keep_states else 0.0)
         if model.beam is not None and model.beam.span_count * n_t <= MAX_SPAN_MATRIX:
-            total += 8.0 * model.beam.span_count * n_t
+            total += 8.0 * model.beam.span_count * n_t * len(model.beam.families)
     else:
         keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
         total = 8.0 * per_step * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
@@ -412,15 +412,16 @@ def _chunk_full(plan, progress):
 
 
 def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
-    """``(full, peak)`` span deflections of a whole run (``None, None`` on a rigid track).
+    """``{family: (full, peak)}`` span mid-span values of a whole run (``{}`` on a rigid track).
 
-    ``X``: the state history, or ``None`` with ``mids`` (mid-span deflection of each
-    window slot at every output time).
+    ``X``: the state history, or ``None`` with ``mids`` (``{family: [mid-span value of
+    each window slot at every output time]}``).
     """
     if model.beam is None:
-        return None, None
+        return {}
     n_t = n0.size
-    spans = SpanTracker(model, p, plan["dt"], n_t, model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
+    spans = SpanTrackers(model, p, plan["dt"], n_t,
+                         model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
     spans.add_times(0, n0, X, mids)
     spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
     last = plan["X0"] + plan["speed"] * (plan["dt"] * (n_t - 1))
@@ -428,12 +429,32 @@ def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
 
 
 def _midspan_rows(model):
-    """Output rows of ``deflection_midspan_slot<s>`` for every window slot, or ``None``."""
-    names = [f"deflection_midspan_slot{s}" for s in range(model.beam.n_slots)] \
-        if model.beam is not None else []
-    if not all(n in model.output_names for n in names):
+    """``{family: output rows of its mid-span value of every window slot}``, or ``None``.
+
+    The per-slot outputs are ``deflection_midspan_slot<s>`` (vertical),
+    ``deflection_lateral_midspan_slot<s>``, ``twist_midspan_slot<s>``
+    (:data:`~hldesign.simulation.spans.MIDSPAN_PREFIX`); ``None`` if one is missing
+    (the spans then read the state history).
+    """
+    if model.beam is None:
         return None
-    return [model.output_names.index(n) for n in names]
+    rows = {}
+    for fam in model.beam.families:
+        names = [f"{MIDSPAN_PREFIX[fam]}{s}" for s in range(model.beam.n_slots)]
+        if not all(n in model.output_names for n in names):
+            return None
+        rows[fam] = [model.output_names.index(n) for n in names]
+    return rows
+
+
+def _is_slot_output(name: str) -> bool:
+    """Whether output ``name`` is a per-slot mid-span value (not a result channel)."""
+    return name.startswith(tuple(MIDSPAN_PREFIX.values()))
+
+
+def _mids(rows, Y):
+    """``{family: [output history of each slot]}`` from the rows of :func:`_midspan_rows`."""
+    return None if rows is None else {f: [Y[r] for r in r_f] for f, r_f in rows.items()}
 
 
 def _state_buffer(model, n_steps, keep_states):
@@ -470,12 +491,12 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int
     rows = None if history else _midspan_rows(model)
-    full, peak = _span_results(model, p, plan, n0, X if history else None, D[: sim.nd],
-                               X[:, -1].copy(), None if rows is None else [Y[r] for r in rows])
+    spans = _span_results(model, p, plan, n0, X if history else None, D[: sim.nd],
+                          X[:, -1].copy(), _mids(rows, Y))
     names = model.output_names
-    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
+    channels = {n: Y[i] for i, n in enumerate(names) if not _is_slot_output(n)}
     return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
-            "full": full, "peak": peak, "states": X if history else None,
+            "spans": spans, "states": X if history else None,
             "timing": {"inputs": t_inputs, "integration": t_int}}
 
 
@@ -515,16 +536,16 @@ def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
     X = XT.T
     D = np.hstack(Ds) if Ds else np.zeros((0, 0))
     Y = _outputs(sim, model, X, sched.u_start, p)
-    full = peak = None
+    result = {}
     if model.beam is not None:
-        spans = SpanTracker(model, p, dt, sched.t.size,
-                            model.beam.span_count * sched.t.size <= MAX_SPAN_MATRIX)
+        spans = SpanTrackers(model, p, dt, sched.t.size,
+                             model.beam.span_count * sched.t.size <= MAX_SPAN_MATRIX)
         spans.add_times(0, sched.n0, X)
         spans.add_steps(0, sched.n0[:-1], sched.shift, D)
-        full, peak = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), X[:, -1])
+        result = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), X[:, -1])
     names = model.output_names
-    channels = {n: Y[i] for i, n in enumerate(names) if not n.startswith("deflection_midspan_slot")}
-    return {"t": sched.t, "channels": channels, "statistics": None, "full": full, "peak": peak,
+    channels = {n: Y[i] for i, n in enumerate(names) if not _is_slot_output(n)}
+    return {"t": sched.t, "channels": channels, "statistics": None, "spans": result,
             "states": X, "timing": {"inputs": t_inputs, "integration": t_int}}
 
 
@@ -533,14 +554,14 @@ class _Peaks:
 
     def __init__(self, model, p, plan):
         n_steps, dt = plan["n_steps"], plan["dt"]
-        names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
+        names = [n for n in model.output_names if not _is_slot_output(n)]
         self.model, self.names = model, names
         self.rows = [model.output_names.index(n) for n in names]
         self.keep = [i for i, n in zip(self.rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
         self.stats = ChannelStatistics(names)
         self.t = dt * np.arange(n_steps + 1)
         self.kept = np.empty((len(self.keep), n_steps + 1))
-        self.spans = (SpanTracker(model, p, dt, n_steps + 1, False)
+        self.spans = (SpanTrackers(model, p, dt, n_steps + 1, False)
                       if model.beam is not None else None)
 
     def add(self, a, lo, b, n0, shift, X, Y, D):
@@ -548,17 +569,18 @@ class _Peaks:
         self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
         self.kept[:, a + lo:b + 1] = Y[self.keep]
         if self.spans is not None:
-            mids = None if X is not None else [Y[r] for r in _midspan_rows(self.model)]
+            mids = None if X is not None else _mids(_midspan_rows(self.model), Y)
             self.spans.add_times(a + lo, n0[lo:], X, mids)
             self.spans.add_steps(a, n0[:-1], shift, D)
 
     def finish(self, n0_last, position_last, x_last):
-        peak = None
+        spans = {}
         if self.spans is not None:
-            _, peak = self.spans.finish(int(n0_last), float(position_last), x_last)
+            spans = {f: (None, peak) for f, (_, peak) in self.spans.finish(
+                int(n0_last), float(position_last), x_last).items()}
         channels = {self.model.output_names[i]: self.kept[j] for j, i in enumerate(self.keep)}
         return {"t": self.t, "channels": channels, "statistics": self.stats.to_dict(),
-                "full": None, "peak": peak, "states": None}
+                "spans": spans, "states": None}
 
 
 def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
@@ -746,10 +768,17 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
                                                            progress)
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
     keep = keep_states and record == "full"
+    spans = run["spans"]
+    none = (None, None)
     return SimulationResult(
         t=run["t"], channels=run["channels"], units={n: model.output_units[n]
                                                      for n in run["channels"]},
-        metadata=metadata, span_midspan_deflection=run["full"],
-        span_peak_deflection=run["peak"], states=run["states"] if keep else None,
+        metadata=metadata, span_midspan_deflection=spans.get("vertical", none)[0],
+        span_peak_deflection=spans.get("vertical", none)[1],
+        span_midspan_lateral=spans.get("lateral", none)[0],
+        span_peak_lateral=spans.get("lateral", none)[1],
+        span_midspan_twist=spans.get("torsion", none)[0],
+        span_peak_twist=spans.get("torsion", none)[1],
+        states=run["states"] if keep else None,
         state_names=list(model.state_names) if keep else [], statistics=run["statistics"],
     )

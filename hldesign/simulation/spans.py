@@ -17,7 +17,12 @@ import numpy as np
 from hldesign._cache import trim
 from hldesign.model.guideway import family_frequencies, midspan_factor
 
-__all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
+__all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX"]
+
+#: Prefix of the per-slot mid-span outputs of each mode family.
+MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
+                  "lateral": "deflection_lateral_midspan_slot",
+                  "torsion": "twist_midspan_slot"}
 
 #: Keep the full span deflection matrix only up to this many numbers.
 MAX_SPAN_MATRIX = 20_000_000
@@ -47,17 +52,20 @@ class SpanTracker:
     family : {"vertical", "lateral", "torsion"}, optional
         Mode family whose mid-span value is tracked: vertical deflection [m]
         (default, or the first family of a beam without vertical modes), lateral
-        deflection [m] or twist [rad].  The peak is the largest
-        downward (vertical) or, for the other families, the largest negative
-        value; :meth:`finish` returns it positive.
+        deflection [m] or twist [rad].
+    absolute : bool, optional
+        Peak of the absolute value (default for the lateral and torsion
+        families) instead of the largest downward (negative) value (default for
+        the vertical one); :meth:`finish` returns it as a positive number.
     """
 
     def __init__(self, model, p, dt: float, n_t: int, keep_full: bool,
-                 family: str | None = None) -> None:
+                 family: str | None = None, absolute: bool | None = None) -> None:
         beam = model.beam
         if family is None:
             family = "vertical" if "vertical" in beam.families else beam.families[0]
         self.family = family
+        self.absolute = family != "vertical" if absolute is None else bool(absolute)
         self.model, self.beam, self.dt, self.n_t = model, beam, float(dt), int(n_t)
         val = dict(zip(model.parameter_names, p))
         self.cols = beam.columns(family)
@@ -83,6 +91,10 @@ class SpanTracker:
             self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
             trim(_PEAK_TABLES, 16)
         self._table = None
+
+    def _low(self, values):
+        """What the peak is the minimum of: the values, or minus their magnitude."""
+        return -np.abs(values) if self.absolute else values
 
     def free_vibration(self, q0, v0, tau, trig=None):
         """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``.
@@ -156,7 +168,7 @@ class SpanTracker:
             ok = (span >= 0) & (span < self.n_spans)
             if self.full is not None:
                 self.full[span[ok], k_idx[ok]] = mids[s][ok]
-            np.minimum.at(self.peak, span[ok], mids[s][ok])
+            np.minimum.at(self.peak, span[ok], self._low(mids[s][ok]))
 
     def _add_stretches(self, k0: int, n0, mids) -> None:
         """:meth:`add_times` for a non-decreasing window start: slices instead of scatters."""
@@ -165,7 +177,7 @@ class SpanTracker:
         ends = np.concatenate([cuts, [n0.size]])
         for s in range(self.beam.n_slots):
             mid = mids[s]
-            lows = np.minimum.reduceat(mid, starts)
+            lows = np.minimum.reduceat(self._low(mid), starts)
             for a, b, low in zip(starts.tolist(), ends.tolist(), lows.tolist()):
                 j = int(n0[a]) + s
                 if not 0 <= j < self.n_spans:
@@ -202,8 +214,8 @@ class SpanTracker:
             if self.full is not None:
                 self.full[j, start:] = self._history(D[rows_q, k], D[rows_v, k],
                                                      self.n_t - start)
-            self.peak[j] = min(self.peak[j], self.free_vibration(
-                D[rows_q, k], D[rows_v, k], self.tau_peak, self._peak_trig).min())
+            self.peak[j] = min(self.peak[j], self._low(self.free_vibration(
+                D[rows_q, k], D[rows_v, k], self.tau_peak, self._peak_trig)).min())
 
     def finish(self, n0_last: int, position_last: float, x_last):
         """Close the run: spans still in the window but left by every load vibrate on.
@@ -211,9 +223,11 @@ class SpanTracker:
         Returns
         -------
         full : numpy.ndarray or None
-            ``(n_spans, n_t)`` mid-span deflection [m] (positive up) if kept.
+            ``(n_spans, n_t)`` mid-span deflection [m] (positive up; lateral:
+            positive left; twist [rad]) if kept.
         peak : numpy.ndarray
-            Largest downward mid-span deflection of each span [m] (positive).
+            Largest downward mid-span deflection of each span [m] (positive), or
+            the largest magnitude (``absolute``).
         """
         beam = self.beam
         rear_end = position_last - beam.rear_extent
@@ -223,5 +237,33 @@ class SpanTracker:
                 qi = beam.q_index[s, self.cols]
                 w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak,
                                         self._peak_trig)
-                self.peak[j] = min(self.peak[j], w.min())
+                self.peak[j] = min(self.peak[j], self._low(w).min())
         return self.full, -self.peak
+
+
+class SpanTrackers:
+    """One :class:`SpanTracker` per mode family of the beam, fed together.
+
+    Parameters
+    ----------
+    model, p, dt, n_t, keep_full
+        As :class:`SpanTracker`.
+    """
+
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+        self.trackers = {f: SpanTracker(model, p, dt, n_t, keep_full, family=f)
+                         for f in model.beam.families}
+
+    def add_times(self, k0: int, n0, X, mids=None) -> None:
+        """As :meth:`SpanTracker.add_times`; ``mids``: ``{family: [slot arrays]}`` or ``None``."""
+        for f, tr in self.trackers.items():
+            tr.add_times(k0, n0, X, None if mids is None else mids[f])
+
+    def add_steps(self, k0: int, n0, shift, D) -> None:
+        """As :meth:`SpanTracker.add_steps`, for every family."""
+        for tr in self.trackers.values():
+            tr.add_steps(k0, n0, shift, D)
+
+    def finish(self, n0_last: int, position_last: float, x_last) -> dict:
+        """``{family: (full, peak)}`` (see :meth:`SpanTracker.finish`)."""
+        return {f: tr.finish(n0_last, position_last, x_last) for f, tr in self.trackers.items()}

@@ -174,6 +174,9 @@ def speed_paragraph(s: dict) -> str:
                      f"{gw['static_deflection_m'] * 1e3:.2f} mm under the vehicle weight")
         if "speed_parameter_alpha" in gw:
             text += f" (speed parameter α = v/(2 f1 L) = {gw['speed_parameter_alpha']:.2f})"
+        if "peak_lateral_deflection_m" in gw:
+            text += (f"; laterally at most {gw['peak_lateral_deflection_m'] * 1e3:.2f} mm, "
+                     f"twisting at most {gw.get('peak_twist_rad', 0.0) * 1e3:.3f} mrad")
         text += "."
     c = s["comfort"].get("centre")
     if c:

@@ -325,6 +325,13 @@ def evaluate_result(result, static_deflection_m: float | None = None,
             L = result_parameter(result, "guideway.span_length")
             gw["first_frequency_hz"] = fr[0]
             gw["speed_parameter_alpha"] = float(md["speed_m_s"]) / (2 * fr[0] * L)
+    for key, arr, unit in (("lateral_deflection", result.span_peak_lateral, "m"),
+                           ("twist", result.span_peak_twist, "rad")):
+        if arr is not None:  # 3-D guideway: largest magnitude over the spans
+            pk = np.asarray(arr, dtype=float)
+            j = int(np.argmax(pk))
+            gw[f"peak_{key}_{unit}"] = float(pk[j])
+            gw[f"peak_{key}_span"] = j
     out["guideway"] = gw
     out["passing_frequencies_hz"] = passing_frequencies(result)
     peaks = {}
