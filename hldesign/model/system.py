@@ -102,6 +102,7 @@ class BeamWindow:
             object.__setattr__(self, "mode_family", ("vertical",) * n)
         if not self.mode_number:
             object.__setattr__(self, "mode_number", tuple(range(1, n + 1)))
+        object.__setattr__(self, "_families", tuple(dict.fromkeys(self.mode_family)))
 
     @property
     def n_coords(self) -> int:
@@ -111,7 +112,7 @@ class BeamWindow:
     @property
     def families(self) -> tuple:
         """Families present, in column order (e.g. ``("vertical", "lateral", "torsion")``)."""
-        return tuple(dict.fromkeys(self.mode_family))
+        return self._families
 
     def columns(self, family: str) -> np.ndarray:
         """Column indices (into ``q_index``, ``omega``) of ``family``'s modes (maybe empty)."""

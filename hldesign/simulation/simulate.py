@@ -438,12 +438,13 @@ def _midspan_rows(model):
     """
     if model.beam is None:
         return None
+    index = {n: i for i, n in enumerate(model.outputs)}
     rows = {}
     for fam in model.beam.families:
         names = [f"{MIDSPAN_PREFIX[fam]}{s}" for s in range(model.beam.n_slots)]
-        if not all(n in model.output_names for n in names):
+        if not all(n in index for n in names):
             return None
-        rows[fam] = [model.output_names.index(n) for n in names]
+        rows[fam] = [index[n] for n in names]
     return rows
 
 

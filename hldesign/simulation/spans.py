@@ -28,7 +28,8 @@ MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
 MAX_SPAN_MATRIX = 20_000_000
 #: Largest free-vibration table (numbers) kept between runs in :data:`_TABLES`.
 _MAX_TABLE = 2_000_000
-#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways.
+#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways
+#: (one per mode family: vertical, lateral, torsion).
 _TABLES: dict = {}
 #: ``(omega, zeta, dt) -> (env, cos, sin)`` on the free-vibration peak search times.
 _PEAK_TABLES: dict = {}
@@ -130,7 +131,7 @@ class SpanTracker:
                     a.setflags(write=False)
                 if table[0].size <= _MAX_TABLE:
                     _TABLES[key] = table
-                    trim(_TABLES, 2)
+                    trim(_TABLES, 6)
             self._table = table
         return self._table[0][:, :n], self._table[1][:, :n]
 
