@@ -154,6 +154,36 @@ def test_readme_guideway_deflection_and_speed_parameter(main_job, readme):
         check(a.group(1 + i), gw["speed_parameter_alpha"], f"README alpha {v} km/h")
 
 
+def test_readme_lateral_span_deflection_and_twist(main_job, readme):
+    m = _search(rf"laterally it deflects up to ({NUM}) / ({NUM}) mm and twists up to ({NUM}) / "
+                rf"({NUM}) mrad", readme, "README lateral guideway")
+    for i, v in enumerate((1000, 2000)):
+        gw = _speed(main_job, v)["guideway"]
+        check(m.group(1 + i), gw["peak_lateral_deflection_m"] * 1e3,
+              f"README lateral deflection {v} km/h")
+        check(m.group(3 + i), gw["peak_twist_rad"] * 1e3, f"README twist {v} km/h")
+
+
+@pytest.fixture(scope="module")
+def rigid_lateral_job(tmp_path_factory):
+    """The main job on laterally rigid spans (``--transverse-modes 0``)."""
+    summary = _run_cli(tmp_path_factory.mktemp("rigid-lateral"), "--transverse-modes", "0")
+    assert summary["options"]["transverse_modes_per_span"] == 0
+    return summary
+
+
+def test_readme_laterally_rigid_comparison(main_job, rigid_lateral_job, readme):
+    m = _search(rf"On laterally rigid spans \(`hldesign study clearance --transverse-modes 0`, "
+                rf"the model before issue 19\) they were ({NUM}) mm and ({NUM}) mm: .*? raises "
+                rf"the 2000 km/h guidance peak by ({NUM}) %", readme, "README rigid lateral")
+    for stated, v in ((m.group(1), 1000), (m.group(2), 2000)):
+        check(stated, _peak_mm(rigid_lateral_job, v, "lateral")[0],
+              f"README rigid-lateral guidance peak {v} km/h")
+    ratio = (_peak_mm(main_job, 2000, "lateral")[0]
+             / _peak_mm(rigid_lateral_job, 2000, "lateral")[0] - 1.0) * 100.0
+    check(m.group(3), ratio, "README guidance increase from lateral flexibility")
+
+
 def test_readme_modes_and_passing_frequency(main_job, readme):
     m = _search(rf"car body ({NUM})–({NUM}) Hz, frames ({NUM}) Hz, frame roll ({NUM}) Hz, "
                 rf"span modes ({NUM}) / ({NUM}) / ({NUM}) Hz", readme, "README modes")
@@ -321,3 +351,17 @@ def test_reduced_scale_bounce_in_model_and_linear_docs():
                 rf"— the car body \+ two bogie model .*? bounce ({NUM}) Hz", _text("docs/rig.md"),
                 "docs/rig.md bounce")
     check(m.group(1), bounce.frequency_hz, "docs/rig.md reduced-scale bounce")
+
+
+@pytest.mark.parametrize("v", [1000, 2000])
+def test_study_doc_laterally_rigid_table(rigid_lateral_job, study_doc, v):
+    row = _search(rf"\| {v} \| ({NUM}) mm \| ({NUM}) mm \((\w+)\) of ({NUM}) mm \| ({NUM}) % \| "
+                  rf"(yes|no) \|", study_doc, f"docs/study.md laterally rigid row {v}")
+    check(row.group(1), _peak_mm(rigid_lateral_job, v, "vertical")[0],
+          f"study.md rigid-lateral levitation peak {v}")
+    peak, worst, rep = _peak_mm(rigid_lateral_job, v, "lateral")
+    check(row.group(2), peak, f"study.md rigid-lateral guidance peak {v}")
+    assert worst.startswith(row.group(3))
+    check(row.group(4), rep["limit_mm"], "study.md lateral limit")
+    check(row.group(5), rep["margin_percent"], f"study.md rigid-lateral guidance margin {v}")
+    assert (row.group(6) == "yes") == _speed(rigid_lateral_job, v)["clearance"]["any_contact"]
