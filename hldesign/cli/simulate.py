@@ -92,7 +92,8 @@ def run(args) -> int:
     ps = load_parameter_set(args.parameters, parse_assignments(args.set, form="SECTION.KEY=VALUE"))
     irr = make_irregularity(args.irregularity, args.seed)
     model = build_capsule_model(ps, layout="3d", guideway=args.guideway, magnets=args.magnets,
-                                modes_per_span=args.modes)
+                                modes_per_span=args.modes,
+                                transverse_modes_per_span=getattr(args, "transverse_modes", None))
     x0 = initial_state(model, irr)
     contact = False
     for i, speed in enumerate(args.speeds):
@@ -111,6 +112,9 @@ def run(args) -> int:
               f"{w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm (margin {w.margin_percent:.1f} %)")
         if res.span_peak_deflection is not None:
             print(f"peak guideway deflection {res.span_peak_deflection.max() * 1e3:.3f} mm")
+        if res.span_peak_lateral is not None:
+            print(f"peak guideway lateral deflection {res.span_peak_lateral.max() * 1e3:.3f} mm, "
+                  f"twist {res.span_peak_twist.max() * 1e3:.4f} mrad")
         forces = res.force_demand()
         print(forces.table())
         if forces.capacity is not None:

@@ -15,15 +15,21 @@ import math
 import numpy as np
 
 from hldesign._cache import trim
-from hldesign.model.guideway import midspan_factor, span_frequencies
+from hldesign.model.guideway import family_frequencies, midspan_factor
 
-__all__ = ["SpanTracker", "MAX_SPAN_MATRIX"]
+__all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX"]
+
+#: Prefix of the per-slot mid-span outputs of each mode family.
+MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
+                  "lateral": "deflection_lateral_midspan_slot",
+                  "torsion": "twist_midspan_slot"}
 
 #: Keep the full span deflection matrix only up to this many numbers.
 MAX_SPAN_MATRIX = 20_000_000
 #: Largest free-vibration table (numbers) kept between runs in :data:`_TABLES`.
 _MAX_TABLE = 2_000_000
-#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways.
+#: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways
+#: (one per mode family: vertical, lateral, torsion).
 _TABLES: dict = {}
 #: ``(omega, zeta, dt) -> (env, cos, sin)`` on the free-vibration peak search times.
 _PEAK_TABLES: dict = {}
@@ -44,17 +50,33 @@ class SpanTracker:
         Number of output times of the whole run.
     keep_full : bool
         Keep the ``(n_spans, n_t)`` history (else only the peaks).
+    family : {"vertical", "lateral", "torsion"}, optional
+        Mode family whose mid-span value is tracked: vertical deflection [m]
+        (default, or the first family of a beam without vertical modes), lateral
+        deflection [m] or twist [rad].
+    absolute : bool, optional
+        Peak of the absolute value (default for the lateral and torsion
+        families) instead of the largest downward (negative) value (default for
+        the vertical one); :meth:`finish` returns it as a positive number.
     """
 
-    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool,
+                 family: str | None = None, absolute: bool | None = None) -> None:
         beam = model.beam
+        if family is None:
+            family = "vertical" if "vertical" in beam.families else beam.families[0]
+        self.family = family
+        self.absolute = family != "vertical" if absolute is None else bool(absolute)
         self.model, self.beam, self.dt, self.n_t = model, beam, float(dt), int(n_t)
         val = dict(zip(model.parameter_names, p))
-        self.omega = np.array(span_frequencies(
-            beam.span_length, val["guideway.mass_per_length"], val["guideway.youngs_modulus"],
-            val["guideway.second_moment_of_area"], beam.n_modes))
+        self.cols = beam.columns(family)
+        if self.cols.size == 0:
+            raise ValueError(f"model {model.name!r} has no {family} span modes")
+        n_fam = int(self.cols.size)
+        self.omega = np.array(family_frequencies(family, beam.span_length, val.__getitem__,
+                                                 n_fam))
         self.zeta = val["guideway.damping_ratio"]
-        self.factors = np.array([midspan_factor(k + 1) for k in range(beam.n_modes)])
+        self.factors = np.array([midspan_factor(k + 1) for k in range(n_fam)])
         self.n_spans = beam.span_count
         self.full = np.zeros((self.n_spans, self.n_t)) if keep_full else None
         self.peak = np.zeros(self.n_spans)
@@ -70,6 +92,10 @@ class SpanTracker:
             self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
             trim(_PEAK_TABLES, 16)
         self._table = None
+
+    def _low(self, values):
+        """What the peak is the minimum of: the values, or minus their magnitude."""
+        return -np.abs(values) if self.absolute else values
 
     def free_vibration(self, q0, v0, tau, trig=None):
         """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``.
@@ -105,7 +131,7 @@ class SpanTracker:
                     a.setflags(write=False)
                 if table[0].size <= _MAX_TABLE:
                     _TABLES[key] = table
-                    trim(_TABLES, 2)
+                    trim(_TABLES, 6)
             self._table = table
         return self._table[0][:, :n], self._table[1][:, :n]
 
@@ -132,7 +158,7 @@ class SpanTracker:
         """
         beam = self.beam
         if mids is None:
-            mids = [self.factors @ X[beam.q_index[s], :] for s in range(beam.n_slots)]
+            mids = [self.factors @ X[beam.q_index[s, self.cols], :] for s in range(beam.n_slots)]
         n0 = np.asarray(n0)
         if n0.size and np.all(n0[1:] >= n0[:-1]):  # a run: each span is one stretch of times
             self._add_stretches(k0, n0, mids)
@@ -143,7 +169,7 @@ class SpanTracker:
             ok = (span >= 0) & (span < self.n_spans)
             if self.full is not None:
                 self.full[span[ok], k_idx[ok]] = mids[s][ok]
-            np.minimum.at(self.peak, span[ok], mids[s][ok])
+            np.minimum.at(self.peak, span[ok], self._low(mids[s][ok]))
 
     def _add_stretches(self, k0: int, n0, mids) -> None:
         """:meth:`add_times` for a non-decreasing window start: slices instead of scatters."""
@@ -152,7 +178,7 @@ class SpanTracker:
         ends = np.concatenate([cuts, [n0.size]])
         for s in range(self.beam.n_slots):
             mid = mids[s]
-            lows = np.minimum.reduceat(mid, starts)
+            lows = np.minimum.reduceat(self._low(mid), starts)
             for a, b, low in zip(starts.tolist(), ends.tolist(), lows.tolist()):
                 j = int(n0[a]) + s
                 if not 0 <= j < self.n_spans:
@@ -174,9 +200,11 @@ class SpanTracker:
         shift : numpy.ndarray
             1.0 where the window moved on after the step.
         D : numpy.ndarray
-            ``(2 n_modes, steps)`` modal state of the dropped span after each step.
+            ``(2 n_coords, steps)`` modal state (all families: positions, then rates)
+            of the dropped span after each step.
         """
-        nm = self.beam.n_modes
+        nc = self.beam.n_coords
+        rows_q, rows_v = self.cols, nc + self.cols
         for k in np.nonzero(shift > 0.5)[0]:
             j = n0[k]
             if not (0 <= j < self.n_spans):
@@ -185,9 +213,10 @@ class SpanTracker:
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
             if self.full is not None:
-                self.full[j, start:] = self._history(D[:nm, k], D[nm:, k], self.n_t - start)
-            self.peak[j] = min(self.peak[j], self.free_vibration(
-                D[:nm, k], D[nm:, k], self.tau_peak, self._peak_trig).min())
+                self.full[j, start:] = self._history(D[rows_q, k], D[rows_v, k],
+                                                     self.n_t - start)
+            self.peak[j] = min(self.peak[j], self._low(self.free_vibration(
+                D[rows_q, k], D[rows_v, k], self.tau_peak, self._peak_trig)).min())
 
     def finish(self, n0_last: int, position_last: float, x_last):
         """Close the run: spans still in the window but left by every load vibrate on.
@@ -195,17 +224,47 @@ class SpanTracker:
         Returns
         -------
         full : numpy.ndarray or None
-            ``(n_spans, n_t)`` mid-span deflection [m] (positive up) if kept.
+            ``(n_spans, n_t)`` mid-span deflection [m] (positive up; lateral:
+            positive left; twist [rad]) if kept.
         peak : numpy.ndarray
-            Largest downward mid-span deflection of each span [m] (positive).
+            Largest downward mid-span deflection of each span [m] (positive), or
+            the largest magnitude (``absolute``).
         """
         beam = self.beam
         rear_end = position_last - beam.rear_extent
         for s in range(beam.n_slots):
             j = n0_last + s
             if 0 <= j < self.n_spans and (j + 1) * beam.span_length <= rear_end:
-                qi = beam.q_index[s]
+                qi = beam.q_index[s, self.cols]
                 w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak,
                                         self._peak_trig)
-                self.peak[j] = min(self.peak[j], w.min())
+                self.peak[j] = min(self.peak[j], self._low(w).min())
         return self.full, -self.peak
+
+
+class SpanTrackers:
+    """One :class:`SpanTracker` per mode family of the beam, fed together.
+
+    Parameters
+    ----------
+    model, p, dt, n_t, keep_full
+        As :class:`SpanTracker`.
+    """
+
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+        self.trackers = {f: SpanTracker(model, p, dt, n_t, keep_full, family=f)
+                         for f in model.beam.families}
+
+    def add_times(self, k0: int, n0, X, mids=None) -> None:
+        """As :meth:`SpanTracker.add_times`; ``mids``: ``{family: [slot arrays]}`` or ``None``."""
+        for f, tr in self.trackers.items():
+            tr.add_times(k0, n0, X, None if mids is None else mids[f])
+
+    def add_steps(self, k0: int, n0, shift, D) -> None:
+        """As :meth:`SpanTracker.add_steps`, for every family."""
+        for tr in self.trackers.values():
+            tr.add_steps(k0, n0, shift, D)
+
+    def finish(self, n0_last: int, position_last: float, x_last) -> dict:
+        """``{family: (full, peak)}`` (see :meth:`SpanTracker.finish`)."""
+        return {f: tr.finish(n0_last, position_last, x_last) for f, tr in self.trackers.items()}
