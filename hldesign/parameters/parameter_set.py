@@ -217,7 +217,8 @@ def _cross_checks(values, where: str) -> None:
     if wg is not None and g0 is not None and not wg < g0:
         raise ParameterError(
             f"{where}: eds.wheel_gap = {_num(wg)} m must be smaller than "
-            f"magnets.nominal_vertical_gap = {_num(g0)} m: the landing wheels would carry the capsule at its nominal gap")
+            f"magnets.nominal_vertical_gap = {_num(g0)} m: the landing wheels would carry the "
+            "capsule at its nominal gap")
     body, half = veh.get("carbody_length"), veh.get("frame_half_spacing")
     if body is not None and half is not None and body >= POINT_BODY_M and half > body / 2:
         raise ParameterError(
