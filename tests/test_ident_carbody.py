@@ -93,8 +93,8 @@ def test_generator_agrees_with_the_hil_model_on_the_example_rig():
     """Two implementations of the spec's example rig give the same noise-free response.
 
     The generator (numba RK4 at 50 us, exact zero-order-hold bogie, readings at
-    the tick) and :func:`hldesign.rig.hil.simulate_hil` (0.1 ms semi-implicit
-    Euler plant, RK4 bogie, readings after the step) differ in integrators and
+    the tick) and :func:`hldesign.rig.hil.simulate_hil` (exact zero-order-hold
+    plant, RK4 bogie, readings after the step) differ in integrators and
     in sub-sample timing conventions, so sample-by-sample they differ by a few
     per cent; the physics must agree: r.m.s. of every channel within 3 %, the
     dominant frequency of the forces within 2 %, and the time histories within
@@ -194,13 +194,13 @@ def test_bad_requests_of_the_carbody_model():
         identify([lg], model="bogus")
 
 
-# Tolerances: the example logs were made with a 0.1 ms semi-implicit Euler plant whose
-# car body sees the platform state of the end of each substep; the continuous physics
-# of the car-body model reads them as a 1.6 % stiffer, 0.4 % lower-gain rig (measured
-# on noise-free logs of the old model: 'symplectic' +1.6 % k, 'exact' +0.15 % k), so
-# the vertical k is within 2 %, c within 1 %, the gain within 0.6 %; lateral within 0.3 %.
-EXAMPLE_TOL = {"vertical": {"c_secondary": 0.01, "k_secondary": 0.02, "loadcell_gain": 0.006},
-               "lateral": {"c_secondary": 0.003, "k_secondary": 0.003, "loadcell_gain": 0.003}}
+# Tolerances: the example logs (regenerated December 2026) integrate the continuous plant,
+# which the car-body model is; what remains is the output-error fit's platform-velocity
+# bias and noise (docs/identification.md, "Example logs"): vertical c, k within 1 %, gain
+# within 0.5 %; lateral within 0.2 %.  (The earlier logs' semi-implicit Euler plant read
+# +1.4-2 % in k.)
+EXAMPLE_TOL = {"vertical": {"c_secondary": 0.01, "k_secondary": 0.01, "loadcell_gain": 0.005},
+               "lateral": {"c_secondary": 0.002, "k_secondary": 0.002, "loadcell_gain": 0.002}}
 
 
 @pytest.mark.slow

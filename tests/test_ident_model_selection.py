@@ -1,12 +1,9 @@
-"""Why the physical model reads the example logs' k high, and ``model="auto"``.
+"""The physical car-body model on continuous physics, and ``model="auto"``.
 
-The example logs were made with a 0.1 ms semi-implicit (symplectic) Euler plant
-(:mod:`hldesign.rig.hil`, ``integrator="symplectic"``).  For the car body on a
-moving base that scheme is only first-order accurate (its velocity state lags
-the position's derivative by ``h/2`` times the acceleration and the spring sees
-the platform one substep ahead), so continuous physics reads such logs as a
-stiffer rig, with a bias proportional to the substep.  Driven by the true
-platform state of a continuous (``"exact"``) plant, the car-body model is exact.
+The example logs (regenerated December 2026) integrate the continuous plant, as the
+loop model of :mod:`hldesign.rig.hil` does (zero-order-hold matrix exponential).
+Driven by the true platform state of that plant, the car-body model is exact, and
+``model="auto"`` picks the loop model on the example logs (it fits them to the noise).
 """
 
 import json
@@ -26,12 +23,11 @@ from hldesign.rig.smoother import SmoothedMotion
 FREE = ["c_secondary", "k_secondary", "loadcell_gain"]
 
 
-def _noise_free_fit(integrator: str, substeps: int) -> np.ndarray:
+def _noise_free_fit() -> np.ndarray:
     """Relative errors of (c, k, gain): noise-free loop log, true platform state as input."""
     p = RigParameters().replace(c_secondary=200.0)
     t, zg1, zg2 = synthetic_irregularity("vertical", 4.0, 1, 1.0, dt=p.controller_period)
-    Phi, Gam, _, C = loop_matrices({n: getattr(p, n) for n in CANONICAL_NAMES}, p,
-                                   integrator, substeps=substeps)
+    Phi, Gam, _, C = loop_matrices({n: getattr(p, n) for n in CANONICAL_NAMES}, p)
     U = np.vstack([zg1, zg2])
     x = np.zeros(NX)
     X = np.empty((t.size, NX))
@@ -57,17 +53,8 @@ def _noise_free_fit(integrator: str, substeps: int) -> np.ndarray:
 
 
 def test_carbody_model_is_exact_on_continuous_physics():
-    err = _noise_free_fit("exact", 10)
+    err = _noise_free_fit()
     assert np.max(np.abs(err)) < 1e-4
-
-
-def test_example_generator_bias_is_first_order_in_its_substep():
-    """Halving the generator's semi-implicit Euler substep halves the k bias (not a
-    quarter, as a second-order phase error would): the bias is the integrator's."""
-    e10 = _noise_free_fit("symplectic", 10)
-    e20 = _noise_free_fit("symplectic", 20)
-    assert e10[1] > 0.005  # the example-generator bias is real (percent level)
-    assert e10[1] / e20[1] == pytest.approx(2.0, rel=0.1)
 
 
 @pytest.mark.parametrize("name", ["example_vertical_1", "example_vertical_2_delayed",
@@ -78,9 +65,10 @@ def test_auto_model_recovers_the_example_logs(name):
     res = identify([log])
     assert res.model == "loop" and res.adequate is True
     assert res.diagnostics["model_selection"]["chosen"] == "loop"
+    # 12 intervals over the four logs: at 95 % each all cover only with probability 0.54,
+    # so each truth must lie within 3 standard errors (all 12: probability 0.97)
     for n in FREE:
-        lo, hi = res.ci95[n]
-        assert lo <= truth[n] <= hi
+        assert abs(res.estimates[n] - truth[n]) <= 3 * res.stderr[n], (n, res.estimates[n])
 
 
 def test_auto_model_takes_the_physical_model_on_an_independent_rig():

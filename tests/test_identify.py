@@ -109,9 +109,11 @@ def test_example_logs_within_ci(name):
     log = read_rig_log(LOGS / f"{name}.csv")
     res = identify([log], model="loop")
     tr = _truth(log.direction)
+    # 12 intervals over the four logs: each truth within 3 standard errors (all 12 pass
+    # with probability 0.97; at 1.96 standard errors only 0.54)
     for n in res.names:
-        lo, hi = res.ci95[n]
-        assert lo < tr[n] < hi, (n, res.estimates[n], res.ci95[n], tr[n])
+        assert abs(res.estimates[n] - tr[n]) <= 3 * res.stderr[n], (n, res.estimates[n],
+                                                                    res.stderr[n], tr[n])
 
 
 def test_cli_end_to_end(tmp_path, short_log, capsys):

@@ -113,9 +113,8 @@ def test_model_reproduces_example_logs(name):
     """Truth parameters + commanded zg reproduce every channel to the sensor noise.
 
     10 000 samples: r.m.s./sigma of pure noise is 1 +- ~0.007, so 0.97..1.03.
-    The "exact" (matrix exponential) plant does not: its loop lag differs from
-    the 0.1 ms semi-implicit Euler the logs were made with by enough to leave
-    ~2.9 sigma on the vertical platform channels.
+    The logs (regenerated December 2026) integrate the continuous plant, which the
+    loop model's zero-order-hold matrix exponential is.
     """
     log = read_rig_log(LOGS / f"{name}.csv")
     y = simulate_hil(_truth(log.direction), log.t, log.zg1, log.zg2)
@@ -176,10 +175,9 @@ def _reference_loop(p: RigParameters, zg1, zg2, substeps: int = 10):
 
     Every 1 ms: each virtual bogie ``m_b zv'' = F_meas - k_p (zv - zg)`` is advanced
     one classical RK4 step with the last load-cell reading and the current ``zg``
-    held; the new ``zv`` is the platform command.  Then 10 semi-implicit Euler
-    substeps of 0.1 ms: platform velocity, platform position (new velocity),
-    car-body velocities from the accelerations with the updated platform state,
-    car-body positions with the new velocities.  Sensors are read at the end.
+    held; the new ``zv`` is the platform command, held over the period.  Platform
+    and car body are then integrated together by classical RK4 in ``substeps``
+    sub-steps (as the spec's example generator does).  Sensors are read at the end.
     """
     dt = p.controller_period
     h = dt / substeps
@@ -209,17 +207,24 @@ def _reference_loop(p: RigParameters, zg1, zg2, substeps: int = 10):
             zv[i] += dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             vv[i] += dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         cmd = list(zv)
+
+        def plant(s, cmd=cmd):  # s = zp1, zp2, vp1, vp2, zc, th, vc, om
+            zp_, vp_ = s[0:2], s[2:4]
+            fs = [ks * (s[4] + xs[i] * s[5] - zp_[i]) + cs * (s[6] + xs[i] * s[7] - vp_[i])
+                  for i in range(2)]
+            ap = [w * w * (cmd[i] - zp_[i]) - 2 * zeta * w * vp_[i] for i in range(2)]
+            return np.array([vp_[0], vp_[1], ap[0], ap[1], s[6], s[7],
+                             -(fs[0] + fs[1]) / mc, -(xs[0] * fs[0] + xs[1] * fs[1]) / inertia])
+
+        s = np.array([zp[0], zp[1], vp[0], vp[1], zc, th, vc, om])
         for _ in range(substeps):
-            for i in range(2):
-                vp[i] += h * (w * w * (cmd[i] - zp[i]) - 2 * zeta * w * vp[i])
-                zp[i] += h * vp[i]
-            f = [suspension(0), suspension(1)]
-            acc = -(f[0] + f[1]) / mc
-            alpha = -(xs[0] * f[0] + xs[1] * f[1]) / inertia
-            vc += h * acc
-            om += h * alpha
-            zc += h * vc
-            th += h * om
+            k1 = plant(s)
+            k2 = plant(s + h / 2 * k1)
+            k3 = plant(s + h / 2 * k2)
+            k4 = plant(s + h * k3)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        zp, vp = [s[0], s[1]], [s[2], s[3]]
+        zc, th, vc, om = s[4:8]
         f = [suspension(0), suspension(1)]
         f_meas = [p.loadcell_gain * f[0], p.loadcell_gain * f[1]]
         for c, v in zip(OUTPUTS, (zp[0], zp[1], f_meas[0], f_meas[1], -(f[0] + f[1]) / mc),
@@ -230,7 +235,12 @@ def _reference_loop(p: RigParameters, zg1, zg2, substeps: int = 10):
 
 @pytest.mark.parametrize("direction", ["vertical", "lateral"])
 def test_hil_step_matches_plain_reference_loop(direction):
-    """simulate_hil (one linear map per period, CasADi SX) vs a plain Python loop."""
+    """simulate_hil (one linear map per period, CasADi SX) vs a plain Python loop.
+
+    The reference integrates the plant by RK4 in 0.1 ms sub-steps, whose error over
+    400 periods is ~1e-9 of the signal (``(omega h)^4`` with ``omega h`` ~ 0.013);
+    the loop model is the exact zero-order-hold solution.
+    """
     p = RigParameters.design(direction, c_secondary=0.015 * RigParameters.design(
         direction).k_secondary, loadcell_gain=0.9)
     n = 400
@@ -243,4 +253,4 @@ def test_hil_step_matches_plain_reference_loop(direction):
     for c in OUTPUTS:
         scale = np.abs(ref[c]).max()
         assert scale > 0
-        np.testing.assert_allclose(y[c], ref[c], rtol=0, atol=1e-12 * scale, err_msg=c)
+        np.testing.assert_allclose(y[c], ref[c], rtol=0, atol=1e-7 * scale, err_msg=c)

@@ -14,14 +14,15 @@ One controller period ``dt`` (1 ms) of the loop of ``shared/specs/rig-log-format
    load-cell force ``loadcell_gain * suspension force`` and car-body
    acceleration (row ``k`` of a log holds the readings after step ``k``).
 
-Steps 2–3 are linear and time invariant.  By default (``integrator="symplectic"``)
-they are stepped as the example logs were made: ten 0.1 ms semi-implicit Euler
-substeps per period (platform velocity, then position, then the car body with
-the updated platform state), which reproduces the four example logs to the
-sensor noise.  ``integrator="exact"`` uses the matrix exponential of the
-augmented matrix ``[[A, B], [0, 0]] dt`` instead (scaled Taylor series in
-CasADi).  Either way the substeps are CasADi expressions, differentiable with
-respect to every parameter, and the whole loop is one linear map
+Steps 2–3 are linear and time invariant and are advanced exactly over the
+period: the zero-order-hold matrix exponential of the augmented matrix
+``[[A, B], [0, 0]] dt`` (scaled Taylor series in CasADi), i.e. the continuous
+plant, as the spec's example logs (regenerated December 2026) were made; truth
+parameters reproduce all four example logs to the sensor noise.  (The earlier
+example logs used 0.1 ms semi-implicit Euler substeps, an integration error of
+that generator that no real rig has; that scheme is no longer offered.)  The
+exponential is a CasADi expression, differentiable with respect to every
+parameter, and the whole loop is one linear map
 ``x+ = Phi x + Gam zg + Gn n_F``; a log is simulated with ``mapaccum``.
 
 State (12): ``zp1, zp2, vp1, vp2`` (platforms), ``zc, th, vc, om`` (car body
@@ -76,44 +77,7 @@ def _expm_taylor(M, order: int = 14, squarings: int = 4):
     return E
 
 
-def _symplectic_plant(A, B, h: float, substeps: int):
-    """Platform + car body over ``substeps`` semi-implicit Euler steps of ``h``.
-
-    Each substep (as the example logs were made): platform velocity then
-    position (``vp += h (w^2 (u - zp) - 2 zeta w vp)``, ``zp += h vp``), then
-    car-body velocity from the accelerations evaluated with the *updated*
-    platform state and the old car-body state, then car-body position with
-    the new velocity.  Linear, so the result is ``x+ = Ad x + Bd u``.
-    """
-    eye = ca.SX.eye(8)
-    Sp = ca.SX(eye)
-    Tp = ca.SX.zeros(8, 2)
-    for i in range(2):  # platform velocity rows, then positions with the new velocity
-        Sp[2 + i, :] = eye[2 + i, :] + h * A[2 + i, :]
-        Tp[2 + i, :] = h * B[2 + i, :]
-    for i in range(2):
-        Sp[i, :] = eye[i, :] + h * Sp[2 + i, :]
-        Tp[i, :] = h * Tp[2 + i, :]
-    V = ca.SX(eye)
-    V[6, :] = eye[6, :] + h * A[6, :]
-    V[7, :] = eye[7, :] + h * A[7, :]
-    Pz = ca.SX(eye)
-    Pz[4, :] = eye[4, :] + h * V[6, :]
-    Pz[5, :] = eye[5, :] + h * V[7, :]
-    Pz[6, :] = V[6, :]
-    Pz[7, :] = V[7, :]
-    S = ca.mtimes(Pz, Sp)
-    T = ca.mtimes(Pz, Tp)
-    Ad = ca.SX(eye)
-    Bd = ca.SX.zeros(8, 2)
-    for _ in range(substeps):
-        Ad = ca.mtimes(S, Ad)
-        Bd = ca.mtimes(S, Bd) + T
-    return Ad, Bd
-
-
-def loop_matrices(p, geometry: RigParameters | None = None, integrator: str = "symplectic",
-                  substeps: int = 10):
+def loop_matrices(p, geometry: RigParameters | None = None):
     """Return the one-period loop matrices ``(Phi, Gam, Gn, C)``.
 
     Parameters
@@ -125,13 +89,6 @@ def loop_matrices(p, geometry: RigParameters | None = None, integrator: str = "s
         Source of the fixed geometry/platform/controller data (unit offset
         [m], plate length [m], platform frequency [rad/s] and damping [-],
         controller period [s]); design values if omitted.
-    integrator : {"symplectic", "exact"}
-        How platform and car body are advanced over one controller period:
-        ``"symplectic"`` (default) — ``substeps`` semi-implicit Euler steps, as
-        the spec's example logs were made (reproduces them to the noise);
-        ``"exact"`` — zero-order-hold matrix exponential (the continuous plant).
-    substeps : int
-        Number of plant substeps per controller period (10: 0.1 ms).
 
     Returns
     -------
@@ -171,17 +128,12 @@ def loop_matrices(p, geometry: RigParameters | None = None, integrator: str = "s
         Cf[i, 2 + i] = -cs
     A[6, :] = -(Cf[0, :] + Cf[1, :]) / mc
     A[7, :] = -(xs[0] * Cf[0, :] + xs[1] * Cf[1, :]) / inertia
-    if integrator == "exact":
-        M = ca.SX.zeros(10, 10)
-        M[:8, :8] = A * dt
-        M[:8, 8:] = B * dt
-        E = _expm_taylor(M)
-        Ad, Bd = E[:8, :8], E[:8, 8:]
-    elif integrator == "symplectic":
-        Ad, Bd = _symplectic_plant(A, B, dt / substeps, substeps)
-    else:
-        raise ParameterError(f"loop_matrices: unknown integrator {integrator!r} "
-                             "(expected 'symplectic' or 'exact')")
+    # platform + car body over the period with the command held: exact (ZOH)
+    M = ca.SX.zeros(10, 10)
+    M[:8, :8] = A * dt
+    M[:8, 8:] = B * dt
+    E = _expm_taylor(M)
+    Ad, Bd = E[:8, :8], E[:8, 8:]
 
     # RK4 of the virtual bogie with force and zg held: exact polynomial map.
     Mv = ca.SX.zeros(2, 2)
@@ -242,12 +194,11 @@ class HILModel:
         :func:`simulate_sensitivities`).
     """
 
-    def __init__(self, geometry: RigParameters | None = None, integrator: str = "symplectic"):
+    def __init__(self, geometry: RigParameters | None = None):
         self.geometry = geometry or RigParameters()
-        self.integrator = integrator
         psym = ca.SX.sym("p", len(CANONICAL_NAMES))
         pdict = {n: psym[i] for i, n in enumerate(CANONICAL_NAMES)}
-        Phi, Gam, Gn, C = loop_matrices(pdict, self.geometry, integrator)
+        Phi, Gam, Gn, C = loop_matrices(pdict, self.geometry)
         self.matrices = ca.Function("hil_matrices", [psym], [Phi, Gam, Gn, C],
                                     ["p"], ["Phi", "Gam", "Gn", "C"])
         x = ca.SX.sym("x", NX)
@@ -280,12 +231,12 @@ class HILModel:
 _MODELS: dict[tuple, HILModel] = {}
 
 
-def model_for(geometry: RigParameters, integrator: str = "symplectic") -> HILModel:
-    """Cached :class:`HILModel` for the geometry of ``geometry`` and ``integrator``."""
+def model_for(geometry: RigParameters) -> HILModel:
+    """Cached :class:`HILModel` for the geometry of ``geometry``."""
     key = (geometry.unit_offset, geometry.carbody_length, geometry.platform_omega,
-           geometry.platform_zeta, geometry.controller_period, integrator)
+           geometry.platform_zeta, geometry.controller_period)
     if key not in _MODELS:
-        _MODELS[key] = HILModel(geometry, integrator)
+        _MODELS[key] = HILModel(geometry)
     return _MODELS[key]
 
 

@@ -608,8 +608,10 @@ MODELS = ("auto", "carbody", "loop")
 #: spec sensor noise lies in this range (the loop model then explains the log to the noise).
 LOOP_ACCEPT_RATIO = (0.9, 1.05)
 #: Iteration limit of that loop stage: a log of the loop model's structure converges in
-#: 6-8 iterations; one that does not within this limit gets the car-body model.
-AUTO_LOOP_MAX_ITER = 15
+#: 7-17 iterations (the example logs; lateral_1 needs 17 from the design damping, which
+#: sits near the loop's stability limit); one that does not within this limit gets the
+#: car-body model.
+AUTO_LOOP_MAX_ITER = 25
 
 
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
@@ -624,10 +626,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     sensor noise (residual r.m.s. / noise within :data:`LOOP_ACCEPT_RATIO`)
     that fit is reported, otherwise the car-body model's.  A log made by a
     rig with the loop model's exact structure (the example generator: 20 Hz
-    platform, no delays, no fed-back noise, its 0.1 ms semi-implicit Euler
-    plant) is then fitted by the model that generated it; any other rig
-    (other platform, delays, fed-back noise, decimated log, friction) leaves
-    residuals far above the 1 µm platform noise and gets the physical model.
+    platform, no delays, no fed-back noise, a continuous plant) is then fitted
+    by the model that generated it; any other rig (other platform, delays,
+    fed-back noise, decimated log, friction) leaves residuals far above the 1 µm platform noise and gets the physical model.
     ``solver`` then applies to the loop stage only.
     ``model="carbody"`` (default) fits the physical car body + secondary,
     driven by the measured (smoothed) platform motion, and tests the fit's
