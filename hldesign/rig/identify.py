@@ -628,7 +628,8 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     rig with the loop model's exact structure (the example generator: 20 Hz
     platform, no delays, no fed-back noise, a continuous plant) is then fitted
     by the model that generated it; any other rig (other platform, delays,
-    fed-back noise, decimated log, friction) leaves residuals far above the 1 µm platform noise and gets the physical model.
+    fed-back noise, decimated log, friction) leaves residuals far above the
+    1 µm platform noise and gets the physical model.
     ``solver`` then applies to the loop stage only.
     ``model="carbody"`` (default) fits the physical car body + secondary,
     driven by the measured (smoothed) platform motion, and tests the fit's
