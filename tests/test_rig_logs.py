@@ -34,9 +34,10 @@ def test_example_logs_read(name):
     log = read_rig_log(LOGS / name)
     assert log.direction in name
     assert log.sample_rate_hz == 1000.0
-    assert log.n_samples == 10000
+    assert log.n_samples >= 10000  # 12 s since the December 2026 regeneration (was 10 s)
     assert log.dt == pytest.approx(1e-3)
-    assert log.duration == pytest.approx(10.0)
+    assert log.duration == pytest.approx(log.n_samples * 1e-3)
+    assert log.t[-1] == pytest.approx((log.n_samples - 1) * 1e-3)
     assert log.scale == 0.1 and log.speed_kmh_full_scale == 1000.0
     assert "truth" in log.note
     assert set(log.metadata) >= {"format", "direction", "sample_rate_hz", "note"}

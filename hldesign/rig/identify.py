@@ -618,7 +618,8 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
              initial=None, sigma: dict | None = None, scale_covariance: bool = True,
              max_iter: int = 100, tol: float = 1e-10, solver: str | None = None,
              compile: bool | None = None, model: str = "auto",
-             split_half: bool = True, prediction_error: bool = True) -> IdentificationResult:
+             split_half: bool = True, prediction_error: bool = True,
+             check_physics: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
 
     ``model="auto"`` (default) first fits the loop model (cheap) when the
@@ -679,6 +680,11 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
         Car-body model: refine an adequate fit by the prediction-error fit on a
         commanded platform (:mod:`hldesign.rig.pem_stage`).
 
+    check_physics : bool
+        Check units and signs of the force and acceleration columns against the
+        car body's physics before fitting
+        (:func:`hldesign.rig.log_physics.check_log_physics`).
+
     Returns
     -------
     IdentificationResult
@@ -687,6 +693,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     ------
     ParameterError
         Unknown names, mixed directions, bad sample rate.
+    LogFormatError
+        A column in the wrong units (force in kN, acceleration in g) or with the wrong
+        sign, named with its file.
     IdentifiabilityError
         A free parameter the data cannot determine.
     SolverError
@@ -694,6 +703,8 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     """
     if model not in MODELS:
         raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
+    if check_physics:
+        _check_columns(logs, free, fixed)
     if model == "auto":
         return _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter,
                               tol, solver, compile, split_half, prediction_error)
@@ -708,6 +719,16 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
                                 prediction_error=prediction_error)
     return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
                           solver or "ipopt", compile)
+
+
+def _check_columns(logs, free, fixed) -> None:
+    """Units and signs of every log's columns (:mod:`hldesign.rig.log_physics`)."""
+    from hldesign.rig.log_physics import check_log_physics
+
+    direction, _ = _check_request(logs, free)
+    ref = fixed or RigParameters.design(direction)
+    for lg in logs:
+        check_log_physics(lg, ref.m_carbody, ref.k_secondary)
 
 
 def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
