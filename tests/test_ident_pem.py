@@ -252,15 +252,43 @@ def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
         oe / truth.k_secondary - 1)
 
 
-def test_refinement_that_disagrees_is_not_used(fast_platform_log, monkeypatch):
+def test_refinement_that_disagrees_is_reported_with_the_envelope(fast_platform_log,
+                                                                 monkeypatch):
+    """Beyond AGREE_SE but within the output-error fit's known bias: the refinement's
+    estimates, the envelope of both intervals, a warning; the truth is covered."""
     truth, lg = fast_platform_log
     monkeypatch.setattr(pem_stage, "AGREE_SE", 0.0)
     res = identify([lg], split_half=False)
     pe = res.diagnostics["prediction_error"]
-    assert "output-error standard errors" in pe["rejected"]
-    assert res.interval_kind["k_secondary"] == "robust"
+    assert pe["outcome"] == "disagrees" and "output-error standard errors" in pe["disagreement"]
+    assert "disagreeing output-error fit" in res.interval_kind["k_secondary"]
+    assert res.estimates["k_secondary"] == pe["estimates"]["k_secondary"]
+    for n in PARAMS:
+        lo, hi = res.ci95[n]
+        own, oe = pe["ci95"][n], pe["output_error_ci95_robust"][n]
+        assert (lo, hi) == (min(own[0], oe[0]), max(own[1], oe[1]))
+        assert lo <= getattr(truth, n) <= hi
+    assert any("disagree" in w for w in res.diagnostics["warnings"])
+
+
+def test_refinement_at_another_optimum_is_not_used_and_flags(fast_platform_log,
+                                                              monkeypatch):
+    """Moved beyond MAX_RELATIVE_SHIFT: output-error estimates, the envelope of both
+    fits' intervals, flagged (neither structure is trusted alone)."""
+    truth, lg = fast_platform_log
+    monkeypatch.setattr(pem_stage, "MAX_RELATIVE_SHIFT", 1e-6)
+    res = identify([lg], split_half=False)
+    pe = res.diagnostics["prediction_error"]
+    assert pe["outcome"] == "rejected" and "another optimum" in pe["rejected"]
+    assert res.adequate is False
+    assert res.interval_kind["k_secondary"] == \
+        "robust, envelope with the rejected prediction-error fit"
     assert res.estimates["k_secondary"] == pe["output_error_estimates"]["k_secondary"]
-    assert any("prediction-error refinement not used" in w
+    for n in PARAMS:
+        lo, hi = res.ci95[n]
+        assert lo <= min(pe["estimates"][n], pe["output_error_estimates"][n])
+        assert hi >= max(pe["estimates"][n], pe["output_error_estimates"][n])
+    assert any("prediction-error refinement rejected" in w
                for w in res.diagnostics["warnings"])
 
 

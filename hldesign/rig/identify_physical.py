@@ -408,10 +408,26 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
     if why is not None:
         diag["prediction_error"] = {"skipped": why}
         return est, ci, se, cov
-    ok, e2, se2, cov2, rec = prediction_error_stage(logs, free, fitted, fixed, fit, se,
-                                                    max(max_iter, 60))
+    outcome, e2, se2, cov2, rec = prediction_error_stage(logs, free, fitted, fixed, fit, se,
+                                                         max(max_iter, 60))
     diag["prediction_error"] = rec
-    if not ok:
+    rec["outcome"] = outcome
+    finite = all(math.isfinite(v) for v in e2.values()) and bool(np.all(np.isfinite(se2)))
+    if outcome == "rejected":
+        if "estimates" in rec and finite and "another optimum" in rec["rejected"]:
+            # a converged fit elsewhere: the data admit both, neither is trusted alone
+            env = {n: (min(rec["ci95"][n][0], ci[n][0]), max(rec["ci95"][n][1], ci[n][1]))
+                   for n in free}
+            rec["envelope_ci95"] = env
+            rec["flagged"] = True
+            warns.append("prediction-error refinement rejected (" + rec["rejected"] + "); "
+                         "the output-error estimates are reported with the envelope of both "
+                         "fits' intervals and the fit is flagged: the two models of the "
+                         "platform motion disagree beyond the output-error fit's known bias")
+            se_env = np.array([(env[n][1] - env[n][0]) / (2 * _Z95) for n in free])
+            for n in free:
+                kinds[n] = "robust, envelope with the rejected prediction-error fit"
+            return est, dict(ci, **env), se_env, cov
         warns.append("prediction-error refinement not used (" + rec["rejected"] + "); the "
                      "output-error estimates are reported (their stiffness can carry the "
                      "platform-velocity bias, docs/identification.md)")
@@ -430,6 +446,13 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
     for n in free:
         kinds[n] = ("robust, prediction error, envelope with the output-error fit"
                     if env[n] != tuple(rec["ci95"][n]) else "robust, prediction error")
+    if outcome == "disagrees":
+        for n in free:
+            kinds[n] = "robust, prediction error, envelope with the disagreeing output-error fit"
+        warns.append("the prediction-error refinement and the output-error fit disagree ("
+                     + rec["disagreement"] + "), within the output-error fit's known "
+                     "stiffness bias on fast platforms: the refinement's estimates are "
+                     "reported with the envelope of both fits' intervals")
     return est, dict(ci, **env), se2, cov2
 
 
@@ -589,6 +612,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                                              ci_r, se_r, cov, kinds, diag, warns, max_iter,
                                              adequate and not lost, prediction_error,
                                              (ci_f, ci_model))
+    adequate = adequate and not diag["prediction_error"].get("flagged", False)
     diag["warnings"] = warns
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))

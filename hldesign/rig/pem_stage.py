@@ -3,10 +3,21 @@
 An adequate output-error fit of the car body (:mod:`hldesign.rig.carbody_fit`) is
 refined by the prediction-error fit of :mod:`hldesign.rig.carbody_pem` (car body on a
 digitally commanded platform, Kalman innovations of all channels), which removes the
-stiffness bias of the reconstructed platform velocity.  The refined estimates and
-their intervals are reported when the refinement converged and agrees with the
-output-error fit within its own robust uncertainty (:data:`AGREE_SE`); otherwise the
-output-error result stands and a warning says why.  Both are in the diagnostics.
+stiffness bias of the reconstructed platform velocity.  Three outcomes
+(:func:`prediction_error_stage`):
+
+* ``"accepted"`` — converged and within :data:`AGREE_SE` output-error robust standard
+  errors of the output-error fit: its estimates are reported;
+* ``"disagrees"`` — converged, further than :data:`AGREE_SE` standard errors but within
+  :data:`MAX_RELATIVE_SHIFT` of the output-error estimates.  That is the size of the
+  output-error fit's known structural bias on fast platforms (5-7 % in k at 30-40 Hz,
+  issue 22), so the refinement's estimates are reported and the interval is the
+  envelope of both fits' (the caller does that and says so);
+* ``"rejected"`` — did not converge, failed numerically, or moved further than
+  :data:`MAX_RELATIVE_SHIFT` (another optimum of the platform model): the output-error
+  estimates stand.
+
+Both fits are in the diagnostics.
 """
 
 from __future__ import annotations
@@ -19,12 +30,16 @@ import numpy as np
 from hldesign.rig.carbody_fit import CHANNELS
 from hldesign.rig.carbody_pem import PEM_FREE, PEMError, controller_decimation, fit_carbody_pem
 
-__all__ = ["AGREE_SE", "prediction_error_stage", "eligible"]
+__all__ = ["AGREE_SE", "MAX_RELATIVE_SHIFT", "prediction_error_stage", "eligible"]
 
 #: The refined estimate is used when it lies within this many robust standard errors of
 #: the output-error fit's (the two differ by the velocity bias, ~1 of those; more means
 #: the platform model found a different optimum).
 AGREE_SE = 4.0
+#: Largest relative move of a physical parameter from the output-error estimate that is
+#: still read as the output-error fit's structural bias (up to 5-7 % in k on 30-40 Hz
+#: platforms) rather than another optimum of the platform model (k -25 % at 7.7 Hz).
+MAX_RELATIVE_SHIFT = 0.10
 _Z95 = 1.959964
 #: Longest log the stage takes [samples] and its memory per sample [bytes]: the innovation
 #: sensitivities of one mode (up to 13 coordinates x 3 channels), the other mode's and
@@ -60,7 +75,7 @@ def eligible(free, logs) -> str | None:
 
 
 def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter: int):
-    """Run the refinement; return ``(accepted, estimates, se, cov, record)``.
+    """Run the refinement; return ``(outcome, estimates, se, cov, record)``.
 
     Parameters
     ----------
@@ -79,7 +94,8 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
 
     Returns
     -------
-    accepted : bool
+    outcome : {"accepted", "disagrees", "rejected"}
+        See the module docstring.
     estimates : dict
     se : numpy.ndarray
         ``sqrt(max(robust, Fisher))`` variances of the refinement.
@@ -104,7 +120,7 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     except (PEMError, np.linalg.LinAlgError, ValueError, OverflowError,
             FloatingPointError) as exc:  # never a crash of identify: the stage is rejected
         est = {n: float(fitted[n]) for n in free}
-        return False, est, np.asarray(se_oe, float), np.diag(np.asarray(se_oe) ** 2), {
+        return "rejected", est, np.asarray(se_oe, float), np.diag(np.asarray(se_oe) ** 2), {
             "rejected": str(exc), "time_s": time.perf_counter() - t0}
     var = np.maximum(np.diag(pem.cov_robust), np.diag(pem.cov_fisher))
     se = np.sqrt(var)
@@ -133,10 +149,20 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     ok_num = all(math.isfinite(v) and v > 0 for v in est.values()) and np.all(np.isfinite(se))
     if pem.status not in ACCEPTED_STATUS or not ok_num:
         record["rejected"] = f"the scoring did not converge ({pem.status})"
-        return False, est, se, cov, record
+        return "rejected", est, se, cov, record
     worst = max(abs(v) for v in shift.values())
+    rel = {n: est[n] / float(fitted[n]) - 1.0 for n in free}
+    record["relative_shift"] = rel
+    record["max_relative_shift"] = MAX_RELATIVE_SHIFT
+    big = max(rel, key=lambda n: abs(rel[n]))
+    if abs(rel[big]) > MAX_RELATIVE_SHIFT:
+        record["rejected"] = (f"it moved {big} by {100 * rel[big]:+.1f} % ({worst:.1f} "
+                              f"output-error standard errors; limit "
+                              f"{100 * MAX_RELATIVE_SHIFT:g} %): the platform model found "
+                              "another optimum")
+        return "rejected", est, se, cov, record
     if worst > AGREE_SE:
-        record["rejected"] = (f"it moved {worst:.1f} output-error standard errors (limit "
-                              f"{AGREE_SE:g}): the platform model found another optimum")
-        return False, est, se, cov, record
-    return True, est, se, cov, record
+        record["disagreement"] = (f"it moved {worst:.1f} output-error standard errors "
+                                  f"(limit {AGREE_SE:g}; {big} {100 * rel[big]:+.2f} %)")
+        return "disagrees", est, se, cov, record
+    return "accepted", est, se, cov, record
