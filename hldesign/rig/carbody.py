@@ -150,7 +150,7 @@ def _free_response(Ad, n):
 
 def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: float,
              friction: float = 0.0, x0=None, with_basis: bool = False,
-             with_dv: bool = False):
+             with_dv: bool = False, friction_velocity: float = FRICTION_VELOCITY):
     """True suspension forces ``Fs (2, n)`` [N] for the platform motion ``inp``.
 
     Parameters
@@ -170,6 +170,9 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
     with_dv : bool
         Return ``(Fs, dv)`` with the relative velocity across each unit
         ``dv (2, n)`` [m/s] instead.
+    friction_velocity : float
+        Velocity scale ``v0`` of the smooth friction ``friction * tanh(v_rel / v0)``
+        [m/s].
 
     Returns
     -------
@@ -177,7 +180,8 @@ def simulate(inp: CarBodyInput, m_carbody: float, inertia: float, k: float, c: f
     basis : numpy.ndarray, (2, n, 4), only with ``with_basis``
     """
     if friction > 0:
-        Fs, dv = _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0)
+        Fs, dv = _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0,
+                                    friction_velocity=friction_velocity)
         return (Fs, dv) if with_dv else Fs
     a = inp.a
     n = inp.n
@@ -247,16 +251,17 @@ def _kernels():
     return friction_kernels
 
 
-def _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0, substeps: int = 4):
+def _simulate_friction(inp, m_carbody, inertia, k, c, friction, x0, substeps: int = 4,
+                       friction_velocity: float = FRICTION_VELOCITY):
     """RK4 (``substeps`` per sample, Hermite input) of the car body with smooth Coulomb
-    friction ``friction * tanh(v_rel / FRICTION_VELOCITY)`` in each unit (compiled).
+    friction ``friction * tanh(v_rel / friction_velocity)`` in each unit (compiled).
 
     Returns the forces ``Fs (2, n)`` [N] and relative velocities ``dv (2, n)`` [m/s]."""
     run = _friction_kernel()
     x = np.zeros(4) if x0 is None else np.asarray(x0, float)
     return run(np.ascontiguousarray(inp.z), np.ascontiguousarray(inp.v), inp.dt, inp.a,
                float(m_carbody), float(inertia), float(k), float(c), float(friction),
-               FRICTION_VELOCITY, x, int(substeps))
+               float(friction_velocity), x, int(substeps))
 
 
 #: Directions of :func:`simulate_friction_sensitivity`: ``k, c, friction`` then ``x0[0..3]``.
@@ -271,7 +276,8 @@ def _sensitivity_kernel():
 
 def simulate_friction_sensitivity(inp: CarBodyInput, m_carbody: float, inertia: float,
                                   k: float, c: float, friction: float, x0=None,
-                                  substeps: int = 4):
+                                  substeps: int = 4,
+                                  friction_velocity: float = FRICTION_VELOCITY):
     """Forces of the friction model and their exact derivatives (forward sensitivities).
 
     The same RK4 scheme as :func:`simulate` with ``friction > 0``, applied to the
@@ -289,7 +295,7 @@ def simulate_friction_sensitivity(inp: CarBodyInput, m_carbody: float, inertia: 
     """
     run = _sensitivity_kernel()
     x = np.zeros(4) if x0 is None else np.asarray(x0, float)
-    p = np.array([inp.a, k, c, friction, FRICTION_VELOCITY, m_carbody, inertia], float)
+    p = np.array([inp.a, k, c, friction, friction_velocity, m_carbody, inertia], float)
     return run(np.ascontiguousarray(inp.z), np.ascontiguousarray(inp.v), inp.dt, p, x,
                int(substeps))
 

@@ -29,7 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from hldesign.errors import ParameterError
-from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+from hldesign.rig.carbody import (
+    FRICTION_VELOCITY,
+    CarBodyInput,
+    simulate,
+    simulate_friction_sensitivity,
+)
 from hldesign.rig.lm import levenberg_marquardt
 from hldesign.rig.smoother import smooth_motion
 
@@ -126,7 +131,8 @@ class _Problem:
         inertia = m * self.length**2 / 12.0
         fr = v.get("friction_secondary", 0.0)
         if fr > 0:
-            Fs = simulate(inp, m, inertia, v["k_secondary"], v["c_secondary"], fr, x0=x0)
+            Fs = simulate(inp, m, inertia, v["k_secondary"], v["c_secondary"], fr, x0=x0,
+                          friction_velocity=v.get("friction_velocity", FRICTION_VELOCITY))
             return Fs, None
         Fs, basis = simulate(inp, m, inertia, v["k_secondary"], v["c_secondary"],
                              with_basis=True)
@@ -147,7 +153,9 @@ class _Problem:
         m = v["m_carbody"]
         _, S = simulate_friction_sensitivity(inp, m, m * self.length**2 / 12.0,
                                              v["k_secondary"], v["c_secondary"],
-                                             v["friction_secondary"], x0=x0)
+                                             v["friction_secondary"], x0=x0,
+                                             friction_velocity=v.get("friction_velocity",
+                                                                     FRICTION_VELOCITY))
         g = v["loadcell_gain"]
         J = np.zeros((n, 3, self.np))
         cols = {"k_secondary": 0, "c_secondary": 1, "friction_secondary": 2}
@@ -475,7 +483,14 @@ def input_sensitivity(problem: _Problem, q, w, J, Ai) -> np.ndarray:
     return dq[:problem.nf] * problem.theta0
 
 
-def friction_score(problem: _Problem, q, w, J, r, lags: int) -> dict:
+#: Velocity scales [m/s] of the friction score test: a friction ``tanh(v / v0)`` whose
+#: ``v0`` is comparable with the relative velocities (1e-3 m/s on the vertical rig) is
+#: largely viscous and hides in c; the regressor of the right scale exposes it.
+SCORE_VELOCITIES = (1e-4, 3e-4, 1e-3, 3e-3)
+
+
+def friction_score(problem: _Problem, q, w, J, r, lags: int,
+                   velocities=SCORE_VELOCITIES) -> dict:
     """Lagrange-multiplier (score) test of the linear fit against secondary friction.
 
     The regressor is the direct effect of a unit smooth Coulomb friction
@@ -484,35 +499,46 @@ def friction_score(problem: _Problem, q, w, J, r, lags: int) -> dict:
     it is projected on the orthogonal complement of the fit's Jacobian, and its
     inner product with the weighted residuals is divided by its Newey–West
     standard deviation.  About N(0, 1) without friction; large (``|t| > 4``)
-    when friction is present.
+    when friction is present.  Computed for each velocity scale ``v0`` in
+    ``velocities`` [m/s]; the one with the largest ``|t|`` is reported (its ``v0``
+    starts the friction refit).
 
     Returns
     -------
     dict
-        ``{"t": float, "friction_estimate_N": float}`` (the one-step estimate
-        of the friction level from the regression).
+        ``{"t": float, "friction_estimate_N": float, "velocity_scale": float,
+        "t_by_velocity": {v0: t}}`` (the one-step estimate of the friction level
+        from the regression at that scale).
     """
-    from hldesign.rig.carbody import FRICTION_VELOCITY
-
     v = problem.physical(q)
-    cols = []
+    m = v["m_carbody"]
+    dvs = []
     for j, inp in enumerate(problem.inputs):
         lin = q[problem.nf + 7 * j: problem.nf + 7 * (j + 1)] * problem.lin_scale[j]
-        m = v["m_carbody"]
         _, dv = simulate(inp, m, m * problem.length**2 / 12.0, v["k_secondary"],
                          v["c_secondary"], x0=lin[:4], with_dv=True)
-        f = np.tanh(dv / FRICTION_VELOCITY)
-        col = np.vstack([v["loadcell_gain"] * f[0], v["loadcell_gain"] * f[1],
-                         -(f[0] + f[1]) / m]) * w[:, None]
-        cols.append(col.T.ravel())
-    c = np.concatenate(cols)
-    beta = np.linalg.lstsq(J, c, rcond=None)[0]
-    cp = c - J @ beta
-    s = float(cp @ r)
-    V = newey_west(cp[:, None], r, [inp.n for inp in problem.inputs], lags)[0, 0]
-    t = s / math.sqrt(V) if V > 0 else 0.0
-    est = -s / float(cp @ cp) if float(cp @ cp) > 0 else 0.0
-    return {"t": float(t), "friction_estimate_N": float(est)}
+        dvs.append(dv)
+    best, table = None, {}
+    for v0 in velocities:
+        cols = []
+        for dv in dvs:
+            f = np.tanh(dv / v0)
+            col = np.vstack([v["loadcell_gain"] * f[0], v["loadcell_gain"] * f[1],
+                             -(f[0] + f[1]) / m]) * w[:, None]
+            cols.append(col.T.ravel())
+        c = np.concatenate(cols)
+        beta = np.linalg.lstsq(J, c, rcond=None)[0]
+        cp = c - J @ beta
+        s = float(cp @ r)
+        V = newey_west(cp[:, None], r, [inp.n for inp in problem.inputs], lags)[0, 0]
+        t = s / math.sqrt(V) if V > 0 else 0.0
+        est = -s / float(cp @ cp) if float(cp @ cp) > 0 else 0.0
+        table[float(v0)] = float(t)
+        if best is None or abs(t) > abs(best["t"]):
+            best = {"t": float(t), "friction_estimate_N": float(est),
+                    "velocity_scale": float(v0)}
+    best["t_by_velocity"] = table
+    return best
 
 
 def _unweighted(problem: _Problem, r, w):

@@ -38,6 +38,7 @@ from hldesign.rig.secondary_checks import (
     MOTION_LIMIT,
     STIFFNESS_FACTOR,
     ZETA_LIMIT,
+    ZETA_MAX,
     physical_bounds,
     plausibility,
     secondary_motion,
@@ -149,6 +150,17 @@ def _friction_fit_options(max_iter: int) -> dict:
             "max_evaluations": FRICTION_MAX_EVALUATIONS, "accept_step_se": ACCEPT_STEP_SE}
 
 
+#: Velocity scales [m/s] over which the friction refit profiles ``tanh(v / v0)``
+#: (the one the score test points to first).
+FRICTION_VELOCITIES = (1e-4, 3e-4, 1e-3)
+
+
+def _cost(fit, sigma) -> float:
+    """Sum of squared residuals of a car-body fit, weighted by the fixed ``sigma``."""
+    return float(sum(np.sum((R[i] / sigma[c]) ** 2) for R in fit.residuals
+                     for i, c in enumerate(CHANNELS)))
+
+
 def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     """Refit with smooth Coulomb friction free; return the envelope of both fits' intervals.
 
@@ -163,19 +175,32 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     """
     from hldesign.errors import HLDesignError
 
-    vals = dict(values, friction_secondary=FRICTION_START)
     names = tuple(free) + ("friction_secondary",)
-    try:
-        ff = fit_carbody(logs, names, vals, geometry.unit_offset, geometry.carbody_length,
-                         motion=fit.motion, **_friction_fit_options(max_iter))
-    except HLDesignError as exc:
-        return None, {"error": str(exc)}, None
+    first = (fit.friction_score or {}).get("velocity_scale", FRICTION_VELOCITY)
+    scales = [first] + [v for v in FRICTION_VELOCITIES if v != first]
+    ff, vals, profile, err = None, None, {}, None
+    for v0 in scales:  # the velocity scale is profiled: the best cost wins
+        trial = dict(values, friction_secondary=FRICTION_START, friction_velocity=v0)
+        try:
+            f = fit_carbody(logs, names, trial, geometry.unit_offset, geometry.carbody_length,
+                            motion=fit.motion, **_friction_fit_options(max_iter))
+        except HLDesignError as exc:
+            err = str(exc)
+            continue
+        cost = _cost(f, fit.sigma)
+        profile[float(v0)] = cost
+        if ff is None or cost < profile[vals["friction_velocity"]]:
+            ff, vals = f, trial
+    if ff is None:
+        return None, {"error": err}, None
     shift = np.asarray(ff.input_sensitivity)
     se = np.sqrt(np.maximum(np.diag(ff.cov_robust), np.diag(ff.cov_fisher)) + shift**2)
     est = {n: float(v) for n, v in zip(names, ff.estimates, strict=True)}
     ci = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(names, se, strict=True)}
     info = {"estimates": est, "ci95_robust": ci, "status": ff.status,
-            "iterations": ff.iterations, "start_friction_N": FRICTION_START}
+            "iterations": ff.iterations, "start_friction_N": FRICTION_START,
+            "friction_velocity": vals["friction_velocity"],
+            "velocity_profile_cost": profile}
     checks = _secondary_checks(ff, logs, dict(values, **est), geometry, True)
     info["secondary_checks"] = checks
     bounds = physical_bounds(geometry.k_secondary, geometry.m_carbody, gravity())
@@ -216,7 +241,7 @@ def _secondary_checks(fit, logs, fitted: dict, geometry, friction_free: bool) ->
                        f"{STIFFNESS_FACTOR:g} x): a stuck or blocked unit, not a spring")
         lost += ["c_secondary", "k_secondary", "friction_secondary"]
     if not plaus["zeta_ok"]:
-        reasons.append(f"fitted bounce damping ratio {plaus['zeta']:.2f} > {ZETA_LIMIT:g} is "
+        reasons.append(f"fitted bounce damping ratio {plaus['zeta']:.2f} > {ZETA_MAX:g} is "
                        "not credible for a rubber-spring secondary: friction (or another "
                        "nonlinearity) absorbed into c_secondary")
         lost += ["c_secondary", "k_secondary", "friction_secondary"]
@@ -303,6 +328,24 @@ def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, 
                  f"{fe['c_secondary']:.4g}, k_secondary {fe['k_secondary']:.5g}): "
                  "the damping is uncertain by that much")
     return env, se_r, set(), True
+
+
+def _overdamped_stiffness(checks, adequate, free, lost, diag, warns):
+    """An adequate overdamped fit (bounce damping ratio above :data:`ZETA_LIMIT`, no
+    friction found by the probe): ``c_secondary`` and the gain are identified, but
+    ``k_secondary`` is not determined to a known accuracy (the damper masks the spring:
+    on noise-free logs of a 25 Hz platform at ratio 1.2 the fit reads k +9 %, at 0.4
+    +0.3 %), so it joins ``lost`` (reported with the physical bounds)."""
+    zeta = checks["plausibility"]["zeta"]
+    if not (adequate and checks["plausibility"]["zeta_suspect"] and "k_secondary" in free):
+        return lost
+    diag["overdamped"] = {"zeta": zeta, "limit": ZETA_LIMIT,
+                          "not_identified": ["k_secondary"]}
+    warns.append(f"overdamped secondary (bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g}; no "
+                 "friction found): c_secondary and loadcell_gain are identified, "
+                 "k_secondary is not determined to a known accuracy (the damper masks the "
+                 "spring)")
+    return set(lost) | {"k_secondary"}
 
 
 def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns,
@@ -575,14 +618,15 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                          "reported are the robust ones)")
     diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
     diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
-                                    "limit": ZETA_LIMIT,
+                                    "limit": ZETA_MAX, "probe_above": ZETA_LIMIT,
                                     "ok": checks["plausibility"]["zeta_ok"]}
     if checks["reasons"]:
         adequate = False
         warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
                        else "") for r in checks["reasons"]]
     t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
-    probe = adequate and t < -FRICTION_T_PROBE
+    # a suggestive friction score, or an overdamped secondary (friction absorbed into c?)
+    probe = adequate and (t < -FRICTION_T_PROBE or checks["plausibility"]["zeta_suspect"])
     friction_suspect = (not adequate or probe) and "friction_secondary" not in free
     # stuck: no relative motion, or a joint far stiffer than any credible spring (a fitted
     # k far *below* the design is a damper absorbing a sliding friction: refit that)
@@ -598,6 +642,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         if found:
             kinds.update({n: "robust, envelope with the friction fit" for n in free
                           if ci_r[n] != ci_model[n]})
+    lost = _overdamped_stiffness(checks, adequate, free, lost, diag, warns)
     if split_half and adequate:
         adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
                                        adequate)

@@ -29,7 +29,7 @@ import numpy as np
 
 from hldesign.rig.carbody import FRICTION_VELOCITY, CarBodyInput, simulate
 
-__all__ = ["MOTION_LIMIT", "STIFFNESS_FACTOR", "ZETA_LIMIT", "physical_bounds",
+__all__ = ["MOTION_LIMIT", "STIFFNESS_FACTOR", "ZETA_LIMIT", "ZETA_MAX", "physical_bounds",
            "plausibility", "secondary_motion"]
 
 #: Smallest accepted r.m.s. relative velocity across the units, in units of the
@@ -37,8 +37,14 @@ __all__ = ["MOTION_LIMIT", "STIFFNESS_FACTOR", "ZETA_LIMIT", "physical_bounds",
 MOTION_LIMIT = 2.0
 #: Fitted stiffness accepted within ``[1 / f, f]`` times the design stiffness [-].
 STIFFNESS_FACTOR = 5.0
-#: Largest credible bounce damping ratio ``c / sqrt(2 k m_carbody)`` [-].
-ZETA_LIMIT = 1.0
+#: Fitted bounce damping ratio ``c / sqrt(2 k m_carbody)`` above which a fit is suspected
+#: of friction absorbed into c [-]: it is probed with a friction refit and flagged only if
+#: that fit finds friction (an overdamped rubber secondary, e.g. 1.07 or 1.2, is real);
+#: without friction its k is not identified (the damper masks the spring: the fitted k of
+#: a heavily damped rig reads high, so a true ratio of 1.07 is fitted at ~1.0; hence 0.9).
+ZETA_LIMIT = 0.9
+#: Largest credible bounce damping ratio [-]: beyond it c is not a damper's.
+ZETA_MAX = 2.0
 
 
 def physical_bounds(k_design: float, m_carbody: float, gravity: float) -> dict:
@@ -46,7 +52,7 @@ def physical_bounds(k_design: float, m_carbody: float, gravity: float) -> dict:
 
     ``k_secondary`` within :data:`STIFFNESS_FACTOR` of the design value (static
     deflection within that factor of the design deflection); ``c_secondary`` from
-    0 to a bounce damping ratio :data:`ZETA_LIMIT` at the stiffest credible
+    0 to a bounce damping ratio :data:`ZETA_MAX` at the stiffest credible
     ``k``; ``friction_secondary`` from 0 to the weight each unit carries
     ``m_carbody g / 2`` [N].
 
@@ -56,7 +62,7 @@ def physical_bounds(k_design: float, m_carbody: float, gravity: float) -> dict:
     """
     k_hi = STIFFNESS_FACTOR * k_design
     return {"k_secondary": (k_design / STIFFNESS_FACTOR, k_hi),
-            "c_secondary": (0.0, ZETA_LIMIT * math.sqrt(2.0 * k_hi * m_carbody)),
+            "c_secondary": (0.0, ZETA_MAX * math.sqrt(2.0 * k_hi * m_carbody)),
             "friction_secondary": (0.0, 0.5 * m_carbody * gravity)}
 
 
@@ -114,7 +120,9 @@ def plausibility(values: dict, k_design: float, gravity: float) -> dict:
     -------
     dict
         ``static_deflection_m`` and ``design_static_deflection_m`` (``m g / (2 k)``),
-        ``stiffness_ratio`` (fitted / design), ``stiffness_ok``, ``zeta``, ``zeta_ok``.
+        ``stiffness_ratio`` (fitted / design), ``stiffness_ok``, ``zeta``, ``zeta_ok``
+        (``zeta <= ZETA_MAX``) and ``zeta_suspect`` (``zeta > ZETA_LIMIT``: overdamped,
+        to be probed for friction).
     """
     m, k, c = values["m_carbody"], values["k_secondary"], values["c_secondary"]
     ratio = k / k_design
@@ -123,4 +131,5 @@ def plausibility(values: dict, k_design: float, gravity: float) -> dict:
             "design_static_deflection_m": m * gravity / (2.0 * k_design),
             "stiffness_ratio": ratio, "stiffness_factor_limit": STIFFNESS_FACTOR,
             "stiffness_ok": bool(1.0 / STIFFNESS_FACTOR <= ratio <= STIFFNESS_FACTOR),
-            "zeta": zeta, "zeta_limit": ZETA_LIMIT, "zeta_ok": bool(zeta <= ZETA_LIMIT)}
+            "zeta": zeta, "zeta_limit": ZETA_LIMIT, "zeta_max": ZETA_MAX,
+            "zeta_ok": bool(zeta <= ZETA_MAX), "zeta_suspect": bool(zeta > ZETA_LIMIT)}
