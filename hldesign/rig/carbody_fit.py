@@ -499,16 +499,16 @@ def friction_score(problem: _Problem, q, w, J, r, lags: int,
     it is projected on the orthogonal complement of the fit's Jacobian, and its
     inner product with the weighted residuals is divided by its Newey–West
     standard deviation.  About N(0, 1) without friction; large (``|t| > 4``)
-    when friction is present.  Computed for each velocity scale ``v0`` in
-    ``velocities`` [m/s]; the one with the largest ``|t|`` is reported (its ``v0``
-    starts the friction refit).
+    when friction is present.  The statistic ``t`` is that of the first velocity
+    scale in ``velocities`` [m/s]; it is also computed for the others, and the
+    scale with the largest ``|t|`` (``velocity_scale``) starts the friction refit.
 
     Returns
     -------
     dict
         ``{"t": float, "friction_estimate_N": float, "velocity_scale": float,
-        "t_by_velocity": {v0: t}}`` (the one-step estimate of the friction level
-        from the regression at that scale).
+        "t_max": float, "t_by_velocity": {v0: t}}`` (``friction_estimate_N``: the
+        one-step estimate of the friction level at the first scale).
     """
     v = problem.physical(q)
     m = v["m_carbody"]
@@ -518,7 +518,7 @@ def friction_score(problem: _Problem, q, w, J, r, lags: int,
         _, dv = simulate(inp, m, m * problem.length**2 / 12.0, v["k_secondary"],
                          v["c_secondary"], x0=lin[:4], with_dv=True)
         dvs.append(dv)
-    best, table = None, {}
+    best, table, out = None, {}, {}
     for v0 in velocities:
         cols = []
         for dv in dvs:
@@ -534,11 +534,15 @@ def friction_score(problem: _Problem, q, w, J, r, lags: int,
         t = s / math.sqrt(V) if V > 0 else 0.0
         est = -s / float(cp @ cp) if float(cp @ cp) > 0 else 0.0
         table[float(v0)] = float(t)
-        if best is None or abs(t) > abs(best["t"]):
-            best = {"t": float(t), "friction_estimate_N": float(est),
-                    "velocity_scale": float(v0)}
-    best["t_by_velocity"] = table
-    return best
+        if v0 == velocities[0]:  # the test statistic: at the first (smallest) scale
+            out = {"t": float(t), "friction_estimate_N": float(est)}
+        if best is None or abs(t) > abs(table[best]):
+            best = float(v0)
+    # the largest |t| only points the friction refit to a scale: tested as the verdict,
+    # the larger scales (close to viscous) also pick up the platform-velocity misfit of
+    # fast platforms (t -4.9 at 3e-3 m/s on a frictionless 40 Hz rig, -3.6 at 1e-4)
+    out.update(velocity_scale=best, t_max=table[best], t_by_velocity=table)
+    return out
 
 
 def _unweighted(problem: _Problem, r, w):
