@@ -607,15 +607,18 @@ MODELS = ("auto", "carbody", "loop")
 #: spec sensor noise lies in this range (the loop model then explains the log to the noise).
 LOOP_ACCEPT_RATIO = (0.9, 1.05)
 #: Iteration limit of that loop stage: a log of the loop model's structure converges in
-#: 6-8 iterations; one that does not within this limit gets the car-body model.
-AUTO_LOOP_MAX_ITER = 15
+#: 7-17 iterations (the example logs; lateral_1 needs 17 from the design damping, which
+#: sits near the loop's stability limit); one that does not within this limit gets the
+#: car-body model.
+AUTO_LOOP_MAX_ITER = 25
 
 
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
              initial=None, sigma: dict | None = None, scale_covariance: bool = True,
              max_iter: int = 100, tol: float = 1e-10, solver: str | None = None,
              compile: bool | None = None, model: str = "auto",
-             split_half: bool = True, prediction_error: bool = True) -> IdentificationResult:
+             split_half: bool = True, prediction_error: bool = True,
+             check_physics: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
 
     ``model="auto"`` (default) first fits the loop model (cheap) when the
@@ -623,10 +626,10 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     sensor noise (residual r.m.s. / noise within :data:`LOOP_ACCEPT_RATIO`)
     that fit is reported, otherwise the car-body model's.  A log made by a
     rig with the loop model's exact structure (the example generator: 20 Hz
-    platform, no delays, no fed-back noise, its 0.1 ms semi-implicit Euler
-    plant) is then fitted by the model that generated it; any other rig
-    (other platform, delays, fed-back noise, decimated log, friction) leaves
-    residuals far above the 1 µm platform noise and gets the physical model.
+    platform, no delays, no fed-back noise, a continuous plant) is then fitted
+    by the model that generated it; any other rig (other platform, delays,
+    fed-back noise, decimated log, friction) leaves residuals far above the
+    1 µm platform noise and gets the physical model.
     ``solver`` then applies to the loop stage only.
     ``model="carbody"`` (default) fits the physical car body + secondary,
     driven by the measured (smoothed) platform motion, and tests the fit's
@@ -676,6 +679,11 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
         Car-body model: refine an adequate fit by the prediction-error fit on a
         commanded platform (:mod:`hldesign.rig.pem_stage`).
 
+    check_physics : bool
+        Check units and signs of the force and acceleration columns against the
+        car body's physics before fitting
+        (:func:`hldesign.rig.log_physics.check_log_physics`).
+
     Returns
     -------
     IdentificationResult
@@ -684,6 +692,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     ------
     ParameterError
         Unknown names, mixed directions, bad sample rate.
+    LogFormatError
+        A column in the wrong units (force in kN, acceleration in g) or with the wrong
+        sign, named with its file.
     IdentifiabilityError
         A free parameter the data cannot determine.
     SolverError
@@ -691,6 +702,8 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     """
     if model not in MODELS:
         raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
+    if check_physics:
+        _check_columns(logs, free, fixed)
     if model == "auto":
         return _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter,
                               tol, solver, compile, split_half, prediction_error)
@@ -705,6 +718,16 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
                                 prediction_error=prediction_error)
     return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
                           solver or "ipopt", compile)
+
+
+def _check_columns(logs, free, fixed) -> None:
+    """Units and signs of every log's columns (:mod:`hldesign.rig.log_physics`)."""
+    from hldesign.rig.log_physics import check_log_physics
+
+    direction, _ = _check_request(logs, free)
+    ref = fixed or RigParameters.design(direction)
+    for lg in logs:
+        check_log_physics(lg, ref.m_carbody, ref.k_secondary)
 
 
 def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
