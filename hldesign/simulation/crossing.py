@@ -7,13 +7,17 @@ outputs are evaluated in a second pass.  For the constant-speed crossings of
 :func:`~hldesign.simulation.simulate` the driver ``hl_cross`` (compiled with
 the model's step and output Functions) does all three per step instead:
 
-* positions ``X_k = X0 + v (dt k)`` and ``X0 + v (dt k + dt/2)``, the window
+* positions ``X_k = X0 + s(dt k)`` and ``X0 + s(dt k + dt/2)`` and speeds from
+  the speed profile's closed form (one segment of constant acceleration, or
+  several: ``s = s_i + v_i tau + a_i tau^2 / 2``), the window
   ``n0_k = floor((X_k - rear_extent) / L)`` (the arithmetic of the schedule);
 * the stage inputs with the C code of :mod:`hldesign.simulation.fill` (mode
-  shapes of the beam window, magnet means of the cubic-spline track): start
-  and middle of step ``k`` and its end in the *old* window ``n0_k`` (as the
-  schedule does after a window shift); the start of step ``k + 1`` is the end
-  of step ``k`` unless the window moves, then it is evaluated in the new one;
+  shapes of the beam window, magnet means of the cubic-spline track, their rates
+  at ``v(t)``, the acceleration ``a(t)``): start and middle of step ``k`` and its
+  end in the *old* window ``n0_k`` with the acceleration before a profile knot
+  (as the schedule does after a window shift); the start of step ``k + 1`` is
+  the end of step ``k`` unless the window moves or a knot is passed, then it is
+  evaluated anew;
 * the CasADi RK4 step and, optionally, the outputs at every output time,
   written straight into state-major ``X``, ``D`` and output-major ``Y``.
 
@@ -38,28 +42,51 @@ __all__ = ["DRIVER", "CrossingPlan", "check_rc", "enabled", "plan_for", "run_cro
 #: C driver, formatted with the model's sizes and the Function names (see compiled.py).
 DRIVER = r"""
 typedef struct {
-  double X0, speed, dt, rear, L;
+  double X0, dt, rear, L, tol;
   ll first, N, beam, nspan, ngs, nmodes;
   const double* gpar; const ll* grows;
   ll ntrack[2]; const double* tpar[2]; const ll* trows[2];
   ll ngrid[2]; const double* grid[2]; const double* c[2]; const double* ca[2];
   const double* cd[2]; ll ostr[2]; ll kstr[2];
   ll ncopy; const ll* copy;
+  ll nprof; const double *pt, *ps, *pv, *pa; ll arow;
 } hl_plan;
 
-static void hl_inputs(const hl_plan* P, ll npts, const double* X, const ll* win, double* u) {
-  /* inputs of npts points (point-major, rows of %(nu)d) in windows win */
+static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* V,
+                      const double* A, const ll* win, double* u) {
+  /* inputs of npts points (point-major, rows of %(nu)d) in windows win, speeds V */
   ll s, j, i;
   if (P->beam)
-    hl_shapes(npts, X, win, P->speed, P->L, P->nspan, P->ngs, P->gpar, P->nmodes, P->grows,
+    hl_shapes(npts, X, win, V, P->L, P->nspan, P->ngs, P->gpar, P->nmodes, P->grows,
               1, %(nu)d, u);
   for (s = 0; s < 2; ++s)
     if (P->ntrack[s])
-      hl_track(npts, X, P->speed, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
+      hl_track(npts, X, V, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
                P->ostr[s], P->kstr[s], P->ntrack[s], P->tpar[s], P->trows[s], 1, %(nu)d, u);
   for (j = 0; j < npts; ++j)
     for (i = 0; i < P->ncopy; ++i)
       u[j * %(nu)d + P->copy[2 * i]] = u[j * %(nu)d + P->copy[2 * i + 1]];
+  if (P->arow >= 0)
+    for (j = 0; j < npts; ++j) u[j * %(nu)d + P->arow] = A[j];
+}
+
+static ll hl_motion(const hl_plan* P, double t, int end, ll k, double* x, double* v,
+                    double* a) {
+  /* position, speed, acceleration at t on the profile segment holding t (end: the
+     segment before a knot within tol of t; else the one after); k: a first guess */
+  double te = end ? t - P->tol : t + P->tol, tau;
+  if (end) {
+    while (k + 1 < P->nprof && P->pt[k + 1] < te) ++k;
+    while (k > 0 && !(P->pt[k] < te)) --k;
+  } else {
+    while (k + 1 < P->nprof && P->pt[k + 1] <= te) ++k;
+    while (k > 0 && P->pt[k] > te) --k;
+  }
+  tau = t - P->pt[k];
+  *x = P->X0 + (P->ps[k] + P->pv[k] * tau + 0.5 * P->pa[k] * tau * tau);
+  *v = P->pv[k] + P->pa[k] * tau;
+  *a = P->pa[k];
+  return k;
 }
 
 static ll hl_window(const hl_plan* P, double x) {
@@ -92,23 +119,23 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   double U[3 * %(nu)d + 1], xb0[%(nx)d], xb1[%(nx)d], d[%(nd)d];
   double yb[HL_BLOCK * %(ny)d + 4];  /* outputs of up to HL_BLOCK times, time-major */
   double c4[4] = {0.0, 0.0, 0.0, 0.0};
-  double pos[2], xk, *xa = xb0, *xn = xb1, *tmp;
-  ll win[2], n0, n1, j, i, col, col0 = 0, nb = 0;
+  double pos[2], vel[2], acc[2], xk, vk, ak, *xa = xb0, *xn = xb1, *tmp;
+  ll win[2], n0, n1, j, i, col, col0 = 0, nb = 0, seg, seg_end, seg_next;
   memset(U, 0, sizeof(U));
   memset(yb, 0, sizeof(yb));
   memset(d, 0, sizeof(d));
   for (i = 0; i < %(nx)d; ++i) xa[i] = x0[i];
-  xk = P->X0 + P->speed * (P->dt * (double)P->first);
+  seg = hl_motion(P, P->dt * (double)P->first, 0, 0, &xk, &vk, &ak);
   n0 = hl_window(P, xk);
-  hl_inputs(P, 1, &xk, &n0, U);
+  hl_inputs(P, 1, &xk, &vk, &ak, &n0, U);
   n0out[0] = n0;
   for (j = 0; j < P->N; ++j) {
-    double t = P->dt * (double)(P->first + j);
-    pos[0] = P->X0 + P->speed * (t + 0.5 * P->dt);
-    pos[1] = P->X0 + P->speed * (P->dt * (double)(P->first + j + 1));
+    double t = P->dt * (double)(P->first + j), t1 = P->dt * (double)(P->first + j + 1);
+    seg = hl_motion(P, t + 0.5 * P->dt, 0, seg, pos, vel, acc);
+    seg_end = hl_motion(P, t1, 1, seg, pos + 1, vel + 1, acc + 1);
     n1 = hl_window(P, pos[1]);
     win[0] = win[1] = n0;
-    hl_inputs(P, 2, pos, win, U + %(nu)d);
+    hl_inputs(P, 2, pos, vel, acc, win, U + %(nu)d);
     U[3 * %(nu)d] = (double)(n1 - n0);
     col = with_start ? j : j - 1;
     if (Y && col >= 0) {  /* the step and the outputs at its start (time first + j) */
@@ -123,8 +150,13 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     }
     for (i = 0; i < %(nx)d; ++i) X[i * xs + j * xc] = xn[i];
     for (i = 0; i < %(nd_true)d; ++i) D[i * ds + j] = d[i];
-    if (n1 == n0) for (i = 0; i < %(nu)d; ++i) U[i] = U[2 * %(nu)d + i];
-    else hl_inputs(P, 1, pos + 1, &n1, U);  /* the window moved: start in the new one */
+    seg_next = P->nprof > 1 ? hl_motion(P, t1, 0, seg_end, &xk, &vk, &ak) : seg_end;
+    if (n1 == n0 && seg_next == seg_end) for (i = 0; i < %(nu)d; ++i) U[i] = U[2 * %(nu)d + i];
+    else {  /* the window moved or a profile knot was passed: start anew */
+      if (seg_next == seg_end) { xk = pos[1]; vk = vel[1]; ak = acc[1]; }
+      hl_inputs(P, 1, &xk, &vk, &ak, &n1, U);
+    }
+    seg = seg_next;
     tmp = xa; xa = xn; xn = tmp;
     n0 = n1;
     n0out[j + 1] = n1;
@@ -148,14 +180,15 @@ _lp = ctypes.POINTER(ctypes.c_longlong)
 
 
 class _Plan(ctypes.Structure):
-    _fields_ = [("X0", ctypes.c_double), ("speed", ctypes.c_double), ("dt", ctypes.c_double),
-                ("rear", ctypes.c_double), ("L", ctypes.c_double),
+    _fields_ = [("X0", ctypes.c_double), ("dt", ctypes.c_double),
+                ("rear", ctypes.c_double), ("L", ctypes.c_double), ("tol", ctypes.c_double),
                 ("first", _ll), ("N", _ll), ("beam", _ll), ("nspan", _ll), ("ngs", _ll),
                 ("nmodes", _ll), ("gpar", _dp), ("grows", _lp),
                 ("ntrack", _ll * 2), ("tpar", _dp * 2), ("trows", _lp * 2),
                 ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
                 ("cd", _dp * 2), ("ostr", _ll * 2), ("kstr", _ll * 2), ("ncopy", _ll),
-                ("copy", _lp)]
+                ("copy", _lp), ("nprof", _ll), ("pt", _dp), ("ps", _dp), ("pv", _dp),
+                ("pa", _dp), ("arow", _ll)]
 
 
 def _d(a):
@@ -221,8 +254,8 @@ class CrossingPlan:
     ----------
     model : Model
         The model.
-    speed : float
-        Speed [m/s].
+    speed : float or SpeedProfile
+        Speed [m/s] or the speed profile.
     dt : float
         Step [s].
     start_position : float
@@ -232,10 +265,20 @@ class CrossingPlan:
     """
 
     def __init__(self, model, speed, dt, start_position, samplers):
+        from hldesign.simulation.schedule import ACCELERATION_INPUT, knot_tolerance
+        from hldesign.simulation.speed_profile import as_profile
+
         idx = {n: i for i, n in enumerate(model.input_names)}
         st = self.struct = _Plan()
         keep = self._keep = []
-        st.X0, st.speed, st.dt = float(start_position), float(speed), float(dt)
+        st.X0, st.dt, st.tol = float(start_position), float(dt), knot_tolerance(dt)
+        profile = as_profile(speed)
+        knots = [np.ascontiguousarray(k, dtype=float) for k in profile.knots]
+        keep += knots
+        st.nprof = knots[0].size
+        st.pt, st.ps, st.pv, st.pa = (_d(k) for k in knots)
+        st.arow = (idx[ACCELERATION_INPUT] if ACCELERATION_INPUT in idx
+                   and not profile.is_constant else -1)
         beam = model.beam
         if beam is not None:
             gpar, grows = _shape_groups(model, idx)

@@ -62,11 +62,11 @@ static double ppoly(const double* c, int order, ll ostr, ll kstr, ll k, double s
   return res;
 }
 
-int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, ll nspan,
+int hl_shapes(ll npts, const double* X, const ll* win, const double* V, double L, ll nspan,
               ll ngs, const double* par, ll nmodes, const ll* rows, ll rs, ll ps,
               double* out) {
   /* for each point (outer) and each load group / window slot (inner): the means over the
-     magnet of sin(k pi x / L), k = 1..nmodes, and their rates.  Points outer: with a
+     magnet of sin(k pi x / L), k = 1..nmodes, and their rates at the speeds V[j].  Points outer: with a
      point-major out (ps = nu, rs = 1) every row of out is written in one sweep.  The
      multiples k theta come from the Chebyshev recurrences
      cos(k t) = 2 cos t cos((k-1) t) - cos((k-2) t) (likewise sin), one sincos per end. */
@@ -101,7 +101,7 @@ int hl_shapes(ll npts, const double* X, const ll* win, double speed, double L, l
       for (k = 1; k <= nmodes; ++k) {
         double ak = a * (double)k;
         out[r[2 * (k - 1)] * rs + j * ps] = (cl - ch) / (ak * len);
-        out[r[2 * (k - 1) + 1] * rs + j * ps] = speed * ((on_b * sh - on_a * sl) / len);
+        out[r[2 * (k - 1) + 1] * rs + j * ps] = V[j] * ((on_b * sh - on_a * sl) / len);
         double cl_next = 2.0 * c1l * cl - cl_prev, sl_next = 2.0 * c1l * sl - sl_prev;
         double ch_next = 2.0 * c1h * ch - ch_prev, sh_next = 2.0 * c1h * sh - sh_prev;
         cl_prev = cl; sl_prev = sl; ch_prev = ch; sh_prev = sh;
@@ -156,7 +156,7 @@ int hl_spline(ll n, const double* x, const double* y, double* w, double* out) {
   return 0;
 }
 
-int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* grid,
+int hl_track(ll npts, const double* X, const double* V, ll ngrid, const double* grid,
              const double* c, const double* ca, const double* cd, ll ostr, ll kstr,
              ll ntask, const double* par, const ll* rows, ll rs, ll ps, double* out) {
   knots g = {grid, ngrid, grid[0], (double)(ngrid - 1) / (grid[ngrid - 1] - grid[0])};
@@ -170,14 +170,14 @@ int hl_track(ll npts, const double* X, double speed, ll ngrid, const double* gri
       if (len <= 0) {
         ll k = interval(&g, x);
         *mean = ppoly(c, 4, ostr, kstr, k, x - grid[k]);
-        *rate = speed * ppoly(cd, 3, ostr, kstr, k, x - grid[k]);
+        *rate = V[j] * ppoly(cd, 3, ostr, kstr, k, x - grid[k]);
         continue;
       }
       double xa = x - 0.5 * len, xb = x + 0.5 * len;
       ll ka = interval(&g, xa), kb = interval(&g, xb);
       double sa = xa - grid[ka], sb = xb - grid[kb];
       *mean = (ppoly(ca, 5, ostr, kstr, kb, sb) - ppoly(ca, 5, ostr, kstr, ka, sa)) / len;
-      *rate = speed * (ppoly(c, 4, ostr, kstr, kb, sb) - ppoly(c, 4, ostr, kstr, ka, sa)) / len;
+      *rate = V[j] * (ppoly(c, 4, ostr, kstr, kb, sb) - ppoly(c, 4, ostr, kstr, ka, sa)) / len;
     }
   }
   return 0;
@@ -230,8 +230,15 @@ def shape_parameters(groups, L: float) -> np.ndarray:
          for g in groups], dtype=float)
 
 
+def _speeds(speed, X: np.ndarray) -> np.ndarray:
+    """Speed [m/s] at each point: a contiguous array the size of ``X``."""
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), X.shape))
+
+
 def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
+
+    ``speed``: the speed [m/s], one number or one per point of ``X`` [m].
 
     ``groups``: ``[(offset [m], length [m], slot, [(row_shape, row_rate) per mode]), ...]``
     for modes 1..``n_modes``.
@@ -241,7 +248,8 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     par = shape_parameters(groups, L)
     rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
     rs, ps = _strides(out)
-    lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), ctypes.c_double(speed),
+    V = _speeds(speed, X)
+    lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), _p(V),
                   ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)),
                   _p(par), ctypes.c_longlong(n_modes), _p(rows), ctypes.c_longlong(rs),
                   ctypes.c_longlong(ps), _p(out))
@@ -250,7 +258,8 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
 def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:
     """Magnet means and rates of a cubic-spline profile into rows of ``out``.
 
-    ``spline``, ``anti``, ``slope``: scipy ``PPoly`` (value, antiderivative,
+    ``speed``: [m/s], one number or one per point of ``X``; ``spline``, ``anti``,
+    ``slope``: scipy ``PPoly`` (value, antiderivative,
     derivative) on one grid; ``tasks``: ``[(row_mean, row_rate, offset [m],
     length [m]), ...]``.
     """
@@ -262,7 +271,8 @@ def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:
     par = np.ascontiguousarray([t[2:] for t in tasks], dtype=float)
     rows = np.ascontiguousarray([t[:2] for t in tasks], dtype=np.int64)
     rs, ps = _strides(out)
-    lib.hl_track(ctypes.c_longlong(X.size), _p(X), ctypes.c_double(speed),
+    V = _speeds(speed, X)
+    lib.hl_track(ctypes.c_longlong(X.size), _p(X), _p(V),
                  ctypes.c_longlong(grid.size), _p(grid), _p(c), _p(ca), _p(cd),
                  ctypes.c_longlong(grid.size - 1), ctypes.c_longlong(1),
                  ctypes.c_longlong(len(tasks)), _p(par), _p(rows), ctypes.c_longlong(rs),

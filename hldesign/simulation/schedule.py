@@ -1,16 +1,21 @@
 """Input schedules: what every model input is at every integration stage.
 
-The vehicle moves at constant speed ``v``; its car-body centre is at
-``X(t) = X0 + v t``.  From that the engine knows, without event detection,
-which span each magnet is on (DESIGN.md: "times at which loads enter/leave
-spans are known from the speed").  For each step ``k`` the beam window starts at
+The vehicle follows a :class:`~hldesign.simulation.speed_profile.SpeedProfile`
+(a constant speed ``v`` is the profile ``s = v t``); its car-body centre is at
+``X(t) = X0 + s(t)``, in closed form.  From that the engine knows, without event
+detection, which span each magnet is on (DESIGN.md: "times at which loads
+enter/leave spans are known from the speed").  For each step ``k`` the beam window starts at
 span ``n0_k = floor((X(t_k) - rear_extent) / L)``; the shape-function inputs
 are evaluated in that window at the step's RK stages (start, middle, end) and
 the window shifts by one span after the step whenever ``n0_{k+1} > n0_k``.
 
 Irregularities are evaluated on a fine spatial grid once, interpolated by a
 cubic spline, and averaged over each magnet's length exactly through the
-spline's antiderivative; the rate is ``v (z(x + l/2) - z(x - l/2)) / l``.
+spline's antiderivative; the rate is ``v(t) (z(x + l/2) - z(x - l/2)) / l``.
+The longitudinal acceleration ``a(t)`` is the input ``acceleration_longitudinal``
+where the model has it.  At a knot of the profile (where ``a`` jumps) the end
+stage of the step that ends there takes the acceleration before the knot and the
+next step's start the one after it, like the window shift.
 """
 
 from __future__ import annotations
@@ -25,10 +30,12 @@ from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 from hldesign.simulation import fill
+from hldesign.simulation.speed_profile import SpeedProfile, as_profile
 
-__all__ = ["InputSchedule", "TrackSampler", "build_schedule", "check_step_travel", "cubic_spline",
-           "grid_step", "make_samplers", "profile_is_smooth", "shortest_wavelength",
-           "track_range", "window_slack", "window_start"]
+__all__ = ["ACCELERATION_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
+           "check_step_travel", "cubic_spline", "grid_step", "knot_tolerance", "make_samplers",
+           "profile_is_smooth", "shortest_wavelength", "track_range", "window_slack",
+           "window_start"]
 
 
 @dataclass(frozen=True)
@@ -319,6 +326,10 @@ class InputSchedule:
         ``(N + 1,)`` window start span at each output time.
     position : numpy.ndarray
         Car-body centre position ``X(t_k)`` [m].
+    speed : numpy.ndarray or None
+        Vehicle speed ``v(t_k)`` [m/s].
+    acceleration : numpy.ndarray or None
+        Longitudinal acceleration ``a(t_k)`` [m/s^2] (right limit at a profile knot).
     """
 
     t: np.ndarray
@@ -328,6 +339,8 @@ class InputSchedule:
     shift: np.ndarray
     n0: np.ndarray
     position: np.ndarray
+    speed: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
     _packed: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -403,21 +416,35 @@ def _fill_track(model, X, speed, samplers, idx, out, lib):
                 out[r_rate] = r
 
 
-def _fill_inputs(model, X, n0, speed, samplers, out):
+#: Name of the model input that carries the longitudinal acceleration a(t) [m/s^2].
+ACCELERATION_INPUT = "acceleration_longitudinal"
+
+
+def _fill_inputs(model, X, n0, speed, samplers, out, accel=None):
     """Write the inputs for positions ``X`` in windows ``n0`` into ``out`` (nu, n).
 
-    Compiled (:mod:`hldesign.simulation.fill`) when a C compiler is available and
-    ``out`` is a contiguous float array (or its transpose), numpy otherwise.
+    ``speed`` [m/s] and ``accel`` [m/s^2]: one number or one per point (``accel``
+    ``None``: 0, the input is left as it is).  Compiled
+    (:mod:`hldesign.simulation.fill`) when a C compiler is available and ``out``
+    is a contiguous float array (or its transpose), numpy otherwise.
     """
     idx = {n: i for i, n in enumerate(model.input_names)}
     lib = fill.library() if fill.usable(out) else None
     if model.beam is not None:
         _fill_shapes(model, X, n0, speed, idx, out, lib)
     _fill_track(model, X, speed, samplers, idx, out, lib)
+    if accel is not None and ACCELERATION_INPUT in idx:
+        out[idx[ACCELERATION_INPUT]] = accel
 
 
-def check_step_travel(model: Model, speed: float, dt: float) -> None:
-    """Refuse a negative speed and a step [s] that carries the loads out of the beam window."""
+def check_step_travel(model: Model, speed, dt: float) -> None:
+    """Refuse a negative speed and a step [s] that carries the loads out of the beam window.
+
+    ``speed``: [m/s] or a :class:`SpeedProfile` (its maximum speed bounds the travel
+    of any step).
+    """
+    if isinstance(speed, SpeedProfile):
+        speed = speed.max_speed
     if not (np.isfinite(speed) and speed >= 0):
         raise ParameterError(f"speed = {speed!r} m/s must be finite and >= 0")
     if model.beam is not None:
@@ -425,7 +452,8 @@ def check_step_travel(model: Model, speed: float, dt: float) -> None:
         slack = window_slack(model)
         if speed * dt > slack:
             raise StepSizeError(
-                f"step dt = {dt:g} s moves the vehicle {speed * dt:.4g} m per step, more than "
+                f"step dt = {dt:g} s moves the vehicle up to {speed * dt:.4g} m per step (at "
+                f"{3.6 * speed:.4g} km/h), more than "
                 f"the {slack:.4g} m its loads can move before leaving the window of "
                 f"{beam.n_slots} spans; use dt < {slack / speed:.3g} s"
             )
@@ -456,22 +484,23 @@ def make_samplers(irregularity, x_lo: float, x_hi: float, spacing: float):
     return TrackSampler(vprof, x_lo, x_hi, spacing), TrackSampler(lprof, x_lo, x_hi, spacing)
 
 
-def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_position: float,
+def build_schedule(model: Model, speed, dt: float, n_steps: int, start_position: float,
                    irregularity=None, grid_spacing: float | None = None, *,
                    samplers=None, first_step: int = 0) -> InputSchedule:
-    """Evaluate every model input for a constant-speed run.
+    """Evaluate every model input for a run at constant or varying speed.
 
     The inputs are evaluated once on the half-step grid ``t_0, t_0 + dt/2, t_1,
     ...`` (the end of step ``k`` is the start of step ``k + 1`` except after a
-    window shift, where the end stage is re-evaluated in the old window), and
+    window shift or at a knot of the speed profile, where the end stage is
+    re-evaluated in the old window with the acceleration before the knot), and
     written directly in the layout of the compiled loop.
 
     Parameters
     ----------
     model : Model
         The model whose inputs to fill.
-    speed : float
-        Vehicle speed [m/s] (>= 0).
+    speed : float or SpeedProfile
+        Vehicle speed [m/s] (>= 0), or the profile ``s(t)``, ``v(t)``, ``a(t)``.
     dt : float
         Step [s].
     n_steps : int
@@ -490,10 +519,14 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
         Index of the first step (the schedule covers steps ``first_step`` ..
         ``first_step + n_steps - 1``; times ``dt * k``).
     """
-    check_step_travel(model, speed, dt)
+    profile = as_profile(speed)
+    check_step_travel(model, profile, dt)
     t = dt * np.arange(first_step, first_step + n_steps + 1)
-    X = start_position + speed * t
-    Xm = start_position + speed * (t[:-1] + 0.5 * dt)
+    tol = knot_tolerance(dt)
+    s, V, A = profile.motion(t, "start", tol)
+    sm, Vm, Am = profile.motion(t[:-1] + 0.5 * dt, "start", tol)
+    X = start_position + s
+    Xm = start_position + sm
     n0 = window_start(model, X) if model.beam is not None else np.zeros(n_steps + 1, dtype=int)
     if samplers is None:
         x_lo, x_hi = track_range(model, X[0], X[-1])
@@ -503,18 +536,37 @@ def build_schedule(model: Model, speed: float, dt: float, n_steps: int, start_po
     pos[0::2], pos[1::2] = X, Xm
     win = np.empty(2 * n_steps + 1, dtype=n0.dtype)
     win[0::2], win[1::2] = n0, n0[:-1]
+    vel = np.empty(2 * n_steps + 1)
+    vel[0::2], vel[1::2] = V, Vm
+    acc = np.empty(2 * n_steps + 1)
+    acc[0::2], acc[1::2] = A, Am
+    constant = profile.is_constant
     half = np.zeros((2 * n_steps + 1, nu))  # point-major: the copies below are row blocks
-    _fill_inputs(model, pos, win, speed, samplers, half.T)
+    _fill_inputs(model, pos, win, V[0] if constant else vel, samplers, half.T,
+                 None if constant else acc)
     buf = np.empty((n_steps, 3 * nu + 1))
     buf[:, :nu] = half[0:-1:2]
     buf[:, nu:2 * nu] = half[1::2]
     buf[:, 2 * nu:3 * nu] = half[2::2]
     shift = np.diff(n0).astype(float)
     buf[:, 3 * nu] = shift
-    moved = np.nonzero(shift != 0.0)[0]
+    moved = shift != 0.0
+    if not constant:  # a step ending at a knot: its end stage has the acceleration before it
+        _, V_end, A_end = profile.motion(t[1:], "end", tol)
+        moved |= A_end != A[1:]
+    moved = np.nonzero(moved)[0]
     if moved.size:  # the end stage of a step after which the window moves: the old window
         fix = np.zeros((nu, moved.size))
-        _fill_inputs(model, X[moved + 1], n0[moved], speed, samplers, fix)
+        if constant:
+            _fill_inputs(model, X[moved + 1], n0[moved], V[0], samplers, fix)
+        else:
+            _fill_inputs(model, X[moved + 1], n0[moved], V_end[moved], samplers, fix,
+                         A_end[moved])
         buf[moved, 2 * nu:3 * nu] = fix.T
     return InputSchedule(t, half[0::2].T, buf[:, nu:2 * nu].T, buf[:, 2 * nu:3 * nu].T,
-                         shift, n0, X, _packed=buf)
+                         shift, n0, X, V, A, _packed=buf)
+
+
+def knot_tolerance(dt: float) -> float:
+    """Times within this [s] of a speed-profile knot count as at the knot (``1e-9 dt``)."""
+    return 1e-9 * float(dt)

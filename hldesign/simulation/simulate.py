@@ -1,7 +1,8 @@
-"""Simulate a capsule crossing the guideway at constant speed.
+"""Simulate a capsule crossing the guideway at constant or varying speed.
 
 Data flows one way: model (symbolic) + parameter values + load case
-(speed, irregularity) -> input schedule -> integrator -> :class:`SimulationResult`.
+(speed or :class:`~hldesign.simulation.speed_profile.SpeedProfile`, irregularity)
+-> input schedule -> integrator -> :class:`SimulationResult`.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from hldesign.simulation.schedule import (
     window_slack,
 )
 from hldesign.simulation.spans import MAX_SPAN_MATRIX, SpanTracker
+from hldesign.simulation.speed_profile import SpeedProfile
 from hldesign.simulation.stability import (
     RK4_STABILITY_LIMIT,
     check_accuracy,
@@ -46,7 +48,7 @@ from hldesign.simulation.stability import (
 from hldesign.simulation.statistics import ChannelStatistics
 
 __all__ = ["simulate", "default_run", "kmh", "versions", "fade_start", "faded_irregularity",
-           "DEFAULT_FADE_IN", "MAX_SPEED"]
+           "DEFAULT_FADE_IN", "MAX_SPEED", "MOTION_CHANNELS"]
 
 #: Default fade-in length [m] of an irregularity when the run starts from the ideal-track
 #: equilibrium (see ``simulate(fade_in=)``; the tuning problem's default fade length too).
@@ -56,6 +58,8 @@ DEFAULT_FADE_IN = 50.0
 MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 #: Channel-name prefixes whose whole history ``record="peaks"`` keeps (comfort figures).
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
+#: Channels of the longitudinal motion every result carries (from the speed profile).
+MOTION_CHANNELS = {"speed": "m/s", "distance": "m", "acceleration_longitudinal": "m/s^2"}
 _SIMULATOR_CACHE: dict = {}
 #: Spectral radius per model: ``id(model) -> (weakref to it, {(parameters, speed, probe
 #: position): radius})``; a collected model's entry is dropped (weakref.finalize).
@@ -146,31 +150,50 @@ def _check_options(integrator, record, chunk_steps) -> None:
         raise ParameterError(f"chunk_steps = {chunk_steps!r} must be an integer >= 1")
 
 
-def _check_speed(speed) -> float:
+def _check_speed(speed) -> SpeedProfile:
+    """The run's speed profile from a constant speed [m/s] or a :class:`SpeedProfile`."""
+    if isinstance(speed, SpeedProfile):
+        top = speed.max_speed
+        if top > MAX_SPEED:
+            raise ParameterError(
+                f"speed profile reaches {top:.4g} m/s ({3.6 * top:.4g} km/h), above the "
+                f"physical bound {MAX_SPEED:.0f} m/s ({3.6 * MAX_SPEED:.0f} km/h)")
+        return speed
     if not (isinstance(speed, numbers.Real) and math.isfinite(speed) and speed >= 0):
-        raise ParameterError(f"speed = {speed!r} m/s must be a finite number >= 0")
+        raise ParameterError(f"speed = {speed!r} m/s must be a finite number >= 0 "
+                             f"(or a SpeedProfile)")
     if speed > MAX_SPEED:
         raise ParameterError(
             f"speed = {speed:.4g} m/s ({3.6 * speed:.4g} km/h) is above the physical bound "
             f"{MAX_SPEED:.0f} m/s ({3.6 * MAX_SPEED:.0f} km/h): at the circular orbital speed "
             f"sqrt(g R_earth) a vehicle following the Earth's surface weighs nothing, and the "
             f"model (magnets carrying the vehicle's weight) has no meaning")
-    return float(speed)
+    return SpeedProfile.constant(float(speed))
 
 
-def _run_length(model, speed, distance, duration, start_position):
-    """Start position [m] and duration [s] of the run."""
+def _run_length(model, profile, distance, duration, start_position):
+    """Start position [m] and duration [s] of the run.
+
+    Default: a constant speed crosses the whole guideway (:func:`default_run`); a
+    varying profile runs to its last knot (e.g. until it has stopped).
+    """
     start_default, dist_default = default_run(model)
     X0 = start_default if start_position is None else float(start_position)
+    if duration is None and distance is None and not profile.is_constant:
+        duration = profile.duration
     if duration is None:
-        dist = dist_default if distance is None else float(distance)
+        dist = dist_default if distance is None else distance
         if dist is None:
             raise ParameterError("the model has no guideway length: give distance= or duration=")
-        if speed == 0:
-            raise ParameterError("speed = 0: give duration= instead of a distance")
-        if not (math.isfinite(dist) and dist > 0):
+        if not (isinstance(dist, numbers.Real) and math.isfinite(dist) and dist > 0):
             raise ParameterError(f"distance = {distance!r} m must be a positive number")
-        duration = dist / speed
+        if profile.is_constant:
+            speed = profile.max_speed
+            if speed == 0:
+                raise ParameterError("speed = 0: give duration= instead of a distance")
+            duration = float(dist) / speed
+        else:
+            duration = profile.time_at(float(dist))
     elif distance is not None:
         raise ParameterError("give either distance= or duration=, not both")
     if not (isinstance(duration, numbers.Real) and duration > 0 and math.isfinite(duration)):
@@ -243,9 +266,15 @@ def _probe_radius(model, p, speed, position) -> float:
     return rho
 
 
-def _choose_dt(model, p, speed, duration, X0, irregularity, dt, integrator):
-    """``(rho, dt)``: spectral radius [1/s] with the loads mid-run and the checked step [s]."""
-    rho = _probe_radius(model, p, speed, X0 + 0.5 * speed * duration)
+def _choose_dt(model, p, profile, duration, X0, irregularity, dt, integrator):
+    """``(rho, dt)``: spectral radius [1/s] with the loads mid-run and the checked step [s].
+
+    The speed limits of the step (wavelengths, window travel) use the profile's
+    largest speed, so a run that starts or ends at rest gets the step of its
+    fastest part (and none of them grows without bound as v -> 0).
+    """
+    speed = profile.max_speed
+    rho = _probe_radius(model, p, speed, X0 + float(profile.distance(0.5 * duration)))
     if dt is None:
         mode_wavelength = (2.0 * model.beam.span_length / model.beam.n_modes
                            if model.beam is not None else None)
@@ -259,10 +288,13 @@ def _choose_dt(model, p, speed, duration, X0, irregularity, dt, integrator):
     return rho, float(dt)
 
 
-def _sampler_bytes(model, irregularity, X0, speed, t_end) -> float:
+def _sampler_bytes(model, irregularity, X0, profile, t_end) -> float:
+    from hldesign.simulation.speed_profile import as_profile
+
     if irregularity is None:
         return 0.0
-    x_lo, x_hi = track_range(model, X0, X0 + speed * t_end)
+    profile = as_profile(profile)
+    x_lo, x_hi = track_range(model, X0, X0 + float(profile.distance(t_end)))
     h = grid_step(irregularity)
     points = sum(TrackSampler.grid_points(getattr(irregularity, c, None), x_lo, x_hi, h)
                  for c in ("vertical", "lateral"))
@@ -295,12 +327,15 @@ def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
 
 
 def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
-                    fused: bool = False) -> float:
+                    fused: bool = False, n_keep: int = 0) -> float:
     """Peak memory [bytes] of a run: schedule, states, outputs (and span history).
 
     ``fused``: the run goes through the fused kernel (:mod:`.crossing`), which
-    keeps no schedule.
+    keeps no schedule.  The :data:`MOTION_CHANNELS` and, with ``record="peaks"``,
+    the ``n_keep`` extra kept channels count too.
     """
+    irr_bytes = irr_bytes + 8.0 * (len(MOTION_CHANNELS)
+                                   + (n_keep if record == "peaks" else 0)) * (n_steps + 1)
     if fused:
         return _fused_bytes(model, n_steps, record, keep_states, chunk) + irr_bytes
     nu, nx, ny = model.nu, model.nx, len(model.output_names)
@@ -323,10 +358,10 @@ def _budget_and_simulator(model, plan, duration, track, compile):
     The budget assumes the fused kernel when it will be used; if compiling it
     fails, the schedule path's larger estimate is checked again.
     """
-    budget = (model, plan["speed"], plan["dt"], plan["rho"], plan["n_steps"], duration,
+    budget = (model, plan["profile"], plan["dt"], plan["rho"], plan["n_steps"], duration,
               plan["record"], plan["keep_states"], plan["chunk"],
-              _sampler_bytes(model, track, plan["X0"], plan["speed"],
-                             plan["dt"] * plan["n_steps"]))
+              _sampler_bytes(model, track, plan["X0"], plan["profile"],
+                             plan["dt"] * plan["n_steps"]), len(plan["keep_channels"]))
     fused = _expect_fused(plan["integrator"], compile, track)
     _check_budget(*budget, fused=fused)
     sim = _simulator(model, plan["integrator"], plan["dt"], compile)
@@ -343,20 +378,22 @@ def _expect_fused(integrator, compile, irregularity) -> bool:
             and have_compiler() is not None and crossing.smooth_track(irregularity))
 
 
-def _check_budget(model, speed, dt, rho, n_steps, duration, record, keep_states, chunk,
-                  irr_bytes, fused=False):
-    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused)
+def _check_budget(model, profile, dt, rho, n_steps, duration, record, keep_states, chunk,
+                  irr_bytes, n_keep=0, fused=False):
+    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused, n_keep)
     limit = memory_limit_bytes()
     if est <= limit:
         return
     fixed = irr_bytes + (0.0 if record == "full" else _estimate_bytes(
         model, min(chunk, n_steps), "full", False, chunk, 0.0, fused))
     ratio = max(1.0, (est - fixed) / max(limit - fixed, 1.0))
-    dist = speed * duration
-    what = (f"a run of {dist:.4g} m at {3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
+    dist = float(profile.distance(duration))
+    speed = profile.max_speed
+    what = (f"a run of {dist:.4g} m at {'up to ' * (not profile.is_constant)}"
+            f"{3.6 * speed:.4g} km/h with dt = {dt:.3g} s "
             f"({n_steps:.3g} steps x {model.nx} states, record={record!r})")
     dt_max = RK4_STABILITY_LIMIT / rho if rho > 0 else math.inf
-    shorter = (f"--distance <= {dist / ratio:.3g} m" if speed > 0
+    shorter = (f"--distance <= {dist / ratio:.3g} m" if speed > 0 and profile.is_constant
                else f"a duration <= {duration / ratio:.3g} s")
     knob = (f"use --dt >= {dt * ratio:.2g} s or {shorter}" if dt * ratio < dt_max
             else f"use {shorter} (a step of {dt * ratio:.2g} s would be unstable)")
@@ -391,8 +428,7 @@ def _outputs(sim, model, X, U0, p):
 
 def _samplers(model, plan, irregularity):
     """Track samplers covering the whole run."""
-    X0, speed = plan["X0"], plan["speed"]
-    x_lo, x_hi = track_range(model, X0, X0 + speed * (plan["dt"] * plan["n_steps"]))
+    x_lo, x_hi = track_range(model, plan["X0"], _position(plan, plan["n_steps"]))
     return make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
 
 
@@ -400,7 +436,21 @@ def _fused_plan(model, sim, plan, samplers):
     """The :class:`~hldesign.simulation.crossing.CrossingPlan` of an rk4 run, or ``None``."""
     if plan["integrator"] != "rk4":
         return None
-    return crossing.plan_for(sim, model, plan["speed"], plan["dt"], plan["X0"], samplers)
+    return crossing.plan_for(sim, model, plan["profile"], plan["dt"], plan["X0"], samplers)
+
+
+def _position(plan, step: int) -> float:
+    """Car-body centre [m] at the end of step ``step`` (time ``dt * step``)."""
+    return plan["X0"] + float(plan["profile"].distance(plan["dt"] * step))
+
+
+def _motion_channels(plan, t):
+    """The :data:`MOTION_CHANNELS` at the output times ``t`` [s]."""
+    from hldesign.simulation.schedule import knot_tolerance
+
+    s, v, a = plan["profile"].motion(t, "start", knot_tolerance(plan["dt"]))
+    return {"speed": np.asarray(v, dtype=float), "distance": np.asarray(s, dtype=float),
+            "acceleration_longitudinal": np.asarray(a, dtype=float)}
 
 
 def _chunk_full(plan, progress):
@@ -423,8 +473,7 @@ def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
     spans = SpanTracker(model, p, plan["dt"], n_t, model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
     spans.add_times(0, n0, X, mids)
     spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
-    last = plan["X0"] + plan["speed"] * (plan["dt"] * (n_t - 1))
-    return spans.finish(int(n0[-1]), float(last), x_last)
+    return spans.finish(int(n0[-1]), _position(plan, n_t - 1), x_last)
 
 
 def _midspan_rows(model):
@@ -494,7 +543,7 @@ def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
     """Whole-history run on an input schedule (cvodes, no compiler, non-smooth tracks)."""
     n_steps, dt = plan["n_steps"], plan["dt"]
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["speed"], dt, n_steps, plan["X0"], samplers=samplers)
+    sched = build_schedule(model, plan["profile"], dt, n_steps, plan["X0"], samplers=samplers)
     t_inputs = time.perf_counter() - t0
     U = sched.packed()
     chunk = _chunk_full(plan, progress)
@@ -536,7 +585,9 @@ class _Peaks:
         names = [n for n in model.output_names if not n.startswith("deflection_midspan_slot")]
         self.model, self.names = model, names
         self.rows = [model.output_names.index(n) for n in names]
-        self.keep = [i for i, n in zip(self.rows, names) if n.startswith(PEAKS_KEEP_PREFIXES)]
+        extra = tuple(plan["keep_channels"])
+        self.keep = [i for i, n in zip(self.rows, names)
+                     if n.startswith(PEAKS_KEEP_PREFIXES) or n in extra]
         self.stats = ChannelStatistics(names)
         self.t = dt * np.arange(n_steps + 1)
         self.kept = np.empty((len(self.keep), n_steps + 1))
@@ -564,7 +615,7 @@ class _Peaks:
 def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
     """One block on an input schedule: ``(x_end, n0, shift, X, Y, D, t_inputs)``."""
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["speed"], plan["dt"], b - a, plan["X0"],
+    sched = build_schedule(model, plan["profile"], plan["dt"], b - a, plan["X0"],
                            samplers=samplers, first_step=a)
     t_inputs = time.perf_counter() - t0
     Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1],
@@ -618,7 +669,7 @@ def _run_peaks(model, sim, p, plan, irregularity, x, progress):
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int - t_sched
-    out = acc.finish(n0[-1], plan["X0"] + plan["speed"] * (plan["dt"] * n_steps), x)
+    out = acc.finish(n0[-1], _position(plan, n_steps), x)
     out["timing"] = {"inputs": t_inputs + t_sched, "integration": t_int}
     return out
 
@@ -642,6 +693,7 @@ def _metadata(model, p, plan, sim, irregularity, seed, timing):
                        if k not in model.parameter_names},
         "speed_m_s": plan["speed"],
         "speed_kmh": plan["speed"] * 3.6,
+        "speed_profile": None if plan["profile"].is_constant else plan["profile"].to_dict(),
         "start_position_m": plan["X0"],
         "duration_s": float(plan["dt"] * plan["n_steps"]),
         "dt_s": plan["dt"],
@@ -660,6 +712,18 @@ def _metadata(model, p, plan, sim, irregularity, seed, timing):
     }
 
 
+def _check_keep(model, names) -> tuple:
+    """The ``keep_channels`` of a run: model outputs, checked."""
+    if isinstance(names, str):
+        names = (names,)
+    names = tuple(names)
+    bad = [n for n in names if n not in model.output_names]
+    if bad:
+        raise ParameterError(f"keep_channels: no output {', '.join(map(repr, bad))} in model "
+                             f"{model.name!r}")
+    return names
+
+
 def _initial_state(model, x0) -> np.ndarray:
     x = np.zeros(model.nx) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
     if x.size != model.nx:
@@ -669,28 +733,36 @@ def _initial_state(model, x0) -> np.ndarray:
     return x
 
 
-def simulate(model: Model, speed: float, irregularity=None, *, distance: float | None = None,
+def simulate(model: Model, speed, irregularity=None, *, distance: float | None = None,
              duration: float | None = None, start_position: float | None = None,
              dt: float | None = None, integrator: str = "rk4", compile: bool | None = None,
              parameters: dict | None = None, x0=None, keep_states: bool = False,
              progress=None, seed=None, fade_in: float | None = None, record: str = "full",
-             chunk_steps: int = 20000) -> SimulationResult:
-    """Simulate the vehicle crossing the guideway at constant speed.
+             chunk_steps: int = 20000, keep_channels=()) -> SimulationResult:
+    """Simulate the vehicle crossing the guideway at constant or varying speed.
 
     Parameters
     ----------
     model : Model
         From :func:`hldesign.model.build_capsule_model`.
-    speed : float
-        Vehicle speed [m/s] (:func:`kmh` converts km/h), at most :data:`MAX_SPEED`.
+    speed : float or SpeedProfile
+        Vehicle speed [m/s] (:func:`kmh` converts km/h), at most :data:`MAX_SPEED`, or a
+        :class:`~hldesign.simulation.speed_profile.SpeedProfile` (start, accelerate,
+        cruise, brake: positions, span changes, shape-function and irregularity
+        rates follow its exact ``s(t)``, ``v(t)``; its ``a(t)`` drives the model's
+        ``acceleration_longitudinal`` input, the pitch load transfer).  Every result
+        has the channels ``speed`` [m/s], ``distance`` [m] (travelled since
+        ``t = 0``) and ``acceleration_longitudinal`` [m/s^2].
     irregularity : TrackIrregularity, optional
         Vertical and lateral track profiles (:mod:`hldesign.irregularity`); default none.
     distance, duration : float, optional
-        Run length [m] or [s]; default :func:`default_run` (the whole guideway).
+        Run length [m] or [s]; default :func:`default_run` (the whole guideway) at a
+        constant speed, the profile's duration (to its last knot) otherwise.
     start_position : float, optional
         Car-body centre at t = 0 [m]; the guideway begins at x = 0.
     dt : float, optional
-        Time step [s]; default from the fastest mode and the shortest wavelength.
+        Time step [s]; default from the fastest mode and the shortest wavelength
+        (at the profile's largest speed).
         Unstable: refused; stable but ``|lambda| dt > 1``: a logged warning.
     integrator : {"rk4", "cvodes"}
         Fixed-step RK4 (fast, default) or CVODES (reference, tight tolerances).
@@ -716,6 +788,9 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
         accelerations (comfort figures): bounded memory for long runs.
     chunk_steps : int
         Steps per chunk with ``record="peaks"``.
+    keep_channels : sequence of str
+        With ``record="peaks"``: further model outputs whose whole history is kept
+        (e.g. the gaps, for a figure along a long run).
 
     Returns
     -------
@@ -731,24 +806,28 @@ def simulate(model: Model, speed: float, irregularity=None, *, distance: float |
         Estimated memory above the budget; names the ``dt`` / distance that fit.
     """
     _check_options(integrator, record, chunk_steps)
-    speed = _check_speed(speed)
+    profile = _check_speed(speed)
+    keep_channels = _check_keep(model, keep_channels)
     p = model.parameter_vector(parameters)
-    X0, duration = _run_length(model, speed, distance, duration, start_position)
+    X0, duration = _run_length(model, profile, distance, duration, start_position)
     x = _initial_state(model, x0)
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
-    rho, dt = _choose_dt(model, p, speed, duration, X0, track, dt, integrator)
+    rho, dt = _choose_dt(model, p, profile, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    plan = {"speed": speed, "X0": X0, "dt": dt, "n_steps": n_steps, "rho": rho,
-            "integrator": integrator, "fade_in": faded, "record": record,
-            "chunk": int(chunk_steps), "keep_states": bool(keep_states)}
+    plan = {"speed": profile.max_speed, "profile": profile, "X0": X0, "dt": dt,
+            "n_steps": n_steps, "rho": rho, "integrator": integrator, "fade_in": faded,
+            "record": record, "chunk": int(chunk_steps), "keep_states": bool(keep_states),
+            "keep_channels": keep_channels}
     sim = _budget_and_simulator(model, plan, duration, track, compile)
     run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
                                                            progress)
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
     keep = keep_states and record == "full"
+    units = {n: model.output_units[n] for n in run["channels"]}
+    run["channels"].update(_motion_channels(plan, run["t"]))
+    units.update(MOTION_CHANNELS)
     return SimulationResult(
-        t=run["t"], channels=run["channels"], units={n: model.output_units[n]
-                                                     for n in run["channels"]},
+        t=run["t"], channels=run["channels"], units=units,
         metadata=metadata, span_midspan_deflection=run["full"],
         span_peak_deflection=run["peak"], states=run["states"] if keep else None,
         state_names=list(model.state_names) if keep else [], statistics=run["statistics"],

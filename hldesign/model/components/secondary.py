@@ -9,6 +9,18 @@ planar layouts) and at the frame's centre height on the frame:
 * lateral ``delta = y_f - (y_c + x_f psi + h_cg phi_c)``,
   ``f = k_sl delta + c_sl d delta/dt``.
 
+Longitudinal links (traction rods) in the secondary plane carry the car body's
+longitudinal inertial force ``-m_c a(t)`` (input ``acceleration_longitudinal``
+[m/s^2], from the speed profile) from its centre of gravity to the frames; the
+force acts ``h = vehicle.carbody_cg_height`` above the links, so the car body
+feels the pitch moment ``Q_theta = -m_c a h`` (nose up under acceleration),
+which the secondary springs carry as a load transfer of ``m_c a h / (2 x_f)``
+from the front to the rear frame.  The frames have no pitch: the moment of
+their own inertial force is carried inside each rigid frame by its magnet
+(whose force acts at the frame's centre), so it moves no coordinate.  In the
+planar layouts ``h`` is the parameter set's value when it has one, else 0 (no
+load transfer).
+
 Per-frame values of ``secondary.*`` are split equally between the sides.
 Another secondary (e.g. an air spring) is another component using the same
 ports, ``"carbody"`` and ``"frames"``.
@@ -42,6 +54,25 @@ class Secondary(Component):
         if ctx.has("lateral"):
             self.ksl = P("secondary.lateral_stiffness") / n
             self.csl = P("secondary.lateral_damping") / n
+        self.add_longitudinal_inertia(ctx)
+
+    def add_longitudinal_inertia(self, ctx: CapsuleContext) -> None:
+        """The input ``acceleration_longitudinal`` a [m/s^2] and the car body's pitch
+        moment ``-m_c a h`` [N m] it causes through the longitudinal links (see the
+        module docstring); stores ``m_c a h theta`` [J] (a constant force's potential)."""
+        b = ctx.builder
+        a = b.input("acceleration_longitudinal")
+        if "carbody_pitch" not in b.dof_names:
+            return
+        if ctx.has("roll"):
+            h = self.h_cg
+        elif "vehicle.carbody_cg_height" in ctx.ps:
+            h = ctx.P("vehicle.carbody_cg_height")
+        else:
+            return
+        theta = b.q_sym[b.dof_names.index("carbody_pitch")]
+        moment = -ctx.P("vehicle.carbody_mass") * a * h
+        b.direct_force("carbody_pitch", moment, potential=-moment * theta)
 
     def vertical_elongation(self, ctx: CapsuleContext, frame: str, x_off, y):
         """Vertical elongation [m] of the spring at ``x_off`` [m] ahead, ``y`` [m] left."""
