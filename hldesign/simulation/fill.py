@@ -66,8 +66,8 @@ int hl_shapes(ll npts, const double* X, const ll* win, const double* V, double L
               ll ngs, const double* par, ll nmodes, const ll* rows, ll rs, ll ps,
               double* out) {
   /* for each point (outer) and each load group / window slot (inner): the means over the
-     magnet of sin(k pi x / L), k = 1..nmodes, and their rates at the speeds V[j].  Points outer: with a
-     point-major out (ps = nu, rs = 1) every row of out is written in one sweep.  The
+     magnet of sin(k pi x / L), k = 1..nmodes, and their rates at the speeds V[j].  Points
+     outer: with a point-major out (ps = nu, rs = 1) every row of out is written in one sweep.  The
      multiples k theta come from the Chebyshev recurrences
      cos(k t) = 2 cos t cos((k-1) t) - cos((k-2) t) (likewise sin), one sincos per end. */
   ll g, j, k;

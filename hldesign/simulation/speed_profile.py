@@ -44,7 +44,8 @@ SPEC_HELP = (
 
 def _number(name, value, *, positive=False, nonneg=False) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise ParameterError(f"speed profile: {name} = {plain_value(value)} must be a finite number")
+        raise ParameterError(
+            f"speed profile: {name} = {plain_value(value)} must be a finite number")
     if positive and value <= 0:
         raise ParameterError(f"speed profile: {name} = {plain_value(value)} must be > 0")
     if nonneg and value < 0:
@@ -169,19 +170,24 @@ class SpeedProfile:
                              else cruise_distance, nonneg=True)
         if cruise > 0 and vc == 0:
             raise ParameterError("speed profile: a cruise distance at v_cruise = 0 never ends")
-        t, v = [0.0], [v0]
+        t, v, a = [0.0], [v0], []
         if vc > v0:
             t.append(t[-1] + (vc - v0) / acc)
             v.append(vc)
+            a.append(acc)
         if cruise > 0:
             t.append(t[-1] + cruise / vc)
             v.append(vc)
+            a.append(0.0)
         if vc > v1:
             t.append(t[-1] + (vc - v1) / dec)
             v.append(v1)
+            a.append(-dec)
         spec = {"v_start_m_s": v0, "v_cruise_m_s": vc, "v_end_m_s": v1, "accel_m_s2": acc,
                 "decel_m_s2": dec, "cruise_distance_m": cruise}
-        return cls(t, v, "trapezoid", spec)
+        prof = cls(t, v, "trapezoid", spec)
+        prof._a[:-1] = a  # the given rates exactly (not re-derived from rounded knot times)
+        return prof
 
     @classmethod
     def from_time_table(cls, t, v) -> SpeedProfile:
