@@ -14,6 +14,7 @@ from hldesign.cli.common import (
 )
 from hldesign.cli.study import add_model_options
 from hldesign.errors import ParameterError
+from hldesign.simulation.speed_profile import SPEC_HELP
 
 
 def register(subparsers) -> None:
@@ -21,6 +22,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate one crossing per speed",
         description="Simulate the capsule crossing the whole guideway once at constant speed "
+                    "(or once along a --speed-profile) "
                     "(3-D model, start at rest on the irregular track) and print the peak "
                     "gap excursion of every magnet against its clearance limit.  With --out "
                     "the result is saved as .npz (SimulationResult.load) or .csv (one speed "
@@ -28,6 +30,12 @@ def register(subparsers) -> None:
                     "--no-fail-on-contact), 2 bad input, 130 interrupted.",
     )
     add_speeds_option(p, default=None, required=True, alias=True)
+    p.add_argument("--speed-profile", default=None, metavar="SPEC",
+                   help="instead of --speeds: one run at varying speed (start, accelerate, "
+                        "cruise, brake) over its whole profile, recording the gaps, peaks "
+                        "and statistics (record='peaks').  SPEC: " + SPEC_HELP.replace("%", "%%")
+                        + "  Make the guideway long enough (--set guideway.span_count=N); "
+                          "past its last span the track is rigid.")
     add_model_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="write the result to FILE (.npz, or .csv for the channels); checked "
@@ -66,8 +74,17 @@ def run(args) -> int:
     from hldesign.study.clearance import initial_state, make_irregularity
     from hldesign.study.summary import clearance_report
 
+    profile = None
+    if args.speed_profile is not None:
+        from hldesign.simulation.speed_profile import SpeedProfile
+
+        if args.speeds:
+            raise ParameterError("give either --speeds or --speed-profile, not both")
+        profile = SpeedProfile.from_spec(args.speed_profile)
+        args.speeds = [profile.max_speed * 3.6]
     if not args.speeds:
-        raise ParameterError("give the speed(s) in km/h: --speeds KMH [KMH ...]")
+        raise ParameterError("give the speed(s) in km/h: --speeds KMH [KMH ...] "
+                             "(or --speed-profile SPEC)")
     if args.out is not None:
         if args.out.suffix not in (".npz", ".csv"):
             raise ParameterError(f"--out {args.out}: use a .npz or .csv file name")
@@ -82,13 +99,22 @@ def run(args) -> int:
     x0 = initial_state(model, irr)
     contact = False
     for i, speed in enumerate(args.speeds):
-        res = simulate(model, kmh(speed), irr, dt=args.dt, integrator=args.integrator,
-                       seed=args.seed, x0=x0)
+        if profile is None:
+            res = simulate(model, kmh(speed), irr, dt=args.dt, integrator=args.integrator,
+                           seed=args.seed, x0=x0)
+            what = f"{speed:g} km/h"
+        else:
+            gaps = [n for n in model.output_names if n.startswith(("gap_vertical_",
+                                                                    "gap_lateral_"))]
+            res = simulate(model, profile, irr, dt=args.dt, integrator=args.integrator,
+                           seed=args.seed, x0=x0, record="peaks", keep_channels=gaps)
+            what = (f"speed profile {args.speed_profile} (up to {speed:.4g} km/h, "
+                    f"{res['distance'][-1]:.6g} m in {res.t[-1]:.4g} s)")
         rep = clearance_report(res)
         md = res.metadata
         if i:
             print()
-        print(f"{md['model']}: {speed:g} km/h, {md['n_steps']} steps of {md['dt_s']:.3g} s "
+        print(f"{md['model']}: {what}, {md['n_steps']} steps of {md['dt_s']:.3g} s "
               f"({md['integrator']}, {md['backend']}), irregularity {args.irregularity} "
               f"(seed {args.seed})")
         print(rep.table())
