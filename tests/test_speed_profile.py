@@ -344,3 +344,33 @@ def test_rk4_converges_at_fourth_order_on_an_accelerating_run(capsule_rigid):
 
     e1, e2, e3 = err(4e-3), err(2e-3), err(1e-3)
     assert 12 < e1 / e2 < 20 and 12 < e2 / e3 < 20, (e1, e2, e3)
+
+
+# ---------------------------------------------------------------------------
+# The other layers: CVODES reference, differentiable trajectory
+# ---------------------------------------------------------------------------
+
+
+def test_accelerating_run_agrees_with_cvodes(capsule_rigid):
+    irr = TrackIrregularity(SineProfile(2e-3, 40.0), SineProfile(1e-3, 55.0, 0.4))
+    prof = SpeedProfile.from_time_table([0.0, 0.2, 0.3], [30.0, 130.0, 100.0])
+    kw = dict(duration=0.3, dt=5e-4, fade_in=5.0)
+    rk = simulate(capsule_rigid, prof, irr, **kw)
+    cv = simulate(capsule_rigid, prof, irr, integrator="cvodes", **kw)
+    for name in ("gap_vertical_front_left", "disp_carbody_pitch", "gap_lateral_rear_left"):
+        scale = np.max(np.abs(cv[name]))
+        assert np.max(np.abs(rk[name] - cv[name])) < 1e-5 * scale, name
+
+
+def test_trajectory_function_follows_the_profile(capsule_rigid):
+    from hldesign.simulation.trajectory import trajectory_function
+
+    irr = TrackIrregularity(SineProfile(2e-3, 40.0), ZeroProfile())
+    prof = SpeedProfile.from_time_table([0.0, 0.1], [20.0, 80.0])
+    traj = trajectory_function(capsule_rigid, prof, irr, dt=1e-3, fade_in=0.0,
+                               outputs=["disp_carbody_pitch", "gap_vertical_front_left"])
+    Y = np.array(traj.function(capsule_rigid.parameter_values))
+    res = simulate(capsule_rigid, prof, irr, duration=0.1, dt=1e-3, fade_in=0.0,
+                   x0=np.zeros(capsule_rigid.nx))
+    for i, name in enumerate(["disp_carbody_pitch", "gap_vertical_front_left"]):
+        _close(Y[i], res[name], 1e-10)

@@ -53,8 +53,10 @@ PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
     "s/m": (None, 1e6),
 }
 
-#: Upper bound of whole-number fields (span count, coil turns).
-MAX_COUNT = {"guideway.span_count": 1000, "ems.turns": 1e6}
+#: Upper bound of whole-number fields (span count, coil turns).  10 000 spans of 25 m are
+#: 250 km: a 0 -> 2000 -> 0 km/h run at 0.5 g covers 63 km (2520 spans); the sliding
+#: window keeps the cost of a step independent of the count.
+MAX_COUNT = {"guideway.span_count": 10000, "ems.turns": 1e6}
 
 
 def _num(value) -> str:

@@ -54,14 +54,15 @@ def trajectory_function(model, speed: float, irregularity=None, dt: float = 1e-3
     ----------
     model : Model
         Model to simulate.
-    speed : float
-        [m/s]
+    speed : float or SpeedProfile
+        [m/s], or a speed profile (:mod:`hldesign.simulation.speed_profile`).
     irregularity : TrackIrregularity, optional
         Track profiles.
     dt : float
         RK4 step [s].
     distance : float, optional
-        Run length [m] (default: the whole guideway, see ``default_run``).
+        Run length [m] (default: the whole guideway, see ``default_run``; a varying
+        profile runs to its last knot).
     start_position : float, optional
         Car-body centre at t = 0 [m].
     outputs : list[str], optional
@@ -70,11 +71,19 @@ def trajectory_function(model, speed: float, irregularity=None, dt: float = 1e-3
         Fade-in length [m] of the irregularity, as in
         :func:`~hldesign.simulation.simulate` (default 50 m; 0 disables it).
     """
+    from hldesign.simulation.speed_profile import as_profile
+
     start, dist = default_run(model)
     start = start if start_position is None else start_position
     dist = dist if distance is None else distance
     irregularity, _ = faded_irregularity(model, irregularity, start, fade_in)
-    n_steps = max(1, int(np.ceil(dist / (speed * dt) - 1e-9)))
+    profile = as_profile(speed)
+    if profile.is_constant:
+        n_steps = max(1, int(np.ceil(dist / (profile.max_speed * dt) - 1e-9)))
+    else:
+        duration = profile.duration if distance is None else profile.time_at(distance)
+        n_steps = max(1, int(np.ceil(duration / dt - 1e-9)))
+    speed = profile
     sched = build_schedule(model, speed, dt, n_steps, start, irregularity)
     step = rk4_step(model, dt)
     p = ca.MX.sym("p", model.p.numel())
