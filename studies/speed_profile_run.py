@@ -84,7 +84,7 @@ def band_table(res, model, band_kmh: float) -> list[dict]:
     dt = res.dt
     rows = []
     for phase, lo, hi, sel in bands(res, band_kmh):
-        def peak(names):
+        def peak(names, sel=sel):
             return max(float(np.max(np.abs(res[n][sel]))) for n in names)
 
         acc = res["acc_carbody_vertical_front"][sel]
