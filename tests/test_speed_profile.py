@@ -374,3 +374,34 @@ def test_trajectory_function_follows_the_profile(capsule_rigid):
                    x0=np.zeros(capsule_rigid.nx))
     for i, name in enumerate(["disp_carbody_pitch", "gap_vertical_front_left"]):
         _close(Y[i], res[name], 1e-10)
+
+
+# ---------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("trapezoid:v_max_kmh=abc", "KEY=NUMBER"),
+    ("trapezoid:v_max_kmh=300,accel=3,decel=0", "never stop"),
+    ("nofile.csv", "cannot read"),
+    ("trapezoid:v_max_kmh=300,accel=3,decel=3,warp=9", "unknown key"),
+])
+def test_cli_bad_speed_profile_is_one_line_and_exit_2(spec, match, capsys):
+    from hldesign.cli.main import main
+
+    rc = main(["simulate", "--speed-profile", spec, "--guideway", "rigid"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and match in err and len(err.splitlines()) == 1, err
+
+
+def test_cli_speed_profile_run(capsys, tmp_path):
+    from hldesign.cli.main import main
+
+    f = tmp_path / "v.csv"
+    f.write_text("x,v\n0,0\n200,40\n400,0\n")
+    rc = main(["simulate", "--speed-profile", str(f), "--guideway", "rigid", "--irregularity",
+               "none", "--dt", "2e-3"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "400 m in 20 s" in out and "no contact" in out
+    assert main(["simulate", "--speed-profile", str(f), "--speeds", "300"]) == 2
