@@ -405,3 +405,28 @@ def test_cli_speed_profile_run(capsys, tmp_path):
     out = capsys.readouterr().out
     assert rc == 0 and "400 m in 20 s" in out and "no contact" in out
     assert main(["simulate", "--speed-profile", str(f), "--speeds", "300"]) == 2
+
+
+# ---------------------------------------------------------------------------
+# The study: bands follow the profile
+# ---------------------------------------------------------------------------
+
+
+def test_speed_profile_study_bands_follow_the_profile():
+    from hldesign.study.speed_profile import run_speed_profile_study
+
+    a = 6.0
+    res, model, rows, summary = run_speed_profile_study(v_max_kmh=216.0, accel=a, dt=1e-3,
+                                                        band_kmh=72.0)
+    assert [r["phase"] for r in rows] == ["accelerating"] * 3 + ["braking"] * 3
+    assert summary["distance_m"] == pytest.approx((60.0**2) / a, rel=1e-12)
+    for r in rows:
+        lo, hi = (v / 3.6 for v in r["band_kmh"])  # 20 m/s bands
+        t_lo, t_hi = r["t_s"]
+        if r["phase"] == "accelerating":  # v = a t
+            assert t_lo == pytest.approx(lo / a, abs=1e-3) and t_hi == pytest.approx(hi / a,
+                                                                                     abs=1e-3)
+            assert r["x_km"][1] * 1e3 == pytest.approx(hi**2 / (2 * a), abs=0.1)
+        assert 0 < r["gap_vertical_mm"] < 8 and r["iso2631_wk_rms_m_s2"] > 0
+        # the static pitch of +-a (closed form) is in every band's peak pitch
+        assert r["pitch_mrad"] >= 0.9 * 1e3 * abs(_static_pitch(model.parameter_set, a)[0])
