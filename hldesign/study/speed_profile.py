@@ -60,6 +60,10 @@ def band_table(res, model, band_kmh: float) -> list[dict]:
     n_sets = len(f_v)
     static = 9.80665 * (ps["vehicle.carbody_mass"] / 2 + ps["vehicle.frame_mass"]) / (n_sets / 2)
     dt = res.dt
+    span_peak = res.span_peak_deflection
+    if span_peak is not None:  # where each span's mid-point is, as distance travelled [m]
+        L = ps["guideway.span_length"]
+        span_x = (np.arange(span_peak.size) + 0.5) * L - res.metadata["start_position_m"]
     rows = []
     for phase, lo, hi, sel in bands(res, band_kmh):
         def peak(names, sel=sel):
@@ -80,6 +84,11 @@ def band_table(res, model, band_kmh: float) -> list[dict]:
             "force_lateral_kN": 1e-3 * peak(f_l),
             "force_secondary_kN": 1e-3 * peak(f_s),
             "pitch_mrad": 1e3 * peak(["disp_carbody_pitch"]),
+            # the largest peak mid-span deflection of the spans whose middle the car body
+            # passed in the band (free vibration after it left included)
+            "span_deflection_mm": (None if span_peak is None else 1e3 * float(np.max(
+                span_peak[(span_x >= res["distance"][sel[0]])
+                          & (span_x <= res["distance"][sel[-1]])], initial=0.0))),
             "iso2631_wk_rms_m_s2": float(iso2631_weighted_rms(acc, dt, "Wk")),
             "sperling_wz": float(sperling_wz(acc, dt, "vertical")) if sel.size * dt > 4 else None,
         })
@@ -88,8 +97,8 @@ def band_table(res, model, band_kmh: float) -> list[dict]:
 
 def markdown(rows) -> str:
     head = ("| phase | band [km/h] | x [km] | gap v [mm] | gap l [mm] | F_v dyn / static | "
-            "F_l [kN] | F_sec [kN] | pitch [mrad] | Wk r.m.s. [m/s^2] | Wz |")
-    lines = [head, "|" + "---|" * 11]
+            "F_l [kN] | F_sec [kN] | pitch [mrad] | span defl. [mm] | Wk r.m.s. [m/s^2] | Wz |")
+    lines = [head, "|" + "---|" * 12]
     for r in rows:
         wz = "-" if r["sperling_wz"] is None else f"{r['sperling_wz']:.2f}"
         lines.append(
@@ -97,7 +106,9 @@ def markdown(rows) -> str:
             f"{r['x_km'][0]:.2f}-{r['x_km'][1]:.2f} | {r['gap_vertical_mm']:.3f} | "
             f"{r['gap_lateral_mm']:.3f} | {r['force_vertical_dyn_over_static']:.3f} | "
             f"{r['force_lateral_kN']:.1f} | {r['force_secondary_kN']:.2f} | "
-            f"{r['pitch_mrad']:.3f} | {r['iso2631_wk_rms_m_s2']:.4f} | {wz} |")
+            f"{r['pitch_mrad']:.3f} | "
+            f"{'-' if r['span_deflection_mm'] is None else format(r['span_deflection_mm'], '.2f')}"
+            f" | {r['iso2631_wk_rms_m_s2']:.4f} | {wz} |")
     return "\n".join(lines)
 
 
