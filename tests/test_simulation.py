@@ -330,7 +330,9 @@ def test_peaks_record_matches_the_full_record(capsule, tmp_path):
     full = simulate(capsule, kmh(2000), irr, **kw)
     peaks = simulate(capsule, kmh(2000), irr, record="peaks", chunk_steps=997, **kw)
     assert peaks.metadata["record"] == "peaks" and peaks.span_midspan_deflection is None
-    assert set(peaks.channels) == {n for n in full.channels if n.startswith("acc_carbody")}
+    motion = {"speed", "distance", "acceleration_longitudinal"}  # every result has them
+    assert set(peaks.channels) == {n for n in full.channels if n.startswith("acc_carbody")} \
+        | motion
     for name, st in peaks.statistics.items():
         y = full[name]
         assert st["abs_max"] == pytest.approx(np.max(np.abs(y)), rel=1e-12, abs=1e-18)
