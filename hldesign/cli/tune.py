@@ -4,8 +4,12 @@ Default question (robust): at each speed, on track of the German spectrum over t
 modelled route, the probability that any gap reaches its clearance in one crossing
 stays below ``--probability``; constraint formulation ``sample`` (``--realisations``
 tracks per speed) or ``spectral``; ``--constraint path --seeds 0 1`` is the nominal
-problem on fixed realisations.  ``--verify`` runs ``--verify-realisations`` unseen
-tracks per speed at ``--verify-dt`` in parallel workers.
+problem on fixed realisations.  ``--verify`` runs unseen tracks per speed at
+``--verify-dt`` in parallel workers: ``--verify-level spec`` (default) the 2 996 per case
+that show P <= 1e-3 at 95 % confidence when none fails (ceil(-ln 0.05 / p)),
+``--verify-level quick`` 200, ``--verify-realisations N`` exactly N; the work is
+estimated (one timed crossing per case) before it starts, and the verdict names the
+level shown.
 
 Before any work: options are checked, the output directory is created and tested for
 writability, and the memory of the crossings with their sensitivities is estimated
@@ -82,8 +86,13 @@ def register(subparsers):
                    help="memory budget, e.g. 4G (default: half the available memory)")
     p.add_argument("--verify", action="store_true",
                    help="Monte Carlo on unseen realisations (and CVODES vs RK4)")
-    p.add_argument("--verify-realisations", type=int, default=200, metavar="M",
-                   help="unseen realisations per speed for --verify (default: 200)")
+    p.add_argument("--verify-level", choices=("spec", "quick"), default="spec",
+                   help="--verify size: spec = ceil(-ln 0.05 / p) realisations per case "
+                        "(2 996 for p = 1e-3: 0 failures show P <= p at 95 %%), quick = 200 "
+                        "(default: spec)")
+    p.add_argument("--verify-realisations", type=int, default=None, metavar="M",
+                   help="unseen realisations per case for --verify (overrides "
+                        "--verify-level)")
     p.add_argument("--verify-dt", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -104,7 +113,7 @@ def _check(args):
               (0 < args.probability < 0.5,
                f"--probability {args.probability:g}: must be in (0, 0.5)"),
               (args.realisations >= 3, f"--realisations {args.realisations}: must be >= 3"),
-              (args.verify_realisations >= 1,
+              (args.verify_realisations is None or args.verify_realisations >= 1,
                f"--verify-realisations {args.verify_realisations}: must be >= 1"),
               (args.verify_dt > 0, f"--verify-dt {args.verify_dt:g}: must be > 0 s"),
               (all(v > 0 for v in args.speeds), "--speeds: speeds must be > 0 km/h"),
@@ -240,7 +249,7 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
             from hldesign.design.verify import verify
 
             ver = verify(res, pr, progress=say, monte_carlo_n=args.verify_realisations,
-                         executor=ex)
+                         executor=ex, level=args.verify_level, fine_dt=None)
             if ver.get("monte_carlo", {}).get("any_contact"):
                 rc = 1
     finally:  # the tuning result is written even if the verification is interrupted
@@ -286,14 +295,23 @@ def _verification_lines(ver):
     lines = []
     mc = ver.get("monte_carlo")
     if mc:
-        lines.append(f"Monte Carlo verification (unseen realisations, dt {mc['dt_s']:g} s, "
-                     "full band, faded start):")
+        lines.append(f"Monte Carlo verification (level {mc.get('level', '?')}: {mc['n']} unseen "
+                     f"realisations per case, dt {mc['dt_s']:g} s, full band, faded start; "
+                     f"{mc.get('wall_s', float('nan')):.0f} s, "
+                     f"{mc.get('crossings_per_s', float('nan')):.1f} crossings/s):")
         for sp in mc["speeds"]:
-            lo, hi = sp["p_contact_ci95"]
-            lines.append(f"  {sp['label']:10s} {sp['contacts']:4d} / {sp['crossings']} crossings "
-                         f"in contact, P(contact) = {sp['p_contact']:.3g} (95 % CI "
-                         f"[{lo:.2g}, {hi:.2g}]), worst peak/limit {sp['max_ratio']:.3f} "
-                         f"({sp['max_ratio_channel']})")
+            tail = sp.get("tail")
+            lines.append(f"  {sp['label']:10s} {sp.get('failures', sp['contacts']):4d} / "
+                         f"{sp['crossings']} crossings failed ({sp['contacts']} contact, "
+                         f"{sp.get('force_capacity_exceedances', 0)} force capacity), worst "
+                         f"peak/limit {sp['max_ratio']:.3f} ({sp['max_ratio_channel']}): "
+                         f"{sp.get('verdict', '')}")
+            if tail:
+                lines.append(f"  {'':10s} tail fit (peaks over threshold, GPD): P ~ "
+                             f"{tail['p']:.2g}, 95 % CI [{tail['ci'][0]:.2g}, "
+                             f"{tail['ci'][1]:.2g}] (model-based estimate, not a proof)")
+        if mc.get("verdict"):
+            lines.append(f"verdict: {mc['verdict']}")
     for key, title in (("in_sample", "tuning cases, fine RK4"),
                        ("out_of_sample_band", "unseen seeds, tuning band"),
                        ("out_of_sample", "unseen seeds, full band")):

@@ -70,13 +70,27 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
             x, q = predicted[sp["label"]]
             ax.plot(x, np.maximum(q, 1e-300), "--", color=line.get_color(),
                     label=f"{sp['label']}: spectral prediction (union over magnets)")
-    ax.axvline(1.0, color="r", lw=1, label="clearance reached")
+        tail = sp.get("tail")
+        if tail:
+            ax.errorbar([1.0], [max(tail["p"], 1e-12)], yerr=[[max(tail["p"], 1e-12) - max(
+                tail["ci"][0], 1e-12)], [tail["ci"][1] - max(tail["p"], 1e-12)]], fmt="o",
+                color=line.get_color(), ms=4, capsize=3,
+                label=f"{sp['label']}: tail fit P = {tail['p']:.2g} (95 % CI)")
+        if "p_upper95" in sp:
+            ax.axhline(sp["p_upper95"], color=line.get_color(), lw=0.8, ls="-.",
+                       label=f"{sp['label']}: level shown P ≤ {sp['p_upper95']:.2g} "
+                       f"(95 %, {sp.get('failures', 0)} of {n})")
+    if mc.get("probability"):
+        ax.axhline(mc["probability"], color="k", lw=1.2, ls="--",
+                   label=f"specified p = {mc['probability']:g}")
+    ax.axvline(1.0, color="r", lw=1, label="clearance / capacity reached")
     ax.set_yscale("log")
     n_max = max((len(sp["worst_ratio"]) for sp in mc["speeds"]), default=1)
-    ax.set_ylim(min(0.5 / n_max, 1e-4), 1.5)
+    ax.set_ylim(min(0.5 / n_max, 0.3 * mc.get("probability", 1e-4) or 1e-4, 1e-4), 1.5)
     ax.set_xlabel("worst peak gap / clearance over all magnets in one crossing")
     ax.set_ylabel("exceedance probability P(ratio ≥ x)")
-    ax.set_title("Monte Carlo verification on unseen track realisations")
+    ax.set_title("Monte Carlo verification on unseen track realisations"
+                 + (f"\n{mc['verdict']}" if mc.get("verdict") else ""), fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7, loc="lower left")
     return fig

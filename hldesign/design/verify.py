@@ -1,8 +1,14 @@
 """Verification of a tuned design by independent re-simulation (simulate).
 
-* :func:`monte_carlo` - ``M`` unseen realisations per speed (seeds from the
-  verification stream, full band, fine step, faded start) in parallel workers: contact
-  count, P(contact) with a 95 % Clopper-Pearson interval, peak/limit per crossing;
+* :func:`monte_carlo` - unseen realisations per statistical case (seeds from the
+  verification stream, full band, fine step, faded start) in parallel workers, at a
+  *level*: ``"spec"`` runs the :func:`~hldesign.design.tail.realisations_for` crossings
+  that show ``P(failure per crossing) <= probability`` at 95 % confidence when none
+  fails (2 996 for 1e-3), ``"quick"`` 200; a crossing *fails* by :func:`crossing_failure`
+  (a gap reaches its clearance, a force-capacity ratio reaches 1, a flag channel is
+  set).  Per case: failures, the one-sided 95 % Clopper-Pearson bound (the level
+  shown), the verdict in words, and a peaks-over-threshold tail estimate of ``P``
+  with its bootstrap interval (:func:`~hldesign.design.tail.tail_probability`);
 * :func:`verify` - the nominal checks: tuning realisations at a fine step, CVODES vs
   RK4 on a short run, and (nominal problems) a few unseen seeds.
 """
@@ -22,7 +28,99 @@ from hldesign.design.cases import (
 )
 from hldesign.design.channels import default_channels
 
-__all__ = ["monte_carlo", "clopper_pearson", "verify"]
+__all__ = ["monte_carlo", "clopper_pearson", "verify", "crossing_failure",
+           "verification_size", "verdict", "FAILURE_PATTERNS", "VERIFY_LEVELS"]
+
+#: Verification levels: ``"spec"`` shows the problem's probability at
+#: :data:`VERIFY_CONFIDENCE` by brute force; ``"quick"`` runs :data:`QUICK_REALISATIONS`.
+VERIFY_LEVELS = ("spec", "quick")
+QUICK_REALISATIONS = 200
+VERIFY_CONFIDENCE = 0.95
+
+#: Output-name patterns (fnmatch) that make a crossing fail besides the gap limits:
+#: ``*force*capacity*`` channels are demand / capacity ratios (failure at >= 1; they
+#: enter the worst ratio like a gap / clearance), ``*flag*`` channels are 0 / 1 flags
+#: (failure when set).  A model without such outputs fails on its gaps only.
+FAILURE_PATTERNS = {"ratio": ("*force*capacity*",), "flag": ("*flag*",)}
+
+
+def _matching(names, patterns):
+    from fnmatch import fnmatch
+
+    return [n for n in names if any(fnmatch(n, p) for p in patterns)]
+
+
+def crossing_failure(result, limits: dict) -> dict:
+    """The failure predicate of one crossing (a :class:`SimulationResult`).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The crossing (channels by name).
+    limits : dict
+        ``{gap channel: clearance [m]}``.
+
+    Returns
+    -------
+    dict
+        ``{"peaks": {gap: max |gap| [m]}, "capacity": {channel: max ratio},
+        "flags": [set flag channels], "worst_ratio": max over gap / clearance and
+        capacity ratios, "failed": worst_ratio >= 1 or a flag set}``.
+    """
+    names = list(result.channels)
+    peaks = {n: float(np.max(np.abs(result[n]))) for n in limits}
+    cap = {n: float(np.max(result[n])) for n in _matching(names, FAILURE_PATTERNS["ratio"])}
+    flags = [n for n in _matching(names, FAILURE_PATTERNS["flag"])
+             if n not in cap and float(np.max(result[n])) > 0.5]
+    worst = max([peaks[n] / limits[n] for n in limits] + list(cap.values()), default=0.0)
+    return {"peaks": peaks, "capacity": cap, "flags": flags, "worst_ratio": worst,
+            "failed": bool(worst >= 1.0 or flags)}
+
+
+def verification_size(probability: float, level: str = "spec", n: int | None = None) -> int:
+    """Realisations per case of a verification ``level`` (``n`` given: that number)."""
+    from hldesign.design.tail import realisations_for
+    from hldesign.errors import ParameterError
+
+    if n is not None:
+        if int(n) < 1:
+            raise ParameterError(f"{n} verification realisations: need >= 1")
+        return int(n)
+    if level not in VERIFY_LEVELS:
+        raise ParameterError(f"verification level {level!r}: use one of "
+                             f"{', '.join(VERIFY_LEVELS)}")
+    return realisations_for(probability, VERIFY_CONFIDENCE) if level == "spec" \
+        else QUICK_REALISATIONS
+
+
+def _n(x: int) -> str:
+    return f"{x:,}".replace(",", " ")
+
+
+def verdict(k: int, n: int, probability: float, confidence: float = VERIFY_CONFIDENCE) -> dict:
+    """What ``k`` failures in ``n`` crossings show about ``P <= probability``.
+
+    Returns ``{"shown": bool, "upper": one-sided Clopper-Pearson bound, "text"}``;
+    the text names the level shown, e.g. ``"P <= 0.001 shown (0 of 2 996)"`` or
+    ``"P <= 0.015 shown (0 of 200); 0.001 not demonstrated - run --verify-level spec"``.
+    """
+    from hldesign.design.tail import realisations_for, upper_bound
+
+    ub = upper_bound(k, n, confidence)
+    lo, _ = clopper_pearson(k, n, 2 * confidence - 1)  # one-sided lower bound
+    shown = ub <= probability
+    if shown:
+        text = f"P ≤ {probability:g} shown ({k} of {_n(n)})"
+    elif lo > probability:
+        text = (f"P ≤ {ub:.2g} shown ({k} of {_n(n)}); {probability:g} NOT met: P > "
+                f"{lo:.2g} at {100 * confidence:g} % confidence")
+    elif n < realisations_for(probability, confidence) and k == 0:
+        text = (f"P ≤ {ub:.2g} shown ({k} of {_n(n)}); {probability:g} not demonstrated "
+                "— run --verify-level spec")
+    else:
+        text = (f"P ≤ {ub:.2g} shown ({k} of {_n(n)}); {probability:g} not demonstrated "
+                f"({k} failures: more crossings or a better design)")
+    return {"shown": bool(shown), "upper": ub, "text": text, "confidence": confidence}
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -36,14 +134,18 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
 
 
 def _mc_task(task):
-    """Worker: one unseen crossing -> ``{channel: peak [m]}``."""
+    """Worker: one unseen crossing -> its :func:`crossing_failure` and comfort."""
     from hldesign.execution import worker_cache
     from hldesign.irregularity import TrackIrregularity
     from hldesign.simulation import simulate
 
-    problem, variant, case, seed, design, dt = task
-    key = ("verify-models", repr(sorted(problem.to_dict().items())))
-    model = worker_cache(key, lambda: build_models(problem))[variant]
+    problem, variant, case, seed, design, dt = task[:6]
+    given = task[6] if len(task) > 6 else None
+    if given is not None:
+        model = given
+    else:
+        key = ("verify-models", repr(sorted(problem.to_dict().items())))
+        model = worker_cache(key, lambda: build_models(problem))[variant]
     irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed),
                                      wavelength_min=case.wavelength_min,
                                      wavelength_max=case.wavelength_max)
@@ -52,8 +154,9 @@ def _mc_task(task):
     kw = {} if problem.distance is None else {"distance": problem.distance}
     r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, fade_in=0.0,
                  **kw)
-    return {"peaks": {n: float(np.max(np.abs(r[n]))) for n in lim},
-            "comfort": _comfort(r, com, dt, problem.lateral_factor)}
+    out = crossing_failure(r, lim)
+    out["comfort"] = _comfort(r, com, dt, problem.lateral_factor)
+    return out
 
 
 def _comfort(r, com, dt, lateral_factor):
@@ -69,27 +172,66 @@ def _comfort(r, com, dt, lateral_factor):
     return float(np.sqrt(c2))
 
 
-def _speed_summary(case, seeds, results, lim) -> dict:
+def _speed_summary(case, seeds, results, lim, probability) -> dict:
+    from hldesign.design.tail import tail_probability
+
     peaks = [r["peaks"] for r in results]
     comfort = np.array([r["comfort"] for r in results])
     ratios = np.array([[p[n] / lim[n] for n in lim] for p in peaks])
-    worst = ratios.max(axis=1)
-    k = int(np.sum(worst >= 1.0))
-    lo, hi = clopper_pearson(k, len(peaks))
+    worst = np.array([r.get("worst_ratio", float(np.max(q))) for r, q in zip(results, ratios)])
+    failed = np.array([r.get("failed", w >= 1.0) for r, w in zip(results, worst)])
+    k = int(np.sum(failed))
+    n = len(peaks)
+    lo, hi = clopper_pearson(k, n)
     j = int(np.argmax(worst))
-    return {"label": f"{case.speed_kmh:g} km/h", "case": case.label,
-            "speed_kmh": case.speed_kmh, "crossings": len(peaks), "contacts": k,
-            "p_contact": k / len(peaks), "p_contact_ci95": [lo, hi],
-            "worst_ratio": worst.tolist(), "max_ratio": float(worst.max()),
-            "max_ratio_channel": list(lim)[int(np.argmax(ratios[j]))],
-            "max_ratio_seed": int(seeds[j]),
-            "mean_ratio": {n: float(np.mean(ratios[:, i])) for i, n in enumerate(lim)},
-            "comfort_mean": float(np.mean(comfort)), "comfort_std": float(np.std(comfort))}
+    ver = verdict(k, n, probability)
+    cap = sorted({c for r in results for c in r.get("capacity", {})})
+    out = {"label": f"{case.speed_kmh:g} km/h", "case": case.label,
+           "describe": case.describe(), "speed_kmh": case.speed_kmh, "crossings": n,
+           "contacts": int(np.sum(ratios.max(axis=1) >= 1.0)), "failures": k,
+           "force_capacity_exceedances": int(sum(
+               any(v >= 1.0 for v in r.get("capacity", {}).values()) for r in results)),
+           "flagged": int(sum(bool(r.get("flags")) for r in results)),
+           "failure_channels": list(lim) + cap,
+           "p_contact": k / n, "p_contact_ci95": [lo, hi],
+           "probability": probability, "p_upper95": ver["upper"], "shown": ver["shown"],
+           "verdict": ver["text"],
+           "worst_ratio": worst.tolist(), "max_ratio": float(worst.max()),
+           "max_ratio_channel": list(lim)[int(np.argmax(ratios[j]))],
+           "max_ratio_seed": int(seeds[j]),
+           "mean_ratio": {n_: float(np.mean(ratios[:, i])) for i, n_ in enumerate(lim)},
+           "comfort_mean": float(np.mean(comfort)), "comfort_std": float(np.std(comfort))}
+    if n >= 40:
+        out["tail"] = tail_probability(worst)
+    return out
 
 
-def monte_carlo(design: dict, problem, n: int = 200, dt: float = 1e-4, root: int = 0,
-                executor=None, progress=None) -> dict:
-    """Contacts of ``design`` on ``n`` unseen realisations per statistical load case.
+def _estimate(stat, models, design, dt, n, workers, say, model=None) -> dict:
+    """Time one crossing per case here (after a warm-up) and extrapolate the work."""
+    import time
+
+    tasks = [(stat, c.variant, c, realisation_seeds(ci, 1, 0, stream=VERIFY_STREAM + 7)[0],
+              dict(design), dt, model) for ci, c in enumerate(stat.cases())]
+    _mc_task(tasks[0])  # build and compile once
+    per = []
+    for t in tasks:
+        t0 = time.perf_counter()
+        _mc_task(t)
+        per.append(time.perf_counter() - t0)
+    total = n * sum(per)
+    est = {"seconds_per_crossing": per, "crossings": n * len(tasks), "workers": workers,
+           "estimated_wall_s": total / max(1, workers)}
+    say(f"verify: {len(tasks)} cases x {_n(n)} unseen realisations = "
+        f"{_n(n * len(tasks))} crossings at dt {dt:g} s; one crossing takes "
+        + ", ".join(f"{s:.2f}" for s in per) + f" s here -> ~{est['estimated_wall_s'] / 60:.1f}"
+        f" min on {workers} worker(s)")
+    return est
+
+
+def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
+                root: int = 0, executor=None, progress=None, level: str = "spec",
+                model=None) -> dict:
+    """Failures of ``design`` on unseen realisations per statistical load case.
 
     Parameters
     ----------
@@ -98,48 +240,81 @@ def monte_carlo(design: dict, problem, n: int = 200, dt: float = 1e-4, root: int
     problem : TuningProblem
         Its statistical cases (speed, spectrum, band, variant) are verified; the full
         band ``wavelength_min .. wavelength_max`` is used, faded in at the start.
-    n : int
-        Realisations per case (verification seed stream, disjoint from tuning's).
+        ``problem.probability`` is the level to show.
+    n : int, optional
+        Realisations per case (verification seed stream, disjoint from tuning's);
+        default from ``level``.
     dt : float
         RK4 step [s].
+    level : {"spec", "quick"}
+        ``"spec"``: :func:`~hldesign.design.tail.realisations_for` crossings per case
+        (0 failures in them show ``P <= probability`` at 95 %); ``"quick"``: 200.
     executor : Executor, optional
         Parallel workers (default in this process).
     progress : callable, optional
-        ``progress(line)`` once per finished case.
+        ``progress(line)``: the work estimate, then one line per finished case.
+    model : Model, optional
+        Use this model (the crossings then run in this process).
 
     Returns
     -------
     dict
-        ``{"speeds": [{"label", "crossings", "contacts", "p_contact",
-        "p_contact_ci95", "worst_ratio" (per crossing), "max_ratio", "comfort_mean"
-        (ISO 2631-1 as the objective, m/s^2), ...}],
-        "dt_s", "n", "any_contact"}``.
+        ``{"speeds": [{"label", "crossings", "failures", "contacts",
+        "force_capacity_exceedances", "p_upper95" (one-sided Clopper-Pearson),
+        "shown", "verdict", "tail" (peaks-over-threshold estimate), "worst_ratio" (per
+        crossing), "max_ratio", "comfort_mean" (ISO 2631-1 as the objective, m/s^2),
+        ...}], "level", "n", "probability", "verdict", "shown", "dt_s",
+        "any_contact", "estimate", "wall_s"}``.
     """
+    import time
     from dataclasses import replace
 
     from hldesign.execution import make_executor
 
     stat = replace(problem, constraint="sample") if not problem.statistical else problem
-    models = build_models(stat)
-    ex = make_executor(executor or "serial")
-    out = {"dt_s": dt, "n": n, "speeds": [], "stream": VERIFY_STREAM, "root": root}
+    n = verification_size(stat.probability, level, n)
+    models = build_models(stat, model)
+    say = progress or (lambda _line: None)
+    ex = make_executor("serial" if model is not None else (executor or "serial"))
+    out = {"dt_s": dt, "n": n, "level": level if n == verification_size(
+        stat.probability, level) else f"{n} realisations", "probability": stat.probability,
+        "confidence": VERIFY_CONFIDENCE, "speeds": [], "stream": VERIFY_STREAM, "root": root}
+    t0 = time.perf_counter()
     try:
+        out["estimate"] = _estimate(stat, models, design, dt, n,
+                                    getattr(ex, "workers", 1) or 1, say, model)
         for ci, case in enumerate(stat.cases()):
             seeds = realisation_seeds(ci, n, root, stream=VERIFY_STREAM)
-            tasks = [(stat, case.variant, case, s, dict(design), dt) for s in seeds]
-            peaks = ex.map(_mc_task, tasks)
+            tasks = [(stat, case.variant, case, s, dict(design), dt, model) for s in seeds]
+            res = ex.map(_mc_task, tasks)
             lim, _ = default_channels(models[case.variant], stat.limits, stat.comfort)
-            sp = _speed_summary(case, seeds, peaks, lim)
+            sp = _speed_summary(case, seeds, res, lim, stat.probability)
             out["speeds"].append(sp)
-            if progress:
-                lo, hi = sp["p_contact_ci95"]
-                progress(f"verify {sp['label']}: {sp['contacts']}/{n} crossings in contact, "
-                         f"P(contact) 95 % CI [{lo:.2g}, {hi:.2g}], worst peak/limit "
-                         f"{sp['max_ratio']:.3f} ({sp['max_ratio_channel']})")
+            lo, hi = sp["p_contact_ci95"]
+            tail = sp.get("tail")
+            say(f"verify {sp['label']}: {sp['failures']}/{_n(n)} crossings failed "
+                f"({sp['contacts']} contact, {sp['force_capacity_exceedances']} force "
+                f"capacity), worst peak/limit {sp['max_ratio']:.3f} "
+                f"({sp['max_ratio_channel']}): {sp['verdict']}"
+                + (f"; tail fit P ~ {tail['p']:.2g} (95 % CI [{tail['ci'][0]:.2g}, "
+                   f"{tail['ci'][1]:.2g}])" if tail else ""))
     finally:
         if ex is not executor:
             ex.close()
-    out["any_contact"] = any(s["contacts"] for s in out["speeds"])
+    out["wall_s"] = time.perf_counter() - t0
+    out["crossings_per_s"] = n * len(out["speeds"]) / out["wall_s"] if out["speeds"] else 0.0
+    out["any_contact"] = any(s["failures"] for s in out["speeds"])
+    out["shown"] = bool(out["speeds"]) and all(s["shown"] for s in out["speeds"])
+    worst = max(out["speeds"], key=lambda s: s["p_upper95"]) if out["speeds"] else None
+    if out["shown"]:
+        out["verdict"] = (f"P(failure per crossing) ≤ {stat.probability:g} shown at "
+                          f"{100 * VERIFY_CONFIDENCE:g} % confidence in every case ("
+                          + ", ".join(f"{s['failures']} of {_n(s['crossings'])}"
+                                      for s in out["speeds"]) + ")")
+    elif worst is not None:
+        out["verdict"] = f"{worst['label']}: {worst['verdict']}"
+    else:
+        out["verdict"] = "no case verified"
     return out
 
 
@@ -187,14 +362,17 @@ def _cvodes(problem, models, design, distance, say):
 
 
 def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: float = 60.0,
-           fine_dt=None, progress=None, monte_carlo_n: int = 0, executor=None) -> dict:
+           fine_dt=None, progress=None, monte_carlo_n: int | None = 0, executor=None,
+           level: str | None = None) -> dict:
     """Re-simulate the optimum independently and report the margins.
 
     Nominal problems (``"path"`` / ``"ks"``): every tuning case with RK4 at ``fine_dt``
     (default ``dt / 4``) on the same band-limited track, and unseen ``seeds`` with the
     tuning band and with the full band.  Every problem: CVODES against RK4 on a short
-    run (``cvodes_distance`` [m]), and with ``monte_carlo_n > 0`` :func:`monte_carlo`
-    (stored under ``"monte_carlo"``).  The dict is also stored in ``result.verification``.
+    run (``cvodes_distance`` [m]), and with ``monte_carlo_n > 0`` or a ``level``
+    (``"spec"`` / ``"quick"``) :func:`monte_carlo` (stored under ``"monte_carlo"``;
+    ``monte_carlo_n`` overrides the level's size).  The dict is also stored in
+    ``result.verification``.
     """
     from dataclasses import replace
 
@@ -229,9 +407,10 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
                                                      label, s, kind="unseen seed, full band",
                                                      say=say))
     out["cvodes"] = _cvodes(problem, models, design, cvodes_distance, say)
-    if monte_carlo_n:
-        out["monte_carlo"] = monte_carlo(design, problem, n=monte_carlo_n, executor=executor,
-                                         progress=say)
+    if monte_carlo_n or level:
+        out["monte_carlo"] = monte_carlo(design, problem, n=monte_carlo_n or None,
+                                         executor=executor, progress=say,
+                                         level=level or "spec")
     oos = [c["worst_margin_fraction"] for c in out["out_of_sample"] + out["out_of_sample_band"]]
     allm = [c["worst_margin_fraction"] for c in out["in_sample"]] + oos
     out["worst_margin_fraction"] = min(allm) if allm else float("nan")
