@@ -56,7 +56,14 @@ from hldesign.irregularity.profile import (
     profile_from_dict,
     profile_types,
 )
-from hldesign.irregularity.shapes import PierSettlement, SettlementStep, SineProfile
+from hldesign.irregularity.shapes import (
+    CosineBump,
+    LinearProfile,
+    PierSettlement,
+    SettlementStep,
+    SineProfile,
+    SpanJoints,
+)
 from hldesign.irregularity.spectra import (
     FRAPSD,
     GermanHighSpeedPSD,
@@ -92,6 +99,9 @@ __all__ = [
     "SineProfile",
     "SettlementStep",
     "PierSettlement",
+    "CosineBump",
+    "SpanJoints",
+    "LinearProfile",
     "TabulatedProfile",
     "SumProfile",
     "ScaledProfile",

@@ -8,7 +8,14 @@ from typing import Any
 from hldesign.errors import ParameterError
 from hldesign.irregularity._checks import _check_seed
 from hldesign.irregularity.harmonic import synthesize
-from hldesign.irregularity.profile import FadedProfile, Profile, ZeroProfile, profile_from_dict
+from hldesign.irregularity.profile import (
+    FadedProfile,
+    Profile,
+    SumProfile,
+    ZeroProfile,
+    profile_from_dict,
+)
+from hldesign.irregularity.shapes import LinearProfile
 from hldesign.irregularity.spectra import (
     GermanHighSpeedPSD,
     canonical_track_name,
@@ -16,7 +23,53 @@ from hldesign.irregularity.spectra import (
     track_spectra,
 )
 
-__all__ = ["TrackIrregularity", "make_irregularity", "IRREGULARITY_HELP", "irregularity_names"]
+__all__ = ["TrackIrregularity", "make_irregularity", "IRREGULARITY_HELP", "irregularity_names",
+           "LONG_WAVE_SPLIT", "LONG_WAVE_COMPONENTS", "synthesize_band"]
+
+#: Bands reaching beyond this wavelength [m] are synthesised in two sub-bands: the usual
+#: comb (``n_components``) up to it and :data:`LONG_WAVE_COMPONENTS` cosines from it to
+#: ``wavelength_max``.  One linear comb over 1-1000 m has its spacing 3.1e-3 rad/m set by
+#: the short waves, which leaves 5 cosines above 300 m: the band's variance (3.1 mm
+#: r.m.s. of the German-low vertical profile's 4.9 mm) sits in the same five wavelengths
+#: (800, 571, 444, 364, 308 m) in every realisation, hardly a random process.
+LONG_WAVE_SPLIT = 300.0
+LONG_WAVE_COMPONENTS = 400
+#: Seed offset of the long-wave sub-band (disjoint from every ``2 seed (+1)`` stream).
+_LONG_SEED = 2**40
+
+
+def synthesize_band(psd, seed: int, wavelength_min: float, wavelength_max: float,
+                    n_components: int = 2000, gain: float = 1.0) -> Profile:
+    """Random profile of ``psd`` over a band [m], split at :data:`LONG_WAVE_SPLIT`.
+
+    Bands up to the split are exactly :func:`synthesize` (unchanged realisations);
+    longer bands add a second comb of :data:`LONG_WAVE_COMPONENTS` cosines over
+    ``[LONG_WAVE_SPLIT, wavelength_max]`` (seed ``2**40 + seed``), so that the long
+    waves carry their spectral variance.  Both parts record their band in ``to_dict``.
+    """
+    if wavelength_max <= LONG_WAVE_SPLIT or wavelength_min >= LONG_WAVE_SPLIT:
+        return synthesize(psd, seed=seed, wavelength_min=wavelength_min,
+                          wavelength_max=wavelength_max, n_components=n_components, gain=gain)
+    short = synthesize(psd, seed=seed, wavelength_min=wavelength_min,
+                       wavelength_max=LONG_WAVE_SPLIT, n_components=n_components, gain=gain)
+    long = synthesize(psd, seed=_LONG_SEED + int(seed), wavelength_min=LONG_WAVE_SPLIT,
+                      wavelength_max=wavelength_max, n_components=LONG_WAVE_COMPONENTS,
+                      gain=gain)
+    return SumProfile([short, long])
+
+
+def _fade(profile: Profile, start: float, length: float) -> FadedProfile:
+    """Fade ``profile`` in; terms whose waves are all >= :data:`LONG_WAVE_SPLIT` are first
+    detrended at ``start`` (value and slope removed), so the ramp does not turn a long
+    wave's local offset (3 mm r.m.s. for German low, 300-1000 m) into a settlement."""
+    terms = profile.terms if isinstance(profile, SumProfile) else (profile,)
+    long = [t for t in terms if (t.shortest_wavelength or 0.0) >= LONG_WAVE_SPLIT]
+    if not long:
+        return FadedProfile(profile, start, length)
+    x0 = float(start)
+    lin = [LinearProfile(-float(sum(t(x0) for t in long)),
+                         -float(sum(t.derivative(x0) for t in long)), x0)]
+    return FadedProfile(SumProfile(list(terms) + lin), start, length)
 
 #: Accepted irregularity names (for ``--help`` texts).
 IRREGULARITY_HELP = (
@@ -79,9 +132,10 @@ class TrackIrregularity:
         seed : int
             Non-negative master seed.
         wavelength_min, wavelength_max : float
-            Wavelength band [m].
+            Wavelength band [m]; beyond :data:`LONG_WAVE_SPLIT` (300 m) the long waves
+            get their own comb (:func:`synthesize_band`).
         n_components : int
-            Cosines per profile.
+            Cosines per profile (of the band up to 300 m).
         gain : float
             Amplitude factor (dimensionless) on both profiles.
 
@@ -102,8 +156,9 @@ class TrackIrregularity:
             n_components=n_components,
             gain=gain,
         )
-        vertical = synthesize(GermanHighSpeedPSD(level, "vertical"), seed=2 * int(seed), **kw)
-        lateral = synthesize(GermanHighSpeedPSD(level, "alignment"), seed=2 * int(seed) + 1, **kw)
+        vertical = synthesize_band(GermanHighSpeedPSD(level, "vertical"), 2 * int(seed), **kw)
+        lateral = synthesize_band(GermanHighSpeedPSD(level, "alignment"), 2 * int(seed) + 1,
+                                  **kw)
         return cls(vertical, lateral)
 
     @property
@@ -127,6 +182,9 @@ class TrackIrregularity:
     def faded(self, start: float, length: float) -> TrackIrregularity:
         """Both profiles faded in over ``[start, start + length]`` [m] (:class:`FadedProfile`).
 
+        Sub-bands of waves >= :data:`LONG_WAVE_SPLIT` are detrended at ``start`` before
+        the ramp (value and slope there removed by a :class:`LinearProfile`).
+
         Parameters
         ----------
         start : float
@@ -138,8 +196,19 @@ class TrackIrregularity:
         -------
         TrackIrregularity
         """
-        return TrackIrregularity(FadedProfile(self.vertical, start, length),
-                                 FadedProfile(self.lateral, start, length))
+        return TrackIrregularity(_fade(self.vertical, start, length),
+                                 _fade(self.lateral, start, length))
+
+    def __add__(self, other: TrackIrregularity) -> TrackIrregularity:
+        """Superpose two tracks (e.g. random track + deterministic events): profiles add."""
+        if not isinstance(other, TrackIrregularity):
+            return NotImplemented
+        return TrackIrregularity(self.vertical + other.vertical, self.lateral + other.lateral)
+
+    def band(self) -> dict:
+        """``{"vertical": [min, max], "lateral": [min, max]}`` [m] of the synthesised
+        (harmonic) parts, ``None`` for a profile without random waves."""
+        return {"vertical": _band(self.vertical), "lateral": _band(self.lateral)}
 
     def to_dict(self) -> dict[str, Any]:
         """Return ``{"vertical": ..., "lateral": ...}`` of the profiles' ``to_dict()``."""
@@ -162,6 +231,27 @@ class TrackIrregularity:
             return cls(profile_from_dict(d["vertical"]), profile_from_dict(d["lateral"]))
         except (KeyError, TypeError) as exc:
             raise ParameterError(f"TrackIrregularity dict is missing field {exc}") from None
+
+def _band(p):
+    """Union of the synthesis bands [m] inside a profile tree (``None`` if none)."""
+    d = p.to_dict() if not p.is_zero else {}
+    lo, hi = [], []
+
+    def walk(x):
+        if isinstance(x, dict):
+            r = x.get("synthesis") if x.get("type") == "harmonic" else None
+            if r:
+                lo.append(r["wavelength_min"])
+                hi.append(r["wavelength_max"])
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+
+    walk(d)
+    return [min(lo), max(hi)] if lo else None
+
 
 def irregularity_names() -> list[str]:
     """Names accepted by :func:`make_irregularity` (canonical; aliases also work)."""
@@ -209,5 +299,5 @@ def make_irregularity(name, seed: int = 1, wavelength_min: float = 1.0,
     kw = dict(wavelength_min=wavelength_min, wavelength_max=wavelength_max,
               n_components=n_components)
     vertical, alignment = track_spectra(track)
-    return TrackIrregularity(vertical=synthesize(vertical, seed=2 * seed, **kw),
-                             lateral=synthesize(alignment, seed=2 * seed + 1, **kw))
+    return TrackIrregularity(vertical=synthesize_band(vertical, 2 * seed, **kw),
+                             lateral=synthesize_band(alignment, 2 * seed + 1, **kw))
