@@ -40,3 +40,27 @@ def test_carbody_frequencies_match_the_modal_analysis(factors):
     # (the five lowest modes dominated by the car body; with a soft primary the frame modes
     # come down among them)
     np.testing.assert_allclose(sorted(ours[k] for k in MODES), ref, rtol=0.03)
+
+
+@pytest.mark.parametrize("factors", [{}, {"secondary.vertical_damping": 0.2,
+                                          "secondary.lateral_damping": 0.2},
+                                     {"secondary.vertical_damping": 1.5,
+                                      "secondary.vertical_stiffness": 0.6,
+                                      "secondary.lateral_damping": 0.5}])
+def test_carbody_damping_ratios_match_the_modal_analysis(factors):
+    m = build_models(TuningProblem(guideway="rigid"))[0]
+    names = ["secondary.vertical_stiffness", "secondary.lateral_stiffness",
+             "secondary.vertical_damping", "secondary.lateral_damping"]
+    p0 = np.array([float(m.parameter_values[m.parameter_index(n)]) for n in names])
+    p = p0 * np.array([factors.get(n, 1.0) for n in names])
+    nlp = _Stub(m, names)
+    values = dict(zip(m.parameter_names, np.asarray(m.parameter_values, dtype=float)))
+    lim = DesignLimits(nlp)
+    zeta, freq = lim.damping_ratios(values, 2, 9.0), lim.frequencies(values, 2, 9.0)
+    f = ca.Function("z", [nlp.p], [ca.vertcat(*zeta.values(), *(freq[k] for k in zeta))])
+    out = np.asarray(f(p)).ravel()
+    modes = [md for md in modal_analysis(linearize(m, parameters=dict(zip(names, p))))
+             if md.dominant.startswith("carbody")][:5]
+    for i, k in enumerate(zeta):  # the modal-analysis mode nearest in frequency
+        md = min(modes, key=lambda md: abs(md.frequency_hz - out[len(zeta) + i]))
+        assert out[i] == pytest.approx(md.damping_ratio, rel=0.03), k

@@ -139,3 +139,25 @@ def test_pareto_looser_limit_never_rides_worse(tmp_path):
         assert peak[0] <= lim * (1 + 1e-6)
     files = plot_pareto(sw, tmp_path)
     assert all(f.exists() for f in files)
+
+
+def test_report_says_what_sets_each_variable():
+    """An active clearance sets the primary; a damper on a model-trust bound is a warning."""
+    m = quarter_car()
+    c = DesignVariable("secondary.vertical_damping", 1e3, 2e3)  # ride optimum: 2540 N s/m
+    res = tune(problem([c], 1.0), model=m)
+    e = res.explanations[0]
+    assert res.active_bounds == {c.name: "upper"}
+    assert e["set_by"] == "upper bound" and e["physical"] is None
+    assert e["multiplier"] == pytest.approx(res.bound_multipliers[c.name])
+    assert any(c.name in w and "without a stated physical reason" in w for w in res.warnings)
+    k = DesignVariable("primary.vertical_stiffness", 3e4, 6e5)
+    _, peak_ref = brute_force(m, problem([k], 1.0), k.name, [1.2e5])
+    res = tune(problem([k], float(peak_ref[0])), model=m)
+    e = res.explanations[0]
+    assert not res.warnings and e["set_by"] == "constraint"
+    assert [x["channel"] for x in e["constraints"]] == ["gap_vertical_front"]
+    # KKT stationarity: the clearance's multiplier-weighted gradient balances the objective's
+    assert e["constraints"][0]["share"] == pytest.approx(1.0, abs=1e-3)
+    assert e["constraints"][0]["contribution"] == pytest.approx(-e["objective_gradient"],
+                                                                rel=2e-2)

@@ -340,6 +340,23 @@ def table(res) -> str:
         f"{r['iterations']} it ({r['status']})" for r in rounds)
         + f"; {res.timing.get('n_evaluations', 0)} crossings simulated with sensitivities, "
           f"{res.timing.get('total', float('nan')):.1f} s")
+    if res.explanations:
+        lines.append("what sets each design variable:")
+        for e in res.explanations:
+            lines.append(f"  {e['variable']:32s} {e['text']}")
+    modes = res.carbody_modes or {}
+    if modes.get("optimum"):
+        ini = {m["dof"]: m for m in modes.get("initial", [])}
+        lines.append("car-body modes (linearised model): initial -> optimum")
+        for m in modes["optimum"]:
+            i = ini.get(m["dof"])
+            before = f"{i['frequency_hz']:.3f} Hz zeta {i['damping_ratio']:.3f} -> " if i else ""
+            lines.append(f"  {m['dof']:20s} {before}{m['frequency_hz']:.3f} Hz zeta "
+                         f"{m['damping_ratio']:.3f}")
+        lines.append("  damping set by: " + ("; ".join(modes["set_by"]) if modes.get("set_by")
+                                             else "no active modal limit (the ride objective "
+                                             "and the clearance constraints)"))
+    lines += list(res.warnings)
     lines.append(f"constraints (value of limit; {len(res.active_constraints)} active):")
     lines += _constraint_lines(res, unit)
     for k, v in res.limit_multipliers.items():

@@ -250,7 +250,11 @@ class DesignLimits:
       the centre of gravity above the secondary, ``b`` its half track), each with the frame
       springs ``K = n k_s k_p / (k_s + k_p)`` (secondary in series with primary), the frames
       at ``+-x``.  Frames held still: checked against the modal analysis of the linearised
-      3-D model (``tests/test_design_limits.py``).
+      3-D model (``tests/test_design_limits.py``);
+    * ``design.carbody_damping_min``: the damping ratio of each of those modes at least
+      this (:meth:`damping_ratios`: the secondary dampers ``C = n c_s`` on the same
+      frames-still model; within 3 % of the modal analysis), so the car body decays
+      after a track event (ride / handling requirement, see ``docs/tuning.md``).
 
     Rows are ``value / limit <= 1`` (lower limits as ``limit / value <= 1``), in the
     design variables' symbols, so their gradients are exact.
@@ -300,6 +304,52 @@ class DesignLimits:
                 out["sway"] = ca.sqrt(ky / mc) / two_pi
         return out
 
+    def damping_ratios(self, values, n_frames, x) -> dict:
+        """``{mode: damping ratio expression}`` of the car-body rigid modes (frames still).
+
+        Bounce / pitch / yaw: ``zeta = C r^2 / (2 sqrt(K r^2 J))`` (``r = 1`` or the frame
+        offset ``x``, ``J`` the mass or inertia), ``C = n c_s``; the coupled sway-roll pair:
+        ``zeta_i = phi_i^T C' phi_i / (2 omega_i phi_i^T phi_i)`` on the undamped modes
+        ``phi_i`` of the mass-normalised ``K'`` (``C'`` likewise), the first-order
+        (light-coupling) result.
+        """
+        mc = values.get("vehicle.carbody_mass")
+        kz, ky = self._series("vertical", values, n_frames), self._series("lateral", values,
+                                                                           n_frames)
+        cz, cy = (self._sym(f"secondary.{a}_damping", values) for a in ("vertical", "lateral"))
+        out = {}
+        if not mc:
+            return out
+        if kz is not None and cz is not None:
+            out["bounce"] = n_frames * cz / (2 * ca.sqrt(kz * mc))
+            ip = values.get("vehicle.carbody_pitch_inertia")
+            if ip and x > 0:
+                out["pitch"] = n_frames * cz * x / (2 * ca.sqrt(kz * ip))
+        if ky is not None and cy is not None:
+            iy = values.get("vehicle.carbody_yaw_inertia")
+            if iy and x > 0:
+                out["yaw"] = n_frames * cy * x / (2 * ca.sqrt(ky * iy))
+            h = values.get("vehicle.carbody_cg_height", 0.0)
+            b = values.get("secondary.half_track", 0.0)
+            ir = values.get("vehicle.carbody_roll_inertia")
+            if ir and kz is not None and cz is not None and b > 0:
+                sq = math.sqrt(mc * ir)
+                a11, a12, a22 = ky / mc, ky * h / sq, (ky * h**2 + kz * b**2) / ir
+                c11, c12, c22 = (n_frames * cy / mc, n_frames * cy * h / sq,
+                                 n_frames * (cy * h**2 + cz * b**2) / ir)
+                tr, det = a11 + a22, a11 * a22 - a12**2
+                root = ca.sqrt(tr**2 / 4 - det)
+                for name, lam in (("sway-roll (lower)", tr / 2 - root),
+                                  ("roll-sway (upper)", tr / 2 + root)):
+                    v1, v2 = a12, lam - a11
+                    if name.startswith("roll"):
+                        v1, v2 = lam - a22, a12
+                    num = c11 * v1**2 + 2 * c12 * v1 * v2 + c22 * v2**2
+                    out[name] = num / (2 * ca.sqrt(lam) * (v1**2 + v2**2))
+            else:
+                out["sway"] = n_frames * cy / (2 * ca.sqrt(ky * mc))
+        return out
+
     def build(self) -> ConstraintBlock:
         nlp = self.nlp
         m = nlp.models[0]
@@ -332,6 +382,12 @@ class DesignLimits:
                     exprs.append(lim / f)
                     rows.append({"case": "modes", "channel": f"car-body {mode} >= min [Hz]",
                                  "kind": "design", "limit": lim, "lower": True})
+        if "carbody_damping_min" in data:
+            lim = float(data["carbody_damping_min"])
+            for mode, z in self.damping_ratios(values, n_frames, x).items():
+                exprs.append(lim / z)
+                rows.append({"case": "modes", "channel": f"car-body {mode} damping >= min [-]",
+                             "kind": "design", "limit": lim, "lower": True})
         if not exprs:
             return ConstraintBlock.join([])
         n = len(exprs)
@@ -345,7 +401,7 @@ def _design_section(ps) -> dict:
     out = {}
     for key in ("secondary_static_deflection", "carbody_frequency_min", "carbody_frequency_max",
                 "secondary_vertical_stroke", "secondary_lateral_stroke",
-                "magnet_dynamic_force_fraction"):
+                "magnet_dynamic_force_fraction", "carbody_damping_min"):
         try:
             out[key] = float(ps[f"design.{key}"])
         except (KeyError, TypeError, ValueError):

@@ -61,6 +61,13 @@ class TuningResult:
         ``{variable: dJ*/dz}`` of active variable bounds (``z = ln p``).
     active_bounds : dict
         ``{variable: "lower" | "upper"}``.
+    explanations : list[dict]
+        Per variable what sets it (:func:`hldesign.design.explain.explain_variables`).
+    warnings : list[str]
+        Variables on a bound without a stated physical reason (also logged).
+    carbody_modes : dict
+        ``{"initial": [...], "optimum": [...]}`` car-body modes (frequency [Hz], damping
+        ratio) of the linearised model, and ``"set_by"``: the active modal design limits.
     iterations, timing : dict
         IPOPT history; timing and counts (also written to ``provenance.json``).
     problem, verification : dict
@@ -84,6 +91,9 @@ class TuningResult:
     problem: dict = field(default_factory=dict)
     verification: dict = field(default_factory=dict)
     active_bounds: dict = field(default_factory=dict)
+    explanations: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    carbody_modes: dict = field(default_factory=dict)
     histories: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -95,8 +105,8 @@ class TuningResult:
         """JSON-ready dict; ``provenance=False`` drops timings (byte-reproducible)."""
         keys = ["success", "feasible", "status", "message", "variables", "initial", "optimum",
                 "objective_initial", "objective_optimum", "case_comfort", "constraints",
-                "limit_multipliers", "bound_multipliers", "active_bounds", "iterations",
-                "problem", "verification"]
+                "limit_multipliers", "bound_multipliers", "active_bounds", "explanations",
+                "warnings", "carbody_modes", "iterations", "problem", "verification"]
         d = {k: getattr(self, k) for k in keys}
         d["timing"] = self.timing if provenance else _counts(self.timing)
         if not provenance:
@@ -190,6 +200,7 @@ def build_result(nlp, state, t0) -> TuningResult:
                                 if state["phase1"] else "")
     state = dict(state, status=status)
     active, bmult = _bounds(nlp, z, state["lam_x"])
+    expl, warns, modes = _explain(nlp, z, lam, state["lam_x"], active, constraints)
     histories = {}
     kept = [ri for ri in range(len(nlp.runs_info))
             if nlp.runs.reduce[ri] is None or nlp.runs.reduce[ri][2]]
@@ -215,7 +226,26 @@ def build_result(nlp, state, t0) -> TuningResult:
                       zip(nlp.cases, nlp.comfort0, np.asarray(comf_opt).ravel())},
         constraints=constraints, limit_multipliers=limit_mult, bound_multipliers=bmult,
         active_bounds=active, iterations=nlp.history, timing=timing, problem=problem,
-        histories=histories)
+        histories=histories, explanations=expl, warnings=warns, carbody_modes=modes)
+
+
+def _explain(nlp, z, lam, lam_x, active, constraints):
+    """Variable attribution, warnings and the car-body modes (never fatal)."""
+    from hldesign.design.explain import carbody_modes, explain_variables
+
+    expl, warns = explain_variables(nlp, z, lam, lam_x, active)
+    for w in warns:
+        log.warning(w)
+    modes = {}
+    try:
+        modes = {"initial": carbody_modes(nlp.models[0], nlp.values(nlp.z_start)),
+                 "optimum": carbody_modes(nlp.models[0], nlp.values(z))}
+    except Exception as exc:  # noqa: BLE001 - a report, never fatal
+        log.warning("no modal analysis of the optimum: %s", exc)
+    modes["set_by"] = [f"{c['channel']} (limit {c['limit']:g}, dJ*/dlimit "
+                       f"{c['d_objective_d_limit']:.3g})" for c in constraints
+                       if c["kind"] == "design" and c["active"] and "car-body" in c["channel"]]
+    return expl, warns, modes
 
 
 def check_writable(outdir, force: bool = False) -> Path:

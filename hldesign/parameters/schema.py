@@ -119,6 +119,9 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
             "m", "secondary vertical working space: car body to frame, +- this", required=False),
         "secondary_lateral_stroke": _f(
             "m", "secondary lateral working space: car body to frame, +- this", required=False),
+        "carbody_damping_min": _f(
+            "-", "smallest damping ratio of the car-body rigid modes (decay after an event)",
+            "ratio", required=False),
         "magnet_dynamic_force_fraction": _f(
             "-", "largest dynamic levitation force of a magnet set as a fraction of its "
                  "static load (magnet capacity above the operating point)", required=False),
