@@ -156,3 +156,23 @@ def test_event_response_matches_the_exact_linear_solution(profile, kmh):
 
 def test_split_is_where_the_docs_say():
     assert LONG_WAVE_SPLIT == 300.0
+
+
+def test_event_and_long_wave_load_cases():
+    from hldesign.design import TuningProblem
+    from hldesign.design.cases import EVENTS, realisation_irregularity, track_events
+
+    pr = TuningProblem(track_cases=("random", "events", "long-wave"), speeds_kmh=(1000.0,))
+    rnd, ev, lw = pr.cases()
+    assert [c.track for c in (rnd, ev, lw)] == ["random", "events", "long-wave"]
+    assert len({rnd.label, ev.label, lw.label}) == 3
+    assert "1-1000 m" in lw.describe() and "1 mm steps" in ev.describe()
+    a = realisation_irregularity(pr, rnd, 12, wavelength_min=1.0)
+    b = realisation_irregularity(pr, ev, 12, wavelength_min=1.0)
+    e = track_events()
+    x = np.linspace(0.0, 600.0, 2401)
+    np.testing.assert_allclose(b.vertical(x), a.vertical(x) + e.vertical(x), atol=1e-15)
+    np.testing.assert_allclose(b.lateral(x), a.lateral(x) + e.lateral(x), atol=1e-15)
+    assert e.vertical.step == EVENTS["vertical"]["step"] and e.vertical.span_length == 25.0
+    assert realisation_irregularity(pr, lw, 12, wavelength_min=1.0).band()["vertical"] == [
+        1.0, 1000.0]

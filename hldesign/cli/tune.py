@@ -93,6 +93,12 @@ def register(subparsers):
     p.add_argument("--verify-realisations", type=int, default=None, metavar="M",
                    help="unseen realisations per case for --verify (overrides "
                         "--verify-level)")
+    p.add_argument("--verify-other-tracks", type=int, default=50, metavar="N",
+                   help="--verify also runs N unseen realisations per speed of the track types "
+                        "not tuned for (events, long-wave): strokes, ride, transients "
+                        "(default: 50; 0: off)")
+    p.add_argument("--track-cases", nargs="+", choices=("random", "events", "long-wave"),
+                   default=["random"], help="track types of the load cases (default: random)")
     p.add_argument("--verify-dt", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -167,7 +173,8 @@ def _problem(args):
                          realisations=args.realisations, probability=args.probability,
                          sample_seed=args.seed, design_limits=not args.no_design_limits,
                          max_rounds=args.max_rounds, max_seconds=args.max_seconds,
-                         executor=args.executor, workers=args.workers)
+                         executor=args.executor, workers=args.workers,
+                         track_cases=tuple(dict.fromkeys(args.track_cases)))
 
 
 def _variables(args, model):
@@ -249,7 +256,8 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
             from hldesign.design.verify import verify
 
             ver = verify(res, pr, progress=say, monte_carlo_n=args.verify_realisations,
-                         executor=ex, level=args.verify_level, fine_dt=None)
+                         executor=ex, level=args.verify_level, fine_dt=None,
+                         other_n=args.verify_other_tracks)
             if ver.get("monte_carlo", {}).get("any_contact"):
                 rc = 1
     finally:  # the tuning result is written even if the verification is interrupted
@@ -312,6 +320,20 @@ def _verification_lines(ver):
                              f"{tail['ci'][1]:.2g}] (model-based estimate, not a proof)")
         if mc.get("verdict"):
             lines.append(f"verdict: {mc['verdict']}")
+    ot = ver.get("other_tracks")
+    if ot:
+        lim = ot["ride_limits"]
+        lines.append(f"other track types (not tuned for; {ot['n']} unseen realisations each; "
+                     f"ride limits: {lim['comfort_rms']} m/s^2 r.m.s., |a| <= "
+                     f"{lim['acc_peak']} m/s^2, jerk <= {lim['jerk_peak']} m/s^3):")
+        for sp in ot["speeds"]:
+            st = ", ".join(f"{g} {v:.2f}" for g, v in sp["designer_max"].items())
+            lines.append(f"  {sp['case']:24s} {sp['failures']} / {sp['crossings']} failed, worst "
+                         f"peak/limit {sp['max_ratio']:.3f}; {st} of the limit; ride "
+                         f"{sp['comfort_mean']:.3f} m/s^2, |a| {sp['acc_peak_max']:.2f}, jerk "
+                         f"{sp['jerk_peak_max']:.2f}"
+                         + ("" if sp["ride_within_limits"] else "  RIDE LIMIT EXCEEDED")
+                         + ("" if sp["strokes_within_limits"] else "  STROKE EXCEEDED"))
     for key, title in (("in_sample", "tuning cases, fine RK4"),
                        ("out_of_sample_band", "unseen seeds, tuning band"),
                        ("out_of_sample", "unseen seeds, full band")):

@@ -15,7 +15,18 @@ from __future__ import annotations
 from hldesign.irregularity import TrackIrregularity
 
 __all__ = ["build_models", "fade_in", "fade_start", "case_irregularity",
-           "realisation_seeds", "realisation_irregularity", "TUNING_STREAM", "VERIFY_STREAM"]
+           "realisation_seeds", "realisation_irregularity", "track_events", "EVENTS",
+           "EVENTS_TEXT", "TUNING_STREAM", "VERIFY_STREAM"]
+
+#: The deterministic events of an ``"events"`` load case (assumed design values, to be
+#: replaced by the guideway's tolerance specification; see docs/tuning.md): at every
+#: span joint a vertical step of 1 mm (alternating, 0.1 m ramp) and an angular kink of
+#: 0.5 mrad (span camber 0.5e-3 L / 8 = 1.6 mm for 25 m spans); laterally 0.5 mm steps
+#: and 0.25 mrad kinks (a quarter of the 2 mm clearance is the step).
+EVENTS = {"vertical": {"step": 1.0e-3, "kink": 0.5e-3, "ramp_length": 0.1},
+          "lateral": {"step": 0.5e-3, "kink": 0.25e-3, "ramp_length": 0.1}}
+EVENTS_TEXT = ("span-joint events at every joint: vertical 1 mm steps and 0.5 mrad kinks, "
+               "lateral 0.5 mm steps and 0.25 mrad kinks")
 
 #: Seed streams: tuning realisations and verification realisations never share a seed
 #: (``stream + 100 000 root + 10 000 case + r``; both far above hand-picked seeds).
@@ -78,14 +89,41 @@ def case_irregularity(problem, case, dt=None, wavelength_min=None, model=None):
                                     wavelength_min=wavelength_min, model=model)
 
 
+def track_events(model=None, span_length: float | None = None, n_spans: int | None = None):
+    """The :data:`EVENTS` of the model's guideway as a :class:`TrackIrregularity`.
+
+    Joints every ``guideway.span_length`` over ``guideway.span_count`` spans of the
+    model's parameter set (default 24 x 25 m).
+    """
+    from hldesign.irregularity import SpanJoints
+
+    ps = getattr(model, "parameter_set", None)
+
+    def get(name, default):
+        try:
+            return float(ps[name])
+        except (KeyError, TypeError, ValueError):
+            return default
+
+    L = span_length or get("guideway.span_length", 25.0)
+    n = int(n_spans or get("guideway.span_count", 24))
+    return TrackIrregularity(SpanJoints(L, n, **EVENTS["vertical"]),
+                             SpanJoints(L, n, **EVENTS["lateral"]))
+
+
 def realisation_irregularity(problem, case, seed: int, dt=None, wavelength_min=None,
                              model=None):
-    """One realisation ``seed`` of a case's spectrum (band-limited to >= 10 v dt, faded)."""
+    """One realisation ``seed`` of a case's spectrum (band-limited to >= 10 v dt, faded).
+
+    An ``"events"`` case adds :func:`track_events` (then faded in with the random track).
+    """
     v = case.speed_kmh / 3.6
     lam = wavelength_min if wavelength_min is not None else max(
         case.wavelength_min, 10.0 * v * (dt or problem.dt))
     irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed), wavelength_min=lam,
                                      wavelength_max=case.wavelength_max)
+    if getattr(case, "track", "random") == "events":
+        irr = irr + track_events(model)
     if model is not None and problem.start_position is None:
         irr = fade_in(irr, model, problem.fade_length)
     return irr

@@ -93,23 +93,36 @@ class LoadCase:
     wavelength_max: float = 300.0
     route_length: float | None = None
     statistical: bool = False
+    track: str = "random"
 
     @property
     def label(self) -> str:
+        kind = "" if self.track == "random" else f"_{self.track}"
         if self.statistical:
-            return f"v{self.speed_kmh:g}_{self.level}_g{self.variant}"
-        return f"v{self.speed_kmh:g}_s{self.seed}_g{self.variant}"
+            return f"v{self.speed_kmh:g}_{self.level}{kind}_g{self.variant}"
+        return f"v{self.speed_kmh:g}_s{self.seed}{kind}_g{self.variant}"
 
     def describe(self) -> str:
         """The case in words (for reports and figures)."""
+        from hldesign.design.cases import EVENTS_TEXT
+
         track = (f"German {self.level}-interference spectrum, {self.wavelength_min:g}-"
                  f"{self.wavelength_max:g} m")
+        if self.track == "events":
+            track += f", plus {EVENTS_TEXT}"
         if self.statistical:
             return f"{self.speed_kmh:g} km/h, {track}"
         if self.seed is None:
             return f"{self.speed_kmh:g} km/h, perfect track"
         return f"{self.speed_kmh:g} km/h, {track}, realisation {self.seed}"
 
+
+#: Track types of the load cases (:attr:`TuningProblem.track_cases`): random track of the
+#: problem's band; random track plus the span-joint events of
+#: :func:`hldesign.design.cases.track_events`; random long-wave track (band up to
+#: :data:`LONG_WAVE_MAX`).
+TRACK_CASES = ("random", "events", "long-wave")
+LONG_WAVE_MAX = 1000.0
 
 #: Comfort objectives (:attr:`TuningProblem.objective`).
 OBJECTIVES = ("iso2631", "sperling")
@@ -243,6 +256,11 @@ class TuningProblem:
         ``"sample"``: root of the realisations' seeds (verification uses another root).
     route_length : float, optional
         Route of the statistical cases [m] (default: the modelled guideway).
+    track_cases : tuple of str
+        Track types of the statistical cases, each at every speed (:data:`TRACK_CASES`):
+        ``"random"`` (default), ``"events"`` (random track plus span-joint steps and
+        kinks and a lateral misalignment, :func:`~hldesign.design.cases.track_events`),
+        ``"long-wave"`` (random track 1-1000 m).
     design_limits : bool
         Apply the designer limits of the parameter set's ``[design]`` section.
     executor, workers : str, int
@@ -318,6 +336,7 @@ class TuningProblem:
     confidence: float = 0.5
     sample_seed: int = 0
     route_length: float | None = None
+    track_cases: tuple = ("random",)
     design_limits: bool = True
     executor: str = "serial"
     workers: int | None = None
@@ -374,8 +393,13 @@ class TuningProblem:
         band = {"level": self.level, "wavelength_min": self.wavelength_min,
                 "wavelength_max": self.wavelength_max, "route_length": self.route_length}
         if self.statistical:
-            return [LoadCase(float(v), None, variant=g, statistical=True, **band)
-                    for g in range(len(self.variants)) for v in self.speeds_kmh]
+            out = []
+            for kind in self.track_cases:
+                b = dict(band, wavelength_max=max(LONG_WAVE_MAX, self.wavelength_max)) \
+                    if kind == "long-wave" else band
+                out += [LoadCase(float(v), None, variant=g, statistical=True, track=kind, **b)
+                        for g in range(len(self.variants)) for v in self.speeds_kmh]
+            return out
         seeds = list(self.seeds) if self.seeds else [None]
         return [LoadCase(float(v), s, variant=g, **band)
                 for g in range(len(self.variants)) for v in self.speeds_kmh for s in seeds]

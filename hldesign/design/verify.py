@@ -24,6 +24,7 @@ from hldesign.design.cases import (
     build_models,
     case_irregularity,
     fade_in,
+    realisation_irregularity,
     realisation_seeds,
 )
 from hldesign.design.channels import default_channels
@@ -136,7 +137,6 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
 def _mc_task(task):
     """Worker: one unseen crossing -> its :func:`crossing_failure` and comfort."""
     from hldesign.execution import worker_cache
-    from hldesign.irregularity import TrackIrregularity
     from hldesign.simulation import simulate
 
     problem, variant, case, seed, design, dt = task[:6]
@@ -146,17 +146,59 @@ def _mc_task(task):
     else:
         key = ("verify-models", repr(sorted(problem.to_dict().items())))
         model = worker_cache(key, lambda: build_models(problem))[variant]
-    irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed),
-                                     wavelength_min=case.wavelength_min,
-                                     wavelength_max=case.wavelength_max)
-    irr = fade_in(irr, model, problem.fade_length)
+    irr = realisation_irregularity(problem, case, int(seed),
+                                   wavelength_min=case.wavelength_min, model=model)
     lim, com = default_channels(model, problem.limits, problem.comfort)
     kw = {} if problem.distance is None else {"distance": problem.distance}
     r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, fade_in=0.0,
                  **kw)
     out = crossing_failure(r, lim)
     out["comfort"] = _comfort(r, com, dt, problem.lateral_factor)
+    out["designer"] = _designer_ratios(model, r, problem)
+    cap = {g: v for g, v in out["designer"].items() if g.startswith("magnet force")}
+    if cap:  # the [design] magnet force capacity counts like a force-capacity channel
+        out["capacity"].update(cap)
+        out["worst_ratio"] = max([out["worst_ratio"]] + list(cap.values()))
+        out["failed"] = bool(out["failed"] or max(cap.values()) >= 1.0)
+    out.update(_transients(r, com, dt))
     return out
+
+
+def _designer_ratios(model, r, problem) -> dict:
+    """Peak / limit of the ``[design]`` groups (secondary strokes, magnet force)."""
+    if not problem.design_limits:
+        return {}
+    from hldesign.design.sample import SampleFormulation
+
+    out = {}
+    for group, chans in SampleFormulation()._designer_groups(model):
+        out[group] = max(float(np.max(np.abs(sum(c * r[o] for o, c in comb.items())))) / L
+                         for _n, comb, L in chans)
+    return out
+
+
+#: Low-pass corner [Hz] of the car-body acceleration before the jerk is taken: the
+#: car-body rigid-mode band, as EN 12299's transient comfort (P_CT) filters at 2 Hz;
+#: unfiltered, the jerk of a 0.1 ms record measures the 5-20 Hz primary and beam modes
+#: (23-40 m/s^3 on German-low track at 20 Hz).
+JERK_CUTOFF_HZ = 2.0
+
+
+def _transients(r, com, dt) -> dict:
+    """Peak car-body acceleration [m/s^2] and jerk [m/s^3] (2 Hz low-pass) of a run."""
+    from scipy.signal import butter, sosfiltfilt
+
+    acc = [n for n in com if n in r.channels]
+    if not acc:
+        return {"acc_peak": float("nan"), "jerk_peak": float("nan")}
+    sos = butter(2, JERK_CUTOFF_HZ, fs=1.0 / dt, output="sos")
+    a_pk, j_pk = 0.0, 0.0
+    for n in acc:
+        raw = np.asarray(r[n], dtype=float)
+        a = sosfiltfilt(sos, raw)
+        a_pk = max(a_pk, float(np.max(np.abs(raw))))
+        j_pk = max(j_pk, float(np.max(np.abs(np.diff(a)))) / dt)
+    return {"acc_peak": a_pk, "jerk_peak": j_pk}
 
 
 def _comfort(r, com, dt, lateral_factor):
@@ -200,7 +242,11 @@ def _speed_summary(case, seeds, results, lim, probability) -> dict:
            "max_ratio_channel": list(lim)[int(np.argmax(ratios[j]))],
            "max_ratio_seed": int(seeds[j]),
            "mean_ratio": {n_: float(np.mean(ratios[:, i])) for i, n_ in enumerate(lim)},
-           "comfort_mean": float(np.mean(comfort)), "comfort_std": float(np.std(comfort))}
+           "comfort_mean": float(np.mean(comfort)), "comfort_std": float(np.std(comfort)),
+           "acc_peak_max": float(np.nanmax([r.get("acc_peak", np.nan) for r in results])),
+           "jerk_peak_max": float(np.nanmax([r.get("jerk_peak", np.nan) for r in results])),
+           "designer_max": {g: float(max(r["designer"][g] for r in results))
+                            for g in results[0].get("designer", {})}}
     if n >= 40:
         out["tail"] = tail_probability(worst)
     return out
@@ -361,9 +407,47 @@ def _cvodes(problem, models, design, distance, say):
             "max_gap_m": max(float(np.max(np.abs(rc[n]))) for n in lim)}
 
 
+#: Ride thresholds the other-track checks report against (assumed design values):
+#: ISO 2631-1 Annex C "not uncomfortable" below 0.315 m/s^2 r.m.s. (the objective's
+#: measure); a transient peak car-body acceleration of 1.0 m/s^2 (0.1 g, unfiltered) and
+#: a jerk of 2.0 m/s^3 (2 Hz low-pass), customary passenger limits for transients.
+RIDE_LIMITS = {"comfort_rms": 0.315, "acc_peak": 1.0, "jerk_peak": 2.0}
+
+
+def other_tracks(design, problem, tracks=("events", "long-wave"), n: int = 50, dt=1e-4,
+                 executor=None, progress=None) -> dict:
+    """The design on track types it was not tuned for: failures, strokes, ride, transients.
+
+    ``n`` unseen realisations per speed of each type (:data:`~hldesign.design.problem.
+    TRACK_CASES`); a check, not a proof (the verdict names the level ``n`` shows).
+    """
+    from dataclasses import replace
+
+    say = progress or (lambda _line: None)
+    kinds = [t for t in tracks if t not in problem.track_cases]
+    if not kinds or n <= 0:
+        return {}
+    pr = replace(problem, track_cases=tuple(kinds))
+    mc = monte_carlo(design, pr, n=n, dt=dt, executor=executor, root=1)
+    for sp in mc["speeds"]:
+        strokes = {g: v for g, v in sp["designer_max"].items() if "stroke" in g}
+        sp["ride_within_limits"] = bool(
+            sp["comfort_mean"] <= RIDE_LIMITS["comfort_rms"]
+            and sp["acc_peak_max"] <= RIDE_LIMITS["acc_peak"]
+            and sp["jerk_peak_max"] <= RIDE_LIMITS["jerk_peak"])
+        sp["strokes_within_limits"] = all(v < 1.0 for v in strokes.values())
+        say(f"other track {sp['case']}: {sp['failures']}/{n} failed, worst peak/limit "
+            f"{sp['max_ratio']:.3f}; strokes " + ", ".join(f"{g} {v:.2f}" for g, v in
+                                                         strokes.items())
+            + f" of the limit; ride {sp['comfort_mean']:.3f} m/s^2 r.m.s., peak |a| "
+            f"{sp['acc_peak_max']:.2f} m/s^2, jerk {sp['jerk_peak_max']:.2f} m/s^3")
+    mc["ride_limits"] = RIDE_LIMITS
+    return mc
+
+
 def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: float = 60.0,
            fine_dt=None, progress=None, monte_carlo_n: int | None = 0, executor=None,
-           level: str | None = None) -> dict:
+           level: str | None = None, other_n: int = 0) -> dict:
     """Re-simulate the optimum independently and report the margins.
 
     Nominal problems (``"path"`` / ``"ks"``): every tuning case with RK4 at ``fine_dt``
@@ -371,7 +455,8 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
     tuning band and with the full band.  Every problem: CVODES against RK4 on a short
     run (``cvodes_distance`` [m]), and with ``monte_carlo_n > 0`` or a ``level``
     (``"spec"`` / ``"quick"``) :func:`monte_carlo` (stored under ``"monte_carlo"``;
-    ``monte_carlo_n`` overrides the level's size).  The dict is also stored in
+    ``monte_carlo_n`` overrides the level's size); with ``other_n > 0``
+    :func:`other_tracks` (``"other_tracks"``).  The dict is also stored in
     ``result.verification``.
     """
     from dataclasses import replace
@@ -411,6 +496,9 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
         out["monte_carlo"] = monte_carlo(design, problem, n=monte_carlo_n or None,
                                          executor=executor, progress=say,
                                          level=level or "spec")
+    if other_n and problem.statistical and model is None:
+        out["other_tracks"] = other_tracks(design, problem, n=other_n, executor=executor,
+                                           progress=say)
     oos = [c["worst_margin_fraction"] for c in out["out_of_sample"] + out["out_of_sample_band"]]
     allm = [c["worst_margin_fraction"] for c in out["in_sample"]] + oos
     out["worst_margin_fraction"] = min(allm) if allm else float("nan")
