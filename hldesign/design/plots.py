@@ -58,7 +58,7 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
         ``{speed label: (x array, P(peak/limit > x) array)}`` to overlay (e.g. the
         spectral extreme-value prediction).
     """
-    fig = Figure(figsize=(7, 4.2), layout="constrained")
+    fig = Figure(figsize=(10.5, 4.6), layout="constrained")
     ax = fig.subplots()
     for sp in mc["speeds"]:
         r = np.sort(np.asarray(sp["worst_ratio"]))
@@ -71,6 +71,14 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
             ax.plot(x, np.maximum(q, 1e-300), "--", color=line.get_color(),
                     label=f"{sp['label']}: spectral prediction (union over magnets)")
         tail = sp.get("tail")
+        if tail and "sigma" in tail:
+            from hldesign.design.tail import gpd_sf
+
+            xs = np.linspace(tail["threshold"], max(1.05, r[-1]), 200)
+            ps = tail["n_tail"] / tail["n"] * gpd_sf(xs - tail["threshold"], tail["xi"],
+                                                    tail["sigma"])
+            ax.plot(xs[ps > 0], ps[ps > 0], ":", color=line.get_color(), lw=1.2,
+                    label=f"{sp['label']}: GPD tail fit above {tail['threshold']:.2f}")
         if tail:
             ax.errorbar([1.0], [max(tail["p"], 1e-12)], yerr=[[max(tail["p"], 1e-12) - max(
                 tail["ci"][0], 1e-12)], [tail["ci"][1] - max(tail["p"], 1e-12)]], fmt="o",
@@ -86,11 +94,13 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
     ax.axvline(1.0, color="r", lw=1, label="clearance / capacity reached")
     ax.set_yscale("log")
     n_max = max((len(sp["worst_ratio"]) for sp in mc["speeds"]), default=1)
-    ax.set_ylim(min(0.5 / n_max, 0.3 * mc.get("probability", 1e-4) or 1e-4, 1e-4), 1.5)
+    lows = [0.5 / n_max, 0.3 * (mc.get("probability") or 1e-4)]
+    lows += [0.3 * sp["tail"]["p"] for sp in mc["speeds"] if sp.get("tail", {}).get("p", 0) > 0]
+    ax.set_ylim(max(min(lows), 1e-9), 1.5)
     ax.set_xlabel("worst peak gap / clearance over all magnets in one crossing")
     ax.set_ylabel("exceedance probability P(ratio ≥ x)")
     ax.set_title("Monte Carlo verification on unseen track realisations"
                  + (f"\n{mc['verdict']}" if mc.get("verdict") else ""), fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return fig

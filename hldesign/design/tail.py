@@ -89,7 +89,7 @@ def _pot(r: np.ndarray, level: float, n_tail: int) -> np.ndarray:
     p_tail = zeta * gpd_sf(np.maximum(level - u, 0.0), xi, sigma)
     empirical = np.mean(r >= level, axis=-1)
     # the fit describes the tail above u only: below it the empirical frequency holds
-    return np.where(level > u, p_tail, empirical), xi
+    return np.where(level > u, p_tail, empirical), (xi, sigma)
 
 
 def tail_probability(ratios, level: float = 1.0, tail_fraction: float = 0.1,
@@ -114,14 +114,16 @@ def tail_probability(ratios, level: float = 1.0, tail_fraction: float = 0.1,
     Returns
     -------
     dict
-        ``{"p", "ci", "upper_one_sided", "xi", "threshold", "n_tail", "n", "method"}``.
+        ``{"p", "ci", "upper_one_sided", "xi", "sigma", "threshold", "n_tail", "n",
+        "method"}`` (the fitted tail: ``P(R >= x) = n_tail / n GPD_sf(x - threshold; xi,
+        sigma)`` for ``x > threshold``).
     """
     r = np.sort(np.asarray(ratios, dtype=float).ravel())
     n = r.size
     if n < 40 or not np.all(np.isfinite(r)):
         raise ParameterError(f"tail fit needs >= 40 finite ratios, got {n}")
     n_tail = int(min(n // 2, max(min_tail, round(tail_fraction * n))))
-    p, xi = _pot(r[None, :], level, n_tail)
+    p, (xi, sigma) = _pot(r[None, :], level, n_tail)
     rng = np.random.default_rng(seed)
     boot = np.sort(r[rng.integers(0, n, size=(n_boot, n))], axis=1)
     pb, _ = _pot(boot, level, n_tail)
@@ -129,6 +131,7 @@ def tail_probability(ratios, level: float = 1.0, tail_fraction: float = 0.1,
     lo, hi = np.quantile(pb, [a / 2, 1 - a / 2])
     return {"p": float(p[0]), "ci": [float(lo), float(hi)],
             "upper_one_sided": float(np.quantile(pb, confidence)), "xi": float(xi[0]),
+            "sigma": float(sigma[0]),
             "threshold": float(r[n - n_tail - 1]), "n_tail": n_tail, "n": n,
             "level": float(level), "confidence": confidence,
             "method": "peaks over threshold, generalised Pareto (PWM), percentile bootstrap"}
