@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from hldesign.analysis import iso2631_weighted_rms
 from hldesign.cli.main import main
@@ -60,7 +61,9 @@ def test_cli_refuses_non_empty_output(run, capsys):
 
 
 @pytest.mark.parametrize("bad", [["--margin", "1.5"], ["--dt", "-1"], ["--vertical-limit", "0"],
-                                 ["--variables", "no.such_parameter"]])
+                                 ["--variables", "no.such_parameter"],
+                                 ["--verify", "--verify-realisations", "0"],
+                                 ["--verify", "--verify-level", "exhaustive"]])
 def test_cli_bad_options_exit_2(tmp_path, capsys, bad):
     assert main(["tune", str(tmp_path / "o"), *ARGS, *bad, "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -116,3 +119,26 @@ def test_cli_infeasible_limits_end_with_exit_1_and_the_least_violating_design(tm
     d = json.loads((out / "tuning_result.json").read_text())
     assert not d["feasible"] and "no feasible design" in d["message"]
     assert "least violation" in d["message"]
+
+
+def test_cli_verify_states_the_level_it_shows(tmp_path, capsys):
+    out = tmp_path / "v"
+    rc = main(["tune", str(out), *ARGS, "--verify", "--verify-realisations", "5",
+               "--verify-other-tracks", "0"])
+    cap = capsys.readouterr()
+    d = json.loads((out / "tuning_result.json").read_text())
+    mc = d["verification"]["monte_carlo"]
+    k = mc["speeds"][0]["failures"]
+    assert rc == (1 if k else 0)  # unseen tracks: the nominal (one-seed) design may fail
+    # one-sided 95 % Clopper-Pearson bound of k failures in 5 (scipy, independently)
+    ub = 1 - 0.05 ** (1 / 5) if k == 0 else float(stats.beta.ppf(0.95, k + 1, 5 - k))
+    lo = float(stats.beta.ppf(0.05, k, 5 - k + 1)) if k else 0.0
+    assert f"P ≤ {ub:.2g} shown ({k} of 5); 0.001 " in cap.out
+    if lo > 1e-3:  # the failures alone show P above the specification
+        assert f"0.001 NOT met: P > {lo:.2g} at 95 % confidence" in cap.out
+    elif k == 0:
+        assert "0.001 not demonstrated — run --verify-level spec" in cap.out
+    assert "one crossing takes" in cap.err  # the work was estimated before it started
+    assert mc["n"] == 5 and not mc["shown"]
+    assert mc["speeds"][0]["p_upper95"] == pytest.approx(ub, rel=1e-9)
+    assert {e["variable"] for e in d["explanations"]} == set(d["variables"])
