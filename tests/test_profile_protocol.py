@@ -15,13 +15,16 @@ import pytest
 import hldesign.irregularity as irr_pkg
 from hldesign.errors import ParameterError
 from hldesign.irregularity import (
+    CosineBump,
     FadedProfile,
     HarmonicProfile,
+    LinearProfile,
     PierSettlement,
     Profile,
     ScaledProfile,
     SettlementStep,
     SineProfile,
+    SpanJoints,
     SumProfile,
     TabulatedProfile,
     TrackIrregularity,
@@ -86,7 +89,9 @@ def _examples():
     table = TabulatedProfile([0.0, 3.0, 7.0], [0.0, 0.002, -0.001])
     return [ZeroProfile(), SINE, SettlementStep(5.0, -0.002, 3.0), PierSettlement(25.0, [0, -1e-3]),
             table, HarmonicProfile([1e-3, 2e-3], [0.5, 1.3], [0.1, 0.2]),
-            SumProfile([SINE, table]), ScaledProfile(SINE, 2.0, 3.0), FadedProfile(table, 1.0, 2.0)]
+            SumProfile([SINE, table]), ScaledProfile(SINE, 2.0, 3.0), FadedProfile(table, 1.0, 2.0),
+            CosineBump(1.0, 2e-3, 6.0), SpanJoints(4.0, 3, step=1e-3, kink=2e-3, ramp_length=0.5),
+            LinearProfile(1e-3, 2e-4, 1.0)]
 
 
 def test_every_registered_type_round_trips_and_has_an_exact_slope():
