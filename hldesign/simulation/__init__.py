@@ -2,5 +2,6 @@
 
 from hldesign.simulation.result import SimulationResult
 from hldesign.simulation.simulate import default_run, kmh, simulate, versions
+from hldesign.simulation.speed_profile import SpeedProfile
 
-__all__ = ["simulate", "SimulationResult", "kmh", "default_run", "versions"]
+__all__ = ["simulate", "SimulationResult", "SpeedProfile", "kmh", "default_run", "versions"]

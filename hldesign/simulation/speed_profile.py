@@ -422,7 +422,7 @@ class SpeedProfile:
 
     def __repr__(self) -> str:
         if self.kind == "constant":
-            return f"SpeedProfile.constant({self._v[0]!r})"
+            return f"SpeedProfile.constant({float(self._v[0])!r})"
         return (f"SpeedProfile({self.kind}, {self._t.size} knots, {self.duration:.4g} s, "
                 f"{self.total_distance:.4g} m, max {3.6 * self.max_speed:.4g} km/h)")
 
