@@ -343,7 +343,9 @@ def test_rk4_converges_at_fourth_order_on_an_accelerating_run(capsule_rigid):
                    / np.max(np.abs(ref[n])) for n in names)
 
     e1, e2, e3 = err(4e-3), err(2e-3), err(1e-3)
-    assert 12 < e1 / e2 < 20 and 12 < e2 / e3 < 20, (e1, e2, e3)
+    # measured 19.5 and 12.9 per halving (not yet asymptotic), 252 over two (4th order: 256)
+    assert 11 < e1 / e2 < 22 and 11 < e2 / e3 < 22, (e1, e2, e3)
+    assert 200 < e1 / e3 < 320, (e1, e2, e3)
 
 
 # ---------------------------------------------------------------------------
