@@ -7,7 +7,7 @@ from typing import Any
 
 from hldesign.errors import ParameterError
 from hldesign.irregularity._checks import _check_seed
-from hldesign.irregularity.harmonic import synthesize
+from hldesign.irregularity.harmonic import HarmonicProfile, synthesize
 from hldesign.irregularity.profile import (
     FadedProfile,
     Profile,
@@ -59,11 +59,13 @@ def synthesize_band(psd, seed: int, wavelength_min: float, wavelength_max: float
 
 
 def _fade(profile: Profile, start: float, length: float) -> FadedProfile:
-    """Fade ``profile`` in; terms whose waves are all >= :data:`LONG_WAVE_SPLIT` are first
-    detrended at ``start`` (value and slope removed), so the ramp does not turn a long
-    wave's local offset (3 mm r.m.s. for German low, 300-1000 m) into a settlement."""
+    """Fade ``profile`` in; synthesised long-wave combs (band from :data:`LONG_WAVE_SPLIT`
+    on, :func:`synthesize_band`) are first detrended at ``start`` (value and slope
+    removed), so the ramp does not turn a long wave's local offset (3 mm r.m.s. for German
+    low, 300-1000 m) into a settlement.  Other profiles are faded as before."""
     terms = profile.terms if isinstance(profile, SumProfile) else (profile,)
-    long = [t for t in terms if (t.shortest_wavelength or 0.0) >= LONG_WAVE_SPLIT]
+    long = [t for t in terms if isinstance(t, HarmonicProfile) and t.synthesis
+            and t.synthesis["wavelength_min"] >= LONG_WAVE_SPLIT]  # the long-wave combs
     if not long:
         return FadedProfile(profile, start, length)
     x0 = float(start)
