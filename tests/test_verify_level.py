@@ -106,3 +106,17 @@ def test_tail_estimate_agrees_with_brute_force_on_simulated_crossings():
     assert 0 < k < brute.size
     assert e["ci"][0] <= hi and lo <= e["ci"][1]  # the two 95 % intervals overlap
     assert e["ci"][0] <= k / brute.size <= e["ci"][1]  # brute force inside the tail interval
+
+
+def test_verification_counts_a_magnet_force_beyond_capacity_as_a_failure():
+    """The default (untuned) linear design asks its magnets for more than their capacity
+    (total vertical force below zero: an attractive magnet that would push) on every
+    crossing at 1000 km/h; verification must fail it even where the gaps stay inside
+    their clearances (clearances relaxed to 1 m here)."""
+    pr = TuningProblem(speeds_kmh=(1000.0,), dt=2e-4, distance=150.0, constraint="sample",
+                       realisations=3, limits={"gap_vertical_front_left": 1.0})
+    mc = monte_carlo({}, pr, n=2, dt=2e-4)
+    sp = mc["speeds"][0]
+    assert sp["failures"] == 2
+    assert sp["force_capacity_exceedances"] == 2
+    assert sp["contacts"] == 0

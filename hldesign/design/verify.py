@@ -155,8 +155,9 @@ def _mc_task(task):
     out = crossing_failure(r, lim)
     out["comfort"] = _comfort(r, com, dt, problem.lateral_factor)
     out["designer"] = _designer_ratios(model, r, problem)
-    cap = {g: v for g, v in out["designer"].items() if g.startswith("magnet force")}
-    if cap:  # the [design] magnet force capacity counts like a force-capacity channel
+    cap = {g: v for g, v in out["designer"].items()
+           if g.startswith(("magnet force", "magnet capacity"))}
+    if cap:  # the [design] magnet force limits count like a force-capacity channel
         out["capacity"].update(cap)
         out["worst_ratio"] = max([out["worst_ratio"]] + list(cap.values()))
         out["failed"] = bool(out["failed"] or max(cap.values()) >= 1.0)
@@ -171,9 +172,12 @@ def _designer_ratios(model, r, problem) -> dict:
     from hldesign.design.sample import SampleFormulation
 
     out = {}
-    for group, chans in SampleFormulation()._designer_groups(model):
-        out[group] = max(float(np.max(np.abs(sum(c * r[o] for o, c in comb.items())))) / L
-                         for _n, comb, L in chans)
+    for group, chans in SampleFormulation()._designer_groups(model, problem.force_capacity):
+        # a channel is (name, combination, limit) or, for a capacity band, (..., centre)
+        out[group] = max(
+            float(np.max(np.abs(sum(c * r[o] for o, c in ch[1].items())
+                                - (ch[3] if len(ch) > 3 else 0.0)))) / ch[2]
+            for ch in chans)
     return out
 
 
