@@ -134,8 +134,17 @@ def test_steady_lift_limits_and_drag_vs_closed_form(gap_offset):
 
 
 def _decoupled(overrides):
-    """EDS bogie decoupled from the car body (secondary -> 1e-6 N/m): one mass on K(s)."""
-    return _model("vertical", overrides={"secondary.vertical_stiffness": 1e-6, **overrides})
+    """EDS model whose front bogie is examined with the car body held still (the Jacobian's
+    block of the bogie and its circuit: one mass on K(s) + the secondary c_s s + k_s)."""
+    return _model("vertical", overrides=overrides)
+
+
+def _bogie_block(m, p):
+    """Jacobian block of the front bogie's coordinate, rate and circuit states."""
+    names = m.state_names
+    idx = [names.index("frame_vertical_front"), names.index("frame_vertical_front_rate")]
+    idx += [i for i, n in enumerate(names) if n.startswith("eds_") and n.endswith("_front")]
+    return _jacobian(m, p)[np.ix_(idx, idx)]
 
 
 @pytest.mark.parametrize("v_c, v", [(10.0, V1000), (10.0, 2 * V1000), (10.0, 30.0),
@@ -155,21 +164,22 @@ def test_eigenvalues_and_damping_sign_vs_circuit_transfer_function(v_c, v):
     # m s^2 ((s + wc)^2 + w^2) + F_c k g^2 [w^2/(w^2+wc^2) ((s+wc)^2+w^2) + s^2 + s wc + w^2]
     den = np.array([1.0, 2 * wc, wc**2 + w**2])
     c = F_c * k * g2
-    poly = np.polyadd(np.polymul([mb, 0.0, 0.0], den),
+    ks, cs = ps["secondary.vertical_stiffness"], ps["secondary.vertical_damping"]
+    poly = np.polyadd(np.polymul([mb, cs, ks], den),  # car body held still: + c_s s + k_s
                       c * np.polyadd(w**2 / (w**2 + wc**2) * den, [1.0, wc, w**2]))
     roots = np.roots(poly)
-    ev = np.linalg.eigvals(_jacobian(m, p))
+    ev = np.linalg.eigvals(_bogie_block(m, p))
     for r in roots:
         assert np.min(np.abs(ev - r)) <= 1e-7 * abs(r)
     # the mechanical root (the one near sqrt(K(0)/m)) and its damping sign
     K0 = eds_dynamic_stiffness(0.0, u_eq, v, F_c, k, v_c)
     assert K0 == pytest.approx(2 * k * F0, rel=1e-9)  # static stiffness 2 k F_z
-    mech = roots[np.argmin(np.abs(np.abs(roots) - math.sqrt(K0 / mb)))]
+    mech = roots[np.argmin(np.abs(np.abs(roots) - math.sqrt((K0 + ks) / mb)))]
     c_eq = eds_equivalent_damping(u_eq, v, F_c, k, v_c)
     assert np.sign(c_eq) == (1.0 if v < v_c else -1.0)
     assert np.sign(mech.real) == -np.sign(c_eq)
     # first-order perturbation: Re(lambda) = -c/(2m) (the circuit is fast: w, wc >> omega_n)
-    assert mech.real == pytest.approx(-c_eq / (2 * mb), rel=0.05)
+    assert mech.real == pytest.approx(-(c_eq + cs) / (2 * mb), rel=0.05)
 
 
 def test_energy_balance_of_the_circuit_and_the_vehicle():
