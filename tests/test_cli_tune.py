@@ -136,7 +136,8 @@ def test_cli_verify_states_the_level_it_shows(tmp_path, capsys):
     k = mc["speeds"][0]["failures"]
     assert rc == (1 if k else 0)  # unseen tracks: the nominal (one-seed) design may fail
     # one-sided 95 % Clopper-Pearson bound of k failures in 5 (scipy, independently)
-    ub = 1 - 0.05 ** (1 / 5) if k == 0 else float(stats.beta.ppf(0.95, k + 1, 5 - k))
+    ub = (1 - 0.05 ** (1 / 5) if k == 0 else 1.0 if k == 5
+          else float(stats.beta.ppf(0.95, k + 1, 5 - k)))
     lo = float(stats.beta.ppf(0.05, k, 5 - k + 1)) if k else 0.0
     assert f"P ≤ {ub:.2g} shown ({k} of 5); 0.001 " in cap.out
     if lo > 1e-3:  # the failures alone show P above the specification
