@@ -360,6 +360,13 @@ def _kill_pool(pool) -> None:
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(timeout=5)
+    # let the pool's manager thread finish closing its wake-up pipe: otherwise the
+    # interpreter's exit hook (concurrent.futures.process._python_exit) can write to the
+    # pipe while the thread closes it and print an "OSError: Bad file descriptor" traceback
+    thread = getattr(pool, "_executor_manager_thread", None)
+    if thread is not None:
+        with contextlib.suppress(Exception):
+            thread.join(timeout=5)
 
 
 def _kill_cluster_workers(cluster) -> None:
