@@ -432,3 +432,14 @@ def test_speed_profile_study_bands_follow_the_profile():
         assert 0 < r["gap_vertical_mm"] < 8 and r["iso2631_wk_rms_m_s2"] > 0
         # the static pitch of +-a (closed form) is in every band's peak pitch
         assert r["pitch_mrad"] >= 0.9 * 1e3 * abs(_static_pitch(model.parameter_set, a)[0])
+
+
+@pytest.mark.parametrize("build", [SpeedProfile.from_time_table, SpeedProfile.from_distance_table])
+@pytest.mark.parametrize("axis, v, says", [([0.0, 1.5, 1.5], [1.0, 2.0, 3.0], "increase strictly"),
+                                          ([0.0, 1.5], [1.0, -2.0], "negative speed -2 m/s"),
+                                          ([1.5, 2.0], [1.0, 1.0], "must be 0")])
+def test_bad_tables_are_refused_in_plain_numbers(build, axis, v, says):
+    with pytest.raises(ParameterError) as err:
+        build(axis, v)
+    text = str(err.value)
+    assert says in text and "np.float64" not in text and "1.5" in text

@@ -63,6 +63,31 @@ def _array(name, values) -> np.ndarray:
     return a
 
 
+def _knots(name, values, v, what, unit):
+    """Checked knot arrays ``(values, v)`` of a table in ``name`` (``"t"`` or ``"x"``).
+
+    ``values`` start at 0 and increase strictly; speeds are >= 0.  ``what`` names the axis
+    in messages (``"time"`` / ``"distance"``), ``unit`` its unit (``"s"`` / ``"m"``).
+    """
+    x = _array(name, values)
+    v = _array("v", v)
+    if x.size == 0 or x.size != v.size:
+        raise ParameterError(f"speed profile: {name} and v need the same number (>= 1) of "
+                             f"values, got {x.size} and {v.size}")
+    if x[0] != 0.0:
+        raise ParameterError(f"speed profile: the first {what} must be 0 {unit}, "
+                             f"got {x[0]:.10g}")
+    if np.any(np.diff(x) <= 0):
+        k = int(np.nonzero(np.diff(x) <= 0)[0][0])
+        raise ParameterError(f"speed profile: {what}s must increase strictly ({name}[{k}] = "
+                             f"{x[k]:.10g} {unit}, {name}[{k + 1}] = {x[k + 1]:.10g} {unit})")
+    if np.any(v < 0):
+        k = int(np.nonzero(v < 0)[0][0])
+        raise ParameterError(f"speed profile: negative speed {v[k]:.10g} m/s at {name} = "
+                             f"{x[k]:.10g} {unit} (the vehicle moves forward only)")
+    return x, v
+
+
 class SpeedProfile:
     """Longitudinal motion of piecewise-constant acceleration (see the module docstring).
 
@@ -87,21 +112,7 @@ class SpeedProfile:
     """
 
     def __init__(self, t, v, kind: str = "table", spec: dict | None = None):
-        t = _array("t", t)
-        v = _array("v", v)
-        if t.size == 0 or t.size != v.size:
-            raise ParameterError(f"speed profile: t and v need the same number (>= 1) of values, "
-                                 f"got {t.size} and {v.size}")
-        if t[0] != 0.0:
-            raise ParameterError(f"speed profile: the first time must be 0 s, got {t[0]!r}")
-        if np.any(np.diff(t) <= 0):
-            k = int(np.nonzero(np.diff(t) <= 0)[0][0])
-            raise ParameterError(f"speed profile: times must increase strictly (t[{k}] = "
-                                 f"{t[k]!r} s, t[{k + 1}] = {t[k + 1]!r} s)")
-        if np.any(v < 0):
-            k = int(np.nonzero(v < 0)[0][0])
-            raise ParameterError(f"speed profile: negative speed {v[k]!r} m/s at t = {t[k]!r} s "
-                                 f"(the vehicle moves forward only)")
+        t, v = _knots("t", t, v, "time", "s")
         self._t = t
         self._v = v
         a = np.zeros_like(t)
@@ -201,26 +212,13 @@ class SpeedProfile:
         Between two rows the acceleration is constant, ``a = (v1^2 - v0^2) / (2 dx)``
         (``v^2`` linear in ``x``), which takes ``dt = 2 dx / (v0 + v1)``.
         """
-        x = _array("x", x)
-        v = _array("v", v)
-        if x.size == 0 or x.size != v.size:
-            raise ParameterError(f"speed profile: x and v need the same number (>= 1) of values, "
-                                 f"got {x.size} and {v.size}")
-        if x[0] != 0.0:
-            raise ParameterError(f"speed profile: the first distance must be 0 m, got {x[0]!r}")
+        x, v = _knots("x", x, v, "distance", "m")
         dx = np.diff(x)
-        if np.any(dx <= 0):
-            k = int(np.nonzero(dx <= 0)[0][0])
-            raise ParameterError(f"speed profile: distances must increase strictly (x[{k}] = "
-                                 f"{x[k]!r} m, x[{k + 1}] = {x[k + 1]!r} m)")
-        if np.any(v < 0):
-            k = int(np.nonzero(v < 0)[0][0])
-            raise ParameterError(f"speed profile: negative speed {v[k]!r} m/s at x = {x[k]!r} m")
         vs = v[:-1] + v[1:]
         if np.any(vs <= 0):
             k = int(np.nonzero(vs <= 0)[0][0])
-            raise ParameterError(f"speed profile: zero speed at both x = {x[k]!r} m and "
-                                 f"{x[k + 1]!r} m: the vehicle never covers that distance")
+            raise ParameterError(f"speed profile: zero speed at both x = {x[k]:.10g} m and "
+                                 f"{x[k + 1]:.10g} m: the vehicle never covers that distance")
         t = np.concatenate([[0.0], np.cumsum(2 * dx / vs)])
         prof = cls(t, v, "distance_table", {"x": x.tolist(), "v": v.tolist()})
         prof._s[1:] = x[1:]  # the given distances (equal to the trapezoid sums up to rounding)
