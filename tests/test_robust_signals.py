@@ -55,6 +55,8 @@ class Command:
         self.proc.send_signal(sig)
         try:
             rc = self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(("still running 30 s after the signal", self.lines)) from None
         finally:
             if self.proc.poll() is None:
                 self.proc.kill()

@@ -6,7 +6,7 @@ from hldesign.interrupts import install_early_handlers
 
 install_early_handlers()  # a signal during the imports below still ends in exit code 130
 
-from hldesign.cli.main import main  # noqa: E402
+from hldesign.cli.main import entry  # noqa: E402
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())

@@ -205,7 +205,8 @@ def _interrupted(prog: str) -> int:
             signal.signal(sig, signal.SIG_IGN)
         except ValueError:  # not the main thread
             pass
-    print(f"{prog}: interrupted", file=sys.stderr)
+    if _deadline is None or _deadline.announced():   # else the deadline printed it
+        print(f"{prog}: interrupted", file=sys.stderr)
     _forget_unhandled_interrupt()
     return 130
 
@@ -342,5 +343,31 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, old)
 
 
+#: The :class:`~hldesign.cli.exit_deadline.ExitDeadline` of the running program (set by
+#: :func:`entry`; None when :func:`main` is called from Python).
+_deadline = None
+
+
+def entry() -> int:
+    """The ``hldesign`` program: :func:`main` with an exit deadline after SIGINT / SIGTERM.
+
+    Whatever holds up the orderly exit after an interrupt (a native call that does
+    not return, an exit hook that waits on a thread), the process ends with exit
+    code 130 within :data:`~hldesign.cli.exit_deadline.GRACE_S` seconds.  The
+    deadline stays armed through the interpreter's exit when the command was
+    interrupted; it is for the program only, never for :func:`main` called in a
+    Python session.
+    """
+    global _deadline
+    from hldesign.cli.exit_deadline import ExitDeadline
+
+    _deadline = ExitDeadline(lambda: f"{_guess_prog(sys.argv[1:])}: interrupted").start()
+    code = main()
+    if code != 130:
+        _deadline.stop()
+        _deadline = None
+    return code
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(entry())
