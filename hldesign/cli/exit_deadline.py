@@ -30,7 +30,7 @@ __all__ = ["ExitDeadline", "GRACE_S"]
 
 #: Seconds the orderly exit may take after SIGINT / SIGTERM before the process ends
 #: itself [s] (the command line promises an exit within 2 s).
-GRACE_S = 1.5
+GRACE_S = 1.0
 
 _STOP = b"\x00"   # written by :meth:`ExitDeadline.stop`; signal numbers are >= 1
 
