@@ -114,6 +114,18 @@ class TuningResult:
             d["verification"] = _strip_times(d["verification"])
         return json.loads(json.dumps(d, default=_jsonable))
 
+    def __repr__(self) -> str:
+        change = (100 * (self.objective_optimum / self.objective_initial - 1)
+                  if self.objective_initial else float("nan"))
+        return (f"TuningResult({'feasible' if self.feasible else 'INFEASIBLE'}, "
+                f"status={self.status!r}, {len(self.variables)} variables, objective "
+                f"{self.objective_initial:.4g} -> {self.objective_optimum:.4g} ({change:+.1f} %))")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        return f"<pre>{html.escape(self.summary())}</pre>"
+
     def summary(self) -> str:
         title, unit = objective_label(self.problem.get("objective", "iso2631"))
         lines = [self.message,

@@ -174,6 +174,11 @@ class Model:
     parameter_set: object = None
     _functions: dict = field(default_factory=dict, repr=False)
 
+    def __repr__(self) -> str:
+        return (f"Model({self.name!r}, states={self.nx}, inputs={self.nu}, "
+                f"outputs={len(self.outputs)}, parameters={len(self.parameter_names)}, "
+                f"magnets={len(self.magnets)}, options={dict(self.options)})")
+
     @property
     def nx(self) -> int:
         """Number of states."""

@@ -401,6 +401,25 @@ class ParameterSet:
             doc.add("assumptions", a)
         return tomlkit.dumps(doc)
 
+    def __repr__(self) -> str:
+        n = sum(len(t) for t in self.values.values())
+        return (f"ParameterSet({self.name!r}, {n} values in {len(self.values)} sections: "
+                f"{', '.join(self.values)}; source={self.source!r})")
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = []
+        for section, table in self.values.items():
+            rows.append(f"<tr><th colspan=3 style='text-align:left'>[{section}]</th></tr>")
+            for key, value in table.items():
+                mark = " (assumed)" if f"{section}.{key}" in self.assumptions else ""
+                rows.append(f"<tr><td style='text-align:left'>{html.escape(key)}</td>"
+                            f"<td>{value:.6g}</td><td style='text-align:left'>"
+                            f"{html.escape(SCHEMA[section][key].unit)}{mark}</td></tr>")
+        return (f"<b>ParameterSet {html.escape(self.name)}</b> "
+                f"({html.escape(self.source)})<table>{''.join(rows)}</table>")
+
     def describe(self) -> str:
         """Return a human-readable table: field, value, unit, and assumption marks."""
         lines = [f"parameter set {self.name} ({self.source})"]

@@ -163,6 +163,16 @@ class IdentificationResult:
     nuisance: dict = field(default_factory=dict)
     interval_kind: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        def one(n):
+            lo, hi = self.ci95.get(n, (float("nan"), float("nan")))
+            return f"{n}={self.estimates[n]:.4g} (95 % {lo:.4g}..{hi:.4g})"
+
+        est = ", ".join(one(n) for n in self.names)
+        verdict = {True: "adequate", False: "NOT adequate", None: "adequacy not checked"}
+        return (f"IdentificationResult({self.direction}, {self.model}, {est}; "
+                f"{verdict.get(self.adequate, self.adequate)}, status={self.status!r})")
+
     @property
     def success(self) -> bool:
         """Whether the solver reported convergence."""

@@ -20,7 +20,7 @@ _SPAN_ARRAYS = ("span_midspan_deflection", "span_peak_deflection", "span_midspan
                 "span_peak_lateral", "span_midspan_twist", "span_peak_twist")
 
 
-@dataclass
+@dataclass(repr=False)
 class SimulationResult:
     """The outcome of :func:`hldesign.simulation.simulate`.
 
@@ -31,7 +31,7 @@ class SimulationResult:
     channels : dict[str, numpy.ndarray]
         Named outputs (gaps [m], gap rates [m/s], accelerations [m/s^2], ...).
     units : dict[str, str]
-        Unit of each channel.
+        Unit of each channel (and of each channel in ``statistics``).
     metadata : dict
         Model, options, parameter values, speed, irregularity (with its seed),
         integrator, step, package versions and creation time.
@@ -93,6 +93,32 @@ class SimulationResult:
         from hldesign.analysis.forces import force_report
 
         return force_report(self)
+
+    def __repr__(self) -> str:
+        from hldesign.simulation.views import result_repr
+
+        return result_repr(self)
+
+    def _repr_html_(self) -> str:
+        from hldesign.simulation.views import result_html
+
+        return result_html(self)
+
+    def to_xarray(self):
+        """The result as an :class:`xarray.Dataset` (channels over ``time`` [s], units and
+        ``long_name`` in the attributes, metadata as JSON); see
+        :func:`hldesign.simulation.views.result_to_xarray`."""
+        from hldesign.simulation.views import result_to_xarray
+
+        return result_to_xarray(self)
+
+    def plot(self, channels=None, x: str = "time", ax=None):
+        """Histories of ``channels`` (default: the air gaps, with their clearance lines)
+        against ``x`` = ``"time"`` [s] or ``"distance"`` [m]; returns the Figure.  See
+        :func:`hldesign.simulation.views.plot_result`."""
+        from hldesign.simulation.views import plot_result
+
+        return plot_result(self, channels=channels, x=x, ax=ax)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:

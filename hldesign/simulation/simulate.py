@@ -884,7 +884,8 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     keep = keep_states and record == "full"
     spans = run["spans"]
     none = (None, None)
-    units = {n: model.output_units[n] for n in run["channels"]}
+    units = {n: model.output_units[n] for n in (*run["channels"], *(run["statistics"] or {}))
+             if n in model.output_units}
     run["channels"].update(_motion_channels(plan, run["t"]))
     units.update(MOTION_CHANNELS)
     return SimulationResult(
