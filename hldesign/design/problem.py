@@ -310,6 +310,10 @@ class TuningProblem:
         Bound multipliers below this are reported as inactive.
     active_tol : float
         A constraint is reported active when within this fraction of its bound.
+    active : str, optional
+        Active secondary suspension of every case's model (``build_capsule_model(
+        active=...)``: ``"skyhook"``, ``"groundhook"``); its gains
+        (``actuator.skyhook_vertical`` ...) can be design variables.
     """
 
     parameters: object = "kisilowski2020"
@@ -357,6 +361,7 @@ class TuningProblem:
     phase1_tol: float = 1e-7
     multiplier_tol: float = 1e-9
     active_tol: float = 1e-3
+    active: str | None = None
 
     def __post_init__(self):
         if isinstance(self.comfort, str):  # comfort="sperling": shorthand for the objective

@@ -46,6 +46,7 @@ from hldesign.model.components import (
     MagnetSets,
     RigidGuideway,
     Secondary,
+    SecondaryActuators,
     assemble,
 )
 from hldesign.model.system import Model, SystemBuilder
@@ -233,6 +234,7 @@ def build_capsule_model(
     modes_per_span: int = 3,
     name: str | None = None,
     transverse_modes_per_span: int | None = None,
+    active: str | None = None,
 ) -> Model:
     """Build the symbolic capsule-guideway model.
 
@@ -259,6 +261,11 @@ def build_capsule_model(
         Default: ``modes_per_span`` if the parameter set has the transverse fields,
         else 0.  0 gives laterally rigid spans (vertical bending only: the model
         before lateral flexibility, for comparisons).
+    active : {"skyhook", "groundhook", "open-loop"}, optional
+        Force actuators in parallel with the secondary suspension, per frame and
+        direction, commanded by this law
+        (:class:`~hldesign.model.components.actuator.SecondaryActuators`; gains and
+        bandwidth from the set's ``[actuator]`` section).  Default: passive.
 
     Returns
     -------
@@ -281,6 +288,11 @@ def build_capsule_model(
                          transverse_modes_per_span)
     options = {"layout": layout, "guideway": guideway, "magnets": magnets,
                "modes_per_span": modes_per_span, "transverse_modes_per_span": n_t}
-    return assemble_capsule_model(
-        ps, layout, capsule_components(layout, guideway, magnets, modes_per_span, n_t),
-        name=name or f"{ps.name}-{layout}-{guideway}-{magnets}", options=options)
+    components = capsule_components(layout, guideway, magnets, modes_per_span, n_t)
+    default_name = f"{ps.name}-{layout}-{guideway}-{magnets}"
+    if active is not None:
+        components.append(SecondaryActuators(active))
+        options["active"] = active
+        default_name += f"-{active}"
+    return assemble_capsule_model(ps, layout, components, name=name or default_name,
+                                  options=options)

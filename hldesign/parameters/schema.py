@@ -121,6 +121,22 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
                    "ems.pole_area)", required=False),
         "guidance_pole_area": _f("m^2", "pole area of one guidance magnet set", required=False),
     },
+    "actuator": {  # active secondary (hldesign.model.components.actuator), per frame/direction
+        "bandwidth": _f("Hz", "corner frequency of the actuator's first-order force lag",
+                        required=False),
+        "delay": _f("s", "computation / sampling delay of the command (first-order Pade; "
+                         "half a controller period models a zero-order hold)",
+                    "nonnegative", required=False),
+        "force_limit": _f("N", "largest force of one actuator (reported, not clipped)",
+                          required=False),
+        "skyhook_vertical": _f("N s/m", "skyhook gain: vertical actuator force per car-body "
+                                        "absolute velocity", "nonnegative", required=False),
+        "skyhook_lateral": _f("N s/m", "skyhook gain, lateral", "nonnegative", required=False),
+        "groundhook_vertical": _f("N s/m", "groundhook gain: vertical actuator force per frame "
+                                           "absolute velocity", "nonnegative", required=False),
+        "groundhook_lateral": _f("N s/m", "groundhook gain, lateral", "nonnegative",
+                                 required=False),
+    },
     "guideway": {
         "span_length": _f("m", "length of one simply supported span", structural=True),
         "span_count": _f("1", "number of spans in series", "count", structural=True),
@@ -170,7 +186,7 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
 }
 
 #: Sections a parameter set may leave out (a model that needs one says so).
-OPTIONAL_SECTIONS = frozenset({"ems", "eds", "capacity", "guideway", "design"})
+OPTIONAL_SECTIONS = frozenset({"ems", "eds", "capacity", "guideway", "design", "actuator"})
 
 #: Fields that come together: a set has all of them or none (``transverse`` spans).
 FIELD_GROUPS = {

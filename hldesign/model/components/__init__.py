@@ -5,6 +5,7 @@ energy), states and outputs to a :class:`~hldesign.model.system.SystemBuilder`;
 :func:`~hldesign.model.components.base.assemble` runs them in order.
 """
 
+from hldesign.model.components.actuator import SecondaryActuators
 from hldesign.model.components.base import (
     MOTIONS,
     CapsuleContext,
@@ -28,5 +29,5 @@ __all__ = [
     "MOTIONS", "CapsuleContext", "Component", "MagnetSet", "assemble",
     "CarBody", "Frames", "MagnetSets", "LinearLevitation", "EmsLevitation",
     "LinearGuidance", "EdsLevitation", "EdsGuidance", "Secondary", "RigidGuideway",
-    "FlexibleGuideway",
+    "FlexibleGuideway", "SecondaryActuators",
 ]
