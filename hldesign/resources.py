@@ -51,6 +51,13 @@ def parse_bytes(text: str | int | float, name: str = "memory limit") -> int:
 
 
 def _available_bytes() -> int:
+    """Memory available to new work [bytes] (psutil, which dask.distributed brings)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except Exception:  # psutil missing or unable to read: the kernel's own figure
+        pass
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:

@@ -117,6 +117,24 @@ def test_store_layout_and_attributes(reference):
     assert np.all(lat.sel(speed=1800.0).values > lat.sel(speed=900.0).values)
 
 
+def test_store_opens_with_plain_xarray_and_carries_cf_names(tmp_path):
+    """Consolidated metadata: ``xr.open_zarr`` without arguments, no warning; CF
+    ``long_name`` and ``units`` on every variable, so plots label themselves."""
+    import warnings
+
+    path = tmp_path / "s.zarr"
+    run_sweep(small(speeds_kmh=(900.0,), tracks=("german-low",), realisations=1,
+                    values=(25.0,)), path, executor="serial")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = xr.open_zarr(str(path))
+    for name in ("peak_gap_lateral", "contact", "status"):
+        assert ds[name].attrs["long_name"], name
+    assert ds["peak_gap_lateral"].attrs["units"] == "m"
+    assert int(ds["status"].values.min()) == STATUS["done"]   # records are in the store
+    assert not [p for p in path.iterdir() if p.name.endswith(".lock")]  # the lock is beside
+
+
 # -- execution: same numbers everywhere, workers that die, interrupts, resume ----------
 @pytest.mark.parametrize("batch", ["auto", 1, 5])
 def test_localcluster_of_two_workers_equals_serial_bit_for_bit(reference, cluster, tmp_path,

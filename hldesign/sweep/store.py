@@ -92,9 +92,9 @@ def _template(definition: SweepDefinition, magnets, versions: dict):
         fill = np.nan if dtype == "f8" else 0
         ds[name] = (dims + (("magnet",) if per_magnet else ()),
                     da.full(sh, fill, dtype=dtype, chunks=ch), {"units": unit,
-                                                               "description": text})
+                                                               "long_name": text})
     ds["status"] = (dims, da.zeros(shape, dtype="i1", chunks=chunks),
-                    {"description": "0 pending, 1 done, 2 failed (solver error)",
+                    {"long_name": "task status: 0 pending, 1 done, 2 failed (solver error)",
                      "flag_values": "0 1 2", "flag_meanings": "pending done failed"})
     ds.attrs.update({
         "format": FORMAT,
@@ -173,7 +173,7 @@ class SweepStore:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     _template(definition, magnets, versions).to_zarr(
-                        str(path), compute=False, mode="w-", consolidated=False)
+                        str(path), compute=False, mode="w-", consolidated=True)
                 (path / MARKER_NAME).write_text(MARKER_TEXT, encoding="utf-8")
         except BaseException:
             lock.release()
