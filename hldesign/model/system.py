@@ -383,15 +383,30 @@ class SystemBuilder:
         return ca.vertcat(*self.qd_sym)
 
     def rate(self, expr):
-        """Total time derivative of ``expr(q, u)`` [unit of expr / s].
+        """Total time derivative of ``expr(q, u, s)`` [unit of expr / s].
 
-        ``d expr/dq * qdot + sum_i d expr/du_i * rate_i`` over the inputs with a rate.
+        ``d expr/dq * qdot + sum_i d expr/du_i * rate_i + sum_j d expr/ds_j * sdot_j``
+        over the inputs with a rate and the extra states ``s_j`` (e.g. a
+        position-controlled platform whose displacement is a first-order state)
+        whose right-hand side is already set.
+
+        Raises
+        ------
+        ValueError
+            If ``expr`` depends on an extra state whose right-hand side is not set yet
+            (its rate would silently be missing).
         """
         d = ca.mtimes(ca.jacobian(expr, self.q), self.qd)
         for name, r in self._rates.items():
             u = self._inputs[self._input_names.index(name)]
             if ca.depends_on(expr, u):
                 d = d + ca.jacobian(expr, u) * r
+        for name, s, r in zip(self._extra_names, self._extra_states, self._extra_rhs):
+            if ca.depends_on(expr, s):
+                if r is None:
+                    raise ValueError(f"rate of an expression of extra state {name!r}, "
+                                     "whose right-hand side is not set yet")
+                d = d + ca.jacobian(expr, s) * r
         return d
 
     # -- forces --------------------------------------------------------------
@@ -460,6 +475,19 @@ class SystemBuilder:
             raise ValueError(f"duplicate output {name}")
         self.outputs[name] = expr
         self.output_units[name] = unit
+
+    def force_on(self, sym):
+        """Force all elements exert along the coordinate or state ``sym`` [N or N m].
+
+        ``-sum f d delta/d sym`` over the force elements (``sym`` a scalar symbol:
+        a coordinate, or an extra state such as a platform displacement whose
+        motion is prescribed); e.g. what a load cell under the elements measures.
+        """
+        total = ca.SX(0)
+        for delta, force, _ in self._forces:
+            if ca.depends_on(delta, sym):
+                total = total - force * ca.jacobian(delta, sym)
+        return total
 
     def generalised_forces(self):
         """Sum of all generalised forces ``Q(q, qdot, u, p)`` [N or N m], a column."""
