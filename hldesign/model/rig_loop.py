@@ -1,0 +1,205 @@
+"""The sampled hardware-in-the-loop: a :class:`~hldesign.model.rig.RigModel` closed at the
+controller rate.
+
+One controller tick of period ``dt`` (``RigModel.controller_period`` [s]), as in
+``shared/specs/rig-log-format.md``:
+
+1. the controller reads the load-cell forces ``F1, F2`` of the plant's state at
+   the start of the tick plus the reading noise ``n_F`` [N], and the irregularity
+   ``zg`` [m], and advances its virtual bogies one classical RK4 step of
+   ``dt`` with both held; the new bogie displacements are the platform commands;
+2. the plant is advanced over ``dt`` with the commands (and the exogenous
+   inputs ``w``) held - zero-order hold between ticks - either *exactly*
+   (``method="exact"``: the zero-order-hold matrix exponential of the plant's
+   Jacobians, for a plant affine in its states and inputs, which this checks) or
+   by ``substeps`` classical RK4 steps (``method="rk4"``, any plant, e.g. with
+   friction);
+3. the outputs (the log channels) are read at the end of the tick.
+
+The loop state is ``[plant states, controller states]`` (names in
+:func:`loop_state_names`).  Everything is CasADi SX, differentiable in the
+joint parameter vector ``RigModel.p``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hldesign.model.rig import CHANNELS, FRAMES, RigModel
+
+__all__ = ["expm_taylor", "is_affine", "tick_expressions", "tick_function",
+           "loop_state_names", "affine_loop", "METHODS"]
+
+METHODS = ("exact", "rk4")
+
+
+def expm_taylor(M, order: int = 14, squarings: int = 4):
+    """Matrix exponential of ``M`` by a scaled-and-squared Taylor series (CasADi ops).
+
+    Accurate to rounding for ``||M|| <~ 2`` (the rig's plant over 1 ms has
+    ``||A dt|| ~ 0.2``); works on numbers and on SX/MX expressions.
+    """
+    n = M.shape[0]
+    Ms = M / (2.0**squarings)
+    E = ca.DM.eye(n) + 0 * Ms
+    term = ca.DM.eye(n) + 0 * Ms
+    for k in range(1, order + 1):
+        term = ca.mtimes(term, Ms) / k
+        E = E + term
+    for _ in range(squarings):
+        E = ca.mtimes(E, E)
+    return E
+
+
+def loop_state_names(rig: RigModel) -> list:
+    """Names of the loop state: the plant's states, then the controller's."""
+    return list(rig.plant.state_names) + list(rig.controller.state_names)
+
+
+def is_affine(expr, args) -> bool:
+    """Whether ``expr`` is affine in the symbols ``args`` (its Jacobian is free of them)."""
+    return not ca.depends_on(ca.jacobian(expr, args), args)
+
+
+def _rk4(f, x, h, n):
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def _plant_inputs(rig: RigModel, xc, w):
+    """Plant input vector: commands from the controller's bogie displacements, rest ``w``."""
+    ctrl = rig.controller.state_names
+    cmd = {f"platform_command_{f}": xc[ctrl.index(f"bogie_{f}")] for f in FRAMES}
+    ex = iter(range(len(rig.exogenous_inputs)))
+    return ca.vertcat(*[cmd[n] if n in cmd else w[next(ex)] for n in rig.plant.input_names])
+
+
+def _plant(rig: RigModel):
+    """Plant ``xdot`` and outputs with the joint parameters substituted in."""
+    pl = rig.plant
+    xdot = ca.substitute(pl.xdot, pl.p, rig.p[:pl.p.numel()])
+    ys = [ca.substitute(pl.outputs[c], pl.p, rig.p[:pl.p.numel()]) for c in CHANNELS]
+    return xdot, ca.vertcat(*ys)
+
+
+def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
+    """Symbols and expressions of one tick.
+
+    Parameters
+    ----------
+    rig : RigModel
+    method : {"exact", "rk4"}
+        Plant over the tick: zero-order-hold exponential (affine plants) or
+        ``substeps`` RK4 steps.
+    substeps : int
+        RK4 steps per tick (``method="rk4"``).
+
+    Returns
+    -------
+    dict
+        ``x`` (loop state), ``zg`` (2) [m], ``nF`` (2) [N], ``w`` (exogenous plant
+        inputs), ``p`` (joint parameters), ``x_next`` (state after the tick) and
+        ``y`` (:data:`~hldesign.model.rig.CHANNELS` of the state ``x``, the
+        commands being the controller's bogies in ``x``).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method {method!r} is not one of {METHODS}")
+    pl, ct = rig.plant, rig.controller
+    nxp = pl.nx
+    x = ca.SX.sym("x", nxp + ct.nx)
+    zg = ca.SX.sym("zg", 2)
+    nF = ca.SX.sym("nF", 2)
+    w = ca.SX.sym("w", len(rig.exogenous_inputs))
+    xdot, ysym = _plant(rig)
+    xp, xc = x[:nxp], x[nxp:]
+
+    def outputs(xp_, xc_):
+        u_ = _plant_inputs(rig, xc_, w)
+        return ca.substitute(ysym, ca.vertcat(pl.x, pl.u), ca.vertcat(xp_, u_))
+
+    y0 = outputs(xp, xc)
+    # 1. controller: one RK4 step with the start-of-tick reading and zg held
+    d = rig.direction
+    cu = {f"irr_{d}_{f}": zg[i] for i, f in enumerate(FRAMES)}
+    cu.update({f"force_measured_{f}": y0[CHANNELS.index(f"F{i + 1}")] + nF[i]
+               for i, f in enumerate(FRAMES)})
+    uc = ca.vertcat(*[cu[n] for n in ct.input_names])
+    cdot = ca.substitute(ct.xdot, ct.u, uc)
+
+    def fc(s):
+        return ca.substitute(cdot, ct.x, s)
+
+    xc_next = _rk4(fc, xc, rig.controller_period, 1)
+    # 2. plant with the new commands held
+    u = _plant_inputs(rig, xc_next, w)
+    dt = rig.controller_period
+    if method == "exact":
+        xu = ca.vertcat(pl.x, pl.u)
+        if not is_affine(xdot, xu):
+            raise ValueError("method='exact' needs a plant affine in its states and inputs "
+                             "(this one is not, e.g. friction): use method='rk4'")
+        A = ca.jacobian(xdot, pl.x)
+        B = ca.jacobian(xdot, pl.u)
+        e = ca.substitute(xdot, xu, ca.DM.zeros(xu.numel()))
+        nu = pl.u.numel()
+        M = ca.SX.zeros(nxp + nu + 1, nxp + nu + 1)
+        M[:nxp, :nxp] = A * dt
+        M[:nxp, nxp:nxp + nu] = B * dt
+        M[:nxp, nxp + nu] = e * dt
+        E = expm_taylor(M)
+        xp_next = ca.mtimes(E[:nxp, :nxp], xp) + ca.mtimes(E[:nxp, nxp:nxp + nu], u) \
+            + E[:nxp, nxp + nu]
+    else:
+        def fp(s):
+            return ca.substitute(xdot, ca.vertcat(pl.x, pl.u), ca.vertcat(s, u))
+
+        xp_next = _rk4(fp, xp, dt / substeps, substeps)
+    x_next = ca.vertcat(xp_next, xc_next)
+    return {"x": x, "zg": zg, "nF": nF, "w": w, "p": rig.p, "x_next": x_next,
+            "y": y0}
+
+
+def tick_function(rig: RigModel, method: str = "exact", substeps: int = 10) -> ca.Function:
+    """``tick(x, zg, nF, w, p) -> (x_next, y_next)``: one tick and the readings after it.
+
+    ``y_next`` are the :data:`~hldesign.model.rig.CHANNELS` at the end of the tick
+    (row ``k`` of a log is ``y_next`` of the tick driven by ``zg[k]``).
+    """
+    t = tick_expressions(rig, method, substeps)
+    yf = ca.Function("y", [t["x"], t["w"], t["p"]], [t["y"]])
+    y_next = yf(t["x_next"], t["w"], t["p"])
+    return ca.Function("rig_tick", [t["x"], t["zg"], t["nF"], t["w"], t["p"]],
+                       [t["x_next"], y_next], ["x", "zg", "nF", "w", "p"], ["x_next", "y"])
+
+
+def affine_loop(rig: RigModel):
+    """The exact loop of an affine plant as matrices of ``p``.
+
+    ``x+ = Phi x + Gam zg + Gn nF + Gw w + d``, readings after the tick
+    ``y = C x+ + Dw w + y0``.
+
+    Returns
+    -------
+    casadi.Function
+        ``p -> (Phi, Gam, Gn, Gw, d, C, Dw, y0)`` (SX inside; exact: the tick is
+        affine, so these Jacobians are the map).
+    """
+    t = tick_expressions(rig, "exact")
+    x, zg, nF, w, p = t["x"], t["zg"], t["nF"], t["w"], t["p"]
+    xn, y = t["x_next"], t["y"]
+    args = ca.vertcat(x, zg, nF, w)
+    if not (is_affine(xn, args) and is_affine(y, args)):
+        raise ValueError("affine_loop: the tick is not affine in its state and inputs")
+
+    def at0(expr):
+        return ca.substitute(expr, args, ca.DM.zeros(args.numel()))
+
+    mats = [ca.jacobian(xn, x), ca.jacobian(xn, zg), ca.jacobian(xn, nF), ca.jacobian(xn, w),
+            at0(xn), ca.jacobian(y, x), ca.jacobian(y, w), at0(y)]
+    return ca.Function("rig_affine_loop", [p], mats,
+                       ["p"], ["Phi", "Gam", "Gn", "Gw", "d", "C", "Dw", "y0"])
