@@ -1,6 +1,10 @@
-"""Hardware-in-the-loop model of the reduced-scale rig, in CasADi.
+"""Hardware-in-the-loop simulation of the reduced-scale rig, from the one rig model.
 
-One controller period ``dt`` (1 ms) of the loop of ``shared/specs/rig-log-format.md``:
+The rig is the CasADi model :func:`hldesign.model.rig.build_rig_model` composes
+from the shared components (the capsule's car body and secondary units on
+platform servos, the controller's virtual bogies, the load cells); this module
+simulates it.  One controller period ``dt`` (1 ms) of the loop of
+``shared/specs/rig-log-format.md`` (:mod:`hldesign.model.rig_loop`):
 
 1. the controller reads the last measured load-cell forces ``F_meas`` and the
    commanded irregularity ``zg`` and advances each virtual bogie
@@ -15,19 +19,21 @@ One controller period ``dt`` (1 ms) of the loop of ``shared/specs/rig-log-format
    acceleration (row ``k`` of a log holds the readings after step ``k``).
 
 Steps 2–3 are linear and time invariant and are advanced exactly over the
-period: the zero-order-hold matrix exponential of the augmented matrix
-``[[A, B], [0, 0]] dt`` (scaled Taylor series in CasADi), i.e. the continuous
-plant, as the spec's example logs (regenerated December 2026) were made; truth
-parameters reproduce all four example logs to the sensor noise.  (The earlier
-example logs used 0.1 ms semi-implicit Euler substeps, an integration error of
-that generator that no real rig has; that scheme is no longer offered.)  The
-exponential is a CasADi expression, differentiable with respect to every
-parameter, and the whole loop is one linear map
-``x+ = Phi x + Gam zg + Gn n_F``; a log is simulated with ``mapaccum``.
+period: the zero-order-hold matrix exponential of the plant's Jacobians
+(scaled Taylor series in CasADi), i.e. the continuous plant, as the spec's
+example logs (regenerated December 2026) were made; truth parameters reproduce
+all four example logs to the sensor noise.  The exponential is a CasADi
+expression, differentiable with respect to every parameter, and the whole loop
+is one linear map ``x+ = Phi x + Gam zg + Gn n_F``; a log is simulated with
+``mapaccum``.  A plant with extra components (``simulate_hil(...,
+components=...)``) is simulated the same way when it is affine, else by RK4
+sub-steps.
 
-State (12): ``zp1, zp2, vp1, vp2`` (platforms), ``zc, th, vc, om`` (car body
-translation/rotation), ``zv1, vv1, zv2, vv2`` (virtual bogies).
-Outputs (5): ``zb1, zb2, F1, F2, ac``.
+State (12, :data:`LOOP_STATES`): ``zp1, zp2, vp1, vp2`` (platforms), ``zc, th,
+vc, om`` (car body translation/rotation, ``th`` positive when the front unit
+rises), ``zv1, vv1, zv2, vv2`` (virtual bogies).  Outputs (5): ``zb1, zb2, F1,
+F2, ac``.  Vertical and lateral loops have the same equations (sway + yaw in
+place of bounce + pitch), so the matrices are those of the vertical rig model.
 """
 
 from __future__ import annotations
@@ -38,12 +44,21 @@ import casadi as ca
 import numpy as np
 
 from hldesign.errors import ParameterError
+from hldesign.model.rig import build_rig_model
+from hldesign.model.rig_loop import (
+    affine_loop,
+    expm_taylor,
+    is_affine,
+    loop_state_names,
+    tick_function,
+)
 from hldesign.rig.logs import RigLog
 from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
 
 __all__ = [
     "NOISE_SIGMA",
     "OUTPUTS",
+    "LOOP_STATES",
     "HILModel",
     "loop_matrices",
     "simulate_hil",
@@ -60,25 +75,55 @@ __all__ = [
 OUTPUTS = ("zb1", "zb2", "F1", "F2", "ac")
 #: Sensor noise standard deviations of the spec [m, m, N, N, m/s^2].
 NOISE_SIGMA = {"zb1": 1e-6, "zb2": 1e-6, "F1": 9.8e-3, "F2": 9.8e-3, "ac": 2e-3}
-NX = 12
+#: Loop state order of this module: ``(rig model state, sign)`` (the rig model's
+#: ``carbody_pitch`` is positive nose down, ``th`` here nose up).
+LOOP_STATES = (("platform_front", 1.0), ("platform_rear", 1.0),
+               ("platform_front_rate", 1.0), ("platform_rear_rate", 1.0),
+               ("carbody_vertical", 1.0), ("carbody_pitch", -1.0),
+               ("carbody_vertical_rate", 1.0), ("carbody_pitch_rate", -1.0),
+               ("bogie_front", 1.0), ("bogie_front_rate", 1.0),
+               ("bogie_rear", 1.0), ("bogie_rear_rate", 1.0))
+NX = len(LOOP_STATES)
+#: Rig-model parameters that are fixed geometry/servo data here (RigParameters fields).
+_FIXED = ("carbody_length", "platform_omega", "platform_zeta")
+
+_expm_taylor = expm_taylor  # old name, kept for callers
 
 
-def _expm_taylor(M, order: int = 14, squarings: int = 4):
-    """Matrix exponential by a scaled-and-squared Taylor series (CasADi ops)."""
-    n = M.shape[0]
-    Ms = M / (2.0**squarings)
-    E = ca.DM.eye(n) + 0 * Ms
-    term = ca.DM.eye(n) + 0 * Ms
-    for k in range(1, order + 1):
-        term = ca.mtimes(term, Ms) / k
-        E = E + term
-    for _ in range(squarings):
-        E = ca.mtimes(E, E)
-    return E
+def _geometry_key(g: RigParameters) -> tuple:
+    return (g.unit_offset, g.carbody_length, g.platform_omega, g.platform_zeta,
+            g.controller_period)
+
+
+_LOOPS: dict[tuple, tuple] = {}
+
+
+def _loop(geometry: RigParameters):
+    """``(rig model, affine loop Function, T)``: ``T`` maps rig-model states to :data:`NX`."""
+    key = _geometry_key(geometry)
+    if key not in _LOOPS:
+        rig = build_rig_model(geometry, "vertical")
+        names = loop_state_names(rig)
+        T = np.zeros((NX, len(names)))
+        for i, (n, s) in enumerate(LOOP_STATES):
+            T[i, names.index(n)] = s
+        _LOOPS[key] = (rig, affine_loop(rig), T)
+    return _LOOPS[key]
+
+
+def _joint(rig, p, geometry: RigParameters):
+    """Joint rig-model parameter vector from canonical ``p`` and the fixed geometry."""
+    vals = [p[n] if n in p else getattr(geometry, n) for n in rig.parameter_names]
+    if any(isinstance(v, (ca.SX, ca.MX)) for v in vals):
+        return ca.vertcat(*vals)
+    return np.array(vals, dtype=float)
 
 
 def loop_matrices(p, geometry: RigParameters | None = None):
     """Return the one-period loop matrices ``(Phi, Gam, Gn, C)``.
+
+    Derived from the rig model (:func:`hldesign.model.rig.build_rig_model`,
+    :func:`hldesign.model.rig_loop.affine_loop`), states in :data:`LOOP_STATES` order.
 
     Parameters
     ----------
@@ -92,7 +137,7 @@ def loop_matrices(p, geometry: RigParameters | None = None):
 
     Returns
     -------
-    Phi : casadi.SX or DM, (12, 12)
+    Phi : casadi.SX or numpy.ndarray, (12, 12)
         State transition over one controller period.
     Gam : (12, 2)
         Input matrix of the commanded irregularity ``zg1, zg2`` [m].
@@ -102,81 +147,15 @@ def loop_matrices(p, geometry: RigParameters | None = None):
         Output matrix for ``zb1, zb2, F1, F2, ac``.
     """
     g = geometry or RigParameters()
-    mc, mb = p["m_carbody"], p["m_bogie"]
-    ks, cs, kp, gain = p["k_secondary"], p["c_secondary"], p["k_primary"], p["loadcell_gain"]
-    w, z, dt, a = g.platform_omega, g.platform_zeta, g.controller_period, g.unit_offset
-    inertia = mc * g.carbody_length**2 / 12.0
-    xs = (a, -a)
-
-    A = ca.SX.zeros(8, 8)
-    B = ca.SX.zeros(8, 2)
-    A[0, 2] = 1
-    A[1, 3] = 1
-    A[4, 6] = 1
-    A[5, 7] = 1
-    for i in range(2):
-        A[2 + i, i] = -w * w
-        A[2 + i, 2 + i] = -2 * z * w
-        B[2 + i, i] = w * w
-    Cf = ca.SX.zeros(2, 8)  # suspension force on bogie i (towards the car body)
-    for i in range(2):
-        Cf[i, 4] = ks
-        Cf[i, 5] = ks * xs[i]
-        Cf[i, i] = -ks
-        Cf[i, 6] = cs
-        Cf[i, 7] = cs * xs[i]
-        Cf[i, 2 + i] = -cs
-    A[6, :] = -(Cf[0, :] + Cf[1, :]) / mc
-    A[7, :] = -(xs[0] * Cf[0, :] + xs[1] * Cf[1, :]) / inertia
-    # platform + car body over the period with the command held: exact (ZOH)
-    M = ca.SX.zeros(10, 10)
-    M[:8, :8] = A * dt
-    M[:8, 8:] = B * dt
-    E = _expm_taylor(M)
-    Ad, Bd = E[:8, :8], E[:8, 8:]
-
-    # RK4 of the virtual bogie with force and zg held: exact polynomial map.
-    Mv = ca.SX.zeros(2, 2)
-    Mv[0, 1] = 1
-    Mv[1, 0] = -kp / mb
-    Nv = ca.SX.zeros(2, 2)
-    Nv[1, 0] = 1 / mb
-    Nv[1, 1] = kp / mb
-    h = dt
-    I2 = ca.SX.eye(2)
-    Mv2 = ca.mtimes(Mv, Mv)
-    Mv3 = ca.mtimes(Mv2, Mv)
-    P = I2 + h * Mv + h**2 * Mv2 / 2 + h**3 * Mv3 / 6 + h**4 * ca.mtimes(Mv3, Mv) / 24
-    Q = h * ca.mtimes(I2 + h * Mv / 2 + h**2 * Mv2 / 6 + h**3 * Mv3 / 24, Nv)
-
-    Phi = ca.SX.zeros(NX, NX)
-    Gam = ca.SX.zeros(NX, 2)
-    Gn = ca.SX.zeros(NX, 2)
-    for i in range(2):
-        s = 8 + 2 * i
-        Phi[s:s + 2, s:s + 2] = P
-        Phi[s:s + 2, :8] = ca.mtimes(Q[:, 0], gain * Cf[i, :])
-        Gam[s:s + 2, i] = Q[:, 1]
-        Gn[s:s + 2, i] = Q[:, 0]
-    Phi[:8, :8] = Ad
-    for i in range(2):  # the new bogie displacement is the command over the period
-        s = 8 + 2 * i
-        Phi[:8, :] = Phi[:8, :] + ca.mtimes(Bd[:, i], Phi[s, :])
-        Gam[:8, :] = Gam[:8, :] + ca.mtimes(Bd[:, i], Gam[s, :])
-        Gn[:8, :] = Gn[:8, :] + ca.mtimes(Bd[:, i], Gn[s, :])
-    C = ca.SX.zeros(5, NX)
-    C[0, 0] = 1
-    C[1, 1] = 1
-    C[2, :8] = gain * Cf[0, :]
-    C[3, :8] = gain * Cf[1, :]
-    C[4, :8] = A[6, :]
-    if not _is_sym(p):
-        return tuple(np.array(ca.evalf(m)) for m in (Phi, Gam, Gn, C))
-    return Phi, Gam, Gn, C
-
-
-def _is_sym(p) -> bool:
-    return any(isinstance(v, (ca.SX, ca.MX)) for v in p.values())
+    rig, loop, T = _loop(g)
+    pj = _joint(rig, {n: p[n] for n in CANONICAL_NAMES}, g)
+    Phi, Gam, Gn, _, _, C, _, _ = loop(pj)
+    if isinstance(pj, np.ndarray):
+        Phi, Gam, Gn, C = (np.array(m) for m in (Phi, Gam, Gn, C))
+        return T @ Phi @ T.T, T @ Gam, T @ Gn, C @ T.T
+    Td = ca.DM(T)
+    return (ca.mtimes([Td, Phi, Td.T]), ca.mtimes(Td, Gam), ca.mtimes(Td, Gn),
+            ca.mtimes(C, Td.T))
 
 
 class HILModel:
@@ -233,8 +212,7 @@ _MODELS: dict[tuple, HILModel] = {}
 
 def model_for(geometry: RigParameters) -> HILModel:
     """Cached :class:`HILModel` for the geometry of ``geometry``."""
-    key = (geometry.unit_offset, geometry.carbody_length, geometry.platform_omega,
-           geometry.platform_zeta, geometry.controller_period)
+    key = _geometry_key(geometry)
     if key not in _MODELS:
         _MODELS[key] = HILModel(geometry)
     return _MODELS[key]
@@ -244,7 +222,40 @@ def _pvec(params: RigParameters) -> np.ndarray:
     return np.array([getattr(params, n) for n in CANONICAL_NAMES], dtype=float)
 
 
-def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None) -> dict[str, np.ndarray]:
+def _linear_run(Phi, Gam, Gn, U, W, d=None):
+    x = np.zeros(Phi.shape[0])
+    X = np.empty((U.shape[1], Phi.shape[0]))
+    GU = (Gam @ U + Gn @ W).T
+    if d is not None:
+        GU = GU + d
+    for k in range(U.shape[1]):  # plain loop: exact same recursion as the CasADi mapaccum
+        x = Phi @ x + GU[k]
+        X[k] = x
+    return X
+
+
+def _simulate_components(params, U, W, components, extra_parameters, direction, substeps):
+    """The loop of the rig model with ``components`` added: exact when affine, else RK4."""
+    rig = build_rig_model(params, direction, extra_components=components,
+                          extra_parameters=extra_parameters)
+    pj = rig.parameter_vector()
+    n = U.shape[1]
+    nw = len(rig.exogenous_inputs)
+    xu = ca.vertcat(rig.plant.x, rig.plant.u)
+    if is_affine(rig.plant.xdot, xu) and is_affine(
+            ca.vertcat(*[rig.plant.outputs[c] for c in OUTPUTS]), xu):
+        Phi, Gam, Gn, _, d, C, _, y0 = (np.array(m) for m in affine_loop(rig)(pj))
+        X = _linear_run(Phi, Gam, Gn, U, W, d.ravel())
+        return X @ C.T + y0.ravel()
+    tick = tick_function(rig, "rk4", substeps)
+    run = tick.mapaccum("rig_run", n, [0], [0])
+    _, Y = run(np.zeros(rig.plant.nx + rig.controller.nx), U, W, np.zeros((nw, n)), pj)
+    return np.array(Y).T
+
+
+def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, components=(),
+                 extra_parameters=None, direction: str = "vertical",
+                 substeps: int = 10) -> dict[str, np.ndarray]:
     """Simulate the rig loop for a commanded irregularity.
 
     Parameters
@@ -259,6 +270,18 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None) -> dict[s
     force_noise : array_like, optional
         ``(n, 2)`` load-cell noise [N] seen by the controller (fed back into
         the virtual bogies); zero if omitted.
+    components : sequence of Component, optional
+        Extra plant components (:func:`hldesign.model.rig.build_rig_model`), e.g.
+        an actuator or friction between car body and platforms; the loop is then
+        built from the rig model with them (exact if the plant stays affine,
+        else ``substeps`` RK4 steps per period).
+    extra_parameters : Mapping[str, float], optional
+        Values of the parameters the extra components declare (SI units).
+    direction : {"vertical", "lateral"}
+        Layout of the rig model with extra components (the default loop's
+        equations are the same in both directions).
+    substeps : int
+        RK4 steps per controller period for a non-affine plant.
 
     Returns
     -------
@@ -276,12 +299,12 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None) -> dict[s
             f"simulate_hil: sample period {t[1] - t[0]!r} s differs from the controller "
             f"period {params.controller_period!r} s")
     W = np.zeros((2, n)) if force_noise is None else np.asarray(force_noise, float).T
-    Phi, Gam, Gn, C = (np.asarray(m) for m in model_for(params).matrices(_pvec(params)))
-    x = np.zeros(NX)
-    Y = np.empty((n, 5))
-    for k in range(n):  # plain loop: exact same recursion as the CasADi mapaccum
-        x = Phi @ x + Gam @ U[:, k] + Gn @ W[:, k]
-        Y[k] = C @ x
+    if components:
+        Y = _simulate_components(params, U, W, components, extra_parameters, direction,
+                                 substeps)
+    else:
+        Phi, Gam, Gn, C = (np.asarray(m) for m in model_for(params).matrices(_pvec(params)))
+        Y = _linear_run(Phi, Gam, Gn, U, W) @ C.T
     return {name: Y[:, j] for j, name in enumerate(OUTPUTS)}
 
 
