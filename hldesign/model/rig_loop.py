@@ -79,15 +79,20 @@ def _plant_inputs(rig: RigModel, xc, w):
     return ca.vertcat(*[cmd[n] if n in cmd else w[next(ex)] for n in rig.plant.input_names])
 
 
-def _plant(rig: RigModel):
-    """Plant ``xdot`` and outputs with the joint parameters substituted in."""
+def _plant(rig: RigModel, outputs):
+    """Plant ``xdot`` and ``outputs`` with the joint parameters substituted in."""
     pl = rig.plant
+    unknown = [n for n in outputs if n not in pl.outputs]
+    if unknown:
+        raise ValueError(f"the rig plant has no output(s) {unknown}; it has "
+                         + ", ".join(pl.outputs))
     xdot = ca.substitute(pl.xdot, pl.p, rig.p[:pl.p.numel()])
-    ys = [ca.substitute(pl.outputs[c], pl.p, rig.p[:pl.p.numel()]) for c in CHANNELS]
+    ys = [ca.substitute(pl.outputs[c], pl.p, rig.p[:pl.p.numel()]) for c in outputs]
     return xdot, ca.vertcat(*ys)
 
 
-def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
+def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
+                     outputs=CHANNELS):
     """Symbols and expressions of one tick.
 
     Parameters
@@ -98,14 +103,17 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
         ``substeps`` RK4 steps.
     substeps : int
         RK4 steps per tick (``method="rk4"``).
+    outputs : sequence of str
+        Plant outputs to read (default the log channels; ``F1, F2`` are always
+        used by the controller).
 
     Returns
     -------
     dict
         ``x`` (loop state), ``zg`` (2) [m], ``nF`` (2) [N], ``w`` (exogenous plant
         inputs), ``p`` (joint parameters), ``x_next`` (state after the tick) and
-        ``y`` (:data:`~hldesign.model.rig.CHANNELS` of the state ``x``, the
-        commands being the controller's bogies in ``x``).
+        ``y`` (``outputs`` at the state ``x``, the commands being the
+        controller's bogies in ``x``).
     """
     if method not in METHODS:
         raise ValueError(f"method {method!r} is not one of {METHODS}")
@@ -115,7 +123,8 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
     zg = ca.SX.sym("zg", 2)
     nF = ca.SX.sym("nF", 2)
     w = ca.SX.sym("w", len(rig.exogenous_inputs))
-    xdot, ysym = _plant(rig)
+    outputs = list(outputs)
+    xdot, ysym = _plant(rig, list(CHANNELS) + outputs)
     xp, xc = x[:nxp], x[nxp:]
 
     def outputs(xp_, xc_):
@@ -128,6 +137,7 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
     cu = {f"irr_{d}_{f}": zg[i] for i, f in enumerate(FRAMES)}
     cu.update({f"force_measured_{f}": y0[CHANNELS.index(f"F{i + 1}")] + nF[i]
                for i, f in enumerate(FRAMES)})
+    y0 = y0[len(CHANNELS):]
     uc = ca.vertcat(*[cu[n] for n in ct.input_names])
     cdot = ca.substitute(ct.xdot, ct.u, uc)
 
@@ -164,24 +174,32 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10):
             "y": y0}
 
 
-def tick_function(rig: RigModel, method: str = "exact", substeps: int = 10) -> ca.Function:
+def tick_function(rig: RigModel, method: str = "exact", substeps: int = 10,
+                  outputs=CHANNELS) -> ca.Function:
     """``tick(x, zg, nF, w, p) -> (x_next, y_next)``: one tick and the readings after it.
 
-    ``y_next`` are the :data:`~hldesign.model.rig.CHANNELS` at the end of the tick
-    (row ``k`` of a log is ``y_next`` of the tick driven by ``zg[k]``).
+    ``y_next`` are the plant ``outputs`` (default the log channels
+    :data:`~hldesign.model.rig.CHANNELS`) at the end of the tick (row ``k`` of a
+    log is ``y_next`` of the tick driven by ``zg[k]``).
     """
-    t = tick_expressions(rig, method, substeps)
+    t = tick_expressions(rig, method, substeps, outputs)
     yf = ca.Function("y", [t["x"], t["w"], t["p"]], [t["y"]])
     y_next = yf(t["x_next"], t["w"], t["p"])
     return ca.Function("rig_tick", [t["x"], t["zg"], t["nF"], t["w"], t["p"]],
                        [t["x_next"], y_next], ["x", "zg", "nF", "w", "p"], ["x_next", "y"])
 
 
-def affine_loop(rig: RigModel):
+def affine_loop(rig: RigModel, outputs=CHANNELS):
     """The exact loop of an affine plant as matrices of ``p``.
 
     ``x+ = Phi x + Gam zg + Gn nF + Gw w + d``, readings after the tick
     ``y = C x+ + Dw w + y0``.
+
+    Parameters
+    ----------
+    rig : RigModel
+    outputs : sequence of str
+        Plant outputs ``y`` (default the log channels).
 
     Returns
     -------
@@ -189,7 +207,7 @@ def affine_loop(rig: RigModel):
         ``p -> (Phi, Gam, Gn, Gw, d, C, Dw, y0)`` (SX inside; exact: the tick is
         affine, so these Jacobians are the map).
     """
-    t = tick_expressions(rig, "exact")
+    t = tick_expressions(rig, "exact", outputs=outputs)
     x, zg, nF, w, p = t["x"], t["zg"], t["nF"], t["w"], t["p"]
     xn, y = t["x_next"], t["y"]
     args = ca.vertcat(x, zg, nF, w)

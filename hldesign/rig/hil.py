@@ -234,7 +234,8 @@ def _linear_run(Phi, Gam, Gn, U, W, d=None):
     return X
 
 
-def _simulate_components(params, U, W, components, extra_parameters, direction, substeps):
+def _simulate_components(params, U, W, components, extra_parameters, direction, substeps,
+                         outputs):
     """The loop of the rig model with ``components`` added: exact when affine, else RK4."""
     rig = build_rig_model(params, direction, extra_components=components,
                           extra_parameters=extra_parameters)
@@ -243,11 +244,11 @@ def _simulate_components(params, U, W, components, extra_parameters, direction, 
     nw = len(rig.exogenous_inputs)
     xu = ca.vertcat(rig.plant.x, rig.plant.u)
     if is_affine(rig.plant.xdot, xu) and is_affine(
-            ca.vertcat(*[rig.plant.outputs[c] for c in OUTPUTS]), xu):
-        Phi, Gam, Gn, _, d, C, _, y0 = (np.array(m) for m in affine_loop(rig)(pj))
+            ca.vertcat(*[rig.plant.outputs[c] for c in outputs]), xu):
+        Phi, Gam, Gn, _, d, C, _, y0 = (np.array(m) for m in affine_loop(rig, outputs)(pj))
         X = _linear_run(Phi, Gam, Gn, U, W, d.ravel())
         return X @ C.T + y0.ravel()
-    tick = tick_function(rig, "rk4", substeps)
+    tick = tick_function(rig, "rk4", substeps, outputs)
     run = tick.mapaccum("rig_run", n, [0], [0])
     _, Y = run(np.zeros(rig.plant.nx + rig.controller.nx), U, W, np.zeros((nw, n)), pj)
     return np.array(Y).T
@@ -255,7 +256,7 @@ def _simulate_components(params, U, W, components, extra_parameters, direction, 
 
 def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, components=(),
                  extra_parameters=None, direction: str = "vertical",
-                 substeps: int = 10) -> dict[str, np.ndarray]:
+                 substeps: int = 10, outputs=()) -> dict[str, np.ndarray]:
     """Simulate the rig loop for a commanded irregularity.
 
     Parameters
@@ -282,12 +283,15 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
         equations are the same in both directions).
     substeps : int
         RK4 steps per controller period for a non-affine plant.
+    outputs : sequence of str, optional
+        Further outputs of the rig model's plant to return (e.g.
+        ``disp_carbody_vertical`` [m]), read like the channels.
 
     Returns
     -------
     dict of str to numpy.ndarray
         Noise-free channels ``zb1, zb2`` [m], ``F1, F2`` [N], ``ac`` [m/s^2]
-        (the load-cell channels include ``loadcell_gain``).
+        (the load-cell channels include ``loadcell_gain``), and ``outputs``.
     """
     t = np.asarray(t, dtype=float)
     U = np.vstack([np.asarray(zg1, float), np.asarray(zg2, float)])
@@ -299,13 +303,14 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
             f"simulate_hil: sample period {t[1] - t[0]!r} s differs from the controller "
             f"period {params.controller_period!r} s")
     W = np.zeros((2, n)) if force_noise is None else np.asarray(force_noise, float).T
-    if components:
+    names = list(OUTPUTS) + [o for o in outputs if o not in OUTPUTS]
+    if components or len(names) > len(OUTPUTS):
         Y = _simulate_components(params, U, W, components, extra_parameters, direction,
-                                 substeps)
+                                 substeps, names)
     else:
         Phi, Gam, Gn, C = (np.asarray(m) for m in model_for(params).matrices(_pvec(params)))
         Y = _linear_run(Phi, Gam, Gn, U, W) @ C.T
-    return {name: Y[:, j] for j, name in enumerate(OUTPUTS)}
+    return {name: Y[:, j] for j, name in enumerate(names)}
 
 
 def simulate_sensitivities(model: HILModel, pvec, U, free_idx):
