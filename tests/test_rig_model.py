@@ -253,3 +253,53 @@ def test_ad_sensitivity_of_outputs_to_damping_and_stiffness_vs_central_fd(fricti
         scale = np.abs(fd).max()
         assert scale > 0
         assert np.abs(J[:, i] - fd).max() < 1e-6 * scale, name
+
+
+def _continuous_loop(p: RigParameters, U, h):
+    """The loop with an infinitely fast controller: the virtual bogies integrated
+    together with the plant from the instantaneous load-cell force, zg held over each
+    sample of length ``h``; exact (``expm``) over each sample, readings at its end."""
+    rig = build_rig_model(p)
+    pl, ct = rig.plant, rig.controller
+    cmd = {f"platform_command_{f}": ct.x[ct.state_names.index(f"bogie_{f}")]
+           for f in ("front", "rear")}
+    up = ca.vertcat(*[cmd.get(n, 0) for n in pl.input_names])
+    zg = ca.SX.sym("zg", 2)
+    forces = {"force_measured_front": pl.outputs["F1"], "force_measured_rear": pl.outputs["F2"],
+              "irr_vertical_front": zg[0], "irr_vertical_rear": zg[1]}
+    uc = ca.vertcat(*[forces[n] for n in ct.input_names])
+    x = ca.vertcat(pl.x, ct.x)
+    xdot = ca.substitute(ca.vertcat(pl.xdot, ca.substitute(ct.xdot, ct.u, uc)), pl.u, up)
+    y = ca.substitute(ca.vertcat(*[pl.outputs[c] for c in CHANNELS]), pl.u, up)
+    mats = ca.Function("m", [rig.p], [ca.jacobian(xdot, x), ca.jacobian(xdot, zg),
+                                      ca.jacobian(y, x)])
+    A, B, C = (np.array(m) for m in mats(rig.parameter_vector()))
+    nx = A.shape[0]
+    M = np.zeros((nx + 2, nx + 2))
+    M[:nx, :nx], M[:nx, nx:] = A * h, B * h
+    E = sl.expm(M)
+    s, out = np.zeros(nx), []
+    for k in range(U.shape[1]):
+        s = E[:nx, :nx] @ s + E[:nx, nx:] @ U[:, k]
+        out.append(C @ s)
+    return np.array(out)
+
+
+def test_faster_controller_converges_to_the_continuous_loop():
+    """``decimation`` controller ticks per sample: the error against the continuous
+    loop is first order in the tick (the force read at the start of each tick is
+    held over it): it halves when the ticks double (ratios -> 2 from above)."""
+    h, n = 2e-3, 1000
+    t = np.arange(n) * h
+    U = np.vstack([1e-4 * np.sin(2 * np.pi * 3.1 * t), 6e-5 * np.sin(2 * np.pi * 5.3 * t)])
+    base = RigParameters.design("vertical", c_secondary=200.0)
+    ref = _continuous_loop(base, U, h)
+    err = []
+    for D in (4, 8, 16, 32):
+        y = simulate_hil(base.replace(controller_period=h / D), t, U[0], U[1], decimation=D)
+        Y = np.column_stack([y[c] for c in CHANNELS])
+        err.append(np.abs(Y - ref).max(axis=0) / np.abs(ref).max(axis=0))
+    err = np.array(err)
+    ratio = err[:-1] / err[1:]
+    assert np.all((ratio > 1.95) & (ratio < 2.3)), ratio
+    assert np.all(np.abs(ratio[-1] - 2) < np.abs(ratio[0] - 2)), ratio

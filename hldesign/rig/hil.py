@@ -256,14 +256,14 @@ def _simulate_components(params, U, W, components, extra_parameters, direction, 
 
 def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, components=(),
                  extra_parameters=None, direction: str = "vertical",
-                 substeps: int = 10, outputs=()) -> dict[str, np.ndarray]:
+                 substeps: int = 10, outputs=(), decimation: int = 1) -> dict[str, np.ndarray]:
     """Simulate the rig loop for a commanded irregularity.
 
     Parameters
     ----------
     params : RigParameters
         Rig parameters (SI units); its ``controller_period`` must equal the
-        sample period of ``t``.
+        sample period of ``t`` divided by ``decimation``.
     t : array_like
         Uniform sample times [s].
     zg1, zg2 : array_like
@@ -286,6 +286,11 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
     outputs : sequence of str, optional
         Further outputs of the rig model's plant to return (e.g.
         ``disp_carbody_vertical`` [m]), read like the channels.
+    decimation : int
+        Controller ticks per sample of ``t`` (a log whose ``controller_rate_hz`` is
+        ``decimation`` times its ``sample_rate_hz``): ``zg`` and ``force_noise``
+        are held over each sample, and row ``k`` holds the readings at the end of
+        sample ``k``.
 
     Returns
     -------
@@ -298,11 +303,16 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
     n = U.shape[1]
     if t.size != n:
         raise ParameterError(f"simulate_hil: t has {t.size} samples, zg has {n}")
-    if n > 1 and not math.isclose(t[1] - t[0], params.controller_period, rel_tol=1e-6):
+    D = decimation
+    if isinstance(D, bool) or not isinstance(D, (int, np.integer)) or D < 1:
+        raise ParameterError(f"simulate_hil: decimation {D!r} is not a positive integer")
+    if n > 1 and not math.isclose(t[1] - t[0], D * params.controller_period, rel_tol=1e-6):
         raise ParameterError(
-            f"simulate_hil: sample period {t[1] - t[0]!r} s differs from the controller "
-            f"period {params.controller_period!r} s")
+            f"simulate_hil: sample period {t[1] - t[0]!r} s differs from {D} x the "
+            f"controller period {params.controller_period!r} s")
     W = np.zeros((2, n)) if force_noise is None else np.asarray(force_noise, float).T
+    if D > 1:  # zero-order hold of the samples over the controller ticks
+        U, W = np.repeat(U, D, axis=1), np.repeat(W, D, axis=1)
     names = list(OUTPUTS) + [o for o in outputs if o not in OUTPUTS]
     if components or len(names) > len(OUTPUTS):
         Y = _simulate_components(params, U, W, components, extra_parameters, direction,
@@ -310,6 +320,7 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
     else:
         Phi, Gam, Gn, C = (np.asarray(m) for m in model_for(params).matrices(_pvec(params)))
         Y = _linear_run(Phi, Gam, Gn, U, W) @ C.T
+    Y = Y[D - 1::D]
     return {name: Y[:, j] for j, name in enumerate(names)}
 
 
