@@ -16,6 +16,7 @@ from hldesign.model.components.base import Component
 from hldesign.model.components.friction import SecondaryFriction
 from hldesign.model.rig import CHANNELS, build_rig_model
 from hldesign.model.rig_loop import affine_loop, tick_function
+from hldesign.model.system import SystemBuilder
 from hldesign.rig.hil import OUTPUTS, simulate_hil
 from hldesign.rig.logs import read_rig_log
 from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
@@ -54,6 +55,24 @@ def test_plant_is_car_body_and_secondary_on_platform_servos(direction):
         assert np.min(np.abs(ev - 1j * we)) < 1e-6 * we
     servo = w * (-z + 1j * np.sqrt(1 - z * z))
     assert np.min(np.abs(ev - servo)) < 1e-6 * w
+
+
+def test_builder_rate_through_a_prescribed_state_and_force_on_it():
+    """d/dt (zp - zc) = vp - vc when the platform zp is an extra state with zp' = vp;
+    the reaction on zp of a spring k (zp - zc) is -k (zp - zc); an unset rhs is refused."""
+    b = SystemBuilder("t")
+    zc, vc = b.dof("zc", 2.0)
+    zp, vp = b.extra_state("zp"), b.extra_state("vp")
+    with pytest.raises(ValueError, match="zp"):
+        b.rate(zp - zc)
+    b.set_extra_rhs("zp", vp)
+    d = zp - zc
+    assert float(ca.evalf(ca.substitute(b.rate(d) - (vp - vc), ca.vertcat(vp, vc),
+                                        ca.DM([0.3, -0.7])))) == 0.0
+    f, _ = b.spring_damper(d, 5.0, 0.0)
+    r = ca.Function("r", [zc, zp], [b.force_on(zp), b.generalised_forces()[0]])
+    on_p, on_c = (float(v) for v in r(0.1, 0.4))
+    assert on_p == pytest.approx(-5.0 * 0.3) and on_c == pytest.approx(5.0 * 0.3)
 
 
 def _handwritten_loop(p: RigParameters, zg1, zg2):
