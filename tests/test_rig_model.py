@@ -75,6 +75,15 @@ def test_builder_rate_through_a_prescribed_state_and_force_on_it():
     assert on_p == pytest.approx(-5.0 * 0.3) and on_c == pytest.approx(5.0 * 0.3)
 
 
+@pytest.mark.parametrize("direction", ["vertical", "lateral"])
+def test_rig_model_from_the_parameter_set_is_the_design_rig(direction):
+    """``krri2021_reduced`` (seed 001 Table 1 reduced scale) gives the design values."""
+    a = build_rig_model("krri2021_reduced", direction)
+    b = build_rig_model(RigParameters.design(direction), direction)
+    assert a.parameter_names == b.parameter_names
+    np.testing.assert_allclose(a.parameter_values, b.parameter_values, rtol=1e-12)
+
+
 def _handwritten_loop(p: RigParameters, zg1, zg2):
     """The loop as rig/hil.py wrote it out before the rig model (numpy, scipy expm).
 

@@ -149,9 +149,11 @@ def build_rig_model(params=None, direction: str = "vertical", extra_components=(
 
     Parameters
     ----------
-    params : RigParameters, optional
+    params : RigParameters or str or path, optional
         Values (SI units) of :data:`RIG_PARAMETERS`, the unit offset [m] and the
-        controller period [s]; ``RigParameters.design(direction)`` if omitted.
+        controller period [s]; a parameter set (name or TOML file) is mapped by
+        :func:`hldesign.rig.from_set.rig_parameters_from_set`;
+        ``RigParameters.design(direction)`` if omitted.
     direction : {"vertical", "lateral"}
         Bounce + pitch or sway + yaw of the car body.
     extra_components : sequence of Component
@@ -170,7 +172,12 @@ def build_rig_model(params=None, direction: str = "vertical", extra_components=(
     if direction not in ("vertical", "lateral"):
         raise ParameterError(f"build_rig_model: direction {direction!r} is not "
                              "'vertical' or 'lateral'")
-    params = params if params is not None else RigParameters.design(direction)
+    if params is None:
+        params = RigParameters.design(direction)
+    elif not isinstance(params, RigParameters):
+        from hldesign.rig.from_set import rig_parameters_from_set
+
+        params = rig_parameters_from_set(params, direction)
     values = {n: float(getattr(params, n)) for n in RIG_PARAMETERS}
     clash = sorted(set(extra_parameters or {}) & set(values))
     if clash:
