@@ -12,10 +12,11 @@ import pytest
 import scipy.linalg as sl
 from _shared import LOGS
 
+from hldesign.errors import ParameterError
 from hldesign.model.components.base import Component
 from hldesign.model.components.friction import SecondaryFriction
 from hldesign.model.rig import CHANNELS, build_rig_model
-from hldesign.model.rig_loop import affine_loop, tick_function
+from hldesign.model.rig_loop import EXACT_NORM_LIMIT, affine_loop, expm_taylor, tick_function
 from hldesign.model.system import SystemBuilder
 from hldesign.rig.hil import OUTPUTS, simulate_hil
 from hldesign.rig.logs import read_rig_log
@@ -223,6 +224,31 @@ def test_an_added_actuator_component_reaches_the_hil_simulation(frames):
         assert abs(y[c][-1]) < 1e-6 * F
     # while it settles the car body moved: the loop saw the actuator
     assert np.abs(y["ac"]).max() > 0.1 * F / p.m_carbody
+
+
+class StiffLink(Component):
+    """A very stiff spring between the front platform and the car body."""
+
+    def add_elements(self, ctx):
+        car, platforms = ctx.port("carbody"), ctx.port("frames")
+        d = platforms.vertical_at("front", 0.0) - car.vertical_at(ctx.frames[0][1], 0.0)
+        ctx.builder.spring_damper(d, ctx.P("link_stiffness"), 0.0)
+
+
+def test_exact_step_is_accurate_up_to_its_limit_and_refused_beyond():
+    """The 14-term Taylor series agrees with scipy expm for an oscillator with
+    omega dt = EXACT_NORM_LIMIT; a plant stiffer than that is refused."""
+    w = EXACT_NORM_LIMIT
+    M = np.array([[0.0, 1.0, 0.0], [-w * w, -0.1 * w, w * w], [0.0, 0.0, 0.0]])
+    E = np.array(ca.evalf(expm_taylor(ca.DM(M))))
+    assert np.abs(E - sl.expm(M)).max() < 1e-13 * np.abs(sl.expm(M)).max()
+    p = RigParameters.design("vertical")
+    t = np.arange(10) * p.controller_period
+    with pytest.raises(ParameterError, match="too stiff"):
+        simulate_hil(p, t, 0 * t, 0 * t, components=[StiffLink()],
+                     extra_parameters={"link_stiffness": 1e9})
+    with pytest.raises(ParameterError, match="too stiff"):  # a 500 Hz platform at 1 kHz
+        simulate_hil(p.replace(platform_omega=2 * np.pi * 500), t, 0 * t, 0 * t)
 
 
 def test_friction_component_small_velocity_limit_is_viscous():

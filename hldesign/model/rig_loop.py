@@ -24,11 +24,17 @@ joint parameter vector ``RigModel.p``.
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from hldesign.model.rig import CHANNELS, FRAMES, RigModel
 
 __all__ = ["expm_taylor", "is_affine", "tick_expressions", "tick_function",
-           "loop_state_names", "affine_loop", "METHODS"]
+           "loop_state_names", "affine_loop", "exact_step_norm", "EXACT_NORM_LIMIT",
+           "METHODS"]
+
+#: Largest spectral radius of ``A dt`` for which :func:`expm_taylor` (14 terms,
+#: 4 squarings) is accurate to rounding.
+EXACT_NORM_LIMIT = 2.0
 
 METHODS = ("exact", "rk4")
 
@@ -49,6 +55,19 @@ def expm_taylor(M, order: int = 14, squarings: int = 4):
     for _ in range(squarings):
         E = ca.mtimes(E, E)
     return E
+
+
+def exact_step_norm(rig: RigModel, p) -> float:
+    """Spectral radius of ``A dt``, the plant's Jacobian over one tick, at ``p`` [-].
+
+    The exact method's series (:func:`expm_taylor`) is accurate to rounding while it
+    is below :data:`EXACT_NORM_LIMIT` (the design rig: ``omega_platform dt`` = 0.13
+    at 1 ms).
+    """
+    pl = rig.plant
+    f = ca.Function("a", [rig.p, pl.x, pl.u], [ca.jacobian(pl.xdot, pl.x)])
+    A = np.array(f(p, np.zeros(pl.nx), np.zeros(pl.u.numel())))
+    return float(np.abs(np.linalg.eigvals(A * rig.controller_period)).max())
 
 
 def loop_state_names(rig: RigModel) -> list:

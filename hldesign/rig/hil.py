@@ -46,7 +46,9 @@ import numpy as np
 from hldesign.errors import ParameterError
 from hldesign.model.rig import build_rig_model
 from hldesign.model.rig_loop import (
+    EXACT_NORM_LIMIT,
     affine_loop,
+    exact_step_norm,
     expm_taylor,
     is_affine,
     loop_state_names,
@@ -234,6 +236,15 @@ def _linear_run(Phi, Gam, Gn, U, W, d=None):
     return X
 
 
+def _check_stiffness(rig, pj) -> None:
+    norm = exact_step_norm(rig, pj)
+    if norm > EXACT_NORM_LIMIT:
+        raise ParameterError(
+            f"simulate_hil: the plant is too stiff for the exact step over one controller "
+            f"period (spectral radius of A dt = {norm:.3g} > {EXACT_NORM_LIMIT:g}); use a "
+            "shorter controller period")
+
+
 def _simulate_components(params, U, W, components, extra_parameters, direction, substeps,
                          outputs):
     """The loop of the rig model with ``components`` added: exact when affine, else RK4."""
@@ -245,6 +256,7 @@ def _simulate_components(params, U, W, components, extra_parameters, direction, 
     xu = ca.vertcat(rig.plant.x, rig.plant.u)
     if is_affine(rig.plant.xdot, xu) and is_affine(
             ca.vertcat(*[rig.plant.outputs[c] for c in outputs]), xu):
+        _check_stiffness(rig, pj)
         Phi, Gam, Gn, _, d, C, _, y0 = (np.array(m) for m in affine_loop(rig, outputs)(pj))
         X = _linear_run(Phi, Gam, Gn, U, W, d.ravel())
         return X @ C.T + y0.ravel()
@@ -318,6 +330,8 @@ def simulate_hil(params: RigParameters, t, zg1, zg2, force_noise=None, component
         Y = _simulate_components(params, U, W, components, extra_parameters, direction,
                                  substeps, names)
     else:
+        rig = _loop(params)[0]
+        _check_stiffness(rig, _joint(rig, params.canonical(), params))
         Phi, Gam, Gn, C = (np.asarray(m) for m in model_for(params).matrices(_pvec(params)))
         Y = _linear_run(Phi, Gam, Gn, U, W) @ C.T
     Y = Y[D - 1::D]
