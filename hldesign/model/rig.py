@@ -197,8 +197,10 @@ def build_rig_model(params=None, direction: str = "vertical", extra_components=(
     cctx = _context(f"rig-{direction}-controller", values, direction, a)
     controller = assemble(cctx, [VirtualBogies()], {"direction": direction,
                                                      "rig": "controller"})
+    # their parameters are rig names, not fields of a parameter-set schema
     plant.parameter_set = controller.parameter_set = None
-    # one parameter vector: the plant's symbols, then the controller's own
+    # one parameter vector: the plant's symbols, then the controller's own (a shared
+    # name is substituted in the controller's xdot, which is all the loop uses)
     names = list(plant.parameter_names)
     syms = [plant.p[i] for i in range(plant.p.numel())]
     vals = list(plant.parameter_values)
