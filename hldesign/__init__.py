@@ -36,6 +36,8 @@ _EXPORTS = {
     "read_rig_log": "hldesign.rig.logs",
     "identify": "hldesign.rig.identify",
     "make_executor": "hldesign.execution",
+    "clear_caches": "hldesign._cache",
+    "cache_info": "hldesign._cache",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -68,6 +68,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from hldesign._cache import registered
 from hldesign.errors import HLDesignError, ParameterError
 
 __all__ = ["EXECUTOR_KINDS", "ExecutionError", "Executor", "make_executor", "worker_cache",
@@ -93,7 +94,7 @@ TARGET_TASK_S = 0.3
 #: Most items in one automatically sized batch.
 MAX_BATCH = 256
 
-_WORKER_CACHE: dict = {}
+_WORKER_CACHE: dict = registered("execution._WORKER_CACHE")
 
 
 class ExecutionError(HLDesignError, RuntimeError):

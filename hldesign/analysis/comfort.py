@@ -68,6 +68,7 @@ import numpy as np
 from scipy import fft as _fft
 from scipy import signal as _sig
 
+from hldesign._cache import registered_function
 from hldesign.analysis.spectra import (
     _check_choice,
     _check_dt,
@@ -443,3 +444,6 @@ def sperling_wz(
     else:
         wz = np.sum(ab**2, axis=axis) ** 0.15
     return float(wz) if np.ndim(wz) == 0 else wz
+
+registered_function("analysis.comfort._response_on_grid", _response_on_grid)
+registered_function("analysis.comfort._sperling_band", _sperling_band)

@@ -42,6 +42,7 @@ import casadi as ca
 import numpy as np
 from scipy import signal as _sig
 
+from hldesign._cache import registered
 from hldesign.analysis.comfort import ISO2631_PARAMETERS
 from hldesign.errors import ParameterError
 
@@ -216,7 +217,7 @@ class WeightingFilter:
         return ca.sqrt(ca.sumsqr(y) / n)
 
 
-_CACHE: dict = {}
+_CACHE: dict = registered("design.comfort_filter._CACHE")
 
 
 def weighting_filter(name: str = "Wk", dt: float = 1e-3) -> WeightingFilter:

@@ -32,6 +32,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from hldesign._cache import registered
 from hldesign.errors import ParameterError
 
 __all__ = ["METHODS", "rice_rate", "bandwidth", "exceedance_probability", "peak_factor",
@@ -125,7 +126,7 @@ def _poisson_factor(probability, nu0T, lib):
     return lib.sqrt(2.0 * lib.log(lib.fmax(arg, math.exp(0.5 * r0**2))))
 
 
-_ROOTFINDER = {}
+_ROOTFINDER = registered("design.extreme._ROOTFINDER")
 
 
 def _vanmarcke_rootfinder():
@@ -215,7 +216,7 @@ def mean_crossing_rate(b, sigma, sigma_dot, mean, mean_rate, weights, lib=np):
     return sigma_dot / sigma * total
 
 
-_MEAN_ROOTFINDERS = {}
+_MEAN_ROOTFINDERS = registered("design.extreme._MEAN_ROOTFINDERS")
 
 
 def _mean_rootfinder(n):

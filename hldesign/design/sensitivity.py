@@ -17,6 +17,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from hldesign._cache import registered
 from hldesign.errors import ParameterError
 from hldesign.model.eds import set_run_speed
 from hldesign.simulation.compiled import Simulator
@@ -27,7 +28,7 @@ from hldesign.simulation.stability import check_step, spectral_radius
 
 __all__ = ["SensitivityRun", "sensitivity_report"]
 
-_SIM_CACHE: dict = {}
+_SIM_CACHE: dict = registered("design.sensitivity._SIM_CACHE")
 
 
 def _sens_simulator(model, dt, idx, log, p0, outputs, compile):

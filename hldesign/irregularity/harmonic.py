@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from hldesign._cache import trim
+from hldesign._cache import registered, trim
 from hldesign.errors import ParameterError
 from hldesign.irregularity._checks import (
     _as_float_array,
@@ -86,7 +86,7 @@ class _Bluestein:
 
 #: Recent Bluestein plans, keyed by (components, points, theta): realisations of one
 #: spectrum share their wavenumber comb, so a Monte Carlo run reuses one plan.
-_PLANS: dict = {}
+_PLANS: dict = registered("irregularity.harmonic._PLANS")
 
 
 def _bluestein(n: int, m: int, theta: float) -> _Bluestein:

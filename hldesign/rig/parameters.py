@@ -12,6 +12,7 @@ import functools
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
+from hldesign._cache import registered_function
 from hldesign.errors import ParameterError
 
 __all__ = ["CANONICAL_NAMES", "RigParameters", "DESIGN_SET", "design_values", "gravity"]
@@ -170,3 +171,5 @@ class RigParameters:
     def canonical(self) -> dict[str, float]:
         """Return only the canonical (identifiable) parameters."""
         return {k: getattr(self, k) for k in CANONICAL_NAMES}
+
+registered_function("rig.parameters._design_set", _design_set)

@@ -46,6 +46,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hldesign._cache import registered_function
 from hldesign.errors import SolverError
 from hldesign.simulation import crossing, fill
 
@@ -440,3 +441,6 @@ class Simulator:
                 raise SolverError("the compiled output function reported an evaluation error")
             return Y[:, : self.ny].T
         return np.asarray(self.outputs_fn.map(M)(X, U0, p))
+
+registered_function("simulation.compiled._find_compiler", _find_compiler)
+registered_function("simulation.compiled._compiler_version", _compiler_version)

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign import __version__
-from hldesign._cache import trim
+from hldesign._cache import registered, trim
 from hldesign.errors import ParameterError, SolverError, StepSizeError
 from hldesign.interrupts import check_interrupt
 from hldesign.model.eds import set_run_speed
@@ -61,10 +61,10 @@ MAX_SPEED = math.sqrt(9.80665 * 6.371e6)
 PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 #: Channels of the longitudinal motion every result carries (from the speed profile).
 MOTION_CHANNELS = {"speed": "m/s", "distance": "m", "acceleration_longitudinal": "m/s^2"}
-_SIMULATOR_CACHE: dict = {}
+_SIMULATOR_CACHE: dict = registered("simulation.simulate._SIMULATOR_CACHE")
 #: Spectral radius per model: ``id(model) -> (weakref to it, {(parameters, speed, probe
 #: position): radius})``; a collected model's entry is dropped (weakref.finalize).
-_RADIUS_CACHE: dict = {}
+_RADIUS_CACHE: dict = registered("simulation.simulate._RADIUS_CACHE")
 
 
 def kmh(speed_kmh: float) -> float:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from hldesign._cache import trim
+from hldesign._cache import registered, trim
 from hldesign.model.guideway import family_frequencies, midspan_factor
 
 __all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX"]
@@ -30,9 +30,9 @@ MAX_SPAN_MATRIX = 20_000_000
 _MAX_TABLE = 2_000_000
 #: ``(omega, zeta, dt) -> (env cos, env sin)`` history tables of the last two guideways
 #: (one per mode family: vertical, lateral, torsion).
-_TABLES: dict = {}
+_TABLES: dict = registered("simulation.spans._TABLES")
 #: ``(omega, zeta, dt) -> (env, cos, sin)`` on the free-vibration peak search times.
-_PEAK_TABLES: dict = {}
+_PEAK_TABLES: dict = registered("simulation.spans._PEAK_TABLES")
 
 
 class SpanTracker:
