@@ -13,7 +13,7 @@ sets ship in ``hldesign/parameters/data/`` and load by name::
 from __future__ import annotations
 
 import math
-import sys
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -22,11 +22,6 @@ from types import MappingProxyType
 
 from hldesign.errors import ParameterError
 from hldesign.parameters.schema import FIELD_GROUPS, OPTIONAL_SECTIONS, SCHEMA, FieldSpec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["PHYSICAL_RANGES", "ParameterSet", "load_parameter_set", "builtin_parameter_sets"]
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hldesign.errors import SolverError
 from hldesign.rig.platform_kalman import (
     N_STATES,
     gaussian_nll,
@@ -124,8 +125,8 @@ def controller_decimation(log) -> int:
     return D
 
 
-class PEMError(RuntimeError):
-    """The prediction-error fit cannot be evaluated at its start."""
+class PEMError(SolverError):
+    """The prediction-error fit cannot be evaluated at its start (a :class:`SolverError`)."""
 
 
 @dataclass

@@ -219,7 +219,7 @@ class IdentificationResult:
                 "sha256": dict(self.hashes),
                 "versions": {"hldesign": __version__, "casadi": ca.__version__,
                              "numpy": np.__version__},
-                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             },
         }
 

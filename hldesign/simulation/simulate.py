@@ -761,7 +761,7 @@ def _metadata(model, p, plan, sim, irregularity, seed, timing):
         "seed": seed,
         "timing_s": timing,
         "versions": versions(),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
 
 

@@ -93,11 +93,11 @@ def study_date() -> _dt.datetime:
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     if epoch:
         try:
-            return _dt.datetime.fromtimestamp(int(epoch), tz=_dt.timezone.utc)
+            return _dt.datetime.fromtimestamp(int(epoch), tz=_dt.UTC)
         except (ValueError, OverflowError, OSError):
             raise ParameterError(f"SOURCE_DATE_EPOCH = {epoch!r} is not a Unix time in "
                                  "seconds") from None
-    return _dt.datetime.now(tz=_dt.timezone.utc).replace(microsecond=0)
+    return _dt.datetime.now(tz=_dt.UTC).replace(microsecond=0)
 
 
 def _git_commit() -> str | None:

@@ -37,17 +37,12 @@ import hashlib
 import json
 import math
 import re
-import sys
+import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from hldesign.errors import ParameterError
 from hldesign.irregularity import make_irregularity
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["SweepDefinition", "TRACK_NAMES", "load_sweep_file", "make_irregularity",
            "DEFAULT_VARY"]

@@ -102,7 +102,7 @@ def _template(definition: SweepDefinition, magnets, versions: dict):
         "definition": json.dumps(definition.to_dict(), sort_keys=True),
         "fingerprint": definition.fingerprint(),
         "versions": json.dumps(versions, sort_keys=True),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "contact_rule": "a gap reaches its clearance (hldesign.analysis.check_clearance)",
     })
     return ds
