@@ -92,11 +92,26 @@ def register(subparsers) -> None:
     add_speeds_option(c)
     add_model_options(c)
     add_output_dir_option(c, default=DEFAULT_OUTPUT, what="study's files")
-    c.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    c.add_argument("--no-figures", action="store_true", help="skip the figures")
+    c.add_argument("--format", dest="figure_format", choices=("png", "svg", "pdf"),
+                   default="png", help="file format of the figures (default: png)")
+    c.add_argument("--dpi", type=_dpi, default=100.0, metavar="DPI",
+                   help="resolution of PNG figures in dots per inch (default: 100)")
     add_fail_on_contact_option(c)
     add_quiet_option(c)
     c.set_defaults(func=run_clearance)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _dpi(text: str) -> float:
+    """``--dpi``: a resolution between 30 and 1200 dots per inch."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 30.0 <= value <= 1200.0:
+        raise argparse.ArgumentTypeError(f"{text} dpi is outside 30..1200")
+    return value
 
 
 def run_clearance(args) -> int:
@@ -129,7 +144,8 @@ def run_clearance(args) -> int:
         t_run = time.perf_counter() - t0
         write_study(study, stage, force=True, figures=not args.no_figures,
                     progress=None if args.no_figures else progress,
-                    timings={"study_s": t_run})
+                    timings={"study_s": t_run}, figure_format=args.figure_format,
+                    dpi=args.dpi)
         check_interrupt()  # never move an interrupted study into place
         if args.force:
             prepare_output_dir(out, force=True)  # remove an earlier study's stale files

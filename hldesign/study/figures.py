@@ -1,10 +1,11 @@
-"""Figures of the clearance study (PNG), after seed 000 Figs. 6-29.
+"""Figures of the clearance study (PNG, SVG or PDF), after seed 000 Figs. 6-29.
 
 Built with matplotlib's object-oriented API (:class:`matplotlib.figure.Figure`
 on an Agg canvas): importing this module never changes the user's backend or
 pyplot state.  ``*_figure`` functions return a :class:`~matplotlib.figure.Figure`;
 :func:`speed_figures` returns all figures of one crossing, :func:`plot_speed` and
-:func:`plot_study` save them as PNG.  Nothing is simulated here.
+:func:`plot_study` save them (``fmt`` png, svg or pdf).  Spectra are on log-log axes
+with plain-number frequency ticks.  Nothing is simulated here.
 
 Axes carry units: gaps in mm, gap rates in mm/s, displacements in mm,
 accelerations in m/s², spectra in the signal's unit.  Each gap figure shades
@@ -138,17 +139,31 @@ def _figure(height: float, nrows: int, sharex: bool = True, right: float = 0.78)
 
 
 def _legend(ax, **kw):
+    """The legend outside the axes, on the right; long labels wrapped to fit the margin."""
+    import textwrap
+
     handles, labels = ax.get_legend_handles_labels()
+    labels = ["\n".join(textwrap.wrap(t, 34)) or t for t in labels]
     if handles:
         ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
                   borderaxespad=0.0, frameon=False, **kw)
 
 
-def save_figure(fig: Figure, path) -> Path:
-    """Write ``fig`` as PNG to ``path`` and return the path."""
+#: Output formats of the figures (``fmt`` of :func:`plot_study`).
+FORMATS = ("png", "svg", "pdf")
+
+
+def save_figure(fig: Figure, path, dpi: float | None = None) -> Path:
+    """Write ``fig`` to ``path`` in the format of its suffix (png, svg, pdf); return the path.
+
+    ``dpi`` [dots per inch] sets the raster resolution (PNG; default 100).
+    """
     path = Path(path)
-    save_figure_atomic(fig, path, dpi=_DPI, metadata={"Software": None},
-                       pil_kwargs={"compress_level": 2})
+    fmt = path.suffix.lstrip(".").lower()
+    kwargs = {"pil_kwargs": {"compress_level": 2}} if fmt == "png" else {}
+    metadata = {"Software": None} if fmt == "png" else {"Creator": None} if fmt == "svg" \
+        else {"Creator": None, "Producer": None}
+    save_figure_atomic(fig, path, dpi=dpi or _DPI, metadata=metadata, **kwargs)
     return path
 
 
@@ -259,17 +274,22 @@ def _pairs_figure(result, rows, scale, unit, title) -> Figure:
 # --------------------------------------------------------------------------
 # spectra
 # --------------------------------------------------------------------------
-def _mark_frequencies(ax, result, fmax):
+#: Passing frequencies drawn on the spectra: key -> (label, colour).
+_PASSING = {"span": ("v/L_span (span passing)", "tab:red"),
+            "magnet_length": ("v/L_magnet (magnet length)", "tab:purple"),
+            "frame_spacing": ("v/2a (frame spacing 2a)", "tab:green")}
+
+
+def _mark_frequencies(ax, result, fmin, fmax):
     pf = passing_frequencies(result)
-    labels = {"span": "v/L_span", "magnet_length": "v/L_magnet", "frame_spacing": "v/2a"}
-    colours = {"span": "tab:red", "magnet_length": "tab:purple", "frame_spacing": "tab:green"}
     for k, f in pf.items():
-        if f < fmax:
-            ax.axvline(f, color=colours[k], ls=":", lw=1, label=f"{labels[k]} = {f:.1f} Hz")
+        if fmin <= f < fmax:
+            label, colour = _PASSING[k]
+            ax.axvline(f, color=colour, ls=":", lw=1, label=f"{label} = {f:.1f} Hz")
     for n, f in enumerate(guideway_frequencies(result), start=1):
-        if f < fmax:
+        if fmin <= f < fmax:
             ax.axvline(f, color="grey", ls="--", lw=0.8,
-                       label="span bending modes n² f1" if n == 1 else None)
+                       label=f"span bending modes n² f1, f1 = {f:.2f} Hz" if n == 1 else None)
 
 
 def _resolution_note(ax, result, modes):
@@ -281,34 +301,57 @@ def _resolution_note(ax, result, modes):
     if low and min(low) < 3 * df:
         note += (f"\nvehicle modes below 3 Δf = {3 * df:.1f} Hz (lowest {min(low):.2f} Hz)\n"
                  "are not resolved: the record is too short")
-    ax.text(0.98, 0.95, note, transform=ax.transAxes, ha="right", va="top", fontsize=7,
-            bbox={"boxstyle": "round", "fc": "lightyellow", "ec": "0.7"})
+    ax.text(0.02, 0.04, note, transform=ax.transAxes, ha="left", va="bottom", fontsize=7,
+            bbox={"boxstyle": "round", "fc": "lightyellow", "ec": "0.7", "alpha": 0.9})
+
+
+def _log_frequency_axis(ax, fmin: float, fmax: float) -> None:
+    """Logarithmic frequency axis with plain-number ticks (1, 2, 5, 10, 20, ... Hz)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    ax.set_xscale("log")
+    ax.set_xlim(fmin, fmax)
+    ticks = [m * 10.0**e for e in range(-2, 5) for m in (1, 2, 5)
+             if fmin <= m * 10.0**e <= fmax]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    fmt = ScalarFormatter()
+    fmt.set_scientific(False)
+    ax.xaxis.set_major_formatter(fmt)
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
+    """Amplitude spectra on log-log axes: the first bin above 0 Hz to ``fmax`` [Hz];
+    amplitudes down to 1e-4 of the largest (the numerical floor below is not drawn)."""
+    from hldesign.simulation.views import long_name
+
     styles = ("-", "--")
+    top, fmin = 0.0, fmax
     for k, n in enumerate(names):
         if n in result:
             f, a = amplitude_spectrum(result[n], result.dt)
-            sel = f <= fmax
-            ax.plot(f[sel], a[sel] * scale, lw=1, ls=styles[k % 2], label=n)
-    _mark_frequencies(ax, result, fmax)
+            sel = (f > 0) & (f <= fmax)
+            ax.plot(f[sel], a[sel] * scale, lw=1, ls=styles[k % 2], label=long_name(n))
+            top = max(top, float(np.max(a[sel] * scale, initial=0.0)))
+            fmin = min(fmin, float(f[sel][0]) if np.any(sel) else fmax)
+    fmin = min(fmin, fmax / 10)
+    _mark_frequencies(ax, result, fmin, fmax)
     _resolution_note(ax, result, modes)
-    ax.set_xlabel("frequency [Hz]")
+    ax.set_xlabel("frequency [Hz] (log scale)")
     ax.set_ylabel(f"amplitude [{unit}]")
+    ax.set_yscale("log")
+    if top > 0:
+        ax.set_ylim(top * 1e-4, top * 2.0)
+    _log_frequency_axis(ax, fmin, fmax)
     ax.set_title(title, fontsize=10, y=1.0)
-    ax.set_xlim(0, fmax)
-    ax.grid(alpha=0.3)
+    ax.grid(alpha=0.3, which="both")
     _legend(ax)
 
 
-def _spectra_figure(result, rows, fmax, modes, symlog=False) -> Figure:
+def _spectra_figure(result, rows, fmax, modes) -> Figure:
     fig, axes = _figure(6.8, len(rows), sharex=False)
     for ax, (names, scale, unit, title) in zip(axes, rows):
         _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes)
-        if symlog:
-            ax.set_xscale("symlog", linthresh=10.0)
-            ax.set_xlim(0, fmax)
     return fig
 
 
@@ -406,54 +449,71 @@ def speed_figures(result, static_deflection_m=None, fmax: float = 400.0,
     out["gap_spectra"] = _spectra_figure(result, [
         (("gap_vertical_front_left",), 1e3, "mm", f"levitation gap spectrum, {label}"),
         (("gap_lateral_front_left",), 1e3, "mm", f"guidance gap spectrum, {label}"),
-    ], fmax, modes, symlog=True)
+    ], fmax, modes)
     if result.span_peak_deflection is not None:
         out["guideway"] = guideway_figure(result, static_deflection_m)
     return out
 
 
-def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0,
-               modes: list[dict] | None = None) -> dict:
-    """Write the per-speed figures of one crossing as PNG; return ``{stem: path}``.
+def _check_format(fmt: str) -> str:
+    from hldesign.errors import ParameterError
 
-    See :func:`speed_figures` for the parameters; ``out_dir`` must exist.
+    if fmt not in FORMATS:
+        raise ParameterError(f"figure format {fmt!r}: use one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0,
+               modes: list[dict] | None = None, fmt: str = "png",
+               dpi: float | None = None) -> dict:
+    """Write the per-speed figures of one crossing; return ``{stem: path}``.
+
+    See :func:`speed_figures` for the parameters; ``out_dir`` must exist; ``fmt`` is
+    ``"png"``, ``"svg"`` or ``"pdf"``, ``dpi`` the raster resolution [dots per inch].
     """
     out_dir = Path(out_dir)
     tag = _tag(result.metadata["speed_kmh"])
+    fmt = _check_format(fmt)
     figs = speed_figures(result, static_deflection_m, fmax, modes)
-    return {stem: save_figure(fig, out_dir / f"{stem}_{tag}.png") for stem, fig in figs.items()}
+    return {stem: save_figure(fig, out_dir / f"{stem}_{tag}.{fmt}", dpi)
+            for stem, fig in figs.items()}
 
 
 def speed_comparison_figure(results: dict, fmax: float = 100.0) -> Figure:
     """Levitation and guidance gap spectra of all speeds on common axes (spectra shift with v)."""
     fig, (a1, a2) = _figure(6.8, 2, sharex=False)
+    fmin = fmax / 10
     for r in results.values():
         for ax, n in ((a1, "gap_vertical_front_left"), (a2, "gap_lateral_front_left")):
             f, a = amplitude_spectrum(r[n], r.dt)
-            sel = f <= fmax
+            sel = (f > 0) & (f <= fmax)
+            if np.any(sel):
+                fmin = min(fmin, float(f[sel][0]))
             line, = ax.plot(f[sel], a[sel] * 1e3, lw=1, label=case_label(r))
             fs = passing_frequencies(r).get("span")
             if fs is not None:
                 ax.axvline(fs, color=line.get_color(), ls=":", lw=1,
-                           label=f"v/L_span = {fs:.1f} Hz")
+                           label=f"v/L_span (span passing) = {fs:.1f} Hz")
     for ax, kind in ((a1, "levitation"), (a2, "guidance")):
-        ax.set_xlabel("frequency [Hz]")
+        ax.set_xlabel("frequency [Hz] (log scale)")
         ax.set_ylabel("amplitude [mm]")
         ax.set_title(f"front-left {kind} gap spectrum at each speed", fontsize=10, y=1.0)
-        ax.set_xlim(0, fmax)
-        ax.grid(alpha=0.3)
+        _log_frequency_axis(ax, fmin, fmax)
+        ax.grid(alpha=0.3, which="both")
         _legend(ax)
     return fig
 
 
-def plot_speed_comparison(results: dict, out_dir, fmax: float = 100.0) -> Path:
-    """Save :func:`speed_comparison_figure` as ``gap_spectra_speeds.png``; return its path."""
+def plot_speed_comparison(results: dict, out_dir, fmax: float = 100.0, fmt: str = "png",
+                          dpi: float | None = None) -> Path:
+    """Save :func:`speed_comparison_figure` as ``gap_spectra_speeds.<fmt>``; return its path."""
     return save_figure(speed_comparison_figure(results, fmax),
-                       Path(out_dir) / "gap_spectra_speeds.png")
+                       Path(out_dir) / f"gap_spectra_speeds.{_check_format(fmt)}", dpi)
 
 
-def plot_study(study, out_dir, progress=None) -> dict:
-    """All figures of a :class:`~hldesign.study.clearance.ClearanceStudy`, saved as PNG.
+def plot_study(study, out_dir, progress=None, fmt: str = "png",
+               dpi: float | None = None) -> dict:
+    """All figures of a :class:`~hldesign.study.clearance.ClearanceStudy`, saved.
 
     Parameters
     ----------
@@ -462,6 +522,10 @@ def plot_study(study, out_dir, progress=None) -> dict:
         Existing directory.
     progress : callable, optional
         ``progress(done, total, message)`` after each speed's figures.
+    fmt : {"png", "svg", "pdf"}
+        File format.
+    dpi : float, optional
+        Raster resolution [dots per inch] (default 100).
 
     Returns
     -------
@@ -475,9 +539,9 @@ def plot_study(study, out_dir, progress=None) -> dict:
     n = len(study.results)
     for i, (v, r) in enumerate(study.results.items()):
         static = study.summary["speeds"][f"{v:g}"]["guideway"].get("static_deflection_m")
-        out[v] = plot_speed(r, out_dir, static, modes=modes)
+        out[v] = plot_speed(r, out_dir, static, modes=modes, fmt=fmt, dpi=dpi)
         if progress is not None:
             progress(i + 1, n, f"figures of {case_label(r)} written")
     if n > 1:
-        out["comparison"] = plot_speed_comparison(study.results, out_dir)
+        out["comparison"] = plot_speed_comparison(study.results, out_dir, fmt=fmt, dpi=dpi)
     return out

@@ -37,8 +37,9 @@ def _is_study_file(name: str) -> bool:
         return True
     if name.startswith("result_") and name.endswith("kmh.npz"):
         return True
-    return name.endswith(".png") and (name == "gap_spectra_speeds.png" or any(
-        name.startswith(stem + "_") for stem in FIGURE_CAPTIONS))
+    stem, _, suffix = name.rpartition(".")
+    return suffix in ("png", "svg", "pdf") and (stem == "gap_spectra_speeds" or any(
+        name.startswith(s + "_") for s in FIGURE_CAPTIONS))
 
 
 def prepare_output_dir(path, force: bool = False) -> Path:
@@ -333,7 +334,8 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
 
 
 def write_study(study, out_dir, force: bool = False, figures: bool = True,
-                progress=None, timings: dict | None = None) -> dict:
+                progress=None, timings: dict | None = None, figure_format: str = "png",
+                dpi: float | None = None) -> dict:
     """Write a study's results, summary, provenance, figures and report to ``out_dir``.
 
     Parameters
@@ -345,11 +347,15 @@ def write_study(study, out_dir, force: bool = False, figures: bool = True,
     force : bool
         Replace the content of a non-empty ``out_dir``.
     figures : bool
-        Write the PNG figures.
+        Write the figures.
     progress : callable, optional
         ``progress(done, total, message)`` after each speed's figures.
     timings : dict, optional
         Wall-clock timings [s] recorded in ``provenance.json``.
+    figure_format : {"png", "svg", "pdf"}
+        Format of the figures.
+    dpi : float, optional
+        Raster resolution of PNG figures [dots per inch] (default 100).
 
     Returns
     -------
@@ -366,7 +372,8 @@ def write_study(study, out_dir, force: bool = False, figures: bool = True,
         p = r.save(out / f"result_{v:g}kmh.npz")
         results[v] = p
         study.summary["speeds"][speed_key(v)]["file"] = p.name
-    figs = plot_study(study, out, progress=progress) if figures else {}
+    figs = plot_study(study, out, progress=progress, fmt=figure_format, dpi=dpi) \
+        if figures else {}
     timings = dict(timings or {}) | {"write_s": time.perf_counter() - t0}
     summary_path = out / "summary.json"
     write_atomic(summary_path, json.dumps(_clean(study.summary), indent=1,
