@@ -200,6 +200,37 @@ def test_report_lists_the_parameter_set_assumptions(tmp_path):
     assert "## Assumptions" in report
     for key in ps.assumptions:
         assert f"`{key}`" in report
+    # verdict and results first, the assumptions last (they are the fine print)
+    order = [report.index(h) for h in ("**Verdict", "## Peak gap excursions", "## Flags",
+                                       "## Results per speed", "## Assumptions")]
+    assert order == sorted(order)
+
+
+def test_report_flags_small_margins_poor_ride_and_forces_near_capacity():
+    from hldesign.study.report import report_flags
+
+    speed = {"speed_kmh": 2000.0,
+             "clearance": {"magnets": {"rear_left": {
+                 "vertical": {"contact": False, "margin_percent": 40.0, "peak_mm": 4.8,
+                              "limit_mm": 8.0},
+                 "lateral": {"contact": False, "margin_percent": 3.0, "peak_mm": 1.94,
+                             "limit_mm": 2.0}}}},
+             "comfort": {"centre": {"iso2631_wk_vertical_m_s2": 0.2,
+                                    "iso2631_wd_lateral_m_s2": 0.4,
+                                    "sperling_wz_vertical": 2.0, "sperling_wz_lateral": 2.7}},
+             "accelerations": {"acc_frame_vertical_rear": {"peak": 70.0, "rms": 10.0},
+                               "acc_carbody_vertical": {"peak": 60.0, "rms": 1.0}},
+             "forces": {"sets": {"rear_left": {"vertical": {"usage": 0.97},
+                                               "lateral": {"usage": 0.5}}}}}
+    flags = report_flags({"speeds": {"2000": speed}})
+    text = "\n".join(flags)
+    assert "rear_left lateral: margin only 3.0 %" in text
+    assert "rear_left vertical: margin" not in text
+    assert "centre lateral 0.400" in text and "centre vertical 0.2" not in text
+    assert "centre lateral 2.70" in text and "centre vertical 2.00" not in text
+    assert "70.0 m/s² (7.1 g, acc_frame_vertical_rear)" in text
+    assert "rear_left vertical: magnet force usage 0.97" in text
+    assert len(flags) == 5
 
 
 def test_interrupted_study_leaves_a_marked_partial_dir_and_the_next_run_says_so(

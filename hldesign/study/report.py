@@ -167,6 +167,61 @@ def force_verdict(summary: dict) -> str:
             f"{d['low_N'] / 1e3:.1f}..{d['high_N'] / 1e3:.1f} kN)")
 
 
+#: A margin below this [%] (without contact) is flagged.
+MARGIN_FLAG_PERCENT = 5.0
+#: ISO 2631-1 Annex C: a weighted r.m.s. above 0.315 m/s^2 is "a little uncomfortable".
+ISO_COMFORT_M_S2 = 0.315
+#: Sperling Wz above 2.5 is worse than "good" for passenger vehicles (2.5-3: satisfactory).
+SPERLING_GOOD = 2.5
+#: Frame accelerations above this [m/s^2] (5 g) are stated: the magnet frames, their
+#: attachments and on-board electronics must be designed for them.
+FRAME_ACCELERATION_NOTE_M_S2 = 5 * 9.81
+#: Force usage from this fraction up to 1 is flagged as close to capacity.
+FORCE_USAGE_FLAG = 0.95
+
+
+def report_flags(summary: dict) -> list[str]:
+    """What an engineer should look at: small margins, ride beyond comfort thresholds, frame
+    accelerations that load the structure, forces close to capacity (one line each)."""
+    out = []
+    for s in summary["speeds"].values():
+        v = s["speed_kmh"]
+        for mset, dirs in s["clearance"]["magnets"].items():
+            for direction, d in dirs.items():
+                if not d["contact"] and d["margin_percent"] < MARGIN_FLAG_PERCENT:
+                    out.append(f"{v:g} km/h, {mset} {direction}: margin only "
+                               f"{d['margin_percent']:.1f} % ({d['peak_mm']:.3f} of "
+                               f"{d['limit_mm']:g} mm)")
+        iso, wz = [], []
+        for point, c in s.get("comfort", {}).items():
+            where = point.replace("_", " ")
+            for key, label in (("iso2631_wk_vertical_m_s2", "vertical"),
+                               ("iso2631_wd_lateral_m_s2", "lateral")):
+                if c.get(key, 0.0) > ISO_COMFORT_M_S2:
+                    iso.append(f"{where} {label} {c[key]:.3f}")
+            for key, label in (("sperling_wz_vertical", "vertical"),
+                               ("sperling_wz_lateral", "lateral")):
+                if c.get(key, 0.0) > SPERLING_GOOD:
+                    wz.append(f"{where} {label} {c[key]:.2f}")
+        if iso:
+            out.append(f"{v:g} km/h: ISO 2631 a_w above {ISO_COMFORT_M_S2} m/s² (a little "
+                       f"uncomfortable or worse) at {'; '.join(iso)} m/s²")
+        if wz:
+            out.append(f"{v:g} km/h: Sperling Wz above {SPERLING_GOOD} (worse than good) at "
+                       f"{'; '.join(wz)}")
+        frames = {n: a["peak"] for n, a in s.get("accelerations", {}).items()
+                  if "frame" in n and a["peak"] > FRAME_ACCELERATION_NOTE_M_S2}
+        if frames:
+            n, a = max(frames.items(), key=lambda kv: kv[1])
+            out.append(f"{v:g} km/h: frame acceleration up to {a:.1f} m/s² ({a / 9.81:.1f} g, "
+                       f"{n}): the magnet frames and their attachments must carry it")
+    for v, mset, direction, d in _force_rows(summary):
+        if FORCE_USAGE_FLAG <= d.get("usage", 0.0) < 1.0:
+            out.append(f"{v:g} km/h, {mset} {direction}: magnet force usage "
+                       f"{d['usage']:.2f} (close to capacity)")
+    return out
+
+
 def force_table(summary: dict) -> list[str]:
     """Markdown lines: per speed, set and direction the force range against its capacity."""
     rows = list(_force_rows(summary))
@@ -241,8 +296,9 @@ def speed_paragraph(s: dict) -> str:
 
 
 def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None) -> Path:
-    """Write ``report.md`` (verdict, provenance, assumptions, table, one paragraph per speed,
-    figures) and return its path.  ``prov`` is :func:`provenance` (commit and date)."""
+    """Write ``report.md`` (verdict, provenance, tables, flags, one paragraph per speed,
+    comfort, figures, data, then the assumptions) and return its path.  ``prov`` is
+    :func:`provenance` (commit and date)."""
     out_dir = Path(out_dir)
     o = summary["options"]
     prov = prov or {}
@@ -268,17 +324,16 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
         f"{summary['limits_mm']['lateral']:g} mm lateral. Gap excursion = change of the air "
         "gap (+ opens); margin = 100 (1 − peak/limit).",
     ]
-    if summary.get("assumptions"):
-        lines += ["", "## Assumptions", "",
-                  "The result rests on these values, which the source left open "
-                  "(from the parameter set's `[assumptions]`):", ""]
-        lines += [f"- `{k}`: {str(v).strip()}" for k, v in summary["assumptions"].items()]
     if o.get("overrides"):
         lines.append("")
         lines.append("Parameter overrides: " + ", ".join(
             f"`{k} = {v:g}`" for k, v in o["overrides"].items()) + ".")
     lines += ["", "## Peak gap excursions", "", clearance_table(summary, markdown=True), ""]
     lines += force_table(summary)
+    flags = report_flags(summary)
+    lines += ["## Flags", ""] + ([f"- {f}" for f in flags] if flags else
+                                 ["None: every margin is at least 5 %, ride and forces within "
+                                  "the thresholds below."]) + [""]
     lines += ["## Results per speed", ""]
     for s in summary["speeds"].values():
         lines += [speed_paragraph(s), ""]
@@ -328,6 +383,12 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
     if files:
         lines += ["## Data", "", f"Results (reload with `SimulationResult.load`): {files}; "
                   "evaluated numbers: `summary.json`.", ""]
+    if summary.get("assumptions"):
+        lines += ["## Assumptions", "",
+                  "The result rests on these values, which the source left open "
+                  "(from the parameter set's `[assumptions]`):", ""]
+        lines += [f"- `{k}`: {str(v).strip()}" for k, v in summary["assumptions"].items()]
+        lines.append("")
     path = out_dir / "report.md"
     write_atomic(path, "\n".join(lines))
     return path
