@@ -202,3 +202,44 @@ def test_workers_die_with_a_killed_driver(tmp_path):
     for p in left:
         os.kill(p, signal.SIGKILL)
     assert not left, left
+
+
+# A signal after the command finished: the program ends with the command's exit code
+# (its output is complete), neither -15 nor 130 (docs/cli.md, "Interrupts and outputs").
+# The child is the ``hldesign`` console script's entry() with a slow exit hook standing
+# for a slow interpreter exit (pool shutdowns, library teardown).
+_SLOW_EXIT = """
+import atexit, sys, time
+import hldesign.cli.main as cli_main
+
+def slow_exit():
+    print("exiting", file=sys.stderr, flush=True)
+    time.sleep(2.0)
+
+atexit.register(slow_exit)
+sys.argv = ["hldesign", "rig", "scale", "--out", sys.argv[1]]
+sys.exit(cli_main.entry())
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_after_the_output_is_written_keeps_the_commands_exit_code(tmp_path, sig):
+    out = tmp_path / "scaled.toml"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-c", _SLOW_EXIT, str(out)], cwd=tmp_path,
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    lines = []
+    for line in proc.stderr:   # "exiting": main() returned, the output is written
+        lines.append(line.rstrip("\n"))
+        if line.startswith("exiting"):
+            break
+    assert lines and lines[-1] == "exiting", (proc.poll(), lines)
+    proc.send_signal(sig)
+    rc = proc.wait(timeout=30)
+    rest = proc.stderr.read()
+    assert rc == 0, (rc, lines, rest)
+    assert "Traceback" not in rest and "interrupted" not in rest, rest
+    from hldesign.parameters import load_parameter_set
+
+    assert load_parameter_set(out)["vehicle.carbody_mass"] > 0   # complete and valid

@@ -255,7 +255,18 @@ def _run(argv, state: dict) -> int:
     with interrupts.quiet_native_interrupt_messages():
         code = int(args.func(args) or 0)
     interrupts.check_interrupt()  # an interrupt a native solver swallowed still stops
+    if state["program"]:
+        _ignore_signals()   # finished: its output is complete, a signal now changes nothing
     return code
+
+
+def _ignore_signals() -> None:
+    """SIGINT and SIGTERM ignored from now on (main thread; the command has finished)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
 
 
 def plain_message(exc) -> str:
@@ -294,7 +305,7 @@ def _internal_error(prog: str, exc: Exception) -> int:
     return EXIT_INTERNAL_ERROR
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, program: bool = False) -> int:
     """Run the ``hldesign`` command line and return its exit code.
 
     SIGINT and SIGTERM are handled from the first moment (before the subcommands'
@@ -302,13 +313,25 @@ def main(argv: list[str] | None = None) -> int:
     and one line ``interrupted``.  An error raised after an interrupt arrived
     (a native solver or a CasADi callback turning the interrupt into its own
     exception) is the interrupt, not an internal error.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+    program : bool
+        True when this is the ``hldesign`` program (:func:`entry`): once the command
+        has finished (its outputs written, its exit code known; also after an error)
+        SIGINT and SIGTERM are ignored until the process ends, so a signal during the interpreter's
+        exit neither kills it (exit status -15) nor turns a complete run into 130.
+        False (a call from Python): the previous handlers are restored.
     """
     from hldesign import interrupts
 
     previous = _install_handlers()
     interrupts.clear()
     argv = sys.argv[1:] if argv is None else list(argv)
-    state = {"prog": _guess_prog(argv), "args": None}  # prog: for an interrupt before parsing
+    # prog: for an interrupt before parsing
+    state = {"prog": _guess_prog(argv), "args": None, "program": program}
     try:
         return _run(argv, state)
     except KeyboardInterrupt:
@@ -339,8 +362,11 @@ def main(argv: list[str] | None = None) -> int:
 
             set_memory_limit(None)
         logging.getLogger("hldesign").setLevel(logging.NOTSET)
-        for sig, old in previous.items():
-            signal.signal(sig, old)
+        if program:   # the exit code is decided: the program ignores signals from now on
+            _ignore_signals()
+        else:
+            for sig, old in previous.items():
+                signal.signal(sig, old)
 
 
 #: The :class:`~hldesign.cli.exit_deadline.ExitDeadline` of the running program (set by
@@ -357,12 +383,16 @@ def entry() -> int:
     deadline stays armed through the interpreter's exit when the command was
     interrupted; it is for the program only, never for :func:`main` called in a
     Python session.
+
+    A signal that arrives once the command has finished (``main(program=True)``)
+    is ignored: the exit code is the command's own (0, 1 or 2), its outputs are
+    complete.  docs/cli.md, "Interrupts and outputs".
     """
     global _deadline
     from hldesign.cli.exit_deadline import ExitDeadline
 
     _deadline = ExitDeadline(lambda: f"{_guess_prog(sys.argv[1:])}: interrupted").start()
-    code = main()
+    code = main(program=True)
     if code != 130:
         _deadline.stop()
         _deadline = None
