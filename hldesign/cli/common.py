@@ -39,14 +39,15 @@ from pathlib import Path
 from hldesign.errors import OutputExistsError, ParameterError
 
 __all__ = [
-    "EXIT_OK", "EXIT_VIOLATION", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED",
+    "DEFAULT_SEED", "EXIT_OK", "EXIT_VIOLATION", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED",
     "MAX_MODES_PER_SPAN", "SPEED_RANGE_KMH",
     "add_dt_option", "add_fail_on_contact_option", "add_modes_option",
     "add_transverse_modes_option",
     "add_output_dir_option", "add_parameters_option", "add_quiet_option", "add_seed_option",
     "add_set_option", "add_speeds_option", "check_modes", "check_output_dir",
-    "check_writable_dir", "fmt", "parse_assignments", "parse_speed_list",
-    "refuse_existing_file", "staged_output_dir", "stderr_progress", "violation_exit_code",
+    "check_writable_dir", "fmt", "parse_assignments", "parse_speed_list", "prepare_output_dir",
+    "refuse_dangling_link", "refuse_existing_file", "seed_value", "staged_output_dir",
+    "stderr_progress", "violation_exit_code",
 ]
 
 EXIT_OK = 0
@@ -209,10 +210,25 @@ def _seed_value(text: str) -> int:
     return n
 
 
-def add_seed_option(p, default: int = 1, what: str = "the synthesised irregularity") -> None:
-    """``--seed N`` -> ``args.seed`` (0 <= N < 2^32)."""
+#: The default ``--seed`` of every command (simulate, study, sweep, tune, rig simulate).
+DEFAULT_SEED = 1
+
+
+def seed_value(text: str) -> int:
+    """An argparse type: a seed 0 <= N < 2^32 from ``text`` (one-line error otherwise)."""
+    return _seed_value(text)
+
+
+def add_seed_option(p, default: int | None = DEFAULT_SEED,
+                    what: str = "the synthesised irregularity") -> None:
+    """``--seed N`` -> ``args.seed`` (0 <= N < 2^32; default :data:`DEFAULT_SEED`).
+
+    ``default=None`` leaves the seed to the command's other source (a sweep file); the
+    help still names :data:`DEFAULT_SEED`, the value used when neither gives one.
+    """
     p.add_argument("--seed", type=_seed_value, default=default, metavar="N",
-                   help=f"random seed of {what} (non-negative integer; default: {default})")
+                   help=f"random seed of {what} (non-negative integer; default: "
+                        f"{DEFAULT_SEED if default is None else default})")
 
 
 def _dt_value(text: str) -> float:
@@ -250,14 +266,40 @@ def add_set_option(p) -> None:
                         "primary.lateral_damping=2e6; repeatable")
 
 
-def add_output_dir_option(p, default=None, what: str = "outputs") -> None:
-    """``--output-dir DIR`` and ``--force``."""
+#: Help text every ``--output-dir`` ends with (the test of the shared options checks it).
+OUTPUT_DIR_HELP = ("created and checked to be writable before the work starts; a non-empty "
+                   "one is refused unless --force")
+
+
+def add_output_dir_option(p, default=None, what: str = "outputs", force: bool = True,
+                          note: str = OUTPUT_DIR_HELP) -> None:
+    """``--output-dir DIR`` -> ``args.output_dir`` (a Path or ``default``) and ``--force``.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    default : path-like, optional
+        The directory used without the option (None: the command writes no files then,
+        or takes them from its other output options).
+    what : str
+        What goes there, for the help text.
+    force : bool
+        Also add ``--force`` (False when the command defines its own).
+    note : str
+        The rest of the help text (:data:`OUTPUT_DIR_HELP`; ``sweep`` explains resuming).
+    """
     d = f" (default: {default})" if default is not None else ""
     p.add_argument("--output-dir", type=Path, default=default, metavar="DIR",
-                   help=f"directory for the {what}{d}; created and checked to be writable "
-                        "before the work starts; a non-empty one is refused unless --force")
-    p.add_argument("--force", action="store_true",
-                   help="replace an earlier run's files in a non-empty --output-dir")
+                   help=f"directory for the {what}{d}; {note}")
+    if force:
+        p.add_argument("--force", action="store_true",
+                       help="replace an earlier run's files in a non-empty --output-dir")
+
+
+def prepare_output_dir(path, force: bool) -> Path:
+    """:func:`check_output_dir` and :func:`check_writable_dir`: the ``--output-dir`` checks."""
+    return check_writable_dir(check_output_dir(path, force))
 
 
 def add_fail_on_contact_option(p, default: bool = True) -> None:
@@ -294,13 +336,17 @@ def stderr_progress(quiet: bool = False, prefix: str = ""):
 def parse_assignments(items, option: str = "--set", form: str = "NAME=VALUE") -> dict:
     """``["name=value", ...]`` -> ``{"name": float(value)}``, one clear error per bad item.
 
-    ``form`` is how the expected syntax is shown in the error message.
+    ``form`` is how the expected syntax is shown in the error message.  A name given
+    twice is refused (the second value would silently replace the first).
     """
     out = {}
     for item in items or []:
         name, sep, value = str(item).partition("=")
         if not sep or not name.strip():
             raise ParameterError(f"{option} {item!r}: expected {form}")
+        if name.strip() in out:   # the second would silently replace the first
+            raise ParameterError(f"{option} {name.strip()} given twice ({fmt(out[name.strip()])} "
+                                 f"and {value.strip()}); give each name once")
         try:
             out[name.strip()] = float(value)
         except ValueError:
@@ -313,13 +359,28 @@ def parse_assignments(items, option: str = "--set", form: str = "NAME=VALUE") ->
 # --------------------------------------------------------------------------
 # outputs: checked before the work, staged, never lost
 # --------------------------------------------------------------------------
+def refuse_dangling_link(path, option: str = "") -> Path:
+    """Refuse a symbolic link that leads nowhere (a loop, or a missing target) as an output.
+
+    ``Path.exists`` is False for such a link, so without this check the output would
+    replace the user's link (a file) or fail only after the work (a directory).
+    """
+    path = Path(path)
+    if os.path.islink(path) and not os.path.exists(path):
+        what = f"{option} {path}" if option else str(path)
+        raise OutputExistsError(f"{what} is a symbolic link that leads nowhere (a loop or a "
+                                "missing target); refusing to write through or over it")
+    return path
+
+
 def refuse_existing_file(path, force: bool) -> Path:
     """Check an output file before any work is done.
 
-    Raises :class:`OutputExistsError` if ``path`` exists and ``force`` is false, and
-    :class:`ParameterError` if its folder does not exist or is not writable.
+    Raises :class:`OutputExistsError` if ``path`` exists and ``force`` is false (or is
+    a symbolic link that leads nowhere), and :class:`ParameterError` if its folder
+    does not exist or is not writable.
     """
-    path = Path(path)
+    path = refuse_dangling_link(path)
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; refusing to overwrite it (use --force)")
     if path.is_dir():
@@ -351,7 +412,7 @@ def check_output_dir(path, force: bool) -> Path:
     holding :data:`INCOMPLETE_MARKER`, see :func:`staged_output_dir`) is named in
     the message; with ``force`` it is removed.
     """
-    path = Path(path)
+    path = refuse_dangling_link(path, "--output-dir")
     partial = _partial_dirs(path)
     if partial and not force:
         raise OutputExistsError(

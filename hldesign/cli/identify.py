@@ -11,7 +11,13 @@ import os
 import sys
 from pathlib import Path
 
-from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.cli.common import (
+    add_output_dir_option,
+    parse_assignments,
+    prepare_output_dir,
+    refuse_dangling_link,
+    refuse_existing_file,
+)
 from hldesign.errors import OutputExistsError, OutputWriteError, ParameterError
 
 _LOOP_ONLY = ("m_bogie", "k_primary")
@@ -42,7 +48,8 @@ def register(subparsers) -> None:
         "(IPOPT or numpy Gauss-Newton). Exit 0 adequate, 1 inadequate, 2 bad input, "
         "130 interrupted.")
     p.add_argument("logs", nargs="+", metavar="LOG", help="rig log files (hldesign-rig-log 1)")
-    p.add_argument("--free", default="c_secondary,k_secondary,loadcell_gain", help=_free_help())
+    p.add_argument("--free", default="c_secondary,k_secondary,loadcell_gain", metavar="NAMES",
+                   help=_free_help())
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter (SI units); repeatable")
     p.add_argument("--model", choices=("auto", "carbody", "loop"), default="auto",
@@ -50,28 +57,43 @@ def register(subparsers) -> None:
                    "else carbody)")
     p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default=None,
                    help="least-squares solver of --model loop (default: ipopt)")
-    p.add_argument("--max-iter", type=int, default=100,
+    p.add_argument("--max-iter", type=int, default=100, metavar="N",
                    help="iteration limit of the solver (default: 100)")
     p.add_argument("--no-split-half", action="store_true",
                    help="skip the split-half adequacy check (halves the work)")
     p.add_argument("--no-prediction-error", action="store_true",
                    help="car-body model: report the output-error fit, without the "
                         "prediction-error refinement on a commanded platform")
-    p.add_argument("--json", type=Path, help="write the result as JSON")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the result as JSON")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write fit plots to DIR")
+    add_output_dir_option(p, what="result (identify.json) and the fit plots (<log>_fit.png); "
+                                  "--json / --plots, if given, place their part elsewhere",
+                          force=False)
     p.add_argument("--force", action="store_true",
-                   help="overwrite an existing --json file and plot files")
+                   help="overwrite an existing --json file and plot files, write into a "
+                        "non-empty --output-dir")
     p.set_defaults(func=run)
 
 
 def _check_outputs(args, log_names) -> None:
-    """Every output is checked before the solve (never lost afterwards)."""
+    """Every output is checked before the solve (never lost afterwards).
+
+    ``--output-dir DIR`` is checked (created, writable, empty unless ``--force``) and
+    gives the defaults ``--json DIR/identify.json`` and ``--plots DIR``.
+    """
+    if args.output_dir is not None:
+        prepare_output_dir(args.output_dir, args.force)
+        if args.json is None:
+            args.json = args.output_dir / "identify.json"
+        if args.plots is None:
+            args.plots = args.output_dir
     if args.json is not None:
         if args.json.is_dir():
             raise OutputExistsError(f"--json {args.json}: is a directory; give a file name, "
                                     f"e.g. {args.json / 'fit.json'}")
         refuse_existing_file(args.json, args.force)
     if args.plots is not None:
+        refuse_dangling_link(args.plots, "--plots")
         if args.plots.exists() and not args.plots.is_dir():
             raise OutputExistsError(f"--plots {args.plots}: exists and is not a directory")
         for name in log_names:

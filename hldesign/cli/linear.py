@@ -50,8 +50,9 @@ def register(subparsers) -> None:
     add_parameters_option(p)
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
                    help="model layout (default: 3d)")
-    p.add_argument("--guideway", choices=("rigid", "flexible"), default="rigid",
-                   help="rigid or flexible guideway (default: rigid)")
+    p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
+                   help="flexible simply supported spans (modal, frozen at --position) or a "
+                        "rigid guideway (default: flexible, as in every command)")
     p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
                    help="equivalent linear primary or EMS magnets (default: linear)")
     add_modes_option(p, alias="--modes-per-span")

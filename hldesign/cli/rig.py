@@ -10,7 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.atomic import write_atomic
-from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.cli.common import (
+    DEFAULT_SEED,
+    add_output_dir_option,
+    parse_assignments,
+    prepare_output_dir,
+    refuse_existing_file,
+    seed_value,
+)
 from hldesign.errors import LogFormatError, ParameterError
 
 #: Accepted range of the similarity factor phi = model / original [-]: beyond it the
@@ -44,6 +51,64 @@ def _positive(value, option: str, allow_zero: bool = False) -> float:
     return float(value)
 
 
+def _output_file(args, name: str | None, option: str = "--out") -> Path | None:
+    """The file a rig subcommand writes: ``--out FILE`` or ``--output-dir DIR`` / ``name``.
+
+    Both are checked before the work (the folder writable, an existing file or a non-empty
+    directory refused unless ``--force``); giving both is refused.  ``name=None``: the
+    name is chosen later (the directory is checked now).  None without either option.
+    """
+    given = getattr(args, option.lstrip("-").replace("-", "_"))
+    if given and args.output_dir is not None:
+        raise ParameterError(f"give {option} {given} or --output-dir {args.output_dir}, "
+                             "not both")
+    if given:
+        return refuse_existing_file(Path(given), args.force)
+    if args.output_dir is not None:
+        prepare_output_dir(args.output_dir, args.force)
+        return None if name is None else args.output_dir / name
+    return None
+
+
+#: ``rig simulate --set``: the parameter-set names (as every other command spells them)
+#: of the rig parameters, per direction; ``{d}`` is the run's direction.
+SET_NAMES = {
+    "vehicle.carbody_mass": "m_carbody", "vehicle.frame_mass": "m_bogie",
+    "secondary.{d}_stiffness": "k_secondary", "secondary.{d}_damping": "c_secondary",
+    "primary.{d}_stiffness": "k_primary", "vehicle.frame_half_spacing": "unit_offset",
+    "vehicle.carbody_length": "carbody_length", "rig.loadcell_gain": "loadcell_gain",
+    "rig.platform_omega": "platform_omega", "rig.platform_zeta": "platform_zeta",
+    "rig.controller_period": "controller_period",
+}
+
+
+def rig_overrides(items, direction: str) -> dict:
+    """``--set`` items -> rig parameter overrides ``{canonical name: value}``.
+
+    Accepts the dotted parameter-set names of the other commands
+    (``secondary.vertical_damping=200``, see :data:`SET_NAMES`) and the rig's own
+    canonical names (``c_secondary=200``, as ``identify --fix`` spells them); a name
+    given twice (in either spelling) is refused, as is the other direction's field.
+    """
+    names = {k.format(d=direction): v for k, v in SET_NAMES.items()}
+    other = "lateral" if direction == "vertical" else "vertical"
+    out: dict = {}
+    for name, value in parse_assignments(items, "--set").items():
+        if "." in name:
+            if name not in names:
+                hint = (f"; this is a {direction} run (--direction)"
+                        if name in {k.format(d=other) for k in SET_NAMES} else "")
+                raise ParameterError(f"--set {name}: not a rig parameter{hint}; known: "
+                                     + ", ".join(names))
+            key = names[name]
+        else:
+            key = name
+        if key in out:
+            raise ParameterError(f"--set {name}: {key} given twice; give it once")
+        out[key] = value
+    return out
+
+
 def _scale(args) -> int:
     from hldesign.parameters import SCHEMA, load_parameter_set
     from hldesign.parameters.scaling import SCALE_EXPONENTS, scale_parameter_set
@@ -53,8 +118,7 @@ def _scale(args) -> int:
         raise ParameterError(f"--factor {args.factor!r}: the similarity factor must lie in "
                              f"[{lo:g}, {hi:g}] (model / original length); masses scale by "
                              "phi^3 and would be meaningless or overflow beyond it")
-    if args.out:
-        refuse_existing_file(Path(args.out), args.force)
+    out = _output_file(args, None)
     ps = load_parameter_set(args.parameters)
     try:
         scaled = scale_parameter_set(ps, args.factor)
@@ -62,7 +126,7 @@ def _scale(args) -> int:
         raise ParameterError(f"--factor {args.factor:g}: scaling {ps.name} failed "
                              f"({exc})") from None
     print(f"similarity scaling of {ps.name} by phi = {args.factor:g} "
-          "(density and gravity kept; seed 001 eqs. 1-2)")
+          "(density and gravity kept; KRRI reduced-scale report, eqs. 1-2)")
     print(f"{'parameter':<36} {'unit':<7} {'exp':>5} {'original':>13} {'scaled':>13}")
     for key, value in scaled.flat().items():
         section, _, fld = key.partition(".")
@@ -70,8 +134,8 @@ def _scale(args) -> int:
         print(f"{key:<36} {unit:<7} {SCALE_EXPONENTS[unit]:>5g} {ps[key]:>13.6g} {value:>13.6g}")
     print(f"frequencies scale by phi^-0.5 = {args.factor ** -0.5:.6g}, time by "
           f"{args.factor ** 0.5:.6g}, accelerations by 1")
-    if args.out:
-        out = Path(args.out)
+    if out is not None or args.output_dir is not None:
+        out = out or args.output_dir / f"{ps.name}_scaled.toml"
         write_atomic(out, scaled.to_toml())
         print(f"wrote {out}")
     return 0
@@ -83,14 +147,15 @@ def _simulate(args) -> int:
     from hldesign.rig.hil import synthetic_log
     from hldesign.rig.logs import check_magnitudes, write_rig_log
 
-    out = Path(args.out)
-    refuse_existing_file(out, args.force)
+    out = _output_file(args, f"rig_{args.direction}_seed{args.seed}.csv")
+    if out is None:
+        raise ParameterError("give the log to write: --out FILE.csv or --output-dir DIR")
     gain = _positive(args.irregularity_gain, "--irregularity-gain", allow_zero=True)
     if gain > MAX_IRREGULARITY_GAIN:
         raise ParameterError(f"--irregularity-gain {gain:g}: at most "
                              f"{MAX_IRREGULARITY_GAIN:g} (the rig's platform stroke is +-5 mm)")
     params = rig_parameters_from_set(args.parameters, args.direction,
-                                     **parse_assignments(args.set, "--set"))
+                                     **rig_overrides(args.set, args.direction))
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError(f"--duration {args.duration!r} must be a finite number > 0 s")
     shortest = MIN_LOG_SAMPLES * params.controller_period
@@ -139,8 +204,7 @@ def _check(args) -> int:
     _positive(args.moving_mass, "--moving-mass", allow_zero=True)
     if args.static_load is not None:
         _positive(args.static_load, "--static-load", allow_zero=True)
-    if args.json:
-        refuse_existing_file(Path(args.json), args.force)
+    json_out = _output_file(args, "check.json", option="--json")
     log = read_rig_log(args.log)
     limits = PlatformLimits(workspace=args.workspace, stroke=args.stroke,
                             force_continuous=args.continuous_force, force_peak=args.peak_force)
@@ -174,8 +238,8 @@ def _check(args) -> int:
                   f"{100 * fe.error_ratio:.3g} %")
         reports[f"platform{k}"] = entry
         worst = max(worst, 0 if rep.ok else 1)
-    if args.json:
-        out = Path(args.json)
+    if json_out is not None:
+        out = json_out
         write_atomic(out, json.dumps({"log": str(args.log), "reports": reports}, indent=2,
                                      default=float))
         print(f"wrote {out}")
@@ -188,19 +252,22 @@ def register(subparsers) -> None:
     """Add ``hldesign rig`` and its subcommands."""
     p = subparsers.add_parser(
         "rig", help="reduced-scale rig: scaling, synthetic logs, platform checks",
-        description="The KRRI 1/10 hardware-in-the-loop rig of seed 001.")
+        description="The KRRI 1/10 hardware-in-the-loop rig (the KRRI reduced-scale "
+                    "vehicle report, README Sources; docs/rig.md).")
     sub = p.add_subparsers(dest="rig_command", metavar="SUBCOMMAND", required=True)
 
     s = sub.add_parser("scale", help="scale a parameter set by the similarity law",
                        description="Scale a parameter set by the seed-001 similarity law "
                        "(length phi, mass phi^3, time phi^0.5, stiffness phi^2, damping "
                        "phi^2.5).")
-    s.add_argument("--parameters", default="krri2021_full",
+    s.add_argument("--parameters", default="krri2021_full", metavar="NAME|FILE.toml",
                    help="built-in set name or TOML file (default: krri2021_full)")
-    s.add_argument("--factor", type=float, default=0.1,
+    s.add_argument("--factor", type=float, default=0.1, metavar="PHI",
                    help="length scale factor phi = model / original (default: 0.1)")
-    s.add_argument("--out", help="write the scaled set to this TOML file")
-    s.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    s.add_argument("--out", metavar="FILE", help="write the scaled set to this TOML file")
+    add_output_dir_option(s, what="scaled set (<name>_scaled.toml)", force=False)
+    s.add_argument("--force", action="store_true",
+                   help="overwrite --out if it exists, write into a non-empty --output-dir")
     s.set_defaults(func=_scale)
 
     m = sub.add_parser("simulate", help="write a synthetic rig log",
@@ -211,46 +278,56 @@ def register(subparsers) -> None:
                        "(hldesign-rig-log 1: docs/rig.md, Logs).")
     m.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
                    help="direction of the run (default: vertical)")
-    m.add_argument("--duration", type=float, default=10.0, help="run length [s] (default: 10)")
-    m.add_argument("--seed", type=int, default=0, help="irregularity and noise seed (default: 0)")
-    m.add_argument("--irregularity-gain", type=float, default=1.0,
+    m.add_argument("--duration", type=float, default=10.0, metavar="S",
+                   help="run length [s] (default: 10)")
+    m.add_argument("--seed", type=seed_value, default=DEFAULT_SEED, metavar="N",
+                   help=f"irregularity and noise seed (default: {DEFAULT_SEED})")
+    m.add_argument("--irregularity-gain", type=float, default=1.0, metavar="GAIN",
                    help="amplitude factor on the irregularity [-] (default: 1)")
     m.add_argument("--delayed", action="store_true",
                    help="rear bogie sees the front's irregularity delayed by the bogie spacing")
-    m.add_argument("--parameters", default="krri2021_reduced",
+    m.add_argument("--parameters", default="krri2021_reduced", metavar="NAME|FILE.toml",
                    help="parameter set for the rig (default: krri2021_reduced)")
-    m.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a rig parameter, e.g. c_secondary=200 (N s/m); repeatable")
-    m.add_argument("--out", required=True, help="rig log file to write (CSV)")
-    m.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    m.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a rig parameter in SI units, by its parameter-set name as "
+                        "in the other commands (secondary.vertical_damping=200, "
+                        "vehicle.carbody_mass=12, rig.loadcell_gain=1.02) or its rig name "
+                        "(c_secondary=200); repeatable")
+    m.add_argument("--out", metavar="FILE", help="rig log file to write (CSV)")
+    add_output_dir_option(m, what="rig log (rig_<direction>_seed<N>.csv)", force=False)
+    m.add_argument("--force", action="store_true",
+                   help="overwrite --out if it exists, write into a non-empty --output-dir")
     m.set_defaults(func=_simulate)
 
     c = sub.add_parser("check", help="check a log's platform motion against the limits",
                        description="Check the platform (bogie) trajectories of a rig log "
-                       "against the Stewart platform limits of seed 001 Table 2: "
+                       "against the Stewart platform limits of the KRRI rig (report "
+                       "Table 2; README Sources): "
                        "workspace, actuator stroke and force. Exit code 1 if a limit is "
                        "exceeded.")
-    c.add_argument("log", help="rig log file")
-    c.add_argument("--workspace", type=float, default=0.005,
+    c.add_argument("log", metavar="LOG", help="rig log file")
+    c.add_argument("--workspace", type=float, default=0.005, metavar="M",
                    help="platform workspace per axis [m] (default: 0.005)")
-    c.add_argument("--stroke", type=float, default=0.010,
+    c.add_argument("--stroke", type=float, default=0.010, metavar="M",
                    help="actuator stroke [m] (default: 0.010)")
-    c.add_argument("--continuous-force", type=float, default=70.0,
+    c.add_argument("--continuous-force", type=float, default=70.0, metavar="N",
                    help="actuator continuous (r.m.s.) force [N] (default: 70)")
-    c.add_argument("--peak-force", type=float, default=210.0,
+    c.add_argument("--peak-force", type=float, default=210.0, metavar="N",
                    help="actuator peak force [N] (default: 210)")
-    c.add_argument("--carbody-mass", type=float, default=10.0,
+    c.add_argument("--carbody-mass", type=float, default=10.0, metavar="KG",
                    help="car-body mass whose half each platform carries [kg] (default: 10)")
-    c.add_argument("--static-load", type=float, default=None,
+    c.add_argument("--static-load", type=float, default=None, metavar="N",
                    help="static vertical load on each platform [N] (default: g * mass / 2, "
                    "g of the krri2021_reduced parameter set)")
-    c.add_argument("--moving-mass", type=float, default=0.0,
+    c.add_argument("--moving-mass", type=float, default=0.0, metavar="KG",
                    help="moving mass of the platform top [kg] (default: 0)")
     c.add_argument("--following", action="store_true",
                    help="also report the following error against the commanded irregularity "
-                   "(seed 001 Table 3; for irregularity-following runs)")
-    c.add_argument("--json", help="write the report as JSON")
-    c.add_argument("--force", action="store_true", help="overwrite --json if it exists")
+                   "(KRRI report Table 3; for irregularity-following runs)")
+    c.add_argument("--json", metavar="FILE", help="write the report as JSON")
+    add_output_dir_option(c, what="report (check.json)", force=False)
+    c.add_argument("--force", action="store_true",
+                   help="overwrite --json if it exists, write into a non-empty --output-dir")
     c.set_defaults(func=_check)
 
 

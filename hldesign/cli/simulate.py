@@ -7,8 +7,10 @@ from pathlib import Path
 
 from hldesign.cli.common import (
     add_fail_on_contact_option,
+    add_output_dir_option,
     add_speeds_option,
     parse_assignments,
+    prepare_output_dir,
     refuse_existing_file,
     violation_exit_code,
 )
@@ -26,7 +28,8 @@ def register(subparsers) -> None:
                     "(3-D model, start at rest on the irregular track) and print the peak "
                     "gap excursion of every magnet against its clearance limit.  With --out "
                     "the result is saved as .npz (SimulationResult.load) or .csv (one speed "
-                    "only).  It also prints the magnet force demand of every set against its "
+                    "only); with --output-dir one .npz per speed.  It also prints the magnet "
+                    "force demand of every set against its "
                     "capacity.  Exit code: 0 no contact, 1 contact or a magnet force beyond "
                     "capacity (0 with --no-fail-on-contact), 2 bad input, 130 interrupted.",
     )
@@ -39,9 +42,12 @@ def register(subparsers) -> None:
                           "past its last span the track is rigid.")
     add_model_options(p)
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="write the result to FILE (.npz, or .csv for the channels); checked "
-                        "before the simulation")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+                   help="write the result to FILE (.npz, or .csv for the channels; one speed); "
+                        "checked before the simulation")
+    add_output_dir_option(p, what="results, one result_<v>kmh.npz per speed "
+                                  "(result_profile.npz with --speed-profile)", force=False)
+    p.add_argument("--force", action="store_true",
+                   help="overwrite an existing --out file, write into a non-empty --output-dir")
     add_fail_on_contact_option(p)
     p.set_defaults(func=run)
 
@@ -76,6 +82,22 @@ def _save(res, path: Path, force: bool) -> Path:
         raise ParameterError(f"--out {first}") from None
 
 
+def _check_outputs(args) -> None:
+    """``--out`` / ``--output-dir`` checked before the work (one of them at most)."""
+    if args.out is not None:
+        if args.output_dir is not None:
+            raise ParameterError(f"give --out {args.out} or --output-dir {args.output_dir}, "
+                                 "not both")
+        if args.out.suffix not in (".npz", ".csv"):
+            raise ParameterError(f"--out {args.out}: use a .npz or .csv file name")
+        if len(args.speeds) > 1:
+            raise ParameterError(f"--out {args.out}: give one speed with --out (got "
+                                 f"{len(args.speeds)}; --output-dir DIR takes several)")
+        refuse_existing_file(args.out, args.force)
+    if args.output_dir is not None:
+        prepare_output_dir(args.output_dir, args.force)
+
+
 def run(args) -> int:
     """Simulate, print the clearance table, optionally save.
 
@@ -99,13 +121,7 @@ def run(args) -> int:
     if not args.speeds:
         raise ParameterError("give the speed(s) in km/h: --speeds KMH [KMH ...] "
                              "(or --speed-profile SPEC)")
-    if args.out is not None:
-        if args.out.suffix not in (".npz", ".csv"):
-            raise ParameterError(f"--out {args.out}: use a .npz or .csv file name")
-        if len(args.speeds) > 1:
-            raise ParameterError(f"--out {args.out}: give one speed with --out (got "
-                                 f"{len(args.speeds)})")
-        refuse_existing_file(args.out, args.force)
+    _check_outputs(args)
     ps = load_parameter_set(args.parameters, parse_assignments(args.set, form="SECTION.KEY=VALUE"))
     irr = make_irregularity(args.irregularity, args.seed)
     model = build_capsule_model(ps, layout="3d", guideway=args.guideway, magnets=args.magnets,
@@ -149,4 +165,7 @@ def run(args) -> int:
         contact |= bool(rep.any_contact) or forces.any_exceedance
         if args.out is not None:
             print(f"wrote {_save(res, args.out, args.force)}", file=sys.stderr)
+        if args.output_dir is not None:
+            name = "result_profile.npz" if profile is not None else f"result_{speed:g}kmh.npz"
+            print(f"wrote {_save(res, args.output_dir / name, True)}", file=sys.stderr)
     return violation_exit_code(contact, args.fail_on_contact)

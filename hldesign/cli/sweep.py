@@ -12,7 +12,13 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.cli.common import (
+    DEFAULT_SEED,
+    add_output_dir_option,
+    parse_assignments,
+    refuse_existing_file,
+    seed_value,
+)
 from hldesign.errors import ParameterError
 
 DEFAULT_STORE = Path("hldesign-out/sweep.zarr")
@@ -61,11 +67,13 @@ def register(subparsers) -> None:
     g.add_argument("--vary", action="append", metavar="NAME=V1,V2,...",
                    help="the parameter axis, e.g. guideway.span_length=20,25,30 (SI; default: "
                         "the span length at its set value)")
-    g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="fixed parameter change in SI units; repeatable")
+    g.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="fixed parameter change in SI units, e.g. guideway.span_count=12; "
+                        "repeatable")
     g.add_argument("--realisations", type=int, metavar="N",
                    help="track realisations per grid point (seeds SEED..SEED+N-1)")
-    g.add_argument("--seed", type=int, help="first irregularity seed (default 1)")
+    g.add_argument("--seed", type=seed_value, metavar="N",
+                   help=f"first irregularity seed (default: {DEFAULT_SEED})")
     m = p.add_argument_group("model and run")
     m.add_argument("--parameters", metavar="NAME|FILE.toml",
                    help="parameter set (default kisilowski2020)")
@@ -89,12 +97,18 @@ def register(subparsers) -> None:
                         "Dask round trip costs a few ms per task)")
     e.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running Dask scheduler (e.g. tcp://host:8786)")
-    e.add_argument("--store", type=Path, default=DEFAULT_STORE, metavar="DIR.zarr",
+    e.add_argument("--store", type=Path, default=None, metavar="DIR.zarr",
                    help=f"Zarr store, resumed if it holds this sweep (default {DEFAULT_STORE})")
+    add_output_dir_option(e, what="sweep: the store DIR/sweep.zarr (same as --store "
+                                  "DIR/sweep.zarr)", force=False,
+                          note="created and checked to be writable before the work; an earlier "
+                               "store of the same sweep there is resumed, of another sweep "
+                               "refused unless --force")
     e.add_argument("--netcdf", type=Path, metavar="FILE.nc",
                    help="also export the store to a netCDF file")
     e.add_argument("--force", action="store_true",
-                   help="replace a store holding another sweep; overwrite --netcdf")
+                   help="replace a store (--store, --output-dir) holding another sweep; "
+                        "overwrite --netcdf")
     e.add_argument("--no-fail-on-contact", action="store_true",
                    help="exit 0 even if some crossing is in contact")
     e.add_argument("--commit-every", type=int, default=64, metavar="N",
@@ -173,6 +187,24 @@ def _batch(text: str):
     return n
 
 
+def _store(args) -> Path:
+    """The store: ``--store``, ``--output-dir DIR`` -> ``DIR/sweep.zarr``, or the default."""
+    if args.store is not None and args.output_dir is not None:
+        raise ParameterError(f"give --store {args.store} or --output-dir {args.output_dir}, "
+                             "not both")
+    from hldesign.cli.common import check_writable_dir, refuse_dangling_link
+
+    if args.store is not None:
+        refuse_dangling_link(args.store, "--store")
+    if args.output_dir is not None:
+        refuse_dangling_link(args.output_dir, "--output-dir")
+        if args.output_dir.exists() and not args.output_dir.is_dir():
+            raise ParameterError(f"--output-dir {args.output_dir} exists and is not a "
+                                 "directory")
+        return check_writable_dir(args.output_dir) / "sweep.zarr"
+    return args.store or DEFAULT_STORE
+
+
 def _executor(args):
     if args.scheduler:
         return "dask"
@@ -234,7 +266,7 @@ def run(args) -> int:
               f"~{format_bytes(plan.task_bytes)} per crossing", file=sys.stderr)
     if args.dry_run:
         return 0
-    store = args.store
+    store = _store(args)
     try:
         store.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

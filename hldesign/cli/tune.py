@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 
-from hldesign.cli.common import fmt
+from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, fmt
 from hldesign.design.problem import CONSTRAINTS
 
 #: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
@@ -46,7 +46,8 @@ def register(subparsers):
                    help="output directory (JSON, tuned parameter set, figures); "
                         "same as --output-dir")
     p.add_argument("--output-dir", default=None, metavar="DIR",
-                   help="output directory (the same as the positional OUTPUT)")
+                   help="directory for the tuning result (JSON, tuned parameter set, figures; "
+                        f"the same as the positional OUTPUT); {OUTPUT_DIR_HELP}")
     p.add_argument("--parameters", default="kisilowski2020", metavar="NAME|FILE.toml",
                    help="built-in parameter set or TOML file (default: kisilowski2020)")
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
@@ -67,8 +68,10 @@ def register(subparsers):
                         "(default: 1e-3)")
     p.add_argument("--realisations", metavar="N", type=int, default=10,
                    help="sample formulation: track realisations per speed (default: 10)")
-    p.add_argument("--seed", metavar="N", type=int, default=0,
-                   help="root of the sample realisations' seeds (default: 0)")
+    p.add_argument("--seed", metavar="N", type=int, default=DEFAULT_SEED,
+                   help="root of the sample realisations' seeds (default: "
+                        f"{DEFAULT_SEED}, as in every command; the measurements in "
+                        "docs/tuning.md used 0)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="SEED",
                    help="path / ks formulations: the fixed realisations (default: 0 1)")
     p.add_argument("--margin", metavar="FRACTION", type=float, default=0.0,
@@ -119,12 +122,15 @@ def register(subparsers):
                         "not tuned for (events, long-wave): strokes, ride, transients "
                         "(default: 50; 0: off)")
     p.add_argument("--track-cases", nargs="+", choices=("random", "events", "long-wave"),
-                   default=["random"], help="track types of the load cases (default: random)")
+                   default=["random"], metavar="TRACK",
+                   help="track types of the load cases: random, events, long-wave (default: "
+                        "random)")
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.add_argument("--force", action="store_true", help="write into a non-empty output directory")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run's files in a non-empty --output-dir (OUTPUT)")
     p.set_defaults(func=run)
 
 
