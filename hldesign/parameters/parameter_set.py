@@ -61,6 +61,9 @@ PHYSICAL_RANGES: dict[str, tuple[float | None, float | None]] = {
 #: Bounds ``(low, high)`` of single fields that the unit's bounds do not fit (signed lengths).
 FIELD_RANGES: dict[str, tuple[float, float]] = {
     "guideway.guidance_height": (-20.0, 20.0),
+    # simply supported guideway spans are 10-100 m; 1 km admits any bridge span, and
+    # refuses 25000 (mm typed for m: a 25 km span whose first mode is ~0 Hz)
+    "guideway.span_length": (1e-12, 1000.0),
 }
 
 #: Upper bound of whole-number fields (span count, coil turns).  10 000 spans of 25 m are

@@ -1,6 +1,6 @@
 """Parameters of the reduced-scale (1/10) hardware-in-the-loop rig model.
 
-Canonical names follow ``shared/specs/rig-log-format.md``; design values are
+Canonical names follow docs/rig.md ("Logs"); design values are
 the reduced-scale column of seed 001 Table 1, read from the parameter set
 ``krri2021_reduced`` (:func:`design_values`), the one source of the rig's
 numbers (the dataclass defaults equal them; a test checks it).
@@ -123,6 +123,11 @@ class RigParameters:
             if not math.isfinite(value) or value <= 0:
                 raise ParameterError(
                     f"RigParameters.{f.name}: must be positive and finite, got {value!r}")
+        if self.unit_offset > self.carbody_length / 2:   # e.g. 900 (mm typed for m)
+            raise ParameterError(
+                f"RigParameters.unit_offset = {self.unit_offset:g} m puts the bogie units "
+                f"outside the car body (carbody_length = {self.carbody_length:g} m: at most "
+                f"{self.carbody_length / 2:g} m); lengths are in m")
 
     @property
     def inertia(self) -> float:
