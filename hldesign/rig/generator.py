@@ -1,7 +1,7 @@
 """An independent generator of rig logs with the imperfections of a real rig.
 
 This is a second, separate implementation of the hardware-in-the-loop rig of
-``shared/specs/rig-log-format.md``, written to *test* the identifier: it
+docs/rig.md ("Logs"), written to *test* the identifier: it
 shares no code with :mod:`hldesign.rig.hil` or :mod:`hldesign.rig.carbody`
 (its own irregularity synthesis, its own integrator, its own platform model).
 

@@ -1,6 +1,6 @@
 """Hardware-in-the-loop model of the reduced-scale rig, in CasADi.
 
-One controller period ``dt`` (1 ms) of the loop of ``shared/specs/rig-log-format.md``:
+One controller period ``dt`` (1 ms) of the loop of docs/rig.md ("Logs"):
 
 1. the controller reads the last measured load-cell forces ``F_meas`` and the
    commanded irregularity ``zg`` and advances each virtual bogie

@@ -1,6 +1,6 @@
 """Reading and writing rig logs (format ``hldesign-rig-log 1``).
 
-The format is specified in ``shared/specs/rig-log-format.md``: UTF-8 text,
+The format is specified in docs/rig.md ("Logs"): UTF-8 text,
 ``# key: value`` metadata lines, one header line with the column names
 ``t,zg1,zg2,zb1,zb2,F1,F2,ac`` and one comma-separated row per sample at the
 constant rate ``sample_rate_hz``.  Every malformed file raises
