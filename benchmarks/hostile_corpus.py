@@ -10,8 +10,9 @@ real work) with cheap cases, each refused before any work is done, grouped by ki
 * ``loop``     -- a symlink loop as input or output
 * ``readonly`` -- an output in a read-only folder (when this script runs as root, whom
   permissions do not stop, the case runs under ``setpriv`` without CAP_DAC_OVERRIDE)
-* ``dup``      -- an option given twice with different values (the second silently
-  replacing the first is an accepted absurd input)
+* ``dup``      -- an option given twice: a one-value option keeps the last value
+  (docs/cli.md), so a good value followed by a bad one must be refused; a repeatable
+  option naming one thing twice (``--set a.b=1 --set a.b=2``) must be refused
 
 Every case runs as its own ``python -m hldesign`` process (address space capped at
 6 GiB, wall time capped) and is counted in one category:
@@ -203,35 +204,52 @@ def cases(tmp: Path) -> list[dict]:
     add("readonly", "identify --json read-only", ident + ["--json", str(ro / "i.json")],
         **ro_kw)
     add("readonly", "identify --plots read-only", ident + ["--plots", str(ro / "p")], **ro_kw)
-    # --- duplicated options ----------------------------------------------------------
-    add("dup", "simulate --seed 1 --seed 2", sim + ["--seed", "1", "--seed", "2"])
-    add("dup", "simulate --speeds twice", sim + ["--speeds", "2000"])
-    add("dup", "simulate --out twice", sim + ["--out", str(tmp / "a.npz"), "--out",
-                                              str(tmp / "b.npz")])
-    add("dup", "study --output-dir twice", stu + ["--output-dir", str(tmp / "other")])
-    add("dup", "study --irregularity twice", stu + ["--irregularity", "fra-3",
-                                                    "--irregularity", "fra-5"])
-    add("dup", "linear --guideway twice", ["linear", "--guideway", "rigid", "--guideway",
-                                           "flexible"])
-    add("dup", "linear --parameters twice", ["linear", "--parameters", "kisilowski2020",
-                                             "--parameters", "krri2021_full"])
-    add("dup", "tune --dt twice", tune + ["--dt", "5e-4", "--dt", "1e-3"])
+    # --- duplicated options --------------------------------------------------------
+    # One value given twice: the last wins (docs/cli.md), and neither may be absurd; the
+    # cases give a good value first and a bad one last (each must be refused, cheaply).
+    # A repeatable option naming one thing twice is refused (a value would be lost).
+    bad_last = [
+        ("simulate --seed 1 --seed -1", sim + ["--seed", "1", "--seed", "-1"]),
+        ("simulate --speeds 1000 then 1e9", sim + ["--speeds", "1e9"]),
+        ("simulate --out a.npz then b.txt", sim + ["--out", str(tmp / "a.npz"), "--out",
+                                                   str(tmp / "b.txt")]),
+        ("study --output-dir then a loop", stu + ["--output-dir", str(loop)]),
+        ("study --irregularity then garbage", stu + ["--irregularity", "fra-3",
+                                                     "--irregularity", "fra-9"]),
+        ("linear --guideway then garbage", ["linear", "--guideway", "rigid", "--guideway",
+                                            "bent"]),
+        ("linear --parameters then a missing file",
+         ["linear", "--parameters", "kisilowski2020", "--parameters", str(tmp / "no.toml")]),
+        ("tune --dt then 1e-9", tune + ["--dt", "5e-4", "--dt", "1e-9"]),
+        ("sweep --store then a loop", ["sweep", "--speeds", "1000", "--tracks", "none",
+                                       "--realisations", "1", "--workers", "1", "--quiet",
+                                       "--store", str(tmp / "a.zarr"), "--store", str(loop)]),
+        ("rig simulate --direction then garbage", rsim + ["--direction", "vertical",
+                                                          "--direction", "up"]),
+        ("rig check --workspace then 5 (m for mm)", rchk + ["--workspace", "0.005",
+                                                            "--workspace", "5"]),
+        ("identify --json then a folder", ident + ["--json", str(tmp / "a.json"), "--json",
+                                                   str(tmp)]),
+    ]
+    for name, argv in bad_last:
+        add("dup", name, argv)
     add("dup", "tune OUTPUT and --output-dir differ", ["tune", str(tmp / "x"), "--output-dir",
                                                        str(tmp / "y")])
-    add("dup", "sweep --store twice", sweep + ["--store", str(tmp / "a.zarr"), "--store",
-                                               str(tmp / "b.zarr")])
     add("dup", "sweep --set same name twice",
         sweep + ["--set", "guideway.span_count=3", "--set", "guideway.span_count=4"])
     add("dup", "simulate --set same name twice",
         sim + ["--set", "guideway.span_count=4"])
-    add("dup", "rig simulate --direction twice", rsim + ["--direction", "vertical",
-                                                         "--direction", "lateral"])
-    add("dup", "rig check --workspace twice", rchk + ["--workspace", "0.005", "--workspace",
-                                                      "0.01"])
-    add("dup", "identify --json twice", ident + ["--json", str(tmp / "a.json"), "--json",
-                                                 str(tmp / "b.json")])
+    add("dup", "linear --set same name twice",
+        ["linear", "--set", "vehicle.carbody_mass=15000", "--set", "vehicle.carbody_mass=1"])
+    add("dup", "rig simulate --set same parameter, both spellings",
+        rsim + ["--set", "c_secondary=100", "--set", "secondary.vertical_damping=200"])
     add("dup", "identify --fix same name twice",
-        ident + ["--fix", "c_secondary=100", "--fix", "c_secondary=200"])
+        ident + ["--fix", "m_carbody=10", "--fix", "m_carbody=11"])
+    add("dup", "tune --variables twice", tune + ["--variables", "primary.vertical_stiffness",
+                                                 "primary.vertical_stiffness"])
+    add("dup", "sweep --vary twice", sweep + ["--vary", "guideway.span_length=20,25",
+                                              "--vary", "guideway.span_count=3,4"])
+    add("dup", "study --speeds 1000 1000", stu + ["--speeds", "1000", "1000"])
     return c
 
 
