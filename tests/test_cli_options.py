@@ -163,13 +163,14 @@ def test_rig_simulate_set_takes_the_dotted_names_and_the_rig_names():
     from hldesign.cli.rig import rig_overrides
 
     assert rig_overrides(["secondary.vertical_damping=200", "rig.loadcell_gain=1.1"],
-                         "vertical") == {"c_secondary": 200.0, "loadcell_gain": 1.1}
-    assert rig_overrides(["c_secondary=200"], "vertical") == {"c_secondary": 200.0}
-    assert rig_overrides(["secondary.lateral_stiffness=900"], "lateral") == {
-        "k_secondary": 900.0}
+                         "vertical") == ({"secondary.vertical_damping": 200.0},
+                                         {"loadcell_gain": 1.1})
+    assert rig_overrides(["c_secondary=200"], "vertical") == ({}, {"c_secondary": 200.0})
+    assert rig_overrides(["secondary.lateral_stiffness=900"], "lateral") == (
+        {"secondary.lateral_stiffness": 900.0}, {})
     with pytest.raises(ParameterError, match="this is a vertical run"):
         rig_overrides(["secondary.lateral_damping=20"], "vertical")
-    with pytest.raises(ParameterError, match="given twice"):
+    with pytest.raises(ParameterError, match="already given as --set c_secondary"):
         rig_overrides(["c_secondary=1", "secondary.vertical_damping=2"], "vertical")
 
 

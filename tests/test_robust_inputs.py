@@ -199,3 +199,54 @@ def test_messages_have_plain_numbers():
     assert fmt(10**170) == "1e+170" and fmt(10**400) == "a number beyond 1e308"
     assert plain_message(ValueError(f"x = np.float64(0.5), n = {10**170}\nmore")) \
         == "x = 0.5, n = 1e+170"
+
+
+# --------------------------------------------------------------------------
+# found by benchmarks/hostile_corpus.py
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("argv,needles", [
+    (["simulate", "--speeds", "1000", "--set", "guideway.span_length=25000"],
+     ["guideway.span_length = 25000", "sane bound"]),
+    (["linear", "--set", "guideway.span_length=25000"], ["guideway.span_length"]),
+    (["rig", "simulate", "--duration", "1", "--out", "r.csv", "--set", "unit_offset=900"],
+     ["unit_offset = 900 m", "outside the car body"]),
+    (["rig", "simulate", "--duration", "1", "--out", "r.csv", "--set",
+      "vehicle.frame_half_spacing=900"], ["frame_half_spacing"]),
+])
+def test_mm_typed_for_m_is_refused(tmp_path, monkeypatch, argv, needles):
+    monkeypatch.chdir(tmp_path)
+    refused(argv, *needles)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.fixture
+def loop(tmp_path):
+    """A symbolic link loop ``loop-a -> loop-b -> loop-a``."""
+    a, b = tmp_path / "loop-a", tmp_path / "loop-b"
+    a.symlink_to(b)
+    b.symlink_to(a)
+    return a
+
+
+@pytest.mark.parametrize("argv", [
+    ["identify", str(LOG), "--no-split-half", "--json", "{loop}"],
+    ["identify", str(LOG), "--plots", "{loop}"],
+    ["rig", "scale", "--out", "{loop}"],
+    ["rig", "simulate", "--duration", "1", "--out", "{loop}"],
+    ["simulate", "--speeds", "1000", "--set", "guideway.span_count=3", "--out", "{loop}.npz"],
+    ["study", "clearance", "--set", "guideway.span_count=3", "--output-dir", "{loop}"],
+    ["linear", "--output-dir", "{loop}"],
+    ["sweep", "--speeds", "1000", "--tracks", "none", "--realisations", "1", "--workers", "1",
+     "--quiet", "--store", "{loop}"],
+    ["sweep", "--speeds", "1000", "--tracks", "none", "--realisations", "1", "--workers", "1",
+     "--quiet", "--output-dir", "{loop}"],
+])
+def test_an_output_that_is_a_symlink_loop_is_refused_before_the_work(loop, argv):
+    if argv[-1] == "{loop}.npz":   # a link named like a result file
+        target = loop.with_name("loop-c.npz")
+        target.symlink_to(loop)
+        argv = argv[:-1] + [str(target)]
+    argv = [str(loop) if a == "{loop}" else a for a in argv]
+    refused(argv, "symbolic link that leads nowhere", seconds=20.0)
+    assert loop.is_symlink() and (loop.parent / "loop-b").is_symlink()   # links untouched
+    assert not list(loop.parent.glob(".loop-a.partial-*"))

@@ -82,31 +82,44 @@ SET_NAMES = {
 }
 
 
-def rig_overrides(items, direction: str) -> dict:
-    """``--set`` items -> rig parameter overrides ``{canonical name: value}``.
+def rig_overrides(items, direction: str) -> tuple[dict, dict]:
+    """``--set`` items -> ``(parameter-set overrides, rig parameter overrides)``.
 
     Accepts the dotted parameter-set names of the other commands
-    (``secondary.vertical_damping=200``, see :data:`SET_NAMES`) and the rig's own
-    canonical names (``c_secondary=200``, as ``identify --fix`` spells them); a name
-    given twice (in either spelling) is refused, as is the other direction's field.
+    (``secondary.vertical_damping=200``, see :data:`SET_NAMES`), which go through the
+    parameter set's validation (physical ranges, frames within the car body), the
+    ``rig.*`` names of the rig's own parameters and the rig's canonical names
+    (``c_secondary=200``, as ``identify --fix`` spells them).  A parameter given twice
+    (in either spelling) is refused, as is the other direction's field.
+
+    Returns
+    -------
+    set_overrides : dict
+        ``{"section.key": value}`` for :func:`~hldesign.parameters.load_parameter_set`.
+    rig : dict
+        ``{canonical name: value}`` for the :class:`~hldesign.rig.RigParameters`.
     """
     names = {k.format(d=direction): v for k, v in SET_NAMES.items()}
     other = "lateral" if direction == "vertical" else "vertical"
-    out: dict = {}
+    set_part: dict = {}
+    rig_part: dict = {}
+    seen: dict = {}
     for name, value in parse_assignments(items, "--set").items():
-        if "." in name:
-            if name not in names:
-                hint = (f"; this is a {direction} run (--direction)"
-                        if name in {k.format(d=other) for k in SET_NAMES} else "")
-                raise ParameterError(f"--set {name}: not a rig parameter{hint}; known: "
-                                     + ", ".join(names))
-            key = names[name]
+        if "." in name and name not in names:
+            hint = (f"; this is a {direction} run (--direction)"
+                    if name in {k.format(d=other) for k in SET_NAMES} else "")
+            raise ParameterError(f"--set {name}: not a rig parameter{hint}; known: "
+                                 + ", ".join(names))
+        key = names.get(name, name)
+        if key in seen:
+            raise ParameterError(f"--set {name}: {key} already given as --set {seen[key]}; "
+                                 "give it once")
+        seen[key] = name
+        if "." in name and not name.startswith("rig."):
+            set_part[name] = value
         else:
-            key = name
-        if key in out:
-            raise ParameterError(f"--set {name}: {key} given twice; give it once")
-        out[key] = value
-    return out
+            rig_part[key] = value
+    return set_part, rig_part
 
 
 def _scale(args) -> int:
@@ -154,8 +167,9 @@ def _simulate(args) -> int:
     if gain > MAX_IRREGULARITY_GAIN:
         raise ParameterError(f"--irregularity-gain {gain:g}: at most "
                              f"{MAX_IRREGULARITY_GAIN:g} (the rig's platform stroke is +-5 mm)")
-    params = rig_parameters_from_set(args.parameters, args.direction,
-                                     **rig_overrides(args.set, args.direction))
+    set_part, rig_part = rig_overrides(args.set, args.direction)
+    params = rig_parameters_from_set(args.parameters, args.direction, set_overrides=set_part,
+                                     **rig_part)
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError(f"--duration {args.duration!r} must be a finite number > 0 s")
     shortest = MIN_LOG_SAMPLES * params.controller_period

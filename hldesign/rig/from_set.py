@@ -12,7 +12,7 @@ __all__ = ["rig_parameters_from_set"]
 
 
 def rig_parameters_from_set(parameters="krri2021_reduced", direction: str = "vertical",
-                            **overrides) -> RigParameters:
+                            set_overrides: dict | None = None, **overrides) -> RigParameters:
     """Map a parameter set onto the rig model's canonical parameters.
 
     ``m_carbody`` = vehicle.carbody_mass, ``m_bogie`` = vehicle.frame_mass,
@@ -21,10 +21,14 @@ def rig_parameters_from_set(parameters="krri2021_reduced", direction: str = "ver
     vehicle.frame_half_spacing, ``carbody_length`` = vehicle.carbody_length.
     A secondary damping of zero in the set (unknown) becomes the seed's guess,
     1 % of the stiffness, unless ``c_secondary`` is given.
+
+    ``set_overrides`` (``{"section.key": value}``) change the parameter set first,
+    validated as in every command; ``**overrides`` (canonical names) the rig
+    parameters after the mapping.
     """
     if direction not in ("vertical", "lateral"):
         raise ParameterError(f"direction = {direction!r} must be 'vertical' or 'lateral'")
-    ps = load_parameter_set(parameters)
+    ps = load_parameter_set(parameters, set_overrides or None)
     c = ps[f"secondary.{direction}_damping"] or 0.01 * ps[f"secondary.{direction}_stiffness"]
     values = {
         "m_carbody": ps["vehicle.carbody_mass"],
