@@ -33,6 +33,19 @@ def test_version_and_help_cost_under_0_3_s_of_cpu(flag):
     assert min(_cpu_seconds(["-m", "hldesign", flag]) for _ in range(2)) < 0.3
 
 
+@pytest.mark.parametrize("command", sorted(COMMAND_HELP))
+def test_every_commands_help_costs_under_1_s_of_cpu(command):
+    # tune --help cost 1.5 s (hldesign.design imports scipy.signal for its constants)
+    assert min(_cpu_seconds(["-m", "hldesign", command, "--help"]) for _ in range(2)) < 1.0
+
+
+def test_tunes_constraint_choices_are_the_libraries():
+    from hldesign.cli.tune import CONSTRAINTS as cli
+    from hldesign.design.problem import CONSTRAINTS
+
+    assert tuple(cli) == tuple(CONSTRAINTS)
+
+
 def test_simulation_import_and_versions_stay_light():
     code = ("import sys, hldesign.simulation as s; v = s.versions(); "
             "print('scipy.interpolate' in sys.modules, 'control' in sys.modules, "

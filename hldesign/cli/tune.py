@@ -23,7 +23,11 @@ from __future__ import annotations
 import sys
 
 from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, fmt
-from hldesign.design.problem import CONSTRAINTS
+
+#: The constraint formulations (:data:`hldesign.design.problem.CONSTRAINTS`, spelled out
+#: here: importing :mod:`hldesign.design` pulls scipy.signal, 1.5 s of CPU for
+#: ``hldesign tune --help``; a test checks that the two agree).
+CONSTRAINTS = ("sample", "spectral", "path", "ks")
 
 #: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
 #: rig's 0.02 mm up to 100 mm (8000 is metres typed as mm, or a typo).
