@@ -221,3 +221,22 @@ def test_simulate_output_dir_writes_one_result_per_speed(tmp_path, capsys):
     assert sorted(p.name for p in d.iterdir()) == ["result_1000kmh.npz", "result_2000kmh.npz"]
     assert SimulationResult.load(d / "result_2000kmh.npz").metadata["speed_m_s"] == \
         pytest.approx(2000 / 3.6)
+
+
+def test_sweep_output_dir_is_the_store_inside_it_and_resumes(tmp_path, capsys):
+    argv = ["sweep", "--speeds", "1000", "--tracks", "none", "--realisations", "1",
+            "--workers", "1", "--set", "guideway.span_count=3", "--output-dir",
+            str(tmp_path / "sw")]
+    assert main(argv + ["--quiet"]) == 0
+    assert (tmp_path / "sw" / "sweep.zarr").is_dir()
+    capsys.readouterr()
+    assert main(argv) == 0   # the same sweep again: resumed, nothing run
+    assert "0 crossings run, 1 already in" in capsys.readouterr().err
+
+
+def test_identify_output_dir_holds_the_json_and_the_plots(tmp_path, capsys):
+    d = tmp_path / "id"
+    rc = main(["identify", str(LOG), "--no-split-half", "--output-dir", str(d)])
+    assert rc in (0, 1), capsys.readouterr().err
+    assert sorted(p.name for p in d.iterdir()) == ["example_vertical_1_fit.png",
+                                                    "identify.json"]
