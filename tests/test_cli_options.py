@@ -69,6 +69,24 @@ def test_quiet_verbose_memory_limit_everywhere(prog):
     assert _action(prog, "--memory-limit").metavar == "SIZE"
 
 
+SPEEDS = ["hldesign simulate", "hldesign study clearance", "hldesign linear", "hldesign tune",
+          "hldesign sweep"]
+
+
+@pytest.mark.parametrize("prog", SPEEDS)
+def test_speeds_mean_the_same_everywhere(prog, capsys):
+    parser = LEAVES[prog]
+    positional = ["out"] if prog == "hldesign tune" else []
+    assert _action(prog, "--speeds").metavar == "KMH"
+    for text in (["1000", "2000"], ["1000,2000"]):
+        args = parser.parse_args(positional + ["--speeds", *text])
+        assert args.speeds == [1000.0, 2000.0], prog
+    for bad in ("1e9", "0", "abc", "1000,1000"):
+        with pytest.raises(Exception) as info:   # one-line usage error (exit 2 via main)
+            parser.parse_args(positional + ["--speeds", bad])
+        assert type(info.value).__name__ == "UsageError", (prog, bad, info.value)
+
+
 SEEDED = ["hldesign simulate", "hldesign study clearance", "hldesign tune",
           "hldesign rig simulate", "hldesign sweep"]
 

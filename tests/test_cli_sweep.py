@@ -81,8 +81,9 @@ def test_missing_sweep_file_and_unknown_names(hl, tmp_path):
     assert code == 2 and "'cobblestone'" in one_line_error(err)
     code, _, err = hl("--speeds", "1000", "--vary", "guideway.span_length")
     assert code == 2 and "NAME=V1,V2" in one_line_error(err)
-    code, _, err = hl("--speeds", "fast")
-    assert code == 2 and "'fast' is not a number" in one_line_error(err)
+    code, _, err = hl("--speeds", "fast")   # the message every command gives (docs/cli.md)
+    line = one_line_error(err)
+    assert code == 2 and "--speeds" in line and "'fast'" in line and "km/h" in line
 
 
 def test_unreachable_scheduler_exits_2_with_one_line(hl, tmp_path, monkeypatch):

@@ -15,6 +15,7 @@ from pathlib import Path
 from hldesign.cli.common import (
     DEFAULT_SEED,
     add_output_dir_option,
+    add_speeds_option,
     parse_assignments,
     refuse_existing_file,
     seed_value,
@@ -61,7 +62,7 @@ def register(subparsers) -> None:
                    help="envelope: kisilowski2020, 300-2000 km/h every 100, german-low/high "
                         "and fra-3..6 (use --realisations for its size)")
     g = p.add_argument_group("grid")
-    g.add_argument("--speeds", nargs="+", metavar="KMH", help="speeds in km/h")
+    add_speeds_option(g, default=None)
     g.add_argument("--tracks", nargs="+", metavar="NAME",
                    help="german-low | german-high | fra-1..fra-6 | none")
     g.add_argument("--vary", action="append", metavar="NAME=V1,V2,...",

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 
-from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, fmt
+from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, add_speeds_option, fmt
 
 #: The constraint formulations (:data:`hldesign.design.problem.CONSTRAINTS`, spelled out
 #: here: importing :mod:`hldesign.design` pulls scipy.signal, 1.5 s of CPU for
@@ -60,8 +60,7 @@ def register(subparsers):
                    help="linear primary or EMS magnets (default: linear)")
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible spans or a rigid guideway (default: flexible)")
-    p.add_argument("--speeds", type=float, nargs="+", default=[1000.0, 2000.0], metavar="KMH",
-                   help="load-case speeds in km/h (default: 1000 2000)")
+    add_speeds_option(p, default=(1000.0, 2000.0), help_extra=" of the load cases")
     p.add_argument("--level", choices=("low", "high"), default="low",
                    help="German high-speed spectrum, low or high interference (default: low)")
     p.add_argument("--constraint", choices=CONSTRAINTS, default="sample",
