@@ -300,10 +300,13 @@ def main() -> int:
         work = tmp / "cwd"
         work.mkdir()
         t_all = time.monotonic()
+        refusals = []   # (seconds, name): a refusal after the work shows as a slow one
         for case in cases(tmp):
             if a.only and a.only not in case["name"] and a.only != case["kind"]:
                 continue
             verdict, rc, err, dt = run_case(case, a.timeout, env, work)
+            if rc == 2:
+                refusals.append((dt, case["name"]))
             counts[verdict] = counts.get(verdict, 0) + 1
             k = by_kind.setdefault(case["kind"], {})
             k[verdict] = k.get(verdict, 0) + 1
@@ -312,6 +315,10 @@ def main() -> int:
             print(f"{verdict:<10} rc={rc!s:<4} {dt:5.1f} s  [{case['kind']}] {case['name']}: "
                   f"{last}", flush=True)
         print(f"{sum(counts.values())} cases in {time.monotonic() - t_all:.0f} s")
+        if refusals:
+            slow = sorted(refusals, reverse=True)[:3]
+            print("slowest refusals (a refusal after the work would top this): "
+                  + "; ".join(f"{name} {t:.1f} s" for t, name in slow))
     finally:
         ro = Path(d) / "readonly"
         if ro.exists():
