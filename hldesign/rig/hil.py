@@ -4,7 +4,7 @@ The rig is the CasADi model :func:`hldesign.model.rig.build_rig_model` composes
 from the shared components (the capsule's car body and secondary units on
 platform servos, the controller's virtual bogies, the load cells); this module
 simulates it.  One controller period ``dt`` (1 ms) of the loop of
-``shared/specs/rig-log-format.md`` (:mod:`hldesign.model.rig_loop`):
+docs/rig.md ("Logs") (:mod:`hldesign.model.rig_loop`):
 
 1. the controller reads the last measured load-cell forces ``F_meas`` and the
    commanded irregularity ``zg`` and advances each virtual bogie
