@@ -25,6 +25,7 @@ from hldesign.model.eds import (
     eds_dynamic_stiffness,
     eds_equivalent_damping,
     eds_liftoff_speed,
+    reference_inputs,
     set_run_speed,
     speed_factor,
 )
@@ -55,7 +56,7 @@ def _constants(ps):
 def _jacobian(m, p, x=None):
     f = ca.Function("A", [m.x, m.u, m.p], [ca.jacobian(m.xdot, m.x)])
     x = np.zeros(m.nx) if x is None else x
-    return np.array(f(x, np.zeros(m.nu), p))
+    return np.array(f(x, reference_inputs(m, p), p))
 
 
 def _static_primary_stiffness(m, p, coord, secondary):
@@ -101,15 +102,16 @@ def _steady_force(m, p, gap_offset):
     names = m.state_names
     ic = [i for i, n in enumerate(names) if n.startswith("eds_lift") and n.endswith("_front")]
     x = np.zeros(m.nx)
-    y0 = np.array(out(x, np.zeros(m.nu), p)).ravel()
+    u = reference_inputs(m, p)  # the speed input at run.speed
+    y0 = np.array(out(x, u, p)).ravel()
     on = m.output_names
     u_eq = y0[on.index("airgap_vertical_front")] - m.parameter_set["magnets.nominal_vertical_gap"]
     x[names.index("frame_vertical_front")] = gap_offset - u_eq  # rigid track: u = u_eq + z_f
-    b = np.array(rhs(x, np.zeros(m.nu), p)).ravel()[ic]
+    b = np.array(rhs(x, u, p)).ravel()[ic]
     A = _jacobian(m, p, x)[np.ix_(ic, ic)]
     x[ic] += -np.linalg.solve(A, b)
-    assert np.abs(np.array(rhs(x, np.zeros(m.nu), p)).ravel()[ic]).max() < 1e-9
-    y = np.array(out(x, np.zeros(m.nu), p)).ravel()
+    assert np.abs(np.array(rhs(x, u, p)).ravel()[ic]).max() < 1e-9
+    y = np.array(out(x, u, p)).ravel()
     airgap = y[on.index("airgap_vertical_front")]
     force = y[on.index("force_vertical_front")] - y[on.index("force_wheel_front")]
     return airgap, force, y[on.index("drag_front")]
@@ -154,7 +156,7 @@ def test_eigenvalues_and_damping_sign_vs_circuit_transfer_function(v_c, v):
     m, ps = _decoupled({"eds.characteristic_speed": v_c,
                         "primary.vertical_stiffness": 5.34e7})
     p = set_run_speed(m, m.parameter_values, v)
-    out = np.array(m.function("outputs")(np.zeros(m.nx), np.zeros(m.nu), p)).ravel()
+    out = np.array(m.function("outputs")(np.zeros(m.nx), reference_inputs(m, p), p)).ravel()
     u_eq = out[m.output_names.index("airgap_vertical_front")] - ps["magnets.nominal_vertical_gap"]
     assert out[m.output_names.index("force_wheel_front")] < 1e-6 * _static_load(ps)
     F0, F_c, k, v_c = _constants(ps)
@@ -232,10 +234,10 @@ def test_liftoff_speed_and_landing_wheels():
     on = m.output_names
 
     def eq(v):
-        y = np.array(out(np.zeros(m.nx), np.zeros(m.nu),
-                         set_run_speed(m, m.parameter_values, v))).ravel()
-        assert np.abs(np.array(m.function("rhs")(np.zeros(m.nx), np.zeros(m.nu), set_run_speed(
-            m, m.parameter_values, v)))).max() < 1e-6  # the zero state is the equilibrium
+        p = set_run_speed(m, m.parameter_values, v)
+        y = np.array(out(np.zeros(m.nx), reference_inputs(m, p), p)).ravel()
+        assert np.abs(np.array(m.function("rhs")(np.zeros(m.nx), reference_inputs(m, p), p)
+                              )).max() < 1e-6  # the zero state is the equilibrium
         return y[on.index("airgap_vertical_front")], y[on.index("force_wheel_front")]
 
     kw = ps["eds.wheel_stiffness"]

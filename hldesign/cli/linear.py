@@ -126,10 +126,13 @@ def run(args) -> int:
 
 
 def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency_response, np):
+    from hldesign.model.eds import RUN_SPEED
+
     f = np.geomspace(0.1, 100.0, 500)
     data = {"model": model.name, "speeds_kmh": list(speeds),
             "modes": [m.to_dict() for m in modes], "frequency_responses": {}}
     written = []
+    eds = RUN_SPEED in model.parameter_names  # SC-EDS: linearised anew at each speed
     for v in speeds:
         speed = v / 3.6
         per_speed = data["frequency_responses"].setdefault(f"{v:g}", {})
@@ -138,7 +141,9 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
                 continue
             gaps = [n for n in sys_.output_labels if n.startswith(f"gap_{direction}_")]
             accs = [n for n in sys_.output_labels if n.startswith(f"acc_carbody_{direction}")]
-            tr = track_frequency_response(model, speed, f, gaps + accs, direction, sys=sys_)
+            tr = track_frequency_response(model, speed, f, gaps + accs, direction,
+                                          position=sys_.operating_point.position,
+                                          sys=None if eds else sys_)
             per_speed[direction] = tr.to_dict()
             for kind, names in (("gap", gaps), ("carbody_acc", accs)):
                 if not names:

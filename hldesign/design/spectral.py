@@ -76,6 +76,7 @@ from hldesign.design.extreme import (
 )
 from hldesign.errors import HLDesignError, ParameterError
 from hldesign.irregularity import Spectrum, get_psd
+from hldesign.model.eds import reference_inputs
 
 log = logging.getLogger(__name__)
 
@@ -222,7 +223,8 @@ class LinearCore:
             if o not in model.outputs:
                 raise ParameterError(f"model {model.name!r} has no output {o!r}")
         self.pv, p_full = _design_vector(model, self.names)
-        x0, u0 = np.zeros(model.nx), np.zeros(model.nu)
+        x0 = np.zeros(model.nx)
+        u0 = reference_inputs(model, model.parameter_values)  # an EDS model at run.speed
         rhs0 = np.asarray(model.function("rhs")(x0, u0, model.parameter_values)).ravel()
         if np.max(np.abs(rhs0)) > 1e-9:
             raise HLDesignError(f"model {model.name!r}: x = 0, u = 0 is not its equilibrium; "

@@ -215,7 +215,8 @@ def track_frequency_response(model, speed, frequencies_hz=None, outputs=None,
     position, parameters
         As :func:`hldesign.linear.linearize`.
     sys : control.StateSpace, optional
-        A linearisation of ``model`` to reuse.
+        A linearisation of ``model`` to reuse (default: :func:`linearize` at
+        ``speed``, which an SC-EDS model's circuits see).
     magnet_averaging : bool
         Include the magnet-length averaging (as the simulation's inputs do).
 
@@ -231,8 +232,8 @@ def track_frequency_response(model, speed, frequencies_hz=None, outputs=None,
     f = default_frequencies() if frequencies_hz is None else np.atleast_1d(
         np.asarray(frequencies_hz, dtype=float))
     omega = 2 * math.pi * f
-    if sys is None:
-        sys = linearize(model, position=position, parameters=parameters)
+    if sys is None:  # an SC-EDS model at this speed (its stiffness and damping follow v)
+        sys = linearize(model, position=position, parameters=parameters, speed=speed)
     if outputs is None:
         outputs = [n for n in sys.output_labels if n != "energy"]
     fr = irregularity_frequency_response(sys, omega, outputs, [m[0] for m in mags],

@@ -84,12 +84,27 @@ def default_position(model) -> float:
     return 0.5 * model.beam.span_count * model.beam.span_length
 
 
-def operating_point(model, position=None, parameters=None) -> OperatingPoint:
-    """Static equilibrium (vehicle at rest, loads frozen at ``position`` [m]).
+def _with_speed(model, parameters, speed):
+    """``parameters`` with the SC-EDS reference speed ``run.speed`` set to ``speed`` [m/s]."""
+    from hldesign.model.eds import RUN_SPEED
+
+    if speed is None or RUN_SPEED not in model.parameter_names:
+        return parameters
+    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed >= 0):
+        raise ParameterError(f"speed = {_plain(speed)} m/s must be a finite number >= 0")
+    return {**(parameters or {}), RUN_SPEED: float(speed)}
+
+
+def operating_point(model, position=None, parameters=None, speed=None) -> OperatingPoint:
+    """Static equilibrium (loads frozen at ``position`` [m]).
 
     On the flexible guideway this includes the static sag of the spans under
     the vehicle weight; on a rigid guideway it is ``x = 0`` for linear magnets.
+    An SC-EDS model is linearised at the speed ``speed`` [m/s] its circuits see
+    (default: its reference speed, the parameter ``run.speed``, itself by default
+    ``eds.design_speed``); other models ignore ``speed``.
     """
+    parameters = _with_speed(model, parameters, speed)
     pos = default_position(model) if position is None else float(position)
     if not math.isfinite(pos):
         raise ParameterError(f"position = {_plain(position)} m must be a finite number")
@@ -122,7 +137,9 @@ def linear_matrices(model, op: OperatingPoint):
 
 
 def _is_frozen(name: str) -> bool:
-    return name.startswith("shape_")
+    from hldesign.model.eds import SPEED_INPUT
+
+    return name.startswith("shape_") or name == SPEED_INPUT
 
 
 def _select(names, wanted, what, model_name):
@@ -137,7 +154,7 @@ def _select(names, wanted, what, model_name):
     return wanted
 
 
-def linearize(model, position=None, parameters=None, inputs=None, outputs=None):
+def linearize(model, position=None, parameters=None, inputs=None, outputs=None, speed=None):
     """Linearise ``model`` at its static equilibrium.
 
     Parameters
@@ -156,6 +173,10 @@ def linearize(model, position=None, parameters=None, inputs=None, outputs=None):
         the EMS gap references).
     outputs : list of str, optional
         Outputs (default: all model outputs except ``energy``).
+    speed : float, optional
+        Speed [m/s] of an SC-EDS model's operating point (its circuits'
+        ``omega = k v``; sets ``run.speed``, default that parameter).  The speed
+        input is not an input of the linear system.  Ignored by other models.
 
     Returns
     -------
@@ -165,7 +186,7 @@ def linearize(model, position=None, parameters=None, inputs=None, outputs=None):
         equilibrium is attached as ``sys.operating_point``
         (:class:`OperatingPoint`).
     """
-    op = operating_point(model, position, parameters)
+    op = operating_point(model, position, parameters, speed)
     A, B, C, D = linear_matrices(model, op)
     in_names = [n for n in model.input_names if not _is_frozen(n)]
     in_names = _select(in_names, inputs, "input", model.name) or in_names

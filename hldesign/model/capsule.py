@@ -272,9 +272,11 @@ def build_capsule_model(
         [m] with their ``_rate`` [m/s] (irregularity averaged over the magnet
         length).  EMS models also have ``gap_reference_<set>`` [m], the gap
         controller's set point relative to the nominal gap (zero by default).
-        EDS models have the parameter ``run.speed`` [m/s] (default
-        ``eds.design_speed``), which :func:`~hldesign.simulation.simulate` sets to
-        the run's speed.
+        EDS models have the input ``speed`` [m/s] (the speed v(t) their circuits
+        see, filled from the speed profile) and the parameter ``run.speed`` [m/s]
+        (default ``eds.design_speed``), the reference speed whose equilibrium is the
+        zero state, which :func:`~hldesign.simulation.simulate` sets to the run's
+        (largest) speed.
     """
     ps: ParameterSet = load_parameter_set(parameters)
     n_t = _check_options(ps, layout, guideway, magnets, modes_per_span,

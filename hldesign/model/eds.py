@@ -51,6 +51,11 @@ walls link no flux at the centre, ``M = M1 y`` for a lateral offset ``y``.  With
 steady state ``F_y = -K_inf v^2/(v^2 + v_c^2) y`` (a speed-dependent spring) and
 drag ``K_inf v_c v / (v^2 + v_c^2) k y^2``.
 
+At a varying speed ``v(t)`` the travelling-wave equations hold as written with
+``omega(t) = k v(t)`` (``d/dt exp(-j k x(t)) = -j k v(t) exp(-j k x(t))``); in the
+model the speed is the input :data:`SPEED_INPUT`, and the reference speed
+:data:`RUN_SPEED` (a parameter) only fixes the equilibrium the coordinates start from.
+
 Every function accepts floats, NumPy arrays or CasADi symbols.
 """
 
@@ -60,10 +65,17 @@ import math
 
 __all__ = ["speed_factor", "eds_steady_lift", "eds_steady_drag", "eds_dynamic_stiffness",
            "eds_equivalent_damping", "eds_lift_constants", "eds_liftoff_speed",
-           "wheel_force", "WHEEL_SMOOTHING", "RUN_SPEED", "set_run_speed"]
+           "wheel_force", "WHEEL_SMOOTHING", "RUN_SPEED", "SPEED_INPUT", "set_run_speed",
+           "reference_inputs"]
 
-#: Model parameter holding the run speed [m/s] of an EDS model (set by the simulation).
+#: Model parameter of an EDS model: the reference speed [m/s] whose equilibrium is the
+#: zero state (the coordinates are deviations from it) and at which the model is
+#: linearised.  ``simulate()`` sets it to the run's (largest) speed.
 RUN_SPEED = "run.speed"
+
+#: Model input of an EDS model: the speed v(t) [m/s] the circuits see (``omega = k v``),
+#: filled by the input schedule from the speed profile at every stage.
+SPEED_INPUT = "speed"
 
 #: Smoothing length of the landing-wheel contact as a fraction of the nominal gap [-].
 WHEEL_SMOOTHING = 0.002
@@ -192,6 +204,9 @@ def wheel_force(compression, compression_rate, stiffness, damping, smoothing):
 def set_run_speed(model, p, speed, overrides=None):
     """Parameter vector ``p`` with ``run.speed`` set to ``speed`` [m/s] if the model has it.
 
+    ``run.speed`` is the reference speed (:data:`RUN_SPEED`): the zero state is the
+    equilibrium at it.  The speed the forces follow is the input :data:`SPEED_INPUT`.
+
     An explicit ``overrides["run.speed"]`` is kept.  Returns a copy when it changes ``p``.
     """
     if RUN_SPEED not in model.parameter_names or RUN_SPEED in (overrides or {}):
@@ -201,3 +216,30 @@ def set_run_speed(model, p, speed, overrides=None):
     p = np.array(p, dtype=float)
     p[model.parameter_index(RUN_SPEED)] = float(speed)
     return p
+
+
+def reference_inputs(model, p, u=None):
+    """Model inputs ``u`` (default zeros) with the speed input at the reference speed.
+
+    Parameters
+    ----------
+    model : Model
+        Any capsule model; without the :data:`SPEED_INPUT` input ``u`` is returned as is.
+    p : numpy.ndarray
+        Parameter vector; its :data:`RUN_SPEED` entry [m/s] is the speed used.
+    u : numpy.ndarray, optional
+        Inputs to start from (``model.nu`` entries; default zeros).
+
+    Returns
+    -------
+    numpy.ndarray
+        A copy of ``u`` whose speed input is ``p[run.speed]`` [m/s]: with all other
+        inputs zero the zero state is the model's equilibrium.
+    """
+    import numpy as np
+
+    u = np.zeros(model.nu) if u is None else np.array(u, dtype=float).reshape(-1)
+    if SPEED_INPUT in model.input_names and RUN_SPEED in model.parameter_names:
+        u[model.input_names.index(SPEED_INPUT)] = float(
+            np.asarray(p, dtype=float).reshape(-1)[model.parameter_index(RUN_SPEED)])
+    return u

@@ -339,6 +339,13 @@ class SystemBuilder:
             self._rates[name] = rate
         return u
 
+    def shared_input(self, name: str):
+        """The input ``name`` (e.g. the speed [m/s] several elements read), declared on
+        first use: every call returns the same symbol."""
+        if name in self._input_names:
+            return self._inputs[self._input_names.index(name)]
+        return self.input(name)
+
     def set_rate(self, name: str, rate):
         """Set the time-derivative expression of input ``name`` [unit of the input / s]."""
         self._rates[name] = rate

@@ -13,7 +13,8 @@ the model's step and output Functions) does all three per step instead:
   ``n0_k = floor((X_k - rear_extent) / L)`` (the arithmetic of the schedule);
 * the stage inputs with the C code of :mod:`hldesign.simulation.fill` (mode
   shapes of the beam window, magnet means of the cubic-spline track, their rates
-  at ``v(t)``, the acceleration ``a(t)``): start and middle of step ``k`` and its
+  at ``v(t)``, the acceleration ``a(t)``, the speed ``v(t)`` of SC-EDS
+  models): start and middle of step ``k`` and its
   end in the *old* window ``n0_k`` with the acceleration before a profile knot
   (as the schedule does after a window shift); the start of step ``k + 1`` is
   the end of step ``k`` unless the window moves or a knot is passed, then it is
@@ -49,7 +50,7 @@ typedef struct {
   ll ngrid[2]; const double* grid[2]; const double* c[2]; const double* ca[2];
   const double* cd[2]; ll ostr[2]; ll kstr[2];
   ll ncopy; const ll* copy;
-  ll nprof; const double *pt, *ps, *pv, *pa; ll arow;
+  ll nprof; const double *pt, *ps, *pv, *pa; ll arow, vrow;
 } hl_plan;
 
 static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* V,
@@ -68,6 +69,8 @@ static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* 
       u[j * %(nu)d + P->copy[2 * i]] = u[j * %(nu)d + P->copy[2 * i + 1]];
   if (P->arow >= 0)
     for (j = 0; j < npts; ++j) u[j * %(nu)d + P->arow] = A[j];
+  if (P->vrow >= 0)
+    for (j = 0; j < npts; ++j) u[j * %(nu)d + P->vrow] = V[j];
 }
 
 static ll hl_motion(const hl_plan* P, double t, int end, ll k, double* x, double* v,
@@ -188,7 +191,7 @@ class _Plan(ctypes.Structure):
                 ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
                 ("cd", _dp * 2), ("ostr", _ll * 2), ("kstr", _ll * 2), ("ncopy", _ll),
                 ("copy", _lp), ("nprof", _ll), ("pt", _dp), ("ps", _dp), ("pv", _dp),
-                ("pa", _dp), ("arow", _ll)]
+                ("pa", _dp), ("arow", _ll), ("vrow", _ll)]
 
 
 def _d(a):
@@ -265,7 +268,7 @@ class CrossingPlan:
     """
 
     def __init__(self, model, speed, dt, start_position, samplers):
-        from hldesign.simulation.schedule import ACCELERATION_INPUT, knot_tolerance
+        from hldesign.simulation.schedule import ACCELERATION_INPUT, SPEED_INPUT, knot_tolerance
         from hldesign.simulation.speed_profile import as_profile
 
         idx = {n: i for i, n in enumerate(model.input_names)}
@@ -279,6 +282,7 @@ class CrossingPlan:
         st.pt, st.ps, st.pv, st.pa = (_d(k) for k in knots)
         st.arow = (idx[ACCELERATION_INPUT] if ACCELERATION_INPUT in idx
                    and not profile.is_constant else -1)
+        st.vrow = idx.get(SPEED_INPUT, -1)  # the speed v(t) of SC-EDS models
         beam = model.beam
         if beam is not None:
             gpar, grows = _shape_groups(model, idx)

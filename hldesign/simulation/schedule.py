@@ -13,7 +13,8 @@ Irregularities are evaluated on a fine spatial grid once, interpolated by a
 cubic spline, and averaged over each magnet's length exactly through the
 spline's antiderivative; the rate is ``v(t) (z(x + l/2) - z(x - l/2)) / l``.
 The longitudinal acceleration ``a(t)`` is the input ``acceleration_longitudinal``
-where the model has it.  At a knot of the profile (where ``a`` jumps) the end
+and the speed ``v(t)`` the input ``speed`` (SC-EDS models) where the model has
+them.  At a knot of the profile (where ``a`` jumps) the end
 stage of the step that ends there takes the acceleration before the knot and the
 next step's start the one after it, like the window shift.
 """
@@ -26,12 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hldesign.errors import ParameterError, StepSizeError
+from hldesign.model.eds import SPEED_INPUT  # the input v(t) [m/s] of SC-EDS models
 from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 from hldesign.simulation.speed_profile import SpeedProfile, as_profile
 
-__all__ = ["ACCELERATION_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
+__all__ = ["ACCELERATION_INPUT", "SPEED_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
            "check_step_travel", "cubic_spline", "grid_step", "knot_tolerance", "make_samplers",
            "profile_is_smooth", "shortest_wavelength", "track_range", "window_slack",
            "window_start"]
@@ -425,7 +427,7 @@ def _fill_inputs(model, X, n0, speed, samplers, out, accel=None):
     """Write the inputs for positions ``X`` in windows ``n0`` into ``out`` (nu, n).
 
     ``speed`` [m/s] and ``accel`` [m/s^2]: one number or one per point (``accel``
-    ``None``: 0, the input is left as it is).  Compiled
+    ``None``: 0, the input is left as it is); ``speed`` also fills the speed input.  Compiled
     (:mod:`hldesign.simulation.fill`) when a C compiler is available and ``out``
     is a contiguous float array (or its transpose), numpy otherwise.
     """
@@ -436,6 +438,8 @@ def _fill_inputs(model, X, n0, speed, samplers, out, accel=None):
     _fill_track(model, X, speed, samplers, idx, out, lib)
     if accel is not None and ACCELERATION_INPUT in idx:
         out[idx[ACCELERATION_INPUT]] = accel
+    if SPEED_INPUT in idx:
+        out[idx[SPEED_INPUT]] = speed
 
 
 def check_step_travel(model: Model, speed, dt: float) -> None:

@@ -34,6 +34,7 @@ import casadi as ca
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
 from hldesign.model.eds import (
     RUN_SPEED,
+    SPEED_INPUT,
     WHEEL_SMOOTHING,
     eds_lift_constants,
     speed_factor,
@@ -43,7 +44,7 @@ from hldesign.model.ems import ems_force, ems_inductance, ems_nominal_current
 from hldesign.model.system import MagnetChannel
 
 __all__ = ["MagnetSets", "LinearLevitation", "EmsLevitation", "LinearGuidance",
-           "EdsLevitation", "EdsGuidance", "RUN_SPEED"]
+           "EdsLevitation", "EdsGuidance", "RUN_SPEED", "SPEED_INPUT"]
 
 
 class LinearLevitation:
@@ -108,13 +109,19 @@ class EmsLevitation:
 
 
 def _eds_common(ctx: CapsuleContext, static_load):
-    """``(v [m/s], v_c [m/s], v_design [m/s], k [1/m])`` shared by the EDS elements of a model."""
-    P, n = ctx.P, ctx.n_sides
+    """``(v, v_ref, v_c, v_design, k)`` shared by the EDS elements of a model.
+
+    ``v`` is the speed input :data:`SPEED_INPUT` [m/s] (declared once per model: the
+    speed the circuits see), ``v_ref`` the reference-speed parameter :data:`RUN_SPEED`
+    [m/s] whose equilibrium is the zero state; ``v_c``, ``v_design`` [m/s], ``k`` [1/m].
+    """
+    P, n, b = ctx.P, ctx.n_sides, ctx.builder
     v_d = P("eds.design_speed")
-    v = ctx.builder.parameter(RUN_SPEED, ctx.ps["eds.design_speed"])
+    v_ref = b.parameter(RUN_SPEED, ctx.ps["eds.design_speed"])
+    v = b.shared_input(SPEED_INPUT)
     v_c = P("eds.characteristic_speed")
     k = P("primary.vertical_stiffness") / n / (2.0 * static_load)
-    return v, v_c, v_d, k
+    return v, v_ref, v_c, v_d, k
 
 
 class EdsLevitation:
@@ -122,13 +129,14 @@ class EdsLevitation:
 
     Needs the ``[eds]`` parameter section.  The static load is carried at the nominal
     gap at ``eds.design_speed`` with the linearised stiffness ``primary.vertical_stiffness``
-    (per set); at the run speed (model parameter ``run.speed`` [m/s], set by the
-    simulation) the equilibrium air gap is ``nominal + u_eq`` (lower at low speed; on
-    the landing wheels below the lift-off speed), and the coordinates are deviations
-    from that equilibrium.  Adds the states ``eds_lift_re_<set>``, ``eds_lift_im_<set>``
-    (dimensionless induced-current phasor, deviation from its equilibrium) and the
-    outputs ``airgap_vertical_<set>`` [m], ``force_wheel_<set>`` [N]; the drag goes to
-    ``drag_<set>`` [N].  Not conservative (no energy output).
+    (per set).  The circuits follow the speed input ``speed`` [m/s] (``omega = k v(t)``,
+    filled by the simulation from the speed profile); at the reference speed (model
+    parameter ``run.speed`` [m/s]) the equilibrium air gap is ``nominal + u_eq`` (lower
+    at low speed; on the landing wheels below the lift-off speed), and the coordinates
+    are deviations from that equilibrium.  Adds the states ``eds_lift_re_<set>``,
+    ``eds_lift_im_<set>`` (dimensionless induced-current phasor, deviation from its
+    equilibrium) and the outputs ``airgap_vertical_<set>`` [m], ``force_wheel_<set>``
+    [N]; the drag goes to ``drag_<set>`` [N].  Not conservative (no energy output).
 
     The EDS magnet rides *above* its track coils, so the air gap is
     ``delta = nominal + u_eq - gap``: the gap coordinate keeps the EMS sign of
@@ -138,9 +146,9 @@ class EdsLevitation:
     newton_iterations = 8
 
     def declare(self, ctx: CapsuleContext, static_load) -> None:
-        """Declare the ``eds.*`` parameters and the run speed; ``static_load`` [N] per set."""
+        """Declare the ``eds.*`` parameters and the speeds; ``static_load`` [N] per set."""
         P, n = ctx.P, ctx.n_sides
-        self.v, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
+        self.v, self.v_ref, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
         self.gap0 = P("magnets.nominal_vertical_gap")
         self.wheel_open = P("eds.wheel_gap") - self.gap0  # wheel-touch gap change (< 0)
         self.k_w = P("eds.wheel_stiffness") / n
@@ -149,13 +157,14 @@ class EdsLevitation:
         self._eq = None
 
     def equilibrium(self, static_load, F_c):
-        """Gap change ``u_eq`` [m] at which lift + wheel force carry ``static_load`` [N].
+        """Gap change ``u_eq`` [m] at which lift + wheel force carry ``static_load`` [N]
+        at the reference speed ``run.speed``.
 
         ``h(u) = F_c s(v) exp(-2 k u) + F_wheel(u) - F0`` is convex and decreasing, so
         Newton's method from a point left of the root (the magnet-only root, or the
         gap at which the wheels alone carry the load) converges monotonically.
         """
-        k, s = self.k, speed_factor(self.v, self.v_c)
+        k, s = self.k, speed_factor(self.v_ref, self.v_c)
         u_m = ca.log(ca.fmax(s, 1e-300) * F_c / static_load) / (2.0 * k)
         u = ca.fmax(u_m, self.wheel_open - static_load / self.k_w)
         for _ in range(self.newton_iterations):
@@ -171,13 +180,14 @@ class EdsLevitation:
         b, sname = ctx.builder, mset.name
         static = primary.static_load
         F_c, k = eds_lift_constants(static, primary.kv, self.v_d, self.v_c)
-        w, wc = k * self.v, k * self.v_c
+        w, wc = k * self.v, k * self.v_c  # circuit frequency at the speed input v(t)
         if self._eq is None:
             self._eq = self.equilibrium(static, F_c)
         u_eq = self._eq
         g0 = ca.exp(-k * u_eq)
-        jr0 = -w**2 * g0 / (w**2 + wc**2)
-        ji0 = w * wc * g0 / (w**2 + wc**2)
+        w0 = k * self.v_ref  # the reference equilibrium (the zero state)
+        jr0 = -w0**2 * g0 / (w0**2 + wc**2)
+        ji0 = w0 * wc * g0 / (w0**2 + wc**2)
         dr = b.extra_state(f"eds_lift_re_{sname}")
         di = b.extra_state(f"eds_lift_im_{sname}")
         jr, ji = jr0 + dr, ji0 + di
@@ -200,14 +210,16 @@ class EdsGuidance:
     """SC-EDS null-flux guidance: a speed-dependent spring from the induced-current circuit.
 
     Needs the ``[eds]`` section.  ``primary.lateral_stiffness`` is the linearised
-    guidance stiffness per frame at ``eds.design_speed``.  Adds the states
+    guidance stiffness per frame at ``eds.design_speed``; the circuits follow the speed
+    input ``speed`` [m/s] (the equilibrium, zero current on the centre line, holds at
+    every speed).  Adds the states
     ``eds_guidance_re_<set>`` [m], ``eds_guidance_im_<set>`` [m]; its drag goes to
     ``drag_<set>`` [N].
     """
 
     def declare(self, ctx: CapsuleContext, static_load) -> None:
-        """Declare the ``eds.*`` parameters and the run speed."""
-        self.v, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
+        """Declare the ``eds.*`` parameters and the speed input."""
+        self.v, _v_ref, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
         """Add the circuit states and the guidance force along ``gap`` [m]; return it [N]."""
