@@ -185,20 +185,26 @@ def _check_speed(speed) -> SpeedProfile:
     return SpeedProfile.constant(float(speed))
 
 
-def _refuse_speed_parameter(model) -> None:
-    """Refuse a varying speed profile on a model whose forces take the speed as a parameter.
+def _start_state(model, p, profile, x0) -> np.ndarray:
+    """Initial state: ``x0``, else the equilibrium at the profile's start speed.
 
-    The SC-EDS primary (:mod:`hldesign.model.eds`) reads the run speed from the
-    parameter ``run.speed`` [m/s], constant over a run; a profile would silently
-    run it at one speed.
+    The zero state is the equilibrium on the ideal track, beam at rest, at the model's
+    reference speed: for an SC-EDS model ``run.speed`` (set to the profile's largest
+    speed), for the others any speed.  When an EDS run starts at another speed
+    (e.g. from rest, on the landing wheels) the vehicle starts from its equilibrium
+    at that speed instead (:func:`~hldesign.simulation.equilibrium.vehicle_equilibrium`:
+    loads off the beam, beam at rest), so it does not drop at ``t = 0``.
     """
-    from hldesign.model.eds import RUN_SPEED
+    from hldesign.model.eds import RUN_SPEED, SPEED_INPUT
 
-    if RUN_SPEED in model.parameter_names:
-        raise ParameterError(
-            "a varying speed profile with magnets='eds' is not supported: the SC-EDS forces "
-            f"take the speed as the constant parameter {RUN_SPEED}; run constant speeds "
-            "(one simulate() per speed)")
+    if x0 is not None or SPEED_INPUT not in model.input_names:
+        return _initial_state(model, x0)
+    v0 = float(profile.speed(0.0))
+    if RUN_SPEED in model.parameter_names and v0 == float(p[model.parameter_index(RUN_SPEED)]):
+        return _initial_state(model, None)
+    from hldesign.simulation.equilibrium import vehicle_equilibrium
+
+    return vehicle_equilibrium(model, p, v0)
 
 
 def _run_length(model, profile, distance, duration, start_position):
@@ -824,7 +830,10 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     parameters : dict, optional
         Parameter overrides ``{"primary.vertical_stiffness": ...}``.
     x0 : array_like, optional
-        Initial state (default: static equilibrium on the ideal track, beam at rest).
+        Initial state (default: static equilibrium on the ideal track, beam at rest; an
+        SC-EDS model at the profile's start speed, its circuits following the speed
+        input ``speed`` = v(t), the zero state being the equilibrium at ``run.speed`` =
+        the profile's largest speed).
     keep_states : bool
         Store the state history (``record="full"`` only).
     progress, seed : callable, int, optional
@@ -865,11 +874,9 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     profile = _check_speed(speed)
     keep_channels = _check_keep(model, keep_channels)
     p = model.parameter_vector(parameters)
-    if not profile.is_constant:
-        _refuse_speed_parameter(model)
     p = set_run_speed(model, p, profile.max_speed, parameters)
     X0, duration = _run_length(model, profile, distance, duration, start_position)
-    x = _initial_state(model, x0)
+    x = _start_state(model, p, profile, x0)
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, profile, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
