@@ -172,3 +172,13 @@ def test_cli_simulate_eds_along_a_speed_profile(tmp_path, capsys):
     assert rc == 0, out
     assert "speed profile" in out and "EDS law" in out and "no contact" in out
     assert math.isfinite(float(out.split("worst")[1].split()[1]))
+
+
+def test_force_demand_of_a_peaks_run_that_keeps_only_the_wheel_force():
+    m, ps = _model()
+    F0 = _constants(ps)[0]
+    r = simulate(m, _ramp(150 / 3.6, 160 / 3.6, 1.0), None, start_position=0.0, dt=1e-3,
+                 record="peaks", keep_channels=["force_wheel_front"])
+    assert "force_vertical_front" not in r.channels  # only its statistics
+    rep = r.force_demand()  # the total force's range from the statistics (wheels clear)
+    assert rep.sets["front"]["vertical"]["max_N"] == pytest.approx(F0, rel=1e-2)

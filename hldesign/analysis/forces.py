@@ -265,7 +265,7 @@ def force_report(result) -> ForceReport:
                 continue
             lo, hi = rng
             wheel = f"force_wheel_{mset}"
-            if direction == "vertical" and wheel in result.channels:
+            if direction == "vertical" and wheel in result.channels and name in result.channels:
                 f = np.asarray(result.channels[name]) - np.asarray(result.channels[wheel])
                 lo, hi = float(f.min()), float(f.max())
             if direction == "vertical":
