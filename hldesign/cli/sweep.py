@@ -12,7 +12,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.cli.common import (
+    add_transverse_modes_option,
+    parse_assignments,
+    refuse_existing_file,
+)
 from hldesign.errors import ParameterError
 
 DEFAULT_STORE = Path("hldesign-out/sweep.zarr")
@@ -70,6 +74,7 @@ def register(subparsers) -> None:
     m.add_argument("--parameters", metavar="NAME|FILE.toml",
                    help="parameter set (default kisilowski2020)")
     m.add_argument("--modes", type=int, metavar="N", help="bending modes per span (default 3)")
+    add_transverse_modes_option(m)
     m.add_argument("--magnets", choices=("linear", "ems"))
     m.add_argument("--guideway", choices=("flexible", "rigid"))
     m.add_argument("--distance", type=float, metavar="M",
@@ -136,7 +141,8 @@ def definition_from_args(args):
     if args.set:
         changes["overrides"] = dict(base.overrides) | parse_assignments(args.set, "--set")
     for opt, attr in (("realisations", "realisations"), ("seed", "seed"),
-                      ("parameters", "parameters"), ("modes", "modes"), ("magnets", "magnets"),
+                      ("parameters", "parameters"), ("modes", "modes"),
+                      ("transverse_modes", "transverse_modes"), ("magnets", "magnets"),
                       ("guideway", "guideway"), ("distance", "distance"), ("dt", "dt"),
                       ("components", "components")):
         if getattr(args, opt) is not None:

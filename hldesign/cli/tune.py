@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sys
 
-from hldesign.cli.common import fmt
+from hldesign.cli.common import add_transverse_modes_option, fmt
 from hldesign.design.problem import CONSTRAINTS
 
 #: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
@@ -55,6 +55,7 @@ def register(subparsers):
                    help="linear primary or EMS magnets (default: linear)")
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible spans or a rigid guideway (default: flexible)")
+    add_transverse_modes_option(p)
     p.add_argument("--speeds", type=float, nargs="+", default=[1000.0, 2000.0], metavar="KMH",
                    help="load-case speeds in km/h (default: 1000 2000)")
     p.add_argument("--level", choices=("low", "high"), default="low",
@@ -212,6 +213,7 @@ def _problem(args):
 
     return TuningProblem(parameters=args.parameters, layout=args.layout, magnets=args.magnets,
                          guideway=args.guideway, speeds_kmh=tuple(args.speeds),
+                         transverse_modes_per_span=args.transverse_modes,
                          seeds=tuple(args.seeds), level=args.level, margin=args.margin,
                          dt=args.dt, distance=args.distance, constraint=args.constraint,
                          hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort,

@@ -49,7 +49,9 @@ def build_models(problem, model=None):
         out.append(build_capsule_model(ps, layout=problem.layout,
                                        guideway=var.get("guideway", problem.guideway),
                                        magnets=problem.magnets,
-                                       modes_per_span=problem.modes_per_span))
+                                       modes_per_span=problem.modes_per_span,
+                                       transverse_modes_per_span=(
+                                           problem.transverse_modes_per_span)))
     return out
 
 

@@ -191,6 +191,11 @@ class TuningProblem:
         is the default of every variant.
     modes_per_span : int
         Beam modes per span.
+    transverse_modes_per_span : int, optional
+        Lateral-bending and torsion modes per span each
+        (:func:`~hldesign.model.build_capsule_model`; default ``None``: as many as
+        ``modes_per_span`` when the parameter set has the transverse guideway fields;
+        0: laterally rigid spans).
     variables : list[DesignVariable], optional
         Default :func:`default_variables`.
     speeds_kmh : tuple[float, ...]
@@ -317,6 +322,7 @@ class TuningProblem:
     guideway: str = "flexible"
     magnets: str = "linear"
     modes_per_span: int = 3
+    transverse_modes_per_span: int | None = None
     variables: list | None = None
     speeds_kmh: tuple = (1000.0, 2000.0)
     seeds: tuple = (0, 1)

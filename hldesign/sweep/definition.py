@@ -17,6 +17,8 @@ A TOML sweep file (all keys optional except ``speeds``)::
     realisations = 4                   # seeds seed, seed + 1, ...
     seed = 1
     modes = 3                          # bending modes per span
+    transverse_modes = 3               # lateral / torsion modes per span (default: as
+                                       # modes with the transverse fields; 0 = rigid)
     magnets = "linear"                 # linear | ems
     guideway = "flexible"              # flexible | rigid
     distance = 300.0                   # m (default: the whole guideway + car body)
@@ -61,7 +63,8 @@ TRACK_NAMES = ("german-low", "german-high", "fra-1", "fra-2", "fra-3", "fra-4", 
 DEFAULT_VARY = "guideway.span_length"
 
 _KEYS = {"name", "parameters", "speeds", "tracks", "realisations", "seed", "modes",
-         "magnets", "guideway", "distance", "dt", "start", "vary", "set", "components"}
+         "transverse_modes", "magnets", "guideway", "distance", "dt", "start", "vary", "set",
+         "components"}
 _NAME = re.compile(r"^[a-z_]+\.[a-z0-9_]+$")
 _MAX_TASKS = 100_000_000
 #: Bounds of the run options (as the command line's; beyond them a crossing is not physics
@@ -95,6 +98,11 @@ class SweepDefinition:
         Fixed parameter changes ``{"section.key": value}`` [SI].
     modes : int
         Bending modes per span.
+    transverse_modes : int or None
+        Lateral-bending and torsion modes per span each (``transverse_modes_per_span``
+        of :func:`hldesign.model.build_capsule_model`); ``None``: as many as ``modes``
+        when the parameter set has the transverse guideway fields; 0: laterally rigid
+        spans.
     magnets, guideway : str
         Model options of :func:`hldesign.model.build_capsule_model`.
     distance : float or None
@@ -120,6 +128,7 @@ class SweepDefinition:
     parameters: str = "kisilowski2020"
     overrides: dict = field(default_factory=dict)
     modes: int = 3
+    transverse_modes: int | None = None
     magnets: str = "linear"
     guideway: str = "flexible"
     distance: float | None = None
@@ -139,7 +148,8 @@ class SweepDefinition:
                                  f"{', '.join(sorted(_KEYS))}")
         kw: dict = {"source": source}
         simple = {"name": "name", "parameters": "parameters", "realisations": "realisations",
-                  "seed": "seed", "modes": "modes", "magnets": "magnets",
+                  "seed": "seed", "modes": "modes", "transverse_modes": "transverse_modes",
+                  "magnets": "magnets",
                   "guideway": "guideway", "distance": "distance", "dt": "dt",
                   "start": "start", "components": "components"}
         for key, attr in simple.items():
@@ -189,6 +199,8 @@ class SweepDefinition:
                       components=_integer(self.components, f"{src}: components", 1,
                                           MAX_COMPONENTS),
                       modes=_integer(self.modes, f"{src}: modes", 1, MAX_MODES),
+                      transverse_modes=None if self.transverse_modes is None else _integer(
+                          self.transverse_modes, f"{src}: transverse_modes", 0, MAX_MODES),
                       magnets=_choice(self.magnets, ("linear", "ems"), f"{src}: magnets"),
                       guideway=_choice(self.guideway, ("flexible", "rigid"),
                                        f"{src}: guideway"),

@@ -169,7 +169,8 @@ def plan_sweep(definition: SweepDefinition) -> SweepPlan:
             raise ParameterError(f"{d.source}: parameter set {base.name!r} has no "
                                  f"{d.vary}; give values for it ([vary] / --vary)")
         d = d.with_values([base[d.vary]])
-    options = (("guideway", d.guideway), ("magnets", d.magnets), ("modes", d.modes))
+    options = (("guideway", d.guideway), ("magnets", d.magnets), ("modes", d.modes),
+               ("transverse_modes", d.transverse_modes))
     per_value = []
     steps, task_bytes, magnets = 0, 0.0, None
     for value in d.values:

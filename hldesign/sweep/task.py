@@ -85,7 +85,8 @@ class Task:
     parameters_key : str
         Hash of ``parameters`` (the worker's cache key).
     model_options : tuple
-        ``(("modes", n), ("magnets", ...), ("guideway", ...))``.
+        ``(("guideway", ...), ("magnets", ...), ("modes", n), ("transverse_modes", n or
+        None))``.
     magnets : tuple of str
         Magnet-set names in the store's order.
     distance, dt : float or None
@@ -134,7 +135,8 @@ def build_model(ps, options: tuple, guideway: str | None = None):
     """Build the capsule model of ``ps`` with ``options`` (no caching)."""
     opts = dict(options)
     return build_capsule_model(ps, layout="3d", guideway=guideway or opts["guideway"],
-                               magnets=opts["magnets"], modes_per_span=opts["modes"])
+                               magnets=opts["magnets"], modes_per_span=opts["modes"],
+                               transverse_modes_per_span=opts.get("transverse_modes"))
 
 
 def _initial_state(task: Task, model):
