@@ -21,7 +21,13 @@ from pathlib import Path
 from types import MappingProxyType
 
 from hldesign.errors import ParameterError
-from hldesign.parameters.schema import FIELD_GROUPS, OPTIONAL_SECTIONS, SCHEMA, FieldSpec
+from hldesign.parameters.schema import (
+    FIELD_GROUP_ABSENT,
+    FIELD_GROUPS,
+    OPTIONAL_SECTIONS,
+    SCHEMA,
+    FieldSpec,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -205,7 +211,7 @@ def _cross_checks(values, where: str) -> None:
             missing = [n for n in names if n not in have]
             raise ParameterError(
                 f"{where}: {what} needs all of {', '.join(names)}; {', '.join(missing)} "
-                f"missing (give all of them, or none for laterally rigid spans)")
+                f"missing (give all of them, or none for {FIELD_GROUP_ABSENT[what]})")
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
     for kind in ("vertical", "lateral"):
         c, g = mag.get(f"{kind}_clearance"), mag.get(f"nominal_{kind}_gap")

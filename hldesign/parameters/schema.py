@@ -141,6 +141,12 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "guidance_height": _f(
             "m", "height of the guidance-force line (guidance rails) above the shear centre "
                  "(negative: below)", kind="real", required=False),
+        # elastic vertical bearings (two per span); a set without them has simply
+        # supported spans
+        "bearing_stiffness": _f("N/m", "vertical stiffness of one span bearing",
+                                required=False),
+        "bearing_damping": _f("N s/m", "vertical damping of one span bearing", "nonnegative",
+                              required=False),
     },
     "design": {  # the suspension designer's limits (hldesign.design), with their source
         "secondary_static_deflection": _f(
@@ -178,6 +184,12 @@ FIELD_GROUPS = {
         "guideway.lateral_second_moment_of_area", "guideway.shear_modulus",
         "guideway.torsion_constant", "guideway.torsional_inertia",
         "guideway.guidance_height"),
+    "guideway elastic bearings": ("guideway.bearing_stiffness", "guideway.bearing_damping"),
+}
+#: What leaving out a whole :data:`FIELD_GROUPS` group means (for the error message).
+FIELD_GROUP_ABSENT = {
+    "guideway transverse flexibility": "laterally rigid spans",
+    "guideway elastic bearings": "simply supported spans",
 }
 
 #: Dotted names of the structural fields.
