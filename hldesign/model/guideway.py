@@ -15,6 +15,22 @@ of the shear-centre line ``v = sum_k q_k sin(k pi x / L)`` (simply supported,
 moment of inertia per length ``I_t`` about the shear centre, modal inertia
 ``I_t L / 2``, ``omega_k = (k pi / L) sqrt(G J / I_t)``).  All three families
 have the same mode shapes, so one set of shape-function inputs serves them all.
+
+**Elastic bearings** (optional: ``guideway.bearing_stiffness`` k_b [N/m] and
+``guideway.bearing_damping`` c_b [N s/m] per bearing, two bearings per span): the
+span ends sit on vertical springs, ``w = sum_n q_n sin(n pi x / L) + (1 - x/L) u_a +
+(x/L) u_b``.  The support shapes are not orthogonal to the sine modes (consistent
+mass coupling ``m L / (n pi)``); the coordinates are chosen to make the mass matrix
+diagonal (:func:`bearing_coordinates`): ``u_s = (u_a + u_b)/2``, ``u_d = (u_b - u_a)/2``
+and ``p_n = q_n + a_n u_s + b_n u_d``, the n-th sine coefficient of the whole
+deflection (``1 = sum_odd a_n sin``, ``2x/L - 1 = sum_even b_n sin`` on (0, L),
+``a_n = 4/(n pi)`` odd, ``b_n = -4/(n pi)`` even).  Then the kinetic energy is
+``m L/4 sum p_n'^2 + M_s u_s'^2 / 2 + M_d u_d'^2 / 2`` with the residual masses
+``M_s = m L (1 - sum_odd<=N 8/(n pi)^2)``, ``M_d = m L (1/3 - sum_even<=N 8/(n pi)^2)``,
+the bending energy ``m L/4 sum omega_n^2 q_n^2`` with ``q_n = p_n - a_n u_s - b_n u_d``,
+and the bearings store ``k_b (u_a^2 + u_b^2)/2 = k_b (u_s^2 + u_d^2)``.  The mean
+deflection under a magnet needs the magnet means of ``1`` and ``x/L`` over the span
+(inputs ``shape_<group>_s<slot>_r0`` / ``_r1``, :func:`magnet_rigid_shapes`).
 """
 
 from __future__ import annotations
@@ -34,7 +50,12 @@ __all__ = [
     "span_frequencies",
     "magnet_mode_shape",
     "magnet_mode_shape_slope",
+    "magnet_rigid_shapes",
+    "bearing_coordinates",
     "midspan_factor",
+    "midspan_deflection",
+    "has_bearings",
+    "RIGID_SHAPES",
     "static_midspan_deflection_point_load",
 ]
 
@@ -152,6 +173,66 @@ def magnet_mode_shape_slope(centre, magnet_length, span_length, k):
     return (on_b * np.sin(w * b) - on_a * np.sin(w * a)) / magnet_length
 
 
+def magnet_rigid_shapes(centre, magnet_length, span_length, speed=0.0):
+    """Means over a magnet of ``1`` and ``x / L`` on a span, and their rates.
+
+    Parameters
+    ----------
+    centre : numpy.ndarray or float
+        Magnet centre relative to the span's left support [m].
+    magnet_length : float
+        Magnet length l [m] (> 0).
+    span_length : float
+        Span length L [m].
+    speed : numpy.ndarray or float
+        Speed of the magnet [m/s] (for the rates).
+
+    Returns
+    -------
+    (r0, r0_rate, r1, r1_rate) : numpy.ndarray
+        ``r0 = (hi - lo) / l`` (the share of the magnet on the span) and
+        ``r1 = (hi^2 - lo^2) / (2 L l)`` with ``lo, hi`` the magnet ends clipped to
+        ``[0, L]``; rates [1/s] ``v (on_b - on_a) / l`` and ``v (on_b hi - on_a lo) / (L l)``
+        (an end off the span contributes nothing).
+    """
+    c = np.asarray(centre, dtype=float)
+    a, b = c - 0.5 * magnet_length, c + 0.5 * magnet_length
+    lo = np.clip(a, 0.0, span_length)
+    hi = np.clip(b, 0.0, span_length)
+    on_a = ((a > 0) & (a < span_length)).astype(float)
+    on_b = ((b > 0) & (b < span_length)).astype(float)
+    r0 = (hi - lo) / magnet_length
+    r1 = (hi**2 - lo**2) / (2.0 * span_length * magnet_length)
+    r0_rate = speed * (on_b - on_a) / magnet_length
+    r1_rate = speed * (on_b * hi - on_a * lo) / (span_length * magnet_length)
+    return r0, r0_rate, r1, r1_rate
+
+
+def bearing_coordinates(n_modes: int):
+    """Coefficients of the diagonal-mass coordinates of a span on elastic bearings.
+
+    Parameters
+    ----------
+    n_modes : int
+        Sine modes per span N.
+
+    Returns
+    -------
+    a, b : numpy.ndarray
+        ``(N,)`` sine coefficients of ``1`` (``4/(n pi)``, n odd) and of ``2x/L - 1``
+        (``-4/(n pi)``, n even) on (0, L): ``q_n = p_n - a_n u_s - b_n u_d``.
+    ms, md : float
+        Residual masses per unit mass and length, ``M_s / (m L) = 1 - sum a_n^2 / 2`` and
+        ``M_d / (m L) = 1/3 - sum b_n^2 / 2`` [m] (the parts of the support shapes the N
+        sine modes do not hold; > 0 for every finite N).
+    """
+    n = np.arange(1, n_modes + 1)
+    odd = n % 2 == 1
+    a = np.where(odd, 4.0 / (n * math.pi), 0.0)
+    b = np.where(odd, 0.0, -4.0 / (n * math.pi))
+    return a, b, 1.0 - 0.5 * float(np.sum(a**2)), 1.0 / 3.0 - 0.5 * float(np.sum(b**2))
+
+
 def midspan_factor(k: int) -> float:
     """Value of mode shape ``k`` at mid-span, ``sin(k pi / 2)`` (1, 0, -1, 0, ...) [-].
 
@@ -246,6 +327,7 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
     terms = {fam: (family_modal_mass(fam, L, P), family_frequencies(fam, L, P, n))
              for fam, n in families}
     zeta = P("guideway.damping_ratio")
+    bearings = has_bearings(ps) and any(fam == "vertical" for fam, _ in families)
     shapes = {}
     for group in groups:
         for s in range(n_slots):
@@ -253,9 +335,15 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                 name = f"shape_{group}_s{s}_m{k + 1}"
                 shapes[group, s, k] = builder.input(name)
                 builder.set_rate(name, builder.input(f"{name}_rate"))
-    n_cols = sum(n for _, n in families)
+            if bearings:  # magnet means of 1 and x / L on the span (elastic bearings)
+                for r in RIGID_SHAPES:
+                    name = f"shape_{group}_s{s}_{r}"
+                    shapes[group, s, r] = builder.input(name)
+                    builder.set_rate(name, builder.input(f"{name}_rate"))
+    n_cols = sum(n for _, n in families) + (2 if bearings else 0)
     q_index = np.zeros((n_slots, n_cols), dtype=int)
     slot_q = {fam: [] for fam, _ in families}
+    supports = []
     for s in range(n_slots):
         col = 0
         for fam, n in families:
@@ -266,32 +354,97 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                             else f"beam_slot{s}_{fam}{k + 1}")
                 q_index[s, col] = len(builder.q_sym)
                 q, qd = builder.dof(dof_name, modal_mass)
-                w = omegas[k]
-                builder.direct_force(dof_name, -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
-                                     potential=0.5 * modal_mass * w**2 * q**2)
+                if not (bearings and fam == "vertical"):
+                    w = omegas[k]
+                    builder.direct_force(dof_name,
+                                         -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
+                                         potential=0.5 * modal_mass * w**2 * q**2)
                 row.append(q)
                 col += 1
+            if bearings and fam == "vertical":
+                row, pair = _add_bearings(builder, P, ps, s, row, modal_mass, omegas, zeta,
+                                          q_index, col)
+                supports.append(pair)
+                col += 2
             slot_q[fam].append(row)
+    if bearings:
+        shapes["supports"] = supports
     nominal = ps.flat()
     omega_nom = np.concatenate([family_frequencies(fam, L, nominal.__getitem__, n)
                                 for fam, n in families])
+    fam_cols = [fam for fam, n in families for _ in range(n)]
+    num_cols = [k + 1 for _, n in families for k in range(n)]
+    if bearings:  # the two support coordinates follow the vertical modes
+        nv = dict(families)["vertical"]
+        fam_cols[nv:nv] = ["vertical", "vertical"]
+        num_cols[nv:nv] = [0, 0]
+        omega_nom = np.concatenate([omega_nom[:nv], np.zeros(2), omega_nom[nv:]])
     beam = BeamWindow(n_slots, n_shape, L, n_spans, rear_extent, q_index, omega_nom,
-                      nominal["guideway.damping_ratio"],
-                      mode_family=tuple(fam for fam, n in families for _ in range(n)),
-                      mode_number=tuple(k + 1 for _, n in families for k in range(n)))
+                      nominal["guideway.damping_ratio"], mode_family=tuple(fam_cols),
+                      mode_number=tuple(num_cols), bearings=bearings)
     return beam, slot_q, shapes
 
 
-def mean_deflection(slot_q, shapes, group):
+#: Suffixes of the rigid-shape inputs of a span on elastic bearings (means of 1, x / L).
+RIGID_SHAPES = ("r0", "r1")
+
+
+def has_bearings(ps) -> bool:
+    """Whether parameter set ``ps`` puts the spans on elastic bearings (the field is set)."""
+    return "guideway.bearing_stiffness" in ps
+
+
+def _add_bearings(builder, P, ps, s, p_row, modal_mass, omegas, zeta, q_index, col):
+    """Support coordinates ``u_s``, ``u_d`` of slot ``s``, the bending springs along
+    ``q_n = p_n - a_n u_s - b_n u_d`` and the bearing springs along ``u_a``, ``u_b``.
+
+    Returns the bending coordinates ``q_n`` (expressions) and ``(u_s, u_d)``.
+    """
+    L = ps["guideway.span_length"]
+    a, b, ms, md = bearing_coordinates(len(p_row))
+    mg = P("guideway.mass_per_length")
+    q_index[s, col] = len(builder.q_sym)
+    u_s, _ = builder.dof(f"beam_slot{s}_bearing_mean", ms * mg * L)
+    q_index[s, col + 1] = len(builder.q_sym)
+    u_d, _ = builder.dof(f"beam_slot{s}_bearing_tilt", md * mg * L)
+    q_row = []
+    for k, p in enumerate(p_row):
+        q = p - float(a[k]) * u_s - float(b[k]) * u_d
+        w = omegas[k]
+        builder.spring_damper(q, modal_mass * w**2, 2.0 * zeta * w * modal_mass)
+        q_row.append(q)
+    k_b, c_b = P("guideway.bearing_stiffness"), P("guideway.bearing_damping")
+    for u in (u_s - u_d, u_s + u_d):  # u_a (x = 0), u_b (x = L)
+        builder.spring_damper(u, k_b, c_b)
+    return q_row, (u_s, u_d)
+
+
+def mean_deflection(slot_q, shapes, group, supports=None):
     """Mean beam deflection under load group ``group``: ``sum q_sk shape_sk`` [m].
 
     Parameters
     ----------
     slot_q : list of list of casadi.SX
-        Modal coordinates [m] per window slot and mode (from :func:`add_beam_window`).
+        Modal (bending) coordinates [m] per window slot and mode (from
+        :func:`add_beam_window`).
     shapes : dict
-        Shape-function inputs keyed ``(group, slot, mode)``.
+        Shape-function inputs keyed ``(group, slot, mode)`` (and ``(group, slot, "r0")``,
+        ``"r1"`` on elastic bearings).
     group : str
         Load group name.
+    supports : list of (casadi.SX, casadi.SX), optional
+        Per slot the support coordinates ``(u_s, u_d)`` [m] of spans on elastic bearings
+        (``shapes["supports"]``): adds ``u_s r0 + u_d (2 r1 - r0)``, the mean of
+        ``(1 - x/L) u_a + (x/L) u_b``.
     """
-    return sum(q * shapes[group, s, k] for s, row in enumerate(slot_q) for k, q in enumerate(row))
+    w = sum(q * shapes[group, s, k] for s, row in enumerate(slot_q) for k, q in enumerate(row))
+    for s, (u_s, u_d) in enumerate(supports or ()):
+        r0, r1 = shapes[group, s, "r0"], shapes[group, s, "r1"]
+        w = w + u_s * r0 + u_d * (2.0 * r1 - r0)
+    return w
+
+
+def midspan_deflection(row, support=None):
+    """Mid-span value of one slot: ``sum_k sin(k pi / 2) q_k`` (+ ``u_s`` on bearings) [m]."""
+    mid = sum(midspan_factor(k + 1) * q for k, q in enumerate(row))
+    return mid if support is None else mid + support[0]

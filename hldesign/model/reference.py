@@ -13,7 +13,7 @@ Both use the same beam window, shape functions and engine as the capsule.
 
 from __future__ import annotations
 
-from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
+from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_deflection
 from hldesign.model.system import MagnetChannel, Model, SystemBuilder
 from hldesign.parameters import ParameterSet
 
@@ -27,12 +27,14 @@ POINT_LOAD_FRACTION = 1e-4
 
 def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_moment,
                        damping_ratio=0.0, span_count=1, gravity=9.81, name="beam",
-                       transverse=None):
+                       transverse=None, bearings=None):
     """A minimal :class:`ParameterSet` holding a guideway (vehicle fields are placeholders).
 
     ``transverse``: optional ``{field: value}`` of the transverse ``[guideway]`` fields
     (``lateral_second_moment_of_area`` [m^4], ``shear_modulus`` [Pa],
     ``torsion_constant`` [m^4], ``torsional_inertia`` [kg m], ``guidance_height`` [m]).
+    ``bearings``: optional ``(stiffness [N/m], damping [N s/m])`` per bearing (elastic
+    bearings; default simply supported).
     """
     raw = {
         "vehicle": {"carbody_mass": 1.0, "carbody_pitch_inertia": 1.0, "carbody_length": 1e-9,
@@ -47,7 +49,9 @@ def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_mome
         "guideway": {"span_length": span_length, "span_count": span_count,
                      "mass_per_length": mass_per_length, "youngs_modulus": youngs_modulus,
                      "second_moment_of_area": second_moment, "damping_ratio": damping_ratio,
-                     **dict(transverse or {})},
+                     **dict(transverse or {}),
+                     **({} if bearings is None else {"bearing_stiffness": bearings[0],
+                                                     "bearing_damping": bearings[1]})},
         "environment": {"gravity": gravity},
         "meta": {"name": name},
     }
@@ -64,14 +68,16 @@ def _beam_model(ps: ParameterSet, n_modes: int, name: str, add_load, families=("
     beam, family_q, shapes = add_beam_families(b, P, ps, [(f, n_modes) for f in families],
                                                groups=["load"], extent=length,
                                                rear_extent=0.5 * length)
-    means = {f: mean_deflection(rows, shapes, "load") for f, rows in family_q.items()}
+    supports = shapes.get("supports")
+    means = {f: mean_deflection(rows, shapes, "load", supports if f == "vertical" else None)
+             for f, rows in family_q.items()}
     add_load(b, P, means[families[0]] if len(families) == 1 else means)
     prefix = {"vertical": "deflection_midspan_slot", "lateral": "deflection_lateral_midspan_slot",
               "torsion": "twist_midspan_slot"}
     for fam, rows in family_q.items():
         for s, row in enumerate(rows):
-            b.add_output(f"{prefix[fam]}{s}",
-                         sum(midspan_factor(k + 1) * q for k, q in enumerate(row)),
+            sup = supports[s] if supports and fam == "vertical" else None
+            b.add_output(f"{prefix[fam]}{s}", midspan_deflection(row, sup),
                          "rad" if fam == "torsion" else "m")
     if len(families) == 1:
         b.add_output("deflection_under_load", means[families[0]], "m")

@@ -82,7 +82,13 @@ class BeamWindow:
     mode_family : tuple of str
         Family of each column (default: all ``"vertical"``).
     mode_number : tuple of int
-        Mode number k of each column (default: 1..n_coords).
+        Mode number k of each column (default: 1..n_coords); 0 for the two support
+        coordinates of spans on elastic bearings.
+    bearings : bool
+        The spans rest on elastic bearings (:mod:`hldesign.model.guideway`): the
+        vertical columns are the sine coefficients ``p_k`` of the deflection, then
+        ``u_s`` (mean bearing displacement) and ``u_d`` (half their difference), and
+        the loads also read the inputs ``shape_<group>_s<slot>_r0`` / ``_r1``.
     """
 
     n_slots: int
@@ -95,6 +101,7 @@ class BeamWindow:
     damping_ratio: float
     mode_family: tuple = ()
     mode_number: tuple = ()
+    bearings: bool = False
 
     def __post_init__(self):
         n = int(np.shape(self.q_index)[1])

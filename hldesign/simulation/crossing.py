@@ -331,7 +331,8 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
     """A :class:`CrossingPlan`, or ``None`` if the run needs the schedule path.
 
     The fused path needs the compiled ``hl_cross`` of ``sim`` and samplers that
-    are empty or smooth (cubic splines).
+    are empty or smooth (cubic splines); spans on elastic bearings (their rigid-shape
+    inputs are filled by the schedule) take the schedule path.
     """
     from hldesign.simulation.schedule import check_step_travel
 
@@ -340,6 +341,8 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
                                                                           False):
         return None
     if any(s.profile is not None and not s.smooth for s in samplers):
+        return None
+    if model.beam is not None and model.beam.bearings:  # rigid-shape inputs: numpy fill
         return None
     return CrossingPlan(model, speed, dt, start_position, samplers)
 

@@ -28,7 +28,12 @@ import numpy as np
 
 from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.eds import SPEED_INPUT  # the input v(t) [m/s] of SC-EDS models
-from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
+from hldesign.model.guideway import (
+    RIGID_SHAPES,
+    magnet_mode_shape,
+    magnet_mode_shape_slope,
+    magnet_rigid_shapes,
+)
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 from hldesign.simulation.speed_profile import SpeedProfile, as_profile
@@ -379,15 +384,32 @@ def _fill_shapes(model, X, n0, speed, idx, out, lib):
                                        for k in range(1, beam.n_modes + 1)])
                   for group, offset, length in model.load_points for s in range(beam.n_slots)]
         fill.shape_inputs(lib, X, n0, speed, L, beam.span_count, groups, beam.n_modes, out)
-        return
-    for name, offset, length, s, k in tasks:
-        span = n0 + s
-        real = (span >= 0) & (span < beam.span_count)
-        local = X + offset - (n0 + s) * L
-        shape = magnet_mode_shape(local, length, L, k)
-        rate = speed * magnet_mode_shape_slope(local, length, L, k)
-        out[idx[name]] = np.where(real, shape, 0.0)
-        out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
+    else:
+        for name, offset, length, s, k in tasks:
+            span = n0 + s
+            real = (span >= 0) & (span < beam.span_count)
+            local = X + offset - (n0 + s) * L
+            shape = magnet_mode_shape(local, length, L, k)
+            rate = speed * magnet_mode_shape_slope(local, length, L, k)
+            out[idx[name]] = np.where(real, shape, 0.0)
+            out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
+    if beam.bearings:
+        _fill_rigid_shapes(model, X, n0, speed, idx, out)
+
+
+def _fill_rigid_shapes(model, X, n0, speed, idx, out):
+    """The magnet means of 1 and x / L on each slot's span (elastic bearings), with rates."""
+    beam = model.beam
+    L = beam.span_length
+    for group, offset, length in model.load_points:
+        for s in range(beam.n_slots):
+            span = n0 + s
+            real = (span >= 0) & (span < beam.span_count)
+            values = magnet_rigid_shapes(X + offset - span * L, length, L, speed)
+            names = [f"shape_{group}_s{s}_{r}{tail}" for r in RIGID_SHAPES
+                     for tail in ("", "_rate")]
+            for name, value in zip(names, values):
+                out[idx[name]] = np.where(real, value, 0.0)
 
 
 def _fill_track(model, X, speed, samplers, idx, out, lib):

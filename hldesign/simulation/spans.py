@@ -15,9 +15,10 @@ import math
 import numpy as np
 
 from hldesign._cache import trim
-from hldesign.model.guideway import family_frequencies, midspan_factor
+from hldesign.model.guideway import bearing_coordinates, family_frequencies, midspan_factor
 
-__all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX"]
+__all__ = ["SpanTracker", "BearingSpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX",
+           "MIDSPAN_PREFIX"]
 
 #: Prefix of the per-slot mid-span outputs of each mode family.
 MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
@@ -242,8 +243,65 @@ class SpanTracker:
         return self.full, -self.peak
 
 
+class BearingSpanTracker(SpanTracker):
+    """:class:`SpanTracker` of the vertical deflection of spans on elastic bearings.
+
+    The vertical coordinates of a slot are the sine coefficients ``p_k`` and the support
+    coordinates ``u_s``, ``u_d`` (:func:`~hldesign.model.guideway.bearing_coordinates`),
+    coupled through the bending springs, so a released span does not vibrate mode by
+    mode.  Its free vibration is that of the span's linear system
+    ``M z'' + C z' + K z = 0`` in closed form, through the eigen-decomposition of the
+    first-order matrix: mid-span ``w(tau) = Re sum_j g_j c_j exp(lambda_j tau)``, with
+    ``c = V^-1 [z0; v0]`` and ``g`` the mid-span row ``sum_k sin(k pi / 2) q_k + u_s``
+    times the eigenvectors.
+    """
+
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
+        super().__init__(model, p, dt, n_t, keep_full, family="vertical")
+        val = dict(zip(model.parameter_names, p))
+        n = self.cols.size - 2
+        L = self.beam.span_length
+        a, b, ms, md = bearing_coordinates(n)
+        mg = val["guideway.mass_per_length"]
+        omega = np.array(family_frequencies("vertical", L, val.__getitem__, n))
+        k_b, c_b = val["guideway.bearing_stiffness"], val["guideway.bearing_damping"]
+        T = np.hstack([np.eye(n), -a[:, None], -b[:, None]])  # bending q = T z
+        modal = 0.5 * mg * L
+        K = T.T @ np.diag(modal * omega**2) @ T
+        C = T.T @ np.diag(2.0 * self.zeta * omega * modal) @ T
+        K[n, n] += 2.0 * k_b  # u_a^2 + u_b^2 = 2 (u_s^2 + u_d^2)
+        K[n + 1, n + 1] += 2.0 * k_b
+        C[n, n] += 2.0 * c_b
+        C[n + 1, n + 1] += 2.0 * c_b
+        minv = 1.0 / np.concatenate([np.full(n, modal), [ms * mg * L, md * mg * L]])
+        A = np.block([[np.zeros((n + 2, n + 2)), np.eye(n + 2)],
+                      [-minv[:, None] * K, -minv[:, None] * C]])
+        lam, V = np.linalg.eig(A)
+        # mid-span row on the positions: sum_k sin(k pi/2) q_k + u_s
+        self.factors = np.array([midspan_factor(k + 1) for k in range(n)]) @ T
+        self.factors[n] += 1.0
+        self.lam, self.Vinv = lam, np.linalg.inv(V)
+        self.g = self.factors @ V[:n + 2, :]
+        w = np.abs(lam)
+        self.omega = np.sort(w[w > 0]) if np.any(w > 0) else np.array([1.0])
+        period = 2 * math.pi / self.omega[0]
+        h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
+        self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
+        self._peak_trig = None
+
+    def free_vibration(self, q0, v0, tau, trig=None):
+        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``."""
+        c = self.Vinv @ np.concatenate([q0, v0])
+        return np.real((self.g * c) @ np.exp(self.lam[:, None] * np.asarray(tau)[None, :]))
+
+    def _history(self, q0, v0, n: int):
+        return self.free_vibration(q0, v0, self.dt * np.arange(n))
+
+
 class SpanTrackers:
     """One :class:`SpanTracker` per mode family of the beam, fed together.
+
+    Spans on elastic bearings: :class:`BearingSpanTracker` for the vertical family.
 
     Parameters
     ----------
@@ -252,8 +310,11 @@ class SpanTrackers:
     """
 
     def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
-        self.trackers = {f: SpanTracker(model, p, dt, n_t, keep_full, family=f)
-                         for f in model.beam.families}
+        self.trackers = {
+            f: (BearingSpanTracker(model, p, dt, n_t, keep_full)
+                if f == "vertical" and model.beam.bearings
+                else SpanTracker(model, p, dt, n_t, keep_full, family=f))
+            for f in model.beam.families}
 
     def add_times(self, k0: int, n0, X, mids=None) -> None:
         """As :meth:`SpanTracker.add_times`; ``mids``: ``{family: [slot arrays]}`` or ``None``."""

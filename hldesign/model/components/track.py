@@ -19,7 +19,7 @@ from __future__ import annotations
 import casadi as ca
 
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
-from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
+from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_deflection
 
 __all__ = ["RigidGuideway", "FlexibleGuideway"]
 
@@ -65,6 +65,10 @@ class FlexibleGuideway(RigidGuideway):
     (``guideway.guidance_height``) is displaced laterally by ``v_bar - h_g theta_bar``
     (bars: means over the magnet).  The element forces along these expressions load
     the modes with the forces and their moments about the shear centre.
+
+    With ``guideway.bearing_stiffness`` / ``bearing_damping`` in the parameter set the
+    spans rest on elastic vertical bearings (two per span; see
+    :mod:`hldesign.model.guideway`); without them they are simply supported.
 
     Outputs ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot,
     and with transverse modes ``deflection_lateral_midspan_slot<s>`` [m] (shear
@@ -117,7 +121,8 @@ class FlexibleGuideway(RigidGuideway):
 
     def _mean(self, family: str, mset: MagnetSet):
         rows = self.family_q.get(family)
-        return mean_deflection(rows, self.shapes, mset.frame) if rows else None
+        supports = self.shapes.get("supports") if family == "vertical" else None
+        return mean_deflection(rows, self.shapes, mset.frame, supports) if rows else None
 
     def track_vertical(self, ctx: CapsuleContext, mset: MagnetSet, static_load):
         """Mean track height under ``mset`` [m], ``w_bar +- b theta_bar``; its
@@ -145,8 +150,9 @@ class FlexibleGuideway(RigidGuideway):
         names = {"vertical": ("deflection_midspan_slot", "m"),
                  "lateral": ("deflection_lateral_midspan_slot", "m"),
                  "torsion": ("twist_midspan_slot", "rad")}
+        supports = self.shapes.get("supports")
         for fam, rows in self.family_q.items():
             prefix, unit = names[fam]
             for s, row in enumerate(rows):
-                mid = sum(midspan_factor(k + 1) * q for k, q in enumerate(row))
-                ctx.builder.add_output(f"{prefix}{s}", mid, unit)
+                sup = supports[s] if supports and fam == "vertical" else None
+                ctx.builder.add_output(f"{prefix}{s}", midspan_deflection(row, sup), unit)
