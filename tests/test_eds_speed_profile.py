@@ -11,7 +11,8 @@
   off at the closed-form lift-off speed;
 * the linearisation at a given speed has the guidance stiffness ``K_inf s(v)`` of the
   closed form (the speed of the operating point);
-* the command line runs ``simulate --magnets eds --speed-profile``.
+* the command line runs ``simulate --magnets eds --speed-profile`` and ``linear --magnets
+  eds`` (modes at the first speed: negatively damped above the characteristic speed).
 """
 
 from __future__ import annotations
@@ -182,3 +183,22 @@ def test_force_demand_of_a_peaks_run_that_keeps_only_the_wheel_force():
     assert "force_vertical_front" not in r.channels  # only its statistics
     rep = r.force_demand()  # the total force's range from the statistics (wheels clear)
     assert rep.sets["front"]["vertical"]["max_N"] == pytest.approx(F0, rel=1e-2)
+
+
+def test_cli_linear_eds_modes_at_the_first_speed_are_negatively_damped(tmp_path, capsys):
+    """Above the characteristic speed the circuit damping is negative (docs/model.md); the
+    seed-001 set has no other damping, so its modes at 300 km/h are unstable (exit 1)."""
+    import json
+
+    from hldesign.cli.main import main
+
+    out = tmp_path / "lin"
+    rc = main(["linear", "--parameters", "krri2021_full", "--layout", "vertical",
+               "--guideway", "rigid", "--magnets", "eds", "--speeds", "300", "1000",
+               "--output-dir", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 1 and "at 300 km/h" in text
+    data = json.loads((out / "linear.json").read_text())
+    assert set(data["frequency_responses"]) == {"300", "1000"}
+    mech = [m for m in data["modes"] if not m["dominant"].startswith("eds_")]
+    assert mech and all(m["damping_ratio"] < 0 for m in mech)

@@ -52,8 +52,10 @@ def register(subparsers) -> None:
                    help="model layout (default: 3d)")
     p.add_argument("--guideway", choices=("rigid", "flexible"), default="rigid",
                    help="rigid or flexible guideway (default: rigid)")
-    p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
-                   help="equivalent linear primary or EMS magnets (default: linear)")
+    p.add_argument("--magnets", choices=("linear", "ems", "eds"), default="linear",
+                   help="equivalent linear primary, EMS magnets or SC-EDS (needs an [eds] "
+                        "section; its modes are those at the first of --speeds, each "
+                        "transmissibility is linearised at its own speed) (default: linear)")
     add_modes_option(p, alias="--modes-per-span")
     add_transverse_modes_option(p)
     p.add_argument("--position", type=_position, default=None, metavar="X_M",
@@ -108,10 +110,15 @@ def run(args) -> int:
     model = build_capsule_model(ps, layout=args.layout, guideway=args.guideway,
                                 magnets=args.magnets, modes_per_span=args.modes,
                                 transverse_modes_per_span=args.transverse_modes)
-    sys_ = linearize(model, position=args.position)
+    from hldesign.model.eds import RUN_SPEED
+
+    eds = RUN_SPEED in model.parameter_names  # SC-EDS: the modes depend on the speed
+    sys_ = linearize(model, position=args.position,
+                     speed=args.speeds[0] / 3.6 if eds else None)
     modes = modal_analysis(sys_)
     _check_modes_physical(modes)
     title = (f"modes of {model.name}"
+             + (f" at {fmt(args.speeds[0])} km/h" if eds else "")
              + (f" frozen at x = {sys_.operating_point.position:g} m" if model.beam else ""))
     print(modal_table(modes, title))
     unstable = [m for m in modes if m.damping_ratio < 0]
