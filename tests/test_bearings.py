@@ -168,3 +168,26 @@ def test_departed_span_free_vibration_is_the_span_system_in_closed_form():
 def test_bearing_fields_come_together():
     with pytest.raises(ParameterError, match="or none for simply supported spans"):
         load_parameter_set("kisilowski2020", {"guideway.bearing_stiffness": 6e8})
+
+
+def test_bearing_inputs_fused_kernel_compiled_and_numpy_fill_agree(monkeypatch):
+    from hldesign.irregularity import TrackIrregularity
+    from hldesign.simulation import crossing, fill
+    from hldesign.simulation.compiled import have_compiler
+
+    if have_compiler() is None:
+        pytest.skip("no C compiler: no fused path")
+    m = _capsule(3e8, 2e5)
+    irr = TrackIrregularity.from_psd("low", seed=2, n_components=100)
+    kw = dict(duration=0.4, dt=1e-4, start_position=20.0, fade_in=10.0)
+    fused = simulate(m, 100.0, irr, **kw)  # crosses a span change (t = 0.165 s)
+    monkeypatch.setattr(crossing, "plan_for", lambda *a, **k: None)
+    sched = simulate(m, 100.0, irr, **kw)
+    monkeypatch.setattr(fill, "library", lambda: None)
+    numpy_fill = simulate(m, 100.0, irr, **kw)
+    for other in (sched, numpy_fill):
+        for name in ("gap_vertical_front", "disp_carbody_vertical"):
+            scale = np.max(np.abs(fused[name]))
+            assert np.max(np.abs(other[name] - fused[name])) <= 1e-11 * scale, name
+        np.testing.assert_allclose(other.span_midspan_deflection, fused.span_midspan_deflection,
+                                   rtol=1e-10, atol=1e-15)

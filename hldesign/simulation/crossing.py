@@ -51,6 +51,7 @@ typedef struct {
   const double* cd[2]; ll ostr[2]; ll kstr[2];
   ll ncopy; const ll* copy;
   ll nprof; const double *pt, *ps, *pv, *pa; ll arow, vrow;
+  ll nrig; const double* rpar; const ll* rrows;
 } hl_plan;
 
 static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* V,
@@ -60,6 +61,8 @@ static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* 
   if (P->beam)
     hl_shapes(npts, X, win, V, P->L, P->nspan, P->ngs, P->gpar, P->nmodes, P->grows,
               1, %(nu)d, u);
+  if (P->nrig)  /* spans on elastic bearings: the means of 1 and x / L */
+    hl_rigid(npts, X, win, V, P->L, P->nspan, P->nrig, P->rpar, P->rrows, 1, %(nu)d, u);
   for (s = 0; s < 2; ++s)
     if (P->ntrack[s])
       hl_track(npts, X, V, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
@@ -191,7 +194,8 @@ class _Plan(ctypes.Structure):
                 ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
                 ("cd", _dp * 2), ("ostr", _ll * 2), ("kstr", _ll * 2), ("ncopy", _ll),
                 ("copy", _lp), ("nprof", _ll), ("pt", _dp), ("ps", _dp), ("pv", _dp),
-                ("pa", _dp), ("arow", _ll), ("vrow", _ll)]
+                ("pa", _dp), ("arow", _ll), ("vrow", _ll), ("nrig", _ll), ("rpar", _dp),
+                ("rrows", _lp)]
 
 
 def _d(a):
@@ -290,6 +294,14 @@ class CrossingPlan:
             st.beam, st.rear, st.L = 1, float(beam.rear_extent), float(beam.span_length)
             st.nspan, st.ngs, st.nmodes = beam.span_count, gpar.shape[0], beam.n_modes
             st.gpar, st.grows = _d(gpar), _l(grows)
+            if beam.bearings:
+                from hldesign.simulation.schedule import _rigid_rows
+
+                groups = _rigid_rows(model, idx)
+                rpar = fill.shape_parameters(groups, beam.span_length)
+                rrows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
+                keep += [rpar, rrows]
+                st.nrig, st.rpar, st.rrows = len(groups), _d(rpar), _l(rrows)
         else:
             st.beam, st.rear, st.L = 0, 0.0, 1.0
         copies = []
@@ -331,8 +343,7 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
     """A :class:`CrossingPlan`, or ``None`` if the run needs the schedule path.
 
     The fused path needs the compiled ``hl_cross`` of ``sim`` and samplers that
-    are empty or smooth (cubic splines); spans on elastic bearings (their rigid-shape
-    inputs are filled by the schedule) take the schedule path.
+    are empty or smooth (cubic splines).
     """
     from hldesign.simulation.schedule import check_step_travel
 
@@ -341,8 +352,6 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
                                                                           False):
         return None
     if any(s.profile is not None and not s.smooth for s in samplers):
-        return None
-    if model.beam is not None and model.beam.bearings:  # rigid-shape inputs: numpy fill
         return None
     return CrossingPlan(model, speed, dt, start_position, samplers)
 

@@ -26,7 +26,8 @@ import os
 
 import numpy as np
 
-__all__ = ["SOURCE", "library", "shape_inputs", "shape_parameters", "track_inputs", "usable"]
+__all__ = ["SOURCE", "library", "rigid_inputs", "shape_inputs", "shape_parameters",
+           "track_inputs", "usable"]
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +108,35 @@ int hl_shapes(ll npts, const double* X, const ll* win, const double* V, double L
         cl_prev = cl; sl_prev = sl; ch_prev = ch; sh_prev = sh;
         cl = cl_next; sl = sl_next; ch = ch_next; sh = sh_next;
       }
+    }
+  }
+  return 0;
+}
+
+int hl_rigid(ll npts, const double* X, const ll* win, const double* V, double L, ll nspan,
+             ll ngs, const double* par, const ll* rows, ll rs, ll ps, double* out) {
+  /* spans on elastic bearings: for each point and load group / window slot the magnet
+     means of 1 and x / L on the slot's span and their rates at V[j] (rows per group:
+     r0, r0 rate, r1, r1 rate), the formulas of guideway.magnet_rigid_shapes; zero where
+     the slot is no real span.  par: as hl_shapes (offset, length, slot, ...). */
+  ll g, j, i;
+  for (j = 0; j < npts; ++j) {
+    for (g = 0; g < ngs; ++g) {
+      double offset = par[5 * g], len = par[5 * g + 1];
+      ll span = win[j] + (ll)par[5 * g + 2];
+      const ll* r = rows + 4 * g;
+      double v[4] = {0.0, 0.0, 0.0, 0.0};
+      if (span >= 0 && span < nspan) {
+        double local = X[j] + offset - (double)span * L;
+        double ea = local - 0.5 * len, eb = local + 0.5 * len;
+        double lo = fmin(fmax(ea, 0.0), L), hi = fmin(fmax(eb, 0.0), L);
+        double on_a = (ea > 0 && ea < L) ? 1.0 : 0.0, on_b = (eb > 0 && eb < L) ? 1.0 : 0.0;
+        v[0] = (hi - lo) / len;
+        v[1] = V[j] * (on_b - on_a) / len;
+        v[2] = (hi * hi - lo * lo) / (2.0 * L * len);
+        v[3] = V[j] * (on_b * hi - on_a * lo) / (L * len);
+      }
+      for (i = 0; i < 4; ++i) out[r[i] * rs + j * ps] = v[i];
     }
   }
   return 0;
@@ -198,7 +228,7 @@ def library():
         if have_compiler():
             try:
                 lib = ctypes.CDLL(str(compile_cached(SOURCE, "hlfill")))
-                for name in ("hl_shapes", "hl_track", "hl_spline"):
+                for name in ("hl_shapes", "hl_rigid", "hl_track", "hl_spline"):
                     getattr(lib, name).restype = ctypes.c_int
             except (OSError, RuntimeError, AttributeError) as exc:
                 log.warning("compiled schedule unavailable (%s); using numpy", exc)
@@ -253,6 +283,24 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
                   ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)),
                   _p(par), ctypes.c_longlong(n_modes), _p(rows), ctypes.c_longlong(rs),
                   ctypes.c_longlong(ps), _p(out))
+
+
+def rigid_inputs(lib, X, win, speed, L, n_spans, groups, out) -> None:
+    """Means of 1 and x / L over each magnet on its slot's span (elastic bearings), with
+    their rates, into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
+
+    ``groups``: ``[(offset [m], length [m], slot, [row_r0, row_r0_rate, row_r1,
+    row_r1_rate]), ...]``; ``speed`` [m/s], one number or one per point of ``X`` [m].
+    """
+    X = np.ascontiguousarray(X, dtype=float)
+    win = np.ascontiguousarray(win, dtype=np.int64)
+    par = shape_parameters(groups, L)
+    rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
+    rs, ps = _strides(out)
+    V = _speeds(speed, X)
+    lib.hl_rigid(ctypes.c_longlong(X.size), _p(X), _p(win), _p(V), ctypes.c_double(L),
+                 ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)), _p(par),
+                 _p(rows), ctypes.c_longlong(rs), ctypes.c_longlong(ps), _p(out))
 
 
 def track_inputs(lib, X, speed, spline, anti, slope, tasks, out) -> None:

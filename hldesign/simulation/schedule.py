@@ -394,13 +394,25 @@ def _fill_shapes(model, X, n0, speed, idx, out, lib):
             out[idx[name]] = np.where(real, shape, 0.0)
             out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
     if beam.bearings:
-        _fill_rigid_shapes(model, X, n0, speed, idx, out)
+        _fill_rigid_shapes(model, X, n0, speed, idx, out, lib)
 
 
-def _fill_rigid_shapes(model, X, n0, speed, idx, out):
-    """The magnet means of 1 and x / L on each slot's span (elastic bearings), with rates."""
+def _rigid_rows(model, idx):
+    """``[(offset, length, slot, [rows of r0, r0 rate, r1, r1 rate]), ...]`` per load group
+    and window slot (spans on elastic bearings)."""
+    return [(offset, length, s, [idx[f"shape_{group}_s{s}_{r}{tail}"] for r in RIGID_SHAPES
+                                 for tail in ("", "_rate")])
+            for group, offset, length in model.load_points for s in range(model.beam.n_slots)]
+
+
+def _fill_rigid_shapes(model, X, n0, speed, idx, out, lib=None):
+    """The magnet means of 1 and x / L on each slot's span (elastic bearings), with rates
+    (compiled ``hl_rigid`` with ``lib``, else numpy: the same formulas)."""
     beam = model.beam
     L = beam.span_length
+    if lib is not None:
+        fill.rigid_inputs(lib, X, n0, speed, L, beam.span_count, _rigid_rows(model, idx), out)
+        return
     for group, offset, length in model.load_points:
         for s in range(beam.n_slots):
             span = n0 + s

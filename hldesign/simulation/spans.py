@@ -287,15 +287,31 @@ class BearingSpanTracker(SpanTracker):
         period = 2 * math.pi / self.omega[0]
         h_peak = max(self.dt, 2 * math.pi / self.omega[-1] / 40)
         self.tau_peak = h_peak * np.arange(int(1.5 * period / h_peak) + 2)
-        self._peak_trig = None
+        self._peak_trig = self._exp(self.tau_peak)
+        self._exp_table = None
+
+    def _exp(self, tau):
+        """``(Re, Im)`` of ``exp(lambda_j tau)`` ``(2 n, len(tau))`` (real parts kept apart:
+        the products below are real matrix-vector products)."""
+        e = np.exp(self.lam[:, None] * np.asarray(tau, dtype=float)[None, :])
+        return np.ascontiguousarray(e.real), np.ascontiguousarray(e.imag)
 
     def free_vibration(self, q0, v0, tau, trig=None):
-        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``."""
-        c = self.Vinv @ np.concatenate([q0, v0])
-        return np.real((self.g * c) @ np.exp(self.lam[:, None] * np.asarray(tau)[None, :]))
+        """Mid-span deflection [m] at times ``tau`` [s] of a span released with ``(q0, v0)``.
+
+        ``trig``: optional :meth:`_exp` of ``tau``.
+        """
+        w = self.g * (self.Vinv @ np.concatenate([q0, v0]))
+        re, im = self._exp(tau) if trig is None else trig
+        return w.real @ re - w.imag @ im
 
     def _history(self, q0, v0, n: int):
-        return self.free_vibration(q0, v0, self.dt * np.arange(n))
+        """Mid-span deflection [m] at ``tau = 0, dt, .., (n - 1) dt`` after a release (one
+        table of ``exp(lambda_j k dt)`` serves every span of the run)."""
+        if self._exp_table is None or self._exp_table[0].shape[1] < n:
+            self._exp_table = self._exp(self.dt * np.arange(max(n, self.n_t)))
+        re, im = self._exp_table
+        return self.free_vibration(q0, v0, None, (re[:, :n], im[:, :n]))
 
 
 class SpanTrackers:
