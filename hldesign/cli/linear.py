@@ -53,8 +53,10 @@ def register(subparsers) -> None:
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible simply supported spans (modal, frozen at --position) or a "
                         "rigid guideway (default: flexible, as in every command)")
-    p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
-                   help="equivalent linear primary or EMS magnets (default: linear)")
+    p.add_argument("--magnets", choices=("linear", "ems", "eds"), default="linear",
+                   help="equivalent linear primary, EMS magnets or SC-EDS (needs an [eds] "
+                        "section; its modes are those at the first of --speeds, each "
+                        "transmissibility is linearised at its own speed) (default: linear)")
     add_modes_option(p, alias="--modes-per-span")
     add_transverse_modes_option(p)
     p.add_argument("--position", type=_position, default=None, metavar="X_M",
@@ -109,10 +111,15 @@ def run(args) -> int:
     model = build_capsule_model(ps, layout=args.layout, guideway=args.guideway,
                                 magnets=args.magnets, modes_per_span=args.modes,
                                 transverse_modes_per_span=args.transverse_modes)
-    sys_ = linearize(model, position=args.position)
+    from hldesign.model.eds import RUN_SPEED
+
+    eds = RUN_SPEED in model.parameter_names  # SC-EDS: the modes depend on the speed
+    sys_ = linearize(model, position=args.position,
+                     speed=args.speeds[0] / 3.6 if eds else None)
     modes = modal_analysis(sys_)
     _check_modes_physical(modes)
     title = (f"modes of {model.name}"
+             + (f" at {fmt(args.speeds[0])} km/h" if eds else "")
              + (f" frozen at x = {sys_.operating_point.position:g} m" if model.beam else ""))
     print(modal_table(modes, title))
     unstable = [m for m in modes if m.damping_ratio < 0]
@@ -127,10 +134,13 @@ def run(args) -> int:
 
 
 def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency_response, np):
+    from hldesign.model.eds import RUN_SPEED
+
     f = np.geomspace(0.1, 100.0, 500)
     data = {"model": model.name, "speeds_kmh": list(speeds),
             "modes": [m.to_dict() for m in modes], "frequency_responses": {}}
     written = []
+    eds = RUN_SPEED in model.parameter_names  # SC-EDS: linearised anew at each speed
     for v in speeds:
         speed = v / 3.6
         per_speed = data["frequency_responses"].setdefault(f"{v:g}", {})
@@ -139,7 +149,9 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
                 continue
             gaps = [n for n in sys_.output_labels if n.startswith(f"gap_{direction}_")]
             accs = [n for n in sys_.output_labels if n.startswith(f"acc_carbody_{direction}")]
-            tr = track_frequency_response(model, speed, f, gaps + accs, direction, sys=sys_)
+            tr = track_frequency_response(model, speed, f, gaps + accs, direction,
+                                          position=sys_.operating_point.position,
+                                          sys=None if eds else sys_)
             per_speed[direction] = tr.to_dict()
             for kind, names in (("gap", gaps), ("carbody_acc", accs)):
                 if not names:

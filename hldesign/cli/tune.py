@@ -22,7 +22,13 @@ from __future__ import annotations
 
 import sys
 
-from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, add_speeds_option, fmt
+from hldesign.cli.common import (
+    DEFAULT_SEED,
+    OUTPUT_DIR_HELP,
+    add_speeds_option,
+    add_transverse_modes_option,
+    fmt,
+)
 
 #: The constraint formulations (:data:`hldesign.design.problem.CONSTRAINTS`, spelled out
 #: here: importing :mod:`hldesign.design` pulls scipy.signal, 1.5 s of CPU for
@@ -60,6 +66,7 @@ def register(subparsers):
                    help="linear primary or EMS magnets (default: linear)")
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible spans or a rigid guideway (default: flexible)")
+    add_transverse_modes_option(p)
     add_speeds_option(p, default=(1000.0, 2000.0), help_extra=" of the load cases")
     p.add_argument("--level", choices=("low", "high"), default="low",
                    help="German high-speed spectrum, low or high interference (default: low)")
@@ -221,6 +228,7 @@ def _problem(args):
 
     return TuningProblem(parameters=args.parameters, layout=args.layout, magnets=args.magnets,
                          guideway=args.guideway, speeds_kmh=tuple(args.speeds),
+                         transverse_modes_per_span=args.transverse_modes,
                          seeds=tuple(args.seeds), level=args.level, margin=args.margin,
                          dt=args.dt, distance=args.distance, constraint=args.constraint,
                          hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort,

@@ -50,6 +50,8 @@ def build_models(problem, model=None):
                                        guideway=var.get("guideway", problem.guideway),
                                        magnets=problem.magnets,
                                        modes_per_span=problem.modes_per_span,
+                                       transverse_modes_per_span=(
+                                           problem.transverse_modes_per_span),
                                        active=problem.active))
     return out
 

@@ -13,7 +13,8 @@ the model's step and output Functions) does all three per step instead:
   ``n0_k = floor((X_k - rear_extent) / L)`` (the arithmetic of the schedule);
 * the stage inputs with the C code of :mod:`hldesign.simulation.fill` (mode
   shapes of the beam window, magnet means of the cubic-spline track, their rates
-  at ``v(t)``, the acceleration ``a(t)``): start and middle of step ``k`` and its
+  at ``v(t)``, the acceleration ``a(t)``, the speed ``v(t)`` of SC-EDS
+  models): start and middle of step ``k`` and its
   end in the *old* window ``n0_k`` with the acceleration before a profile knot
   (as the schedule does after a window shift); the start of step ``k + 1`` is
   the end of step ``k`` unless the window moves or a knot is passed, then it is
@@ -49,7 +50,8 @@ typedef struct {
   ll ngrid[2]; const double* grid[2]; const double* c[2]; const double* ca[2];
   const double* cd[2]; ll ostr[2]; ll kstr[2];
   ll ncopy; const ll* copy;
-  ll nprof; const double *pt, *ps, *pv, *pa; ll arow;
+  ll nprof; const double *pt, *ps, *pv, *pa; ll arow, vrow;
+  ll nrig; const double* rpar; const ll* rrows;
 } hl_plan;
 
 static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* V,
@@ -59,6 +61,8 @@ static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* 
   if (P->beam)
     hl_shapes(npts, X, win, V, P->L, P->nspan, P->ngs, P->gpar, P->nmodes, P->grows,
               1, %(nu)d, u);
+  if (P->nrig)  /* spans on elastic bearings: the means of 1 and x / L */
+    hl_rigid(npts, X, win, V, P->L, P->nspan, P->nrig, P->rpar, P->rrows, 1, %(nu)d, u);
   for (s = 0; s < 2; ++s)
     if (P->ntrack[s])
       hl_track(npts, X, V, P->ngrid[s], P->grid[s], P->c[s], P->ca[s], P->cd[s],
@@ -68,6 +72,8 @@ static void hl_inputs(const hl_plan* P, ll npts, const double* X, const double* 
       u[j * %(nu)d + P->copy[2 * i]] = u[j * %(nu)d + P->copy[2 * i + 1]];
   if (P->arow >= 0)
     for (j = 0; j < npts; ++j) u[j * %(nu)d + P->arow] = A[j];
+  if (P->vrow >= 0)
+    for (j = 0; j < npts; ++j) u[j * %(nu)d + P->vrow] = V[j];
 }
 
 static ll hl_motion(const hl_plan* P, double t, int end, ll k, double* x, double* v,
@@ -188,7 +194,8 @@ class _Plan(ctypes.Structure):
                 ("ngrid", _ll * 2), ("grid", _dp * 2), ("c", _dp * 2), ("ca", _dp * 2),
                 ("cd", _dp * 2), ("ostr", _ll * 2), ("kstr", _ll * 2), ("ncopy", _ll),
                 ("copy", _lp), ("nprof", _ll), ("pt", _dp), ("ps", _dp), ("pv", _dp),
-                ("pa", _dp), ("arow", _ll)]
+                ("pa", _dp), ("arow", _ll), ("vrow", _ll), ("nrig", _ll), ("rpar", _dp),
+                ("rrows", _lp)]
 
 
 def _d(a):
@@ -265,7 +272,7 @@ class CrossingPlan:
     """
 
     def __init__(self, model, speed, dt, start_position, samplers):
-        from hldesign.simulation.schedule import ACCELERATION_INPUT, knot_tolerance
+        from hldesign.simulation.schedule import ACCELERATION_INPUT, SPEED_INPUT, knot_tolerance
         from hldesign.simulation.speed_profile import as_profile
 
         idx = {n: i for i, n in enumerate(model.input_names)}
@@ -279,6 +286,7 @@ class CrossingPlan:
         st.pt, st.ps, st.pv, st.pa = (_d(k) for k in knots)
         st.arow = (idx[ACCELERATION_INPUT] if ACCELERATION_INPUT in idx
                    and not profile.is_constant else -1)
+        st.vrow = idx.get(SPEED_INPUT, -1)  # the speed v(t) of SC-EDS models
         beam = model.beam
         if beam is not None:
             gpar, grows = _shape_groups(model, idx)
@@ -286,6 +294,14 @@ class CrossingPlan:
             st.beam, st.rear, st.L = 1, float(beam.rear_extent), float(beam.span_length)
             st.nspan, st.ngs, st.nmodes = beam.span_count, gpar.shape[0], beam.n_modes
             st.gpar, st.grows = _d(gpar), _l(grows)
+            if beam.bearings:
+                from hldesign.simulation.schedule import _rigid_rows
+
+                groups = _rigid_rows(model, idx)
+                rpar = fill.shape_parameters(groups, beam.span_length)
+                rrows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
+                keep += [rpar, rrows]
+                st.nrig, st.rpar, st.rrows = len(groups), _d(rpar), _l(rrows)
         else:
             st.beam, st.rear, st.L = 0, 0.0, 1.0
         copies = []

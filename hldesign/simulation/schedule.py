@@ -13,7 +13,8 @@ Irregularities are evaluated on a fine spatial grid once, interpolated by a
 cubic spline, and averaged over each magnet's length exactly through the
 spline's antiderivative; the rate is ``v(t) (z(x + l/2) - z(x - l/2)) / l``.
 The longitudinal acceleration ``a(t)`` is the input ``acceleration_longitudinal``
-where the model has it.  At a knot of the profile (where ``a`` jumps) the end
+and the speed ``v(t)`` the input ``speed`` (SC-EDS models) where the model has
+them.  At a knot of the profile (where ``a`` jumps) the end
 stage of the step that ends there takes the acceleration before the knot and the
 next step's start the one after it, like the window shift.
 """
@@ -26,12 +27,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hldesign.errors import ParameterError, StepSizeError
-from hldesign.model.guideway import magnet_mode_shape, magnet_mode_shape_slope
+from hldesign.model.eds import SPEED_INPUT  # the input v(t) [m/s] of SC-EDS models
+from hldesign.model.guideway import (
+    RIGID_SHAPES,
+    magnet_mode_shape,
+    magnet_mode_shape_slope,
+    magnet_rigid_shapes,
+)
 from hldesign.model.system import Model
 from hldesign.simulation import fill
 from hldesign.simulation.speed_profile import SpeedProfile, as_profile
 
-__all__ = ["ACCELERATION_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
+__all__ = ["ACCELERATION_INPUT", "SPEED_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
            "check_step_travel", "cubic_spline", "grid_step", "knot_tolerance", "make_samplers",
            "profile_is_smooth", "shortest_wavelength", "track_range", "window_slack",
            "window_start"]
@@ -377,15 +384,44 @@ def _fill_shapes(model, X, n0, speed, idx, out, lib):
                                        for k in range(1, beam.n_modes + 1)])
                   for group, offset, length in model.load_points for s in range(beam.n_slots)]
         fill.shape_inputs(lib, X, n0, speed, L, beam.span_count, groups, beam.n_modes, out)
+    else:
+        for name, offset, length, s, k in tasks:
+            span = n0 + s
+            real = (span >= 0) & (span < beam.span_count)
+            local = X + offset - (n0 + s) * L
+            shape = magnet_mode_shape(local, length, L, k)
+            rate = speed * magnet_mode_shape_slope(local, length, L, k)
+            out[idx[name]] = np.where(real, shape, 0.0)
+            out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
+    if beam.bearings:
+        _fill_rigid_shapes(model, X, n0, speed, idx, out, lib)
+
+
+def _rigid_rows(model, idx):
+    """``[(offset, length, slot, [rows of r0, r0 rate, r1, r1 rate]), ...]`` per load group
+    and window slot (spans on elastic bearings)."""
+    return [(offset, length, s, [idx[f"shape_{group}_s{s}_{r}{tail}"] for r in RIGID_SHAPES
+                                 for tail in ("", "_rate")])
+            for group, offset, length in model.load_points for s in range(model.beam.n_slots)]
+
+
+def _fill_rigid_shapes(model, X, n0, speed, idx, out, lib=None):
+    """The magnet means of 1 and x / L on each slot's span (elastic bearings), with rates
+    (compiled ``hl_rigid`` with ``lib``, else numpy: the same formulas)."""
+    beam = model.beam
+    L = beam.span_length
+    if lib is not None:
+        fill.rigid_inputs(lib, X, n0, speed, L, beam.span_count, _rigid_rows(model, idx), out)
         return
-    for name, offset, length, s, k in tasks:
-        span = n0 + s
-        real = (span >= 0) & (span < beam.span_count)
-        local = X + offset - (n0 + s) * L
-        shape = magnet_mode_shape(local, length, L, k)
-        rate = speed * magnet_mode_shape_slope(local, length, L, k)
-        out[idx[name]] = np.where(real, shape, 0.0)
-        out[idx[f"{name}_rate"]] = np.where(real, rate, 0.0)
+    for group, offset, length in model.load_points:
+        for s in range(beam.n_slots):
+            span = n0 + s
+            real = (span >= 0) & (span < beam.span_count)
+            values = magnet_rigid_shapes(X + offset - span * L, length, L, speed)
+            names = [f"shape_{group}_s{s}_{r}{tail}" for r in RIGID_SHAPES
+                     for tail in ("", "_rate")]
+            for name, value in zip(names, values):
+                out[idx[name]] = np.where(real, value, 0.0)
 
 
 def _fill_track(model, X, speed, samplers, idx, out, lib):
@@ -425,7 +461,7 @@ def _fill_inputs(model, X, n0, speed, samplers, out, accel=None):
     """Write the inputs for positions ``X`` in windows ``n0`` into ``out`` (nu, n).
 
     ``speed`` [m/s] and ``accel`` [m/s^2]: one number or one per point (``accel``
-    ``None``: 0, the input is left as it is).  Compiled
+    ``None``: 0, the input is left as it is); ``speed`` also fills the speed input.  Compiled
     (:mod:`hldesign.simulation.fill`) when a C compiler is available and ``out``
     is a contiguous float array (or its transpose), numpy otherwise.
     """
@@ -436,6 +472,8 @@ def _fill_inputs(model, X, n0, speed, samplers, out, accel=None):
     _fill_track(model, X, speed, samplers, idx, out, lib)
     if accel is not None and ACCELERATION_INPUT in idx:
         out[idx[ACCELERATION_INPUT]] = accel
+    if SPEED_INPUT in idx:
+        out[idx[SPEED_INPUT]] = speed
 
 
 def check_step_travel(model: Model, speed, dt: float) -> None:
