@@ -14,7 +14,7 @@ from hldesign.errors import ParameterError
 from hldesign.linear import linearize
 from hldesign.linear.modes import modal_analysis
 from hldesign.model import build_capsule_model
-from hldesign.parameters import load_parameter_set
+from hldesign.parameters import ParameterSet, load_parameter_set
 
 PS = load_parameter_set("kisilowski2020")
 
@@ -116,6 +116,8 @@ def test_skyhook_in_place_of_most_passive_damping_lowers_the_ride_acceleration()
 def test_bad_law_and_missing_gain_are_refused_in_one_line():
     with pytest.raises(ParameterError, match="active = 'sky'"):
         _model("sky")
-    ps = load_parameter_set("krri2021_full")
+    full = load_parameter_set("krri2021_full")
+    ps = ParameterSet(name="no-actuator", values={k: v for k, v in full.values.items()
+                                                  if k != "actuator"})
     with pytest.raises(ParameterError, match="actuator.skyhook_vertical"):
         build_capsule_model(ps, layout="vertical", guideway="rigid", active="skyhook")

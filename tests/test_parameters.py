@@ -7,7 +7,7 @@ import pytest
 
 from hldesign.errors import ParameterError
 from hldesign.parameters import ParameterSet, builtin_parameter_sets, load_parameter_set
-from hldesign.parameters.scaling import scale_factor, scale_parameter_set
+from hldesign.parameters.scaling import UNSCALABLE_FIELDS, scale_factor, scale_parameter_set
 
 GOOD = """
 [vehicle]
@@ -143,6 +143,9 @@ def test_table1_full_scaled_by_tenth_gives_reduced_column():
     reduced = load_parameter_set("krri2021_reduced")
     scaled = scale_parameter_set(full, 0.1)
     for key, value in reduced.flat().items():
+        if key in UNSCALABLE_FIELDS:  # the rig's voice-coil data: its own design
+            assert key not in scaled
+            continue
         assert scaled[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
 
 

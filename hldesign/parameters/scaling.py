@@ -14,7 +14,8 @@ from hldesign.errors import ParameterError
 from hldesign.parameters.parameter_set import ParameterSet
 from hldesign.parameters.schema import SCHEMA
 
-__all__ = ["SCALE_EXPONENTS", "ScaledProfile", "scale_factor", "scale_parameter_set",
+__all__ = ["SCALE_EXPONENTS", "UNSCALABLE_FIELDS", "ScaledProfile", "scale_factor",
+           "scale_parameter_set",
            "scale_profile", "scale_quantity", "scale_time_series"]
 
 #: Exponent of ``phi`` by SI unit, derived from length = phi, mass = phi^3, time = phi^0.5.
@@ -44,6 +45,10 @@ SCALE_EXPONENTS: dict[str, float] = {
 
 #: Quantities a similarity law cannot carry (electrical design is redone at each scale).
 _UNSCALABLE_SECTIONS = frozenset({"ems"})
+#: Single fields it cannot carry: the voice-coil data of ``[actuator]`` (the force the
+#: coils make scales, their constant and current are the rig's own design).
+UNSCALABLE_FIELDS = frozenset({"actuator.force_constant", "actuator.current_limit",
+                               "actuator.coils_vertical", "actuator.coils_lateral"})
 
 
 def scale_factor(unit: str, phi: float) -> float:
@@ -75,8 +80,9 @@ def scale_parameter_set(ps: ParameterSet, phi: float, name: str | None = None) -
 
     Notes
     -----
-    Counts (span count) and dimensionless ratios are kept.  The EMS section is
-    dropped: coil and controller data do not follow a mechanical similarity law.
+    Counts (span count) and dimensionless ratios are kept.  The EMS section and
+    the voice-coil fields of ``[actuator]`` (:data:`UNSCALABLE_FIELDS`) are dropped:
+    coil and controller data do not follow a mechanical similarity law.
     """
     values = {}
     for section, table in ps.values.items():
@@ -84,10 +90,11 @@ def scale_parameter_set(ps: ParameterSet, phi: float, name: str | None = None) -
             continue
         values[section] = {
             key: value * scale_factor(SCHEMA[section][key].unit, phi)
-            for key, value in table.items()
+            for key, value in table.items() if f"{section}.{key}" not in UNSCALABLE_FIELDS
         }
     assumptions = {k: v for k, v in ps.assumptions.items()
-                   if k.split(".")[0] not in _UNSCALABLE_SECTIONS}
+                   if k.split(".")[0] not in _UNSCALABLE_SECTIONS
+                   and k not in UNSCALABLE_FIELDS}
     meta = dict(ps.meta) | {"scaled_from": ps.name, "scale": f"{phi:g}"}
     return ParameterSet(name=name or f"{ps.name}_x{phi:g}", values=values,
                         assumptions=assumptions, meta=meta, source=f"{ps.source} scaled x{phi:g}")

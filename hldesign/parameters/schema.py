@@ -136,6 +136,16 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
                                            "absolute velocity", "nonnegative", required=False),
         "groundhook_lateral": _f("N s/m", "groundhook gain, lateral", "nonnegative",
                                  required=False),
+        # voice coils (the 1/10 rig: seed 001 section 2.2, three per secondary unit);
+        # electrical data, dropped by the similarity scaling like the EMS section
+        "force_constant": _f("N/A", "force per coil current of one voice coil",
+                             required=False),
+        "current_limit": _f("A", "largest current of one voice coil (driver / thermal limit)",
+                            required=False),
+        "coils_vertical": _f("1", "voice coils acting vertically per frame (secondary unit)",
+                             "count", required=False, structural=True),
+        "coils_lateral": _f("1", "voice coils acting laterally per frame (secondary unit)",
+                            "count", required=False, structural=True),
     },
     "guideway": {
         "span_length": _f("m", "length of one simply supported span", structural=True),
