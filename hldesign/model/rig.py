@@ -9,7 +9,13 @@ made by the same component mechanism as the capsule
   (second-order servos following their command) instead of frames, and the log
   channels of :class:`~.components.rig.RigSensors` (``zb1, zb2, F1, F2, ac``);
 * the **controller** (advanced once per tick): the
-  :class:`~.components.rig.VirtualBogies` driven by the measured force.
+  :class:`~.components.rig.VirtualBogies` driven by the measured force, and the
+  law of any sampled extra component (``controller_part()``, e.g.
+  :class:`~.components.actuator.SecondaryActuators` with ``sampled=True``).
+
+The controller's outputs named as plant inputs drive them (``platform_command_<f>``,
+``actuator_command_<dir>_<f>``; zero-order hold), and its inputs named as plant
+outputs read them at the start of the tick (e.g. ``velocity_carbody_<dir>_<f>``).
 
 :mod:`hldesign.model.rig_loop` closes the loop at the controller rate (zero-order
 hold of the command between ticks).  Extra components (an actuator, friction,
@@ -110,8 +116,13 @@ class RigModel:
 
     @property
     def command_inputs(self) -> list:
-        """Plant inputs the controller drives, frame order."""
-        return [f"platform_command_{f}" for f in FRAMES]
+        """Plant inputs the controller drives (its outputs of the same names), plant order."""
+        return [n for n in self.plant.input_names if n in self.controller.outputs]
+
+    @property
+    def measured_outputs(self) -> list:
+        """Plant outputs the controller reads (its inputs of the same names), controller order."""
+        return [n for n in self.controller.input_names if n in self.plant.outputs]
 
     @property
     def exogenous_inputs(self) -> list:
@@ -195,12 +206,13 @@ def build_rig_model(params=None, direction: str = "vertical", extra_components=(
     if missing:
         raise ParameterError(f"build_rig_model: the plant has no output(s) {missing}")
     cctx = _context(f"rig-{direction}-controller", values, direction, a)
-    controller = assemble(cctx, [VirtualBogies()], {"direction": direction,
-                                                     "rig": "controller"})
+    laws = [c.controller_part() for c in parts if hasattr(c, "controller_part")]
+    controller = assemble(cctx, [VirtualBogies(), *[c for c in laws if c is not None]],
+                          {"direction": direction, "rig": "controller"})
     # their parameters are rig names, not fields of a parameter-set schema
     plant.parameter_set = controller.parameter_set = None
     # one parameter vector: the plant's symbols, then the controller's own (a shared
-    # name is substituted in the controller's xdot, which is all the loop uses)
+    # name is substituted in the controller's xdot and outputs, all the loop uses)
     names = list(plant.parameter_names)
     syms = [plant.p[i] for i in range(plant.p.numel())]
     vals = list(plant.parameter_values)
@@ -215,6 +227,8 @@ def build_rig_model(params=None, direction: str = "vertical", extra_components=(
             vals.append(controller.parameter_values[i])
     if old:
         controller.xdot = ca.substitute(controller.xdot, ca.vertcat(*old), ca.vertcat(*new))
+        controller.outputs = {k: ca.substitute(v, ca.vertcat(*old), ca.vertcat(*new))
+                              for k, v in controller.outputs.items()}
     return RigModel(plant=plant, controller=controller, direction=direction,
                     controller_period=float(params.controller_period),
                     parameter_names=names, p=ca.vertcat(*syms),

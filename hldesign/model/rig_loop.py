@@ -5,9 +5,12 @@ One controller tick of period ``dt`` (``RigModel.controller_period`` [s]), as in
 ``shared/specs/rig-log-format.md``:
 
 1. the controller reads the load-cell forces ``F1, F2`` of the plant's state at
-   the start of the tick plus the reading noise ``n_F`` [N], and the irregularity
-   ``zg`` [m], and advances its virtual bogies one classical RK4 step of
-   ``dt`` with both held; the new bogie displacements are the platform commands;
+   the start of the tick plus the reading noise ``n_F`` [N], the irregularity
+   ``zg`` [m] and any other plant output it measures
+   (:attr:`~hldesign.model.rig.RigModel.measured_outputs`, e.g. the velocities of
+   a sampled skyhook), and advances its virtual bogies one classical RK4 step of
+   ``dt`` with all held; its outputs after the step are the commands (the new
+   bogie displacements for the platforms, the laws' actuator forces);
 2. the plant is advanced over ``dt`` with the commands (and the exogenous
    inputs ``w``) held - zero-order hold between ticks - either *exactly*
    (``method="exact"``: the zero-order-hold matrix exponential of the plant's
@@ -28,7 +31,7 @@ import numpy as np
 
 from hldesign.model.rig import CHANNELS, FRAMES, RigModel
 
-__all__ = ["expm_taylor", "is_affine", "tick_expressions", "tick_function",
+__all__ = ["expm_taylor", "is_affine", "tick_expressions", "tick_function", "controller_step",
            "loop_state_names", "affine_loop", "exact_step_norm", "EXACT_NORM_LIMIT",
            "METHODS"]
 
@@ -90,10 +93,15 @@ def _rk4(f, x, h, n):
     return x
 
 
-def _plant_inputs(rig: RigModel, xc, w):
-    """Plant input vector: commands from the controller's bogie displacements, rest ``w``."""
-    ctrl = rig.controller.state_names
-    cmd = {f"platform_command_{f}": xc[ctrl.index(f"bogie_{f}")] for f in FRAMES}
+def _controller_outputs(rig: RigModel, names, xc, uc):
+    """The controller's outputs ``names`` at state ``xc`` and inputs ``uc``."""
+    ct = rig.controller
+    ys = ca.vertcat(*[ct.outputs[n] for n in names])
+    return ca.substitute(ys, ca.vertcat(ct.x, ct.u), ca.vertcat(xc, uc))
+
+
+def _plant_inputs(rig: RigModel, cmd, w):
+    """Plant input vector: ``cmd`` (``{input name: expression}``) and the rest from ``w``."""
     ex = iter(range(len(rig.exogenous_inputs)))
     return ca.vertcat(*[cmd[n] if n in cmd else w[next(ex)] for n in rig.plant.input_names])
 
@@ -143,29 +151,38 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
     nF = ca.SX.sym("nF", 2)
     w = ca.SX.sym("w", len(rig.exogenous_inputs))
     outputs = list(outputs)
-    xdot, ysym = _plant(rig, list(CHANNELS) + outputs)
+    measured = rig.measured_outputs
+    xdot, ysym = _plant(rig, list(CHANNELS) + measured + outputs)
     xp, xc = x[:nxp], x[nxp:]
-
-    def outputs(xp_, xc_):
-        u_ = _plant_inputs(rig, xc_, w)
-        return ca.substitute(ysym, ca.vertcat(pl.x, pl.u), ca.vertcat(xp_, u_))
-
-    y0 = outputs(xp, xc)
-    # 1. controller: one RK4 step with the start-of-tick reading and zg held
+    commands = rig.command_inputs
+    platform = [f"platform_command_{f}" for f in FRAMES]
+    # the readings at the start of the tick: the platform commands are the bogies of
+    # the state; the laws' commands held over the last tick are no state, so a reading
+    # must not depend on them
+    held = ca.SX.sym("held", len(commands))
+    cmd0 = dict(zip(commands, ca.vertsplit(held)))
+    cmd0.update(zip(platform, ca.vertsplit(_controller_outputs(
+        rig, platform, xc, ca.DM.zeros(ct.u.numel())))))
+    y0 = ca.substitute(ysym, ca.vertcat(pl.x, pl.u),
+                       ca.vertcat(xp, _plant_inputs(rig, cmd0, w)))
+    if ca.depends_on(y0, held):
+        names = list(CHANNELS) + measured + outputs
+        bad = [n for i, n in enumerate(names) if ca.depends_on(y0[i], held)]
+        raise ValueError(f"plant output(s) {bad} depend on an actuator command input "
+                         "directly: the loop cannot read them (no state holds the command)")
+    y0 = ca.substitute(y0, held, ca.DM.zeros(held.numel()))
+    # 1. controller: one RK4 step with the start-of-tick readings and zg held
     d = rig.direction
     cu = {f"irr_{d}_{f}": zg[i] for i, f in enumerate(FRAMES)}
     cu.update({f"force_measured_{f}": y0[CHANNELS.index(f"F{i + 1}")] + nF[i]
                for i, f in enumerate(FRAMES)})
-    y0 = y0[len(CHANNELS):]
+    cu.update({n: y0[len(CHANNELS) + i] for i, n in enumerate(measured)})
+    y0 = y0[len(CHANNELS) + len(measured):]
     uc = ca.vertcat(*[cu[n] for n in ct.input_names])
-    cdot = ca.substitute(ct.xdot, ct.u, uc)
-
-    def fc(s):
-        return ca.substitute(cdot, ct.x, s)
-
-    xc_next = _rk4(fc, xc, rig.controller_period, 1)
-    # 2. plant with the new commands held
-    u = _plant_inputs(rig, xc_next, w)
+    xc_next = controller_step(rig, xc, uc)
+    # 2. plant with the new commands held (the controller's outputs after its step)
+    ucmd = _controller_outputs(rig, commands, xc_next, uc)
+    u = _plant_inputs(rig, dict(zip(commands, ca.vertsplit(ucmd))), w)
     dt = rig.controller_period
     if method == "exact":
         xu = ca.vertcat(pl.x, pl.u)
@@ -190,22 +207,57 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
         xp_next = _rk4(fp, xp, dt / substeps, substeps)
     x_next = ca.vertcat(xp_next, xc_next)
     return {"x": x, "zg": zg, "nF": nF, "w": w, "p": rig.p, "x_next": x_next,
-            "y": y0}
+            "y": y0, "uc": uc, "commands": ucmd}
+
+
+def controller_step(rig: RigModel, xc, uc):
+    """The controller's state after one tick: one classical RK4 step of ``xdot``.
+
+    Parameters
+    ----------
+    rig : RigModel
+    xc : casadi.SX
+        Controller state (:attr:`Model.state_names` of ``rig.controller``: bogie
+        displacements [m], then their rates [m/s]).
+    uc : casadi.SX
+        Its inputs, held over the tick (``rig.controller.input_names``: irregularity
+        [m], measured forces [N], the laws' measurements).
+
+    Returns
+    -------
+    casadi.SX
+        The state after ``rig.controller_period`` [s] (seed 001 section 2.3: the
+        Runge-Kutta step of the platform controller); the expression the generated
+        C of :mod:`hldesign.rig.codegen` computes.
+    """
+    ct = rig.controller
+    cdot = ca.substitute(ct.xdot, ct.u, uc)
+
+    def fc(s):
+        return ca.substitute(cdot, ct.x, s)
+
+    return _rk4(fc, xc, rig.controller_period, 1)
 
 
 def tick_function(rig: RigModel, method: str = "exact", substeps: int = 10,
-                  outputs=CHANNELS) -> ca.Function:
+                  outputs=CHANNELS, controller_io: bool = False) -> ca.Function:
     """``tick(x, zg, nF, w, p) -> (x_next, y_next)``: one tick and the readings after it.
 
     ``y_next`` are the plant ``outputs`` (default the log channels
     :data:`~hldesign.model.rig.CHANNELS`) at the end of the tick (row ``k`` of a
-    log is ``y_next`` of the tick driven by ``zg[k]``).
+    log is ``y_next`` of the tick driven by ``zg[k]``).  With ``controller_io``
+    two more outputs: ``uc``, what the controller read at the start of the tick
+    (``rig.controller.input_names``), and ``commands``, what it held over the tick
+    (``rig.command_inputs``).
     """
     t = tick_expressions(rig, method, substeps, outputs)
     yf = ca.Function("y", [t["x"], t["w"], t["p"]], [t["y"]])
     y_next = yf(t["x_next"], t["w"], t["p"])
+    res, names = [t["x_next"], y_next], ["x_next", "y"]
+    if controller_io:
+        res, names = res + [t["uc"], t["commands"]], names + ["uc", "commands"]
     return ca.Function("rig_tick", [t["x"], t["zg"], t["nF"], t["w"], t["p"]],
-                       [t["x_next"], y_next], ["x", "zg", "nF", "w", "p"], ["x_next", "y"])
+                       res, ["x", "zg", "nF", "w", "p"], names)
 
 
 def affine_loop(rig: RigModel, outputs=CHANNELS):

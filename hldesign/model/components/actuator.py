@@ -27,6 +27,21 @@ controller measures):
 * ``"open-loop"``: ``f_cmd`` is the model input ``actuator_command_<dir>_<frame>``
   [N] (zero unless a schedule fills it), for identification and tests.
 
+**Sampled control** (``sampled=True``; the rig, whose controller runs at its tick,
+:mod:`hldesign.model.rig_loop`): the actuator's command is the model input
+``actuator_command_<dir>_<frame>`` [N], and the model outputs what the law
+measures, ``velocity_carbody_<dir>_<frame>`` and ``velocity_frame_<dir>_<frame>``
+[m/s]; :meth:`SecondaryActuators.controller_part` is the law itself as a component
+of the controller model (inputs named as those outputs, outputs named as the
+command inputs), evaluated once per tick with its measurements held.  The same
+:meth:`SecondaryActuators.law_command` makes the command in both modes.
+
+**Voice coils.**  When the set gives ``actuator.force_constant`` K [N/A] and the
+number of coils per frame in the direction (``actuator.coils_vertical`` /
+``_lateral``, n), the current of each coil is ``f / (n K)`` [A]: output
+``current_actuator_<dir>_<frame>`` (and ``current_command_<dir>_<frame>`` of the
+sampled law); ``actuator.current_limit`` [A] is data for the reports.
+
 The gains are model parameters like any other: the tuning can vary them beside
 the passive stiffness and damping.  Outputs per actuator:
 ``force_actuator_<dir>_<frame>`` [N] and ``power_actuator_<dir>_<frame>`` [W],
@@ -41,7 +56,8 @@ import math
 from hldesign.errors import ParameterError
 from hldesign.model.components.base import CapsuleContext, Component
 
-__all__ = ["SecondaryActuators", "CONTROL_LAWS", "ACTUATOR_DEFAULTS"]
+__all__ = ["SecondaryActuators", "ActuatorLaw", "CONTROL_LAWS", "ACTUATOR_DEFAULTS",
+           "coil_count"]
 
 #: Control laws of :class:`SecondaryActuators`.
 CONTROL_LAWS = ("skyhook", "groundhook", "open-loop")
@@ -62,12 +78,19 @@ class SecondaryActuators(Component):
         What commands the actuators.
     directions : sequence of {"vertical", "lateral"}, optional
         Actuated directions (default: those of the layout).
+    sampled : bool
+        The law runs in a sampled controller (:meth:`controller_part`); the model
+        takes the command as an input and outputs the law's measurements.
     """
 
-    def __init__(self, law: str = "skyhook", directions=None):
+    def __init__(self, law: str = "skyhook", directions=None, sampled: bool = False):
         if law not in CONTROL_LAWS:
             raise ParameterError(f"active = {law!r}: use one of {', '.join(CONTROL_LAWS)}")
-        self.law = law
+        if sampled and law == "open-loop":
+            raise ParameterError("active = 'open-loop' has no law to sample: use "
+                                 "sampled=False (the command is an input)")
+        self.law_name = law
+        self.sampled = bool(sampled)
         self.directions = None if directions is None else tuple(directions)
         for d in self.directions or ():
             if d not in ("vertical", "lateral"):
@@ -96,12 +119,36 @@ class SecondaryActuators(Component):
             c_pos, f_pos = car.lateral_at(x_off, h_cg), frames.lateral(fname)
         return b.rate(c_pos), b.rate(f_pos), f_pos - c_pos
 
-    def _command(self, ctx: CapsuleContext, fname: str, direction: str, v_car, v_frame):
-        if self.law == "open-loop":
-            return ctx.builder.input(f"actuator_command_{direction}_{fname}")
-        if self.law == "skyhook":
+    @property
+    def law(self) -> str:
+        """The control law's name (one of :data:`CONTROL_LAWS`)."""
+        return self.law_name
+
+    def law_command(self, ctx: CapsuleContext, direction: str, v_car, v_frame):
+        """Command [N] of the skyhook or groundhook law from the measured velocities [m/s].
+
+        ``-c_sky v_car`` (skyhook) or ``+c_gh v_frame`` (groundhook), the gain
+        [N s/m] of ``direction`` a parameter of ``ctx``.
+        """
+        if self.law_name == "skyhook":
             return -self._param(ctx, f"skyhook_{direction}") * v_car
         return self._param(ctx, f"groundhook_{direction}") * v_frame
+
+    def _command(self, ctx: CapsuleContext, fname: str, direction: str, v_car, v_frame):
+        tag = f"{direction}_{fname}"
+        if self.law_name == "open-loop" or self.sampled:
+            if self.sampled:
+                ctx.builder.add_output(f"velocity_carbody_{tag}", v_car, "m/s")
+                ctx.builder.add_output(f"velocity_frame_{tag}", v_frame, "m/s")
+            return ctx.builder.input(f"actuator_command_{tag}")
+        return self.law_command(ctx, direction, v_car, v_frame)
+
+    def controller_part(self):
+        """The sampled law as a controller component (:class:`ActuatorLaw`), or ``None``.
+
+        ``None`` unless ``sampled=True``: a continuous law is part of the model.
+        """
+        return ActuatorLaw(self) if self.sampled else None
 
     def add_elements(self, ctx: CapsuleContext) -> None:
         """The actuator states, their forces along the secondary elongations and outputs."""
@@ -126,4 +173,49 @@ class SecondaryActuators(Component):
                 b.force_along(delta, f)          # pulls frame and car body together
                 b.add_output(f"force_actuator_{tag}", f, "N")
                 b.add_output(f"power_actuator_{tag}", -f * b.rate(delta), "W")
+                per_amp = _amps_per_newton(ctx, self, direction)
+                if per_amp is not None:
+                    b.add_output(f"current_actuator_{tag}", f * per_amp, "A")
                 self.outputs.append(tag)
+
+
+def coil_count(ps, direction: str):
+    """Voice coils per frame acting in ``direction`` (``actuator.coils_<direction>``), or None."""
+    key = f"actuator.coils_{direction}"
+    return int(round(float(ps[key]))) if key in ps else None
+
+
+def _amps_per_newton(ctx: CapsuleContext, acts: SecondaryActuators, direction: str):
+    """``1 / (n K)`` [A/N] of the voice coils in ``direction``, or None without coil data."""
+    n = coil_count(ctx.ps, direction)
+    if n is None or "actuator.force_constant" not in ctx.ps:
+        return None
+    return 1.0 / (n * acts._param(ctx, "force_constant"))
+
+
+class ActuatorLaw(Component):
+    """The law of sampled :class:`SecondaryActuators`, a component of a controller model.
+
+    Per actuated frame and direction (tag ``<dir>_<frame>``): inputs
+    ``velocity_carbody_<tag>`` and ``velocity_frame_<tag>`` [m/s] (the measured
+    velocities, fed from the plant's outputs of the same names), outputs
+    ``actuator_command_<tag>`` [N] (driving the plant's input of that name) and,
+    with voice-coil data, ``current_command_<tag>`` [A] per coil.  No states.
+    """
+
+    def __init__(self, actuators: SecondaryActuators):
+        self.actuators = actuators
+
+    def add_elements(self, ctx: CapsuleContext) -> None:
+        """Declare the measurement inputs and the command outputs."""
+        b, acts = ctx.builder, self.actuators
+        for fname, _ in ctx.frames:
+            for direction in acts._directions(ctx):
+                tag = f"{direction}_{fname}"
+                v_car = b.input(f"velocity_carbody_{tag}")
+                v_frame = b.input(f"velocity_frame_{tag}")
+                cmd = acts.law_command(ctx, direction, v_car, v_frame)
+                b.add_output(f"actuator_command_{tag}", cmd, "N")
+                per_amp = _amps_per_newton(ctx, acts, direction)
+                if per_amp is not None:
+                    b.add_output(f"current_command_{tag}", cmd * per_amp, "A")

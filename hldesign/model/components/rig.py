@@ -110,7 +110,9 @@ class VirtualBogies(Component):
 
     Per frame f: coordinate ``bogie_f`` [m] of mass ``m_bogie`` [kg] on the
     spring ``k_primary`` [N/m] to the irregularity input ``irr_<direction>_f``
-    [m], driven by the measured load-cell force input ``force_measured_f`` [N].
+    [m], driven by the measured load-cell force input ``force_measured_f`` [N];
+    output ``platform_command_f`` [m] (the bogie displacement, which drives the
+    plant input of that name).
     """
 
     def add_coordinates(self, ctx: CapsuleContext) -> None:
@@ -129,3 +131,4 @@ class VirtualBogies(Component):
             b.force_along(delta, k * delta, potential=0.5 * k * delta**2)
         for fname, _ in ctx.frames:
             b.direct_force(f"bogie_{fname}", b.input(f"force_measured_{fname}"))
+            b.add_output(f"platform_command_{fname}", self.q[fname], "m")
