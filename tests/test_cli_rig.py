@@ -10,7 +10,7 @@ from _shared import LOGS
 from hldesign.cli.main import main
 from hldesign.irregularity import SineProfile
 from hldesign.parameters import load_parameter_set
-from hldesign.parameters.scaling import ScaledProfile, scale_time_series
+from hldesign.parameters.scaling import UNSCALABLE_FIELDS, ScaledProfile, scale_time_series
 from hldesign.rig.logs import read_rig_log, write_rig_log
 
 
@@ -21,6 +21,9 @@ def test_rig_scale_writes_the_reduced_set(tmp_path, capsys):
     scaled = load_parameter_set(out)
     reduced = load_parameter_set("krri2021_reduced")
     for key, value in reduced.flat().items():
+        if key in UNSCALABLE_FIELDS:  # the rig's voice-coil data: not scaled
+            assert key not in scaled
+            continue
         assert scaled[key] == pytest.approx(value, rel=1e-9), key
     assert main(["rig", "scale", "--out", str(out)]) == 2  # refuses to overwrite
     assert "refusing to overwrite" in capsys.readouterr().err

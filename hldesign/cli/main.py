@@ -43,7 +43,7 @@ COMMAND_HELP = {
     "study": "design studies (clearance at 1000/2000 km/h)",
     "linear": "modes and frequency responses of the linearised model",
     "tune": "optimal suspension design against the clearance limits",
-    "rig": "reduced-scale rig: scaling, synthetic logs, platform checks",
+    "rig": "reduced-scale rig: scaling, synthetic logs, platform checks, real-time C",
     "identify": "identify rig parameters from rig logs",
     "sweep": "Monte Carlo / parameter sweeps of crossings (serial, processes, Dask)",
 }

@@ -1,4 +1,5 @@
-"""``hldesign rig``: similarity scaling, synthetic rig logs, Stewart-platform checks."""
+"""``hldesign rig``: similarity scaling, synthetic rig logs, Stewart-platform checks,
+generated real-time C of the platform controller."""
 
 from __future__ import annotations
 
@@ -10,7 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from hldesign.atomic import write_atomic
-from hldesign.cli.common import parse_assignments, refuse_existing_file
+from hldesign.cli.common import (
+    check_output_dir,
+    parse_assignments,
+    refuse_existing_file,
+    staged_output_dir,
+)
 from hldesign.errors import LogFormatError, ParameterError
 
 #: Accepted range of the similarity factor phi = model / original [-]: beyond it the
@@ -184,10 +190,33 @@ def _check(args) -> int:
     return worst
 
 
+def _codegen(args) -> int:
+    from hldesign.rig.actuators import build_active_rig
+    from hldesign.rig.codegen import generate
+    from hldesign.rig.from_set import rig_parameters_from_set
+
+    out = Path(args.out)
+    check_output_dir(out, args.force)
+    values = parse_assignments(args.set, "--set")
+    acts = {k: v for k, v in values.items() if k.startswith("actuator.")}
+    rig_values = {k: v for k, v in values.items() if k not in acts}
+    params = rig_parameters_from_set(args.parameters, args.direction, **rig_values)
+    rig = build_active_rig(args.parameters, args.direction, args.law, sampled=True,
+                           rig_parameters=params, overrides=acts)
+    provenance = f"parameter set {args.parameters}" + (
+        f" with {', '.join(args.set)}" if args.set else "") + f", {args.law} law"
+    with staged_output_dir(out) as stage:
+        files = generate(rig, stage, provenance)
+    print(f"wrote {out}: " + ", ".join(f.name for f in files))
+    print(f"  {args.direction}, {args.law}, controller period "
+          f"{rig.controller_period:g} s; build with `make -C {out}`, see {out / 'README.md'}")
+    return 0
+
+
 def register(subparsers) -> None:
     """Add ``hldesign rig`` and its subcommands."""
     p = subparsers.add_parser(
-        "rig", help="reduced-scale rig: scaling, synthetic logs, platform checks",
+        "rig", help="reduced-scale rig: scaling, synthetic logs, platform checks, real-time C",
         description="The KRRI 1/10 hardware-in-the-loop rig of seed 001.")
     sub = p.add_subparsers(dest="rig_command", metavar="SUBCOMMAND", required=True)
 
@@ -252,6 +281,28 @@ def register(subparsers) -> None:
     c.add_argument("--json", help="write the report as JSON")
     c.add_argument("--force", action="store_true", help="overwrite --json if it exists")
     c.set_defaults(func=_check)
+
+    g = sub.add_parser("codegen", help="write real-time C of the platform controller's steps",
+                       description="Write C (CasADi code generation) of the rig controller's "
+                       "virtual-bogie step (RK4 at the controller rate from the measured "
+                       "load-cell forces, seed 001 section 2.3) and of the active controller "
+                       "step (the voice coils' sampled law), with a header, static buffers (no "
+                       "allocation), a CSV test harness (main.c), a Makefile and a README "
+                       "giving the calling convention (docs/rig.md, Generated real-time code).")
+    g.add_argument("out", metavar="OUT", help="folder to write (refused if it exists and is "
+                   "not empty, unless --force)")
+    g.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
+                   help="direction of the rig (default: vertical)")
+    g.add_argument("--law", choices=("skyhook", "groundhook"), default="skyhook",
+                   help="control law of the voice coils (default: skyhook)")
+    g.add_argument("--parameters", default="krri2021_reduced",
+                   help="parameter set with an [actuator] section (default: krri2021_reduced)")
+    g.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a rig parameter (m_bogie=9) or an actuator one "
+                   "(actuator.skyhook_vertical=200); SI units; repeatable")
+    g.add_argument("--force", action="store_true", help="write into OUT even if it is not "
+                   "empty (files of the same names are replaced)")
+    g.set_defaults(func=_codegen)
 
 
 __all__ = ["register"]

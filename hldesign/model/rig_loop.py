@@ -32,6 +32,7 @@ import numpy as np
 from hldesign.model.rig import CHANNELS, FRAMES, RigModel
 
 __all__ = ["expm_taylor", "is_affine", "tick_expressions", "tick_function", "controller_step",
+           "controller_outputs",
            "loop_state_names", "affine_loop", "exact_step_norm", "EXACT_NORM_LIMIT",
            "METHODS"]
 
@@ -93,8 +94,8 @@ def _rk4(f, x, h, n):
     return x
 
 
-def _controller_outputs(rig: RigModel, names, xc, uc):
-    """The controller's outputs ``names`` at state ``xc`` and inputs ``uc``."""
+def controller_outputs(rig: RigModel, names, xc, uc):
+    """The controller's outputs ``names`` (a column) at state ``xc`` and inputs ``uc``."""
     ct = rig.controller
     ys = ca.vertcat(*[ct.outputs[n] for n in names])
     return ca.substitute(ys, ca.vertcat(ct.x, ct.u), ca.vertcat(xc, uc))
@@ -161,7 +162,7 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
     # must not depend on them
     held = ca.SX.sym("held", len(commands))
     cmd0 = dict(zip(commands, ca.vertsplit(held)))
-    cmd0.update(zip(platform, ca.vertsplit(_controller_outputs(
+    cmd0.update(zip(platform, ca.vertsplit(controller_outputs(
         rig, platform, xc, ca.DM.zeros(ct.u.numel())))))
     y0 = ca.substitute(ysym, ca.vertcat(pl.x, pl.u),
                        ca.vertcat(xp, _plant_inputs(rig, cmd0, w)))
@@ -181,7 +182,7 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
     uc = ca.vertcat(*[cu[n] for n in ct.input_names])
     xc_next = controller_step(rig, xc, uc)
     # 2. plant with the new commands held (the controller's outputs after its step)
-    ucmd = _controller_outputs(rig, commands, xc_next, uc)
+    ucmd = controller_outputs(rig, commands, xc_next, uc)
     u = _plant_inputs(rig, dict(zip(commands, ca.vertsplit(ucmd))), w)
     dt = rig.controller_period
     if method == "exact":
