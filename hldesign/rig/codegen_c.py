@@ -157,7 +157,8 @@ def harness_c(rig, steps) -> str:
     src = [
         "/* main.c - test harness of the generated rig steps (hldesign rig codegen).",
         f" *   {HARNESS} IN.csv OUT.csv   one tick per row (see README.md)",
-        f" *   {HARNESS} --bench N        time N calls of each step",
+        f" *   {HARNESS} --bench N        time N calls of each step (mean, worst [ns], "
+        "calls over 1 us)",
         " * The bogie state starts at zero and is carried from row to row. */",
         "#define _POSIX_C_SOURCE 199309L",
         "#include <stdio.h>", "#include <stdlib.h>", "#include <string.h>",
@@ -183,17 +184,19 @@ def harness_c(rig, steps) -> str:
     ]
     for name, args in bench:
         src += ["        {", "            double sum = 0.0, worst = 0.0, t0, dt;",
+                "            long over = 0;",
                 *[f"    {f}" for f in fill],
                 "            for (k = 0; k < n; k++) {",
                 "                t0 = now_ns();",
                 f"                if (hl_rig_{name}({args})) return fail(\"{name} step\");",
                 "                dt = now_ns() - t0;",
-                "                sum += dt; if (dt > worst) worst = dt;"]
+                "                sum += dt; if (dt > worst) worst = dt;",
+                "                if (dt > 1000.0) over++;"]
         if name == "bogie":
             src.append("                memcpy(x, bogie_x_next, sizeof x);")
         src += ["            }",
-                f'            printf("{name} mean_ns %.1f max_ns %.1f calls %ld\\n", '
-                "sum / (double)n, worst, n);", "        }"]
+                f'            printf("{name} mean_ns %.1f max_ns %.1f calls %ld over_1us %ld\\n", '
+                "sum / (double)n, worst, n, over);", "        }"]
     src += [
         "        return 0;", "    }",
         "    if (argc != 3) {",
