@@ -10,6 +10,8 @@ the sampled skyhook (1 kHz) closes the loop like the continuous one.
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -27,6 +29,7 @@ from hldesign.rig.actuators import (
 from hldesign.rig.from_set import rig_parameters_from_set
 
 PHI = 0.1
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _jac(model, out, wrt):
@@ -135,6 +138,15 @@ def test_sampled_skyhook_at_1khz_closes_the_loop_like_the_continuous_one():
 
     assert rms(cont) < 0.8 * rms(passive)           # the skyhook does something
     assert abs(rms(samp) / rms(cont) - 1) < 0.02     # the 1 ms hold is nearly continuous
+    # docs/rig.md states these numbers (parsed here, to their rounding)
+    m = re.search(r"lowers the r\.m\.s\. of `ac` from (\d+\.\d+) to (\d+\.\d+) m/s² "
+                  r"\(−(\d+) %\)\. The same law sampled at 1 kHz gives (\d+\.\d+) m/s² "
+                  r"\(within (\d+\.\d+) %\)", _doc())
+    assert m
+    for stated, value in zip(m.groups(), (rms(passive), rms(cont),
+                                          100 * (1 - rms(cont) / rms(passive)), rms(samp),
+                                          100 * abs(rms(samp) / rms(cont) - 1))):
+        _same(stated, value)
 
 
 def test_sampled_open_loop_and_missing_gain_are_refused_in_one_line():
@@ -147,3 +159,44 @@ def test_sampled_open_loop_and_missing_gain_are_refused_in_one_line():
                                              if k != "actuator"})
     with pytest.raises(ParameterError, match="actuator.skyhook_vertical"):
         rig_actuator_parameters(bare, "vertical")
+
+
+def _doc() -> str:
+    """docs/rig.md with its line breaks folded."""
+    return " ".join((ROOT / "docs" / "rig.md").read_text("utf-8").split())
+
+
+def _same(stated: str, value: float) -> None:
+    """``stated`` is ``value`` rounded to the digits shown."""
+    digits = len(stated.partition(".")[2])
+    assert abs(float(stated) - value) <= 0.5 * 10.0**-digits + 1e-12, (stated, value)
+
+
+def test_docs_state_the_computed_damping_ratios():
+    """docs/rig.md's voice-coil numbers, parsed, equal the library's to their rounding."""
+    text = _doc()
+    same = _same
+
+    def stated(pattern):
+        m = re.search(pattern, text)
+        assert m, pattern
+        return m.groups()
+
+    num = r"(\d+\.\d+)"
+    f_b, f_p = stated(rf"bounce and pitch at {num} and {num} Hz")
+    zb0, zp0, zb1, zp1 = stated(rf"ζ = {num} and {num} \(passive, c = 1 % k\) to {num} "
+                                rf"and {num} with the skyhook")
+    zs0, zy0, zs1, zy1 = stated(rf"Sway and yaw go from {num} and {num} to {num} and {num}")
+    for direction, (a0, b0, a1, b1) in (("vertical", (zb0, zp0, zb1, zp1)),
+                                        ("lateral", (zs0, zy0, zs1, zy1))):
+        key = f"actuator.skyhook_{direction}"
+        passive = _carbody_modes(build_active_rig(direction=direction, sampled=False,
+                                                  overrides={key: 0.0}))
+        active = _carbody_modes(build_active_rig(direction=direction, sampled=False))
+        for s, lam in zip((a0, b0), passive):
+            same(s, -lam.real / abs(lam))
+        for s, lam in zip((a1, b1), active):
+            same(s, -lam.real / abs(lam))
+        if direction == "vertical":
+            for s, lam in zip((f_b, f_p), passive):
+                same(s, abs(lam) / (2 * math.pi))

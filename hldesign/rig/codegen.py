@@ -28,6 +28,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hldesign.atomic import write_atomic
 from hldesign.errors import ParameterError
 from hldesign.model.rig import FRAMES, RigModel
 from hldesign.model.rig_loop import controller_outputs, controller_step
@@ -233,6 +234,5 @@ def generate(rig: RigModel, folder, provenance: str = "") -> list:
              "main.c": harness_c(rig, steps), "Makefile": makefile(steps),
              "README.md": readme(rig, steps, provenance)}
     for name, text in texts.items():
-        (folder / name).write_text(text, encoding="utf-8")
-        written.append(folder / name)
+        written.append(write_atomic(folder / name, text))
     return written
