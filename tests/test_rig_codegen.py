@@ -153,3 +153,12 @@ def test_cli_codegen_refuses_an_existing_out_without_force(tmp_path, capsys):
     assert not list(tmp_path.glob(".gen.partial-*"))          # staging removed
     assert main(["rig", "codegen", str(tmp_path / "g2"), "--set", "nope=1"]) == 2
     assert "nope" in capsys.readouterr().err
+    assert main(["rig", "codegen", str(tmp_path / "g2"), "--set", "actuator.nope=1"]) == 2
+    assert "actuator.nope" in capsys.readouterr().err
+    # the design set has no groundhook gain: refused in one line, accepted when given
+    assert main(["rig", "codegen", str(tmp_path / "g2"), "--law", "groundhook"]) == 2
+    assert "actuator.groundhook_vertical" in capsys.readouterr().err
+    assert main(["rig", "codegen", str(tmp_path / "g2"), "--law", "groundhook",
+                 "--set", "actuator.groundhook_vertical=30"]) == 0
+    assert "actuator.groundhook_vertical` (default 30.0)" in (tmp_path / "g2" /
+                                                              "README.md").read_text()

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from hldesign.errors import ParameterError
 from hldesign.model.components.actuator import SecondaryActuators, coil_count
-from hldesign.parameters import load_parameter_set
+from hldesign.parameters import SCHEMA, load_parameter_set
 
 __all__ = ["rig_actuator_parameters", "voice_coil_force_limit", "build_active_rig"]
 
@@ -23,7 +23,7 @@ _FIELDS = ("bandwidth", "delay", "force_constant")
 
 
 def rig_actuator_parameters(parameters="krri2021_reduced", direction: str = "vertical",
-                            law: str = "skyhook") -> dict:
+                            law: str = "skyhook", overrides=None) -> dict:
     """Actuator parameters of the rig in ``direction`` from a parameter set.
 
     Parameters
@@ -33,6 +33,8 @@ def rig_actuator_parameters(parameters="krri2021_reduced", direction: str = "ver
     direction : {"vertical", "lateral"}
     law : {"skyhook", "groundhook", "open-loop"}
         Which gain [N s/m] is needed.
+    overrides : Mapping[str, float], optional
+        ``{"actuator.<field>": value}`` replacing (or supplying) the set's values.
 
     Returns
     -------
@@ -45,18 +47,34 @@ def rig_actuator_parameters(parameters="krri2021_reduced", direction: str = "ver
     if direction not in ("vertical", "lateral"):
         raise ParameterError(f"direction = {direction!r} must be 'vertical' or 'lateral'")
     ps = load_parameter_set(parameters)
+    given = {}
+    for k, v in dict(overrides or {}).items():
+        section, _, fld = k.partition(".")
+        if section != "actuator" or fld not in SCHEMA["actuator"]:
+            raise ParameterError(f"actuator parameter {k!r} = {v!r}: not a field of "
+                                 f"[actuator] ({', '.join(SCHEMA['actuator'])})")
+        given[k] = float(v)
+
+    def has(key):
+        return key in given or key in ps
+
+    def value(key):
+        return given[key] if key in given else float(ps[key])
+
     out = {}
     for f in _FIELDS:
-        if f"actuator.{f}" in ps and not (f == "delay" and ps["actuator.delay"] <= 0):
-            out[f"actuator.{f}"] = float(ps[f"actuator.{f}"])
+        key = f"actuator.{f}"
+        if has(key) and not (f == "delay" and value(key) <= 0):
+            out[key] = value(key)
     if law != "open-loop":
         key = f"actuator.{law}_{direction}"
-        if key not in ps:
-            raise ParameterError(f"parameter set {ps.name}: the {law} law needs {key!r}")
-        out[key] = float(ps[key])
-    n = coil_count(ps, direction)
-    if n is not None and "actuator.force_constant" in ps:
-        out[f"actuator.coils_{direction}"] = float(n)
+        if not has(key):
+            raise ParameterError(f"parameter set {ps.name}: the {law} law needs {key!r} "
+                                 f"(give it, e.g. --set {key}=VALUE in N s/m)")
+        out[key] = value(key)
+    coils = f"actuator.coils_{direction}"
+    if has(coils) and has("actuator.force_constant"):
+        out[coils] = float(int(round(value(coils))))
     return out
 
 
@@ -101,11 +119,7 @@ def build_active_rig(parameters="krri2021_reduced", direction: str = "vertical",
     from hldesign.rig.from_set import rig_parameters_from_set
 
     ps = load_parameter_set(parameters)
-    extra = rig_actuator_parameters(ps, direction, law)
-    for k, v in dict(overrides or {}).items():
-        if not k.startswith("actuator."):
-            raise ParameterError(f"override {k!r}: only actuator.* parameters here")
-        extra[k] = float(v)
+    extra = rig_actuator_parameters(ps, direction, law, overrides)
     if rig_parameters is None:
         rig_parameters = rig_parameters_from_set(ps, direction)
     law_sampled = sampled and law != "open-loop"
