@@ -216,9 +216,11 @@ def harness_c(rig, steps) -> str:
         "    long row = 1;",
         "    while (fgets(line, LINE, in)) {",
         "        char *p = line, *end;", "        int k;", "        row++;",
+        "        if (line[strspn(line, \" \\t\\r\\n\")] == 0) continue; /* blank line */",
         "        for (k = 0; k < N_IN; k++) {",
         "            v[k] = strtod(p, &end);",
-        "            if (end == p || (k < N_IN - 1 && *end != ',')) {",
+        "            if (end == p || (k < N_IN - 1 ? *end != ',' : strspn(end, \" \\t\\r\\n\")"
+        " != strlen(end))) {",
         '                fprintf(stderr, "hl_rig_harness: row %ld: expected %d numbers\\n", '
         "row, N_IN);",
         "                fclose(in); fclose(out); return 2;", "            }",
