@@ -89,7 +89,7 @@ class SecondaryActuators(Component):
         if sampled and law == "open-loop":
             raise ParameterError("active = 'open-loop' has no law to sample: use "
                                  "sampled=False (the command is an input)")
-        self.law_name = law
+        self.law = law
         self.sampled = bool(sampled)
         self.directions = None if directions is None else tuple(directions)
         for d in self.directions or ():
@@ -119,24 +119,19 @@ class SecondaryActuators(Component):
             c_pos, f_pos = car.lateral_at(x_off, h_cg), frames.lateral(fname)
         return b.rate(c_pos), b.rate(f_pos), f_pos - c_pos
 
-    @property
-    def law(self) -> str:
-        """The control law's name (one of :data:`CONTROL_LAWS`)."""
-        return self.law_name
-
     def law_command(self, ctx: CapsuleContext, direction: str, v_car, v_frame):
         """Command [N] of the skyhook or groundhook law from the measured velocities [m/s].
 
         ``-c_sky v_car`` (skyhook) or ``+c_gh v_frame`` (groundhook), the gain
         [N s/m] of ``direction`` a parameter of ``ctx``.
         """
-        if self.law_name == "skyhook":
+        if self.law == "skyhook":
             return -self._param(ctx, f"skyhook_{direction}") * v_car
         return self._param(ctx, f"groundhook_{direction}") * v_frame
 
     def _command(self, ctx: CapsuleContext, fname: str, direction: str, v_car, v_frame):
         tag = f"{direction}_{fname}"
-        if self.law_name == "open-loop" or self.sampled:
+        if self.law == "open-loop" or self.sampled:
             if self.sampled:
                 ctx.builder.add_output(f"velocity_carbody_{tag}", v_car, "m/s")
                 ctx.builder.add_output(f"velocity_frame_{tag}", v_frame, "m/s")
