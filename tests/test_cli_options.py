@@ -38,7 +38,8 @@ LEAVES = {p.prog: p for p in _leaves(build_parser())}
 #: request; those two with --output-dir).
 COMMANDS = ["hldesign simulate", "hldesign study clearance", "hldesign linear",
             "hldesign tune", "hldesign rig scale", "hldesign rig simulate",
-            "hldesign rig check", "hldesign identify", "hldesign sweep"]
+            "hldesign rig check", "hldesign rig codegen", "hldesign identify",
+            "hldesign sweep"]
 
 
 def _action(prog: str, option: str):

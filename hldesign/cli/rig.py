@@ -13,7 +13,9 @@ import numpy as np
 from hldesign.atomic import write_atomic
 from hldesign.cli.common import (
     DEFAULT_SEED,
+    OUTPUT_DIR_HELP,
     add_output_dir_option,
+    add_quiet_option,
     check_output_dir,
     parse_assignments,
     prepare_output_dir,
@@ -270,12 +272,19 @@ def _codegen(args) -> int:
     from hldesign.rig.codegen import generate
     from hldesign.rig.from_set import rig_parameters_from_set
 
-    out = Path(args.out)
+    if args.out and args.output_dir and Path(args.out) != Path(args.output_dir):
+        raise ParameterError(f"OUT {args.out!r} and --output-dir {args.output_dir!r}; give one")
+    if not (args.out or args.output_dir):
+        raise ParameterError("no output directory: give OUT or --output-dir DIR")
+    out = Path(args.out or args.output_dir)
     check_output_dir(out, args.force)
-    values = parse_assignments(args.set, "--set")
-    acts = {k: v for k, v in values.items() if k.startswith("actuator.")}
-    rig_values = {k: v for k, v in values.items() if k not in acts}
-    params = rig_parameters_from_set(args.parameters, args.direction, **rig_values)
+    items = list(args.set or [])
+    act_items = [i for i in items if i.strip().startswith("actuator.")]
+    acts = parse_assignments(act_items, "--set")
+    set_part, rig_part = rig_overrides([i for i in items if i not in act_items],
+                                       args.direction)
+    params = rig_parameters_from_set(args.parameters, args.direction, set_overrides=set_part,
+                                     **rig_part)
     rig = build_active_rig(args.parameters, args.direction, args.law, sampled=True,
                            rig_parameters=params, overrides=acts)
     provenance = f"parameter set {args.parameters}" + (
@@ -377,19 +386,24 @@ def register(subparsers) -> None:
                        "step (the voice coils' sampled law), with a header, static buffers (no "
                        "allocation), a CSV test harness (main.c), a Makefile and a README "
                        "giving the calling convention (docs/rig.md, Generated real-time code).")
-    g.add_argument("out", metavar="OUT", help="folder to write (refused if it exists and is "
-                   "not empty, unless --force)")
+    g.add_argument("out", nargs="?", default=None, metavar="OUT",
+                   help="folder to write; the same as --output-dir")
+    g.add_argument("--output-dir", default=None, metavar="DIR",
+                   help="directory for the generated C (the same as the positional OUT); "
+                        f"{OUTPUT_DIR_HELP}")
     g.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
                    help="direction of the rig (default: vertical)")
     g.add_argument("--law", choices=("skyhook", "groundhook"), default="skyhook",
                    help="control law of the voice coils (default: skyhook)")
-    g.add_argument("--parameters", default="krri2021_reduced",
+    g.add_argument("--parameters", default="krri2021_reduced", metavar="NAME|FILE.toml",
                    help="parameter set with an [actuator] section (default: krri2021_reduced)")
-    g.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a rig parameter (m_bogie=9) or an actuator one "
-                   "(actuator.skyhook_vertical=200); SI units; repeatable")
-    g.add_argument("--force", action="store_true", help="write into OUT even if it is not "
-                   "empty (files of the same names are replaced)")
+    g.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a parameter as for rig simulate "
+                   "(secondary.vertical_damping=200, or the rig name c_secondary=200) or an "
+                   "actuator one (actuator.skyhook_vertical=200); SI units; repeatable")
+    g.add_argument("--force", action="store_true", help="write into a non-empty "
+                   "--output-dir (OUT); files of the same names are replaced")
+    add_quiet_option(g)
     g.set_defaults(func=_codegen)
 
 
