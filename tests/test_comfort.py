@@ -20,7 +20,7 @@ from hldesign.errors import ParameterError
 
 DT = 1e-3  # 1 kHz sampling
 
-# ISO 2631-1:1997 Table 3 weighting factors (DESIGN.md "Reference results" for Wk;
+# ISO 2631-1:1997 Table 3 weighting factors (docs/design-brief.md "Reference results" for Wk;
 # Wk at 6.3 Hz also ISO 8041-1 Table B.8: 1.054).
 WK_TABLE = [(1.0, 0.482), (4.0, 0.967), (6.3, 1.054), (8.0, 1.036), (16.0, 0.769)]
 WD_TABLE = [(0.5, 0.853), (1.0, 1.011), (2.0, 0.890), (4.0, 0.512), (8.0, 0.253), (16.0, 0.125)]

@@ -47,7 +47,7 @@ def test_spectra_are_on_a_log_frequency_axis_with_plain_ticks(study):
     labels = [t.get_text() for t in ax.get_xticklabels() if t.get_text()]
     assert "10" in labels and "100" in labels, labels
     assert not any("^" in t or "e" in t for t in labels), labels
-    # the first span mode is drawn where it is: 5.92 Hz for 25 m spans (DESIGN.md)
+    # the first span mode is drawn where it is: 5.92 Hz for 25 m spans (docs/design-brief.md)
     f1 = [line.get_xdata()[0] for line in ax.lines if line.get_label().startswith("span bending")]
     assert f1 and f1[0] == pytest.approx(5.92, abs=0.01)
     legend = [t.get_text() for t in ax.get_legend().get_texts()]

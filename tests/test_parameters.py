@@ -137,7 +137,7 @@ def test_roundtrip_to_dict():
     assert dict(again.assumptions) == dict(ps.assumptions)
 
 
-# --- similarity law (seed 001 eqs. 1-2, DESIGN.md) -------------------------------------
+# --- similarity law (seed 001 eqs. 1-2, docs/design-brief.md) -------------------------------------
 def test_table1_full_scaled_by_tenth_gives_reduced_column():
     full = load_parameter_set("krri2021_full")
     reduced = load_parameter_set("krri2021_reduced")

@@ -1,4 +1,4 @@
-"""The engine against published and closed-form solutions (DESIGN.md "Reference results")."""
+"""The engine against published and closed-form solutions (docs/design-brief.md "Reference results")."""
 
 import math
 

@@ -30,7 +30,7 @@ def test_repr_is_one_short_line_with_the_worst_gap_against_the_seed_clearance(ru
     assert "\n" not in text and len(text) < 300
     assert "array(" not in text
     assert "1000 km/h" in text and run.metadata["model"] in text
-    # the clearance is the seed's 8 mm (DESIGN.md), not a number the view invents
+    # the clearance is the seed's 8 mm (docs/design-brief.md), not a number the view invents
     assert "of 8 mm" in text
     html = run._repr_html_()
     assert html.startswith("<b>SimulationResult</b>") and "worst gap" in html

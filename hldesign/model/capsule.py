@@ -8,7 +8,7 @@ parameter set:
   magnet sets (front/rear x left/right), each with a levitation magnet and a
   guidance magnet on its side;
 * ``layout="vertical"`` / ``"lateral"`` - the planar car body + two bogie models
-  of seed 001 (eqs. 5-6 with the corrections of DESIGN.md): bounce and pitch
+  of seed 001 (eqs. 5-6 with the corrections of docs/design-brief.md): bounce and pitch
   (or sway and yaw) of the car body, one coordinate per bogie, per-bogie springs;
 * ``guideway="flexible"`` (series of simply supported Euler-Bernoulli spans:
   vertical bending, and with the transverse ``[guideway]`` fields lateral

@@ -1,7 +1,7 @@
 """Reference models with published or closed-form solutions, built like the capsule.
 
 * :func:`build_moving_force_model` - a constant force crossing simply supported
-  spans (Fryba's problem; DESIGN.md's dynamic amplification table).
+  spans (Fryba's problem; docs/design-brief.md's dynamic amplification table).
 * :func:`build_sprung_mass_model` - a single sprung mass crossing the spans
   (Biggs; Yang & Yau), with no damping.
 * :func:`build_eccentric_load_model` - a constant vertical force at a lateral

@@ -1,6 +1,6 @@
 """The hardware-in-the-loop rig as a CasADi model composed from the shared components.
 
-The rig of ``shared/specs/rig-log-format.md`` (seed 001, KRRI 1/10) is two models
+The rig of ``docs/rig-log-format.md`` (seed 001, KRRI 1/10) is two models
 made by the same component mechanism as the capsule
 (:func:`~hldesign.model.components.base.assemble`):
 

@@ -2,7 +2,7 @@
 controller rate.
 
 One controller tick of period ``dt`` (``RigModel.controller_period`` [s]), as in
-``shared/specs/rig-log-format.md``:
+``docs/rig-log-format.md``:
 
 1. the controller reads the load-cell forces ``F1, F2`` of the plant's state at
    the start of the tick plus the reading noise ``n_F`` [N], the irregularity

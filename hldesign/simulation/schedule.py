@@ -3,7 +3,7 @@
 The vehicle follows a :class:`~hldesign.simulation.speed_profile.SpeedProfile`
 (a constant speed ``v`` is the profile ``s = v t``); its car-body centre is at
 ``X(t) = X0 + s(t)``, in closed form.  From that the engine knows, without event
-detection, which span each magnet is on (DESIGN.md: "times at which loads
+detection, which span each magnet is on (docs/design-brief.md: "times at which loads
 enter/leave spans are known from the speed").  For each step ``k`` the beam window starts at
 span ``n0_k = floor((X(t_k) - rear_extent) / L)``; the shape-function inputs
 are evaluated in that window at the step's RK stages (start, middle, end) and

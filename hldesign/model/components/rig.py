@@ -11,7 +11,7 @@ the capsule is below the secondary units and in the sensors:
   the suspension do not move it.  It plays the capsule frames' port
   ``"frames"``, so any suspension component between ``"carbody"`` and
   ``"frames"`` stands on the platforms unchanged.
-* :class:`RigSensors` - the log channels of ``shared/specs/rig-log-format.md``:
+* :class:`RigSensors` - the log channels of ``docs/rig-log-format.md``:
   platform displacements ``zb1, zb2`` [m], load-cell forces ``F1, F2`` [N]
   (``loadcell_gain`` times the force every element exerts on the platform,
   positive towards the car body) and the car-body acceleration ``ac`` [m/s^2].
