@@ -1,4 +1,5 @@
-"""The engine against published and closed-form solutions (docs/design-brief.md "Reference results")."""
+"""The engine against published and closed-form solutions (docs/design-brief.md,
+"Reference results")."""
 
 import math
 
