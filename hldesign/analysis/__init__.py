@@ -15,6 +15,7 @@ from hldesign.analysis.comfort import (
     sperling_wz,
     weighting_magnitude,
 )
+from hldesign.analysis.deck import DeckAccelerationReport, deck_acceleration_report
 from hldesign.analysis.forces import ForceCapacity, ForceReport, force_report, magnet_capacity
 from hldesign.analysis.spectra import (
     SpectralPeak,
@@ -24,6 +25,7 @@ from hldesign.analysis.spectra import (
 )
 
 __all__ = [
+    "DeckAccelerationReport", "deck_acceleration_report",
     "ForceCapacity", "ForceReport", "force_report", "magnet_capacity",
     "ISO2631_PARAMETERS",
     "ChannelClearance",

@@ -141,6 +141,8 @@ def run(args) -> int:
         if res.span_peak_lateral is not None:
             print(f"peak guideway lateral deflection {res.span_peak_lateral.max() * 1e3:.3f} mm, "
                   f"twist {res.span_peak_twist.max() * 1e3:.4f} mrad")
+        if res.span_peak_acceleration is not None:
+            print(res.deck_acceleration().line())  # reported; the exit code is the vehicle's
         forces = res.force_demand()
         print(forces.table())
         if forces.capacity is not None:

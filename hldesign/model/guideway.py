@@ -26,7 +26,10 @@ import numpy as np
 
 __all__ = [
     "FAMILIES",
+    "DECK_ACCELERATION_FAMILIES",
     "add_beam_families",
+    "add_deck_acceleration_outputs",
+    "mode_dof_name",
     "add_beam_window",
     "family_frequencies",
     "family_modal_mass",
@@ -64,6 +67,12 @@ def span_frequencies(span_length, mass_per_length, youngs_modulus, second_moment
 
 #: Mode families of a span, in state order: vertical bending, lateral bending, torsion.
 FAMILIES = ("vertical", "lateral", "torsion")
+
+#: Mode families whose mid-span deck acceleration is an output, and its output prefix
+#: (``acceleration_midspan_slot<s>``: vertical, positive up; ``..._lateral_...``: lateral
+#: of the shear centre, positive left) [m/s^2].
+DECK_ACCELERATION_FAMILIES = {"vertical": "acceleration_midspan_slot",
+                              "lateral": "acceleration_lateral_midspan_slot"}
 
 #: Parameters each family needs beyond ``guideway.mass_per_length`` / ``youngs_modulus``.
 FAMILY_PARAMETERS = {
@@ -109,6 +118,34 @@ def family_modal_mass(family, span_length, value):
     per_length = value("guideway.torsional_inertia" if family == "torsion"
                        else "guideway.mass_per_length")
     return 0.5 * per_length * span_length
+
+
+def mode_dof_name(family: str, slot: int, k: int) -> str:
+    """Name of the modal coordinate of mode ``k`` (1-based) of ``family`` in window ``slot``."""
+    return f"beam_slot{slot}_mode{k}" if family == "vertical" else f"beam_slot{slot}_{family}{k}"
+
+
+def add_deck_acceleration_outputs(builder, family_q, acc) -> None:
+    """Add the mid-span deck acceleration of every window slot as outputs [m/s^2].
+
+    ``sum_k sin(k pi / 2) qdd_k`` over the modes of the slot, for the families of
+    :data:`DECK_ACCELERATION_FAMILIES` present in ``family_q``; the modal
+    accelerations ``qdd_k`` are those of the equations of motion (loads included).
+
+    Parameters
+    ----------
+    builder : SystemBuilder
+        The model (its accelerations frozen).
+    family_q : dict[str, list[list[casadi.SX]]]
+        Modal coordinates per family, slot and mode (from :func:`add_beam_families`).
+    acc : callable
+        ``acc(dof_name)`` -> acceleration of that coordinate [m/s^2].
+    """
+    for fam, prefix in DECK_ACCELERATION_FAMILIES.items():
+        for s, row in enumerate(family_q.get(fam, [])):
+            a = sum(midspan_factor(k + 1) * acc(mode_dof_name(fam, s, k + 1))
+                    for k in range(len(row)))
+            builder.add_output(f"{prefix}{s}", a, "m/s^2")
 
 
 def magnet_mode_shape(centre, magnet_length, span_length, k):
@@ -262,8 +299,7 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
             modal_mass, omegas = terms[fam]
             row = []
             for k in range(n):
-                dof_name = (f"beam_slot{s}_mode{k + 1}" if fam == "vertical"
-                            else f"beam_slot{s}_{fam}{k + 1}")
+                dof_name = mode_dof_name(fam, s, k + 1)
                 q_index[s, col] = len(builder.q_sym)
                 q, qd = builder.dof(dof_name, modal_mass)
                 w = omegas[k]

@@ -13,7 +13,12 @@ Both use the same beam window, shape functions and engine as the capsule.
 
 from __future__ import annotations
 
-from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
+from hldesign.model.guideway import (
+    add_beam_families,
+    add_deck_acceleration_outputs,
+    mean_deflection,
+    midspan_factor,
+)
 from hldesign.model.system import MagnetChannel, Model, SystemBuilder
 from hldesign.parameters import ParameterSet
 
@@ -75,7 +80,9 @@ def _beam_model(ps: ParameterSet, n_modes: int, name: str, add_load, families=("
                          "rad" if fam == "torsion" else "m")
     if len(families) == 1:
         b.add_output("deflection_under_load", means[families[0]], "m")
-    b.freeze_accelerations()
+    qdd = b.freeze_accelerations()
+    index = {n: i for i, n in enumerate(b.dof_names)}
+    add_deck_acceleration_outputs(b, family_q, lambda dof: qdd[index[dof]])
     channel = MagnetChannel("load", 0.0, length, None, None)
     return b.build(beam=beam, magnets=[channel], options={"modes_per_span": n_modes},
                    parameter_set=ps, load_points=[("load", 0.0, length)])

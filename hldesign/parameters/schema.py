@@ -160,6 +160,9 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "magnet_dynamic_force_fraction": _f(
             "-", "largest dynamic levitation force of a magnet set as a fraction of its "
                  "static load (magnet capacity above the operating point)", required=False),
+        "guideway_deck_acceleration": _f(
+            "m/s^2", "largest peak vertical deck acceleration of a span under the passage "
+                     "(EN 1990 A2.4.4.2.1: 5 direct-fastened, 3.5 ballasted)", required=False),
         "magnet_force_capacity": _f(
             "-", "1: force demand <= capacity per magnet set and direction is a tuning "
                  "constraint (attraction only for EMS); 0: off", "nonnegative", required=False),

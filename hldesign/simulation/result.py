@@ -17,7 +17,8 @@ __all__ = ["SimulationResult"]
 
 #: Per-span arrays a result may hold (saved and loaded under these names).
 _SPAN_ARRAYS = ("span_midspan_deflection", "span_peak_deflection", "span_midspan_lateral",
-                "span_peak_lateral", "span_midspan_twist", "span_peak_twist")
+                "span_peak_lateral", "span_midspan_twist", "span_peak_twist",
+                "span_peak_acceleration", "span_peak_lateral_acceleration")
 
 
 @dataclass
@@ -47,6 +48,10 @@ class SimulationResult:
         magnitude); ``None`` on laterally rigid spans.
     span_midspan_twist, span_peak_twist : numpy.ndarray or None
         The same for the twist about x [rad] (positive: left side up).
+    span_peak_acceleration, span_peak_lateral_acceleration : numpy.ndarray or None
+        Peak |mid-span deck acceleration| of each span [m/s^2], vertical and
+        lateral, during the passage and the free vibration after it (see
+        :meth:`deck_acceleration`); ``None`` on a rigid (or laterally rigid) guideway.
     states : numpy.ndarray or None
         ``(nx, n_t)`` state history if requested (``keep_states=True``).
     state_names : list of str
@@ -70,6 +75,8 @@ class SimulationResult:
     span_peak_lateral: np.ndarray | None = None
     span_midspan_twist: np.ndarray | None = None
     span_peak_twist: np.ndarray | None = None
+    span_peak_acceleration: np.ndarray | None = None
+    span_peak_lateral_acceleration: np.ndarray | None = None
 
     def peak(self, name: str) -> float:
         """Largest absolute value of a channel [its unit], from its history or statistics."""
@@ -93,6 +100,20 @@ class SimulationResult:
         from hldesign.analysis.forces import force_report
 
         return force_report(self)
+
+    def deck_acceleration(self):
+        """Peak guideway deck acceleration per span against its limit.
+
+        Returns
+        -------
+        hldesign.analysis.deck.DeckAccelerationReport
+            Vertical (and lateral) peak per span [m/s^2] against
+            ``design.guideway_deck_acceleration`` (default 5 m/s^2, EN 1990 A2.4.4.2.1
+            for direct-fastened track).
+        """
+        from hldesign.analysis.deck import deck_acceleration_report
+
+        return deck_acceleration_report(self)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:

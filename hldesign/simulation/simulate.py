@@ -37,7 +37,13 @@ from hldesign.simulation.schedule import (
     track_range,
     window_slack,
 )
-from hldesign.simulation.spans import MAX_SPAN_MATRIX, MIDSPAN_PREFIX, SpanTrackers
+from hldesign.simulation.spans import (
+    ACCELERATION_KEYS,
+    MAX_SPAN_MATRIX,
+    MIDSPAN_PREFIX,
+    SpanTrackers,
+    acceleration_outputs,
+)
 from hldesign.simulation.speed_profile import SpeedProfile
 from hldesign.simulation.stability import (
     RK4_STABILITY_LIMIT,
@@ -529,12 +535,25 @@ def _midspan_rows(model):
 
 def _is_slot_output(name: str) -> bool:
     """Whether output ``name`` is a per-slot mid-span value (not a result channel)."""
-    return name.startswith(tuple(MIDSPAN_PREFIX.values()))
+    return name.startswith(tuple(MIDSPAN_PREFIX.values()) + tuple(ACCELERATION_KEYS.values()))
 
 
-def _mids(rows, Y):
-    """``{family: [output history of each slot]}`` from the rows of :func:`_midspan_rows`."""
-    return None if rows is None else {f: [Y[r] for r in r_f] for f, r_f in rows.items()}
+def _acceleration_rows(model) -> dict:
+    """``{tracker key: output rows of the deck acceleration of every window slot}``."""
+    if model.beam is None:
+        return {}
+    index = {n: i for i, n in enumerate(model.output_names)}
+    return {k: [index[n] for n in names] for k, names in acceleration_outputs(model).items()}
+
+
+def _mids(rows, Y, model=None):
+    """``{key: [output history of each slot]}`` from the rows of :func:`_midspan_rows`,
+    with ``model`` also the deck accelerations (:func:`_acceleration_rows`); ``None``
+    when there is nothing to read from the outputs."""
+    out = {} if rows is None else {f: [Y[r] for r in r_f] for f, r_f in rows.items()}
+    if model is not None:
+        out.update({k: [Y[r] for r in r_k] for k, r_k in _acceleration_rows(model).items()})
+    return out or None
 
 
 def _state_buffer(model, n_steps, keep_states):
@@ -572,7 +591,7 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
     t_int = time.perf_counter() - t_int
     rows = None if history else _midspan_rows(model)
     spans = _span_results(model, p, plan, n0, X if history else None, D[: sim.nd],
-                          X[:, -1].copy(), _mids(rows, Y))
+                          X[:, -1].copy(), _mids(rows, Y, model))
     names = model.output_names
     channels = {n: Y[i] for i, n in enumerate(names) if not _is_slot_output(n)}
     return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
@@ -620,7 +639,7 @@ def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
     if model.beam is not None:
         spans = SpanTrackers(model, p, dt, sched.t.size,
                              model.beam.span_count * sched.t.size <= MAX_SPAN_MATRIX)
-        spans.add_times(0, sched.n0, X)
+        spans.add_times(0, sched.n0, X, _mids(None, Y, model))
         spans.add_steps(0, sched.n0[:-1], sched.shift, D)
         result = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), X[:, -1])
     names = model.output_names
@@ -651,7 +670,7 @@ class _Peaks:
         self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
         self.kept[:, a + lo:b + 1] = Y[self.keep]
         if self.spans is not None:
-            mids = None if X is not None else _mids(_midspan_rows(self.model), Y)
+            mids = _mids(None if X is not None else _midspan_rows(self.model), Y, self.model)
             self.spans.add_times(a + lo, n0[lo:], X, mids)
             self.spans.add_steps(a, n0[:-1], shift, D)
 
@@ -895,6 +914,8 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
         span_peak_lateral=spans.get("lateral", none)[1],
         span_midspan_twist=spans.get("torsion", none)[0],
         span_peak_twist=spans.get("torsion", none)[1],
+        span_peak_acceleration=spans.get("vertical_acceleration", none)[1],
+        span_peak_lateral_acceleration=spans.get("lateral_acceleration", none)[1],
         states=run["states"] if keep else None,
         state_names=list(model.state_names) if keep else [], statistics=run["statistics"],
     )

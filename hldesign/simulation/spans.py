@@ -15,14 +15,25 @@ import math
 import numpy as np
 
 from hldesign._cache import trim
-from hldesign.model.guideway import family_frequencies, midspan_factor
+from hldesign.model.guideway import DECK_ACCELERATION_FAMILIES, family_frequencies, midspan_factor
 
-__all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX"]
+__all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX",
+           "ACCELERATION_KEYS", "acceleration_key"]
 
 #: Prefix of the per-slot mid-span outputs of each mode family.
 MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
                   "lateral": "deflection_lateral_midspan_slot",
                   "torsion": "twist_midspan_slot"}
+
+#: ``{tracker key: output prefix}`` of the per-slot mid-span deck accelerations [m/s^2].
+ACCELERATION_KEYS = {f"{fam}_acceleration": prefix
+                     for fam, prefix in DECK_ACCELERATION_FAMILIES.items()}
+
+
+def acceleration_key(family: str) -> str:
+    """Key of the deck-acceleration tracker of mode family ``family`` (``"vertical"``, ..)."""
+    return f"{family}_acceleration"
+
 
 #: Keep the full span deflection matrix only up to this many numbers.
 MAX_SPAN_MATRIX = 20_000_000
@@ -56,17 +67,27 @@ class SpanTracker:
         deflection [m] or twist [rad].
     absolute : bool, optional
         Peak of the absolute value (default for the lateral and torsion
-        families) instead of the largest downward (negative) value (default for
-        the vertical one); :meth:`finish` returns it as a positive number.
+        families, and for accelerations) instead of the largest downward
+        (negative) value (default for the vertical deflection); :meth:`finish`
+        returns it as a positive number.
+    quantity : {"deflection", "acceleration"}, optional
+        What is tracked: the mid-span deflection (default) or the mid-span deck
+        acceleration [m/s^2] (fed as the model's ``acceleration_*midspan_slot<s>``
+        outputs; after the loads have left, the free vibration's acceleration).
     """
 
     def __init__(self, model, p, dt: float, n_t: int, keep_full: bool,
-                 family: str | None = None, absolute: bool | None = None) -> None:
+                 family: str | None = None, absolute: bool | None = None,
+                 quantity: str = "deflection") -> None:
         beam = model.beam
         if family is None:
             family = "vertical" if "vertical" in beam.families else beam.families[0]
-        self.family = family
-        self.absolute = family != "vertical" if absolute is None else bool(absolute)
+        if quantity not in ("deflection", "acceleration"):
+            raise ValueError(f"quantity = {quantity!r}: 'deflection' or 'acceleration'")
+        self.family, self.quantity = family, quantity
+        if absolute is None:
+            absolute = family != "vertical" or quantity == "acceleration"
+        self.absolute = bool(absolute)
         self.model, self.beam, self.dt, self.n_t = model, beam, float(dt), int(n_t)
         val = dict(zip(model.parameter_names, p))
         self.cols = beam.columns(family)
@@ -92,6 +113,19 @@ class SpanTracker:
             self._peak_trig = _PEAK_TABLES[key] = self._trig(self.tau_peak)
             trim(_PEAK_TABLES, 16)
         self._table = None
+
+    def _released(self, q0, v0):
+        """Initial values of the tracked quantity's free vibration from the modal state.
+
+        A free mode obeys ``q'' + 2 zeta omega q' + omega^2 q = 0``, and so do its
+        derivatives: its acceleration is the free vibration released with
+        ``a0 = -omega^2 q0 - 2 zeta omega v0`` and ``a0' = -omega^2 v0 - 2 zeta omega a0``.
+        """
+        if self.quantity == "deflection":
+            return q0, v0
+        w, z = self.omega, self.zeta
+        a0 = -w**2 * q0 - 2 * z * w * v0
+        return a0, -w**2 * v0 - 2 * z * w * a0
 
     def _low(self, values):
         """What the peak is the minimum of: the values, or minus their magnitude."""
@@ -158,6 +192,9 @@ class SpanTracker:
         """
         beam = self.beam
         if mids is None:
+            if self.quantity != "deflection":
+                raise ValueError("the deck acceleration is tracked from the model's "
+                                 "acceleration_*midspan_slot<s> outputs: pass them as mids")
             mids = [self.factors @ X[beam.q_index[s, self.cols], :] for s in range(beam.n_slots)]
         n0 = np.asarray(n0)
         if n0.size and np.all(n0[1:] >= n0[:-1]):  # a run: each span is one stretch of times
@@ -212,11 +249,11 @@ class SpanTracker:
             start = k0 + k + 1
             # the history until the end of the run (if kept) and the peak of the free
             # vibration (its maximum comes within one period of the first mode)
+            q0, v0 = self._released(D[rows_q, k], D[rows_v, k])
             if self.full is not None:
-                self.full[j, start:] = self._history(D[rows_q, k], D[rows_v, k],
-                                                     self.n_t - start)
+                self.full[j, start:] = self._history(q0, v0, self.n_t - start)
             self.peak[j] = min(self.peak[j], self._low(self.free_vibration(
-                D[rows_q, k], D[rows_v, k], self.tau_peak, self._peak_trig)).min())
+                q0, v0, self.tau_peak, self._peak_trig)).min())
 
     def finish(self, n0_last: int, position_last: float, x_last):
         """Close the run: spans still in the window but left by every load vibrate on.
@@ -236,29 +273,59 @@ class SpanTracker:
             j = n0_last + s
             if 0 <= j < self.n_spans and (j + 1) * beam.span_length <= rear_end:
                 qi = beam.q_index[s, self.cols]
-                w = self.free_vibration(x_last[qi], x_last[qi + self.model.n_q], self.tau_peak,
-                                        self._peak_trig)
+                q0, v0 = self._released(x_last[qi], x_last[qi + self.model.n_q])
+                w = self.free_vibration(q0, v0, self.tau_peak, self._peak_trig)
                 self.peak[j] = min(self.peak[j], self._low(w).min())
         return self.full, -self.peak
+
+
+def acceleration_outputs(model) -> dict:
+    """``{tracker key: [output name of each window slot]}`` of the model's deck accelerations.
+
+    Only families whose every slot has its ``acceleration_*midspan_slot<s>`` output
+    (a model built before these outputs existed has none).
+    """
+    names = set(model.output_names)
+    out = {}
+    for fam in model.beam.families:
+        key = acceleration_key(fam)
+        if key not in ACCELERATION_KEYS:
+            continue
+        slots = [f"{ACCELERATION_KEYS[key]}{s}" for s in range(model.beam.n_slots)]
+        if all(n in names for n in slots):
+            out[key] = slots
+    return out
 
 
 class SpanTrackers:
     """One :class:`SpanTracker` per mode family of the beam, fed together.
 
+    Keys: the family (its mid-span deflection or twist) and, where the model has
+    the outputs, ``"<family>_acceleration"`` (the mid-span deck acceleration,
+    vertical and lateral).
+
     Parameters
     ----------
     model, p, dt, n_t, keep_full
-        As :class:`SpanTracker`.
+        As :class:`SpanTracker` (the full history is kept for the deflections only).
     """
 
     def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
         self.trackers = {f: SpanTracker(model, p, dt, n_t, keep_full, family=f)
                          for f in model.beam.families}
+        for key in acceleration_outputs(model):
+            self.trackers[key] = SpanTracker(model, p, dt, n_t, False,
+                                             family=key[:-len("_acceleration")],
+                                             quantity="acceleration")
 
     def add_times(self, k0: int, n0, X, mids=None) -> None:
-        """As :meth:`SpanTracker.add_times`; ``mids``: ``{family: [slot arrays]}`` or ``None``."""
+        """As :meth:`SpanTracker.add_times`; ``mids``: ``{key: [slot arrays]}`` or ``None``.
+
+        A deflection missing from ``mids`` is read from the states ``X``; the
+        accelerations must be in ``mids``.
+        """
         for f, tr in self.trackers.items():
-            tr.add_times(k0, n0, X, None if mids is None else mids[f])
+            tr.add_times(k0, n0, X, None if mids is None else mids.get(f))
 
     def add_steps(self, k0: int, n0, shift, D) -> None:
         """As :meth:`SpanTracker.add_steps`, for every family."""
@@ -266,5 +333,5 @@ class SpanTrackers:
             tr.add_steps(k0, n0, shift, D)
 
     def finish(self, n0_last: int, position_last: float, x_last) -> dict:
-        """``{family: (full, peak)}`` (see :meth:`SpanTracker.finish`)."""
+        """``{key: (full, peak)}`` (see :meth:`SpanTracker.finish`)."""
         return {f: tr.finish(n0_last, position_last, x_last) for f, tr in self.trackers.items()}

@@ -223,6 +223,13 @@ def speed_paragraph(s: dict) -> str:
             text += (f"; laterally at most {gw['peak_lateral_deflection_m'] * 1e3:.2f} mm, "
                      f"twisting at most {gw.get('peak_twist_rad', 0.0) * 1e3:.3f} mrad")
         text += "."
+        deck = gw.get("deck_acceleration") or {}
+        if deck.get("peak_vertical_m_s2") is not None:
+            lat = deck.get("peak_lateral_m_s2")
+            text += (f" Peak deck acceleration {deck['peak_vertical_m_s2']:.2f} m/s² vertical"
+                     + ("" if lat is None else f" ({lat:.2f} m/s² lateral)")
+                     + f", limit {deck['limit_m_s2']:g} m/s² (EN 1990 A2.4.4.2.1): "
+                     + ("**exceeded**" if deck["exceeded"] else "holds") + ".")
     c = s["comfort"].get("centre")
     if c:
         text += (f" Ride at the car-body centre: Sperling Wz {c['sperling_wz_vertical']:.2f} "

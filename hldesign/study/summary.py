@@ -333,6 +333,8 @@ def evaluate_result(result, static_deflection_m: float | None = None,
             j = int(np.argmax(pk))
             gw[f"peak_{key}_{unit}"] = float(pk[j])
             gw[f"peak_{key}_span"] = j
+    if result.span_peak_deflection is not None:
+        gw["deck_acceleration"] = result.deck_acceleration().to_dict()
     out["guideway"] = gw
     out["passing_frequencies_hz"] = passing_frequencies(result)
     peaks = {}
@@ -407,6 +409,9 @@ def build_summary(results: dict, static_deflection_m: float | None = None,
         "guideway_frequencies_hz": guideway_frequencies(first),
         "any_contact": any(s["clearance"]["any_contact"] for s in speeds.values()),
         "any_force_exceedance": any(s["forces"]["any_exceedance"] for s in speeds.values()),
+        "any_deck_acceleration_exceedance": any(
+            (s["guideway"].get("deck_acceleration") or {}).get("exceeded", False)
+            for s in speeds.values()),
         "speeds": speeds,
     }
 

@@ -19,7 +19,12 @@ from __future__ import annotations
 import casadi as ca
 
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
-from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_factor
+from hldesign.model.guideway import (
+    add_beam_families,
+    add_deck_acceleration_outputs,
+    mean_deflection,
+    midspan_factor,
+)
 
 __all__ = ["RigidGuideway", "FlexibleGuideway"]
 
@@ -69,7 +74,8 @@ class FlexibleGuideway(RigidGuideway):
     Outputs ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot,
     and with transverse modes ``deflection_lateral_midspan_slot<s>`` [m] (shear
     centre, positive left) and ``twist_midspan_slot<s>`` [rad] (about x, positive
-    left side up).
+    left side up); ``acceleration_midspan_slot<s>`` and (lateral modes)
+    ``acceleration_lateral_midspan_slot<s>`` [m/s^2]: the mid-span deck acceleration.
 
     Parameters
     ----------
@@ -141,7 +147,8 @@ class FlexibleGuideway(RigidGuideway):
         return y
 
     def add_outputs(self, ctx: CapsuleContext, acc) -> None:
-        """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot."""
+        """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot,
+        and the mid-span deck acceleration [m/s^2] (vertical, lateral)."""
         names = {"vertical": ("deflection_midspan_slot", "m"),
                  "lateral": ("deflection_lateral_midspan_slot", "m"),
                  "torsion": ("twist_midspan_slot", "rad")}
@@ -150,3 +157,4 @@ class FlexibleGuideway(RigidGuideway):
             for s, row in enumerate(rows):
                 mid = sum(midspan_factor(k + 1) * q for k, q in enumerate(row))
                 ctx.builder.add_output(f"{prefix}{s}", mid, unit)
+        add_deck_acceleration_outputs(ctx.builder, self.family_q, acc)
