@@ -1,4 +1,5 @@
-"""``hldesign study clearance``: the capsule's clearance study at the design speeds."""
+"""``hldesign study clearance``: the capsule's clearance study at the design speeds
+(``hldesign study guideway``: :mod:`hldesign.cli.study_guideway`)."""
 
 from __future__ import annotations
 
@@ -96,6 +97,9 @@ def register(subparsers) -> None:
     add_fail_on_contact_option(c)
     add_quiet_option(c)
     c.set_defaults(func=run_clearance)
+    from hldesign.cli.study_guideway import register_guideway
+
+    register_guideway(sub)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 

@@ -1,0 +1,50 @@
+"""Guideway sizing study: variants of the spans, the deck criterion, the CLI.
+
+Physics checked: the stiffness factor multiplies EI at constant mass, so f1 grows
+as sqrt(factor) and alpha = v / (2 f1 L) falls as 1 / sqrt(factor); the span's
+quasi-static deflection under the moving loads falls with EI.
+"""
+
+import json
+import math
+
+import pytest
+
+from hldesign.cli.main import main
+from hldesign.errors import ParameterError
+from hldesign.parameters import load_parameter_set
+from hldesign.study.guideway_sizing import GuidewayVariant, variant_overrides
+
+
+def test_variant_overrides_scale_bending_and_keep_the_route():
+    ps = load_parameter_set("kisilowski2020")
+    ov = variant_overrides(ps, GuidewayVariant(4.0, 12.5))
+    assert ov["guideway.second_moment_of_area"] == pytest.approx(
+        4 * ps["guideway.second_moment_of_area"])
+    assert ov["guideway.lateral_second_moment_of_area"] == pytest.approx(
+        4 * ps["guideway.lateral_second_moment_of_area"])
+    assert "guideway.mass_per_length" not in ov
+    assert ov["guideway.span_length"] * ov["guideway.span_count"] == pytest.approx(
+        ps["guideway.span_length"] * ps["guideway.span_count"])
+    with pytest.raises(ParameterError, match="whole spans"):
+        variant_overrides(ps, GuidewayVariant(1.0, 7.0))
+    with pytest.raises(ParameterError, match="> 0"):
+        variant_overrides(ps, GuidewayVariant(0.0))
+
+
+def test_cli_study_guideway_writes_the_table(tmp_path, capsys):
+    out = tmp_path / "gw"
+    rc = main(["study", "guideway", "--factors", "1", "4", "--speeds", "500",
+               "--executor", "serial", "--output-dir", str(out), "--quiet"])
+    data = json.loads((out / "guideway_sizing.json").read_text())
+    rows = {r["stiffness_factor"]: r for r in data["rows"]}
+    assert rows[4.0]["f1_hz"] == pytest.approx(2 * rows[1.0]["f1_hz"], rel=1e-9)
+    assert rows[4.0]["alpha"] == pytest.approx(rows[1.0]["alpha"] / 2, rel=1e-9)
+    assert rows[4.0]["deflection_ideal_m"] < rows[1.0]["deflection_ideal_m"]
+    for r in rows.values():
+        assert r["deck_limit_m_s2"] == 5.0
+        assert math.isfinite(r["deck_ideal_m_s2"]) and r["deck_ideal_m_s2"] > 0
+    ok = [r["deck_ideal_m_s2"] < 5.0 for r in rows.values()]
+    assert rc == (0 if any(ok) else 1)
+    assert "deck criterion" in capsys.readouterr().out
+    assert (out / "guideway_sizing.md").read_text().startswith("# Guideway sizing")
