@@ -120,6 +120,10 @@ def register(subparsers):
                         "(default: 50; 0: off)")
     p.add_argument("--track-cases", nargs="+", choices=("random", "events", "long-wave"),
                    default=["random"], help="track types of the load cases (default: random)")
+    p.add_argument("--track-gain", type=float, default=1.0, metavar="G",
+                   help="amplitude factor on the German spectrum's profile and alignment "
+                        "(PSD x G^2): the guideway's geometric quality relative to the "
+                        "published railway spectrum (default: 1)")
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -213,6 +217,7 @@ def _problem(args):
     return TuningProblem(parameters=args.parameters, layout=args.layout, magnets=args.magnets,
                          guideway=args.guideway, speeds_kmh=tuple(args.speeds),
                          seeds=tuple(args.seeds), level=args.level, margin=args.margin,
+                         track_gain=args.track_gain,
                          dt=args.dt, distance=args.distance, constraint=args.constraint,
                          hessian=args.hessian, max_iter=args.max_iter, objective=args.comfort,
                          realisations=args.realisations, probability=args.probability,

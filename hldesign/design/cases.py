@@ -121,7 +121,8 @@ def realisation_irregularity(problem, case, seed: int, dt=None, wavelength_min=N
     lam = wavelength_min if wavelength_min is not None else max(
         case.wavelength_min, 10.0 * v * (dt or problem.dt))
     irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed), wavelength_min=lam,
-                                     wavelength_max=case.wavelength_max)
+                                     wavelength_max=case.wavelength_max,
+                                     gain=getattr(case, "track_gain", 1.0))
     if getattr(case, "track", "random") == "events":
         irr = irr + track_events(model)
     if model is not None and problem.start_position is None:

@@ -82,6 +82,10 @@ class LoadCase:
         Route over which the extreme gap is taken [m] (``None``: the modelled guideway).
     statistical : bool
         The case is the spectrum, not one realisation.
+    track : str
+        Track type (:data:`TRACK_CASES`).
+    track_gain : float
+        Amplitude factor on the spectrum's profile and alignment [-] (PSD x gain^2).
     """
 
     speed_kmh: float
@@ -94,6 +98,7 @@ class LoadCase:
     route_length: float | None = None
     statistical: bool = False
     track: str = "random"
+    track_gain: float = 1.0
 
     @property
     def label(self) -> str:
@@ -108,6 +113,8 @@ class LoadCase:
 
         track = (f"German {self.level}-interference spectrum, {self.wavelength_min:g}-"
                  f"{self.wavelength_max:g} m")
+        if self.track_gain != 1.0:
+            track += f", amplitudes x {self.track_gain:g}"
         if self.track == "events":
             track += f", plus {EVENTS_TEXT}"
         if self.statistical:
@@ -200,6 +207,11 @@ class TuningProblem:
         statistical formulations draw their own realisations.
     level : str
         Irregularity PSD level.
+    track_gain : float
+        Amplitude factor on the German spectrum's profile and alignment [-] (PSD x
+        gain^2; default 1: the published spectrum).  The guideway's geometric quality
+        relative to the railway spectrum: a guideway built and aligned to tighter
+        tolerances than ballastless rail track has a gain below 1.
     variants : list[dict]
         Guideway / parameter variants: each ``{"guideway": "flexible"|"rigid",
         "overrides": {dotted: value}}`` (overrides may change structural fields
@@ -321,6 +333,7 @@ class TuningProblem:
     speeds_kmh: tuple = (1000.0, 2000.0)
     seeds: tuple = (0, 1)
     level: str = "low"
+    track_gain: float = 1.0
     variants: list = field(default_factory=lambda: [{}])
     margin: float = 0.0
     dt: float = 5e-4
@@ -382,6 +395,9 @@ class TuningProblem:
                                  "estimate the spread of the peaks")
         if not (0.0 <= self.margin < 1.0):
             raise ParameterError(f"margin = {self.margin!r} must be in [0, 1)")
+        if not (isinstance(self.track_gain, (int, float)) and 0.0 < self.track_gain <= 10.0):
+            raise ParameterError(f"track_gain = {self.track_gain!r} must be in (0, 10] (an "
+                                 "amplitude factor on the track spectrum)")
         if not self.speeds_kmh or any(not (s > 0) for s in self.speeds_kmh):
             raise ParameterError("speeds_kmh must be positive speeds [km/h]")
         if not self.variants:
@@ -394,7 +410,8 @@ class TuningProblem:
 
     def cases(self) -> list[LoadCase]:
         """All load cases: variants x speeds (x seeds for the nominal problem)."""
-        band = {"level": self.level, "wavelength_min": self.wavelength_min,
+        band = {"level": self.level, "track_gain": float(self.track_gain),
+                "wavelength_min": self.wavelength_min,
                 "wavelength_max": self.wavelength_max, "route_length": self.route_length}
         if self.statistical:
             out = []

@@ -202,7 +202,8 @@ class SampleFormulation(ConstraintFormulation):
         lam_tune = max(case.wavelength_min, 10.0 * case.speed_kmh / 3.6 * pr.dt)
         direction = "alignment" if "lateral" in group else "vertical"
         length = max((c.length for c in m.magnets), default=0.0)
-        sigma = omitted_band_sigma(case.level, direction, case.wavelength_min, lam_tune, length)
+        sigma = case.track_gain * omitted_band_sigma(case.level, direction, case.wavelength_min,
+                                                     lam_tune, length)
         L = min(ch[2] for ch in channels)
         return gumbel_factor(self.p_group) * sigma / L
 

@@ -35,6 +35,11 @@ class SpectralFormulation(ConstraintFormulation):
 
     def run_specs(self, nlp):
         pr = nlp.problem
+        if pr.track_gain != 1.0:
+            from hldesign.errors import ParameterError
+
+            raise ParameterError(f"track_gain = {pr.track_gain:g}: the spectral formulation "
+                                 "uses the published spectrum; use constraint='sample'")
         return [RunSpec(c.variant, c.speed_kmh, s, f"{c.label}_r{j}", ci)
                 for ci, c in enumerate(nlp.cases)
                 for j, s in enumerate(realisation_seeds(ci, self.comfort_realisations,

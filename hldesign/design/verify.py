@@ -494,7 +494,8 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
                     design, label, s, dt=problem.dt, kind="unseen seed, tuning band", say=say))
                 irr = fade_in(TrackIrregularity.from_psd(
                     level=case.level, seed=int(s), wavelength_min=problem.wavelength_min,
-                    wavelength_max=problem.wavelength_max), m, problem.fade_length)
+                    wavelength_max=problem.wavelength_max, gain=case.track_gain), m,
+                    problem.fade_length)
                 out["out_of_sample"].append(_margins(problem, m, case.speed_kmh, irr, design,
                                                      label, s, kind="unseen seed, full band",
                                                      say=say))
