@@ -35,7 +35,7 @@ def test_variant_overrides_scale_bending_and_keep_the_route():
 def test_cli_study_guideway_writes_the_table(tmp_path, capsys):
     out = tmp_path / "gw"
     rc = main(["study", "guideway", "--factors", "1", "4", "--speeds", "500",
-               "--executor", "serial", "--output-dir", str(out), "--quiet"])
+               "--executor", "processes", "--workers", "1", "--output-dir", str(out), "--quiet"])
     data = json.loads((out / "guideway_sizing.json").read_text())
     rows = {r["stiffness_factor"]: r for r in data["rows"]}
     assert rows[4.0]["f1_hz"] == pytest.approx(2 * rows[1.0]["f1_hz"], rel=1e-9)

@@ -46,6 +46,9 @@ def register_guideway(sub) -> None:
                    help="track of the untuned design's crossings (default: german-low)")
     g.add_argument("--seeds", type=int, nargs="+", default=[1], metavar="SEED",
                    help="irregularity seeds; each entry is the worst over them (default: 1)")
+    g.add_argument("--track-gain", type=float, default=1.0, metavar="G",
+                   help="amplitude factor on the German spectrum (PSD x G^2), the guideway's "
+                        "geometric quality, for the crossings and the tunes (default: 1)")
     g.add_argument("--tune-check", action="store_true",
                    help="tune (force capacity on) the variants whose deck holds, least "
                         "change first, until one is feasible")
@@ -87,6 +90,7 @@ def run_guideway(args) -> int:
     res = run_guideway_sizing(ps, speeds_kmh=args.speeds, stiffness_factors=args.factors,
                               span_lengths=args.span_lengths or [None],
                               irregularity=args.irregularity, seeds=args.seeds,
+                              track_gain=args.track_gain,
                               executor=args.executor, workers=args.workers,
                               tune_check=args.tune_check, tune_options=tune_options,
                               progress=say)

@@ -105,20 +105,20 @@ def _run_one(item: dict) -> dict:
     """One crossing of the untuned design on one variant (executor task)."""
     from hldesign.analysis.deck import deck_limit
     from hldesign.execution import worker_cache
-    from hldesign.irregularity import make_irregularity
+    from hldesign.irregularity import TrackIrregularity, make_irregularity
     from hldesign.model import build_capsule_model
     from hldesign.model.guideway import span_frequencies
-    from hldesign.parameters import load_parameter_set
+    from hldesign.parameters import ParameterSet, load_parameter_set
     from hldesign.simulation import kmh, simulate
     from hldesign.study.clearance import initial_state
     from hldesign.study.summary import clearance_report
 
-    base = item["parameters"]
-    key = (getattr(base, "name", base), getattr(base, "source", None),
-           tuple(sorted(item["overrides"].items())))
+    spec = item["parameters"]  # a ParameterSet does not pickle: its dict travels
+    key = (spec["name"], spec["source"], tuple(sorted(item["overrides"].items())))
 
     def build():
-        ps = load_parameter_set(item["parameters"], item["overrides"])
+        base = ParameterSet.from_dict(spec["raw"], name=spec["name"], source=spec["source"])
+        ps = load_parameter_set(base, item["overrides"])
         return ps, build_capsule_model(ps, layout="3d", guideway="flexible")
 
     ps, model = worker_cache(("guideway-sizing",) + key, build)
@@ -127,6 +127,13 @@ def _run_one(item: dict) -> dict:
     # over the ideal track; the design on the irregular track beside it
     ideal = simulate(model, kmh(item["speed_kmh"]), None, x0=initial_state(model, None))
     irr = make_irregularity(item["irregularity"], item["seed"])
+    gain = item.get("track_gain", 1.0)
+    if gain != 1.0:
+        level = {"german-low": "low", "german-high": "high"}.get(item["irregularity"])
+        if level is None:
+            raise ParameterError(f"track_gain = {gain:g} needs a German spectrum "
+                                 f"(german-low, german-high), not {item['irregularity']!r}")
+        irr = TrackIrregularity.from_psd(level, seed=item["seed"], gain=gain)
     res = simulate(model, kmh(item["speed_kmh"]), irr, seed=item["seed"],
                    x0=initial_state(model, irr))
     rep = clearance_report(res)
@@ -264,7 +271,8 @@ def _worst(rows: list) -> dict:
 def run_guideway_sizing(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0),
                         stiffness_factors=(1.0, 2.0, 4.0, 8.0, 16.0), span_lengths=(None,),
                         irregularity="german-low", seeds=(1,), executor="serial",
-                        workers: int | None = None, tune_check: bool = False,
+                        workers: int | None = None, track_gain: float = 1.0,
+                        tune_check: bool = False,
                         tune_options: dict | None = None, progress=None) -> GuidewaySizing:
     """Scan guideway variants; optionally tune the ones whose deck holds.
 
@@ -282,6 +290,9 @@ def run_guideway_sizing(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         Track irregularity of the crossings (:func:`hldesign.irregularity.make_irregularity`).
     seeds : sequence of int
         Irregularity seeds; each table entry is the worst over them.
+    track_gain : float
+        Amplitude factor on a German spectrum (PSD x gain^2), the guideway's geometric
+        quality; also the tunes' (``TuningProblem.track_gain``).
     executor : str or Executor
         Where the crossings run (:func:`hldesign.execution.make_executor`).
     workers : int, optional
@@ -307,9 +318,10 @@ def run_guideway_sizing(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
                 for f in stiffness_factors for L in span_lengths]
     if not variants:
         raise ParameterError("give at least one stiffness factor and span length")
-    items = [{"parameters": ps, "overrides": variant_overrides(ps, v),
+    spec = {"raw": ps.to_dict(), "name": ps.name, "source": ps.source}
+    items = [{"parameters": spec, "overrides": variant_overrides(ps, v),
               "speed_kmh": float(s), "seed": int(seed), "irregularity": irregularity,
-              "_variant": v}
+              "track_gain": float(track_gain), "_variant": v}
              for v in variants for s in speeds_kmh for seed in seeds]
     t0 = time.perf_counter()
     ex = make_executor(executor, workers)
@@ -334,10 +346,12 @@ def run_guideway_sizing(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
         "stiffness_factors": [float(f) for f in stiffness_factors],
         "span_lengths_m": [None if L is None else float(L) for L in span_lengths],
         "irregularity": irregularity, "seeds": [int(s) for s in seeds],
+        "track_gain": float(track_gain),
         "stiffness_fields": list(STIFFNESS_FIELDS)})
     if tune_check:
         for v in (v for v in sizing.variants if sizing.deck_ok(v)):
-            t = _tune_variant(ps, v, speeds_kmh, dict(tune_options or {}))
+            t = _tune_variant(ps, v, speeds_kmh,
+                              {"track_gain": float(track_gain), **dict(tune_options or {})})
             sizing.tuning.append(t)
             if progress is not None:
                 progress(f"{v.label()}: tuned {'feasible' if t['feasible'] else 'infeasible'} "
