@@ -110,3 +110,13 @@ def test_deck_peaks_survive_save_and_load(series_model, tmp_path):
     np.testing.assert_array_equal(back.span_peak_acceleration, res.span_peak_acceleration)
     assert back.deck_acceleration().to_dict()["peak_vertical_m_s2"] == pytest.approx(
         res.deck_acceleration().peak_vertical)
+
+
+@pytest.mark.parametrize("how", [{"record": "peaks", "chunk_steps": 97},
+                                 {"integrator": "cvodes"}])
+def test_every_run_path_tracks_the_same_deck_peak(series_model, how):
+    """Blocks of a peaks run, and the input-schedule path (CVODES), give the full run's peaks."""
+    v = 0.94 * 2 * omega(1) / (2 * math.pi) * L
+    full = simulate(series_model, v, dt=5e-4).span_peak_acceleration
+    other = simulate(series_model, v, dt=5e-4, **how).span_peak_acceleration
+    np.testing.assert_allclose(other, full, rtol=2e-3)
