@@ -18,7 +18,7 @@ from hldesign._cache import trim
 from hldesign.model.guideway import DECK_ACCELERATION_FAMILIES, family_frequencies, midspan_factor
 
 __all__ = ["SpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX", "MIDSPAN_PREFIX",
-           "ACCELERATION_KEYS", "acceleration_key"]
+           "ACCELERATION_KEYS", "acceleration_key", "acceleration_outputs"]
 
 #: Prefix of the per-slot mid-span outputs of each mode family.
 MIDSPAN_PREFIX = {"vertical": "deflection_midspan_slot",
