@@ -48,3 +48,41 @@ def test_cli_study_guideway_writes_the_table(tmp_path, capsys):
     assert rc == (0 if any(ok) else 1)
     assert "deck criterion" in capsys.readouterr().out
     assert (out / "guideway_sizing.md").read_text().startswith("# Guideway sizing")
+
+
+def test_tune_check_tries_deck_passing_variants_least_change_first(monkeypatch):
+    """Only variants whose deck holds are tuned, in increasing change, until one is feasible."""
+    import hldesign.design as design
+    import hldesign.study.guideway_sizing as gs
+
+    def fake_run(item):
+        f = item["overrides"]["guideway.second_moment_of_area"] / 0.543244
+        deck = 8.0 / f  # deck holds from factor 2 (8 / 2 = 4 < 5)
+        return {"speed_kmh": item["speed_kmh"], "seed": item["seed"], "f1_hz": 1.0,
+                "alpha": 1.0, "deck_ideal_m_s2": deck, "deflection_ideal_m": 1e-3,
+                "peak_deflection_m": 1e-3, "deck_vertical_m_s2": deck,
+                "deck_lateral_m_s2": None, "deck_limit_m_s2": 5.0, "gap_vertical_ratio": 0.5,
+                "gap_lateral_ratio": 0.5, "force_usage": 0.5, "seconds": 0.0}
+
+    tried = []
+
+    class Res:
+        def __init__(self, feasible):
+            self.feasible, self.objective_initial, self.objective_optimum = feasible, 1.0, 0.5
+            self.constraints, self.optimum = [{"peak": 1.0, "limit": 1.0}], {}
+
+    def fake_tune(problem):
+        f = problem.parameters["guideway.second_moment_of_area"] / 0.543244
+        tried.append(round(f, 6))
+        assert problem.track_gain == 0.5 and problem.realisations == 3
+        return Res(f >= 4.0)
+
+    monkeypatch.setattr(gs, "_run_one", fake_run)
+    monkeypatch.setattr(design, "tune", fake_tune)
+    res = gs.run_guideway_sizing(speeds_kmh=(1000.0,), stiffness_factors=(8, 1, 2, 4),
+                                 track_gain=0.5, tune_check=True,
+                                 tune_options={"realisations": 3})
+    assert res.smallest_deck_ok == GuidewayVariant(2.0)
+    assert tried == [2.0, 4.0]  # factor 1 fails the deck; 8 is not needed after 4
+    assert res.smallest_buildable == GuidewayVariant(4.0)
+    assert "| EI x 4 | yes |" in res.table()
