@@ -2,11 +2,12 @@
 
 On the default 24 x 25 m spans the operating band sits on the spans' first
 resonance (alpha = v / (2 f1 L) = 0.94 and 1.88 at 1000 and 2000 km/h): the
-spans' dynamic deflection under the passing frames repeats at the span-passing
-frequency v / L, and a frame that follows it within its clearance needs more
-magnet force than an attractive magnet has (it would have to pull the frame
-down faster than g).  Suspension tuning cannot remove that; the guideway has to
-change.  This study scans guideway variants - a bending-stiffness factor on the
+capsule's moving loads alone accelerate the deck beyond the railway-bridge limit,
+and the untuned suspension's magnet forces beyond the capacity.  Measured
+(docs/tuning.md, "Is the default design buildable?"): the stiffness fixes the deck,
+but even a rigid guideway leaves the tuning infeasible on German-low track - the
+track's geometric quality (``track_gain``) decides the capsule's feasibility.
+This study scans guideway variants - a bending-stiffness factor on the
 vertical and lateral second moments of area (EI; mass per length unchanged, so
 f1 grows as sqrt(factor) and alpha falls as 1/sqrt(factor)) and optionally the
 span length (span count chosen to keep the route length) - and reports for each
