@@ -32,6 +32,14 @@ def test_variant_overrides_scale_bending_and_keep_the_route():
         variant_overrides(ps, GuidewayVariant(0.0))
 
 
+@pytest.mark.parametrize("bad", [["--track-gain", "0"], ["--factors", "-2"],
+                                 ["--span-lengths", "7"], ["--seeds", "-1"],
+                                 ["--tune-check", "--tune-realisations", "2"]])
+def test_cli_study_guideway_refuses_bad_input_before_the_work(tmp_path, bad):
+    assert main(["study", "guideway", "--output-dir", str(tmp_path / "o"), *bad]) == 2
+    assert not (tmp_path / "o").exists()
+
+
 def test_cli_study_guideway_writes_the_table(tmp_path, capsys):
     out = tmp_path / "gw"
     rc = main(["study", "guideway", "--factors", "1", "4", "--speeds", "500",

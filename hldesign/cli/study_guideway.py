@@ -68,13 +68,28 @@ def register_guideway(sub) -> None:
 def run_guideway(args) -> int:
     """Run the sizing study, write its table and JSON, print the table."""
     from hldesign.atomic import atomic_file
+    from hldesign.errors import ParameterError
     from hldesign.execution import check_local_workers
     from hldesign.irregularity import make_irregularity
     from hldesign.parameters import load_parameter_set
-    from hldesign.study.guideway_sizing import run_guideway_sizing
+    from hldesign.study.guideway_sizing import (
+        GuidewayVariant,
+        run_guideway_sizing,
+        variant_overrides,
+    )
 
     t0 = time.perf_counter()
     ps = load_parameter_set(args.parameters)
+    # every input is checked before the work
+    if not (0.0 < args.track_gain <= 10.0):
+        raise ParameterError(f"--track-gain {args.track_gain:g} must be in (0, 10]")
+    if any(s < 0 for s in args.seeds):
+        raise ParameterError(f"--seeds {args.seeds}: seeds must be >= 0")
+    if args.tune_check and args.tune_realisations < 3:
+        raise ParameterError(f"--tune-realisations {args.tune_realisations}: need >= 3")
+    for f in args.factors:
+        for L in args.span_lengths or [None]:
+            variant_overrides(ps, GuidewayVariant(f, L))
     make_irregularity(args.irregularity, args.seeds[0])
     if args.workers is not None:
         check_local_workers(args.workers, "--workers")
