@@ -19,9 +19,19 @@ from __future__ import annotations
 import casadi as ca
 
 from hldesign.model.components.base import CapsuleContext, Component, MagnetSet
-from hldesign.model.guideway import add_beam_families, mean_deflection, midspan_deflection
+from hldesign.model.guideway import (
+    add_beam_families,
+    add_deck_acceleration_outputs,
+    mean_deflection,
+    midspan_deflection,
+)
 
 __all__ = ["RigidGuideway", "FlexibleGuideway"]
+
+
+def _bearing_dofs(supports):
+    """Names of the bearing-mean coordinates of the window slots (None without bearings)."""
+    return [f"beam_slot{s}_bearing_mean" for s in range(len(supports))] if supports else None
 
 
 class RigidGuideway(Component):
@@ -73,7 +83,8 @@ class FlexibleGuideway(RigidGuideway):
     Outputs ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot,
     and with transverse modes ``deflection_lateral_midspan_slot<s>`` [m] (shear
     centre, positive left) and ``twist_midspan_slot<s>`` [rad] (about x, positive
-    left side up).
+    left side up); ``acceleration_midspan_slot<s>`` and (lateral modes)
+    ``acceleration_lateral_midspan_slot<s>`` [m/s^2]: the mid-span deck acceleration.
 
     Parameters
     ----------
@@ -146,7 +157,8 @@ class FlexibleGuideway(RigidGuideway):
         return y
 
     def add_outputs(self, ctx: CapsuleContext, acc) -> None:
-        """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot."""
+        """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot,
+        and the mid-span deck acceleration [m/s^2] (vertical, lateral)."""
         names = {"vertical": ("deflection_midspan_slot", "m"),
                  "lateral": ("deflection_lateral_midspan_slot", "m"),
                  "torsion": ("twist_midspan_slot", "rad")}
@@ -156,3 +168,5 @@ class FlexibleGuideway(RigidGuideway):
             for s, row in enumerate(rows):
                 sup = supports[s] if supports and fam == "vertical" else None
                 ctx.builder.add_output(f"{prefix}{s}", midspan_deflection(row, sup), unit)
+        add_deck_acceleration_outputs(ctx.builder, self.family_q, acc,
+                                      bearing_dofs=_bearing_dofs(supports))
