@@ -36,7 +36,8 @@ def _leaves(parser):
 LEAVES = {p.prog: p for p in _leaves(build_parser())}
 #: Every command: each writes files (all but ``linear`` and ``rig check`` always or on
 #: request; those two with --output-dir).
-COMMANDS = ["hldesign simulate", "hldesign study clearance", "hldesign linear",
+COMMANDS = ["hldesign simulate", "hldesign study clearance", "hldesign study guideway",
+            "hldesign linear",
             "hldesign tune", "hldesign rig scale", "hldesign rig simulate",
             "hldesign rig check", "hldesign rig codegen", "hldesign identify",
             "hldesign sweep"]

@@ -116,7 +116,8 @@ class DeckAccelerationReport:
     def line(self) -> str:
         """One line: peak vertical (lateral) deck acceleration against the limit."""
         if self.vertical is None:
-            return "guideway deck acceleration: not available (rigid guideway)"
+            return ("guideway deck acceleration: not available (rigid guideway, or spans on "
+                    "elastic bearings)")
         lat = "" if self.lateral is None else f", lateral {self.peak_lateral:.2f} m/s^2"
         flag = "EXCEEDED" if self.exceeded else "ok"
         return (f"peak guideway deck acceleration {self.peak_vertical:.2f} m/s^2 vertical "
