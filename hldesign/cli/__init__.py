@@ -1,0 +1,1 @@
+"""The `hldesign` command line: one module per command (docs/cli.md)."""

@@ -104,6 +104,8 @@ class ConstraintFormulation:
         """Called once with the start design before the first :meth:`build`."""
 
     def build(self, nlp) -> ConstraintBlock:  # pragma: no cover - abstract
+        """The constraint rows of the NLP ``nlp`` at its current screening (a block of
+        ``g(z)`` with its bounds)."""
         raise NotImplementedError
 
     def refine(self, nlp, z) -> bool:
@@ -351,6 +353,8 @@ class DesignLimits:
         return out
 
     def build(self) -> ConstraintBlock:
+        """The designer-limit rows (static deflection, ride band, car-body damping) of the
+        parameter set's ``[design]`` section."""
         nlp = self.nlp
         m = nlp.models[0]
         data = _design_section(m.parameter_set) if nlp.problem.design_limits else {}

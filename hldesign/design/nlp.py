@@ -229,6 +229,7 @@ class TuningNLP:
         return 1.0 - self.problem.margin if row["kind"] in ("path", "ks") else 1.0
 
     def block_values(self, z) -> np.ndarray:
+        """Values of the constraint rows at the scaled design ``z``."""
         return np.asarray(self.fg(z)).ravel() if self.block.lbg.size else np.zeros(0)
 
     def block_violation(self, z, kinds=None) -> float:

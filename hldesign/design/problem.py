@@ -102,6 +102,7 @@ class LoadCase:
 
     @property
     def label(self) -> str:
+        """Short name of the case: speed, level, track type and variant (or seed)."""
         kind = "" if self.track == "random" else f"_{self.track}"
         if self.statistical:
             return f"v{self.speed_kmh:g}_{self.level}{kind}_g{self.variant}"
@@ -437,6 +438,7 @@ class TuningProblem:
                 for g in range(len(self.variants)) for v in self.speeds_kmh for s in seeds]
 
     def to_dict(self) -> dict:
+        """The problem as JSON-serialisable data (the parameter set by name)."""
         d = asdict(self)
         d["parameters"] = getattr(self.parameters, "name", self.parameters)
         if self.variables is not None:

@@ -127,6 +127,7 @@ class TuningResult:
         return f"<pre>{html.escape(self.summary())}</pre>"
 
     def summary(self) -> str:
+        """Verdict, objective change, variables and constraints as a text table."""
         title, unit = objective_label(self.problem.get("objective", "iso2631"))
         lines = [self.message,
                  f"objective ({title}): {self.objective_initial:.5g} -> "

@@ -127,6 +127,7 @@ class SpectralCase:
 
     @property
     def label(self) -> str:
+        """Short name of the case: speed and level."""
         return f"v{self.speed_kmh:g}_{self.level}"
 
 

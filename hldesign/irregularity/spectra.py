@@ -40,6 +40,7 @@ class Spectrum:
         raise NotImplementedError
 
     def to_dict(self) -> dict[str, Any]:  # pragma: no cover - abstract
+        """Return a JSON-serialisable description (``"type"`` and the constants)."""
         raise NotImplementedError
 
 

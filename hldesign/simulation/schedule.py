@@ -353,6 +353,7 @@ class InputSchedule:
 
     @property
     def n_steps(self) -> int:
+        """Number of integration steps the schedule covers."""
         return self.u_mid.shape[1]
 
     def packed(self) -> np.ndarray:

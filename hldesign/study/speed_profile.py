@@ -50,6 +50,8 @@ def bands(res, band_kmh: float):
 
 
 def band_table(res, model, band_kmh: float) -> list[dict]:
+    """Per phase (accelerating, braking) and speed band of ``band_kmh`` [km/h]: gaps,
+    forces, pitch, span deflection and ride of the run ``res``, one row each."""
     ps = model.parameter_set
     lim_v, lim_l = ps["magnets.vertical_clearance"], ps["magnets.lateral_clearance"]
     g_v = [n for n in res.channels if n.startswith("gap_vertical_")]
@@ -96,6 +98,7 @@ def band_table(res, model, band_kmh: float) -> list[dict]:
 
 
 def markdown(rows) -> str:
+    """The rows of :func:`band_table` as a markdown table."""
     head = ("| phase | band [km/h] | x [km] | gap v [mm] | gap l [mm] | F_v dyn / static | "
             "F_l [kN] | F_sec [kN] | pitch [mrad] | span defl. [mm] | Wk r.m.s. [m/s^2] | Wz |")
     lines = [head, "|" + "---|" * 12]
@@ -113,6 +116,7 @@ def markdown(rows) -> str:
 
 
 def figure(res, model, path: Path, bin_m: float = 50.0) -> None:
+    """Speed, gaps and forces along the run, in bins of ``bin_m`` [m], saved to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
