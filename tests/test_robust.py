@@ -151,7 +151,7 @@ def test_spectral_formulation_rows_are_the_spectral_peaks_over_the_limits():
 
 
 def chans_of(nlp):
-    lim, _ = nlp._channels(nlp.models[0])
+    lim, _ = nlp.channels(nlp.models[0])
     return list(lim)
 
 

@@ -6,8 +6,15 @@ IPOPT; a :class:`ConstraintFormulation` says which crossings to simulate
 their outputs (:meth:`~ConstraintFormulation.build`), may refine its rows between
 rounds (constraint generation, :meth:`~ConstraintFormulation.refine`), measures the
 true worst violation (:meth:`~ConstraintFormulation.violation`) and reports its rows
-with their multipliers (:meth:`~ConstraintFormulation.report`).  A new formulation is
-a new class registered in :data:`FORMULATIONS`; nothing else changes.
+with their multipliers (:meth:`~ConstraintFormulation.report`).  What sets a
+formulation apart in the rest of the design layer is a class attribute
+(:attr:`~ConstraintFormulation.name`, :attr:`~ConstraintFormulation.statistical`,
+:attr:`~ConstraintFormulation.margin_in_bounds`, ...); the formulation sees the NLP's
+crossings as frozen :class:`RunInfo` records.  A new formulation is a new class and
+its :func:`hldesign.design.registry.register_formulation` call; nothing else changes.
+
+This module is the base of the formulation modules: it imports none of them
+(:mod:`hldesign.design.registry` imports them all).
 
 * :class:`PathFormulation` (``"path"``) - every sample of fixed realisations
   (the nominal problem; exact for those tracks, by constraint generation);
@@ -15,7 +22,8 @@ a new class registered in :data:`FORMULATIONS`; nothing else changes.
   channel of fixed realisations;
 * :class:`~hldesign.design.sample.SampleFormulation` (``"sample"``, default) - robust,
   over sampled realisations of a statistical case;
-* ``"spectral"`` - :mod:`hldesign.design.spectral` (when present).
+* :class:`~hldesign.design.spectral_formulation.SpectralFormulation` (``"spectral"``) -
+  the same question from the gap spectra (:mod:`hldesign.design.spectral`).
 
 :class:`DesignLimits` adds the designer's deterministic limits (static deflection,
 car-body ride band) from the parameter set to every formulation.
@@ -31,8 +39,8 @@ import numpy as np
 
 from hldesign.design.runs import RunSpec
 
-__all__ = ["ConstraintBlock", "ConstraintFormulation", "PathFormulation", "KSFormulation",
-           "DesignLimits", "FORMULATIONS", "make_formulation", "row_entry"]
+__all__ = ["ConstraintBlock", "RunInfo", "ConstraintFormulation", "PathFormulation",
+           "KSFormulation", "DesignLimits", "row_entry"]
 
 
 @dataclass
@@ -50,6 +58,7 @@ class ConstraintBlock:
 
     @staticmethod
     def join(blocks):
+        """One block of the rows of ``blocks`` in order (``None`` and empty blocks skipped)."""
         blocks = [b for b in blocks if b is not None and b.lbg.size]
         if not blocks:
             return ConstraintBlock(ca.MX(0, 1), np.zeros(0), np.zeros(0), [])
@@ -57,6 +66,56 @@ class ConstraintBlock:
                                np.concatenate([b.lbg for b in blocks]),
                                np.concatenate([b.ubg for b in blocks]),
                                [r for b in blocks for r in b.rows])
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """One crossing of the NLP as a formulation sees it (built by the NLP, read-only).
+
+    Attributes
+    ----------
+    index : int
+        Index of the crossing in the NLP's :class:`~hldesign.design.runs.RunSet`
+        (``nlp.runs``).
+    label : str
+        Label of its :class:`~hldesign.design.runs.RunSpec`.
+    case_index : int
+        Index of its load case in ``nlp.cases``.
+    callback : TrajectoryCallback
+        ``z -> Y`` with its exact Jacobian (``callback.evaluate(z)`` gives NumPy values).
+    Y : casadi.MX
+        ``callback(nlp.z)``: every kept output (rows :attr:`outputs`) at every sample.
+    channels : tuple of str
+        The clearance channels (the first rows of ``Y``).
+    limits : numpy.ndarray
+        Their limits [m].
+    comfort : dict
+        ``{comfort output: weighting}`` (the rows after the clearance channels).
+    outputs : tuple of str
+        Every output kept for the crossing, in the row order of ``Y``.
+    scaled : casadi.MX
+        ``vec(Y[:n, :] / limits)`` of the clearance channels (``n = len(channels)``,
+        column-major: row ``k n + i`` is channel ``i`` at sample ``k``).
+    info : dict
+        ``{"speed_kmh", "seed", "variant"}`` of the crossing (for the report).
+    """
+
+    index: int
+    label: str
+    case_index: int
+    callback: object
+    Y: object
+    channels: tuple
+    limits: np.ndarray
+    comfort: dict
+    outputs: tuple
+    scaled: object
+    info: dict
+
+    @property
+    def n_limits(self) -> int:
+        """Number of clearance channels."""
+        return len(self.channels)
 
 
 def row_entry(nlp, row, value, lam, bound, extra=None) -> dict:
@@ -82,14 +141,35 @@ class ConstraintFormulation:
     """Base class: a way of constraining the clearance (and designer limits).
 
     Subclasses set :attr:`name` and implement :meth:`build`; the defaults of the
-    other methods suit a formulation whose rows are final after one round.
+    other methods suit a formulation whose rows are final after one round.  The class
+    attributes are all the rest of the design layer knows of a formulation:
+    :class:`~hldesign.design.problem.TuningProblem` takes its choices and validation from
+    the registry (:mod:`hldesign.design.registry`) and its load cases from
+    :attr:`statistical`; :class:`~hldesign.design.nlp.TuningNLP` its row bounds, progress
+    and comfort crossings from the others.
     """
 
+    #: the name of the formulation (``TuningProblem(constraint=name)``) and the ``kind``
+    #: of its clearance rows
     name = "base"
+    #: the load cases are spectra, each standing for every track of it (the formulation
+    #: draws its own realisations), not the fixed realisations of ``TuningProblem.seeds``
+    statistical = False
+    #: the safety margin enters the bounds of its rows (``|g| <= 1 - margin``) rather
+    #: than their scaled values (:meth:`~hldesign.design.nlp.TuningNLP.bound_of`)
+    margin_in_bounds = False
     #: whether rounds of constraint generation are needed
     generates_rows = False
+    #: one progress line per design evaluated (every crossing simulated again)
+    report_evaluations = False
     #: crossings per case in the comfort objective (None: all)
     comfort_runs = None
+
+    @classmethod
+    def check_problem(cls, problem) -> None:
+        """Refuse a :class:`~hldesign.design.problem.TuningProblem` the formulation cannot
+        pose (raise :class:`~hldesign.errors.ParameterError`); called when the problem is
+        made.  Default: accept every problem."""
 
     def run_specs(self, nlp) -> list:
         """Crossings to simulate: one per realisation case (default)."""
@@ -102,6 +182,16 @@ class ConstraintFormulation:
 
     def start(self, nlp, z) -> None:
         """Called once with the start design before the first :meth:`build`."""
+
+    def reduction(self, nlp, run: RunInfo):
+        """What to compute from crossing ``run`` where it runs (in the worker), or None.
+
+        ``(fn, args, keep)``: ``fn(Y, dY, *args)`` (``dY`` as ``(sample, output,
+        variable)``) is returned with the crossing; ``keep=False`` drops the trajectory
+        itself (then ``run.callback`` cannot be evaluated).  Asked once per crossing
+        after :meth:`start`.
+        """
+        return None
 
     def build(self, nlp) -> ConstraintBlock:  # pragma: no cover - abstract
         """The constraint rows of the NLP ``nlp`` at its current screening (a block of
@@ -133,6 +223,7 @@ class PathFormulation(ConstraintFormulation):
     """
 
     name = "path"
+    margin_in_bounds = True
     generates_rows = True
 
     def __init__(self):
@@ -145,7 +236,7 @@ class PathFormulation(ConstraintFormulation):
         sel = []
         bound = 1.0 - nlp.problem.margin
         for ri, run in enumerate(nlp.runs_info):
-            g = np.abs(run["cb"].evaluate(z)[0][:run["nl"]] / run["L"][:, None])
+            g = np.abs(run.callback.evaluate(z)[0][:run.n_limits] / run.limits[:, None])
             keep = g >= nlp.problem.screen_fraction * bound
             keep |= g >= g.max(axis=1, keepdims=True) * 0.999  # every channel's peak
             keep[:, 1:] |= keep[:, :-1].copy()  # a peak moves by a sample between iterates
@@ -161,12 +252,12 @@ class PathFormulation(ConstraintFormulation):
         blocks = []
         for ri, run in enumerate(nlp.runs_info):
             rows = self.selection[ri]
-            nl = run["nl"]
+            nl = run.n_limits
             blocks.append(ConstraintBlock(
-                run["scaled"][rows.tolist()], -bound * np.ones(rows.size),
+                run.scaled[rows.tolist()], -bound * np.ones(rows.size),
                 bound * np.ones(rows.size),
-                [{"case": run["label"], "channel": run["channels"][k % nl], "kind": "path",
-                  "limit": run["L"][k % nl], "run": ri, "sample": int(k // nl)}
+                [{"case": run.label, "channel": run.channels[k % nl], "kind": "path",
+                  "limit": run.limits[k % nl], "run": ri, "sample": int(k // nl)}
                  for k in rows]))
         return ConstraintBlock.join(blocks)
 
@@ -180,7 +271,7 @@ class PathFormulation(ConstraintFormulation):
         bound = 1.0 - nlp.problem.margin
         worst = -1.0
         for run in nlp.runs_info:
-            g = np.abs(run["cb"].evaluate(z)[0][:run["nl"]] / run["L"][:, None])
+            g = np.abs(run.callback.evaluate(z)[0][:run.n_limits] / run.limits[:, None])
             worst = max(worst, float(g.max()) - bound)
         return max(worst, nlp.block_violation(z, kinds=("design",)))
 
@@ -194,13 +285,13 @@ class PathFormulation(ConstraintFormulation):
                 lam_ch[key] = lam_ch.get(key, 0.0) + float(lm)
         out = []
         for ri, run in enumerate(nlp.runs_info):
-            Y = run["cb"].evaluate(z)[0]
-            Y0 = run["cb"].evaluate(nlp.z_start)[0]
+            Y = run.callback.evaluate(z)[0]
+            Y0 = run.callback.evaluate(nlp.z_start)[0]
             t = nlp.runs.times(ri)
-            for i, ch in enumerate(run["channels"]):
+            for i, ch in enumerate(run.channels):
                 peak = float(np.max(np.abs(Y[i])))
-                row = {"case": run["label"], "channel": ch, "kind": "path",
-                       "limit": run["L"][i], "info": run["info"]}
+                row = {"case": run.label, "channel": ch, "kind": "path",
+                       "limit": run.limits[i], "info": run.info}
                 out.append(row_entry(nlp, row, peak, lam_ch.get((ri, ch), 0.0), bound, {
                     "peak_initial": float(np.max(np.abs(Y0[i]))),
                     "time_of_peak": float(t[int(np.argmax(np.abs(Y[i])))])}))
@@ -228,13 +319,14 @@ class KSFormulation(PathFormulation):
         bound = 1.0 - nlp.problem.margin
         blocks = []
         for run in nlp.runs_info:
-            sc = ca.reshape(run["scaled"], run["nl"], -1)
+            nl = run.n_limits
+            sc = ca.reshape(run.scaled, nl, -1)
             ks = [ca.logsumexp(rho * ca.horzcat(sc[i, :], -sc[i, :]).T) / rho
-                  for i in range(run["nl"])]
+                  for i in range(nl)]
             blocks.append(ConstraintBlock(
-                ca.vertcat(*ks), -np.inf * np.ones(run["nl"]), bound * np.ones(run["nl"]),
-                [{"case": run["label"], "channel": ch, "kind": "ks", "limit": run["L"][i],
-                  "info": run["info"]} for i, ch in enumerate(run["channels"])]))
+                ca.vertcat(*ks), -np.inf * np.ones(nl), bound * np.ones(nl),
+                [{"case": run.label, "channel": ch, "kind": "ks", "limit": run.limits[i],
+                  "info": run.info} for i, ch in enumerate(run.channels)]))
         return ConstraintBlock.join(blocks)
 
     def refine(self, nlp, z):
@@ -412,30 +504,3 @@ def _design_section(ps) -> dict:
         except (KeyError, TypeError, ValueError):
             continue
     return out
-
-
-def _sample_formulation():
-    from hldesign.design.sample import SampleFormulation
-
-    return SampleFormulation()
-
-
-def _spectral_formulation():
-    from hldesign.errors import ParameterError
-
-    try:
-        from hldesign.design.spectral_formulation import SpectralFormulation
-    except ImportError as exc:
-        raise ParameterError("constraint = 'spectral' needs hldesign.design.spectral, which "
-                             "this installation does not have; use 'sample'") from exc
-    return SpectralFormulation()
-
-
-#: ``{name: factory}`` of the constraint formulations.
-FORMULATIONS = {"path": PathFormulation, "ks": KSFormulation, "sample": _sample_formulation,
-                "spectral": _spectral_formulation}
-
-
-def make_formulation(name: str) -> ConstraintFormulation:
-    """The formulation registered under ``name`` (:data:`FORMULATIONS`)."""
-    return FORMULATIONS[name]()

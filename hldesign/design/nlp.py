@@ -30,8 +30,9 @@ import numpy as np
 
 from hldesign.design.channels import SPERLING_C2, comfort_weightings, default_channels
 from hldesign.design.comfort_filter import weighting_filter
-from hldesign.design.formulation import ConstraintBlock, DesignLimits, make_formulation
+from hldesign.design.formulation import ConstraintBlock, DesignLimits, RunInfo
 from hldesign.design.problem import default_variables
+from hldesign.design.registry import make_formulation
 from hldesign.design.runs import GaussNewtonHessian, RunSet, TrajectoryCallback
 from hldesign.errors import ParameterError
 from hldesign.interrupts import check_interrupt, interruptible
@@ -119,7 +120,7 @@ class TuningNLP:
         t0 = time.perf_counter()
         pr = self.problem
         specs = self.formulation.run_specs(self)
-        chans = [self._channels(m) for m in self.models]
+        chans = [self.channels(m) for m in self.models]
         outputs = {g: list(lim) + list(com) + self.formulation.extra_outputs(self, m)
                    for g, (m, (lim, com)) in enumerate(zip(self.models, chans))}
         self.say(f"{len(specs)} crossings of {len(self.cases)} load case(s), "
@@ -127,19 +128,24 @@ class TuningNLP:
                  + (f", {self.executor.workers} workers" if self.executor else ""))
         self.runs = RunSet(pr, self.models, specs, self.names, self.log, self.p0, outputs,
                            executor=self.executor)
-        self.runs.progress = self.say if pr.constraint == "sample" else None
+        self.runs.progress = self.say if self.formulation.report_evaluations else None
+        #: the crossings as the formulation sees them (:class:`RunInfo`)
         self.runs_info = [self._run_info(i, s, chans[s.variant], outputs[s.variant])
                           for i, s in enumerate(specs)]
         self.formulation.start(self, self.z_start)
+        for run in self.runs_info:
+            self.runs.reduce[run.index] = self.formulation.reduction(self, run)
         self._objective()
         self.design = DesignLimits(self).build()
-        self._assemble()
+        self.assemble()
         self.t_build = time.perf_counter() - t0
         self.say(f"built in {self.t_build:.1f} s: objective {self.J0:.5g} "
                  f"{self.unit} at the start")
         return self
 
-    def _channels(self, m):
+    def channels(self, m) -> tuple:
+        """``({clearance output: limit [m]}, {comfort output: weighting})`` of model ``m``
+        under the problem's limits, comfort channels and objective."""
         lim, com = default_channels(m, self.problem.limits, self.problem.comfort)
         return lim, comfort_weightings(com, self.problem.objective)
 
@@ -150,17 +156,16 @@ class TuningNLP:
         nl = len(lim)
         L = np.array(list(lim.values()))
         scaled = ca.mtimes(ca.DM(ca.Sparsity.diag(nl), 1.0 / L), Y[:nl, :])
-        return {"label": spec.label, "case_index": spec.case_index, "cb": cb, "Y": Y,
-                "nl": nl, "channels": list(lim), "L": L, "com": com, "outputs": outputs,
-                "scaled": ca.vec(scaled),
-                "info": {"speed_kmh": spec.speed_kmh, "seed": spec.seed,
-                         "variant": spec.variant}}
+        return RunInfo(i, spec.label, spec.case_index, cb, Y, tuple(lim), L, com,
+                       tuple(outputs), ca.vec(scaled),
+                       {"speed_kmh": spec.speed_kmh, "seed": spec.seed,
+                        "variant": spec.variant})
 
     def _objective(self):
         pr = self.problem
         sperling = pr.objective == "sperling"
         wsum = sum(c.weight for c in self.cases)
-        per_case = [[r for r in self.runs_info if r["case_index"] == ci]
+        per_case = [[r for r in self.runs_info if r.case_index == ci]
                     for ci in range(len(self.cases))]
         J, comforts, self.gn_terms = 0, [], []
         n_c = self.formulation.comfort_runs
@@ -170,7 +175,7 @@ class TuningNLP:
             for run in runs:
                 c_run, rows = self._comfort(run, sperling)
                 c_case = c_case + c_run / len(runs)
-                self.gn_terms.append((case.weight / wsum / len(runs), run["cb"], rows,
+                self.gn_terms.append((case.weight / wsum / len(runs), run.callback, rows,
                                       (SPERLING_C2, 0.15) if sperling else None))
             comforts.append(c_case)
             J = J + case.weight / wsum * c_case
@@ -183,7 +188,7 @@ class TuningNLP:
         self.unit = objective_label(pr.objective)[1]
 
     def _comfort(self, run, sperling):
-        pr, com, nl, Y = self.problem, run["com"], run["nl"], run["Y"]
+        pr, com, nl, Y = self.problem, run.comfort, run.n_limits, run.Y
         n_pts = max(1, sum(1 for w in com.values() if w not in ("Wd", "Bw"))) if com else 1
         c2, rows = 0, []
         for j, (_nm, wname) in enumerate(com.items()):
@@ -202,16 +207,18 @@ class TuningNLP:
             return None
         parts = []
         for run in self.runs_info:
-            if run["com"]:
-                acc = ca.vec(run["Y"][run["nl"]:run["nl"] + len(run["com"]), :])
+            if run.comfort:
+                acc = ca.vec(run.Y[run.n_limits:run.n_limits + len(run.comfort), :])
                 n = acc.numel()
                 parts.append(ConstraintBlock(
                     acc / pr.max_acceleration, -np.ones(n), np.ones(n),
-                    [{"case": run["label"], "channel": "comfort acceleration", "kind": "acc",
+                    [{"case": run.label, "channel": "comfort acceleration", "kind": "acc",
                       "limit": pr.max_acceleration}] * n))
         return ConstraintBlock.join(parts)
 
-    def _assemble(self):
+    def assemble(self) -> None:
+        """The constraint rows from the formulation's current :meth:`build`, the designer
+        limits and the acceleration bound (again after the formulation's rows changed)."""
         main = self.formulation.build(self)
         self.block = ConstraintBlock.join([main, self.design, self._acceleration_block()])
         self.fg = ca.Function("g", [self.z], [self.block.g])
@@ -225,8 +232,12 @@ class TuningNLP:
 
     # ---- evaluation helpers -----------------------------------------------------------
     def bound_of(self, row) -> float:
-        """The scaled bound of a row (``1 - margin`` for clearance rows, 1 otherwise)."""
-        return 1.0 - self.problem.margin if row["kind"] in ("path", "ks") else 1.0
+        """The scaled bound of a row: ``1 - margin`` for the clearance rows of a formulation
+        whose :attr:`~hldesign.design.formulation.ConstraintFormulation.margin_in_bounds`,
+        1 otherwise."""
+        f = self.formulation
+        return 1.0 - self.problem.margin if f.margin_in_bounds and row["kind"] == f.name \
+            else 1.0
 
     def block_values(self, z) -> np.ndarray:
         """Values of the constraint rows at the scaled design ``z``."""

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 from hldesign.errors import ParameterError
 
-__all__ = ["OBJECTIVES", "CONSTRAINTS", "DesignVariable", "LoadCase", "TuningProblem",
+__all__ = ["OBJECTIVES", "DesignVariable", "LoadCase", "TuningProblem",
            "default_variables"]
 
 
@@ -135,9 +135,17 @@ LONG_WAVE_MAX = 1000.0
 #: Comfort objectives (:attr:`TuningProblem.objective`).
 OBJECTIVES = ("iso2631", "sperling")
 
-#: Constraint formulations (:attr:`TuningProblem.constraint`); see
-#: :mod:`hldesign.design.formulation`.
-CONSTRAINTS = ("sample", "spectral", "path", "ks")
+
+def __getattr__(name):
+    """``CONSTRAINTS``: the names of the registered constraint formulations
+    (:attr:`TuningProblem.constraint`; :func:`hldesign.design.registry.formulation_names`),
+    read from the registry each time."""
+    if name == "CONSTRAINTS":
+        from hldesign.design.registry import formulation_names
+
+        return formulation_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Default bounds as factors of the nominal value ``(lower, upper)`` and what they mean.
 #: The bounds are the range in which the model is trusted, not the design answer: the
@@ -395,9 +403,7 @@ class TuningProblem:
         if self.hessian not in ("gauss-newton", "limited-memory"):
             raise ParameterError(f"hessian = {self.hessian!r} is not one of gauss-newton, "
                                  "limited-memory")
-        if self.constraint not in CONSTRAINTS:
-            raise ParameterError(f"constraint = {self.constraint!r} is not one of "
-                                 f"{', '.join(CONSTRAINTS)}")
+        self.formulation_class.check_problem(self)
         if not (0.0 < self.probability < 0.5):
             raise ParameterError(f"probability = {self.probability!r} must be in (0, 0.5)")
         if not (0.5 <= self.confidence < 1.0):
@@ -416,9 +422,18 @@ class TuningProblem:
             self.variants = [{}]
 
     @property
+    def formulation_class(self) -> type:
+        """The class of :attr:`constraint` (:mod:`hldesign.design.registry`; a
+        :class:`~hldesign.errors.ParameterError` for an unknown name)."""
+        from hldesign.design.registry import formulation_class
+
+        return formulation_class(self.constraint)
+
+    @property
     def statistical(self) -> bool:
-        """The load cases are spectra (``"sample"`` / ``"spectral"``), not seeds."""
-        return self.constraint in ("sample", "spectral")
+        """The load cases are spectra, not the seeds' realisations (the formulation's
+        :attr:`~hldesign.design.formulation.ConstraintFormulation.statistical`)."""
+        return bool(self.formulation_class.statistical)
 
     def cases(self) -> list[LoadCase]:
         """All load cases: variants x speeds (x seeds for the nominal problem)."""

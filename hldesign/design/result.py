@@ -202,7 +202,7 @@ def build_result(nlp, state, t0) -> TuningResult:
     constraints = nlp.formulation.report(nlp, z, lam)
     limit_mult = {}
     for c in constraints:
-        if c["kind"] in ("path", "ks", "sample", "spectral") and c["channel"].startswith("gap"):
+        if c["kind"] == nlp.formulation.name and c["channel"].startswith("gap"):
             key = limit_key(c["channel"])
             limit_mult[key] = limit_mult.get(key, 0.0) + c["d_objective_d_limit"] * 1e-3
     viol = nlp.violation(z)
@@ -220,10 +220,11 @@ def build_result(nlp, state, t0) -> TuningResult:
             if nlp.runs.reduce[ri] is None or nlp.runs.reduce[ri][2]]
     for ri in kept[:8]:  # figures of the first crossings whose trajectories are kept
         run = nlp.runs_info[ri]
-        histories[run["label"]] = {"t": nlp.runs.times(ri), "channels": run["channels"],
-                                   "initial": run["cb"].evaluate(nlp.z_start)[0][:run["nl"]],
-                                   "optimum": run["cb"].evaluate(z)[0][:run["nl"]],
-                                   "limits": list(map(float, run["L"]))}
+        nl = run.n_limits
+        histories[run.label] = {"t": nlp.runs.times(ri), "channels": list(run.channels),
+                                "initial": run.callback.evaluate(nlp.z_start)[0][:nl],
+                                "optimum": run.callback.evaluate(z)[0][:nl],
+                                "limits": list(map(float, run.limits))}
     timing = {"build": nlp.t_build, "solve": state["t_solve"],
               "total": time.perf_counter() - t0, "n_evaluations": nlp.runs.n_evaluations,
               "n_crossings": len(nlp.runs.specs), "n_constraints": int(nlp.block.g.numel()),

@@ -102,6 +102,8 @@ class SampleFormulation(ConstraintFormulation):
     """Robust constraints from ``realisations`` sampled tracks per statistical case."""
 
     name = "sample"
+    statistical = True
+    report_evaluations = True
     smoothing = 1e-4  # of |second difference| (scaled units): keeps the bound differentiable
 
     def run_specs(self, nlp):
@@ -167,7 +169,7 @@ class SampleFormulation(ConstraintFormulation):
         return [g for g in groups if g[1]]
 
     def extra_outputs(self, nlp, model):
-        lim, _ = nlp._channels(model)
+        lim, _ = nlp.channels(model)
         outs = []
         for _g, ch in self._groups(nlp, model, lim):
             for c in ch:
@@ -179,20 +181,21 @@ class SampleFormulation(ConstraintFormulation):
         pr = nlp.problem
         self.groups = {}
         for g, m in enumerate(nlp.models):
-            lim, _ = nlp._channels(m)
+            lim, _ = nlp.channels(m)
             self.groups[g] = self._groups(nlp, m, lim)
         n_gap = max(sum(g.startswith("gap") for g, _c in v) for v in self.groups.values())
         self.p_group = pr.probability / max(1, n_gap)  # P(any gap) <= p: union bound
         self.k = quantile_factor(pr.realisations, self.p_group, pr.confidence)
         self.k_design = quantile_factor(pr.realisations, pr.probability, pr.confidence)
         self._specs, self.rows = self._row_specs(nlp)
-        first = {}
-        for ri, run in enumerate(nlp.runs_info):  # peaks reduced in the workers
-            ci = run["case_index"]
-            first[ci] = first.get(ci, 0) + 1
-            chans = [sp["channels"] for sp in self._specs if ri in sp["runs"]]
-            nlp.runs.reduce[ri] = (_run_peaks, (chans, pr.ks_rho, self.smoothing),
-                                   first[ci] <= self.comfort_runs)
+
+    def reduction(self, nlp, run):
+        """The run's KS peaks per limit group, computed in the worker; the trajectory is
+        kept for the first ``comfort_runs`` crossings of each case only."""
+        rank = sum(r.case_index == run.case_index for r in nlp.runs_info[:run.index + 1])
+        chans = [sp["channels"] for sp in self._specs if run.index in sp["runs"]]
+        return (_run_peaks, (chans, nlp.problem.ks_rho, self.smoothing),
+                rank <= self.comfort_runs)
 
     def _band_margin(self, nlp, case, group, channels):
         if not group.startswith("gap"):
@@ -211,8 +214,8 @@ class SampleFormulation(ConstraintFormulation):
         pr = nlp.problem
         specs, rows = [], []
         for ci, case in enumerate(nlp.cases):
-            runs = [i for i, r in enumerate(nlp.runs_info) if r["case_index"] == ci]
-            outs = nlp.runs_info[runs[0]]["outputs"]
+            runs = [r.index for r in nlp.runs_info if r.case_index == ci]
+            outs = nlp.runs_info[runs[0]].outputs
             for group, channels in self.groups[case.variant]:
                 chans = [([(outs.index(o), c) for o, c in ch[1].items()], ch[2],
                           ch[3] if len(ch) > 3 else "force" in group) for ch in channels]

@@ -29,6 +29,7 @@ class SpectralFormulation(ConstraintFormulation):
     """Rows ``predicted peak / ((1 - m) L) <= 1`` per statistical case and gap channel."""
 
     name = "spectral"
+    statistical = True
 
     def __init__(self, comfort_realisations: int = 1):
         self.comfort_realisations = int(comfort_realisations)
@@ -54,7 +55,7 @@ class SpectralFormulation(ConstraintFormulation):
         self.functions = []
         for case in nlp.cases:
             m = nlp.models[case.variant]
-            lim, _ = nlp._channels(m)
+            lim, _ = nlp.channels(m)
             n_ch = len(lim)
             f, chans = spectral_peak_function(m, case, nlp.names,
                                               probability=pr.probability / max(1, n_ch))

@@ -122,7 +122,7 @@ def _solve(nlp: TuningNLP) -> dict:
         if not changed and last["status"] != "Maximum_Iterations_Exceeded":
             break
         if changed:
-            nlp._assemble()
+            nlp.assemble()
             state["lam_g"] = np.zeros(nlp.block.lbg.size)
     state["z"] = z
     state["feasible"] = nlp.violation(z) <= pr.feasibility_tol
@@ -138,7 +138,7 @@ def _least_violating(nlp: TuningNLP, state: dict) -> None:
                if state["infeasible_subset"] else ""))
     z = state["z"]
     if nlp.formulation.refine(nlp, z):
-        nlp._assemble()
+        nlp.assemble()
     for _ in range(3):
         check_interrupt()
         ph = nlp.phase1(z)
@@ -146,7 +146,7 @@ def _least_violating(nlp: TuningNLP, state: dict) -> None:
         if nlp.violation(z) <= ph["slack"] + pr.feasibility_tol or \
                 not nlp.formulation.refine(nlp, z):
             break
-        nlp._assemble()
+        nlp.assemble()
     state["phase1"] = ph
     seen = [nlp.z_start] + [r["z"] for r in nlp.rounds if "z" in r]
     best = min(seen, key=nlp.violation)
