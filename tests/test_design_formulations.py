@@ -201,3 +201,43 @@ def test_flexible_spectral_prediction_is_bit_for_bit_as_before():
     d = spectral_details(m, SpectralCase(1000.0), {names[0]: 2 * p0[0]})
     assert {c: {k: float(v).hex() for k, v in d[c].items()} for c in ch} == \
         want["flex_details"]
+    # the model stays as built: the rigid counterpart, span passing and Functions are the
+    # spectral module's, kept per model and dropped with it
+    from hldesign.design import spectral
+
+    own = [k for k in m._functions if "spectral" in repr(k)]
+    assert not own, own
+    derived = spectral._MODEL_CACHE[id(m)][1]
+    assert {"rigid", ("span_passing", round(1000.0 / 3.6, 9))} <= set(derived)
+    assert any(k[0] == "peak" for k in derived if isinstance(k, tuple))
+    key = id(m)
+    del m, d, f
+    import gc
+
+    from hldesign._cache import _REGISTRY
+
+    # the span-passing run's simulator is cached with a strong reference to its model
+    # (issue 24, item 3); without it the model is collected and its entry goes with it
+    _REGISTRY["simulation.simulate._SIMULATOR_CACHE"].clear()
+    gc.collect()
+    assert key not in spectral._MODEL_CACHE
+
+
+def test_refresh_span_passing_replaces_the_modules_data_not_the_models():
+    from hldesign.design import spectral
+    from hldesign.design.spectral import SpectralCase
+    from hldesign.model import build_capsule_model
+
+    m = build_capsule_model("kisilowski2020", layout="vertical", guideway="flexible",
+                            modes_per_span=2)
+    case = SpectralCase(1500.0)
+    f0, _ = spectral.spectral_peak_function(m, case, ["secondary.vertical_damping"])
+    sp = spectral.refresh_span_passing(m, case, {"secondary.vertical_damping": 1e5})
+    derived = spectral._MODEL_CACHE[id(m)][1]
+    assert derived[("span_passing", round(1500.0 / 3.6, 9))] is sp
+    assert not any(k[0] == "peak" for k in derived if isinstance(k, tuple))
+    f1, _ = spectral.spectral_peak_function(m, case, ["secondary.vertical_damping"])
+    assert f1 is not f0
+    assert not any("spectral" in repr(k) for k in m._functions)
+    hldesign.clear_caches()
+    assert id(m) not in spectral._MODEL_CACHE

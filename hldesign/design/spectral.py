@@ -61,11 +61,13 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from hldesign._cache import registered, trim
 from hldesign.design.extreme import (
     bandwidth,
     exceedance_probability,
@@ -97,6 +99,17 @@ DEFAULT_HARMONICS = 32
 _PHASES = 128
 #: KS sharpness of the span-passing peak, relative to its nominal value.
 _KS_RHO = 400.0
+#: What this module derives from a model, per model: ``id(model) -> (weakref to it,
+#: {key: value})`` with the keys ``"rigid"`` (:func:`rigid_counterpart`), ``("core", names,
+#: outputs)`` (:class:`LinearCore`), ``("span_passing", v)`` (:class:`SpanPassing`, replaced
+#: by :func:`refresh_span_passing`) and ``("peak", ...)`` (:func:`spectral_peak_function`).
+#: The model itself stays as built (its ``_functions`` hold its own Functions only).  An
+#: entry is dropped when its model is collected (``weakref.finalize``); one whose values
+#: refer to its model (a rigid model's :class:`LinearCore`) lives until it is among the
+#: oldest beyond :data:`_MODELS_KEPT` or ``hldesign.clear_caches()``.
+_MODEL_CACHE: dict = registered("design.spectral._MODEL_CACHE")
+#: Models whose derived data :data:`_MODEL_CACHE` keeps at most.
+_MODELS_KEPT = 16
 
 
 @dataclass(frozen=True)
@@ -177,18 +190,30 @@ def clearance_channels(model) -> list:
             if n.startswith(("gap_vertical_", "gap_lateral_"))]
 
 
+def _derived(model) -> dict:
+    """``{key: value}`` this module keeps for ``model`` (:data:`_MODEL_CACHE`)."""
+    entry = _MODEL_CACHE.get(id(model))
+    if entry is None or entry[0]() is not model:
+        # models are unhashable: keyed by id, dropped when the model is collected
+        entry = (weakref.ref(model), {})
+        _MODEL_CACHE[id(model)] = entry
+        weakref.finalize(model, _MODEL_CACHE.pop, id(model), None)
+        trim(_MODEL_CACHE, _MODELS_KEPT)
+    return entry[1]
+
+
 def rigid_counterpart(model):
     """The same capsule (layout, magnets, parameter set) on a rigid guideway (cached)."""
     if model.beam is None:
         return model
-    key = ("spectral", "rigid")
-    if key not in model._functions:
+    derived = _derived(model)
+    if "rigid" not in derived:
         from hldesign.model import build_capsule_model
 
         o = model.options
-        model._functions[key] = build_capsule_model(
+        derived["rigid"] = build_capsule_model(
             model.parameter_set, layout=o["layout"], guideway="rigid", magnets=o["magnets"])
-    return model._functions[key]
+    return derived["rigid"]
 
 
 def _design_vector(model, names):
@@ -516,10 +541,11 @@ def spectral_moments_function(model, case, names, outputs=None,
 
 
 def _core(rigid, names, outputs):
-    key = ("spectral", "core", tuple(names), tuple(outputs))
-    if key not in rigid._functions:
-        rigid._functions[key] = LinearCore(rigid, names, outputs)
-    return rigid._functions[key]
+    derived = _derived(rigid)
+    key = ("core", tuple(names), tuple(outputs))
+    if key not in derived:
+        derived[key] = LinearCore(rigid, names, outputs)
+    return derived[key]
 
 
 # ---------------------------------------------------------------------------
@@ -719,10 +745,11 @@ def _nominal(model, names):
 
 
 def _span_data(model, v):
-    key = ("spectral", "span_passing", round(v, 9))
-    if key not in model._functions:
-        model._functions[key] = span_passing(model, v)
-    return model._functions[key]
+    derived = _derived(model)
+    key = ("span_passing", round(v, 9))
+    if key not in derived:
+        derived[key] = span_passing(model, v)
+    return derived[key]
 
 
 def refresh_span_passing(model, case, design=None) -> SpanPassing:
@@ -730,15 +757,17 @@ def refresh_span_passing(model, case, design=None) -> SpanPassing:
 
     The span-passing deflection is held fixed in the gradient (it is taken from one
     simulation); call this between optimisation rounds, then rebuild the Function
-    (:func:`spectral_peak_function` uses the refreshed data from then on).
+    (:func:`spectral_peak_function` uses the refreshed data from then on).  The data
+    is this module's, kept per model (:data:`_MODEL_CACHE`); the model is not changed.
     """
     if model.beam is None:
         raise HLDesignError("span passing needs a flexible-guideway model")
     v = float(case.speed_kmh) / 3.6
     sp = span_passing(model, v, parameters=design)
-    model._functions[("spectral", "span_passing", round(v, 9))] = sp
-    for k in [k for k in model._functions if k[:2] == ("spectral", "peak")]:
-        del model._functions[k]
+    derived = _derived(model)
+    derived[("span_passing", round(v, 9))] = sp
+    for k in [k for k in derived if k[0] == "peak"]:
+        del derived[k]
     return sp
 
 
@@ -830,16 +859,17 @@ def spectral_peak_function(model, case, names, *, probability: float = DEFAULT_P
     list of str
         The channel names (rows of ``peak``).
     """
-    key = ("spectral", "peak", float(case.speed_kmh), str(case.level),
+    key = ("peak", float(case.speed_kmh), str(case.level),
            float(case.wavelength_min), float(case.wavelength_max),
            getattr(case, "route_length", None), tuple(names), float(probability), method,
            n_points, combination)
-    if key not in model._functions:
+    derived = _derived(model)
+    if key not in derived:
         p, parts, channels, _ = _peak_parts(model, case, names, probability, method, n_points,
                                             combination)
         fn = ca.Function("spectral_peak", [p], [parts["peak"]], ["p"], ["peak"])
-        model._functions[key] = (fn, channels)
-    return model._functions[key]
+        derived[key] = (fn, channels)
+    return derived[key]
 
 
 #: The name the design brief uses.
