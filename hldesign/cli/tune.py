@@ -30,9 +30,9 @@ from hldesign.cli.common import (
     fmt,
 )
 
-#: The constraint formulations (:data:`hldesign.design.problem.CONSTRAINTS`, spelled out
-#: here: importing :mod:`hldesign.design` pulls scipy.signal, 1.5 s of CPU for
-#: ``hldesign tune --help``; a test checks that the two agree).
+#: The constraint formulations (the built-in names of :mod:`hldesign.design.registry`,
+#: spelled out here: importing :mod:`hldesign.design` pulls scipy.signal, 1.5 s of CPU for
+#: ``hldesign tune --help``; ``tests/test_robust_first_hour.py`` checks that the two agree).
 CONSTRAINTS = ("sample", "spectral", "path", "ks")
 
 #: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled

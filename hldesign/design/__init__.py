@@ -4,8 +4,10 @@
   :class:`LoadCase` (what the user poses);
 * :mod:`hldesign.design.tune` - :func:`tune`: rounds, phase 1, the result;
 * :mod:`hldesign.design.nlp` - :class:`TuningNLP` (variables, objective, IPOPT);
-* :mod:`hldesign.design.formulation` - constraint formulations (path, KS, designer
-  limits) and :mod:`hldesign.design.sample` (robust, sample-based; the default);
+* :mod:`hldesign.design.formulation` - the formulation base (:class:`RunInfo`, path, KS,
+  designer limits), :mod:`hldesign.design.sample` (robust, sample-based; the default),
+  :mod:`hldesign.design.spectral_formulation`; :mod:`hldesign.design.registry` - the
+  formulations by name (the only place one is named);
 * :mod:`hldesign.design.runs` - the crossings with exact sensitivities (parallel);
 * :mod:`hldesign.design.cases` - models of the variants, the tracks of the cases (fade-in);
 * :mod:`hldesign.design.channels` - clearance / comfort channels, objective names;

@@ -3,7 +3,10 @@
 :class:`TuningNLP` owns the design variables ``z_j = ln(p_j / p0_j)`` (or
 ``p_j / p0_j``), the crossings (:class:`~hldesign.design.runs.RunSet`), the comfort
 objective and IPOPT; the constraint rows come from a
-:class:`~hldesign.design.formulation.ConstraintFormulation` plus the designer limits
+:class:`~hldesign.design.formulation.ConstraintFormulation` (by name from
+:mod:`hldesign.design.registry`; it sees the crossings as
+:class:`~hldesign.design.formulation.RunInfo` records, and what the NLP does differently
+for it is said by its class attributes) plus the designer limits
 (:class:`~hldesign.design.formulation.DesignLimits`).
 
 Objective: the ISO 2631-1 weighted r.m.s. car-body acceleration (discrete
