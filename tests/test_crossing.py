@@ -225,6 +225,7 @@ def test_memory_estimate_of_the_fused_path_bounds_the_traced_peak(capsule, recor
     irr = TrackIrregularity.from_psd("low", seed=9, n_components=300)
     kw = dict(distance=1500.0, dt=1e-4, record=record, chunk_steps=5000, fade_in=0.0)
     simulate(capsule, kmh(2000), irr, **{**kw, "distance": 30.0})  # build and compile first
+    S._SAMPLER_CACHE.clear()  # the run builds its samplers (not those of the other record)
     tracemalloc.start()
     res = simulate(capsule, kmh(2000), irr, **kw)
     peak = tracemalloc.get_traced_memory()[1]

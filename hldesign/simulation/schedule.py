@@ -21,11 +21,13 @@ next step's start the one after it, like the window shift.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from hldesign._cache import registered, trim
 from hldesign.errors import ParameterError, StepSizeError
 from hldesign.model.eds import SPEED_INPUT  # the input v(t) [m/s] of SC-EDS models
 from hldesign.model.guideway import (
@@ -40,8 +42,8 @@ from hldesign.simulation.speed_profile import SpeedProfile, as_profile
 
 __all__ = ["ACCELERATION_INPUT", "SPEED_INPUT", "InputSchedule", "TrackSampler", "build_schedule",
            "check_step_travel", "cubic_spline", "grid_step", "knot_tolerance", "make_samplers",
-           "profile_is_smooth", "shortest_wavelength", "track_range", "window_slack",
-           "window_start"]
+           "profile_is_smooth", "profile_key", "reusable_samplers", "shortest_wavelength",
+           "track_range", "window_slack", "window_start"]
 
 
 @dataclass(frozen=True)
@@ -521,6 +523,103 @@ def make_samplers(irregularity, x_lo: float, x_hi: float, spacing: float):
     vprof = getattr(irregularity, "vertical", None) if irregularity is not None else None
     lprof = getattr(irregularity, "lateral", None) if irregularity is not None else None
     return TrackSampler(vprof, x_lo, x_hi, spacing), TrackSampler(lprof, x_lo, x_hi, spacing)
+
+
+#: Samplers of recent runs: ``(profile keys, x_lo, x_hi, spacing) -> (held objects,
+#: samplers)`` (:func:`reusable_samplers`); bounded in entries and grid points.
+_SAMPLER_CACHE: dict = registered("simulation.schedule._SAMPLER_CACHE")
+#: Entries of :data:`_SAMPLER_CACHE` (the repeated crossings of a few tracks).
+SAMPLER_CACHE_ENTRIES = 4
+#: Largest sampler (grid points of both profiles) kept in :data:`_SAMPLER_CACHE`
+#: (~10 MiB of coefficients: a crossing of a few km); longer runs build their own.
+SAMPLER_CACHE_POINTS = 100_000
+
+
+def profile_key(profile, hold: list):
+    """A hashable key equal for two profiles with the same values everywhere.
+
+    Faded, scaled and summed profiles are keyed by their parts, harmonic ones by a
+    digest of their amplitudes, wavenumbers and phases, frozen dataclass profiles
+    (sines, bumps, steps, linear trends) by value; any other profile by identity,
+    appending it to ``hold`` so that its ``id`` stays its own while the key is in use.
+
+    Parameters
+    ----------
+    profile : Profile or callable or None
+        The profile.
+    hold : list
+        Objects the caller keeps alive with the key.
+
+    Returns
+    -------
+    tuple
+    """
+    import dataclasses
+
+    from hldesign.irregularity import FadedProfile, HarmonicProfile, ScaledProfile, SumProfile
+
+    if profile is None or getattr(profile, "is_zero", False) is True:
+        return ("zero",)
+    if isinstance(profile, FadedProfile):
+        return ("faded", profile.start, profile.length, profile_key(profile.profile, hold))
+    if isinstance(profile, ScaledProfile):
+        return ("scaled", profile.factor, profile.length_scale,
+                profile_key(profile.base, hold))
+    if isinstance(profile, SumProfile):
+        return ("sum",) + tuple(profile_key(t, hold) for t in profile.terms)
+    if type(profile) is HarmonicProfile:
+        digest = hashlib.blake2b(digest_size=20)
+        for a in (profile.amplitudes, profile.wavenumbers, profile.phases):
+            digest.update(np.ascontiguousarray(a).tobytes())
+        return ("harmonic", profile.amplitudes.size, digest.hexdigest())
+    params = getattr(type(profile), "__dataclass_params__", None)
+    if params is not None and params.frozen:
+        try:
+            hash(profile)
+            return ("value", type(profile), tuple(dataclasses.astuple(profile)))
+        except TypeError:
+            pass
+    hold.append(profile)
+    return ("id", id(profile))
+
+
+def reusable_samplers(irregularity, x_lo: float, x_hi: float, spacing: float):
+    """:func:`make_samplers`, reused when the same track is sampled over the same range.
+
+    The samplers depend only on the track, the range and the grid step, not on the
+    model parameters or the time step, so the repeated crossings of one realisation
+    (a tuning's or a verification's designs, a dt study) build them once.  The samplers
+    of a range of more than :data:`SAMPLER_CACHE_POINTS` grid points are not kept.
+
+    Parameters
+    ----------
+    irregularity : TrackIrregularity-like or None
+        Object with ``vertical`` and ``lateral`` profiles.
+    x_lo, x_hi : float
+        Range of positions [m].
+    spacing : float
+        Grid step [m] of smooth profiles.
+
+    Returns
+    -------
+    (TrackSampler, TrackSampler)
+    """
+    profiles = [getattr(irregularity, c, None) if irregularity is not None else None
+                for c in ("vertical", "lateral")]
+    points = sum(TrackSampler.grid_points(p, x_lo, x_hi, spacing) for p in profiles)
+    if points > SAMPLER_CACHE_POINTS:
+        return make_samplers(irregularity, x_lo, x_hi, spacing)
+    hold: list = []
+    key = (tuple(profile_key(p, hold) for p in profiles), float(x_lo), float(x_hi),
+           float(spacing))
+    hit = _SAMPLER_CACHE.pop(key, None)
+    if hit is not None:  # most recently used last: trim drops the oldest
+        _SAMPLER_CACHE[key] = hit
+        return hit[1]
+    samplers = make_samplers(irregularity, x_lo, x_hi, spacing)
+    _SAMPLER_CACHE[key] = (hold, samplers)
+    trim(_SAMPLER_CACHE, SAMPLER_CACHE_ENTRIES)
+    return samplers
 
 
 def build_schedule(model: Model, speed, dt: float, n_steps: int, start_position: float,

@@ -32,7 +32,7 @@ from hldesign.simulation.schedule import (
     TrackSampler,
     build_schedule,
     grid_step,
-    make_samplers,
+    reusable_samplers,
     shortest_wavelength,
     track_range,
     window_slack,
@@ -62,6 +62,8 @@ PEAKS_KEEP_PREFIXES = ("acc_carbody",)
 #: Channels of the longitudinal motion every result carries (from the speed profile).
 MOTION_CHANNELS = {"speed": "m/s", "distance": "m", "acceleration_longitudinal": "m/s^2"}
 _SIMULATOR_CACHE: dict = registered("simulation.simulate._SIMULATOR_CACHE")
+#: :func:`versions` of this process (reading package metadata costs ~15 ms a call).
+_VERSIONS_CACHE: dict = registered("simulation.simulate._VERSIONS_CACHE")
 #: Spectral radius per model: ``id(model) -> (weakref to it, {(parameters, speed, probe
 #: position): radius})``; a collected model's entry is dropped (weakref.finalize).
 _RADIUS_CACHE: dict = registered("simulation.simulate._RADIUS_CACHE")
@@ -99,6 +101,13 @@ def versions() -> dict:
     dict
         ``{"hldesign", "casadi", "numpy", "scipy", "control", "python"}`` version strings.
     """
+    if not _VERSIONS_CACHE:
+        _VERSIONS_CACHE["versions"] = _read_versions()
+    return dict(_VERSIONS_CACHE["versions"])
+
+
+def _read_versions() -> dict:
+    """The :func:`versions` dict, read from the installed packages' metadata."""
     from importlib.metadata import PackageNotFoundError, version
 
     def installed(name):  # the version string, without importing the package (control: ~2 s)
@@ -463,9 +472,9 @@ def _outputs(sim, model, X, U0, p):
 
 
 def _samplers(model, plan, irregularity):
-    """Track samplers covering the whole run."""
+    """Track samplers covering the whole run (reused for the same track and range)."""
     x_lo, x_hi = track_range(model, plan["X0"], _position(plan, plan["n_steps"]))
-    return make_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
+    return reusable_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
 
 
 def _fused_plan(model, sim, plan, samplers):
