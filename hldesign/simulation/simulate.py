@@ -293,7 +293,11 @@ def faded_irregularity(model, irregularity, start_position: float, fade_in=None,
 
 
 def _probe_radius(model, p, speed, position) -> float:
-    """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed)."""
+    """Spectral radius [1/s] with the loads at ``position`` [m] (cached per model, p, speed).
+
+    The probe's input column is kept beside the radii (``("inputs", speed, position)``),
+    so a new parameter vector costs the eigenvalues only.
+    """
     key = (np.asarray(p, dtype=float).tobytes(), float(speed), float(position))
     entry = _RADIUS_CACHE.get(id(model))
     if entry is None or entry[0]() is not model:
@@ -304,9 +308,14 @@ def _probe_radius(model, p, speed, position) -> float:
     per_model = entry[1]
     rho = per_model.get(key)
     if rho is None:
-        probe = build_schedule(model, speed, 1e-12, 1, position, None)
-        rho = spectral_radius(model, p, probe.u_start[:, 0])
+        # the probe's inputs do not depend on p: built once per (speed, position)
+        where = ("inputs", float(speed), float(position))
+        u = per_model.pop(where, None)
+        if u is None:
+            u = build_schedule(model, speed, 1e-12, 1, position, None).u_start[:, 0].copy()
+        rho = spectral_radius(model, p, u)
         per_model[key] = rho
+        per_model[where] = u  # most recent last: kept by the trim below
         trim(per_model, 64)
     return rho
 
