@@ -268,6 +268,29 @@ class HarmonicProfile(Profile):
         """Deviation [m] at positions ``x`` [m] (any shape)."""
         return self._evaluate(x, derivative=False)
 
+    def grid_values(self, start: float, step: float, n: int, i0: int, i1: int) -> np.ndarray:
+        """:meth:`Profile.grid_values`: on a wavenumber comb, the chirp z-transform blocks of
+        the whole grid that hold points ``i0 .. i1 - 1`` (the same numbers as evaluating the
+        whole grid); otherwise point by point."""
+        if self.n_components == 0:
+            return np.zeros(i1 - i0)
+        if self._comb is None or n < _CZT_MIN_POINTS or n < 2:
+            return super().grid_values(start, step, n, i0, i1)
+        last = start + step * (n - 1)  # the whole grid's ends, as _evaluate sees them
+        dx = (last - start) / (n - 1)
+        if not dx != 0.0:
+            return super().grid_values(start, step, n, i0, i1)
+        w0, dw = self._comb
+        c = self.amplitudes * np.exp(1j * self.phases)
+        block = min(n, _CZT_BLOCK)
+        chirp = _bluestein(self.n_components, block, dw * dx)
+        first = (i0 // block) * block
+        parts = []
+        for j0 in range(first, i1, block):
+            m = min(block, n - j0)
+            parts.append(chirp.comb_block(c, w0, dw, start + dx * j0, dx, m))
+        return np.concatenate(parts)[i0 - first:i1 - first]
+
     def derivative(self, x: np.ndarray) -> np.ndarray:
         """Slope ``-sum a_i Omega_i sin(Omega_i x + phi_i)`` [dimensionless] at ``x`` [m]."""
         return self._evaluate(x, derivative=True)

@@ -69,6 +69,32 @@ class Profile:
         """Slope ``dz/dx`` [m/m, dimensionless] at positions ``x`` [m]."""
         raise NotImplementedError
 
+    def grid_values(self, start: float, step: float, n: int, i0: int, i1: int) -> np.ndarray:
+        """Deviations [m] at points ``i0 .. i1 - 1`` of the grid ``start + step * arange(n)``.
+
+        The numbers ``self(start + step * np.arange(n))[i0:i1]`` gives, without evaluating
+        the whole grid (a block of a long run samples only its part of the track).  The
+        default evaluates the points one by one, which is that for a profile computed
+        point by point; a profile whose values depend on the set of points evaluated
+        together (the chirp z-transform of :class:`~hldesign.irregularity.HarmonicProfile`)
+        overrides it.
+
+        Parameters
+        ----------
+        start, step : float
+            First point and spacing [m] of the grid.
+        n : int
+            Points of the whole grid.
+        i0, i1 : int
+            The part wanted, ``0 <= i0 < i1 <= n``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(i1 - i0,)`` values [m].
+        """
+        return self(start + step * np.arange(i0, i1))
+
     def to_dict(self) -> dict[str, Any]:  # pragma: no cover - abstract
         """Return a JSON-serialisable description rebuilt by :func:`profile_from_dict`."""
         raise NotImplementedError
@@ -243,6 +269,13 @@ class SumProfile(Profile):
             out = out + t(x)
         return out
 
+    def grid_values(self, start: float, step: float, n: int, i0: int, i1: int) -> np.ndarray:
+        """:meth:`Profile.grid_values`: the sum of the terms' (same operations as a call)."""
+        out = np.zeros(i1 - i0)
+        for t in self.terms:
+            out = out + t.grid_values(start, step, n, i0, i1)
+        return out
+
     def derivative(self, x: np.ndarray) -> np.ndarray:
         """Sum of the terms' slopes [dimensionless] at ``x`` [m]."""
         out = np.zeros_like(_as_float_array(x))
@@ -316,6 +349,13 @@ class ScaledProfile(Profile):
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Scaled deviation [m] at ``x`` [m]."""
         return self.factor * self.base(self._inner(x))
+
+    def grid_values(self, start: float, step: float, n: int, i0: int, i1: int) -> np.ndarray:
+        """:meth:`Profile.grid_values` (the base's on an unscaled axis; point by point on a
+        stretched one)."""
+        if self.length_scale != 1.0:
+            return super().grid_values(start, step, n, i0, i1)
+        return self.factor * self.base.grid_values(start, step, n, i0, i1)
 
     def derivative(self, x: np.ndarray) -> np.ndarray:
         """Scaled slope ``(f / s) z'(x / s)`` [dimensionless] at ``x`` [m]."""
@@ -408,6 +448,11 @@ class FadedProfile(Profile):
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Faded deviation ``w z`` [m] at ``x`` [m]."""
         return self.weight(x) * self.profile(x)
+
+    def grid_values(self, start: float, step: float, n: int, i0: int, i1: int) -> np.ndarray:
+        """:meth:`Profile.grid_values`: the ramp times the profile's."""
+        x = start + step * np.arange(i0, i1)
+        return self.weight(x) * self.profile.grid_values(start, step, n, i0, i1)
 
     def derivative(self, x: np.ndarray) -> np.ndarray:
         """Exact slope ``w' z + w z'`` [dimensionless] at ``x`` [m]."""

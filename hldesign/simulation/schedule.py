@@ -209,6 +209,11 @@ def _ppolys(x: np.ndarray, packed: np.ndarray):
     return tuple(PPoly.construct_fast(packed[:, a:b].T, x) for a, b in ((0, 4), (4, 9), (9, 12)))
 
 
+#: Grid points a :class:`TrackSampler` of part of a range (``within``) holds beyond that
+#: part on each side: the end conditions' influence, ``(2 - sqrt 3)^64 ~ 1e-37``, is gone.
+WINDOW_MARGIN = 64
+
+
 class TrackSampler:
     """A profile sampled once on a fine grid, with exact magnet averages.
 
@@ -228,9 +233,17 @@ class TrackSampler:
     spacing : float
         Grid spacing [m] for smooth profiles (non-smooth ones use at most 1 cm,
         or half the smallest knot spacing of ``profile.knots()``).
+    within : (float, float), optional
+        Only the part ``[lo, hi]`` [m] of the range is asked for: the sampler holds
+        the points of the grid of ``[x_min, x_max]`` from :data:`WINDOW_MARGIN` points
+        before ``lo`` to as many after ``hi`` (a block of a long run: memory of the
+        block, not of the run).  Where it is read the spline equals the whole range's
+        to round-off (the influence of an end condition decays by ``2 - sqrt(3)`` per
+        knot), and the grid points are the same numbers.
     """
 
-    def __init__(self, profile, x_min: float, x_max: float, spacing: float):
+    def __init__(self, profile, x_min: float, x_max: float, spacing: float,
+                 within: tuple[float, float] | None = None):
         view = _view(profile)
         self.profile = None if view is None else view.func
         if view is None:
@@ -239,8 +252,18 @@ class TrackSampler:
         self.smooth = view.smooth
         spacing = _spacing(view, spacing)
         n = int(math.ceil((x_max - x_min) / spacing)) + 5
-        grid = x_min - 2 * spacing + spacing * np.arange(n)
-        z = np.asarray(profile(grid), dtype=float)
+        i0, i1 = 0, n
+        if within is not None:
+            i0 = max(0, int(math.floor((within[0] - x_min) / spacing)) + 2 - WINDOW_MARGIN)
+            i1 = min(n, int(math.ceil((within[1] - x_min) / spacing)) + 3 + WINDOW_MARGIN)
+            i0 = max(0, min(i0, n - 4))
+            i1 = min(n, max(i1, i0 + 4))
+        start = x_min - 2 * spacing
+        grid = start + spacing * np.arange(i0, i1)
+        if within is not None and hasattr(profile, "grid_values"):  # the whole grid's values
+            z = np.asarray(profile.grid_values(start, spacing, n, i0, i1), dtype=float)
+        else:
+            z = np.asarray(profile(grid), dtype=float)
         if z.shape != grid.shape or not np.all(np.isfinite(z)):
             raise ParameterError(
                 f"irregularity profile {profile!r} returned non-finite or mis-shaped values"
@@ -518,11 +541,13 @@ def grid_step(irregularity, grid_spacing: float | None = None) -> float:
     return grid_spacing or min(0.05, lam / 20.0 if lam else 0.05)
 
 
-def make_samplers(irregularity, x_lo: float, x_hi: float, spacing: float):
-    """``(vertical, lateral)`` :class:`TrackSampler` of an irregularity over ``[x_lo, x_hi]``."""
+def make_samplers(irregularity, x_lo: float, x_hi: float, spacing: float, within=None):
+    """``(vertical, lateral)`` :class:`TrackSampler` of an irregularity over ``[x_lo, x_hi]``
+    (``within``: only that part of it, see :class:`TrackSampler`)."""
     vprof = getattr(irregularity, "vertical", None) if irregularity is not None else None
     lprof = getattr(irregularity, "lateral", None) if irregularity is not None else None
-    return TrackSampler(vprof, x_lo, x_hi, spacing), TrackSampler(lprof, x_lo, x_hi, spacing)
+    return (TrackSampler(vprof, x_lo, x_hi, spacing, within),
+            TrackSampler(lprof, x_lo, x_hi, spacing, within))
 
 
 #: Samplers of recent runs: ``(profile keys, x_lo, x_hi, spacing) -> (held objects,
