@@ -231,8 +231,10 @@ def test_memory_estimate_of_the_fused_path_bounds_the_traced_peak(capsule, recor
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     n, x0 = res.metadata["n_steps"], res.metadata["start_position_m"]
+    block = 1e-4 * 5000 if record == "peaks" else None  # peaks: samplers per block
     est = sm._estimate_bytes(capsule, n, record, False, 5000,
-                             sm._sampler_bytes(capsule, irr, x0, kmh(2000), 1e-4 * n), True)
+                             sm._sampler_bytes(capsule, irr, x0, kmh(2000), 1e-4 * n, block),
+                             True)
     assert peak < est < 2.5 * peak
 
 

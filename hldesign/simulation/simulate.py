@@ -32,6 +32,7 @@ from hldesign.simulation.schedule import (
     TrackSampler,
     build_schedule,
     grid_step,
+    make_samplers,
     reusable_samplers,
     shortest_wavelength,
     track_range,
@@ -342,27 +343,39 @@ def _choose_dt(model, p, profile, duration, X0, irregularity, dt, integrator):
     return rho, float(dt)
 
 
-def _sampler_bytes(model, irregularity, X0, profile, t_end) -> float:
+def _sampler_bytes(model, irregularity, X0, profile, t_end, block_time=None) -> float:
+    """Memory [bytes] of the track samplers of a run to ``t_end`` [s].
+
+    ``block_time``: the run samples its track block by block (``record="peaks"``),
+    at most this long [s] each (the samplers of a block, at the profile's largest
+    speed, with their margins).
+    """
+    from hldesign.simulation.schedule import WINDOW_MARGIN
     from hldesign.simulation.speed_profile import as_profile
 
     if irregularity is None:
         return 0.0
     profile = as_profile(profile)
     x_lo, x_hi = track_range(model, X0, X0 + float(profile.distance(t_end)))
+    margin = 0
+    if block_time is not None and block_time < t_end:
+        x_lo, x_hi = track_range(model, X0, X0 + profile.max_speed * block_time)
+        margin = 2 * WINDOW_MARGIN + 1
     h = grid_step(irregularity)
     points = sum(TrackSampler.grid_points(getattr(irregularity, c, None), x_lo, x_hi, h)
-                 for c in ("vertical", "lateral"))
+                 + margin for c in ("vertical", "lateral"))
     return 8.0 * 20 * points  # values, spline, antiderivative, slope, evaluation scratch
 
 
-def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
+def _fused_bytes(model, n_steps, record, keep_states, chunk, n_hist=None) -> float:
     """Peak memory [bytes] of a run through the fused kernel, without the samplers.
 
     Full record: outputs, dropped span states, windows and times per output time,
     the state history only if kept (or needed for the spans), the span tables
     (5 per mode while the free-vibration table is built) and the span matrix.
     Peaks: the block buffers (states, dropped, outputs, windows, the statistics'
-    copy of the outputs) and the comfort histories with the time axis.
+    copy of the outputs) and the comfort histories with the time axis (``n_hist``
+    times, default every output time).
     """
     nx, ny = model.nx, len(model.output_names)
     beam = model.beam
@@ -377,21 +390,24 @@ def _fused_bytes(model, n_steps, record, keep_states, chunk) -> float:
                 per_t += beam.span_count * len(beam.families)
         return 8.0 * per_t * n_t
     keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
-    return 8.0 * (nx + nd + 2 * ny + 1) * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
+    n_hist = n_t if n_hist is None else n_hist
+    return 8.0 * (nx + nd + 2 * ny + 1) * min(chunk, n_t) + 8.0 * (1 + keep) * n_hist
 
 
 def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
-                    fused: bool = False, n_keep: int = 0) -> float:
+                    fused: bool = False, n_keep: int = 0, histories: bool = True) -> float:
     """Peak memory [bytes] of a run: schedule, states, outputs (and span history).
 
     ``fused``: the run goes through the fused kernel (:mod:`.crossing`), which
     keeps no schedule.  The :data:`MOTION_CHANNELS` and, with ``record="peaks"``,
-    the ``n_keep`` extra kept channels count too.
+    the ``n_keep`` extra kept channels count too (``histories=False``: a peaks run
+    keeps none of them but their start and end).
     """
+    n_hist = n_steps + 1 if (histories or record == "full") else 2
     irr_bytes = irr_bytes + 8.0 * (len(MOTION_CHANNELS)
-                                   + (n_keep if record == "peaks" else 0)) * (n_steps + 1)
+                                   + (n_keep if record == "peaks" else 0)) * n_hist
     if fused:
-        return _fused_bytes(model, n_steps, record, keep_states, chunk) + irr_bytes
+        return _fused_bytes(model, n_steps, record, keep_states, chunk, n_hist) + irr_bytes
     nu, nx, ny = model.nu, model.nx, len(model.output_names)
     nd = 2 * model.beam.n_coords if model.beam is not None else 1
     per_step = 2 * nu + (3 * nu + 1) + 3 * nx + 2 * nd + nu + ny  # schedule, X, D, outputs
@@ -402,7 +418,7 @@ def _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes,
             total += 8.0 * model.beam.span_count * n_t * len(model.beam.families)
     else:
         keep = sum(n.startswith(PEAKS_KEEP_PREFIXES) for n in model.output_names)
-        total = 8.0 * per_step * min(chunk, n_t) + 8.0 * (1 + keep) * n_t
+        total = 8.0 * per_step * min(chunk, n_t) + 8.0 * (1 + keep) * n_hist
     return total + irr_bytes
 
 
@@ -415,7 +431,9 @@ def _budget_and_simulator(model, plan, duration, track, compile):
     budget = (model, plan["profile"], plan["dt"], plan["rho"], plan["n_steps"], duration,
               plan["record"], plan["keep_states"], plan["chunk"],
               _sampler_bytes(model, track, plan["X0"], plan["profile"],
-                             plan["dt"] * plan["n_steps"]), len(plan["keep_channels"]))
+                             plan["dt"] * plan["n_steps"],
+                             plan["dt"] * plan["chunk"] if plan["record"] == "peaks" else None),
+              len(plan["keep_channels"]), plan["histories"])
     fused = _expect_fused(plan["integrator"], compile, track)
     _check_budget(*budget, fused=fused)
     sim = _simulator(model, plan["integrator"], plan["dt"], compile)
@@ -433,8 +451,9 @@ def _expect_fused(integrator, compile, irregularity) -> bool:
 
 
 def _check_budget(model, profile, dt, rho, n_steps, duration, record, keep_states, chunk,
-                  irr_bytes, n_keep=0, fused=False):
-    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused, n_keep)
+                  irr_bytes, n_keep=0, histories=True, fused=False):
+    est = _estimate_bytes(model, n_steps, record, keep_states, chunk, irr_bytes, fused, n_keep,
+                          histories)
     limit = memory_limit_bytes()
     if est <= limit:
         return
@@ -664,16 +683,22 @@ class _Peaks:
         extra = tuple(plan["keep_channels"])
         self.keep = [i for i, n in zip(self.rows, names)
                      if n.startswith(PEAKS_KEEP_PREFIXES) or n in extra]
+        self.histories, self.dt, self.n_steps = plan["histories"], dt, n_steps
+        if not self.histories:  # statistics and span peaks only: nothing grows with the run
+            self.keep = []
         self.stats = ChannelStatistics(names)
-        self.t = dt * np.arange(n_steps + 1)
-        self.kept = np.empty((len(self.keep), n_steps + 1))
+        self.t = dt * np.arange(n_steps + 1) if self.histories else None
+        self.kept = np.empty((len(self.keep), n_steps + 1 if self.histories else 0))
         self.spans = (SpanTrackers(model, p, dt, n_steps + 1, False)
                       if model.beam is not None else None)
 
     def add(self, a, lo, b, n0, shift, X, Y, D):
         """Times ``a + lo .. b`` (states ``X``, outputs ``Y``, windows ``n0``); steps ``a ..``."""
-        self.stats.add(self.t[a + lo:b + 1], Y[self.rows])
-        self.kept[:, a + lo:b + 1] = Y[self.keep]
+        # dt k: the numbers of the whole time axis, without holding it
+        t = self.t[a + lo:b + 1] if self.histories else self.dt * np.arange(a + lo, b + 1)
+        self.stats.add(t, Y[self.rows])
+        if self.keep:
+            self.kept[:, a + lo:b + 1] = Y[self.keep]
         if self.spans is not None:
             mids = None if X is not None else _mids(_midspan_rows(self.model), Y)
             self.spans.add_times(a + lo, n0[lo:], X, mids)
@@ -685,7 +710,8 @@ class _Peaks:
             spans = {f: (None, peak) for f, (_, peak) in self.spans.finish(
                 int(n0_last), float(position_last), x_last).items()}
         channels = {self.model.output_names[i]: self.kept[j] for j, i in enumerate(self.keep)}
-        return {"t": self.t, "channels": channels, "statistics": self.stats.to_dict(),
+        t = self.t if self.histories else self.dt * np.array([0, self.n_steps])
+        return {"t": t, "channels": channels, "statistics": self.stats.to_dict(),
                 "spans": spans, "states": None}
 
 
@@ -704,7 +730,11 @@ def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
 
 
 class _FusedBlocks:
-    """Reused buffers of ``record="peaks"`` blocks through the fused kernel."""
+    """Reused buffers of ``record="peaks"`` blocks through the fused kernel.
+
+    ``cplan``: the :class:`~hldesign.simulation.crossing.CrossingPlan` of the next
+    block (its samplers cover that block's track).
+    """
 
     def __init__(self, model, sim, plan, cplan):
         m = min(plan["chunk"], plan["n_steps"])
@@ -726,28 +756,63 @@ class _FusedBlocks:
                 X[:, lo:] if self.history else None, Y[:, lo:], self.D[: sim.nd, :m], 0.0)
 
 
+class _BlockSamplers:
+    """Track samplers of the blocks of a ``record="peaks"`` run.
+
+    A run of one block samples its whole range (:func:`_samplers`, reused across
+    parameter sets); a longer run samples, per block, only the part of the run's grid
+    that block reads (:class:`~hldesign.simulation.schedule.TrackSampler` ``within``),
+    so the samplers' memory is that of a block, not of the run, and the values are
+    those of the whole-range samplers to round-off.
+    """
+
+    def __init__(self, model, plan, irregularity):
+        self.model, self.plan, self.irregularity = model, plan, irregularity
+        self.whole = plan["n_steps"] <= plan["chunk"]
+        self.x_lo, self.x_hi = track_range(model, plan["X0"], _position(plan, plan["n_steps"]))
+        self.h = grid_step(irregularity)
+
+    def __call__(self, a: int, b: int):
+        """``(vertical, lateral)`` samplers covering steps ``a .. b - 1``."""
+        if self.whole:
+            return _samplers(self.model, self.plan, self.irregularity)
+        within = track_range(self.model, _position(self.plan, a), _position(self.plan, b))
+        return make_samplers(self.irregularity, self.x_lo, self.x_hi, self.h, within)
+
+
 def _run_peaks(model, sim, p, plan, irregularity, x, progress):
-    """Chunked run keeping only per-channel statistics and the comfort channels."""
+    """Chunked run keeping only per-channel statistics and the comfort channels.
+
+    The track samplers are built per block (:class:`_BlockSamplers`): the memory of
+    the run, but for the kept histories, does not grow with its length.
+    """
     n_steps, chunk = plan["n_steps"], plan["chunk"]
-    t0 = time.perf_counter()
-    samplers = _samplers(model, plan, irregularity)
-    cplan = _fused_plan(model, sim, plan, samplers)
-    t_inputs = time.perf_counter() - t0
-    block = (_FusedBlocks(model, sim, plan, cplan) if cplan is not None
-             else _peaks_schedule_block)
+    blocks = _BlockSamplers(model, plan, irregularity)
     acc = _Peaks(model, p, plan)
-    t_sched = 0.0
+    t_inputs, block = 0.0, None
     t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
+        t0 = time.perf_counter()
+        samplers = blocks(a, b)
+        cplan = _fused_plan(model, sim, plan, samplers)
+        if block is None:
+            block = (_FusedBlocks(model, sim, plan, cplan) if cplan is not None
+                     else _peaks_schedule_block)
+        elif cplan is not None:
+            block.cplan = cplan
+        t_inputs += time.perf_counter() - t0
         x, n0, shift, X, Y, D, ti = block(model, sim, p, plan, samplers, x, a, b)
+        if cplan is not None:  # the block's samplers go before the next block's are built
+            block.cplan = None
+        del samplers, cplan
         acc.add(a, 0 if a == 0 else 1, b, n0, shift, X, Y, D)
-        t_sched += ti
+        t_inputs += ti
         if progress is not None:
             progress(b / n_steps)
-    t_int = time.perf_counter() - t_int - t_sched
+    t_int = time.perf_counter() - t_int - t_inputs
     out = acc.finish(n0[-1], _position(plan, n_steps), x)
-    out["timing"] = {"inputs": t_inputs + t_sched, "integration": t_int}
+    out["timing"] = {"inputs": t_inputs, "integration": t_int}
     return out
 
 
@@ -815,7 +880,8 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
              dt: float | None = None, integrator: str = "rk4", compile: bool | None = None,
              parameters: dict | None = None, x0=None, keep_states: bool = False,
              progress=None, seed=None, fade_in: float | None = None, record: str = "full",
-             chunk_steps: int = 20000, keep_channels=()) -> SimulationResult:
+             chunk_steps: int = 20000, keep_channels=(),
+             histories: bool = True) -> SimulationResult:
     """Simulate the vehicle crossing the guideway at constant or varying speed.
 
     Parameters
@@ -871,6 +937,11 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     keep_channels : sequence of str
         With ``record="peaks"``: further model outputs whose whole history is kept
         (e.g. the gaps, for a figure along a long run).
+    histories : bool
+        With ``record="peaks"``: ``False`` keeps no history at all (neither the car-body
+        accelerations nor ``keep_channels``): ``result.t`` is ``[0, t_end]`` and the
+        motion channels hold their start and end values, so that the run's memory does
+        not depend on its length (statistics and span peaks only).
 
     Returns
     -------
@@ -901,7 +972,7 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     plan = {"speed": profile.max_speed, "profile": profile, "X0": X0, "dt": dt,
             "n_steps": n_steps, "rho": rho, "integrator": integrator, "fade_in": faded,
             "record": record, "chunk": int(chunk_steps), "keep_states": bool(keep_states),
-            "keep_channels": keep_channels}
+            "keep_channels": keep_channels, "histories": bool(histories) or record == "full"}
     sim = _budget_and_simulator(model, plan, duration, track, compile)
     run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
                                                            progress)
