@@ -174,6 +174,14 @@ def _getpid(_=None) -> int:
     return os.getpid()
 
 
+def _start_worker(warm) -> None:
+    """Initializer of ``"processes"`` workers: :func:`_pin_threads`, then the warm-up
+    ``fn(*args)`` of :meth:`Executor.warm` (``warm = (fn, args)`` or ``None``)."""
+    _pin_threads()
+    if warm is not None:
+        warm[0](*warm[1])
+
+
 #: glibc ``mallopt`` parameters, and the values :func:`_tune_malloc` sets [bytes].
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 MALLOC_MMAP_THRESHOLD = 32 << 20
@@ -332,8 +340,9 @@ def _children_ignore_sigint():
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _process_pool(n: int):
-    """A spawn ``ProcessPoolExecutor`` whose ``n`` workers started with one BLAS thread."""
+def _process_pool(n: int, warm=None):
+    """A spawn ``ProcessPoolExecutor`` whose ``n`` workers started with one BLAS thread
+    (and ran the warm-up ``warm = (fn, args)`` of :meth:`Executor.warm`, if given)."""
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -341,7 +350,7 @@ def _process_pool(n: int):
     try:
         with _single_thread_environ(), _children_ignore_sigint():
             pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
-                                          initializer=_pin_threads)
+                                          initializer=_start_worker, initargs=(warm,))
             # start every worker now, while the environment is pinned
             list(pool.map(_getpid, range(n)))
     except BaseException:   # an interrupt while the workers start: stop them
@@ -421,6 +430,46 @@ class Executor:
         #: the batching of the last run (``n_batches``, ``n_items``; None when serial)
         self.last_batches = None
         self._abandoned = False
+        self._warm = None
+
+    # -- warm-up ------------------------------------------------------------------
+    def warm(self, fn: Callable, *args) -> float:
+        """Run ``fn(*args)`` once in every worker now, and in every worker started later.
+
+        For the per-worker work that every task would otherwise pay on its first call
+        (imports, building and compiling a model into :func:`worker_cache`, reading the
+        compile cache), done before the caller's clock starts: the first tasks then
+        run at the warm rate.  ``"processes"`` workers run it as their initializer
+        (the pool is restarted with it, before any task), Dask workers through a
+        worker plugin (also on workers that join or restart later), the serial
+        executor in this process.
+
+        Parameters
+        ----------
+        fn : callable
+            Module-level (picklable) function; its result is dropped.
+        *args
+            Its (picklable) arguments.
+
+        Returns
+        -------
+        float
+            Wall time of the warm-up [s].
+        """
+        t0 = time.perf_counter()
+        if self.kind == "serial":
+            fn(*args)
+        elif self.kind == "processes":
+            self._warm = (fn, tuple(args))
+            old = self._backend
+            _kill_pool(old)
+            self._backend = _process_pool(self.workers, self._warm)
+            self._owned = [self._backend if o is old else o for o in self._owned]
+        else:
+            from hldesign._warm import WarmPlugin
+
+            self._backend.register_plugin(WarmPlugin(fn, args), name=WarmPlugin.NAME)
+        return time.perf_counter() - t0
 
     # -- running ------------------------------------------------------------------
     def as_completed(self, fn: Callable, items: Iterable,
@@ -502,7 +551,7 @@ class Executor:
                     restarts, self.max_restarts)
         old = self._backend
         _kill_pool(old)
-        self._backend = _process_pool(self.workers)
+        self._backend = _process_pool(self.workers, self._warm)
         self._owned = [self._backend if o is old else o for o in self._owned]
 
     def _as_completed_dask(self, fn, batches: _Batcher):
@@ -681,7 +730,7 @@ def _local_cluster(n: int):
 def make_executor(kind: str | Executor | None = "serial", workers: int | None = None,
                   scheduler: str | None = None,
                   timeout: float | None = None,
-                  batch_size: int | str = "auto") -> Executor:
+                  batch_size: int | str = "auto", warm: tuple | None = None) -> Executor:
     """Return an :class:`Executor`.
 
     Parameters
@@ -700,6 +749,9 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
         Items per task for ``"processes"`` and ``"dask"``; ``"auto"`` sizes
         batches to about :data:`TARGET_TASK_S` of work (see the module notes).
         Not applied to an :class:`Executor` passed as ``kind``.
+    warm : (callable, tuple), optional
+        ``(fn, args)``: :meth:`Executor.warm` ``fn(*args)`` in every worker before the
+        executor is returned (``"processes"``: the pool starts with it, once).
 
     Raises
     ------
@@ -710,8 +762,10 @@ def make_executor(kind: str | Executor | None = "serial", workers: int | None = 
     if isinstance(kind, Executor):
         return kind
     check_batch_size(batch_size)
-    ex = _make(kind, workers, scheduler, timeout)
+    ex = _make(kind, workers, scheduler, timeout, warm)
     ex.batch_size = batch_size
+    if warm is not None and ex.kind != "processes":
+        ex.warm(warm[0], *warm[1])
     return ex
 
 
@@ -743,7 +797,7 @@ def check_local_workers(workers, name: str = "workers") -> int:
     return int(workers)
 
 
-def _make(kind, workers, scheduler, timeout) -> Executor:
+def _make(kind, workers, scheduler, timeout, warm=None) -> Executor:
     if scheduler is not None:
         if kind == "processes":
             raise ParameterError(f"executor = {kind!r} cannot use a scheduler address; "
@@ -761,8 +815,10 @@ def _make(kind, workers, scheduler, timeout) -> Executor:
     if kind == "serial":
         return Executor("serial", 1)
     if kind == "processes":
-        pool = _process_pool(n)
-        return Executor("processes", n, pool, owned=[pool])
+        pool = _process_pool(n, None if warm is None else (warm[0], tuple(warm[1])))
+        ex = Executor("processes", n, pool, owned=[pool])
+        ex._warm = None if warm is None else (warm[0], tuple(warm[1]))
+        return ex
     try:
         import distributed  # noqa: F401
     except ImportError as exc:  # pragma: no cover - dask is a dependency

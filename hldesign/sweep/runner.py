@@ -44,6 +44,7 @@ from hldesign.sweep.task import (
     build_model,
     load_sweep_parameters,
     parameters_key,
+    warm_worker,
 )
 
 __all__ = ["SweepOutcome", "run_sweep", "plan_sweep", "SweepPlan"]
@@ -230,7 +231,7 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
               workers: int | None = None, scheduler: str | None = None,
               progress=None, force: bool = False, flush_every: int = 64,
               flush_seconds: float = 2.0, on_record=None, plan: SweepPlan | None = None,
-              batch_size: int | str | None = None) -> SweepOutcome:
+              batch_size: int | str | None = None, warm: bool = True) -> SweepOutcome:
     """Run (or resume) a sweep into a Zarr store.
 
     Parameters
@@ -259,6 +260,11 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
         Crossings per worker task (default: the executor's, ``"auto"``: tasks of
         about :data:`hldesign.execution.TARGET_TASK_S`); progress, ``on_record``
         and commits stay per crossing.
+    warm : bool
+        Warm the workers before the first task (:meth:`~hldesign.execution.Executor.warm`
+        with the first pending crossing: imports, the model built and compiled or read
+        from the compile cache, once per worker), so no task waits for it; not for the
+        serial executor.
 
     Returns
     -------
@@ -302,6 +308,8 @@ def run_sweep(definition: SweepDefinition, store, executor: str | Executor = "se
             todo = _order([plan.tasks[i] for i in st.pending()])
             if todo and ex is None:
                 ex = make_executor(executor, workers=workers, scheduler=scheduler)
+            if todo and warm and ex.kind != "serial":
+                ex.warm(warm_worker, todo[0])
             n_run = _execute(st, todo, ex, progress, (flush_every, flush_seconds), on_record,
                              errors, batch_size)
     finally:

@@ -33,8 +33,8 @@ from hldesign.simulation.equilibrium import static_equilibrium
 from hldesign.simulation.simulate import default_run
 from hldesign.sweep.definition import make_irregularity
 
-__all__ = ["Task", "run_task", "build_model", "load_sweep_parameters", "parameters_key",
-           "VARIABLES", "STATUS"]
+__all__ = ["Task", "run_task", "warm_worker", "build_model", "load_sweep_parameters",
+           "parameters_key", "VARIABLES", "STATUS"]
 
 #: Task status codes stored per record.
 STATUS = {"pending": 0, "done": 1, "failed": 2}
@@ -265,6 +265,18 @@ def run_task(task: Task) -> dict:
     values["n_steps"] = int(res.metadata["n_steps"])
     values["task_seconds"] = time.perf_counter() - t0
     return {"index": task.index, "status": STATUS["done"], "error": None, "values": values}
+
+
+def warm_worker(task: Task) -> None:
+    """Warm a worker for a sweep: :func:`run_task` of ``task``, its record dropped.
+
+    Imports the simulation and analysis code, builds the model into
+    :func:`~hldesign.execution.worker_cache`, compiles it or reads it from the compile
+    cache, and runs one crossing (the first-call costs of the fused kernel and the
+    analysis), so that the worker's first real task runs at the warm rate.  The
+    record is computed again when the task itself runs (the same numbers).
+    """
+    run_task(task)
 
 
 def load_sweep_parameters(definition, value: float | None):
