@@ -32,13 +32,18 @@ from __future__ import annotations
 
 import ctypes
 import os
+import weakref
 
 import numpy as np
 
+from hldesign._cache import registered, trim
 from hldesign.simulation import fill
 
 __all__ = ["DRIVER", "CrossingPlan", "check_rc", "enabled", "plan_for", "run_crossing",
            "smooth_track"]
+
+#: Plans of recent constant-speed crossings on reused samplers (:func:`plan_for`).
+_PLAN_CACHE: dict = registered("simulation.crossing._PLAN_CACHE")
 
 #: C driver, formatted with the model's sizes and the Function names (see compiled.py).
 DRIVER = r"""
@@ -339,13 +344,18 @@ def smooth_track(irregularity) -> bool:
                for c in ("vertical", "lateral")) if irregularity is not None else True
 
 
-def plan_for(sim, model, speed, dt, start_position, samplers):
+def plan_for(sim, model, speed, dt, start_position, samplers, reuse: bool = False):
     """A :class:`CrossingPlan`, or ``None`` if the run needs the schedule path.
 
     The fused path needs the compiled ``hl_cross`` of ``sim`` and samplers that
-    are empty or smooth (cubic splines).
+    are empty or smooth (cubic splines).  ``reuse``: keep the plan of a constant-speed
+    run (:data:`_PLAN_CACHE`, 4 entries holding the simulator and samplers their keys name,
+    the model weakly) and return
+    it again for the same simulator, model, samplers, step and start: a plan does not
+    depend on the parameters, and :func:`run_crossing` writes only its own copy.
     """
     from hldesign.simulation.schedule import check_step_travel
+    from hldesign.simulation.speed_profile import as_profile
 
     check_step_travel(model, speed, dt)
     if not enabled() or getattr(sim, "_lib", None) is None or not getattr(sim, "has_cross",
@@ -353,7 +363,18 @@ def plan_for(sim, model, speed, dt, start_position, samplers):
         return None
     if any(s.profile is not None and not s.smooth for s in samplers):
         return None
-    return CrossingPlan(model, speed, dt, start_position, samplers)
+    profile = as_profile(speed)
+    if not (reuse and profile.is_constant):
+        return CrossingPlan(model, speed, dt, start_position, samplers)
+    key = (id(sim), id(model), id(samplers[0]), id(samplers[1]), float(dt),
+           float(start_position), float(profile.max_speed))
+    hit = _PLAN_CACHE.pop(key, None)
+    if hit is None or hit[1]() is not model:  # the model held weakly: its id may be reused
+        hit = (sim, weakref.ref(model), samplers,
+               CrossingPlan(model, speed, dt, start_position, samplers))
+    _PLAN_CACHE[key] = hit  # most recent last
+    trim(_PLAN_CACHE, 4)
+    return hit[3]
 
 
 def _view_ok(a, rows, cols):
@@ -402,12 +423,13 @@ def run_crossing(sim, plan: CrossingPlan, x0, p, first: int, X, D, n0, Y=None,
         raise ValueError("run_crossing: X, D or n0 has the wrong shape or layout")
     if Y is not None and not _view_ok(Y, sim.ny, m + int(with_start)):
         raise ValueError("run_crossing: Y has the wrong shape or layout")
-    plan.struct.first, plan.struct.N = int(first), int(m)
+    st = _Plan.from_buffer_copy(plan.struct)  # this call's copy: a plan may be shared
+    st.first, st.N = int(first), int(m)
     x0 = np.ascontiguousarray(x0, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
     yp = _d(Y) if Y is not None else None
     ys, yc = (Y.strides[0] // 8, Y.strides[1] // 8) if Y is not None else (0, 0)
-    return sim._lib.hl_cross(ctypes.byref(plan.struct), _d(x0), _d(p), _d(X),
+    return sim._lib.hl_cross(ctypes.byref(st), _d(x0), _d(p), _d(X),
                              X.strides[0] // 8, X.strides[1] // 8, _d(D), D.strides[0] // 8,
                              yp, ys, yc, int(with_start), _l(n0))
 

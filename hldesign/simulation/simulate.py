@@ -505,11 +505,16 @@ def _samplers(model, plan, irregularity):
     return reusable_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
 
 
-def _fused_plan(model, sim, plan, samplers):
-    """The :class:`~hldesign.simulation.crossing.CrossingPlan` of an rk4 run, or ``None``."""
+def _fused_plan(model, sim, plan, samplers, reuse: bool = False):
+    """The :class:`~hldesign.simulation.crossing.CrossingPlan` of an rk4 run, or ``None``.
+
+    ``reuse``: the samplers are the reused ones of :func:`_samplers`, so the plan may be
+    kept for the next crossing with new parameters (:func:`.crossing.plan_for`).
+    """
     if plan["integrator"] != "rk4":
         return None
-    return crossing.plan_for(sim, model, plan["profile"], plan["dt"], plan["X0"], samplers)
+    return crossing.plan_for(sim, model, plan["profile"], plan["dt"], plan["X0"], samplers,
+                             reuse=reuse)
 
 
 def _position(plan, step: int) -> float:
@@ -627,7 +632,7 @@ def _run_full(model, sim, p, plan, irregularity, x, progress):
     """Whole-history run (``record="full"``)."""
     t0 = time.perf_counter()
     samplers = _samplers(model, plan, irregularity)
-    cplan = _fused_plan(model, sim, plan, samplers)
+    cplan = _fused_plan(model, sim, plan, samplers, reuse=True)
     if cplan is not None:
         return _run_fused_full(model, sim, p, plan, cplan, x, progress,
                                time.perf_counter() - t0)
@@ -795,7 +800,7 @@ def _run_peaks(model, sim, p, plan, irregularity, x, progress):
         b = min(n_steps, a + chunk)
         t0 = time.perf_counter()
         samplers = blocks(a, b)
-        cplan = _fused_plan(model, sim, plan, samplers)
+        cplan = _fused_plan(model, sim, plan, samplers, reuse=blocks.whole)
         if block is None:
             block = (_FusedBlocks(model, sim, plan, cplan) if cplan is not None
                      else _peaks_schedule_block)
