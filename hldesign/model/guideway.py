@@ -55,6 +55,7 @@ __all__ = [
     "midspan_factor",
     "midspan_deflection",
     "has_bearings",
+    "BEARING_FIELDS",
     "RIGID_SHAPES",
     "static_midspan_deflection_point_load",
 ]
@@ -327,7 +328,8 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
     terms = {fam: (family_modal_mass(fam, L, P), family_frequencies(fam, L, P, n))
              for fam, n in families}
     zeta = P("guideway.damping_ratio")
-    bearings = has_bearings(ps) and any(fam == "vertical" for fam, _ in families)
+    on_bearings = [fam for fam, _ in families if has_bearings(ps, fam)]
+    bearings = bool(on_bearings)
     shapes = {}
     for group in groups:
         for s in range(n_slots):
@@ -340,10 +342,10 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                     name = f"shape_{group}_s{s}_{r}"
                     shapes[group, s, r] = builder.input(name)
                     builder.set_rate(name, builder.input(f"{name}_rate"))
-    n_cols = sum(n for _, n in families) + (2 if bearings else 0)
+    n_cols = sum(n for _, n in families) + 2 * len(on_bearings)
     q_index = np.zeros((n_slots, n_cols), dtype=int)
     slot_q = {fam: [] for fam, _ in families}
-    supports = []
+    supports = {fam: [] for fam in on_bearings}
     for s in range(n_slots):
         col = 0
         for fam, n in families:
@@ -354,17 +356,17 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                             else f"beam_slot{s}_{fam}{k + 1}")
                 q_index[s, col] = len(builder.q_sym)
                 q, qd = builder.dof(dof_name, modal_mass)
-                if not (bearings and fam == "vertical"):
+                if fam not in on_bearings:
                     w = omegas[k]
                     builder.direct_force(dof_name,
                                          -modal_mass * (w**2 * q + 2.0 * zeta * w * qd),
                                          potential=0.5 * modal_mass * w**2 * q**2)
                 row.append(q)
                 col += 1
-            if bearings and fam == "vertical":
+            if fam in on_bearings:
                 row, pair = _add_bearings(builder, P, ps, s, row, modal_mass, omegas, zeta,
-                                          q_index, col)
-                supports.append(pair)
+                                          q_index, col, fam)
+                supports[fam].append(pair)
                 col += 2
             slot_q[fam].append(row)
     if bearings:
@@ -374,14 +376,18 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                                 for fam, n in families])
     fam_cols = [fam for fam, n in families for _ in range(n)]
     num_cols = [k + 1 for _, n in families for k in range(n)]
-    if bearings:  # the two support coordinates follow the vertical modes
-        nv = dict(families)["vertical"]
-        fam_cols[nv:nv] = ["vertical", "vertical"]
-        num_cols[nv:nv] = [0, 0]
-        omega_nom = np.concatenate([omega_nom[:nv], np.zeros(2), omega_nom[nv:]])
+    end = 0
+    for fam, n in families:  # a family's two support coordinates follow its sine modes
+        end += n
+        if fam in on_bearings:
+            fam_cols[end:end] = [fam, fam]
+            num_cols[end:end] = [0, 0]
+            omega_nom = np.concatenate([omega_nom[:end], np.zeros(2), omega_nom[end:]])
+            end += 2
     beam = BeamWindow(n_slots, n_shape, L, n_spans, rear_extent, q_index, omega_nom,
                       nominal["guideway.damping_ratio"], mode_family=tuple(fam_cols),
-                      mode_number=tuple(num_cols), bearings=bearings)
+                      mode_number=tuple(num_cols), bearings=bearings,
+                      bearing_families=tuple(on_bearings))
     return beam, slot_q, shapes
 
 
@@ -389,31 +395,52 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
 RIGID_SHAPES = ("r0", "r1")
 
 
-def has_bearings(ps) -> bool:
-    """Whether parameter set ``ps`` puts the spans on elastic bearings (the field is set)."""
-    return "guideway.bearing_stiffness" in ps
+#: Per bending family, the (stiffness, damping) fields of its elastic bearings.
+BEARING_FIELDS = {
+    "vertical": ("guideway.bearing_stiffness", "guideway.bearing_damping"),
+    "lateral": ("guideway.lateral_bearing_stiffness", "guideway.lateral_bearing_damping"),
+}
+
+#: Per bending family, the prefix of its support coordinates ``beam_slot<s>_<prefix>_mean``.
+BEARING_PREFIX = {"vertical": "bearing", "lateral": "lateral_bearing"}
 
 
-def _add_bearings(builder, P, ps, s, p_row, modal_mass, omegas, zeta, q_index, col):
-    """Support coordinates ``u_s``, ``u_d`` of slot ``s``, the bending springs along
-    ``q_n = p_n - a_n u_s - b_n u_d`` and the bearing springs along ``u_a``, ``u_b``.
+def has_bearings(ps, family: str = "vertical") -> bool:
+    """Whether parameter set ``ps`` puts the spans on elastic bearings in ``family``.
+
+    Parameters
+    ----------
+    ps : ParameterSet
+    family : {"vertical", "lateral", "torsion"}
+        Mode family; torsion always has fork supports (False).
+    """
+    fields = BEARING_FIELDS.get(family)
+    return fields is not None and fields[0] in ps
+
+
+def _add_bearings(builder, P, ps, s, p_row, modal_mass, omegas, zeta, q_index, col,
+                  family="vertical"):
+    """Support coordinates ``u_s``, ``u_d`` of slot ``s`` in bending family ``family``, the
+    bending springs along ``q_n = p_n - a_n u_s - b_n u_d`` and the bearing springs along
+    ``u_a``, ``u_b``.
 
     Returns the bending coordinates ``q_n`` (expressions) and ``(u_s, u_d)``.
     """
     L = ps["guideway.span_length"]
     a, b, ms, md = bearing_coordinates(len(p_row))
     mg = P("guideway.mass_per_length")
+    prefix = BEARING_PREFIX[family]
     q_index[s, col] = len(builder.q_sym)
-    u_s, _ = builder.dof(f"beam_slot{s}_bearing_mean", ms * mg * L)
+    u_s, _ = builder.dof(f"beam_slot{s}_{prefix}_mean", ms * mg * L)
     q_index[s, col + 1] = len(builder.q_sym)
-    u_d, _ = builder.dof(f"beam_slot{s}_bearing_tilt", md * mg * L)
+    u_d, _ = builder.dof(f"beam_slot{s}_{prefix}_tilt", md * mg * L)
     q_row = []
     for k, p in enumerate(p_row):
         q = p - float(a[k]) * u_s - float(b[k]) * u_d
         w = omegas[k]
         builder.spring_damper(q, modal_mass * w**2, 2.0 * zeta * w * modal_mass)
         q_row.append(q)
-    k_b, c_b = P("guideway.bearing_stiffness"), P("guideway.bearing_damping")
+    k_b, c_b = (P(name) for name in BEARING_FIELDS[family])
     for u in (u_s - u_d, u_s + u_d):  # u_a (x = 0), u_b (x = L)
         builder.spring_damper(u, k_b, c_b)
     return q_row, (u_s, u_d)

@@ -27,14 +27,15 @@ POINT_LOAD_FRACTION = 1e-4
 
 def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_moment,
                        damping_ratio=0.0, span_count=1, gravity=9.81, name="beam",
-                       transverse=None, bearings=None):
+                       transverse=None, bearings=None, lateral_bearings=None):
     """A minimal :class:`ParameterSet` holding a guideway (vehicle fields are placeholders).
 
     ``transverse``: optional ``{field: value}`` of the transverse ``[guideway]`` fields
     (``lateral_second_moment_of_area`` [m^4], ``shear_modulus`` [Pa],
     ``torsion_constant`` [m^4], ``torsional_inertia`` [kg m], ``guidance_height`` [m]).
     ``bearings``: optional ``(stiffness [N/m], damping [N s/m])`` per bearing (elastic
-    bearings; default simply supported).
+    bearings; default simply supported); ``lateral_bearings`` the same for the lateral
+    bearings (needs ``transverse``).
     """
     raw = {
         "vehicle": {"carbody_mass": 1.0, "carbody_pitch_inertia": 1.0, "carbody_length": 1e-9,
@@ -51,7 +52,10 @@ def beam_parameter_set(span_length, mass_per_length, youngs_modulus, second_mome
                      "second_moment_of_area": second_moment, "damping_ratio": damping_ratio,
                      **dict(transverse or {}),
                      **({} if bearings is None else {"bearing_stiffness": bearings[0],
-                                                     "bearing_damping": bearings[1]})},
+                                                     "bearing_damping": bearings[1]}),
+                     **({} if lateral_bearings is None
+                        else {"lateral_bearing_stiffness": lateral_bearings[0],
+                              "lateral_bearing_damping": lateral_bearings[1]})},
         "environment": {"gravity": gravity},
         "meta": {"name": name},
     }
@@ -68,15 +72,15 @@ def _beam_model(ps: ParameterSet, n_modes: int, name: str, add_load, families=("
     beam, family_q, shapes = add_beam_families(b, P, ps, [(f, n_modes) for f in families],
                                                groups=["load"], extent=length,
                                                rear_extent=0.5 * length)
-    supports = shapes.get("supports")
-    means = {f: mean_deflection(rows, shapes, "load", supports if f == "vertical" else None)
+    supports = shapes.get("supports", {})
+    means = {f: mean_deflection(rows, shapes, "load", supports.get(f))
              for f, rows in family_q.items()}
     add_load(b, P, means[families[0]] if len(families) == 1 else means)
     prefix = {"vertical": "deflection_midspan_slot", "lateral": "deflection_lateral_midspan_slot",
               "torsion": "twist_midspan_slot"}
     for fam, rows in family_q.items():
         for s, row in enumerate(rows):
-            sup = supports[s] if supports and fam == "vertical" else None
+            sup = supports[fam][s] if fam in supports else None
             b.add_output(f"{prefix[fam]}{s}", midspan_deflection(row, sup),
                          "rad" if fam == "torsion" else "m")
     if len(families) == 1:

@@ -85,10 +85,13 @@ class BeamWindow:
         Mode number k of each column (default: 1..n_coords); 0 for the two support
         coordinates of spans on elastic bearings.
     bearings : bool
-        The spans rest on elastic bearings (:mod:`hldesign.model.guideway`): the
-        vertical columns are the sine coefficients ``p_k`` of the deflection, then
+        The spans rest on elastic bearings in some family (:mod:`hldesign.model.guideway`):
+        that family's columns are the sine coefficients ``p_k`` of the deflection, then
         ``u_s`` (mean bearing displacement) and ``u_d`` (half their difference), and
         the loads also read the inputs ``shape_<group>_s<slot>_r0`` / ``_r1``.
+    bearing_families : tuple of str
+        The bending families on elastic bearings (``"vertical"``, ``"lateral"``): each has
+        its two support columns (mode number 0) after its sine columns.
     """
 
     n_slots: int
@@ -102,6 +105,7 @@ class BeamWindow:
     mode_family: tuple = ()
     mode_number: tuple = ()
     bearings: bool = False
+    bearing_families: tuple = ()
 
     def __post_init__(self):
         n = int(np.shape(self.q_index)[1])

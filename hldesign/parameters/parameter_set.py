@@ -210,6 +210,12 @@ def _cross_checks(values, where: str) -> None:
             raise ParameterError(
                 f"{where}: {what} needs all of {', '.join(names)}; {', '.join(missing)} "
                 f"missing (give all of them, or none for {FIELD_GROUP_ABSENT[what]})")
+    gw = values.get("guideway", {})
+    if "lateral_bearing_stiffness" in gw and "lateral_second_moment_of_area" not in gw:
+        raise ParameterError(
+            f"{where}: guideway.lateral_bearing_stiffness = {gw['lateral_bearing_stiffness']!r}"
+            " N/m needs the transverse [guideway] fields (lateral_second_moment_of_area, ...):"
+            " laterally rigid spans have no lateral bearings")
     mag, veh = values.get("magnets", {}), values.get("vehicle", {})
     for kind in ("vertical", "lateral"):
         c, g = mag.get(f"{kind}_clearance"), mag.get(f"nominal_{kind}_gap")

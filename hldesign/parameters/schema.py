@@ -173,6 +173,12 @@ SCHEMA: dict[str, dict[str, FieldSpec]] = {
                                 required=False),
         "bearing_damping": _f("N s/m", "vertical damping of one span bearing", "nonnegative",
                               required=False),
+        # elastic lateral bearings (two per span, lateral bending only; torsion keeps its
+        # fork supports); a set without them has laterally simply supported spans
+        "lateral_bearing_stiffness": _f("N/m", "lateral stiffness of one span bearing",
+                                        required=False),
+        "lateral_bearing_damping": _f("N s/m", "lateral damping of one span bearing",
+                                      "nonnegative", required=False),
     },
     "design": {  # the suspension designer's limits (hldesign.design), with their source
         "secondary_static_deflection": _f(
@@ -211,11 +217,14 @@ FIELD_GROUPS = {
         "guideway.torsion_constant", "guideway.torsional_inertia",
         "guideway.guidance_height"),
     "guideway elastic bearings": ("guideway.bearing_stiffness", "guideway.bearing_damping"),
+    "guideway lateral elastic bearings": ("guideway.lateral_bearing_stiffness",
+                                          "guideway.lateral_bearing_damping"),
 }
 #: What leaving out a whole :data:`FIELD_GROUPS` group means (for the error message).
 FIELD_GROUP_ABSENT = {
     "guideway transverse flexibility": "laterally rigid spans",
     "guideway elastic bearings": "simply supported spans",
+    "guideway lateral elastic bearings": "laterally simply supported spans",
 }
 
 #: Dotted names of the structural fields.

@@ -15,7 +15,12 @@ import math
 import numpy as np
 
 from hldesign._cache import registered, trim
-from hldesign.model.guideway import bearing_coordinates, family_frequencies, midspan_factor
+from hldesign.model.guideway import (
+    BEARING_FIELDS,
+    bearing_coordinates,
+    family_frequencies,
+    midspan_factor,
+)
 
 __all__ = ["SpanTracker", "BearingSpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX",
            "MIDSPAN_PREFIX"]
@@ -244,7 +249,7 @@ class SpanTracker:
 
 
 class BearingSpanTracker(SpanTracker):
-    """:class:`SpanTracker` of the vertical deflection of spans on elastic bearings.
+    """:class:`SpanTracker` of the deflection of spans on elastic bearings (one bending family).
 
     The vertical coordinates of a slot are the sine coefficients ``p_k`` and the support
     coordinates ``u_s``, ``u_d`` (:func:`~hldesign.model.guideway.bearing_coordinates`),
@@ -253,18 +258,19 @@ class BearingSpanTracker(SpanTracker):
     ``M z'' + C z' + K z = 0`` in closed form, through the eigen-decomposition of the
     first-order matrix: mid-span ``w(tau) = Re sum_j g_j c_j exp(lambda_j tau)``, with
     ``c = V^-1 [z0; v0]`` and ``g`` the mid-span row ``sum_k sin(k pi / 2) q_k + u_s``
-    times the eigenvectors.
+    times the eigenvectors.  ``family``: ``"vertical"`` (default) or ``"lateral"``.
     """
 
-    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
-        super().__init__(model, p, dt, n_t, keep_full, family="vertical")
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool,
+                 family: str = "vertical") -> None:
+        super().__init__(model, p, dt, n_t, keep_full, family=family)
         val = dict(zip(model.parameter_names, p))
         n = self.cols.size - 2
         L = self.beam.span_length
         a, b, ms, md = bearing_coordinates(n)
         mg = val["guideway.mass_per_length"]
-        omega = np.array(family_frequencies("vertical", L, val.__getitem__, n))
-        k_b, c_b = val["guideway.bearing_stiffness"], val["guideway.bearing_damping"]
+        omega = np.array(family_frequencies(family, L, val.__getitem__, n))
+        k_b, c_b = (val[name] for name in BEARING_FIELDS[family])
         T = np.hstack([np.eye(n), -a[:, None], -b[:, None]])  # bending q = T z
         modal = 0.5 * mg * L
         K = T.T @ np.diag(modal * omega**2) @ T
@@ -317,7 +323,7 @@ class BearingSpanTracker(SpanTracker):
 class SpanTrackers:
     """One :class:`SpanTracker` per mode family of the beam, fed together.
 
-    Spans on elastic bearings: :class:`BearingSpanTracker` for the vertical family.
+    Spans on elastic bearings: :class:`BearingSpanTracker` for each family on them.
 
     Parameters
     ----------
@@ -327,8 +333,8 @@ class SpanTrackers:
 
     def __init__(self, model, p, dt: float, n_t: int, keep_full: bool) -> None:
         self.trackers = {
-            f: (BearingSpanTracker(model, p, dt, n_t, keep_full)
-                if f == "vertical" and model.beam.bearings
+            f: (BearingSpanTracker(model, p, dt, n_t, keep_full, family=f)
+                if f in model.beam.bearing_families
                 else SpanTracker(model, p, dt, n_t, keep_full, family=f))
             for f in model.beam.families}
 

@@ -68,7 +68,9 @@ class FlexibleGuideway(RigidGuideway):
 
     With ``guideway.bearing_stiffness`` / ``bearing_damping`` in the parameter set the
     spans rest on elastic vertical bearings (two per span; see
-    :mod:`hldesign.model.guideway`); without them they are simply supported.
+    :mod:`hldesign.model.guideway`), with ``guideway.lateral_bearing_stiffness`` /
+    ``lateral_bearing_damping`` on elastic lateral ones (lateral bending; the guidance-rail
+    line then also moves with the bearings); without them they are simply supported.
 
     Outputs ``deflection_midspan_slot<s>`` [m] (positive up) of every window slot,
     and with transverse modes ``deflection_lateral_midspan_slot<s>`` [m] (shear
@@ -121,7 +123,7 @@ class FlexibleGuideway(RigidGuideway):
 
     def _mean(self, family: str, mset: MagnetSet):
         rows = self.family_q.get(family)
-        supports = self.shapes.get("supports") if family == "vertical" else None
+        supports = self.shapes.get("supports", {}).get(family)
         return mean_deflection(rows, self.shapes, mset.frame, supports) if rows else None
 
     def track_vertical(self, ctx: CapsuleContext, mset: MagnetSet, static_load):
@@ -150,9 +152,9 @@ class FlexibleGuideway(RigidGuideway):
         names = {"vertical": ("deflection_midspan_slot", "m"),
                  "lateral": ("deflection_lateral_midspan_slot", "m"),
                  "torsion": ("twist_midspan_slot", "rad")}
-        supports = self.shapes.get("supports")
+        supports = self.shapes.get("supports", {})
         for fam, rows in self.family_q.items():
             prefix, unit = names[fam]
             for s, row in enumerate(rows):
-                sup = supports[s] if supports and fam == "vertical" else None
+                sup = supports[fam][s] if fam in supports else None
                 ctx.builder.add_output(f"{prefix}{s}", midspan_deflection(row, sup), unit)
