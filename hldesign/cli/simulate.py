@@ -131,6 +131,8 @@ def run(args) -> int:
     contact = False
     for i, speed in enumerate(args.speeds):
         if profile is None:
+            if "run.speed" in model.parameter_names:  # SC-EDS: the start at this speed
+                x0 = initial_state(model, irr, speed=kmh(speed))
             res = simulate(model, kmh(speed), irr, dt=args.dt, integrator=args.integrator,
                            seed=args.seed, x0=x0)
             what = f"{speed:g} km/h"

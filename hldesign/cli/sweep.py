@@ -81,7 +81,7 @@ def register(subparsers) -> None:
                    help="parameter set (default kisilowski2020)")
     m.add_argument("--modes", type=int, metavar="N", help="bending modes per span (default 3)")
     add_transverse_modes_option(m)
-    m.add_argument("--magnets", choices=("linear", "ems"))
+    m.add_argument("--magnets", choices=("linear", "ems", "eds"))
     m.add_argument("--guideway", choices=("flexible", "rigid"))
     m.add_argument("--distance", type=float, metavar="M",
                    help="run length in m (default: the guideway plus the car body)")

@@ -62,8 +62,9 @@ def register(subparsers):
                    help="built-in parameter set or TOML file (default: kisilowski2020)")
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
                    help="model degrees of freedom (default: 3d)")
-    p.add_argument("--magnets", choices=("linear", "ems"), default="linear",
-                   help="linear primary or EMS magnets (default: linear)")
+    p.add_argument("--magnets", choices=("linear", "ems", "eds"), default="linear",
+                   help="linear primary, EMS magnets or the SC-EDS primary (needs an [eds] "
+                        "section; default: linear)")
     p.add_argument("--guideway", choices=("flexible", "rigid"), default="flexible",
                    help="flexible spans or a rigid guideway (default: flexible)")
     add_transverse_modes_option(p)

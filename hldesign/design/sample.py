@@ -115,8 +115,9 @@ class SampleFormulation(ConstraintFormulation):
         return specs
 
     # ---- limit groups -----------------------------------------------------------------
-    def _groups(self, nlp, model, lim):
-        """``[(group, [(channel, {output: coefficient}, limit)])]`` of a model."""
+    def _groups(self, nlp, model, lim, speed=None):
+        """``[(group, [(channel, {output: coefficient}, limit)])]`` of a model at ``speed``
+        [m/s] (the SC-EDS force capacity depends on it; default ``eds.design_speed``)."""
         groups = []
         for kind in ("vertical", "lateral"):
             ch = [(n, {n: 1.0}, L) for n, L in lim.items() if n.startswith(f"gap_{kind}")]
@@ -126,10 +127,10 @@ class SampleFormulation(ConstraintFormulation):
         if other:
             groups.append(("gap", [(n, {n: 1.0}, lim[n]) for n in other]))
         if nlp.problem.design_limits:
-            groups += self._designer_groups(model, nlp.problem.force_capacity)
+            groups += self._designer_groups(model, nlp.problem.force_capacity, speed)
         return groups
 
-    def _designer_groups(self, model, force_capacity=True):
+    def _designer_groups(self, model, force_capacity=True, speed=None):
         data = _design_section(model.parameter_set)
         names = set(model.output_names)
         groups = []
@@ -163,7 +164,8 @@ class SampleFormulation(ConstraintFormulation):
             groups.append(("magnet force vertical",
                            [(n, {n: 1.0}, cap) for n in forces]))
         if force_capacity and data.get("magnet_force_capacity", 0.0) > 0.0:
-            groups += _capacity_groups(model, [n for n in model.output_names if n in names])
+            groups += _capacity_groups(model, [n for n in model.output_names if n in names],
+                                       speed)
         return [g for g in groups if g[1]]
 
     def extra_outputs(self, nlp, model):
@@ -177,10 +179,13 @@ class SampleFormulation(ConstraintFormulation):
     # ---- build ------------------------------------------------------------------------
     def start(self, nlp, z):
         pr = nlp.problem
-        self.groups = {}
-        for g, m in enumerate(nlp.models):
-            lim, _ = nlp._channels(m)
-            self.groups[g] = self._groups(nlp, m, lim)
+        self.groups = {}  # per (variant, speed): an SC-EDS capacity follows the case speed
+        for case in nlp.cases:
+            key = (case.variant, case.speed_kmh)
+            if key not in self.groups:
+                m = nlp.models[case.variant]
+                lim, _ = nlp._channels(m)
+                self.groups[key] = self._groups(nlp, m, lim, case.speed_kmh / 3.6)
         n_gap = max(sum(g.startswith("gap") for g, _c in v) for v in self.groups.values())
         self.p_group = pr.probability / max(1, n_gap)  # P(any gap) <= p: union bound
         self.k = quantile_factor(pr.realisations, self.p_group, pr.confidence)
@@ -212,7 +217,7 @@ class SampleFormulation(ConstraintFormulation):
         for ci, case in enumerate(nlp.cases):
             runs = [i for i, r in enumerate(nlp.runs_info) if r["case_index"] == ci]
             outs = nlp.runs_info[runs[0]]["outputs"]
-            for group, channels in self.groups[case.variant]:
+            for group, channels in self.groups[case.variant, case.speed_kmh]:
                 chans = [([(outs.index(o), c) for o, c in ch[1].items()], ch[2],
                           ch[3] if len(ch) > 3 else "force" in group) for ch in channels]
                 bound = 1.0 - pr.margin if group.startswith("gap") else 1.0
@@ -260,7 +265,7 @@ class SampleFormulation(ConstraintFormulation):
         return out
 
 
-def _capacity_groups(model, names):
+def _capacity_groups(model, names, speed=None):
     """Force demand <= capacity per magnet set and direction (``design.magnet_force_capacity``).
 
     Each channel is the band ``low <= F <= high`` of :func:`~hldesign.analysis.forces.
@@ -268,11 +273,11 @@ def _capacity_groups(model, names):
     peak): vertical on the total magnet force (static + dynamic, without an EDS run's
     landing-wheel force; ``low = 0``: an attractive EMS magnet cannot push, a repulsive EDS
     magnet cannot pull), lateral on the dynamic guidance force.  The EDS capacity is taken
-    at ``eds.design_speed``.
+    at ``speed`` [m/s] (the case's speed; default ``eds.design_speed``).
     """
     from hldesign.analysis.forces import capacity_of_model
 
-    cap = capacity_of_model(model)
+    cap = capacity_of_model(model, speed)
     if cap is None:
         return []
     groups = []

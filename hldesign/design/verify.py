@@ -172,7 +172,9 @@ def _designer_ratios(model, r, problem) -> dict:
     from hldesign.design.sample import SampleFormulation
 
     out = {}
-    for group, chans in SampleFormulation()._designer_groups(model, problem.force_capacity):
+    speed = (getattr(r, "metadata", None) or {}).get("speed_m_s")  # SC-EDS capacity at it
+    for group, chans in SampleFormulation()._designer_groups(model, problem.force_capacity,
+                                                             speed):
         # a channel is (name, combination, limit) or, for a capacity band, (..., centre)
         out[group] = max(
             float(np.max(np.abs(sum(c * r[o] for o, c in ch[1].items())

@@ -26,6 +26,7 @@ import numpy as np
 from hldesign.errors import ParameterError
 from hldesign.irregularity import make_irregularity  # noqa: F401 (re-export)
 from hldesign.model import build_capsule_model
+from hldesign.model.eds import RUN_SPEED
 from hldesign.parameters import load_parameter_set
 from hldesign.simulation import kmh, simulate
 from hldesign.simulation.equilibrium import static_equilibrium
@@ -98,7 +99,8 @@ class ClearanceStudy:
                    for s in self.summary["speeds"].values())
 
 
-def initial_state(model, irregularity, start_position: float | None = None) -> np.ndarray:
+def initial_state(model, irregularity, start_position: float | None = None,
+                  speed: float | None = None) -> np.ndarray:
     """Start state: vehicle at rest on the irregular track, guideway undeformed.
 
     The vehicle states are the static equilibrium of the same vehicle on a
@@ -117,6 +119,10 @@ def initial_state(model, irregularity, start_position: float | None = None) -> n
         The run's irregularity.
     start_position : float, optional
         Car-body centre at t = 0 [m] (default: that of :func:`simulate`).
+    speed : float, optional
+        The run's speed [m/s]: an SC-EDS model's equilibrium is solved with ``run.speed``
+        at it, as :func:`~hldesign.simulation.simulate` sets it (default: the model's
+        ``run.speed``); other models ignore it.
 
     Returns
     -------
@@ -128,7 +134,10 @@ def initial_state(model, irregularity, start_position: float | None = None) -> n
     opts = dict(model.options)
     rigid = build_capsule_model(model.parameter_set, layout=opts.get("layout", "3d"),
                                 guideway="rigid", magnets=opts.get("magnets", "linear"))
-    xr, _ = static_equilibrium(rigid, float(start_position), irregularity=irregularity)
+    ref = ({RUN_SPEED: float(speed)} if speed is not None and RUN_SPEED in rigid.parameter_names
+           else None)
+    xr, _ = static_equilibrium(rigid, float(start_position), parameters=ref,
+                               irregularity=irregularity)
     x0 = np.zeros(model.nx)
     index = {n: i for i, n in enumerate(model.state_names)}
     for n, v in zip(rigid.state_names, xr):
@@ -237,9 +246,12 @@ def run_clearance_study(parameters="kisilowski2020", speeds_kmh=(1000.0, 2000.0)
     }
     results: dict = {}
     runtime: dict = {}
+    per_speed = RUN_SPEED in model.parameter_names  # SC-EDS: the start depends on the speed
     x0 = initial_state(model, irr) if start == "track-equilibrium" else None
     for i, v in enumerate(speeds):
         t0 = time.perf_counter()
+        if per_speed and start == "track-equilibrium":
+            x0 = initial_state(model, irr, speed=kmh(v))
         res = simulate(model, kmh(v), irr, seed=int(seed), integrator=integrator, dt=dt, x0=x0)
         runtime[v] = time.perf_counter() - t0
         results[v] = res

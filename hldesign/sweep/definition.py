@@ -19,7 +19,7 @@ A TOML sweep file (all keys optional except ``speeds``)::
     modes = 3                          # bending modes per span
     transverse_modes = 3               # lateral / torsion modes per span (default: as
                                        # modes with the transverse fields; 0 = rigid)
-    magnets = "linear"                 # linear | ems
+    magnets = "linear"                 # linear | ems | eds (eds: the set needs [eds])
     guideway = "flexible"              # flexible | rigid
     distance = 300.0                   # m (default: the whole guideway + car body)
     dt = 1e-4                          # s (default: chosen per crossing)
@@ -196,7 +196,8 @@ class SweepDefinition:
                       modes=_integer(self.modes, f"{src}: modes", 1, MAX_MODES),
                       transverse_modes=None if self.transverse_modes is None else _integer(
                           self.transverse_modes, f"{src}: transverse_modes", 0, MAX_MODES),
-                      magnets=_choice(self.magnets, ("linear", "ems"), f"{src}: magnets"),
+                      magnets=_choice(self.magnets, ("linear", "ems", "eds"),
+                                      f"{src}: magnets"),
                       guideway=_choice(self.guideway, ("flexible", "rigid"),
                                        f"{src}: guideway"),
                       start=_choice(self.start, ("track-equilibrium", "ideal"),

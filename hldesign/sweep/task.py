@@ -26,6 +26,7 @@ from hldesign.analysis import check_clearance, iso2631_weighted_rms, sperling_wz
 from hldesign.errors import HLDesignError, ParameterError
 from hldesign.execution import worker_cache
 from hldesign.model import build_capsule_model
+from hldesign.model.eds import RUN_SPEED
 from hldesign.parameters import load_parameter_set
 from hldesign.parameters.parameter_set import ParameterSet
 from hldesign.simulation import kmh, simulate
@@ -149,9 +150,13 @@ def _initial_state(task: Task, model):
         return None
     irr = _irregularity(task)
     rigid = _model(task, guideway="rigid")
+    # an SC-EDS model's zero state is the equilibrium at run.speed, which simulate() sets to
+    # the task's speed: the start is solved at it (the circuits see the track at that speed)
+    speed = {RUN_SPEED: kmh(task.speed_kmh)} if RUN_SPEED in rigid.parameter_names else None
 
     def solve():
-        xr, _ = static_equilibrium(rigid, float(default_run(model)[0]), irregularity=irr)
+        xr, _ = static_equilibrium(rigid, float(default_run(model)[0]), parameters=speed,
+                                   irregularity=irr)
         x0 = np.zeros(model.nx)
         index = {n: i for i, n in enumerate(model.state_names)}
         for n, v in zip(rigid.state_names, xr):
@@ -159,7 +164,7 @@ def _initial_state(task: Task, model):
         return x0
 
     key = ("sweep-x0", task.parameters_key, task.model_options, task.track, task.seed,
-           task.components)
+           task.components, speed and speed[RUN_SPEED])
     return _STARTS.get(key, solve)
 
 
