@@ -157,3 +157,29 @@ def test_sample_tune_takes_the_eds_capacity_at_each_case_speed():
     assert seen == 2
     lims = [c["limit"] for c in r.constraints if c["channel"] == "magnet capacity vertical"]
     assert lims[0] != pytest.approx(lims[1], rel=1e-4)  # the capacity follows the speed
+
+
+def test_spectral_linearisation_of_an_eds_model_is_at_the_case_speed():
+    """The spectral formulation linearises an SC-EDS model at each case's speed: its A, B
+    equal those of the linear-analysis path's operating point at that speed
+    (``hldesign.linear``, Newton on the equilibrium), not the design speed's."""
+    import casadi as ca
+
+    from hldesign.design.spectral import _core
+    from hldesign.linear.linearize import linear_matrices, operating_point
+
+    model = build_capsule_model("krri2021_full", layout="vertical", guideway="rigid",
+                                magnets="eds")
+    names = [v.name for v in VARIABLES]
+    outs = list(GAPS)
+    for v in (kmh(600.0), kmh(SPEED)):
+        core = _core(model, names, outs, v)
+        A, B = (np.asarray(ca.Function("m", [core.pv], [M])(
+            [model.parameter_values[model.parameter_index(n)] for n in names]))
+            for M in (core.A, core.B))
+        ref_A, ref_B, _, _ = linear_matrices(model, operating_point(model, speed=v))
+        np.testing.assert_allclose(A, ref_A, rtol=1e-9, atol=1e-9 * np.abs(ref_A).max())
+        np.testing.assert_allclose(B, ref_B, rtol=1e-9, atol=1e-9 * np.abs(ref_B).max())
+    A_d = np.asarray(ca.Function("m", [_core(model, names, outs, kmh(1000.0)).pv],
+                                 [_core(model, names, outs, kmh(1000.0)).A])([5.34e5, 0.0]))
+    assert np.max(np.abs(A_d - A)) > 1e-3 * np.abs(A).max()  # the speed matters

@@ -76,7 +76,7 @@ from hldesign.design.extreme import (
 )
 from hldesign.errors import HLDesignError, ParameterError
 from hldesign.irregularity import Spectrum, get_psd
-from hldesign.model.eds import reference_inputs
+from hldesign.model.eds import RUN_SPEED, reference_inputs, set_run_speed
 
 log = logging.getLogger(__name__)
 
@@ -190,13 +190,15 @@ def rigid_counterpart(model):
     return model._functions[key]
 
 
-def _design_vector(model, names):
-    """SX symbol ``pv`` of the named parameters and the full parameter vector in it."""
+def _design_vector(model, names, values=None):
+    """SX symbol ``pv`` of the named parameters and the full parameter vector in it (the
+    others at ``values``, default the model's nominal parameters)."""
     idx = [model.parameter_index(n) for n in names]
     if len(set(idx)) != len(idx):
         raise ParameterError(f"design variable names repeat: {list(names)}")
     pv = ca.SX.sym("p", len(idx))
-    full = [ca.SX(float(v)) for v in model.parameter_values]
+    values = model.parameter_values if values is None else values
+    full = [ca.SX(float(v)) for v in values]
     for j, i in enumerate(idx):
         full[i] = pv[j]
     return pv, ca.vertcat(*full)
@@ -213,19 +215,25 @@ class LinearCore:
         Parameters kept symbolic (the design variables).
     outputs : list of str
         Outputs of the responses.
+    speed : float, optional
+        Run speed [m/s]: an SC-EDS model is linearised at its equilibrium at this speed
+        (``run.speed`` and the speed input; default its nominal ``run.speed``); other
+        models ignore it.
     """
 
-    def __init__(self, model, names, outputs):
+    def __init__(self, model, names, outputs, speed=None):
         if model.beam is not None:
             raise HLDesignError("LinearCore needs a rigid-guideway model (rigid_counterpart)")
         self.model, self.names, self.outputs = model, list(names), list(outputs)
         for o in self.outputs:
             if o not in model.outputs:
                 raise ParameterError(f"model {model.name!r} has no output {o!r}")
-        self.pv, p_full = _design_vector(model, self.names)
+        p_nom = (model.parameter_values if speed is None
+                 else set_run_speed(model, model.parameter_values, speed))
+        self.pv, p_full = _design_vector(model, self.names, p_nom)
         x0 = np.zeros(model.nx)
-        u0 = reference_inputs(model, model.parameter_values)  # an EDS model at run.speed
-        rhs0 = np.asarray(model.function("rhs")(x0, u0, model.parameter_values)).ravel()
+        u0 = reference_inputs(model, p_nom)  # an EDS model at run.speed
+        rhs0 = np.asarray(model.function("rhs")(x0, u0, p_nom)).ravel()
         if np.max(np.abs(rhs0)) > 1e-9:
             raise HLDesignError(f"model {model.name!r}: x = 0, u = 0 is not its equilibrium; "
                                 "the spectral formulation needs the deviation form")
@@ -486,7 +494,7 @@ def spectral_moments_function(model, case, names, outputs=None,
         raise ParameterError("coupling=True needs a flexible-guideway model")
     forces = ([f"force_vertical_{c.name}" for c in rigid.magnets if c.vertical_input]
               if coupling else [])
-    core = _core(rigid, names, outputs + forces)
+    core = _core(rigid, names, outputs + forces, v)
     if n_points is None:
         n_points = auto_points(core, v, band)
     Om, wq = _log_grid(band, n_points)
@@ -514,10 +522,13 @@ def spectral_moments_function(model, case, names, outputs=None,
     return ca.Function("spectral_moments", [p], [lam], ["p"], ["lam"])
 
 
-def _core(rigid, names, outputs):
-    key = ("spectral", "core", tuple(names), tuple(outputs))
+def _core(rigid, names, outputs, speed=None):
+    """The cached :class:`LinearCore`; one per speed for an SC-EDS model (its linearisation
+    depends on the speed), one for all speeds otherwise."""
+    speed = float(speed) if speed is not None and RUN_SPEED in rigid.parameter_names else None
+    key = ("spectral", "core", tuple(names), tuple(outputs), speed)
     if key not in rigid._functions:
-        rigid._functions[key] = LinearCore(rigid, names, outputs)
+        rigid._functions[key] = LinearCore(rigid, names, outputs, speed)
     return rigid._functions[key]
 
 
@@ -676,7 +687,7 @@ def span_passing_function(model, case, names, outputs=None, sp: SpanPassing | No
     v = float(case.speed_kmh) / 3.6
     if sp is None:
         sp = span_passing(model, v)
-    core = _core(rigid, names, outputs)
+    core = _core(rigid, names, outputs, v)
     ins = core.inputs("vertical") + core.inputs("lateral")
     n_h = sp.harmonics.shape[1]
     wr = np.zeros((len(ins), n_h))
