@@ -35,15 +35,25 @@ def _fit(case):
     return truth, identify([log], split_half=False)
 
 
+def _fit_rig(i):
+    """Rig ``i`` of the test (a module-level task for the process executor)."""
+    truth, res = _fit(study.draw_case(200 + i))
+    return truth, {n: res.estimates[n] for n in study.PARAMS}, {n: res.ci95[n]
+                                                                 for n in study.PARAMS}
+
+
 @pytest.mark.slow
 def test_accuracy_and_coverage_on_six_random_rigs():
+    from hldesign.execution import make_executor
+
     covered = dict.fromkeys(study.PARAMS, 0)
-    for i in range(6):
-        truth, res = _fit(study.draw_case(200 + i))
+    with make_executor("processes", workers=2, batch_size=1) as ex:  # the machine's two cores
+        fits = ex.map(_fit_rig, range(6))
+    for i, (truth, estimates, ci95) in enumerate(fits):
         for n in study.PARAMS:
             t = getattr(truth, n)
-            assert abs(res.estimates[n] - t) <= study.LIMITS[n] * t, (i, n, res.estimates[n], t)
-            lo, hi = res.ci95[n]
+            assert abs(estimates[n] - t) <= study.LIMITS[n] * t, (i, n, estimates[n], t)
+            lo, hi = ci95[n]
             covered[n] += lo <= t <= hi
     for n, k in covered.items():
         assert k >= 5, (n, k)
