@@ -4,7 +4,7 @@ First the default physical car-body model (on a log of the independent generator
 with and without the split-half check), printed with ``uptime`` and against a
 baseline measured in the same process (a numpy matrix product loop), so runs on
 a loaded machine can be compared.  Then the loop model's two solvers of
-:func:`hldesign.rig.identify.identify`: IPOPT on the CasADi residuals (default)
+:func:`hldesign.identification.identify.identify`: IPOPT on the CasADi residuals (default)
 and the numpy damped Gauss–Newton.  For IPOPT the first
 call generates and compiles the C code (into a fresh temporary cache
 directory here), the second reuses the loaded library (same process), the
@@ -20,7 +20,7 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
-from hldesign.rig import identify as ident  # noqa: E402
+from hldesign.identification import identify as ident  # noqa: E402
 from hldesign.rig.hil import synthetic_log  # noqa: E402
 from hldesign.rig.parameters import RigParameters  # noqa: E402
 
@@ -76,7 +76,11 @@ def friction() -> None:
     first friction fit in a process compiles the numba kernels (timed separately)."""
     import numpy as np
 
-    from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+    from hldesign.identification.carbody import (
+        CarBodyInput,
+        simulate,
+        simulate_friction_sensitivity,
+    )
     from hldesign.rig.generator import RigTruth, generate_log
 
     t0 = time.perf_counter()

@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 import hldesign as hl
-from hldesign.rig.identify import plot_fit
+from hldesign.identification.identify import plot_fit
 
 try:                                   # run as a script
     ROOT = Path(__file__).resolve().parents[1]

@@ -34,7 +34,7 @@ _EXPORTS = {
     "verify": "hldesign.design.tune",
     "TuningResult": "hldesign.design.result",
     "read_rig_log": "hldesign.rig.logs",
-    "identify": "hldesign.rig.identify",
+    "identify": "hldesign.identification.identify",
     "make_executor": "hldesign.execution",
     "clear_caches": "hldesign._cache",
     "cache_info": "hldesign._cache",

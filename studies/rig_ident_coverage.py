@@ -37,8 +37,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hldesign.execution import make_executor  # noqa: E402
+from hldesign.identification.identify import identify  # noqa: E402
 from hldesign.rig.generator import RigTruth, generate_log  # noqa: E402
-from hldesign.rig.identify import identify  # noqa: E402
 from hldesign.rig.parameters import RigParameters  # noqa: E402
 
 PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")

@@ -6,10 +6,10 @@ design values of seed 001 Table 1 with c = 1 % k = 125 N s/m) for
 
 (a) the seed's excitation: German low-interference spectrum, gain 1;
 (b) the same spectrum at the largest gain the platform allows
-    (:func:`hldesign.rig.experiment_design.largest_scale`, exact
+    (:func:`hldesign.identification.experiment_design.largest_scale`, exact
     ``check_trajectory``);
 (c) the A-optimal multisine (0.5–20 Hz, 0.25 Hz grid) of
-    :func:`hldesign.rig.experiment_design.optimise_multisine`; also the
+    :func:`hldesign.identification.experiment_design.optimise_multisine`; also the
     D-optimal one;
 
 and checks (c) by a Monte Carlo (fresh-noise logs fitted with ``identify``).
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hldesign.rig.experiment_design import (
+from hldesign.identification.experiment_design import (
     fisher_information,
     german_excitation,
     largest_scale,

@@ -1,11 +1,11 @@
-"""Optimal experiment design of rig runs (hldesign.rig.experiment_design)."""
+"""Optimal experiment design of rig runs (hldesign.identification.experiment_design)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hldesign.rig.experiment_design import (
+from hldesign.identification.experiment_design import (
     fisher_information,
     german_excitation,
     largest_scale,

@@ -16,14 +16,19 @@ from scipy.linalg import expm
 
 from hldesign.cli.main import main
 from hldesign.errors import ParameterError
-from hldesign.rig.carbody import CarBodyInput, _free_response, hermite_discretisation, simulate
+from hldesign.identification.carbody import (
+    CarBodyInput,
+    _free_response,
+    hermite_discretisation,
+    simulate,
+)
+from hldesign.identification.identify import identify
+from hldesign.identification.identify_physical import split_log
+from hldesign.identification.smoother import smooth_motion
 from hldesign.rig.generator import RigTruth, generate_log
 from hldesign.rig.hil import simulate_hil
-from hldesign.rig.identify import identify
-from hldesign.rig.identify_physical import split_log
 from hldesign.rig.logs import RigLog, read_rig_log, write_rig_log
 from hldesign.rig.parameters import RigParameters
-from hldesign.rig.smoother import smooth_motion
 
 PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")
 

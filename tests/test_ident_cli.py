@@ -15,7 +15,7 @@ def test_json_onto_a_directory_is_refused_before_the_fit(tmp_path, capsys):
 
 
 def test_existing_plot_file_is_refused_before_the_fit(tmp_path, capsys, monkeypatch):
-    import hldesign.rig.identify as ident
+    import hldesign.identification.identify as ident
 
     def boom(*a, **k):  # the fit must not even start
         raise AssertionError("identify ran although an output would be refused")
@@ -44,8 +44,8 @@ def test_free_help_lists_the_valid_names(capsys):
 
 
 def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import hldesign.rig.identify as ident
-    import hldesign.rig.lm as lm
+    import hldesign.identification.identify as ident
+    import hldesign.identification.lm as lm
 
     def interrupted():
         raise KeyboardInterrupt

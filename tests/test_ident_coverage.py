@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
 from hldesign.rig.parameters import RigParameters
 
 _PATH = Path(__file__).resolve().parents[1] / "studies" / "rig_ident_coverage.py"

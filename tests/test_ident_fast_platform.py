@@ -10,9 +10,9 @@ logs of issue 22 whose bias is larger.
 
 import pytest
 
-from hldesign.rig import pem_stage
+from hldesign.identification import pem_stage
+from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
 
 PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")
 

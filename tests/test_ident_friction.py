@@ -14,12 +14,12 @@ import pytest
 from scipy.optimize import least_squares
 
 from hldesign.cli.main import main
-from hldesign.rig.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+from hldesign.identification.carbody import CarBodyInput, simulate, simulate_friction_sensitivity
+from hldesign.identification.identify import identify
+from hldesign.identification.lm import levenberg_marquardt
+from hldesign.identification.newton_gain import newton_gain
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
-from hldesign.rig.lm import levenberg_marquardt
 from hldesign.rig.logs import write_rig_log
-from hldesign.rig.newton_gain import newton_gain
 from hldesign.rig.parameters import RigParameters
 
 FREE_FRICTION = ("c_secondary", "k_secondary", "loadcell_gain", "friction_secondary")
@@ -135,7 +135,7 @@ def test_friction_kernels_compile_without_a_disk_cache(monkeypatch):
 
     import numba
 
-    import hldesign.rig.friction_kernels as fk
+    import hldesign.identification.friction_kernels as fk
 
     real = numba.njit
 

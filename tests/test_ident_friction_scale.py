@@ -8,8 +8,8 @@ v0 = 1e-4 m/s (the generator's default) and 3e-4 m/s.  Without the profile, a re
 
 import pytest
 
+from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
 
 PARAMS = ("c_secondary", "k_secondary", "loadcell_gain")
 

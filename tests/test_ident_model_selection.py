@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from _shared import LOGS
 
-from hldesign.rig.carbody_fit import fit_carbody
+from hldesign.identification.carbody_fit import fit_carbody
+from hldesign.identification.identify import LOOP_ACCEPT_RATIO, identify
+from hldesign.identification.smoother import SmoothedMotion
 from hldesign.rig.generator import RigTruth, generate_log
 from hldesign.rig.hil import NX, OUTPUTS, loop_matrices, synthetic_irregularity
-from hldesign.rig.identify import LOOP_ACCEPT_RATIO, identify
 from hldesign.rig.logs import RigLog, read_rig_log
 from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
-from hldesign.rig.smoother import SmoothedMotion
 
 FREE = ["c_secondary", "k_secondary", "loadcell_gain"]
 

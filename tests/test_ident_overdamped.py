@@ -12,8 +12,8 @@ import math
 
 import pytest
 
+from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
 
 
 @pytest.mark.parametrize("zeta, platform, seed", [(1.2, (25.0, 0.7), 5),

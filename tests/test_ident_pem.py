@@ -12,17 +12,22 @@ import math
 import numpy as np
 import pytest
 
-from hldesign.rig import pem_stage
-from hldesign.rig.carbody_pem import _NN, _Problem, controller_decimation, fit_carbody_pem
-from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
-from hldesign.rig.platform_kalman import (
+from hldesign.identification import pem_stage
+from hldesign.identification.carbody_pem import (
+    _NN,
+    _Problem,
+    controller_decimation,
+    fit_carbody_pem,
+)
+from hldesign.identification.identify import identify
+from hldesign.identification.platform_kalman import (
     _continuous,
     gaussian_nll,
     innovations,
     mode_transition,
     steady_predictor,
 )
+from hldesign.rig.generator import RigTruth, generate_log
 
 PARAMS = ("k_secondary", "c_secondary", "loadcell_gain")
 
@@ -67,7 +72,7 @@ def test_process_noise_of_the_commanded_motion_is_integrated_white_noise(monkeyp
     """The (s, s', s'') block of Q over one interval equals the closed form of white jerk
     (intensity q) plus white acceleration (intensity qa) through a triple integrator
     (without the integrators' 0.05 Hz leak, which the closed form does not have)."""
-    from hldesign.rig import platform_kalman
+    from hldesign.identification import platform_kalman
 
     monkeypatch.setattr(platform_kalman, "LEAK", 0.0)
     q, qa, h = 3.0, 0.5, 1e-3
@@ -201,7 +206,7 @@ def test_the_phase_start_does_not_decide_the_optimum(monkeypatch):
     """The likelihood has local minima in the tick phase (a single start at 0.5 ended 17
     below the optimum on this log): with the multi-start and the phase profile, starts at
     phase 0, 0.125 and 0.5 reach the same likelihood and the same k to 0.1 SE."""
-    from hldesign.rig import carbody_pem
+    from hldesign.identification import carbody_pem
 
     lg = generate_log(RigTruth(), "vertical", duration=3.0, seed=1)
     vals = dict(m_carbody=10.0, k_secondary=12500.0, c_secondary=125.0, loadcell_gain=1.0)

@@ -13,8 +13,8 @@ import pytest
 
 from hldesign.cli.main import main
 from hldesign.errors import LogFormatError
+from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
-from hldesign.rig.identify import identify
 from hldesign.rig.log_physics import check_log_physics, column_consistency
 from hldesign.rig.logs import write_rig_log
 

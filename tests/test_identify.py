@@ -13,8 +13,8 @@ from _shared import LOGS
 
 from hldesign.cli.main import main
 from hldesign.errors import HLDesignError, LogFormatError, ParameterError
+from hldesign.identification.identify import IdentifiabilityError, identify, objective_function
 from hldesign.rig.hil import synthetic_log
-from hldesign.rig.identify import IdentifiabilityError, identify, objective_function
 from hldesign.rig.logs import read_rig_log, write_rig_log
 from hldesign.rig.parameters import CANONICAL_NAMES, RigParameters
 

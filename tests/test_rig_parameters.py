@@ -2,8 +2,8 @@
 
 import pytest
 
+from hldesign.identification.experiment_design import platform_reports  # noqa: F401 (imports cleanly)
 from hldesign.parameters import load_parameter_set
-from hldesign.rig.experiment_design import platform_reports  # noqa: F401 (imports cleanly)
 from hldesign.rig.from_set import rig_parameters_from_set
 from hldesign.rig.parameters import RigParameters, gravity
 

@@ -24,7 +24,7 @@ _LOOP_ONLY = ("m_bogie", "k_primary")
 
 
 def _free_help() -> str:
-    from hldesign.rig.identify import EXTRA_NAMES
+    from hldesign.identification.identify import EXTRA_NAMES
     from hldesign.rig.parameters import CANONICAL_NAMES
 
     return ("comma-separated names to estimate (default: c_secondary,k_secondary,"
@@ -200,8 +200,8 @@ def _write_outputs(args, res, logs, plot_fit) -> None:
 
 def run(args) -> int:
     """Run the fit, print the table, write JSON/plots; return the exit code."""
+    from hldesign.identification.identify import identify, plot_fit
     from hldesign.interrupts import interruptible
-    from hldesign.rig.identify import identify, plot_fit
     from hldesign.rig.logs import read_rig_log
     from hldesign.rig.parameters import RigParameters
 

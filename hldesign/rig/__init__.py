@@ -1,2 +1,4 @@
-"""The reduced-scale HIL rig: parameters, logs, HIL simulation, Stewart platform,
-similarity scaling, identification (docs/rig.md, docs/identification.md)."""
+"""The reduced-scale HIL rig's hardware: parameters, logs, HIL simulation, Stewart
+platform, similarity scaling, the log generator, generated controller code
+(docs/rig.md).  Identification is :mod:`hldesign.identification`
+(docs/identification.md); its old ``hldesign.rig.<module>`` paths still import."""

@@ -2,7 +2,7 @@
 
 This is a second, separate implementation of the hardware-in-the-loop rig of
 docs/rig.md ("Logs"), written to *test* the identifier: it
-shares no code with :mod:`hldesign.rig.hil` or :mod:`hldesign.rig.carbody`
+shares no code with :mod:`hldesign.rig.hil` or :mod:`hldesign.identification.carbody`
 (its own irregularity synthesis, its own integrator, its own platform model).
 
 * Continuous plant (car body bounce + pitch/yaw on two secondary units at
