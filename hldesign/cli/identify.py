@@ -52,7 +52,9 @@ def register(subparsers) -> None:
                    help=_free_help())
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter (SI units); repeatable")
-    p.add_argument("--model", choices=("auto", "carbody", "loop"), default="auto",
+    from hldesign.identification.registry import model_names
+
+    p.add_argument("--model", choices=model_names(), default="auto",
                    help="rig model (default: auto = loop if it fits to the sensor noise, "
                    "else carbody)")
     p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default=None,

@@ -38,6 +38,12 @@ import numpy as np
 
 from hldesign import __version__
 from hldesign.errors import HLDesignError, OutputExistsError, ParameterError, SolverError
+from hldesign.identification.estimator import FitOptions
+from hldesign.identification.loop_estimator import (  # noqa: F401  (their old home)
+    AUTO_LOOP_MAX_ITER,
+    LOOP_ACCEPT_RATIO,
+)
+from hldesign.identification.registry import AUTO, get_estimator, model_names, select
 from hldesign.interrupts import check_interrupt, interruptible
 from hldesign.rig.hil import NOISE_SIGMA, NX, OUTPUTS, model_for, simulate_sensitivities
 from hldesign.rig.logs import RigLog
@@ -611,16 +617,10 @@ def _sha256(path) -> str:
     return h.hexdigest()
 
 
-#: Models accepted by :func:`identify`.
-MODELS = ("auto", "carbody", "loop")
-#: ``model="auto"`` reports the loop fit only if every channel's residual r.m.s. over the
-#: spec sensor noise lies in this range (the loop model then explains the log to the noise).
-LOOP_ACCEPT_RATIO = (0.9, 1.05)
-#: Iteration limit of that loop stage: a log of the loop model's structure converges in
-#: 7-17 iterations (the example logs; lateral_1 needs 17 from the design damping, which
-#: sits near the loop's stability limit); one that does not within this limit gets the
-#: car-body model.
-AUTO_LOOP_MAX_ITER = 25
+def __getattr__(name):  # MODELS kept for old callers: the registry's names
+    if name == "MODELS":
+        return model_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None = None,
@@ -631,7 +631,13 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
              check_physics: bool = True) -> IdentificationResult:
     """Estimate rig parameters from one or more logs of the same direction.
 
-    ``model="auto"`` (default) first fits the loop model (cheap) when the
+    ``model`` names a registered estimator
+    (:data:`hldesign.identification.registry.ESTIMATORS`: ``"loop"``,
+    ``"carbody"``, and any added by
+    :func:`~hldesign.identification.registry.register_estimator`) or ``"auto"``,
+    the selection rule over the registry
+    (:func:`hldesign.identification.registry.select`).  With the built-in
+    estimators, ``model="auto"`` (default) first fits the loop model (cheap) when the
     request and the logs allow it; if it explains every channel to the spec
     sensor noise (residual r.m.s. / noise within :data:`LOOP_ACCEPT_RATIO`)
     that fit is reported, otherwise the car-body model's.  A log made by a
@@ -683,6 +689,9 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
         IPOPT solver only: ``None`` compiles the residual recursion to C when a
         compiler is found (cached on disk), ``False`` uses the CasADi virtual
         machine, ``True`` warns if compilation is impossible.
+    model : str
+        ``"auto"`` or a name of
+        :data:`~hldesign.identification.registry.ESTIMATORS`.
     split_half : bool
         Car-body model: run the split-half consistency check.
     prediction_error : bool
@@ -710,24 +719,15 @@ def identify(logs: list[RigLog], free=DEFAULT_FREE, fixed: RigParameters | None 
     SolverError
         The solver did not converge.
     """
-    if model not in MODELS:
-        raise ParameterError(f"identify: unknown model {model!r}; expected one of {MODELS}")
+    estimator = None if model == AUTO else get_estimator(model)
     if check_physics:
         _check_columns(logs, free, fixed)
-    if model == "auto":
-        return _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter,
-                              tol, solver, compile, split_half, prediction_error)
-    if model == "carbody":
-        from hldesign.identification.identify_physical import identify_carbody
-
-        if solver not in (None, "levenberg-marquardt"):
-            raise ParameterError(f"identify: solver {solver!r} is for model='loop'; the "
-                                 "car-body model uses 'levenberg-marquardt'")
-        return identify_carbody(logs, free=free, fixed=fixed, initial=initial,
-                                max_iter=max_iter, split_half=split_half,
-                                prediction_error=prediction_error)
-    return _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
-                          solver or "ipopt", compile)
+    options = FitOptions(initial=initial, sigma=sigma, scale_covariance=scale_covariance,
+                         max_iter=max_iter, tol=tol, solver=solver, compile=compile,
+                         split_half=split_half, prediction_error=prediction_error)
+    if estimator is None:
+        return select(logs, free, fixed, options)
+    return estimator.fit(logs, free, fixed, options)
 
 
 def _check_columns(logs, free, fixed) -> None:
@@ -738,42 +738,6 @@ def _check_columns(logs, free, fixed) -> None:
     ref = fixed or RigParameters.design(direction)
     for lg in logs:
         check_log_physics(lg, ref.m_carbody, ref.k_secondary)
-
-
-def _identify_auto(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
-                   solver, compile, split_half, prediction_error=True) -> IdentificationResult:
-    """``model="auto"``: the loop fit if it explains the logs to the noise, else car body."""
-    from hldesign.identification.identify_physical import identify_carbody
-
-    selection: dict = {"loop_residual_ratio": None, "accept_ratio": list(LOOP_ACCEPT_RATIO)}
-    loop = None
-    names = tuple(free)
-    if not any(n in EXTRA_NAMES for n in names) and solver in (None, "ipopt", "gauss-newton"):
-        try:
-            direction, _ = _check_request(logs, free)
-            _check_loop_logs(logs, fixed or RigParameters.design(direction))
-            loop = _identify_loop(logs, free, fixed, initial, sigma, scale_covariance,
-                                  min(max_iter, AUTO_LOOP_MAX_ITER), tol, solver or "ipopt",
-                                  compile)
-        except (ParameterError, SolverError, IdentifiabilityError) as exc:
-            selection["loop_refused"] = str(exc)
-            loop = None
-    if loop is not None:
-        ratio = loop.residual_ratio
-        selection["loop_residual_ratio"] = dict(ratio)
-        lo, hi = LOOP_ACCEPT_RATIO
-        if all(lo <= v <= hi for v in ratio.values()):
-            selection["chosen"] = "loop"
-            loop.adequate = True
-            loop.ci95_fisher = dict(loop.ci95)
-            loop.diagnostics = {"model_selection": selection, "warnings": []}
-            return loop
-    res = identify_carbody(logs, free=free, fixed=fixed, initial=initial,
-                           max_iter=max_iter, split_half=split_half,
-                           prediction_error=prediction_error)
-    selection["chosen"] = "carbody"
-    res.diagnostics["model_selection"] = selection
-    return res
 
 
 def _check_loop_logs(logs, fixed: RigParameters) -> None:
