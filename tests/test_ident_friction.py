@@ -18,6 +18,7 @@ from hldesign.identification.carbody import CarBodyInput, simulate, simulate_fri
 from hldesign.identification.identify import identify
 from hldesign.identification.lm import levenberg_marquardt
 from hldesign.identification.newton_gain import newton_gain
+from hldesign.identification.status import CONVERGED
 from hldesign.rig.generator import RigTruth, generate_log
 from hldesign.rig.logs import write_rig_log
 from hldesign.rig.parameters import RigParameters
@@ -69,7 +70,7 @@ def test_levenberg_marquardt_agrees_with_scipy_and_respects_bounds():
 
     q, r, J, status, _ = levenberg_marquardt(fun, [1.0, 0.5], max_iter=200, converged=conv)
     ref = least_squares(lambda q: fun(q, False)[0], [1.0, 0.5], xtol=1e-14, ftol=1e-14).x
-    assert status == "Solve_Succeeded"
+    assert status == CONVERGED
     np.testing.assert_allclose(q, ref, rtol=1e-8)
     qb, *_ = levenberg_marquardt(fun, [1.0, 0.5], max_iter=200, converged=conv,
                                  upper=np.array([np.inf, 1.0]))
@@ -171,7 +172,7 @@ def test_lm_converges_with_a_parameter_on_its_bound():
 
     q, r, _, status, it = levenberg_marquardt(fun, [1.0, 0.0], max_iter=100,
                                               converged=converged, lower=[1e-3, -np.inf])
-    assert status == "Solve_Succeeded" and it < 20
+    assert status == CONVERGED and it < 20
     assert q == pytest.approx([1e-3, 2.0])
 
 

@@ -27,6 +27,7 @@ from hldesign.identification.platform_kalman import (
     mode_transition,
     steady_predictor,
 )
+from hldesign.identification.status import CONVERGED, NO_DECREASE
 from hldesign.rig.generator import RigTruth, generate_log
 
 PARAMS = ("k_secondary", "c_secondary", "loadcell_gain")
@@ -152,7 +153,7 @@ def test_fisher_information_matches_the_observed_curvature(fast_platform_log):
     truth, lg = fast_platform_log
     vals = dict(m_carbody=10.0, **{n: getattr(truth, n) for n in PARAMS})
     fit = fit_carbody_pem([lg], PARAMS, vals, 0.9, 2.6)
-    assert fit.status == "Solve_Succeeded"
+    assert fit.status == CONVERGED
     vals = dict(m_carbody=10.0, **dict(zip(PARAMS, fit.estimates, strict=True)))
     pr = _Problem([lg], PARAMS, vals, 0.9, 2.6)
     q = np.r_[np.ones(3), _nuisance_vector(fit.nuisance[0])]
@@ -216,7 +217,7 @@ def test_the_phase_start_does_not_decide_the_optimum(monkeypatch):
         fits.append(fit_carbody_pem([lg], PARAMS, vals, 0.9, 2.6))
     se_k = math.sqrt(fits[0].cov_fisher[0, 0])
     for f in fits:
-        assert f.status == "Solve_Succeeded"
+        assert f.status == CONVERGED
         assert f.nll == pytest.approx(fits[0].nll, abs=0.1)
         assert abs(f.estimates[0] - fits[0].estimates[0]) < 0.1 * se_k
 
@@ -228,7 +229,7 @@ def test_identical_platform_readings_do_not_crash_identify():
     lg.zb2 = lg.zb1.copy()
     res = identify([lg], model="carbody", split_half=False)
     pe = res.diagnostics["prediction_error"]
-    assert "rejected" in pe or pe["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert "rejected" in pe or pe["status"] in (CONVERGED, NO_DECREASE)
     for n in PARAMS:
         assert math.isfinite(res.estimates[n])
 

@@ -37,6 +37,7 @@ from hldesign.identification.carbody import (
 )
 from hldesign.identification.lm import levenberg_marquardt
 from hldesign.identification.smoother import smooth_motion
+from hldesign.identification.status import CONVERGED, ITERATION_LIMIT, WITHIN_NOISE
 
 __all__ = ["CARBODY_FREE", "CHANNELS", "CarBodyFit", "fit_carbody", "newey_west"]
 
@@ -369,11 +370,11 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
         Largest relative step of a physical parameter taken as converged.
     max_evaluations : int, optional
         Budget of model evaluations over all rounds (bounds the time of a fit with
-        friction); when spent the fit stops with ``"Maximum_Iterations_Exceeded"``.
+        friction); when spent the fit stops with ``"iteration-limit"``.
     accept_step_se : float, optional
         A fit stopped by a limit whose remaining Gauss–Newton step moves every
         physical parameter by less than this many standard errors is reported as
-        ``"Solved_To_Acceptable_Level"`` (statistically converged); e.g.
+        ``"converged-within-noise"`` (statistically converged); e.g.
         :data:`ACCEPT_STEP_SE`.  ``None``: a stopped fit stays stopped.
 
     Returns
@@ -395,7 +396,7 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     q = np.zeros(problem.np)
     q[:problem.nf] = 1.0
     total_it = 0
-    status = "Solve_Succeeded"
+    status = CONVERGED
     for rnd in range(reweight_rounds):
         left = None if max_evaluations is None else max_evaluations - problem.evaluations
         q, r, J, status, it = _lm(problem, q, w, max_iter, tol, step_tol, left)
@@ -416,11 +417,11 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     Ai = np.linalg.pinv(A)
     nf = problem.nf
     step_se = _remaining_step_se(A, Ai, J.T @ r, q, nf)
-    if status == "Maximum_Iterations_Exceeded" and accept_step_se is not None \
+    if status == ITERATION_LIMIT and accept_step_se is not None \
             and step_se < accept_step_se:
         # stopped by the limit where one more Gauss-Newton step would move every physical
         # parameter by less than accept_step_se standard errors: statistically converged
-        status = "Solved_To_Acceptable_Level"
+        status = WITHIN_NOISE
     lags = _hac_lags(res)
     B = newey_west(J, r, [inp.n for inp in problem.inputs], lags)
     cov_r = Ai @ B @ Ai

@@ -44,6 +44,7 @@ from hldesign.identification.platform_kalman import (
     steady_predictor,
 )
 from hldesign.identification.smoother import smooth_motion
+from hldesign.identification.status import CONVERGED, ITERATION_LIMIT, NO_DECREASE, STALLED
 
 __all__ = ["PEM_FREE", "NUISANCE", "PEMError", "PEMFit", "fit_carbody_pem",
            "controller_decimation"]
@@ -149,9 +150,9 @@ class PEMFit:
     nll : float
         Negative log-likelihood at the estimate (constant dropped).
     status : str
-        ``"Solve_Succeeded"``, ``"Solved_To_Acceptable_Level"`` (no further decrease,
+        ``"converged"``, ``"no-further-decrease"`` (no further decrease,
         remaining physical steps below :data:`ACCEPT_STEP_SE` standard errors),
-        ``"Stalled"`` or ``"Maximum_Iterations_Exceeded"``.
+        ``"stalled"`` or ``"iteration-limit"`` (:mod:`hldesign.identification.status`).
     iterations, evaluations : int
         Scoring iterations and likelihood evaluations.
     """
@@ -437,7 +438,7 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
     q, total, info, scores, status, _ = best
     for _ in range(PHASE_ROUNDS):  # scoring with the phases held, then a phase search
         q_phase, moved = _phase_search(problem, q, total)
-        if moved or status != "Solve_Succeeded":
+        if moved or status != CONVERGED:
             total, grad, info, scores = problem.derivatives(q_phase)
             q, total, info, scores, status, more = _scoring(
                 problem, q_phase, total, grad, info, scores, max(max_iter - iterations, 5))
@@ -455,10 +456,10 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
     held = np.zeros(problem.np, bool)
     held[problem.nf + 10::_NN] = True
     lam = 1e-3
-    status = "Maximum_Iterations_Exceeded"
+    status = ITERATION_LIMIT
     iterations = 0
     if _converged(grad, info, problem, q, math.inf):
-        return q, total, info, scores, "Solve_Succeeded", 0
+        return q, total, info, scores, CONVERGED, 0
     for it in range(1, max_iter + 1):
         iterations = it
         free = ~held
@@ -502,7 +503,7 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
         total, grad, info, scores = new
         if (_converged(grad, info, problem, q, decrease)
                 or _stagnant(step, info, problem.nf, decrease)):
-            status = "Solve_Succeeded"
+            status = CONVERGED
             break
     return q, total, info, scores, status, iterations
 
@@ -570,7 +571,7 @@ def _stalled(grad, info, problem: _Problem, q) -> str:
     gain = -0.5 * float(grad @ newton)
     ok = (np.all(np.abs(newton[:nf]) <= ACCEPT_STEP_SE * np.maximum(se, 1e-300))
           and gain < ACCEPT_GAIN)
-    return "Solved_To_Acceptable_Level" if ok else "Stalled"
+    return NO_DECREASE if ok else STALLED
 
 
 def _inverse(info: np.ndarray) -> np.ndarray:

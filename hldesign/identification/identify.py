@@ -38,6 +38,7 @@ import numpy as np
 
 from hldesign import __version__
 from hldesign.errors import HLDesignError, OutputExistsError, ParameterError, SolverError
+from hldesign.identification import status as _status
 from hldesign.identification.estimator import FitOptions
 from hldesign.identification.loop_estimator import (  # noqa: F401  (their old home)
     AUTO_LOOP_MAX_ITER,
@@ -56,8 +57,10 @@ __all__ = ["IdentifiabilityError", "IdentificationResult", "identify", "objectiv
 DEFAULT_FREE = ("c_secondary", "k_secondary", "loadcell_gain")
 #: Names beyond the canonical ones that the car-body model can estimate.
 EXTRA_NAMES = ("friction_secondary",)
-#: IPOPT statuses taken as converged; a tiny search direction is accepted after a check.
-_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: Statuses taken as converged (IPOPT's and the home-made solvers'); IPOPT's tiny
+#: search direction is accepted after a check.
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", _status.CONVERGED,
+              _status.NO_DECREASE)
 _TINY_STEP = "Search_Direction_Becomes_Too_Small"
 
 #: Largest acceptable condition number of the (correlation-normalised) Fisher matrix.
@@ -95,10 +98,11 @@ class IdentificationResult:
     chi2_reduced : float
         ``sum(r^2) / (m - p)`` of the weighted residuals.
     status : str
-        Return status of the solver (IPOPT's, or ``Solve_Succeeded`` /
-        ``Solved_To_Acceptable_Level`` of the Gauss–Newton iteration).
+        Return status of the solver: IPOPT's names for ``solver="ipopt"``, the
+        statuses of :mod:`hldesign.identification.status` for the home-made
+        solvers (``"converged"``, ``"no-further-decrease"``, ...).
     iterations : int
-        Solver iterations.
+        Solver iterations (also ``nit``).
     direction : str
         ``"vertical"`` or ``"lateral"``.
     files : list of str
@@ -137,6 +141,18 @@ class IdentificationResult:
         credible range, ``estimate`` the fit's last value).
     nuisance : dict
         Estimated nuisance parameters (per-log initial state and offsets, ...).
+    message : str
+        One line on how the solver stopped (default: from ``status``,
+        :func:`hldesign.identification.status.message`).
+    converged : bool or None
+        Whether the solver converged, for an estimator whose statuses
+        :mod:`hldesign.identification.status` does not know (``None``: from ``status``).
+
+    Notes
+    -----
+    Like :class:`scipy.optimize.OptimizeResult`, a result answers ``x`` (the
+    estimates in ``names`` order), ``success``, ``status``, ``message``, ``nit``
+    (iterations) and ``nfev`` (evaluations), whatever estimator made it.
     """
 
     names: tuple
@@ -168,6 +184,12 @@ class IdentificationResult:
     interval: str = "fisher"
     nuisance: dict = field(default_factory=dict)
     interval_kind: dict = field(default_factory=dict)
+    message: str = ""
+    converged: bool | None = None
+
+    def __post_init__(self):
+        if not self.message:
+            self.message = _status.message(self.status, self.solver)
 
     def __repr__(self) -> str:
         def one(n):
@@ -182,12 +204,29 @@ class IdentificationResult:
     @property
     def success(self) -> bool:
         """Whether the solver reported convergence."""
-        return self.status in _CONVERGED + (_TINY_STEP,)
+        if self.converged is not None:
+            return bool(self.converged)
+        return _status.is_success(self.status)
 
     @property
     def optimal(self) -> bool:
         """Whether the solver stopped at an optimal (not only acceptable) point."""
-        return self.status == "Solve_Succeeded"
+        return _status.is_optimal(self.status)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The estimates as an array, in ``names`` order (``OptimizeResult.x``)."""
+        return np.array([self.estimates[n] for n in self.names], dtype=float)
+
+    @property
+    def nit(self) -> int:
+        """Solver iterations (``OptimizeResult.nit``; the same as ``iterations``)."""
+        return self.iterations
+
+    @property
+    def nfev(self) -> int:
+        """Residual (+ Jacobian) evaluations (``OptimizeResult.nfev``; ``evaluations``)."""
+        return self.evaluations
 
     def parameters(self) -> RigParameters:
         """The fixed parameters with the estimates substituted."""
@@ -218,6 +257,7 @@ class IdentificationResult:
             "diagnostics": self.diagnostics,
             "nuisance": self.nuisance,
             "solver": {"name": self.solver, "status": self.status,
+                       "success": self.success, "message": self.message,
                        "iterations": self.iterations, "backend": self.backend,
                        "evaluations": self.evaluations, "fit_time_s": self.fit_time_s},
             "provenance": {

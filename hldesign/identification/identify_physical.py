@@ -41,6 +41,7 @@ from hldesign.identification.secondary_checks import (
     plausibility,
     secondary_motion,
 )
+from hldesign.identification.status import CONVERGED, ITERATION_LIMIT
 from hldesign.rig.logs import RigLog
 from hldesign.rig.parameters import RigParameters, gravity
 
@@ -207,7 +208,7 @@ def _friction_envelope(logs, free, values, geometry, max_iter, fit, ci_r):
     outside = [f"{n} {est[n]:.4g} outside the rig's physical bounds [{b[0]:.4g}, {b[1]:.4g}]"
                for n, b in bounds.items() if n in est and not b[0] <= est[n] <= b[1]]
     checks["reasons"] += outside
-    if ff.status == "Maximum_Iterations_Exceeded" or checks["not_identified"] or outside:
+    if ff.status == ITERATION_LIMIT or checks["not_identified"] or outside:
         info["rejected"] = ("the friction fit does not determine the secondary either: "
                             + "; ".join(checks["reasons"] or [ff.status]))
         return None, info, ff
@@ -597,7 +598,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
             "colour_limit": COLOUR_LIMIT,
             "input_sensitivity": dict(zip(free, map(float, shift), strict=True))}
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
-    if fit.status == "Maximum_Iterations_Exceeded":  # reported, flagged, never passed off as a fit
+    if fit.status == ITERATION_LIMIT:  # reported, flagged, never passed off as a fit
         adequate = False
         limit = (f"--max-iter {max_iter} (or its budget of {LINEAR_MAX_EVALUATIONS} model "
                  "evaluations)" if "friction_secondary" not in free else
@@ -648,7 +649,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                                        adequate)
     elif split_half:  # it could only add a warning to a fit already flagged
         diag["split_half"] = {"skipped": "the fit is already flagged inadequate"}
-    if fit.status not in ("Solve_Succeeded", "Maximum_Iterations_Exceeded"):
+    if fit.status not in (CONVERGED, ITERATION_LIMIT):
         warns.append(f"solver stopped at an acceptable, not an optimal point ({fit.status})")
     est, ci_r, se_r = _honest_intervals(logs, free, fixed, est, ci_r, se_r, lost, adequate,
                                         kinds, diag, warns)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from hldesign.identification.status import CONVERGED, ITERATION_LIMIT, NO_DECREASE
 from hldesign.interrupts import check_interrupt
 
 __all__ = ["levenberg_marquardt"]
@@ -45,7 +46,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         Rejected steps (each with ``lam`` x 10) before the iteration gives up.
     max_evaluations : int, optional
         Budget of calls of ``fun``; when spent, the last accepted point is
-        returned with status ``"Maximum_Iterations_Exceeded"`` (bounds the time of
+        returned with status ``ITERATION_LIMIT`` (bounds the time of
         expensive models whatever the number of rejected steps).
 
     Returns
@@ -53,8 +54,8 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
     q, r, J : numpy.ndarray
         Last accepted point, its residuals and Jacobian.
     status : str
-        ``"Solve_Succeeded"``, ``"Solved_To_Acceptable_Level"`` (no step decreases
-        the cost) or ``"Maximum_Iterations_Exceeded"``.
+        :data:`~hldesign.identification.status.CONVERGED`, ``NO_DECREASE`` (no step
+        decreases the cost) or ``ITERATION_LIMIT`` (:mod:`hldesign.identification.status`).
     iterations : int
     """
     q = np.array(q0, float)
@@ -73,7 +74,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
     for it in range(1, max_iter + 1):
         check_interrupt()
         if calls[0] >= budget:
-            return q, r, J, "Maximum_Iterations_Exceeded", it - 1
+            return q, r, J, ITERATION_LIMIT, it - 1
         g = J.T @ r
         H = J.T @ J
         h = np.diag(H)  # Marquardt scaling, floored so that a zero column stays solvable
@@ -81,7 +82,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         accepted = False
         for _ in range(max_tries):
             if calls[0] >= budget:
-                return q, r, J, "Maximum_Iterations_Exceeded", it - 1
+                return q, r, J, ITERATION_LIMIT, it - 1
             step = _held_step(H + lam * scale, g, q, step_lower, step_upper)
             qn = np.clip(q + step, lower, upper)
             with np.errstate(over="ignore", invalid="ignore"):  # a blown-up trial: rejected
@@ -92,7 +93,7 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
                 break
             lam *= 10.0
         if not accepted:
-            return q, r, J, "Solved_To_Acceptable_Level", it
+            return q, r, J, NO_DECREASE, it
         dec = (cost - cn) / max(cost, 1e-300)
         done = converged(q, qn, qn - q, dec)  # the step taken (clipped to the bounds)
         q = qn
@@ -102,8 +103,8 @@ def levenberg_marquardt(fun: Callable, q0, *, max_iter: int, converged: Callable
         r, J, cost = rn, Jn, cn
         lam = max(lam / 10.0, 1e-12)
         if done:
-            return q, r, J, "Solve_Succeeded", it
-    return q, r, J, "Maximum_Iterations_Exceeded", max_iter
+            return q, r, J, CONVERGED, it
+    return q, r, J, ITERATION_LIMIT, max_iter
 
 
 def _held_step(M, g, q, lower, upper):

@@ -34,6 +34,7 @@ from hldesign.identification.carbody_pem import (
     controller_decimation,
     fit_carbody_pem,
 )
+from hldesign.identification.status import CONVERGED, NO_DECREASE
 
 __all__ = ["AGREE_SE", "MAX_RELATIVE_SHIFT", "prediction_error_stage", "eligible"]
 
@@ -52,7 +53,7 @@ _Z95 = 1.959964
 MAX_SAMPLES = 1_000_000
 BYTES_PER_SAMPLE = 2 * 8 * (13 * 3 + 11 * 2 + 16)
 #: Scoring outcomes whose estimates are used.
-ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+ACCEPTED_STATUS = (CONVERGED, NO_DECREASE)
 
 
 def _ci(est: dict, free, se) -> dict:
