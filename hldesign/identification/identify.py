@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign import __version__
+from hldesign._cache import registered
 from hldesign.errors import HLDesignError, OutputExistsError, ParameterError, SolverError
 from hldesign.identification import status as _status
 from hldesign.identification.estimator import FitOptions
@@ -392,7 +393,8 @@ def _residual_jacobian(logs, free, fixed: RigParameters, theta0: np.ndarray, sig
 CHUNK = 500
 #: Solvers accepted by :func:`identify`.
 SOLVERS = ("ipopt", "gauss-newton")
-_CHUNK_FUNCS: dict[tuple, tuple] = {}
+#: (nf, CHUNK, compile) -> (compiled chunk Function, backend); per process.
+_CHUNK_FUNCS: dict[tuple, tuple] = registered("hldesign.identification.identify._CHUNK_FUNCS")
 
 
 def _augmented_step(nf: int) -> ca.Function:
