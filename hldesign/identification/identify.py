@@ -123,8 +123,9 @@ class IdentificationResult:
     evaluations : int
         Residual + Jacobian evaluations.
     model : str
-        ``"carbody"`` (car body driven by the measured platform motion) or
-        ``"loop"`` (the whole hardware-in-the-loop rig driven by ``zg``).
+        ``"carbody"`` (car body driven by the measured platform motion),
+        ``"loop"`` (the whole hardware-in-the-loop rig driven by ``zg``), or the
+        name of another registered estimator.
     adequate : bool or None
         Outcome of the model-adequacy tests (None: not tested).
     diagnostics : dict
