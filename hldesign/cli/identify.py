@@ -24,7 +24,7 @@ _LOOP_ONLY = ("m_bogie", "k_primary")
 
 
 def _free_help() -> str:
-    from hldesign.rig.identify import EXTRA_NAMES
+    from hldesign.identification.identify import EXTRA_NAMES
     from hldesign.rig.parameters import CANONICAL_NAMES
 
     return ("comma-separated names to estimate (default: c_secondary,k_secondary,"
@@ -52,7 +52,9 @@ def register(subparsers) -> None:
                    help=_free_help())
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="fix a parameter (SI units); repeatable")
-    p.add_argument("--model", choices=("auto", "carbody", "loop"), default="auto",
+    from hldesign.identification.registry import model_names
+
+    p.add_argument("--model", choices=model_names(), default="auto",
                    help="rig model (default: auto = loop if it fits to the sensor noise, "
                    "else carbody)")
     p.add_argument("--solver", choices=("ipopt", "gauss-newton"), default=None,
@@ -200,8 +202,8 @@ def _write_outputs(args, res, logs, plot_fit) -> None:
 
 def run(args) -> int:
     """Run the fit, print the table, write JSON/plots; return the exit code."""
+    from hldesign.identification.identify import identify, plot_fit
     from hldesign.interrupts import interruptible
-    from hldesign.rig.identify import identify, plot_fit
     from hldesign.rig.logs import read_rig_log
     from hldesign.rig.parameters import RigParameters
 
