@@ -184,15 +184,18 @@ def test_tune_terminated_inside_ipopt_exits_130_and_stops_its_workers(tmp_path):
 
 def test_workers_die_with_a_killed_driver(tmp_path):
     """``kill -9`` of the sweep driver: its process-pool workers follow it (PDEATHSIG)."""
-    cmd = Command(["sweep", "--speeds", "1000", "1100", "1200", "--tracks", "none",
-                   "--realisations", "2", "--set", "guideway.span_count=3", "--executor",
-                   "processes", "--workers", "2", "--store", str(tmp_path / "s.zarr")],
-                  tmp_path)
+    # enough crossings (3 x 40 on random track, one per task, each committed) that the sweep
+    # is still running when it is killed: with warm workers, 6 crossings on ideal track took
+    # 2.3 s on an idle machine, done before the first progress line
+    cmd = Command(["sweep", "--speeds", "1000", "1100", "1200", "--tracks", "german-low",
+                   "--realisations", "40", "--set", "guideway.span_count=6", "--executor",
+                   "processes", "--workers", "2", "--batch", "1", "--commit-every", "1",
+                   "--store", str(tmp_path / "s.zarr")], tmp_path)
     t0 = time.monotonic()
     while len(workers := _workers(cmd.proc.pid)) < 2:
         assert cmd.proc.poll() is None and time.monotonic() - t0 < 120, cmd.lines
         time.sleep(0.1)
-    cmd.wait_for("sweep: 1/")     # the workers are computing
+    cmd.wait_for(" tasks (")      # a progress line: the workers are computing
     os.kill(cmd.proc.pid, signal.SIGKILL)
     cmd.proc.wait(timeout=10)
     t0 = time.monotonic()
