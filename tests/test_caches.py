@@ -3,11 +3,10 @@
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 import re
 
 import numpy as np
+from _shared import package_modules
 
 import hldesign
 from hldesign._cache import _REGISTRY
@@ -16,15 +15,8 @@ from hldesign._cache import _REGISTRY
 CACHE_NAME = re.compile(r"CACHE|TABLES|PLANS|ROOTFINDER|MEMO", re.IGNORECASE)
 
 
-def _modules():
-    for info in pkgutil.walk_packages(hldesign.__path__, "hldesign."):
-        if info.name.endswith("__main__"):
-            continue
-        yield importlib.import_module(info.name)
-
-
 def test_every_module_level_cache_is_registered():
-    modules = list(_modules())           # importing them fills the registry
+    modules = list(package_modules())           # importing them fills the registry
     registered = {id(c) for c in _REGISTRY.values()}
     missing = []
     for mod in modules:

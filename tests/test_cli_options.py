@@ -15,6 +15,7 @@ import re
 from pathlib import Path
 
 import pytest
+from _shared import parser_leaves
 
 from hldesign.cli.common import DEFAULT_SEED, OUTPUT_DIR_HELP, parse_assignments
 from hldesign.cli.main import build_parser, main
@@ -24,16 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "tests" / "data" / "rig-logs" / "example_vertical_1.csv"
 
 
-def _leaves(parser):
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield parser
-    for action in subs:
-        for child in set(action.choices.values()):
-            yield from _leaves(child)
-
-
-LEAVES = {p.prog: p for p in _leaves(build_parser())}
+LEAVES = {p.prog: p for p in parser_leaves(build_parser())}
 #: Every command: each writes files (all but ``linear`` and ``rig check`` always or on
 #: request; those two with --output-dir).
 COMMANDS = ["hldesign simulate", "hldesign study clearance", "hldesign study guideway",

@@ -12,6 +12,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from _shared import parser_leaves
 
 from hldesign.cli.main import COMMAND_HELP, build_parser
 
@@ -62,17 +63,8 @@ def test_top_level_help_lists_every_command_with_its_own_help():
     assert registered == COMMAND_HELP
 
 
-def _leaves(parser):
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield parser
-    for action in subs:
-        for child in set(action.choices.values()):
-            yield from _leaves(child)
-
-
 def test_quiet_and_verbose_on_every_command():
-    leaves = list(_leaves(build_parser()))
+    leaves = list(parser_leaves(build_parser()))
     assert len(leaves) >= 9
     for leaf in leaves:
         options = {o for a in leaf._actions for o in a.option_strings}

@@ -265,6 +265,17 @@ def _speeds(speed, X: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(np.asarray(speed, dtype=float), X.shape))
 
 
+def _group_arrays(X, win, speed, L, groups, out):
+    """The contiguous arrays and strides the C fillers of the magnet groups take:
+    ``(X, win, V, par, rows, row stride, point stride)``."""
+    X = np.ascontiguousarray(X, dtype=float)
+    win = np.ascontiguousarray(win, dtype=np.int64)
+    par = shape_parameters(groups, L)
+    rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
+    rs, ps = _strides(out)
+    return X, win, _speeds(speed, X), par, rows, rs, ps
+
+
 def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     """Mode-shape means and rates into rows of ``out`` ``(nu, n)`` (see :func:`usable`).
 
@@ -273,12 +284,7 @@ def shape_inputs(lib, X, win, speed, L, n_spans, groups, n_modes, out) -> None:
     ``groups``: ``[(offset [m], length [m], slot, [(row_shape, row_rate) per mode]), ...]``
     for modes 1..``n_modes``.
     """
-    X = np.ascontiguousarray(X, dtype=float)
-    win = np.ascontiguousarray(win, dtype=np.int64)
-    par = shape_parameters(groups, L)
-    rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
-    rs, ps = _strides(out)
-    V = _speeds(speed, X)
+    X, win, V, par, rows, rs, ps = _group_arrays(X, win, speed, L, groups, out)
     lib.hl_shapes(ctypes.c_longlong(X.size), _p(X), _p(win), _p(V),
                   ctypes.c_double(L), ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)),
                   _p(par), ctypes.c_longlong(n_modes), _p(rows), ctypes.c_longlong(rs),
@@ -292,12 +298,7 @@ def rigid_inputs(lib, X, win, speed, L, n_spans, groups, out) -> None:
     ``groups``: ``[(offset [m], length [m], slot, [row_r0, row_r0_rate, row_r1,
     row_r1_rate]), ...]``; ``speed`` [m/s], one number or one per point of ``X`` [m].
     """
-    X = np.ascontiguousarray(X, dtype=float)
-    win = np.ascontiguousarray(win, dtype=np.int64)
-    par = shape_parameters(groups, L)
-    rows = np.ascontiguousarray([g[3] for g in groups], dtype=np.int64)
-    rs, ps = _strides(out)
-    V = _speeds(speed, X)
+    X, win, V, par, rows, rs, ps = _group_arrays(X, win, speed, L, groups, out)
     lib.hl_rigid(ctypes.c_longlong(X.size), _p(X), _p(win), _p(V), ctypes.c_double(L),
                  ctypes.c_longlong(n_spans), ctypes.c_longlong(len(groups)), _p(par),
                  _p(rows), ctypes.c_longlong(rs), ctypes.c_longlong(ps), _p(out))

@@ -44,18 +44,17 @@ def long_name(channel: str) -> str:
 
 
 def _clearance(result):
-    """The clearance report of the gap channels, or None (no limits in the metadata)."""
-    from hldesign.analysis.clearance import check_clearance
+    """:func:`hldesign.study.summary.clearance_report` of the result, or None when it has no
+    gap histories (a ``record="peaks"`` run) or records no clearance limits."""
+    from hldesign.errors import ParameterError
+    from hldesign.study.summary import clearance_report
 
-    par = {**result.metadata.get("structural", {}), **result.metadata.get("parameters", {})}
-    limits = {"vertical": par.get("magnets.vertical_clearance"),
-              "lateral": par.get("magnets.lateral_clearance")}
-    gaps = {n: v for n, v in result.channels.items()
-            if n.startswith(("gap_vertical_", "gap_lateral_")) and np.ndim(v) == 1}
-    per = {n: limits["vertical" if n.startswith("gap_vertical_") else "lateral"] for n in gaps}
-    if not gaps or any(v is None for v in per.values()) or len(result.t) < 2:
+    if len(result.t) < 2:
         return None
-    return check_clearance(result.t, gaps, per)
+    try:
+        return clearance_report(result)
+    except ParameterError:
+        return None
 
 
 def _headline(result) -> dict:
