@@ -333,10 +333,13 @@ def test_an_interrupt_swallowed_by_native_code_still_stops_with_130(tmp_path, mo
 
     monkeypatch.setattr(report, "write_study", swallowed)
     out = tmp_path / "o"
+    # the handler the process had before (Python's default, or SIG_IGN where the suite was
+    # started in the background of a non-interactive shell) is the one restored
+    before = signal.getsignal(signal.SIGINT)
     assert main(FAST + ["--output-dir", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert not out.exists()  # never moved into place
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
     monkeypatch.undo()
     assert main(FAST + ["--output-dir", str(tmp_path / "p")]) == 0  # the flag was cleared
 
