@@ -73,9 +73,9 @@ def rate(ex, n: int, seed: int, folder: Path, batch=None) -> float:
 
 def _keep_nanny_malloc() -> None:
     """Run on the workers before any batch: leave MALLOC_TRIM_THRESHOLD_ as the nanny set it."""
-    import hldesign.execution
+    import hldesign.executors.worker
 
-    hldesign.execution._MALLOC_TUNED = False
+    hldesign.executors.worker._MALLOC_TUNED = False
 
 
 def dask_rates(w: int, n: int, folder: Path, targets=()) -> dict:

@@ -15,10 +15,12 @@ from hldesign.errors import HLDesignError, ParameterError
 from hldesign.execution import (
     MAX_BATCH,
     ExecutionError,
+    Executor,
     _Batcher,
     make_executor,
     worker_cache,
 )
+from hldesign.executors import executor_kinds, register_executor, unregister_executor
 
 _BUILDS = {"n": 0}
 
@@ -75,9 +77,9 @@ def procs2():
 
 
 def malloc_tuned(_):
-    import hldesign.execution
+    import hldesign.executors.worker
 
-    return os.getpid(), hldesign.execution._MALLOC_TUNED       # set before the batch ran
+    return os.getpid(), hldesign.executors.worker._MALLOC_TUNED    # set before the batch ran
 
 
 @pytest.mark.parametrize("kind, batch", [("serial", "auto"), ("processes", "auto"),
@@ -222,9 +224,109 @@ def test_bad_executor_options(kwargs, match):
 def test_batch_options_validated_up_front():
     """A numpy integer is a batch size; a non-finite or non-positive task target is
     refused at construction (it used to fail after the first batch)."""
-    from hldesign.execution import Executor, check_batch_size
+    from hldesign.execution import check_batch_size
+    from hldesign.executors import ProcessExecutor, SerialExecutor
 
     check_batch_size(np.int64(4))
-    for bad in (float("nan"), float("inf"), 0.0, -1.0):
-        with pytest.raises(ParameterError, match="target_seconds"):
-            Executor("serial", 1, target_seconds=bad)
+    for cls in (SerialExecutor, ProcessExecutor):
+        for bad in (float("nan"), float("inf"), 0.0, -1.0):
+            with pytest.raises(ParameterError, match="target_seconds"):
+                cls(1, target_seconds=bad)      # refused before any worker starts
+
+
+# ---- a backend defined in this file alone (plus its registration line) ------------------
+class ThreadExecutor(Executor):
+    """Tasks on a thread pool of this process: the whole backend (issue 24, item 4)."""
+
+    kind = "test-threads"
+
+    def __init__(self, workers, **options):
+        import concurrent.futures as cf
+
+        super().__init__(workers, **options)
+        self.pool = cf.ThreadPoolExecutor(max_workers=self.workers)
+        self.submitted = 0
+
+    def submit(self, fn, *args):
+        self.submitted += 1
+        return self.pool.submit(fn, *args)
+
+    def worker_pids(self):
+        return [os.getpid()]
+
+    def _warm_workers(self, fn, args):
+        fn(*args)
+
+    def _shutdown(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.fixture
+def threads():
+    register_executor(ThreadExecutor)                   # the registration line
+    yield
+    unregister_executor(ThreadExecutor.kind)
+
+
+def test_a_backend_from_a_test_file_runs_maps_and_a_sweep(threads, tmp_path):
+    import hldesign.execution
+    from hldesign.cli.common import executor_choices
+
+    assert hldesign.execution.EXECUTOR_KINDS[-1] == "test-threads" == executor_choices()[-1]
+    warmed = []
+    with make_executor("test-threads", workers=3, batch_size=4,
+                       warm=(warmed.append, ("up",))) as ex:
+        assert isinstance(ex, ThreadExecutor) and warmed == ["up"]
+        seen = []
+        items = list(range(-10, 31))
+        assert ex.map(square, items, progress=lambda d, n: seen.append(d)) == \
+            [x * x for x in items]
+        assert seen == list(range(1, len(items) + 1))
+        # batched by the base class: 41 items in batches of 4
+        assert ex.submitted == ex.last_batches.n_batches == 11
+        assert ex.last_batches.n_items == len(items)
+        with pytest.raises(ZeroDivisionError):       # a task's exception reaches the caller
+            ex.map(lambda x: 1 / x, [1, 0, 2])
+    assert ex.pool._shutdown                         # close() shut the pool down
+    # a sweep through it (one thread: CasADi functions are not shared between threads)
+    # gives the serial executor's records bit for bit
+    from test_sweep import assert_same_records, small
+
+    from hldesign.sweep import run_sweep
+
+    d = small(realisations=1)
+    ref = run_sweep(d, tmp_path / "serial.zarr", executor="serial")
+    out = run_sweep(d, tmp_path / "threads.zarr", executor="test-threads", workers=1,
+                    batch_size=3)
+    assert out.n_run == ref.n_run == 4 and out.n_failed == 0
+    assert_same_records(out.dataset, ref.dataset)
+
+
+def test_the_registry_refuses_what_is_not_a_backend():
+    class NoKind(ThreadExecutor):
+        pass
+
+    NoKind.kind = None      # set on the class itself, but not a name
+    for bad in (int, Executor, NoKind):
+        with pytest.raises(ParameterError):
+            register_executor(bad)
+
+    class Other(ThreadExecutor):
+        kind = "serial"
+
+    with pytest.raises(ParameterError, match="taken by SerialExecutor"):
+        register_executor(Other)
+    assert executor_kinds() == ("serial", "processes", "dask")
+
+
+def test_every_cli_executor_option_takes_its_choices_from_the_registry(threads):
+    """Built after a registration, every ``--executor`` lists the registered kinds."""
+    from _shared import parser_leaves
+
+    from hldesign.cli.main import build_parser
+
+    options = [a for leaf in parser_leaves(build_parser()) for a in leaf._actions
+               if "--executor" in a.option_strings]
+    assert len(options) >= 3        # tune, sweep, study guideway
+    assert all(tuple(a.choices) == executor_kinds() for a in options)
+    assert executor_kinds()[-1] == "test-threads"

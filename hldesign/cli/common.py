@@ -13,6 +13,7 @@ Option builders (use them so that every command spells its options the same way)
 ``add_output_dir_option(p)``   ``--output-dir DIR`` and ``--force``
 ``add_fail_on_contact_option(p)``  ``--fail-on-contact`` / ``--no-fail-on-contact``
 ``add_quiet_option(p)``        ``--quiet`` (no progress on stderr)
+``executor_choices()``         the ``--executor`` choices: the registered executor kinds
 
 The global ``--memory-limit`` lives in :mod:`hldesign.cli.main`.
 
@@ -312,6 +313,14 @@ def add_fail_on_contact_option(p, default: bool = True) -> None:
 def add_quiet_option(p) -> None:
     """``--quiet``: no progress lines on stderr."""
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def executor_choices() -> tuple:
+    """The choices of every ``--executor`` option: the registered executor kinds
+    (:func:`hldesign.executors.registry.executor_kinds`; imports only the standard library)."""
+    from hldesign.executors.registry import executor_kinds
+
+    return executor_kinds()
 
 
 def violation_exit_code(violated: bool, fail: bool) -> int:

@@ -24,6 +24,7 @@ from hldesign.cli.common import (
     add_quiet_option,
     add_speeds_option,
     check_output_dir,
+    executor_choices,
 )
 
 DEFAULT_OUTPUT = Path("hldesign-out/guideway")
@@ -56,7 +57,7 @@ def register_guideway(sub) -> None:
                    help="--tune-check: track realisations per speed (default: 4)")
     g.add_argument("--tune-max-seconds", type=float, default=240.0, metavar="S",
                    help="--tune-check: no new IPOPT round after S s per variant (default: 240)")
-    g.add_argument("--executor", choices=("serial", "processes"), default="processes",
+    g.add_argument("--executor", choices=executor_choices(), default="processes",
                    help="where the crossings run (default: processes)")
     g.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: cores)")

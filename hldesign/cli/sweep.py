@@ -17,6 +17,7 @@ from hldesign.cli.common import (
     add_output_dir_option,
     add_speeds_option,
     add_transverse_modes_option,
+    executor_choices,
     parse_assignments,
     refuse_existing_file,
     seed_value,
@@ -89,7 +90,7 @@ def register(subparsers) -> None:
     m.add_argument("--components", type=int, metavar="N",
                    help="cosines per synthesised track profile (default 2000)")
     e = p.add_argument_group("execution and output")
-    e.add_argument("--executor", choices=("serial", "processes", "dask"),
+    e.add_argument("--executor", choices=executor_choices(),
                    help="where crossings run (default: dask LocalCluster; serial with "
                         "--workers 1; dask with --scheduler)")
     e.add_argument("--workers", type=int, metavar="N",

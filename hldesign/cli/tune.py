@@ -27,6 +27,7 @@ from hldesign.cli.common import (
     OUTPUT_DIR_HELP,
     add_speeds_option,
     add_transverse_modes_option,
+    executor_choices,
     fmt,
 )
 
@@ -113,7 +114,7 @@ def register(subparsers):
                    help="IPOPT rounds at most (default: 8)")
     p.add_argument("--max-seconds", metavar="S", type=float, default=300.0,
                    help="no new IPOPT round after this many seconds (default: 300)")
-    p.add_argument("--executor", choices=("serial", "processes", "dask"), default="processes",
+    p.add_argument("--executor", choices=executor_choices(), default="processes",
                    help="where the crossings run (default: processes)")
     p.add_argument("--workers", metavar="N", type=int, default=None,
                    help="worker processes (default: cores)")
