@@ -185,12 +185,9 @@ def _spans_beyond(t, x, limit):
 # --------------------------------------------------------------------------
 # gap figures
 # --------------------------------------------------------------------------
-def gap_figure(result, direction: str) -> Figure:
-    """Gap excursion (limit crossings shaded, worst peak annotated), left − right, rate."""
-    limit = result_parameter(result, f"magnets.{direction}_clearance")
-    label = case_label(result)
-    kind = "levitation (vertical)" if direction == "vertical" else "guidance (lateral)"
-    fig, (a1, a2, a3) = _figure(8.0, 3)
+def _gap_sets(a1, a3, result, direction: str, limit: float):
+    """Each magnet set's gap (top panel, limit crossings shaded) and gap rate (bottom);
+    returns the worst ``(set, t, x)`` and the sets that went beyond the limit."""
     t = result.t
     worst = None
     beyond: list[str] = []
@@ -214,22 +211,38 @@ def gap_figure(result, direction: str) -> Figure:
         i = int(np.argmax(np.abs(x)))
         if worst is None or abs(x[i]) > abs(worst[2]):
             worst = (s, t[i], x[i])
+    return worst, beyond
+
+
+def _annotate_peak(a1, t, worst: tuple, limit: float) -> None:
+    """Mark and label the worst peak ``(set, t, x)`` (red when beyond the limit)."""
+    s, tw, xw = worst
+    over = abs(xw) >= limit
+    a1.plot([tw], [xw * 1e3], marker="o", color="k", ms=5)
+    right_half = tw > 0.5 * (t[0] + t[-1])
+    a1.annotate(f"peak: {s.replace('_', ' ')} {xw * 1e3:+.2f} mm at {tw:.3f} s"
+                + (" (beyond the limit)" if over else ""),
+                xy=(tw, xw * 1e3), xytext=(-12 if right_half else 12, -14 if xw > 0 else 14),
+                textcoords="offset points", ha="right" if right_half else "left",
+                va="top" if xw > 0 else "bottom", fontsize=8,
+                color="darkred" if over else "k",
+                arrowprops={"arrowstyle": "-", "lw": 0.6, "color": "0.3"},
+                bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.9})
+
+
+def gap_figure(result, direction: str) -> Figure:
+    """Gap excursion (limit crossings shaded, worst peak annotated), left − right, rate."""
+    limit = result_parameter(result, f"magnets.{direction}_clearance")
+    label = case_label(result)
+    kind = "levitation (vertical)" if direction == "vertical" else "guidance (lateral)"
+    fig, (a1, a2, a3) = _figure(8.0, 3)
+    t = result.t
+    worst, beyond = _gap_sets(a1, a3, result, direction, limit)
     for sgn in (1, -1):
         a1.axhline(sgn * limit * 1e3, color="k", ls=(0, (6, 3)), lw=1.2,
                    label=f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
     if worst is not None:
-        s, tw, xw = worst
-        over = abs(xw) >= limit
-        a1.plot([tw], [xw * 1e3], marker="o", color="k", ms=5)
-        right_half = tw > 0.5 * (t[0] + t[-1])
-        a1.annotate(f"peak: {s.replace('_', ' ')} {xw * 1e3:+.2f} mm at {tw:.3f} s"
-                    + (" (beyond the limit)" if over else ""),
-                    xy=(tw, xw * 1e3), xytext=(-12 if right_half else 12, -14 if xw > 0 else 14),
-                    textcoords="offset points", ha="right" if right_half else "left",
-                    va="top" if xw > 0 else "bottom", fontsize=8,
-                    color="darkred" if over else "k",
-                    arrowprops={"arrowstyle": "-", "lw": 0.6, "color": "0.3"},
-                    bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.9})
+        _annotate_peak(a1, t, worst, limit)
     if beyond:
         a1.plot([], [], color="tab:red", alpha=0.3, lw=6,
                 label="beyond the limit (top bands,\none row per set): "

@@ -185,41 +185,58 @@ def report_flags(summary: dict) -> list[str]:
     accelerations that load the structure, forces close to capacity (one line each)."""
     out = []
     for s in summary["speeds"].values():
-        v = s["speed_kmh"]
-        for mset, dirs in s["clearance"]["magnets"].items():
-            for direction, d in dirs.items():
-                if not d["contact"] and d["margin_percent"] < MARGIN_FLAG_PERCENT:
-                    out.append(f"{v:g} km/h, {mset} {direction}: margin only "
-                               f"{d['margin_percent']:.1f} % ({d['peak_mm']:.3f} of "
-                               f"{d['limit_mm']:g} mm)")
-        iso, wz = [], []
-        for point, c in s.get("comfort", {}).items():
-            where = point.replace("_", " ")
-            for key, label in (("iso2631_wk_vertical_m_s2", "vertical"),
-                               ("iso2631_wd_lateral_m_s2", "lateral")):
-                if c.get(key, 0.0) > ISO_COMFORT_M_S2:
-                    iso.append(f"{where} {label} {c[key]:.3f}")
-            for key, label in (("sperling_wz_vertical", "vertical"),
-                               ("sperling_wz_lateral", "lateral")):
-                if c.get(key, 0.0) > SPERLING_GOOD:
-                    wz.append(f"{where} {label} {c[key]:.2f}")
-        if iso:
-            out.append(f"{v:g} km/h: ISO 2631 a_w above {ISO_COMFORT_M_S2} m/s² (a little "
-                       f"uncomfortable or worse) at {'; '.join(iso)} m/s²")
-        if wz:
-            out.append(f"{v:g} km/h: Sperling Wz above {SPERLING_GOOD} (worse than good) at "
-                       f"{'; '.join(wz)}")
-        frames = {n: a["peak"] for n, a in s.get("accelerations", {}).items()
-                  if "frame" in n and a["peak"] > FRAME_ACCELERATION_NOTE_M_S2}
-        if frames:
-            n, a = max(frames.items(), key=lambda kv: kv[1])
-            out.append(f"{v:g} km/h: frame acceleration up to {a:.1f} m/s² ({a / 9.81:.1f} g, "
-                       f"{n}): the magnet frames and their attachments must carry it")
+        out += _margin_flags(s) + _comfort_flags(s) + _frame_flags(s)
     for v, mset, direction, d in _force_rows(summary):
         if FORCE_USAGE_FLAG <= d.get("usage", 0.0) < 1.0:
             out.append(f"{v:g} km/h, {mset} {direction}: magnet force usage "
                        f"{d['usage']:.2f} (close to capacity)")
     return out
+
+
+def _margin_flags(s: dict) -> list[str]:
+    """Gaps without contact but with a margin below :data:`MARGIN_FLAG_PERCENT`."""
+    v = s["speed_kmh"]
+    return [f"{v:g} km/h, {mset} {direction}: margin only {d['margin_percent']:.1f} % "
+            f"({d['peak_mm']:.3f} of {d['limit_mm']:g} mm)"
+            for mset, dirs in s["clearance"]["magnets"].items()
+            for direction, d in dirs.items()
+            if not d["contact"] and d["margin_percent"] < MARGIN_FLAG_PERCENT]
+
+
+def _comfort_flags(s: dict) -> list[str]:
+    """ISO 2631 a_w above :data:`ISO_COMFORT_M_S2` and Sperling Wz above
+    :data:`SPERLING_GOOD` (one line each, all points together)."""
+    v = s["speed_kmh"]
+    iso, wz = [], []
+    for point, c in s.get("comfort", {}).items():
+        where = point.replace("_", " ")
+        iso += [f"{where} {label} {c[key]:.3f}"
+                for key, label in (("iso2631_wk_vertical_m_s2", "vertical"),
+                                   ("iso2631_wd_lateral_m_s2", "lateral"))
+                if c.get(key, 0.0) > ISO_COMFORT_M_S2]
+        wz += [f"{where} {label} {c[key]:.2f}"
+               for key, label in (("sperling_wz_vertical", "vertical"),
+                                  ("sperling_wz_lateral", "lateral"))
+               if c.get(key, 0.0) > SPERLING_GOOD]
+    out = []
+    if iso:
+        out.append(f"{v:g} km/h: ISO 2631 a_w above {ISO_COMFORT_M_S2} m/s² (a little "
+                   f"uncomfortable or worse) at {'; '.join(iso)} m/s²")
+    if wz:
+        out.append(f"{v:g} km/h: Sperling Wz above {SPERLING_GOOD} (worse than good) at "
+                   f"{'; '.join(wz)}")
+    return out
+
+
+def _frame_flags(s: dict) -> list[str]:
+    """The largest frame acceleration above :data:`FRAME_ACCELERATION_NOTE_M_S2`."""
+    frames = {n: a["peak"] for n, a in s.get("accelerations", {}).items()
+              if "frame" in n and a["peak"] > FRAME_ACCELERATION_NOTE_M_S2}
+    if not frames:
+        return []
+    n, a = max(frames.items(), key=lambda kv: kv[1])
+    return [f"{s['speed_kmh']:g} km/h: frame acceleration up to {a:.1f} m/s² "
+            f"({a / 9.81:.1f} g, {n}): the magnet frames and their attachments must carry it"]
 
 
 def force_table(summary: dict) -> list[str]:
@@ -244,9 +261,19 @@ def force_table(summary: dict) -> list[str]:
 
 def speed_paragraph(s: dict) -> str:
     """One paragraph stating whether the clearance holds at one speed (numbers from ``s``)."""
-    v = s["speed_kmh"]
-    parts = []
     holds = not s["clearance"]["any_contact"]
+    body = "; ".join(_clearance_clauses(s))
+    text = (f"**{s['speed_kmh']:g} km/h — clearance {'holds' if holds else 'is violated'}.** "
+            + body[:1].upper() + body[1:] + ".")
+    gw = s["guideway"]
+    if gw.get("flexible") and "peak_deflection_m" in gw:
+        text += _guideway_sentences(gw)
+    return text + _comfort_sentence(s["comfort"].get("centre")) + _spectrum_sentence(s)
+
+
+def _clearance_clauses(s: dict) -> list[str]:
+    """Per direction, the largest gap: within the clearance, or where and how long not."""
+    parts = []
     for direction, kind in (("vertical", "levitation"), ("lateral", "guidance")):
         rows = [(m, d[direction]) for m, d in s["clearance"]["magnets"].items() if direction in d]
         if not rows:
@@ -263,52 +290,79 @@ def speed_paragraph(s: dict) -> str:
             parts.append(
                 f"the {kind} gaps stay within the {w['limit_mm']:g} mm clearance: the largest, "
                 f"{mset}, peaks at {w['peak_mm']:.3f} mm (margin {w['margin_percent']:.1f} %)")
-    body = "; ".join(parts)
-    text = (f"**{v:g} km/h — clearance {'holds' if holds else 'is violated'}.** "
-            + body[:1].upper() + body[1:] + ".")
-    gw = s["guideway"]
-    if gw.get("flexible") and "peak_deflection_m" in gw:
-        text += (f" The guideway deflects at most {gw['peak_deflection_m'] * 1e3:.2f} mm "
-                 f"(span {gw['peak_span']})")
-        if "dynamic_amplification" in gw:
-            text += (f", {gw['dynamic_amplification']:.2f} times the static "
-                     f"{gw['static_deflection_m'] * 1e3:.2f} mm under the vehicle weight")
-        if "speed_parameter_alpha" in gw:
-            text += f" (speed parameter α = v/(2 f1 L) = {gw['speed_parameter_alpha']:.2f})"
-        if "peak_lateral_deflection_m" in gw:
-            text += (f"; laterally at most {gw['peak_lateral_deflection_m'] * 1e3:.2f} mm, "
-                     f"twisting at most {gw.get('peak_twist_rad', 0.0) * 1e3:.3f} mrad")
-        text += "."
-        deck = gw.get("deck_acceleration") or {}
-        if deck.get("peak_vertical_m_s2") is not None:
-            lat = deck.get("peak_lateral_m_s2")
-            text += (f" Peak deck acceleration {deck['peak_vertical_m_s2']:.2f} m/s² vertical"
-                     + ("" if lat is None else f" ({lat:.2f} m/s² lateral)")
-                     + f", limit {deck['limit_m_s2']:g} m/s² (EN 1990 A2.4.4.2.1): "
-                     + ("**exceeded**" if deck["exceeded"] else "holds") + ".")
-    c = s["comfort"].get("centre")
-    if c:
-        text += (f" Ride at the car-body centre: Sperling Wz {c['sperling_wz_vertical']:.2f} "
-                 f"vertical / {c['sperling_wz_lateral']:.2f} lateral; ISO 2631-1 "
-                 f"a_w = {c['iso2631_wk_vertical_m_s2']:.3f} m/s² (Wk, vertical) / "
-                 f"{c['iso2631_wd_lateral_m_s2']:.3f} m/s² (Wd, lateral).")
-    pk = s["spectral_peaks"].get("gap_vertical_front_left", {}).get("peaks", [])
-    if pk:
-        p0 = pk[0]
-        ref = (f", near {p0['nearest_reference']} ({p0['reference_hz']:.1f} Hz)"
-               if p0["nearest_reference"] else "")
-        text += (f" The levitation-gap spectrum peaks at {p0['frequency_hz']:.1f} Hz{ref}; "
-                 f"v/L_span = {s['passing_frequencies_hz'].get('span', float('nan')):.1f} Hz.")
+    return parts
+
+
+def _guideway_sentences(gw: dict) -> str:
+    """The flexible guideway's deflection (dynamic amplification, twist) and deck check."""
+    text = (f" The guideway deflects at most {gw['peak_deflection_m'] * 1e3:.2f} mm "
+            f"(span {gw['peak_span']})")
+    if "dynamic_amplification" in gw:
+        text += (f", {gw['dynamic_amplification']:.2f} times the static "
+                 f"{gw['static_deflection_m'] * 1e3:.2f} mm under the vehicle weight")
+    if "speed_parameter_alpha" in gw:
+        text += f" (speed parameter α = v/(2 f1 L) = {gw['speed_parameter_alpha']:.2f})"
+    if "peak_lateral_deflection_m" in gw:
+        text += (f"; laterally at most {gw['peak_lateral_deflection_m'] * 1e3:.2f} mm, "
+                 f"twisting at most {gw.get('peak_twist_rad', 0.0) * 1e3:.3f} mrad")
+    text += "."
+    deck = gw.get("deck_acceleration") or {}
+    if deck.get("peak_vertical_m_s2") is not None:
+        lat = deck.get("peak_lateral_m_s2")
+        text += (f" Peak deck acceleration {deck['peak_vertical_m_s2']:.2f} m/s² vertical"
+                 + ("" if lat is None else f" ({lat:.2f} m/s² lateral)")
+                 + f", limit {deck['limit_m_s2']:g} m/s² (EN 1990 A2.4.4.2.1): "
+                 + ("**exceeded**" if deck["exceeded"] else "holds") + ".")
     return text
+
+
+def _comfort_sentence(c: dict | None) -> str:
+    """Sperling Wz and ISO 2631-1 a_w at the car-body centre ('' without them)."""
+    if not c:
+        return ""
+    return (f" Ride at the car-body centre: Sperling Wz {c['sperling_wz_vertical']:.2f} "
+            f"vertical / {c['sperling_wz_lateral']:.2f} lateral; ISO 2631-1 "
+            f"a_w = {c['iso2631_wk_vertical_m_s2']:.3f} m/s² (Wk, vertical) / "
+            f"{c['iso2631_wd_lateral_m_s2']:.3f} m/s² (Wd, lateral).")
+
+
+def _spectrum_sentence(s: dict) -> str:
+    """The levitation-gap spectrum's first peak against the span-passing frequency."""
+    pk = s["spectral_peaks"].get("gap_vertical_front_left", {}).get("peaks", [])
+    if not pk:
+        return ""
+    p0 = pk[0]
+    ref = (f", near {p0['nearest_reference']} ({p0['reference_hz']:.1f} Hz)"
+           if p0["nearest_reference"] else "")
+    return (f" The levitation-gap spectrum peaks at {p0['frequency_hz']:.1f} Hz{ref}; "
+            f"v/L_span = {s['passing_frequencies_hz'].get('span', float('nan')):.1f} Hz.")
 
 
 def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None) -> Path:
     """Write ``report.md`` (verdict, provenance, tables, flags, one paragraph per speed,
     comfort, figures, data, then the assumptions) and return its path.  ``prov`` is
     :func:`provenance` (commit and date)."""
-    out_dir = Path(out_dir)
+    lines = _report_header(summary, prov or {})
+    lines += ["", "## Peak gap excursions", "", clearance_table(summary, markdown=True), ""]
+    lines += force_table(summary)
+    flags = report_flags(summary)
+    lines += ["## Flags", ""] + ([f"- {f}" for f in flags] if flags else
+                                 ["None: every margin is at least 5 %, ride and forces within "
+                                  "the thresholds below."]) + [""]
+    lines += ["## Results per speed", ""]
+    for s in summary["speeds"].values():
+        lines += [speed_paragraph(s), ""]
+    lines += _ride_tables(summary) + _spectral_section(summary)
+    lines += _figure_section(figures, summary["options"].get("seed"))
+    lines += _data_and_assumptions(summary)
+    path = Path(out_dir) / "report.md"
+    write_atomic(path, "\n".join(lines))
+    return path
+
+
+def _report_header(summary: dict, prov: dict) -> list[str]:
+    """Title, verdict, version / commit / date and time steps, the study's options."""
     o = summary["options"]
-    prov = prov or {}
     run = summary.get("run", {})
     dts = run.get("dt_s", {})
     lines = [
@@ -335,17 +389,13 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
         lines.append("")
         lines.append("Parameter overrides: " + ", ".join(
             f"`{k} = {v:g}`" for k, v in o["overrides"].items()) + ".")
-    lines += ["", "## Peak gap excursions", "", clearance_table(summary, markdown=True), ""]
-    lines += force_table(summary)
-    flags = report_flags(summary)
-    lines += ["## Flags", ""] + ([f"- {f}" for f in flags] if flags else
-                                 ["None: every margin is at least 5 %, ride and forces within "
-                                  "the thresholds below."]) + [""]
-    lines += ["## Results per speed", ""]
-    for s in summary["speeds"].values():
-        lines += [speed_paragraph(s), ""]
-    lines += ["## Accelerations and ride comfort", "",
-              "| speed [km/h] | channel | peak [m/s²] | r.m.s. [m/s²] |", "|---|---|---|---|"]
+    return lines
+
+
+def _ride_tables(summary: dict) -> list[str]:
+    """Markdown tables: peak / r.m.s. accelerations, then Sperling Wz and ISO 2631 a_w."""
+    lines = ["## Accelerations and ride comfort", "",
+             "| speed [km/h] | channel | peak [m/s²] | r.m.s. [m/s²] |", "|---|---|---|---|"]
     for s in summary["speeds"].values():
         for n, a in s["accelerations"].items():
             lines.append(f"| {s['speed_kmh']:g} | {n} | {a['peak']:.3f} | {a['rms']:.3f} |")
@@ -356,9 +406,14 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
             lines.append(f"| {s['speed_kmh']:g} | {pnt} | {c['sperling_wz_vertical']:.2f} | "
                          f"{c['sperling_wz_lateral']:.2f} | {c['iso2631_wk_vertical_m_s2']:.3f} | "
                          f"{c['iso2631_wd_lateral_m_s2']:.3f} |")
-    lines += ["", "## Dominant spectral peaks", "",
-              "| speed [km/h] | channel | peaks [Hz] (nearest physical frequency) |",
-              "|---|---|---|"]
+    return lines
+
+
+def _spectral_section(summary: dict) -> list[str]:
+    """The dominant spectral peaks per channel, then vehicle modes and span frequencies."""
+    lines = ["", "## Dominant spectral peaks", "",
+             "| speed [km/h] | channel | peaks [Hz] (nearest physical frequency) |",
+             "|---|---|---|"]
     for s in summary["speeds"].values():
         for n, d in s["spectral_peaks"].items():
             cells = ", ".join(
@@ -373,19 +428,29 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
     if summary.get("guideway_frequencies_hz"):
         lines += ["Span bending frequencies: " + ", ".join(
             f"{f:.2f} Hz" for f in summary["guideway_frequencies_hz"]) + "."]
-    lines += ["", "## Figures", ""]
+    return lines
+
+
+def _figure_section(figures: dict, seed) -> list[str]:
+    """The figures per speed with their captions, then the all-speeds comparison."""
+    lines = ["", "## Figures", ""]
     for v, figs in figures.items():
         if v == "comparison":
             continue
-        lines += [f"### {v:g} km/h, realisation {o.get('seed')}", ""]
+        lines += [f"### {v:g} km/h, realisation {seed}", ""]
         for stem, path in figs.items():
-            cap = FIGURE_CAPTIONS.get(stem, stem).format(
-                v=f"{v:g} km/h, realisation {o.get('seed')}")
+            cap = FIGURE_CAPTIONS.get(stem, stem).format(v=f"{v:g} km/h, realisation {seed}")
             lines += [f"![{cap}]({Path(path).name})", "", f"*{cap}*", ""]
     if "comparison" in figures:
         lines += ["### All speeds", "", f"![gap spectra at each speed]"
                   f"({Path(figures['comparison']).name})", "",
                   "*Gap spectra at each speed: the passing-frequency peak moves with v.*", ""]
+    return lines
+
+
+def _data_and_assumptions(summary: dict) -> list[str]:
+    """The result files, then the parameter set's assumptions the result rests on."""
+    lines = []
     files = ", ".join(f"`{s['file']}`" for s in summary["speeds"].values() if "file" in s)
     if files:
         lines += ["## Data", "", f"Results (reload with `SimulationResult.load`): {files}; "
@@ -396,9 +461,7 @@ def write_report(summary: dict, figures: dict, out_dir, prov: dict | None = None
                   "(from the parameter set's `[assumptions]`):", ""]
         lines += [f"- `{k}`: {str(v).strip()}" for k, v in summary["assumptions"].items()]
         lines.append("")
-    path = out_dir / "report.md"
-    write_atomic(path, "\n".join(lines))
-    return path
+    return lines
 
 
 def write_study(study, out_dir, force: bool = False, figures: bool = True,

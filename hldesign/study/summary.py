@@ -271,32 +271,15 @@ def _stats(x: np.ndarray) -> dict:
     return {"peak": float(np.max(np.abs(x))), "rms": float(np.sqrt(np.mean(x**2)))}
 
 
-def evaluate_result(result, static_deflection_m: float | None = None,
-                    modes: list[dict] | None = None, n_peaks: int = 5) -> dict:
-    """Summary of one crossing (see :func:`build_summary` for the layout)."""
-    md = result.metadata
+def _acceleration_stats(result) -> dict:
+    """Peak and r.m.s. of each acceleration channel the result has, with its unit."""
+    return {n: _stats(result[n]) | {"unit": result.units.get(n, "m/s^2")}
+            for n in ACCELERATION_CHANNELS if n in result}
+
+
+def _comfort(result) -> dict:
+    """Sperling Wz (r.m.s. form) and ISO 2631-1 a_w [m/s²] at each comfort point."""
     dt = result.dt
-    rep = clearance_report(result)
-    worst = rep.worst
-    out: dict = {
-        "speed_kmh": float(md["speed_kmh"]),
-        "speed_m_s": float(md["speed_m_s"]),
-        "duration_s": float(result.t[-1] - result.t[0]),
-        "clearance": {
-            "any_contact": rep.any_contact,
-            "worst_channel": {"name": worst.name, "peak": worst.peak, "limit": worst.limit,
-                              "margin_percent": worst.margin_percent,
-                              "contact": worst.contact},
-            "magnets": _magnet_table(rep),
-            "channels": rep.to_dict()["channels"],
-        },
-    }
-    acc = {}
-    for n in ACCELERATION_CHANNELS:
-        if n in result:
-            acc[n] = _stats(result[n]) | {"unit": result.units.get(n, "m/s^2")}
-    out["accelerations"] = acc
-    out["forces"] = result.force_demand().to_dict()
     comfort = {}
     for label, zc, yc in COMFORT_POINTS:
         if zc in result and yc in result:
@@ -308,10 +291,12 @@ def evaluate_result(result, static_deflection_m: float | None = None,
                 "iso2631_wk_vertical_m_s2": float(iso2631_weighted_rms(result[zc], dt, "Wk")),
                 "iso2631_wd_lateral_m_s2": float(iso2631_weighted_rms(result[yc], dt, "Wd")),
             }
-    out["comfort"] = comfort
-    out["comfort_method"] = ("Sperling Wz: energy (r.m.s.) form over 0.5-30 Hz, "
-                             "hldesign.analysis.sperling_wz(method='rms'); ISO 2631-1: "
-                             "weighted r.m.s. over the whole crossing (Wk vertical, Wd lateral)")
+    return comfort
+
+
+def _guideway(result, static_deflection_m: float | None) -> dict:
+    """Span deflections [m] (dynamic amplification, speed parameter), lateral deflection
+    and twist of a 3-D guideway, deck acceleration; ``{"flexible": False}`` when rigid."""
     gw: dict = {"flexible": result.span_peak_deflection is not None}
     fr = guideway_frequencies(result)
     if result.span_peak_deflection is not None:
@@ -325,7 +310,7 @@ def evaluate_result(result, static_deflection_m: float | None = None,
         if fr:
             L = result_parameter(result, "guideway.span_length")
             gw["first_frequency_hz"] = fr[0]
-            gw["speed_parameter_alpha"] = float(md["speed_m_s"]) / (2 * fr[0] * L)
+            gw["speed_parameter_alpha"] = float(result.metadata["speed_m_s"]) / (2 * fr[0] * L)
     for key, arr, unit in (("lateral_deflection", result.span_peak_lateral, "m"),
                            ("twist", result.span_peak_twist, "rad")):
         if arr is not None:  # 3-D guideway: largest magnitude over the spans
@@ -335,8 +320,13 @@ def evaluate_result(result, static_deflection_m: float | None = None,
             gw[f"peak_{key}_span"] = j
     if result.span_peak_deflection is not None:
         gw["deck_acceleration"] = result.deck_acceleration().to_dict()
-    out["guideway"] = gw
-    out["passing_frequencies_hz"] = passing_frequencies(result)
+    return gw
+
+
+def _spectral_peaks(result, modes: list[dict] | None, n_peaks: int) -> dict:
+    """The ``n_peaks`` largest amplitude-spectrum peaks of each spectrum channel, each
+    with the nearest physical frequency (passing, span, vehicle mode)."""
+    dt = result.dt
     peaks = {}
     for n in SPECTRUM_CHANNELS:
         if n not in result:
@@ -353,7 +343,37 @@ def evaluate_result(result, static_deflection_m: float | None = None,
             rows.append({"frequency_hz": pk_.frequency_hz, "amplitude": pk_.amplitude,
                          "nearest_reference": lab, "reference_hz": fref})
         peaks[n] = {"unit": result.units.get(n, ""), "resolution_hz": df, "peaks": rows}
-    out["spectral_peaks"] = peaks
+    return peaks
+
+
+def evaluate_result(result, static_deflection_m: float | None = None,
+                    modes: list[dict] | None = None, n_peaks: int = 5) -> dict:
+    """Summary of one crossing (see :func:`build_summary` for the layout)."""
+    md = result.metadata
+    rep = clearance_report(result)
+    worst = rep.worst
+    out: dict = {
+        "speed_kmh": float(md["speed_kmh"]),
+        "speed_m_s": float(md["speed_m_s"]),
+        "duration_s": float(result.t[-1] - result.t[0]),
+        "clearance": {
+            "any_contact": rep.any_contact,
+            "worst_channel": {"name": worst.name, "peak": worst.peak, "limit": worst.limit,
+                              "margin_percent": worst.margin_percent,
+                              "contact": worst.contact},
+            "magnets": _magnet_table(rep),
+            "channels": rep.to_dict()["channels"],
+        },
+    }
+    out["accelerations"] = _acceleration_stats(result)
+    out["forces"] = result.force_demand().to_dict()
+    out["comfort"] = _comfort(result)
+    out["comfort_method"] = ("Sperling Wz: energy (r.m.s.) form over 0.5-30 Hz, "
+                             "hldesign.analysis.sperling_wz(method='rms'); ISO 2631-1: "
+                             "weighted r.m.s. over the whole crossing (Wk vertical, Wd lateral)")
+    out["guideway"] = _guideway(result, static_deflection_m)
+    out["passing_frequencies_hz"] = passing_frequencies(result)
+    out["spectral_peaks"] = _spectral_peaks(result, modes, n_peaks)
     out["metadata"] = {k: md.get(k) for k in (
         "model", "options", "parameter_set", "parameter_source", "parameters", "structural",
         "irregularity", "seed", "dt_s", "n_steps", "integrator", "backend", "versions",
