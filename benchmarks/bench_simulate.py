@@ -29,6 +29,7 @@ Run ``python benchmarks/bench_simulate.py [--quick]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import math
 import os
@@ -199,45 +200,40 @@ def match_tolerance(model, sched, p, method, target, ref, names, rtols):
     return best, tried
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true",
-                    help="fewer repeats, no 240-span run, coarser tolerance search")
-    ap.add_argument("--repeats", type=int, default=None, help="timing repeats (default 5, quick 3)")
-    args = ap.parse_args(argv)
-    reps = args.repeats or (3 if args.quick else 5)
-    fast_reps = max(reps, 15)  # sub-second timings: more repeats on a shared machine
-    rows = []  # (label, seconds, note)
-
-    ps = load_parameter_set("kisilowski2020")
-    irr = TrackIrregularity.from_psd(level="low", seed=1)
-
-    # ---- 1. hldesign, compiled C loop ----------------------------------------------
-    print("1. hldesign simulate (compiled C loop)", flush=True)
+@contextlib.contextmanager
+def _compile_cache(folder):
+    """``$HLDESIGN_CACHE`` set to ``folder`` inside, restored after."""
     old_cache = os.environ.get("HLDESIGN_CACHE")
-    with tempfile.TemporaryDirectory() as cold:
-        os.environ["HLDESIGN_CACHE"] = cold
-        try:
-            model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)
-            t0 = time.perf_counter()
-            simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
-            first_cold = time.perf_counter() - t0
-            model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)  # new object
+    os.environ["HLDESIGN_CACHE"] = folder
+    try:
+        yield
+    finally:
+        if old_cache is None:
+            os.environ.pop("HLDESIGN_CACHE", None)
+        else:
+            os.environ["HLDESIGN_CACHE"] = old_cache
+
+
+def bench_compiled(ps, irr, fast_reps: int):
+    """1. the compiled C loop: first calls (empty and warm disk cache), repeated runs and
+    the bare loop; returns ``(model, result, rows, bare-loop seconds)``."""
+    print("1. hldesign simulate (compiled C loop)", flush=True)
+    with tempfile.TemporaryDirectory() as cold, _compile_cache(cold):
+        model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)
+        t0 = time.perf_counter()
+        simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
+        first_cold = time.perf_counter() - t0
+        model = build_capsule_model(ps, layout="3d", transverse_modes_per_span=0)  # new object
+        t0 = time.perf_counter()
+        res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
+        first_warm = time.perf_counter() - t0
+        walls, ints, inps = [], [], []
+        for _ in range(fast_reps):
             t0 = time.perf_counter()
             res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
-            first_warm = time.perf_counter() - t0
-            walls, ints, inps = [], [], []
-            for _ in range(fast_reps):
-                t0 = time.perf_counter()
-                res = simulate(model, SPEED, irr, dt=DT, fade_in=0.0)
-                walls.append(time.perf_counter() - t0)
-                ints.append(res.metadata["timing_s"]["integration"])
-                inps.append(res.metadata["timing_s"]["inputs"])
-        finally:
-            if old_cache is None:
-                os.environ.pop("HLDESIGN_CACHE", None)
-            else:
-                os.environ["HLDESIGN_CACHE"] = old_cache
+            walls.append(time.perf_counter() - t0)
+            ints.append(res.metadata["timing_s"]["integration"])
+            inps.append(res.metadata["timing_s"]["inputs"])
     N = res.metadata["n_steps"]
     X0 = res.metadata["start_position_m"]
     print(f"   {N} steps of {DT:g} s, backend {res.metadata['backend']}")
@@ -245,45 +241,56 @@ def main(argv=None) -> int:
     sim = sys.modules["hldesign.simulation.simulate"]._simulator(model, "rk4", DT, None)
     U, pv = sched.packed(), model.parameter_vector(None)
     t_c_int, _ = best_of(lambda: sim.run(np.zeros(model.nx), U, pv), fast_reps)
-    rows += [("hldesign compiled C: bare loop", t_c_int, "Simulator.run on a ready schedule"),
-             ("hldesign compiled C: fused kernel", min(ints),
-              "timing_s.integration: inputs + steps + outputs"),
-             ("hldesign compiled C: track samplers", min(inps), "metadata timing_s.inputs"),
-             ("hldesign compiled C: simulate() wall", min(walls), "samplers + kernel + spans"),
-             ("hldesign first call, empty disk cache", first_cold, "codegen + C compile + run"),
-             ("hldesign first call, warm disk cache", first_warm, "codegen + load .so + run")]
+    rows = [("hldesign compiled C: bare loop", t_c_int, "Simulator.run on a ready schedule"),
+            ("hldesign compiled C: fused kernel", min(ints),
+             "timing_s.integration: inputs + steps + outputs"),
+            ("hldesign compiled C: track samplers", min(inps), "metadata timing_s.inputs"),
+            ("hldesign compiled C: simulate() wall", min(walls), "samplers + kernel + spans"),
+            ("hldesign first call, empty disk cache", first_cold, "codegen + C compile + run"),
+            ("hldesign first call, warm disk cache", first_warm, "codegen + load .so + run")]
+    return model, res, rows, t_c_int
 
-    # ---- 2. hldesign, CasADi VM ------------------------------------------------------
+
+def bench_vm(model, res, irr, reps: int, quick: bool) -> list:
+    """2. the CasADi VM (``compile=False``): its rows, with its difference to the C loop."""
     print("2. hldesign simulate(compile=False) (CasADi VM mapaccum)", flush=True)
     simulate(model, SPEED, irr, dt=DT, compile=False, fade_in=0.0)
     vm_walls, vm_ints = [], []
-    for _ in range(max(1, reps if not args.quick else 1)):
+    for _ in range(max(1, reps if not quick else 1)):
         t0 = time.perf_counter()
         r_vm = simulate(model, SPEED, irr, dt=DT, compile=False, fade_in=0.0)
         vm_walls.append(time.perf_counter() - t0)
         vm_ints.append(r_vm.metadata["timing_s"]["integration"])
-    t_vm_int = min(vm_ints)
-    names = gap_names(model)
-    vm_diff = gap_error(r_vm.channels, res.channels, names)
-    rows += [("hldesign CasADi VM: integration", t_vm_int, f"same result to {vm_diff:.0e}"),
-             ("hldesign CasADi VM: simulate() wall", min(vm_walls), "")]
+    vm_diff = gap_error(r_vm.channels, res.channels, gap_names(model))
+    return [("hldesign CasADi VM: integration", min(vm_ints), f"same result to {vm_diff:.0e}"),
+            ("hldesign CasADi VM: simulate() wall", min(vm_walls), "")]
 
-    # ---- reference and RK4 accuracy --------------------------------------------------
+
+def rk4_reference(model, res, irr):
+    """RK4 at dt/4 (the reference) and dt/2: ``(reference channels, RK4's gap error at dt,
+    the reference's own error estimate)``."""
     print("   reference: hldesign RK4 at dt/4 and dt/2", flush=True)
+    names = gap_names(model)
     ref = simulate(model, SPEED, irr, dt=DT / 4, fade_in=0.0).channels
     half = simulate(model, SPEED, irr, dt=DT / 2, fade_in=0.0).channels
     err_rk4 = gap_error(res.channels, ref, names, 4)
     err_half = gap_error(half, ref, names, 2)
     ref_err = err_half / 15.0  # RK4: e(dt/2) - e(dt/4) = 15 e(dt/4)
     print(f"   RK4 dt = 1e-4 gap error {err_rk4:.2e}; reference error ~ {ref_err:.1e}")
+    return ref, err_rk4, ref_err
 
-    # ---- 3. solve_ivp at matched accuracy ---------------------------------------------
+
+def bench_ivp(model, res, irr, err_rk4: float, ref, reps: int, quick: bool):
+    """3. solve_ivp (LSODA, RK45) at the tolerance that matches RK4's gap error:
+    ``({method: (seconds, rtol, error, rhs calls)}, rows)``."""
     print("3. scipy solve_ivp at matched accuracy (target: RK4's gap error)", flush=True)
-    sched = build_schedule(model, SPEED, DT, N, X0, irr)
+    names = gap_names(model)
+    sched = build_schedule(model, SPEED, DT, res.metadata["n_steps"],
+                           res.metadata["start_position_m"], irr)
     p = model.parameter_vector()
-    ivp = {}
+    ivp, rows = {}, []
     for method in ("LSODA", "RK45"):
-        start = 7 if args.quick else 6
+        start = 7 if quick else 6
         rtols = [10.0 ** (-start - 0.5 * i) for i in range(0, 12)]
         (rtol, e, el, nfev), _ = match_tolerance(model, sched, p, method, err_rk4, ref, names,
                                                 rtols)
@@ -291,47 +298,59 @@ def main(argv=None) -> int:
         ivp[method] = (t_ivp, rtol, e, nfev)
         rows.append((f"solve_ivp {method} (rtol {rtol:.0e}, atol 1e-3 rtol)", t_ivp,
                      f"gap error {e:.1e} vs RK4 {err_rk4:.1e}, {nfev} rhs calls"))
+    return ivp, rows
 
-    # ---- 4. hand-written numba loop -----------------------------------------------------
+
+def _verify_numba(h, Xs, n0s, model, res, sched) -> dict:
+    """The numba run ``(Xs, n0s)`` against hldesign: the worst relative channel errors
+    (printed)."""
+    same_window = bool(np.array_equal(n0s, sched.n0))
+    ch = h.outputs(Xs, n0s, True)
+    check = [n for n in ch if n in res.channels]
+    verify = {n: float(np.max(np.abs(ch[n] - res[n])) / np.max(np.abs(res[n])))
+              for n in check}
+    out = {"verify": verify, "gap": max(verify[n] for n in gap_names(model)),
+           "acc": max(v for n, v in verify.items() if n.startswith("acc_carbody")),
+           "all": max(verify.values()), "name": max(verify, key=verify.get)}
+    print(f"   verification vs hldesign ({len(check)} channels, window starts equal: "
+          f"{same_window}): gaps {out['gap']:.1e}, car-body accelerations {out['acc']:.1e}, "
+          f"worst {out['all']:.1e} ({out['name']})")
+    if not (same_window and out["gap"] < 1e-9 and out["acc"] < 1e-9):
+        print("   VERIFICATION FAILED: the numba loop does not reproduce hldesign; "
+              "its timing is not comparable")
+    return out
+
+
+def bench_numba(model, res, irr, fast_reps: int):
+    """4. the hand-written numba loop (verified first): ``(seconds or None, verification
+    or None, rows)``."""
     print("4. hand-written numba RK4 (2-slot window)", flush=True)
-    t_nb = None
-    verify = None
     if hw is None:
         print(f"   skipped: {NUMBA_MISSING}")
-        rows.append(("hand-written numba RK4", None, f"skipped: {NUMBA_MISSING}"))
-    else:
-        h = hw.HandwrittenCapsule(model, sched, SPEED, DT, X0)
-        t0 = time.perf_counter()
-        Xs, n0s = h.run(True)
-        nb_first = time.perf_counter() - t0
-        same_window = bool(np.array_equal(n0s, sched.n0))
-        ch = h.outputs(Xs, n0s, True)
-        check = [n for n in ch if n in res.channels]
-        verify = {n: float(np.max(np.abs(ch[n] - res[n])) / np.max(np.abs(res[n])))
-                  for n in check}
-        worst_gap = max(verify[n] for n in names)
-        worst_acc = max(v for n, v in verify.items() if n.startswith("acc_carbody"))
-        worst_all = max(verify.values())
-        worst_name = max(verify, key=verify.get)
-        print(f"   verification vs hldesign ({len(check)} channels, window starts equal: "
-              f"{same_window}): gaps {worst_gap:.1e}, car-body accelerations {worst_acc:.1e}, "
-              f"worst {worst_all:.1e} ({worst_name})")
-        if not (same_window and worst_gap < 1e-9 and worst_acc < 1e-9):
-            print("   VERIFICATION FAILED: the numba loop does not reproduce hldesign; "
-                  "its timing is not comparable")
-        h.run(False)
-        t_nb, _ = best_of(lambda: h.run(False), fast_reps)
-        t_nb_inl, _ = best_of(lambda: h.run(True), fast_reps)
-        rows += [("hand-written numba RK4, schedule inputs", t_nb,
-                  "reads the same inputs as the C loop"),
-                 ("hand-written numba RK4, inline shapes", t_nb_inl,
-                  "computes shape functions + window inside"),
-                 ("numba first call (JIT or numba cache)", nb_first, "")]
+        return None, None, [("hand-written numba RK4", None, f"skipped: {NUMBA_MISSING}")]
+    X0 = res.metadata["start_position_m"]
+    sched = build_schedule(model, SPEED, DT, res.metadata["n_steps"], X0, irr)
+    h = hw.HandwrittenCapsule(model, sched, SPEED, DT, X0)
+    t0 = time.perf_counter()
+    Xs, n0s = h.run(True)
+    nb_first = time.perf_counter() - t0
+    verified = _verify_numba(h, Xs, n0s, model, res, sched)
+    h.run(False)
+    t_nb, _ = best_of(lambda: h.run(False), fast_reps)
+    t_nb_inl, _ = best_of(lambda: h.run(True), fast_reps)
+    return t_nb, verified, [
+        ("hand-written numba RK4, schedule inputs", t_nb, "reads the same inputs as the C loop"),
+        ("hand-written numba RK4, inline shapes", t_nb_inl,
+         "computes shape functions + window inside"),
+        ("numba first call (JIT or numba cache)", nb_first, "")]
 
-    # ---- 5. span-count scaling --------------------------------------------------------
+
+def bench_scaling(ps, irr, reps: int, fast_reps: int, quick: bool) -> list:
+    """5. time per step against the guideway length: ``[(spans, steps, C s/step,
+    numba s/step or None, simulate wall s)]``."""
     print("5. time per step vs guideway length", flush=True)
     scaling = []
-    for n_spans in ((6, 24) if args.quick else (6, 24, 240)):
+    for n_spans in ((6, 24) if quick else (6, 24, 240)):
         m_n = build_capsule_model(ps.updated({"guideway.span_count": n_spans}), layout="3d",
                                   transverse_modes_per_span=0)
         simulate(m_n, SPEED, irr, dt=DT, fade_in=0.0)
@@ -350,15 +369,11 @@ def main(argv=None) -> int:
             nb_step = t_n / n_n
         scaling.append((n_spans, n_n, min(ts) / n_n, nb_step, min(walls)))
         print(f"   {n_spans:4d} spans: {n_n} steps", flush=True)
+    return scaling
 
-    # ---- table ---------------------------------------------------------------------------
-    nproc, cpu = machine()
-    print()
-    print(f"hldesign simulation benchmark, {datetime.date.today()}, {nproc} CPUs, {cpu}")
-    print(f"kisilowski2020 3d, 24 x 25 m spans x 3 modes, linear magnets, German low seed 1, "
-          f"2000 km/h, dt = {DT:g} s, {N} steps; min of {reps} repeats ({fast_reps} for the "
-          "C and numba loops)")
-    lsoda = ivp["LSODA"][0]
+
+def print_rows(rows, t_nb, lsoda: float) -> None:
+    """The timing table: seconds, ratio to the numba loop and to LSODA, note."""
     w = 44
     print(f"{'row':<{w}} {'time [s]':>10} {'/numba':>8} {'/LSODA':>8}  note")
     for label, t, note in rows:
@@ -367,24 +382,64 @@ def main(argv=None) -> int:
             continue
         rn = f"{t / t_nb:8.2f}" if t_nb else f"{'-':>8}"
         print(f"{label:<{w}} {t:10.4f} {rn} {t / lsoda:8.3f}  {note}")
-    print()
+
+
+def print_accuracy(err_rk4: float, ref_err: float, ivp: dict, verified, t_nb,
+                   t_c_int: float) -> None:
+    """Gap errors against the reference, the numba check and the 2x goal."""
     print(f"accuracy (gap outputs, max error / max amplitude vs RK4 dt = {DT / 4:g} s, "
           f"itself ~{ref_err:.0e}):")
     print(f"  hldesign RK4 dt = {DT:g} s: {err_rk4:.2e}")
     for method, (_t, rtol, e, nfev) in ivp.items():
         print(f"  solve_ivp {method} rtol {rtol:.0e}: {e:.2e} ({nfev} rhs calls)")
-    if verify is not None:
-        print(f"numba vs hldesign (same dt): gaps {worst_gap:.1e}, car-body accelerations "
-              f"{worst_acc:.1e}, all {len(verify)} channels {worst_all:.1e} ({worst_name})")
+    if verified is not None:
+        print(f"numba vs hldesign (same dt): gaps {verified['gap']:.1e}, car-body "
+              f"accelerations {verified['acc']:.1e}, all {len(verified['verify'])} channels "
+              f"{verified['all']:.1e} ({verified['name']})")
     if t_nb:
         print(f"goal: hldesign bare loop within 2x of the hand-written loop: "
               f"{t_c_int / t_nb:.2f}x -> {'met' if t_c_int <= 2 * t_nb else 'NOT met'}")
-    print()
+
+
+def print_scaling(scaling: list) -> None:
+    """Per guideway length: steps, C and numba microseconds per step, simulate wall."""
     print(f"{'spans':>6} {'steps':>8} {'C kernel us/st':>15} {'numba us/step':>14} "
           f"{'simulate wall s':>16}")
     for n_spans, n_n, c_step, nb_step, wall in scaling:
         nb = f"{nb_step * 1e6:14.3f}" if nb_step else f"{'-':>14}"
         print(f"{n_spans:6d} {n_n:8d} {c_step * 1e6:15.3f} {nb} {wall:16.3f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="fewer repeats, no 240-span run, coarser tolerance search")
+    ap.add_argument("--repeats", type=int, default=None, help="timing repeats (default 5, quick 3)")
+    args = ap.parse_args(argv)
+    reps = args.repeats or (3 if args.quick else 5)
+    fast_reps = max(reps, 15)  # sub-second timings: more repeats on a shared machine
+
+    ps = load_parameter_set("kisilowski2020")
+    irr = TrackIrregularity.from_psd(level="low", seed=1)
+    model, res, rows, t_c_int = bench_compiled(ps, irr, fast_reps)
+    rows += bench_vm(model, res, irr, reps, args.quick)
+    ref, err_rk4, ref_err = rk4_reference(model, res, irr)
+    ivp, ivp_rows = bench_ivp(model, res, irr, err_rk4, ref, reps, args.quick)
+    t_nb, verified, nb_rows = bench_numba(model, res, irr, fast_reps)
+    rows += ivp_rows + nb_rows
+    scaling = bench_scaling(ps, irr, reps, fast_reps, args.quick)
+
+    nproc, cpu = machine()
+    print()
+    print(f"hldesign simulation benchmark, {datetime.date.today()}, {nproc} CPUs, {cpu}")
+    print(f"kisilowski2020 3d, 24 x 25 m spans x 3 modes, linear magnets, German low seed 1, "
+          f"2000 km/h, dt = {DT:g} s, {res.metadata['n_steps']} steps; min of {reps} repeats "
+          f"({fast_reps} for the C and numba loops)")
+    print_rows(rows, t_nb, ivp["LSODA"][0])
+    print()
+    print_accuracy(err_rk4, ref_err, ivp, verified, t_nb, t_c_int)
+    print()
+    print_scaling(scaling)
     return 0
 
 
