@@ -72,6 +72,14 @@ class TuningResult:
     iterations, timing : dict
         IPOPT history; timing and counts (also written to ``provenance.json``).
     problem, verification : dict
+
+    Notes
+    -----
+    Like :class:`scipy.optimize.OptimizeResult` (and
+    :class:`~hldesign.identification.identify.IdentificationResult`), a result answers
+    ``x`` (the optimum in ``variables`` order), ``success``, ``status``, ``message``,
+    ``nit`` (IPOPT iterations over all rounds) and ``nfev`` (crossing evaluations):
+    :class:`hldesign.result_protocol.SolverResult`.
     """
 
     success: bool
@@ -96,6 +104,24 @@ class TuningResult:
     warnings: list = field(default_factory=list)
     carbody_modes: dict = field(default_factory=dict)
     histories: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The optimum design values [SI] in ``variables`` order (``OptimizeResult.x``)."""
+        return np.array([self.optimum[n] for n in self.variables], dtype=float)
+
+    @property
+    def nit(self) -> int:
+        """IPOPT iterations over every round (``OptimizeResult.nit``): the recorded
+        objective values less each round's starting point."""
+        obj = self.iterations.get("obj", [])
+        return max(0, len(obj) - len(set(self.iterations.get("round", []))))
+
+    @property
+    def nfev(self) -> int:
+        """Crossing evaluations of the run (``OptimizeResult.nfev``; ``timing``'s
+        ``n_evaluations``, 0 when not recorded)."""
+        return int(self.timing.get("n_evaluations", 0))
 
     @property
     def active_constraints(self) -> list:
