@@ -199,6 +199,20 @@ def test_interrupt_cancels_pending_tasks_and_stops_workers(kind, batch, tmp_path
     assert len(list(tmp_path.glob("*.done"))) == ran
 
 
+def test_abandon_stops_the_workers_of_a_running_map(tmp_path):
+    ex = make_executor("processes", workers=2, batch_size=1)
+    pids = ex.worker_pids()
+    stream = ex.as_completed(slow_marked, [(x, str(tmp_path)) for x in range(20)])
+    next(stream)                         # tasks are running
+    t0 = time.monotonic()
+    ex.abandon()
+    assert time.monotonic() - t0 < 5.0
+    time.sleep(0.5)
+    assert not any(psutil.pid_exists(p) and psutil.Process(p).status() != "zombie"
+                   for p in pids)
+    ex.close()                           # a second stop does nothing
+
+
 def test_unreachable_scheduler_is_one_line_parameter_error():
     with pytest.raises(ParameterError) as err:
         make_executor(scheduler="tcp://127.0.0.1:9", timeout=1.0)

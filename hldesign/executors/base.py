@@ -424,6 +424,12 @@ class Executor(abc.ABC):
             self._closed = True
             self._shutdown()
 
+    def abandon(self) -> None:
+        """Stop the workers now, without waiting for the tasks they are running (after an
+        interrupt: a process pool is terminated, a LocalCluster's workers are killed)."""
+        self._abandoned = True
+        self.close()
+
     def __enter__(self):
         return self
 
