@@ -98,34 +98,26 @@ def import_graph(deferred: bool = True) -> dict:
     return graph
 
 
+def _reachable(graph: dict, start: str) -> set:
+    """Every module reachable from ``start`` by one or more imports."""
+    seen, todo = set(), list(graph.get(start, ()))
+    while todo:
+        v = todo.pop()
+        if v not in seen:
+            seen.add(v)
+            todo.extend(graph.get(v, ()))
+    return seen
+
+
 def cycles(graph: dict) -> set:
-    """The strongly connected components of more than one module (Tarjan)."""
-    index, low, stack, on_stack, found = {}, {}, [], set(), set()
-
-    def visit(v):
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in sorted(graph.get(v, ())):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            component = set()
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                component.add(w)
-                if w == v:
-                    break
-            if len(component) > 1:
-                found.add(frozenset(component))
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
+    """The strongly connected components of more than one module: the modules that reach
+    each other."""
+    reach = {v: _reachable(graph, v) for v in graph}
+    found = set()
+    for v in graph:
+        component = frozenset({v} | {w for w in reach[v] if v in reach.get(w, ())})
+        if len(component) > 1:
+            found.add(component)
     return found
 
 
