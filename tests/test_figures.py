@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 
 from hldesign.study import run_clearance_study
@@ -62,3 +63,189 @@ def test_svg_and_pdf_output(study, tmp_path, fmt, magic):
     assert paths and all(p.suffix == f".{fmt}" for p in paths)
     assert all(p.read_bytes().startswith(magic) for p in paths)
     assert not list(tmp_path.glob("*.png"))
+
+
+# --------------------------------------------------------------------------
+# one figure style (hldesign.plotting.style) across study, tune, linear, sweep, identify
+# --------------------------------------------------------------------------
+def _limit_values(ax):
+    from hldesign.plotting.style import limit_lines
+
+    vals = set()
+    for line in limit_lines(ax):
+        x, y = line.get_xdata(), line.get_ydata()
+        vals.add(round(float(y[0] if len(set(y)) == 1 else x[0]), 9))
+    return vals
+
+
+def test_style_labels_and_limit_lines():
+    from hldesign.plotting.style import label, limit_line, limit_lines, missing_units, new_figure
+
+    assert label("gap excursion", "mm") == "gap excursion [mm]"
+    assert label("P(contact)", "") == "P(contact) [-]"
+    fig, axes = new_figure(3.0)
+    ax = axes[0, 0]
+    ax.plot([0, 1], [0, 1])
+    ax.set_ylabel("gap")
+    assert missing_units(fig) and "gap" in missing_units(fig)[0]   # no unit: reported
+    ax.set_ylabel(label("gap", "mm"))
+    ax.set_xlabel(label("time", "s"))
+    assert missing_units(fig) == []
+    line = limit_line(ax, 2.0, "clearance 2 mm")
+    assert limit_lines(ax) == [line] and line.get_label() == "clearance 2 mm"
+
+
+def test_study_figures_have_units_everywhere_and_a_distance_axis(study):
+    from hldesign.plotting.style import missing_units
+
+    result = next(iter(study.results.values()))
+    figs = speed_figures(result, modes=study.summary.get("vehicle_modes"))
+    for stem, fig in figs.items():
+        assert missing_units(fig) == [], stem
+    for stem in ("gap_levitation", "gap_guidance"):
+        ax = figs[stem].axes[0]
+        assert {2.0, -2.0} <= _limit_values(ax) or {8.0, -8.0} <= _limit_values(ax)
+        top = [c for c in ax.child_axes if "[m]" in c.get_xlabel()]
+        assert top, stem                          # the car-body position along the guideway
+        # the distance axis maps time to position at the run's speed
+        v = result.metadata["speed_m_s"]
+        x0 = result.metadata["start_position_m"]
+        fwd = top[0]._functions[0]
+        tm = float(result.t[len(result.t) // 2])
+        assert fwd(np.array([tm]))[0] == pytest.approx(x0 + v * tm, rel=1e-9)
+
+
+def _history(limit=0.02):
+    t = np.linspace(0.0, 2.0, 401)
+    initial = np.vstack([0.015 * np.sin(2 * np.pi * t), 0.012 * np.cos(2 * np.pi * t)])
+    return {"t": t, "channels": ["gap_vertical_front", "gap_vertical_rear"],
+            "initial": initial, "optimum": 0.5 * initial, "limits": [limit, limit]}
+
+
+def test_tuning_gap_figure_draws_clearance_and_margin_in_words():
+    from hldesign.design.plots import describe_run, gap_figure
+    from hldesign.plotting.style import missing_units
+
+    fig = gap_figure("v1000_s3_g0", _history(0.02), margin=0.1)
+    ax = fig.axes[0]
+    assert _limit_values(ax) == {20.0, 18.0}      # clearance and limit (1 - margin), in mm
+    assert "1000 km/h" in ax.get_title() and "v1000" not in ax.get_title()
+    assert missing_units(fig) == []
+    # envelope over the magnets: the initial design's max |gap| is the larger amplitude
+    env = [ln for ln in ax.lines if ln.get_label().startswith("initial")][0].get_ydata()
+    assert env.max() == pytest.approx(15.0, rel=1e-3)
+    assert describe_run("v2000_low_g1") == "2000 km/h, low-interference spectrum, variant 1"
+    assert describe_run("custom") == "custom"
+
+
+def test_verification_figure_draws_the_target_and_the_demonstrable_level():
+    from hldesign.design.plots import peak_distribution_figure
+    from hldesign.plotting.style import missing_units
+
+    n = 200
+    r = np.linspace(0.2, 0.9, n)
+    mc = {"probability": 1e-3, "speeds": [{"label": "1000 km/h", "worst_ratio": list(r),
+                                           "contacts": 0, "failures": 0,
+                                           "p_upper95": 1 - 0.05 ** (1 / n)}]}
+    fig = peak_distribution_figure(mc)
+    ax = fig.axes[0]
+    assert {1e-3, 1.0} <= _limit_values(ax)       # specified p and the clearance (ratio 1)
+    best = 1 - 0.05 ** (1 / n)                    # 0 of n failed, 95 %: about 3 / n
+    assert best == pytest.approx(3 / n, rel=0.01)
+    legend = " ".join(t.get_text() for t in ax.get_legend().get_texts()).replace("\n", " ")
+    assert f"at best P ≤ {best:.2g}" in legend
+    assert missing_units(fig) == []
+
+
+@pytest.fixture(scope="module")
+def bode_case():
+    from hldesign.linear import linearize, modal_analysis, track_frequency_response
+    from hldesign.model import build_capsule_model
+
+    model = build_capsule_model("kisilowski2020", guideway="rigid")
+    sys_ = linearize(model)
+    gaps = [n for n in sys_.output_labels if n.startswith("gap_vertical_")]
+    v = 2000 / 3.6
+    fr = track_frequency_response(model, v, np.geomspace(0.1, 100.0, 300), gaps, "vertical",
+                                  sys=sys_)
+    return model, fr, gaps, modal_analysis(sys_), v
+
+
+def test_bode_phase_without_transport_delay_modes_marked_all_lines_visible(bode_case):
+    from hldesign.linear import bode_figure
+    from hldesign.plotting.style import missing_units
+
+    model, fr, gaps, modes, v = bode_case
+    fig = bode_figure(fr, gaps, modes=modes)
+    ax_m, ax_p = fig.axes[:2]
+    assert missing_units(fig) == []
+    # the rear magnets meet the profile (x_front - x_rear) / v later: that delay is removed
+    off = {c.name: c.offset for c in model.magnets}
+    delay_ms = 1e3 * (off["front_left"] - off["rear_left"]) / v
+    labels = [ln.get_label() for ln in ax_p.lines if ln.get_gid() != "mode"]
+    rear = [lab for lab in labels if "rear" in lab]
+    assert rear and all(f"delay {delay_ms:.1f} ms removed" in lab for lab in rear), rear
+    assert not any("delay" in lab for lab in labels if "front" in lab)
+    phase = np.concatenate([ln.get_ydata() for ln in ax_p.lines if ln.get_gid() != "mode"])
+    assert phase.min() > -360 and phase.max() < 360          # no -1000 degree wind-down
+    # every gap line drawn with its own colour / line style pair (left solid, right dashed)
+    drawn = [ln for ln in ax_m.lines if ln.get_gid() != "mode"]
+    assert len(drawn) == 4
+    assert len({(ln.get_color(), ln.get_linestyle()) for ln in drawn}) == 4
+    # the oscillatory modes in range are marked at their natural frequency
+    marks = {round(ln.get_xdata()[0], 6) for ln in ax_m.lines if ln.get_gid() == "mode"}
+    osc = [m.frequency_hz for m in modes if m.oscillatory and 0.1 <= m.frequency_hz <= 100]
+    assert osc and all(any(abs(f - mk) <= 0.011 * f for mk in marks) for f in osc)
+
+
+def test_transport_delays_recover_a_pure_delay():
+    from hldesign.linear.frequency import transport_delays
+
+    w = 2 * np.pi * np.geomspace(0.1, 100.0, 400)
+    h = 1.0 / (1 + 1j * w / 30.0)                # a first-order lag: no delay of its own
+    d = transport_delays(w, [h, h * np.exp(-1j * w * 0.025)])
+    assert d[0] == 0.0 and d[1] == pytest.approx(0.025, rel=1e-6)
+
+
+def test_envelope_figure_draws_p_max_as_a_limit():
+    import xarray as xr
+
+    from hldesign.plotting.style import missing_units
+    from hldesign.sweep.envelope import envelope_figure
+
+    c = np.zeros((3, 2, 1, 20), dtype="i1")
+    c[2, 1, 0, :5] = 1
+    dims = ("speed", "track", "span_length", "realisation")
+    ds = xr.Dataset({"contact": (dims, c), "status": (dims, np.ones(c.shape, "i1"))},
+                    coords={"speed": [500.0, 1000.0, 2000.0], "track": ["a", "b"],
+                            "span_length": [25.0], "realisation": np.arange(20)})
+    fig = envelope_figure(ds, p_max=0.05)
+    assert _limit_values(fig.axes[0]) == {0.05}
+    assert missing_units(fig) == []
+
+
+def test_identification_fit_figure_has_units():
+    from types import SimpleNamespace
+
+    from _shared import LOGS
+
+    from hldesign.identification.identify import _fit_figure
+    from hldesign.plotting.style import CHANNEL_COLOURS, missing_units
+    from hldesign.rig.logs import read_rig_log
+
+    log = read_rig_log(LOGS / "example_vertical_1.csv")
+    fitted = {c: log.column(c) for c in ("zb1", "zb2", "F1", "F2", "ac")}
+    res = SimpleNamespace(model="loop", adequate=True, estimates={"c_secondary": 200.0})
+    fig = _fit_figure(log, fitted, res)
+    assert missing_units(fig) == []
+    model_lines = [ln for ln in fig.axes[0].lines if ln.get_label() == "fitted model"]
+    assert model_lines[0].get_color() == CHANNEL_COLOURS["zb1"]
+
+
+@pytest.mark.parametrize("fmt,magic", [("svg", b"<?xml"), ("pdf", b"%PDF")])
+def test_every_figure_module_writes_svg_and_pdf(tmp_path, fmt, magic):
+    from hldesign.design.plots import gap_figure
+    from hldesign.plotting.style import save_figure
+
+    path = save_figure(gap_figure("v1000_s3_g0", _history()), tmp_path / f"g.{fmt}")
+    assert path.read_bytes().startswith(magic)

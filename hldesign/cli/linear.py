@@ -156,7 +156,8 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
             for kind, names in (("gap", gaps), ("carbody_acc", accs)):
                 if not names:
                     continue
-                fig = bode_figure(tr, names, title=f"{model.name}: track {direction} profile -> "
+                fig = bode_figure(tr, names, modes=modes,
+                                  title=f"{model.name}: track {direction} profile -> "
                                   f"{kind.replace('_', ' ')} at {v:g} km/h")
                 path = out / f"bode_{direction}_{kind}_{v:g}kmh.png"
                 save_figure_atomic(fig, path, dpi=110)

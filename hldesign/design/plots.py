@@ -8,47 +8,101 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from hldesign.atomic import save_figure_atomic
+from hldesign.plotting import style
 
-__all__ = ["gap_figure", "save_gap_figures", "peak_distribution_figure"]
+__all__ = ["describe_run", "gap_figure", "save_gap_figures", "peak_distribution_figure"]
+
+_RUN = re.compile(r"^v(?P<v>[\d.]+)_(?:s(?P<seed>\d+)|(?P<level>[a-z]+))"
+                  r"(?:_(?P<track>[a-z_]+?))?_g(?P<variant>\d+)(?:_r(?P<r>\d+))?$")
 
 
-def gap_figure(label: str, history: dict) -> Figure:
-    """Envelope of |gap| over the magnets, initial vs optimum, against the limit."""
+def describe_run(label: str) -> str:
+    """A crossing's label in words: ``"v1000_s3_g0"`` -> ``"1000 km/h, track realisation 3"``
+    (the variant is named when it is not the first); an unknown label is returned as is."""
+    m = _RUN.match(label)
+    if m is None:
+        return label
+    words = [f"{float(m['v']):g} km/h"]
+    if m["seed"] is not None:
+        words.append(f"track realisation {m['seed']}")
+    else:
+        words.append(f"{m['level']}-interference spectrum")
+    if m["track"]:
+        words.append(m["track"].replace("_", " "))
+    if m["r"] is not None:
+        words.append(f"sample {m['r']}")
+    if m["variant"] != "0":
+        words.append(f"variant {m['variant']}")
+    return ", ".join(words)
+
+
+@style.styled
+def gap_figure(label: str, history: dict, margin: float = 0.0) -> Figure:
+    """Envelope of |gap| over the magnets, initial vs optimum, against the clearance.
+
+    Parameters
+    ----------
+    label : str
+        The crossing's label (``v<speed>_s<seed>_g<variant>``), written out in the title.
+    history : dict
+        ``t`` [s], ``channels``, ``initial`` and ``optimum`` gap histories [m] (one row
+        per channel), ``limits`` [m] per channel (a stored history of a
+        :class:`~hldesign.design.result.TuningResult`).
+    margin : float
+        The problem's safety margin [-]: the design keeps every gap within
+        ``limit (1 - margin)``, drawn as a second limit line when positive.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     chans = history["channels"]
     groups = [g for g in ("vertical", "lateral") if any(g in c for c in chans)] or ["gap"]
-    fig = Figure(figsize=(9, 3.2 * len(groups)), layout="constrained")
-    axes = fig.subplots(len(groups), 1, squeeze=False)[:, 0]
-    for ax, grp in zip(axes, groups):
+    fig, axes = style.new_figure(3.0 * len(groups) + 0.4, len(groups), sharex=True,
+                                 right=0.72)
+    for ax, grp in zip(axes[:, 0], groups):
         sel = [i for i, c in enumerate(chans) if grp in c or grp == "gap"]
-        for tag, style in (("initial", ":"), ("optimum", "-")):
+        for tag, ls, colour in (("initial", ":", "0.45"), ("optimum", "-", "tab:blue")):
             env = np.max(np.abs(np.asarray(history[tag])[sel]), axis=0)
-            ax.plot(history["t"], 1e3 * env, style, lw=0.8,
-                    label=f"{tag}: max |gap| over {len(sel)} magnets")
-        ax.axhline(1e3 * history["limits"][sel[0]], color="r", lw=1, label="clearance")
-        ax.set_xlabel("time t [s]")
-        ax.set_ylabel(f"{grp} gap excursion |Δδ| [mm]")
-        ax.set_title(f"{label}: {grp} air-gap excursion")
-        ax.legend(fontsize=7, loc="lower right")
-        ax.grid(alpha=0.3)
+            ax.plot(history["t"], 1e3 * env, ls=ls, color=colour, lw=0.9,
+                    label=f"{tag} design: max |gap| over {len(sel)} "
+                    f"magnet{'s' if len(sel) != 1 else ''}")
+        lim = 1e3 * history["limits"][sel[0]]
+        style.limit_line(ax, lim, f"clearance {lim:g} mm")
+        if margin and margin > 0:
+            style.limit_line(ax, lim * (1 - margin),
+                             f"design limit {lim * (1 - margin):.3g} mm "
+                             f"(safety margin {100 * margin:g} %)", color="tab:red", lw=1.0)
+        ax.set_ylim(0, 1.12 * lim)
+        ax.set_ylabel(style.label(f"{grp} gap excursion |Δδ|", "mm"))
+        ax.set_title(f"{grp} air-gap excursion, {describe_run(label)}")
+        style.legend_outside(ax)
+    axes[-1, 0].set_xlabel(style.label("time", "s"))
     return fig
 
 
-def save_gap_figures(result, outdir) -> list:
-    """One ``gaps_<crossing>.png`` per stored history of ``result``."""
+def save_gap_figures(result, outdir, fmt: str = "png", dpi: float | None = None) -> list:
+    """One ``gaps_<crossing>.<fmt>`` per stored history of ``result``; return the paths.
+
+    ``fmt`` is png, svg or pdf, ``dpi`` the raster resolution [dots per inch].
+    """
+    fmt = style.check_format(fmt)
+    margin = float((getattr(result, "problem", None) or {}).get("margin") or 0.0)
     files = []
     for label, h in result.histories.items():
-        f = Path(outdir) / f"gaps_{label}.png"
-        save_figure_atomic(gap_figure(label, h), f, dpi=100)
+        f = Path(outdir) / f"gaps_{label}.{fmt}"
+        style.save_figure(gap_figure(label, h, margin), f, dpi)
         files.append(f)
     return files
 
 
+@style.styled
 def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
     """Empirical exceedance ``P(peak/limit > x)`` per speed from a Monte Carlo verification.
 
@@ -59,9 +113,16 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
     predicted : dict, optional
         ``{speed label: (x array, P(peak/limit > x) array)}`` to overlay (e.g. the
         spectral extreme-value prediction).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The specified probability and the clearance are limit lines
+        (:func:`hldesign.plotting.style.limit_line`); per speed, the level the crossings
+        demonstrate (95 % upper bound) and the best level that many crossings can show.
     """
-    fig = Figure(figsize=(10.5, 4.6), layout="constrained")
-    ax = fig.subplots()
+    fig, axes = style.new_figure(4.8, 1, width=11.0, right=0.66, top_in=0.7)
+    ax = axes[0, 0]
     for sp in mc["speeds"]:
         r = np.sort(np.asarray(sp["worst_ratio"]))
         n = r.size
@@ -87,22 +148,25 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
                 color=line.get_color(), ms=4, capsize=3,
                 label=f"{sp['label']}: tail fit P = {tail['p']:.2g} (95 % CI)")
         if "p_upper95" in sp:
-            ax.axhline(sp["p_upper95"], color=line.get_color(), lw=0.8, ls="-.",
+            best = 1.0 - 0.05 ** (1.0 / n)   # Clopper-Pearson 95 % upper bound, 0 of n
+            ax.axhline(sp["p_upper95"], color=line.get_color(), lw=0.9, ls="-.",
                        label=f"{sp['label']}: level shown P ≤ {sp['p_upper95']:.2g} "
-                       f"(95 %, {sp.get('failures', 0)} of {n})")
+                       f"(95 %, {sp.get('failures', 0)} of {n} failed; {n} crossings "
+                       f"can show at best P ≤ {best:.2g})")
     if mc.get("probability"):
-        ax.axhline(mc["probability"], color="k", lw=1.2, ls="--",
-                   label=f"specified p = {mc['probability']:g}")
-    ax.axvline(1.0, color="r", lw=1, label="clearance / capacity reached")
+        style.limit_line(ax, mc["probability"], f"specified p = {mc['probability']:g}")
+    style.limit_line(ax, 1.0, "clearance / capacity reached (ratio 1)", axis="x",
+                     color="tab:red", ls="-", lw=1.0)
     ax.set_yscale("log")
     n_max = max((len(sp["worst_ratio"]) for sp in mc["speeds"]), default=1)
     lows = [0.5 / n_max, 0.3 * (mc.get("probability") or 1e-4)]
     lows += [0.3 * sp["tail"]["p"] for sp in mc["speeds"] if sp.get("tail", {}).get("p", 0) > 0]
     ax.set_ylim(max(min(lows), 1e-9), 1.5)
-    ax.set_xlabel("worst peak gap / clearance over all magnets in one crossing")
-    ax.set_ylabel("exceedance probability P(ratio ≥ x)")
+    ax.set_xlabel(style.label("worst peak gap / clearance over all magnets in one crossing",
+                              "-"))
+    ax.set_ylabel(style.label("exceedance probability P(ratio ≥ x)", "-"))
     ax.set_title("Monte Carlo verification on unseen track realisations"
-                 + (f"\n{mc['verdict']}" if mc.get("verdict") else ""), fontsize=9)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+                 + (f"\n{mc['verdict']}" if mc.get("verdict") else ""),
+                 fontsize=style.FONT["subtitle"])
+    style.legend_outside(ax, width=48)
     return fig

@@ -901,37 +901,43 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
         fit_time_s=time.perf_counter() - t_start)
 
 
-def plot_fit(result: IdentificationResult, logs: list[RigLog], outdir) -> list[Path]:
-    """Plot measured vs fitted time histories, residuals and spectra, one PNG per log.
+def plot_fit(result: IdentificationResult, logs: list[RigLog], outdir, fmt: str = "png",
+             dpi: float | None = None) -> list[Path]:
+    """Plot measured vs fitted time histories, residuals and spectra, one file per log.
 
     Figures are built with the object-oriented :class:`matplotlib.figure.Figure`
-    API (the user's backend is never switched).
+    API (the user's backend is never switched), in the style of
+    :mod:`hldesign.plotting.style`.
 
     Parameters
     ----------
     result : IdentificationResult
+        The fit.
     logs : list of RigLog
         The logs that were fitted.
     outdir : str or os.PathLike
-        Directory for ``<log>_fit.png`` (created if missing).
+        Directory for ``<log>_fit.<fmt>`` (created if missing).
+    fmt : {"png", "svg", "pdf"}
+        File format.
+    dpi : float, optional
+        Raster resolution [dots per inch] (default 100).
 
     Returns
     -------
     list of pathlib.Path
         Files written.
     """
+    from hldesign.plotting import style
+
+    fmt = style.check_format(fmt)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     written = []
     for i, log in enumerate(logs):
         fitted = _fitted_channels(result, logs, i)
-        fig = _fit_figure(log, fitted, result)
+        fig = style.styled(_fit_figure)(log, fitted, result)
         name = Path(log.name).stem if log.path else f"log{i}"
-        path = outdir / f"{name}_fit.png"
-        from hldesign.atomic import save_figure_atomic
-
-        save_figure_atomic(fig, path, dpi=90)
-        written.append(path)
+        written.append(style.save_figure(fig, outdir / f"{name}_fit.{fmt}", dpi))
     return written
 
 
@@ -949,29 +955,43 @@ def _fitted_channels(result: IdentificationResult, logs, i: int) -> dict:
     return simulate_hil(result.parameters(), log.t, log.zg1, log.zg2)
 
 
+#: Rig channels in words (figure labels).
+_NAMES = {"zb1": "car-body displacement, bogie 1", "zb2": "car-body displacement, bogie 2",
+          "F1": "load-cell force, bogie 1", "F2": "load-cell force, bogie 2",
+          "ac": "car-body acceleration"}
+
+
 def _fit_figure(log: RigLog, fitted: dict, result: IdentificationResult):
-    from matplotlib.figure import Figure
+    from hldesign.plotting import style
 
     chans = list(fitted)
-    fig = Figure(figsize=(13, 2.3 * len(chans) + 1), layout="constrained")
-    axes = fig.subplots(len(chans), 3)
+    fig, axes = style.new_figure(2.3 * len(chans) + 1.2, len(chans), 3, width=13.0,
+                                 layout="constrained")
+    f = np.fft.rfftfreq(log.n_samples, log.dt)
     for j, c in enumerate(chans):
         meas = log.column(c)
+        colour = style.channel_colour(c, j)
+        unit = _UNITS.get(c, "?")
         ax = axes[j, 0]
-        ax.plot(log.t, meas, lw=0.5, label="measured")
-        ax.plot(log.t, fitted[c], lw=0.8, label="fitted model")
-        ax.set_ylabel(f"{c} [{_UNITS[c]}]")
+        ax.plot(log.t, meas, lw=0.5, color="0.55", label="measured")
+        ax.plot(log.t, fitted[c], lw=0.8, color=colour, label="fitted model")
+        ax.set_ylabel(style.label(c, unit))
+        ax.set_title(_NAMES.get(c, c), fontsize=style.FONT["subtitle"], loc="left")
         axr = axes[j, 1]
-        axr.plot(log.t, meas - fitted[c], lw=0.4, color="tab:red")
-        axr.set_ylabel(f"residual [{_UNITS[c]}]")
-        f = np.fft.rfftfreq(log.n_samples, log.dt)
+        axr.plot(log.t, meas - fitted[c], lw=0.4, color=colour)
+        axr.set_ylabel(style.label(f"residual {c}", unit))
         ax2 = axes[j, 2]
-        ax2.semilogy(f, np.abs(np.fft.rfft(meas)) * 2 / log.n_samples, lw=0.5)
-        ax2.semilogy(f, np.abs(np.fft.rfft(fitted[c])) * 2 / log.n_samples, lw=0.8)
-        ax2.set_xlim(0, 40)
-        ax2.set_ylabel(f"|{c}| [{_UNITS[c]}]")
-    axes[0, 0].legend(loc="upper right")
-    for k, lab in enumerate(("t [s]", "t [s]", "f [Hz]")):
+        sel = (f > 0) & (f <= 40.0)
+        ax2.loglog(f[sel], (np.abs(np.fft.rfft(meas)) * 2 / log.n_samples)[sel], lw=0.5,
+                   color="0.55", label="measured")
+        ax2.loglog(f[sel], (np.abs(np.fft.rfft(fitted[c])) * 2 / log.n_samples)[sel], lw=0.8,
+                   color=colour, label="fitted model")
+        if sel.any():
+            style.log_frequency_axis(ax2, float(f[sel][0]), 40.0)
+        ax2.set_ylabel(style.label(f"amplitude of {c}", unit))
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside upper right", ncols=2)
+    for k, lab in enumerate((style.label("time", "s"), style.label("time", "s"),
+                             style.label("frequency", "Hz"))):
         axes[-1, k].set_xlabel(lab)
     verdict = ("" if result.adequate is None else
                ("  (adequate)" if result.adequate else "  (flagged INADEQUATE)"))

@@ -249,8 +249,53 @@ def track_frequency_response(model, speed, frequencies_hz=None, outputs=None,
                              fr.output_units, ["m"])
 
 
-def bode_figure(fr: FrequencyResponse, outputs=None, input=None, title=None):
+def _delay_slope(omega, h) -> float:
+    """Delay [s] read from the phase of ``h``: minus the slope of its unwrapped phase over
+    the top fifth of the (logarithmic) grid ``omega`` [rad/s], where a transport delay's
+    ``-omega tau`` dominates the flattening phase of a rational transfer function."""
+    phi = np.unwrap(np.angle(h))
+    ok = np.isfinite(phi) & (np.abs(h) > 0)
+    w, ph = omega[ok], phi[ok]
+    if w.size < 5:
+        return 0.0
+    top = w >= w[0] * (w[-1] / w[0]) ** 0.8
+    return float(-np.polyfit(w[top], ph[top], 1)[0]) if top.sum() >= 3 else 0.0
+
+
+def transport_delays(omega, responses) -> list[float]:
+    """The transport delay [s] of each response to remove from its phase.
+
+    Outputs driven by one track profile differ by the time ``x / v`` the profile takes
+    from the front magnet to theirs: each is the slope delay (:func:`_delay_slope`) less
+    the smallest one of the set, so the least-delayed output keeps its own phase.  That
+    one is removed as well only when it alone turns the phase by more than 180 degrees
+    over the grid (a pure delay, not a rational roll-off).
+    """
+    raw = [_delay_slope(omega, h) for h in responses]
+    if not raw:
+        return []
+    lo = min(raw)
+    base = lo if lo * omega[-1] > np.pi else 0.0
+    return [r - lo + base for r in raw]
+
+
+def _delay_free_phase(omega, h, tau: float):
+    """Unwrapped phase [deg] of ``h`` with the delay ``tau`` [s] removed, shifted by whole
+    turns so that its median lies in (-180, 180] degrees."""
+    phi = np.unwrap(np.angle(h)) + omega * tau
+    ok = np.isfinite(phi)
+    med = np.nanmedian(phi[ok]) if ok.any() else 0.0
+    return np.degrees(phi - 2 * np.pi * np.round(med / (2 * np.pi)))
+
+
+def bode_figure(fr: FrequencyResponse, outputs=None, input=None, title=None, modes=None):
     """Bode diagram (magnitude and phase over frequency [Hz]) of some outputs.
+
+    The phase is drawn without the transport delay of each output (a rear magnet meets
+    the track profile ``x / v`` later than the front one: ``-omega tau`` would wind the
+    phase down by thousands of degrees); the removed delay is in the legend.  Magnet
+    outputs use the colour of their magnet set, left solid and right dashed, so that
+    coinciding left and right lines stay visible (:mod:`hldesign.plotting.style`).
 
     Parameters
     ----------
@@ -262,30 +307,79 @@ def bode_figure(fr: FrequencyResponse, outputs=None, input=None, title=None):
         Input (default the first).
     title : str, optional
         Figure title.
+    modes : list of Mode, optional
+        Modes (:func:`~hldesign.linear.modes.modal_analysis`) to mark at their natural
+        frequency [Hz]: vehicle modes labelled, guideway span modes as light lines.
 
     Returns
     -------
     matplotlib.figure.Figure
         Made with the object-oriented API (no pyplot state; Agg-safe).
     """
-    from matplotlib.figure import Figure
+    from hldesign.plotting import style
+
+    return style.styled(_bode)(fr, outputs, input, title, modes)
+
+
+def _bode(fr, outputs, input, title, modes):
+    from hldesign.plotting import style
+    from hldesign.simulation.views import long_name
 
     outputs = fr.outputs if outputs is None else ([outputs] if isinstance(outputs, str)
                                                   else list(outputs))
     inp = input or fr.inputs[0]
     b = fr.inputs.index(inp)
-    fig = Figure(figsize=(8, 6.5), layout="constrained")
-    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    fig, axes = style.new_figure(7.0, 2, sharex=True, right=0.70)
+    fig.subplots_adjust(hspace=0.12)
+    ax_m, ax_p = axes[:, 0]
     units = sorted({fr.unit(o, inp) for o in outputs})
-    for o in outputs:
-        a = fr.outputs.index(o)
-        ax_m.loglog(fr.frequency_hz, fr.magnitude[a, b], label=o)
-        ax_p.semilogx(fr.frequency_hz, fr.phase_deg[a, b], label=o)
-    ax_m.set_ylabel(f"|H| [{', '.join(units)}]")
-    ax_p.set_ylabel("phase [deg]")
-    ax_p.set_xlabel("frequency [Hz]")
-    for ax in (ax_m, ax_p):
-        ax.grid(True, which="both", alpha=0.3)
-    ax_m.legend(fontsize="small")
+    f = fr.frequency_hz
+    rows = [fr.outputs.index(o) for o in outputs]
+    delays = transport_delays(fr.omega, [fr.response[a, b] for a in rows])
+    for k, (o, a, tau) in enumerate(zip(outputs, rows, delays)):
+        st = style.magnet_style(o, k)
+        lw = 1.8 if st["ls"] == "-" else 1.0      # dashed right over solid left: both seen
+        phase = _delay_free_phase(fr.omega, fr.response[a, b], tau)
+        name = long_name(o)
+        ax_m.loglog(f, fr.magnitude[a, b], lw=lw, label=name, **st)
+        ax_p.semilogx(f, phase, lw=lw, **st,
+                      label=name + (f" (delay {1e3 * tau:.1f} ms removed)" if tau else ""))
+    _mark_modes(ax_m, ax_p, modes, f[0], f[-1], style)
+    ax_m.set_ylabel(style.label("|H|", ", ".join(units)))
+    ax_p.set_ylabel(style.label("phase" + (" without transport delay" if any(delays) else ""),
+                                "deg"))
+    from matplotlib.ticker import MultipleLocator
+
+    ax_p.yaxis.set_major_locator(MultipleLocator(90))
+    ax_p.set_xlabel(style.label("frequency", "Hz"))
+    style.log_frequency_axis(ax_p, f[0], f[-1])
+    style.legend_outside(ax_m)
+    style.legend_outside(ax_p)
     ax_m.set_title(title or f"frequency response from {inp} [m]")
     return fig
+
+
+def _mark_modes(ax_m, ax_p, modes, fmin, fmax, style):
+    """Vertical lines at the modes' natural frequencies (``gid="mode"``)."""
+    seen: list[float] = []
+    span_drawn = False
+    for m in modes or []:
+        fm = float(getattr(m, "frequency_hz", m))
+        if not (fmin <= fm <= fmax) or not getattr(m, "oscillatory", True):
+            continue
+        if any(abs(fm - s) <= 0.01 * s for s in seen):   # symmetric pairs: one line
+            continue
+        seen.append(fm)
+        dom = str(getattr(m, "dominant", ""))
+        span = dom.startswith("beam_")
+        for ax in (ax_m, ax_p):
+            line = ax.axvline(fm, color="0.75" if span else "0.35", lw=0.7, ls=":",
+                              zorder=0.5, label=("guideway span modes" if span and ax is ax_m
+                                                 and not span_drawn else None))
+            line.set_gid("mode")
+        span_drawn = span_drawn or span
+        if not span:
+            ax_m.annotate(f"{dom.replace('_', ' ')} {fm:.2f} Hz", xy=(fm, 1.0),
+                          xycoords=("data", "axes fraction"), xytext=(2, -3),
+                          textcoords="offset points", rotation=90, va="top", ha="left",
+                          fontsize=style.FONT["note"] - 1, color="0.3")

@@ -105,7 +105,8 @@ def styled(func):
 
 
 def new_figure(height: float, nrows: int = 1, ncols: int = 1, *, width: float = WIDTH,
-               sharex: bool = False, right: float | None = 0.78, layout: str | None = None):
+               sharex: bool = False, right: float | None = 0.78, layout: str | None = None,
+               top_in: float = 0.5, bottom_in: float = 0.6):
     """A Figure on an Agg canvas and its axes, in this style.
 
     Parameters
@@ -123,6 +124,9 @@ def new_figure(height: float, nrows: int = 1, ncols: int = 1, *, width: float = 
         of :func:`legend_outside`); ``None`` with ``layout="constrained"``.
     layout : str, optional
         ``"constrained"`` for matplotlib's constrained layout instead of the fixed margins.
+    top_in, bottom_in : float
+        Fixed margins above and below the panels [in] (room for a title and the x label);
+        kept in inches so that short and tall figures get the same room.
 
     Returns
     -------
@@ -137,8 +141,8 @@ def new_figure(height: float, nrows: int = 1, ncols: int = 1, *, width: float = 
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
     if layout is None:
-        fig.subplots_adjust(left=0.09, right=right or 0.97, top=0.93, bottom=0.08,
-                            hspace=0.42, wspace=0.3)
+        fig.subplots_adjust(left=0.9 / width, right=right or 0.97, top=1 - top_in / height,
+                            bottom=bottom_in / height, hspace=0.42, wspace=0.3)
     return fig, axes
 
 
@@ -248,7 +252,7 @@ def legend_outside(ax, width: int = 34, **kw) -> None:
 def log_frequency_axis(ax, fmin: float, fmax: float, axis: str = "x") -> None:
     """A logarithmic frequency axis from ``fmin`` to ``fmax`` [Hz] with plain-number
     ticks (1, 2, 5, 10, 20, ...): a 5.92 Hz line reads as 5.92 Hz, not as 10^0.77."""
-    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
 
     a = ax.xaxis if axis == "x" else ax.yaxis
     (ax.set_xscale if axis == "x" else ax.set_yscale)("log")
@@ -256,9 +260,7 @@ def log_frequency_axis(ax, fmin: float, fmax: float, axis: str = "x") -> None:
     ticks = [m * 10.0**e for e in range(-3, 5) for m in (1, 2, 5)
              if fmin <= m * 10.0**e <= fmax]
     a.set_major_locator(FixedLocator(ticks))
-    fmt = ScalarFormatter()
-    fmt.set_scientific(False)
-    a.set_major_formatter(fmt)
+    a.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
     a.set_minor_formatter(NullFormatter())
 
 

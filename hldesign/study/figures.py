@@ -37,13 +37,13 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
 from hldesign.analysis import amplitude_spectrum
-from hldesign.atomic import save_figure_atomic
+from hldesign.plotting import style
+from hldesign.plotting.style import FORMATS, save_figure, styled  # noqa: F401 (re-exported)
 from hldesign.study.summary import (
     guideway_frequencies,
     passing_frequencies,
@@ -53,12 +53,12 @@ from hldesign.study.summary import (
 __all__ = ["FIGURE_CAPTIONS", "case_label", "decimate", "plot_speed", "plot_speed_comparison",
            "plot_study", "save_figure", "speed_figures"]
 
-_SETS = ("front_left", "front_right", "rear_left", "rear_right")
-#: One colour per magnet set (front blue/orange, rear green/red); left solid, right dashed.
-_COLOUR = {"front_left": "tab:blue", "front_right": "tab:orange",
-           "rear_left": "tab:green", "rear_right": "tab:red"}
-_STYLE = {"front_left": "-", "front_right": "--", "rear_left": "-", "rear_right": "--"}
-_DPI = 100
+_SETS = style.MAGNET_SETS
+#: One colour per magnet set (front blue/orange, rear green/red); left solid, right dashed
+#: (:mod:`hldesign.plotting.style`).
+_COLOUR = style.MAGNET_COLOURS
+_STYLE = style.MAGNET_LINESTYLES
+_FONT = style.FONT
 _MAX_POINTS = 3000  # per trace after decimation (min/max envelope)
 
 #: Figure stem -> caption (``{v}`` is the case label, e.g. ``2000 km/h, realisation 1``).
@@ -129,42 +129,14 @@ def decimate(t: np.ndarray, y: np.ndarray, n: int = _MAX_POINTS):
     return np.concatenate([ti, t[m:]]), np.concatenate([yi, y[m:]])
 
 
-def _figure(height: float, nrows: int, sharex: bool = True, right: float = 0.78):
+def _figure(height: float, nrows: int, sharex: bool = True, right: float = 0.78,
+            top_in: float = 0.5):
     """A Figure on an Agg canvas with a fixed layout and room for legends on the right."""
-    fig = Figure(figsize=(10, height), dpi=_DPI)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
-    fig.subplots_adjust(left=0.09, right=right, top=0.94, bottom=0.08, hspace=0.38)
-    return fig, list(axes)
+    fig, axes = style.new_figure(height, nrows, sharex=sharex, right=right, top_in=top_in)
+    return fig, list(axes[:, 0])
 
 
-def _legend(ax, **kw):
-    """The legend outside the axes, on the right; long labels wrapped to fit the margin."""
-    import textwrap
-
-    handles, labels = ax.get_legend_handles_labels()
-    labels = ["\n".join(textwrap.wrap(t, 34)) or t for t in labels]
-    if handles:
-        ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  borderaxespad=0.0, frameon=False, **kw)
-
-
-#: Output formats of the figures (``fmt`` of :func:`plot_study`).
-FORMATS = ("png", "svg", "pdf")
-
-
-def save_figure(fig: Figure, path, dpi: float | None = None) -> Path:
-    """Write ``fig`` to ``path`` in the format of its suffix (png, svg, pdf); return the path.
-
-    ``dpi`` [dots per inch] sets the raster resolution (PNG; default 100).
-    """
-    path = Path(path)
-    fmt = path.suffix.lstrip(".").lower()
-    kwargs = {"pil_kwargs": {"compress_level": 2}} if fmt == "png" else {}
-    metadata = {"Software": None} if fmt == "png" else {"Creator": None} if fmt == "svg" \
-        else {"Creator": None, "Producer": None}
-    save_figure_atomic(fig, path, dpi=dpi or _DPI, metadata=metadata, **kwargs)
-    return path
+_legend = style.legend_outside
 
 
 def _plot(ax, t, y, **kw):
@@ -183,14 +155,51 @@ def _spans_beyond(t, x, limit):
 
 
 # --------------------------------------------------------------------------
+def _position(result):
+    """Position of the car-body centre along the guideway [m] over ``result.t``, or None."""
+    md = result.metadata
+    x0 = float(md.get("start_position_m", 0.0))
+    if "distance" in getattr(result, "channels", ()):      # distance travelled since t = 0
+        x = x0 + np.asarray(result["distance"], dtype=float)
+    else:
+        if md.get("speed_profile") or "speed_m_s" not in md:
+            return None
+        x = x0 + md["speed_m_s"] * np.asarray(result.t)
+    return x if x.size > 1 and np.all(np.diff(x) > 0) else None
+
+
+def _distance_axis(ax, result) -> None:
+    """A second x axis on top of ``ax``: the car-body position [m], span ends as ticks."""
+    x = _position(result)
+    if x is None:
+        return
+    t = np.asarray(result.t, dtype=float)
+    sec = ax.secondary_xaxis("top", functions=(lambda tt: np.interp(tt, t, x),
+                                               lambda xx: np.interp(xx, x, t)))
+    sec.set_xlabel(style.label("car-body position along the guideway", "m"),
+                   fontsize=_FONT["note"] + 1)
+    try:
+        L = float(result_parameter(result, "guideway.span_length"))
+    except (KeyError, TypeError, ValueError):
+        L = 0.0
+    if L > 0:
+        from matplotlib.ticker import MultipleLocator
+
+        step = L * max(1, int(np.ceil((x[-1] - x[0]) / L / 12)))
+        sec.xaxis.set_major_locator(MultipleLocator(step))
+    sec.tick_params(labelsize=style.FONT["note"])
+
+
+# --------------------------------------------------------------------------
 # gap figures
 # --------------------------------------------------------------------------
+@styled
 def gap_figure(result, direction: str) -> Figure:
     """Gap excursion (limit crossings shaded, worst peak annotated), left − right, rate."""
     limit = result_parameter(result, f"magnets.{direction}_clearance")
     label = case_label(result)
     kind = "levitation (vertical)" if direction == "vertical" else "guidance (lateral)"
-    fig, (a1, a2, a3) = _figure(8.0, 3)
+    fig, (a1, a2, a3) = _figure(8.0, 3, top_in=0.95)   # the title above the distance axis
     t = result.t
     worst = None
     beyond: list[str] = []
@@ -215,8 +224,8 @@ def gap_figure(result, direction: str) -> Figure:
         if worst is None or abs(x[i]) > abs(worst[2]):
             worst = (s, t[i], x[i])
     for sgn in (1, -1):
-        a1.axhline(sgn * limit * 1e3, color="k", ls=(0, (6, 3)), lw=1.2,
-                   label=f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
+        style.limit_line(a1, sgn * limit * 1e3,
+                         f"clearance ±{limit * 1e3:g} mm" if sgn > 0 else None)
     if worst is not None:
         s, tw, xw = worst
         over = abs(xw) >= limit
@@ -226,7 +235,7 @@ def gap_figure(result, direction: str) -> Figure:
                     + (" (beyond the limit)" if over else ""),
                     xy=(tw, xw * 1e3), xytext=(-12 if right_half else 12, -14 if xw > 0 else 14),
                     textcoords="offset points", ha="right" if right_half else "left",
-                    va="top" if xw > 0 else "bottom", fontsize=8,
+                    va="top" if xw > 0 else "bottom", fontsize=_FONT["note"] + 1,
                     color="darkred" if over else "k",
                     arrowprops={"arrowstyle": "-", "lw": 0.6, "color": "0.3"},
                     bbox={"boxstyle": "round", "fc": "white", "ec": "0.6", "alpha": 0.9})
@@ -237,7 +246,9 @@ def gap_figure(result, direction: str) -> Figure:
     ymax = max(limit * 1e3, abs(worst[2]) * 1e3 if worst else 0) * 1.35
     a1.set_ylim(-ymax, ymax)
     a1.set_ylabel("gap excursion [mm]")
-    a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=10, y=1.0)
+    a1.set_title(f"{kind} gap excursion, {label} (+ = gap opens)", fontsize=_FONT["title"],
+                 y=1.0, pad=30)
+    _distance_axis(a1, result)
     for end in ("front", "rear"):
         left, right = f"gap_{direction}_{end}_left", f"gap_{direction}_{end}_right"
         if left in result and right in result:
@@ -245,10 +256,10 @@ def gap_figure(result, direction: str) -> Figure:
                   color=_COLOUR[f"{end}_left"], label=f"{end}: left − right")
     a2.set_ylabel("left − right [mm]")
     a2.set_title("difference of the left and right gaps (zero when they coincide)",
-                 fontsize=9, y=1.0)
+                 fontsize=_FONT["subtitle"], y=1.0)
     a3.set_ylabel("gap rate [mm/s]")
     a3.set_xlabel("time [s]")
-    a3.set_title(f"{kind} gap rate", fontsize=9, y=1.0)
+    a3.set_title(f"{kind} gap rate", fontsize=_FONT["subtitle"], y=1.0)
     for ax in (a1, a2, a3):
         ax.grid(alpha=0.3)
     _legend(a1)
@@ -256,17 +267,21 @@ def gap_figure(result, direction: str) -> Figure:
     return fig
 
 
+@styled
 def _pairs_figure(result, rows, scale, unit, title) -> Figure:
+    from hldesign.simulation.views import long_name
+
     fig, axes = _figure(3.0 * len(rows) + 0.6, len(rows))
     styles = ("-", "--", ":")
     for ax, (label, names) in zip(axes, rows):
         for k, n in enumerate(names):
             if n in result:
-                _plot(ax, result.t, result[n] * scale, lw=1, ls=styles[k % 3], label=n)
+                _plot(ax, result.t, result[n] * scale, lw=1, ls=styles[k % 3],
+                      label=long_name(n))
         ax.set_ylabel(f"{label} [{unit}]")
         ax.grid(alpha=0.3)
         _legend(ax)
-    axes[0].set_title(title, fontsize=10, y=1.0)
+    axes[0].set_title(title, fontsize=_FONT["title"], y=1.0)
     axes[-1].set_xlabel("time [s]")
     return fig
 
@@ -301,23 +316,12 @@ def _resolution_note(ax, result, modes):
     if low and min(low) < 3 * df:
         note += (f"\nvehicle modes below 3 Δf = {3 * df:.1f} Hz (lowest {min(low):.2f} Hz)\n"
                  "are not resolved: the record is too short")
-    ax.text(0.02, 0.04, note, transform=ax.transAxes, ha="left", va="bottom", fontsize=7,
+    ax.text(0.02, 0.04, note, transform=ax.transAxes, ha="left", va="bottom",
+            fontsize=_FONT["note"],
             bbox={"boxstyle": "round", "fc": "lightyellow", "ec": "0.7", "alpha": 0.9})
 
 
-def _log_frequency_axis(ax, fmin: float, fmax: float) -> None:
-    """Logarithmic frequency axis with plain-number ticks (1, 2, 5, 10, 20, ... Hz)."""
-    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
-
-    ax.set_xscale("log")
-    ax.set_xlim(fmin, fmax)
-    ticks = [m * 10.0**e for e in range(-2, 5) for m in (1, 2, 5)
-             if fmin <= m * 10.0**e <= fmax]
-    ax.xaxis.set_major_locator(FixedLocator(ticks))
-    fmt = ScalarFormatter()
-    fmt.set_scientific(False)
-    ax.xaxis.set_major_formatter(fmt)
-    ax.xaxis.set_minor_formatter(NullFormatter())
+_log_frequency_axis = style.log_frequency_axis
 
 
 def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
@@ -343,11 +347,12 @@ def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
     if top > 0:
         ax.set_ylim(top * 1e-4, top * 2.0)
     _log_frequency_axis(ax, fmin, fmax)
-    ax.set_title(title, fontsize=10, y=1.0)
+    ax.set_title(title, fontsize=_FONT["title"], y=1.0)
     ax.grid(alpha=0.3, which="both")
     _legend(ax)
 
 
+@styled
 def _spectra_figure(result, rows, fmax, modes) -> Figure:
     fig, axes = _figure(6.8, len(rows), sharex=False)
     for ax, (names, scale, unit, title) in zip(axes, rows):
@@ -358,6 +363,7 @@ def _spectra_figure(result, rows, fmax, modes) -> Figure:
 # --------------------------------------------------------------------------
 # guideway
 # --------------------------------------------------------------------------
+@styled
 def guideway_figure(result, static=None) -> Figure:
     """Mid-span deflection of every span (colour bar = span index) and peak per span."""
     fig, (a1, a2) = _figure(7.0, 2, sharex=False, right=0.76)
@@ -382,7 +388,8 @@ def guideway_figure(result, static=None) -> Figure:
         _legend(a1)
     a1.set_xlabel("time [s]")
     a1.set_ylabel("mid-span deflection [mm] (+ up)")
-    a1.set_title(f"guideway mid-span deflection of each span, {label}", fontsize=10, y=1.0)
+    a1.set_title(f"guideway mid-span deflection of each span, {label}",
+                 fontsize=_FONT["title"], y=1.0)
     a1.grid(alpha=0.3)
     pk = np.asarray(result.span_peak_deflection)
     idx = np.arange(pk.size)
@@ -390,14 +397,14 @@ def guideway_figure(result, static=None) -> Figure:
            label="dynamic peak (down)")
     jmax = int(np.argmax(pk))
     a2.annotate(f"span {jmax}: {pk[jmax] * 1e3:.2f} mm", xy=(jmax, pk[jmax] * 1e3),
-                xytext=(0, 4), textcoords="offset points", ha="center", fontsize=8)
+                xytext=(0, 4), textcoords="offset points", ha="center", fontsize=_FONT["note"] + 1)
     if static:
         a2.axhline(static * 1e3, color="k", ls="--",
                    label=f"static under the vehicle: {static * 1e3:.2f} mm")
     a2.set_xticks(idx if pk.size <= 30 else idx[:: int(np.ceil(pk.size / 30))])
     a2.set_xlabel("span index [-] (0 = first span the vehicle enters)")
     a2.set_ylabel("peak downward deflection [mm]")
-    a2.set_title("peak mid-span deflection per span", fontsize=9, y=1.0)
+    a2.set_title("peak mid-span deflection per span", fontsize=_FONT["subtitle"], y=1.0)
     a2.set_ylim(0, max(pk.max(), static or 0) * 1e3 * 1.2 if pk.size else 1)
     _legend(a2)
     a2.grid(alpha=0.3, axis="y")
@@ -455,12 +462,7 @@ def speed_figures(result, static_deflection_m=None, fmax: float = 400.0,
     return out
 
 
-def _check_format(fmt: str) -> str:
-    from hldesign.errors import ParameterError
-
-    if fmt not in FORMATS:
-        raise ParameterError(f"figure format {fmt!r}: use one of {', '.join(FORMATS)}")
-    return fmt
+_check_format = style.check_format
 
 
 def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0,
@@ -479,6 +481,7 @@ def plot_speed(result, out_dir, static_deflection_m=None, fmax: float = 400.0,
             for stem, fig in figs.items()}
 
 
+@styled
 def speed_comparison_figure(results: dict, fmax: float = 100.0) -> Figure:
     """Levitation and guidance gap spectra of all speeds on common axes (spectra shift with v)."""
     fig, (a1, a2) = _figure(6.8, 2, sharex=False)
@@ -497,7 +500,8 @@ def speed_comparison_figure(results: dict, fmax: float = 100.0) -> Figure:
     for ax, kind in ((a1, "levitation"), (a2, "guidance")):
         ax.set_xlabel("frequency [Hz] (log scale)")
         ax.set_ylabel("amplitude [mm]")
-        ax.set_title(f"front-left {kind} gap spectrum at each speed", fontsize=10, y=1.0)
+        ax.set_title(f"front-left {kind} gap spectrum at each speed",
+                     fontsize=_FONT["title"], y=1.0)
         _log_frequency_axis(ax, fmin, fmax)
         ax.grid(alpha=0.3, which="both")
         _legend(ax)

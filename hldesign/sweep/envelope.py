@@ -179,18 +179,37 @@ def envelope_table(ds, p_max: float = 0.1, confidence: float = 0.95,
 def envelope_figure(ds, p_max: float = 0.1, confidence: float = 0.95, value_index: int = 0):
     """P(contact per crossing) against speed, one line per track, with intervals.
 
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A sweep store's dataset (``contact`` over speed, track, one varied parameter and
+        realisation).
+    p_max : float
+        Admissible contact probability per crossing [-], drawn as a limit line.
+    confidence : float
+        Confidence of the Clopper-Pearson intervals [-].
+    value_index : int
+        Which value of the varied parameter to draw.
+
     Returns
     -------
     matplotlib.figure.Figure
-        Built with the object-oriented API (no pyplot state, no backend change).
+        Built with the object-oriented API (no pyplot state, no backend change), in the
+        style of :mod:`hldesign.plotting.style`.
     """
-    from matplotlib.figure import Figure
+    from hldesign.plotting import style
+
+    return style.styled(_envelope_figure)(ds, p_max, confidence, value_index)
+
+
+def _envelope_figure(ds, p_max, confidence, value_index):
+    from hldesign.plotting import style
 
     cp = contact_probability(ds, confidence)
     vmax = admissible_speeds(ds, p_max, confidence)
     vary = cp["k"].dims[2]
-    fig = Figure(figsize=(7.5, 4.5), constrained_layout=True)
-    ax = fig.add_subplot(1, 1, 1)
+    fig, axes = style.new_figure(4.6, 1, width=9.5, right=0.70, top_in=0.7)
+    ax = axes[0, 0]
     v = cp["speed"].values
     for j, track in enumerate(cp["track"].values):
         p = cp["p"].values[:, j, value_index]
@@ -198,16 +217,18 @@ def envelope_figure(ds, p_max: float = 0.1, confidence: float = 0.95, value_inde
         hi = cp["upper"].values[:, j, value_index]
         vm = vmax.values[j, value_index]
         vm_text = f"{vm:g} km/h" if np.isfinite(vm) else f"< {v.min():g} km/h"
-        line, = ax.plot(v, p, marker="o", ms=3, label=f"{track} (v_max {vm_text})")
+        line, = ax.plot(v, p, marker="o", ms=3, color=style.CYCLE[j % len(style.CYCLE)],
+                        label=f"{track} (v_max {vm_text})")
         ax.fill_between(v, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-    ax.axhline(p_max, color="k", ls="--", lw=0.8, label=f"p_max = {p_max:g}")
-    ax.set_xlabel("speed [km/h]")
-    ax.set_ylabel("P(contact per crossing)")
+    style.limit_line(ax, p_max, f"admissible p_max = {p_max:g}")
+    ax.set_xlabel(style.label("speed", "km/h"))
+    ax.set_ylabel(style.label("P(contact per crossing)", "-"))
     ax.set_ylim(-0.02, 1.02)
     n = int(cp["n"].values.max()) if cp["n"].size else 0
-    ax.set_title(f"Operating envelope, {vary} = {cp[vary].values[value_index]:g} "
-                 f"({n} realisations per point, {100 * confidence:g} % Clopper-Pearson)",
-                 fontsize=9)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="center right", framealpha=0.9)
+    unit = ds[vary].attrs.get("units", "") if vary in ds else ""
+    ax.set_title(f"Operating envelope, {vary} = {cp[vary].values[value_index]:g}"
+                 + (f" {unit}" if unit else "")
+                 + f"\n{n} realisations per point; bands: {100 * confidence:g} % "
+                 "Clopper-Pearson intervals", fontsize=style.FONT["subtitle"])
+    style.legend_outside(ax)
     return fig
