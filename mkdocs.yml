@@ -77,6 +77,7 @@ nav:
       - The reduced-scale rig: rig.md
       - Rig log format: rig-log-format.md
       - Identification: identification.md
+      - Figures: figures.md
   - Architecture: architecture.md
   - Validation and benchmarks:
       - Overview: validation.md

@@ -153,8 +153,13 @@ def test_verification_figure_draws_the_target_and_the_demonstrable_level():
     best = 1 - 0.05 ** (1 / n)                    # 0 of n failed, 95 %: about 3 / n
     assert best == pytest.approx(3 / n, rel=0.01)
     legend = " ".join(t.get_text() for t in ax.get_legend().get_texts()).replace("\n", " ")
-    assert f"at best P ≤ {best:.2g}" in legend
+    assert f"P ≤ {best:.2g} (95 %, 0 of {n} failed; the best level" in legend
     assert missing_units(fig) == []
+    # with failures, the level shown is above the best one and both are stated
+    mc["speeds"][0].update(failures=2, p_upper95=0.0313)
+    fig = peak_distribution_figure(mc)
+    legend = " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert f"can show at best P ≤ {best:.2g}" in legend.replace("\n", " ")
 
 
 @pytest.fixture(scope="module")

@@ -149,10 +149,12 @@ def peak_distribution_figure(mc: dict, predicted: dict | None = None) -> Figure:
                 label=f"{sp['label']}: tail fit P = {tail['p']:.2g} (95 % CI)")
         if "p_upper95" in sp:
             best = 1.0 - 0.05 ** (1.0 / n)   # Clopper-Pearson 95 % upper bound, 0 of n
+            k = sp.get("failures", 0)
             ax.axhline(sp["p_upper95"], color=line.get_color(), lw=0.9, ls="-.",
                        label=f"{sp['label']}: level shown P ≤ {sp['p_upper95']:.2g} "
-                       f"(95 %, {sp.get('failures', 0)} of {n} failed; {n} crossings "
-                       f"can show at best P ≤ {best:.2g})")
+                       f"(95 %, {k} of {n} failed"
+                       + ("; the best level this many crossings can show)" if k == 0 else
+                          f"; {n} crossings can show at best P ≤ {best:.2g})"))
     if mc.get("probability"):
         style.limit_line(ax, mc["probability"], f"specified p = {mc['probability']:g}")
     style.limit_line(ax, 1.0, "clearance / capacity reached (ratio 1)", axis="x",

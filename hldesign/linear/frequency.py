@@ -338,7 +338,8 @@ def _bode(fr, outputs, input, title, modes):
     delays = transport_delays(fr.omega, [fr.response[a, b] for a in rows])
     for k, (o, a, tau) in enumerate(zip(outputs, rows, delays)):
         st = style.magnet_style(o, k)
-        lw = 1.8 if st["ls"] == "-" else 1.0      # dashed right over solid left: both seen
+        # coinciding curves stay visible: wide solid front, narrower solid rear, dashed right
+        lw = 1.0 if st["ls"] != "-" else 2.4 if "front" in o else 1.4
         phase = _delay_free_phase(fr.omega, fr.response[a, b], tau)
         name = long_name(o)
         ax_m.loglog(f, fr.magnitude[a, b], lw=lw, label=name, **st)
