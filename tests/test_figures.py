@@ -254,3 +254,41 @@ def test_every_figure_module_writes_svg_and_pdf(tmp_path, fmt, magic):
 
     path = save_figure(gap_figure("v1000_s3_g0", _history()), tmp_path / f"g.{fmt}")
     assert path.read_bytes().startswith(magic)
+
+
+class _Run(dict):
+    """A stand-in for a varying-speed SimulationResult: channels by name, metadata."""
+
+    channels = property(lambda self: list(self))
+    metadata = {"model": "test"}
+
+
+def test_speed_profile_figure_bins_the_gap_envelope_and_draws_the_clearance(tmp_path):
+    from types import SimpleNamespace
+
+    from hldesign.plotting.style import missing_units
+    from hldesign.study.speed_profile import figure, speed_profile_figure
+
+    x = np.linspace(0.0, 1000.0, 2001)
+    gap = 1e-3 * np.sin(2 * np.pi * x / 100.0)            # peak 1 mm in every 50 m bin
+    run = _Run(distance=x, speed=np.full(x.size, 100.0), gap_vertical_front_left=gap,
+               gap_lateral_front_left=0.5 * gap)
+    model = SimpleNamespace(parameter_set={"magnets.lateral_clearance": 0.002})
+    fig = speed_profile_figure(run, model, bin_m=50.0)
+    ax = fig.axes[0]
+    assert _limit_values(ax) == {2.0}
+    vert = [ln for ln in ax.lines if ln.get_label().startswith("vertical")][0].get_ydata()
+    assert np.allclose(vert, 1.0, atol=1e-3)               # the envelope of a 1 mm sine
+    assert missing_units(fig) == []
+    out = figure(run, model, tmp_path / "run.svg")
+    assert out.read_bytes().startswith(b"<?xml")
+
+
+def test_pareto_figure_has_units():
+    from hldesign.design.pareto import _pareto_figure
+    from hldesign.plotting.style import missing_units
+
+    fig = _pareto_figure({"which": "lateral", "limits_m": [0.0018, 0.002, 0.0022],
+                          "objective": [0.3, 0.25, 0.22], "feasible": [False, True, True]})
+    assert missing_units(fig) == []
+    assert fig.axes[0].get_xlabel() == "lateral clearance limit [mm]"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hldesign.atomic import save_figure_atomic, write_atomic
+from hldesign.atomic import write_atomic
 from hldesign.design.cases import build_models
 from hldesign.design.channels import default_channels
 from hldesign.design.tune import tune
@@ -70,26 +70,33 @@ def pareto_sweep(problem, factors=(0.6, 0.8, 1.0, 1.2), which: str = "lateral", 
     return out
 
 
-def plot_pareto(sweep: dict, outdir, force: bool = False):
-    """Write ``pareto.json`` and ``pareto.png`` (comfort vs limit) into ``outdir``."""
-    from matplotlib.figure import Figure
+def _pareto_figure(sweep: dict):
+    from hldesign.plotting import style
 
-    outdir = Path(outdir)
-    if (outdir / "pareto.json").exists() and not force:
-        raise OutputExistsError(f"{outdir / 'pareto.json'} exists; use force=True")
-    outdir.mkdir(parents=True, exist_ok=True)
-    write_atomic(outdir / "pareto.json", json.dumps(sweep, indent=2))
-    fig = Figure(figsize=(6, 4), layout="constrained")
-    ax = fig.subplots()
+    fig, axes = style.new_figure(4.2, 1, width=7.5, right=0.62)
+    ax = axes[0, 0]
     lim = 1e3 * np.array(sweep["limits_m"])
     obj = np.array(sweep["objective"])
     feas = np.array(sweep["feasible"])
     ax.plot(lim[feas], obj[feas], "-o", label="optimum (feasible)")
     if (~feas).any():  # not an optimum: the comfort of the least-violating design
-        ax.plot(lim[~feas], obj[~feas], "rx", label="infeasible (least-violating design)")
-    ax.legend(fontsize=8)
-    ax.set_xlabel(f"{sweep['which']} clearance limit [mm]")
-    ax.set_ylabel("optimal ISO 2631 weighted r.m.s. acceleration [m/s²]")
-    ax.grid(alpha=0.3)
-    save_figure_atomic(fig, outdir / "pareto.png", dpi=110)
+        ax.plot(lim[~feas], obj[~feas], "x", color="tab:red",
+                label="infeasible (least-violating design)")
+    ax.set_xlabel(style.label(f"{sweep['which']} clearance limit", "mm"))
+    ax.set_ylabel(style.label("optimal ISO 2631 weighted r.m.s. acceleration", "m/s²"))
+    ax.set_title("ride comfort against the clearance limit")
+    style.legend_outside(ax)
+    return fig
+
+
+def plot_pareto(sweep: dict, outdir, force: bool = False):
+    """Write ``pareto.json`` and ``pareto.png`` (comfort vs limit) into ``outdir``."""
+    outdir = Path(outdir)
+    if (outdir / "pareto.json").exists() and not force:
+        raise OutputExistsError(f"{outdir / 'pareto.json'} exists; use force=True")
+    outdir.mkdir(parents=True, exist_ok=True)
+    write_atomic(outdir / "pareto.json", json.dumps(sweep, indent=2))
+    from hldesign.plotting import style
+
+    style.save_figure(style.styled(_pareto_figure)(sweep), outdir / "pareto.png", 110)
     return [outdir / "pareto.json", outdir / "pareto.png"]

@@ -115,12 +115,31 @@ def markdown(rows) -> str:
     return "\n".join(lines)
 
 
-def figure(res, model, path: Path, bin_m: float = 50.0) -> None:
-    """Speed, gaps and forces along the run, in bins of ``bin_m`` [m], saved to ``path``."""
-    import matplotlib
+def speed_profile_figure(res, model, bin_m: float = 50.0):
+    """Speed, gaps and the lateral clearance along a varying-speed run, in bins of ``bin_m``.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Parameters
+    ----------
+    res : SimulationResult
+        A run with a speed profile (``distance`` [m] and ``speed`` [m/s] channels).
+    model : Model
+        Its model (the clearance comes from its parameter set).
+    bin_m : float
+        Bin length [m] of the peak gap envelope.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Object-oriented (the user's backend is never switched), in the style of
+        :mod:`hldesign.plotting.style`.
+    """
+    from hldesign.plotting import style
+
+    return style.styled(_speed_profile_figure)(res, model, bin_m)
+
+
+def _speed_profile_figure(res, model, bin_m):
+    from hldesign.plotting import style
 
     ps = model.parameter_set
     x = res["distance"]
@@ -135,26 +154,35 @@ def figure(res, model, path: Path, bin_m: float = 50.0) -> None:
         return out
 
     mid = 0.5 * (edges[1:] + edges[:-1]) / 1e3
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    ax.plot(mid, 1e3 * envelope("gap_vertical_"), label="vertical gap (max of 4 sets)")
-    ax.plot(mid, 1e3 * envelope("gap_lateral_"), label="lateral gap (max of 4 sets)")
-    ax.axhline(1e3 * ps["magnets.lateral_clearance"], color="C1", ls=":", lw=1,
-               label="lateral clearance")
-    ax.set_xlabel("distance [km]")
-    ax.set_ylabel(f"peak |gap excursion| per {bin_m:g} m [mm]")
-    ax.grid(alpha=0.3)
+    fig, axes = style.new_figure(4.6, 1, right=0.70)
+    ax = axes[0, 0]
+    ax.plot(mid, 1e3 * envelope("gap_vertical_"), color=style.CYCLE[0],
+            label="vertical gap (max of 4 sets)")
+    ax.plot(mid, 1e3 * envelope("gap_lateral_"), color=style.CYCLE[1],
+            label="lateral gap (max of 4 sets)")
+    lat = 1e3 * ps["magnets.lateral_clearance"]
+    style.limit_line(ax, lat, f"lateral clearance {lat:g} mm", color=style.CYCLE[1])
+    ax.set_xlabel(style.label("distance", "km"))
+    ax.set_ylabel(style.label(f"peak |gap excursion| per {bin_m:g} m", "mm"))
     tw = ax.twinx()
+    tw.grid(False)
     step = max(1, x.size // 5000)
     tw.plot(x[::step] / 1e3, 3.6 * res["speed"][::step], color="k", lw=1, label="speed")
-    tw.set_ylabel("speed [km/h]")
+    tw.set_ylabel(style.label("speed", "km/h"))
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = tw.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8)
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", bbox_to_anchor=(1.08, 1.0),
+              borderaxespad=0.0)
     ax.set_title(f"{res.metadata['model']}: 0 -> {3.6 * res['speed'].max():.0f} km/h -> 0")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
 
+
+def figure(res, model, path: Path, bin_m: float = 50.0, dpi: float | None = 120) -> Path:
+    """Save :func:`speed_profile_figure` to ``path`` (png, svg or pdf by its suffix;
+    ``dpi`` [dots per inch]); return the path."""
+    from hldesign.plotting.style import save_figure
+
+    return save_figure(speed_profile_figure(res, model, bin_m), path, dpi)
 
 
 def run_speed_profile_study(v_max_kmh: float = 2000.0, accel: float = 0.5 * 9.80665,
