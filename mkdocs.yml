@@ -8,6 +8,8 @@ site_description: >-
 docs_dir: docs
 site_dir: site
 strict: true
+hooks:
+  - mkdocs_hooks.py
 
 theme:
   name: material

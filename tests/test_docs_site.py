@@ -91,3 +91,13 @@ def test_top_level_names_are_listed():
     text = (ROOT / "docs" / "api" / "hldesign.md").read_text()
     missing = [n for n in hldesign.__all__ if n != "__version__" and f"`hl.{n}`" not in text]
     assert not missing, missing
+
+
+def test_sphinx_roles_become_links(site):
+    """The docstrings' ``:func:`...``` roles are links or code, never literal role text
+    (``mkdocs_hooks.py``); a role naming a documented object links to it."""
+    _, out = site
+    html = "".join(p.read_text() for p in (out / "api").rglob("index.html"))
+    assert not re.findall(r":(?:func|class|mod|meth|attr|data|exc|math):<code>", html)
+    design = (out / "api" / "design" / "index.html").read_text()
+    assert re.search(r'<a class="autorefs autorefs-internal"[^>]*href="[^"]*#hldesign\.', design)

@@ -427,8 +427,9 @@ def other_tracks(design, problem, tracks=("events", "long-wave"), n: int = 50, d
                  executor=None, progress=None) -> dict:
     """The design on track types it was not tuned for: failures, strokes, ride, transients.
 
-    ``n`` unseen realisations per speed of each type (:data:`~hldesign.design.problem.
-    TRACK_CASES`); a check, not a proof (the verdict names the level ``n`` shows).
+    ``n`` unseen realisations per speed of each type
+    (:data:`~hldesign.design.problem.TRACK_CASES`); a check, not a proof (the verdict
+    names the level ``n`` shows).
     """
     from dataclasses import replace
 
