@@ -28,6 +28,7 @@ from hldesign.errors import ParameterError
 
 __all__ = [
     "ACCELERATION_CHANNELS",
+    "SUMMARY_UNITS",
     "SPECTRUM_CHANNELS",
     "build_summary",
     "clearance_channels",
@@ -413,7 +414,44 @@ def build_summary(results: dict, static_deflection_m: float | None = None,
             (s["guideway"].get("deck_acceleration") or {}).get("exceeded", False)
             for s in speeds.values()),
         "speeds": speeds,
+        "units": dict(SUMMARY_UNITS),
     }
+
+
+#: The unit of every number in ``summary.json`` whose key does not end in its unit
+#: (``_m``, ``_mm``, ``_s``, ``_hz``, ``_kmh``, ``_m_s``, ``_percent``, ...): key path
+#: (``*`` one level, ``#`` a list item) -> unit (``-`` dimensionless).  Written into the
+#: summary as ``"units"``; ``options`` and ``speeds.*.metadata`` hold the run's inputs,
+#: in the SI units of the parameter schema (:mod:`hldesign.parameters.schema`).
+SUMMARY_UNITS = {
+    "limits_mm.*": "mm",
+    "run.dt_s.*": "s",
+    "vehicle_modes.#.damping_ratio": "-",
+    "speeds.*.clearance.worst_channel.peak": "m",
+    "speeds.*.clearance.worst_channel.limit": "m",
+    "speeds.*.clearance.channels.*.peak": "m",
+    "speeds.*.clearance.channels.*.peak_signed": "m",
+    "speeds.*.clearance.channels.*.limit": "m",
+    "speeds.*.clearance.channels.*.peak_time": "s",
+    "speeds.*.clearance.channels.*.first_contact_time": "s",
+    "speeds.*.clearance.channels.*.contact_duration": "s",
+    "speeds.*.clearance.channels.*.usage": "-",
+    "speeds.*.accelerations.*.peak": "the entry's unit (m/s^2 or rad/s^2)",
+    "speeds.*.accelerations.*.rms": "the entry's unit (m/s^2 or rad/s^2)",
+    "speeds.*.comfort.*.sperling_wz_vertical": "-",
+    "speeds.*.comfort.*.sperling_wz_lateral": "-",
+    "speeds.*.forces.sets.*.*.usage": "-",
+    "speeds.*.forces.sets.*.*.peak_over_capacity": "-",
+    "speeds.*.forces.sets.*.vertical.unloading": "-",
+    "speeds.*.guideway.deck_acceleration.usage": "-",
+    "speeds.*.guideway.dynamic_amplification": "-",
+    "speeds.*.guideway.speed_parameter_alpha": "-",
+    "speeds.*.guideway.peak_span": "span index",
+    "speeds.*.guideway.peak_lateral_deflection_span": "span index",
+    "speeds.*.guideway.peak_twist_span": "span index",
+    "speeds.*.passing_frequencies_hz.*": "Hz",
+    "speeds.*.spectral_peaks.*.peaks.#.amplitude": "the entry's unit",
+}
 
 
 def clearance_table(summary: dict, markdown: bool = False) -> str:
