@@ -292,3 +292,26 @@ def test_pareto_figure_has_units():
                           "objective": [0.3, 0.25, 0.22], "feasible": [False, True, True]})
     assert missing_units(fig) == []
     assert fig.axes[0].get_xlabel() == "lateral clearance limit [mm]"
+
+
+def test_linear_and_identify_commands_write_the_chosen_format(tmp_path, capsys):
+    from _shared import LOGS
+
+    from hldesign.cli.main import main
+
+    out = tmp_path / "lin"
+    assert main(["linear", "--layout", "vertical", "--guideway", "rigid", "--output-dir",
+                 str(out), "--format", "svg"]) == 0
+    bode = sorted(out.glob("bode_*"))
+    assert bode and all(p.suffix == ".svg" and p.read_bytes().startswith(b"<?xml")
+                        for p in bode)
+    plots = tmp_path / "fit"
+    rc = main(["identify", str(LOGS / "example_vertical_1.csv"), "--no-split-half",
+               "--plots", str(plots), "--format", "pdf"])
+    assert rc in (0, 1)
+    assert [p.name for p in plots.iterdir()] == ["example_vertical_1_fit.pdf"]
+    assert (plots / "example_vertical_1_fit.pdf").read_bytes().startswith(b"%PDF")
+    capsys.readouterr()
+    assert main(["linear", "--output-dir", str(tmp_path / "x"), "--dpi", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "dpi" in err[0] and "Traceback" not in err[0]

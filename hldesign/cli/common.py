@@ -41,7 +41,7 @@ from hldesign.errors import OutputExistsError, ParameterError
 __all__ = [
     "DEFAULT_SEED", "EXIT_OK", "EXIT_VIOLATION", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED",
     "MAX_MODES_PER_SPAN", "SPEED_RANGE_KMH",
-    "add_dt_option", "add_fail_on_contact_option", "add_modes_option",
+    "add_dt_option", "add_fail_on_contact_option", "add_figure_options", "add_modes_option",
     "add_transverse_modes_option",
     "add_output_dir_option", "add_parameters_option", "add_quiet_option", "add_seed_option",
     "add_set_option", "add_speeds_option", "check_modes", "check_output_dir",
@@ -307,6 +307,26 @@ def add_fail_on_contact_option(p, default: bool = True) -> None:
     p.add_argument("--fail-on-contact", action=argparse.BooleanOptionalAction, default=default,
                    help="exit with code 1 when a gap reaches its clearance (contact) "
                         f"(default: {'on' if default else 'off: contact is a finding, exit 0'})")
+
+
+def figure_dpi(text: str) -> float:
+    """``--dpi``: a resolution between 30 and 1200 dots per inch."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 30.0 <= value <= 1200.0:
+        raise argparse.ArgumentTypeError(f"{text} dpi is outside 30..1200")
+    return value
+
+
+def add_figure_options(p) -> None:
+    """``--format png|svg|pdf`` (``args.figure_format``) and ``--dpi`` (``args.dpi``) of a
+    command that writes figures (:mod:`hldesign.plotting.style`)."""
+    p.add_argument("--format", dest="figure_format", choices=("png", "svg", "pdf"),
+                   default="png", help="file format of the figures (default: png)")
+    p.add_argument("--dpi", type=figure_dpi, default=100.0, metavar="DPI",
+                   help="resolution of PNG figures in dots per inch (default: 100)")
 
 
 def add_quiet_option(p) -> None:

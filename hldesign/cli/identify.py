@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from hldesign.cli.common import (
+    add_figure_options,
     add_output_dir_option,
     parse_assignments,
     prepare_output_dir,
@@ -68,12 +69,13 @@ def register(subparsers) -> None:
                         "prediction-error refinement on a commanded platform")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the result as JSON")
     p.add_argument("--plots", type=Path, metavar="DIR", help="write fit plots to DIR")
-    add_output_dir_option(p, what="result (identify.json) and the fit plots (<log>_fit.png); "
+    add_output_dir_option(p, what="result (identify.json) and the fit plots (<log>_fit.<format>); "
                                   "--json / --plots, if given, place their part elsewhere",
                           force=False)
     p.add_argument("--force", action="store_true",
                    help="overwrite an existing --json file and plot files, write into a "
                         "non-empty --output-dir")
+    add_figure_options(p)
     p.set_defaults(func=run)
 
 
@@ -99,7 +101,7 @@ def _check_outputs(args, log_names) -> None:
         if args.plots.exists() and not args.plots.is_dir():
             raise OutputExistsError(f"--plots {args.plots}: exists and is not a directory")
         for name in log_names:
-            target = args.plots / f"{Path(name).stem}_fit.png"
+            target = args.plots / f"{Path(name).stem}_fit.{_figure_format(args)}"
             if target.exists() and not args.force:
                 raise OutputExistsError(f"--plots: {target} exists; refusing to overwrite "
                                         "it (use --force)")
@@ -156,6 +158,11 @@ def _print_result(res, n_logs: int) -> None:
         print(f"model adequate: {'yes' if res.adequate else 'NO'}")
 
 
+def _figure_format(args) -> str:
+    """``--format`` of the fit plots (png when the namespace has none)."""
+    return getattr(args, "figure_format", "png")
+
+
 def _write_outputs(args, res, logs, plot_fit) -> None:
     """Plots first, the JSON last (atomically): a JSON file means a complete run.
 
@@ -166,11 +173,14 @@ def _write_outputs(args, res, logs, plot_fit) -> None:
 
     planned = []
     if args.plots is not None:
-        planned = [args.plots / f"{Path(lg.name).stem if lg.path else f'log{i}'}_fit.png"
+        planned = [args.plots / (f"{Path(lg.name).stem if lg.path else f'log{i}'}_fit."
+                                 f"{_figure_format(args)}")
                    for i, lg in enumerate(logs)]
     try:
         check_interrupt()
-        written = plot_fit(res, logs, args.plots) if args.plots is not None else []
+        written = (plot_fit(res, logs, args.plots, fmt=_figure_format(args),
+                            dpi=getattr(args, "dpi", None))
+                   if args.plots is not None else [])
         check_interrupt()
     except KeyboardInterrupt:
         for path in planned:

@@ -7,8 +7,9 @@ import json
 import math
 import sys
 
-from hldesign.atomic import save_figure_atomic, write_atomic
+from hldesign.atomic import write_atomic
 from hldesign.cli.common import (
+    add_figure_options,
     add_modes_option,
     add_output_dir_option,
     add_parameters_option,
@@ -67,7 +68,8 @@ def register(subparsers) -> None:
     p.add_argument("--speed-kmh", dest="speeds", type=lambda t: [float(t)],
                    help=argparse.SUPPRESS)  # the old spelling, range-checked in run()
     add_set_option(p)
-    add_output_dir_option(p, what="Bode figures (PNG) and modes/frequency data (linear.json)")
+    add_output_dir_option(p, what="Bode figures and modes/frequency data (linear.json)")
+    add_figure_options(p)
     p.set_defaults(func=run)
 
 
@@ -129,12 +131,15 @@ def run(args) -> int:
               file=sys.stderr)
     if out is not None:
         _write_outputs(model, sys_, modes, args.speeds, out, bode_figure,
-                       track_frequency_response, np)
+                       track_frequency_response, np, fmt=getattr(args, "figure_format", "png"),
+                       dpi=getattr(args, "dpi", None))
     return 1 if unstable else 0
 
 
-def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency_response, np):
+def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency_response, np,
+                   fmt: str = "png", dpi: float | None = None):
     from hldesign.model.eds import RUN_SPEED
+    from hldesign.plotting.style import save_figure
 
     f = np.geomspace(0.1, 100.0, 500)
     data = {"model": model.name, "speeds_kmh": list(speeds),
@@ -159,8 +164,7 @@ def _write_outputs(model, sys_, modes, speeds, out, bode_figure, track_frequency
                 fig = bode_figure(tr, names, modes=modes,
                                   title=f"{model.name}: track {direction} profile -> "
                                   f"{kind.replace('_', ' ')} at {v:g} km/h")
-                path = out / f"bode_{direction}_{kind}_{v:g}kmh.png"
-                save_figure_atomic(fig, path, dpi=110)
+                path = save_figure(fig, out / f"bode_{direction}_{kind}_{v:g}kmh.{fmt}", dpi)
                 written.append(path)
     path = out / "linear.json"
     write_atomic(path, json.dumps(data, indent=1) + "\n")

@@ -11,6 +11,7 @@ from pathlib import Path
 from hldesign.cli.common import (
     add_dt_option,
     add_fail_on_contact_option,
+    add_figure_options,
     add_modes_option,
     add_output_dir_option,
     add_parameters_option,
@@ -94,10 +95,7 @@ def register(subparsers) -> None:
     add_model_options(c)
     add_output_dir_option(c, default=DEFAULT_OUTPUT, what="study's files")
     c.add_argument("--no-figures", action="store_true", help="skip the figures")
-    c.add_argument("--format", dest="figure_format", choices=("png", "svg", "pdf"),
-                   default="png", help="file format of the figures (default: png)")
-    c.add_argument("--dpi", type=_dpi, default=100.0, metavar="DPI",
-                   help="resolution of PNG figures in dots per inch (default: 100)")
+    add_figure_options(c)
     add_fail_on_contact_option(c)
     add_quiet_option(c)
     c.set_defaults(func=run_clearance)
@@ -105,17 +103,6 @@ def register(subparsers) -> None:
 
     register_guideway(sub)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
-
-
-def _dpi(text: str) -> float:
-    """``--dpi``: a resolution between 30 and 1200 dots per inch."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 30.0 <= value <= 1200.0:
-        raise argparse.ArgumentTypeError(f"{text} dpi is outside 30..1200")
-    return value
 
 
 def run_clearance(args) -> int:
