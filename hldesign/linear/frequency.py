@@ -267,16 +267,19 @@ def transport_delays(omega, responses) -> list[float]:
 
     Outputs driven by one track profile differ by the time ``x / v`` the profile takes
     from the front magnet to theirs: each is the slope delay (:func:`_delay_slope`) less
-    the smallest one of the set, so the least-delayed output keeps its own phase.  That
-    one is removed as well only when it alone turns the phase by more than 180 degrees
-    over the grid (a pure delay, not a rational roll-off).
+    the smallest one of the set, so the least-delayed output keeps its own phase (a
+    difference turning the phase by less than 45 degrees over the grid is kept too).  The
+    smallest one is removed as well only when it alone turns the phase by more than 180
+    degrees over the grid (a pure delay, not a rational roll-off).
     """
     raw = [_delay_slope(omega, h) for h in responses]
     if not raw:
         return []
     lo = min(raw)
     base = lo if lo * omega[-1] > np.pi else 0.0
-    return [r - lo + base for r in raw]
+    # a relative delay that turns the phase by less than 45 degrees is the rational part's
+    # own slope, not a transport delay: kept in the phase
+    return [(r - lo if (r - lo) * omega[-1] > np.pi / 4 else 0.0) + base for r in raw]
 
 
 def _delay_free_phase(omega, h, tau: float):
@@ -339,7 +342,8 @@ def _bode(fr, outputs, input, title, modes):
     for k, (o, a, tau) in enumerate(zip(outputs, rows, delays)):
         st = style.magnet_style(o, k)
         # coinciding curves stay visible: wide solid front, narrower solid rear, dashed right
-        lw = 1.0 if st["ls"] != "-" else 2.4 if "front" in o else 1.4
+        mset = style.magnet_set(o) or ""
+        lw = 1.0 if st["ls"] != "-" else 2.4 if mset.startswith("front") else 1.4
         phase = _delay_free_phase(fr.omega, fr.response[a, b], tau)
         name = long_name(o)
         ax_m.loglog(f, fr.magnitude[a, b], lw=lw, label=name, **st)
