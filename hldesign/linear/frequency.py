@@ -325,8 +325,8 @@ def bode_figure(fr: FrequencyResponse, outputs=None, input=None, title=None, mod
 
 
 def _bode(fr, outputs, input, title, modes):
+    from hldesign.channel_names import long_name
     from hldesign.plotting import style
-    from hldesign.simulation.views import long_name
 
     outputs = fr.outputs if outputs is None else ([outputs] if isinstance(outputs, str)
                                                   else list(outputs))

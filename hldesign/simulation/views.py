@@ -14,33 +14,9 @@ import json
 
 import numpy as np
 
+from hldesign.channel_names import long_name  # re-exported: the views' channel names
+
 __all__ = ["long_name", "result_repr", "result_html", "result_to_xarray", "plot_result"]
-
-_WORDS = {"acc": "acceleration", "disp": "displacement", "carbody": "car body",
-          "midspan": "mid-span", "rate": "rate"}
-_PREFIXES = (  # channel prefix -> (readable quantity, names a magnet set); the rest says where
-    ("gap_rate_vertical_", "vertical gap rate", True),
-    ("gap_rate_lateral_", "lateral gap rate", True),
-    ("gap_vertical_", "vertical air-gap excursion", True),
-    ("gap_lateral_", "lateral air-gap excursion", True),
-    ("force_secondary_vertical_", "secondary vertical force", False),
-    ("force_secondary_lateral_", "secondary lateral force", False),
-    ("force_vertical_", "vertical magnet force (dynamic)", True),
-    ("force_lateral_", "lateral magnet force (dynamic)", True),
-)
-
-
-def long_name(channel: str) -> str:
-    """A readable name for a channel (CF ``long_name``), e.g. ``gap_lateral_rear_left``
-    -> ``"lateral air-gap excursion, rear left magnet"``."""
-    for prefix, quantity, magnet in _PREFIXES:
-        if channel.startswith(prefix):
-            where = channel[len(prefix):].replace("_", " ")
-            return f"{quantity}, {where}" + (" magnet" if magnet else "")
-    words = [_WORDS.get(w, w) for w in channel.split("_")]
-    if words and words[0] in ("acceleration", "displacement"):
-        return f"{words[0]}, {' '.join(words[1:])}"
-    return " ".join(words)
 
 
 def _clearance(result):

@@ -282,7 +282,7 @@ def gap_figure(result, direction: str) -> Figure:
 
 @styled
 def _pairs_figure(result, rows, scale, unit, title) -> Figure:
-    from hldesign.simulation.views import long_name
+    from hldesign.channel_names import long_name
 
     fig, axes = _figure(3.0 * len(rows) + 0.6, len(rows))
     styles = ("-", "--", ":")
@@ -340,7 +340,7 @@ _log_frequency_axis = style.log_frequency_axis
 def _spectrum_axes(ax, result, names, scale, unit, fmax, title, modes=None):
     """Amplitude spectra on log-log axes: the first bin above 0 Hz to ``fmax`` [Hz];
     amplitudes down to 1e-4 of the largest (the numerical floor below is not drawn)."""
-    from hldesign.simulation.views import long_name
+    from hldesign.channel_names import long_name
 
     styles = ("-", "--")
     top, fmin = 0.0, fmax
