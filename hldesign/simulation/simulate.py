@@ -980,6 +980,24 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     ResourceLimitError
         Estimated memory above the budget; names the ``dt`` / distance that fit.
     """
+    p, plan, x, track, sim = _prepare(
+        model, speed, irregularity, distance=distance, duration=duration,
+        start_position=start_position, dt=dt, integrator=integrator, compile=compile,
+        parameters=parameters, x0=x0, keep_states=keep_states, fade_in=fade_in,
+        record=record, chunk_steps=chunk_steps, keep_channels=keep_channels,
+        histories=histories)
+    run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
+                                                           progress)
+    return _result(model, p, plan, sim, irregularity, seed, run, keep_states, record)
+
+
+def _prepare(model, speed, irregularity, *, distance, duration, start_position, dt,
+             integrator, compile, parameters, x0, keep_states, fade_in, record, chunk_steps,
+             keep_channels, histories, budget: bool = True):
+    """Checks and the run plan of :func:`simulate`: ``(p, plan, x0, track, simulator)``.
+
+    ``budget=False``: no memory check and no simulator (``None``; the caller checks).
+    """
     from hldesign.simulation._inputs import check_inputs
 
     check_inputs(model, speed, irregularity, start_position, MAX_SPEED)  # one-line refusals
@@ -996,10 +1014,15 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
     plan = {"speed": profile.max_speed, "profile": profile, "X0": X0, "dt": dt,
             "n_steps": n_steps, "rho": rho, "integrator": integrator, "fade_in": faded,
             "record": record, "chunk": int(chunk_steps), "keep_states": bool(keep_states),
-            "keep_channels": keep_channels, "histories": bool(histories) or record == "full"}
-    sim = _budget_and_simulator(model, plan, duration, track, compile)
-    run = (_run_full if record == "full" else _run_peaks)(model, sim, p, plan, track, x,
-                                                           progress)
+            "keep_channels": keep_channels, "histories": bool(histories) or record == "full",
+            "duration": duration}
+    sim = _budget_and_simulator(model, plan, duration, track, compile) if budget else None
+    return p, plan, x, track, sim
+
+
+def _result(model, p, plan, sim, irregularity, seed, run, keep_states, record):
+    """The :class:`SimulationResult` of a run (``run``: what ``_run_full`` / ``_run_peaks``
+    return)."""
     metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
     keep = keep_states and record == "full"
     spans = run["spans"]

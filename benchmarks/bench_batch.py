@@ -1,0 +1,154 @@
+"""Batched crossings against one at a time (issue 26, item 1), side by side in one process.
+
+Case: the seed-000 capsule (``kisilowski2020``, 3d, 24 x 25 m flexible spans, 3 modes,
+linear magnets) over the guideway (the default run, 625 m) at 2000 km/h, dt = 1e-4 s
+(11 250 steps), German low-interference track, a new realisation per crossing
+(``TrackIrregularity.from_psd("low", seed=...)``, synthesis included).  Rows, each the
+minimum over ``--repeats`` rounds, one-at-a-time and batched alternating in every round:
+
+* ``kernel``: the compiled loop alone on ready plans -- ``crossing.run_crossing`` once
+  per track against one ``BatchKernel.run`` of all lanes (same tracks); the achieved
+  GFLOP/s counts the step-and-output Function's operations (``batch.flops_per_step``)
+  times steps times lanes, against a measured single-core peak (numpy dgemm, 2000 x 2000,
+  BLAS pinned to one thread);
+* ``simulate``: ``simulate()`` per new track against ``simulate_batch`` of the same
+  number of new tracks (each round new seeds: no sampler reuse), crossings per second.
+
+Both paths' results are checked bit-identical first.  Run
+``python benchmarks/bench_batch.py [--repeats 7] [--lanes 8]`` (prints ``uptime``; the
+machine is shared: only the ratios of one run mean something).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: one core
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import subprocess  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def dgemm_peak(n: int = 2000, repeats: int = 5) -> float:
+    """Single-thread dgemm rate [GFLOP/s] (minimum time of ``repeats``)."""
+    a, b = np.random.default_rng(0).standard_normal((2, n, n))
+    a @ b
+    best = min(_timed(lambda: a @ b) for _ in range(repeats))
+    return 2.0 * n**3 / best / 1e9
+
+
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--lanes", type=int, default=8)
+    args = ap.parse_args(argv)
+    R = args.lanes
+
+    from hldesign.irregularity import TrackIrregularity
+    from hldesign.model import build_capsule_model
+    from hldesign.simulation import batch, crossing, kmh, simulate
+    from hldesign.simulation.schedule import grid_step, make_samplers, track_range
+
+    print(uptime())
+    model = build_capsule_model("kisilowski2020")
+    v, dt = kmh(2000.0), 1e-4
+    tracks = [TrackIrregularity.from_psd("low", seed=10 + i) for i in range(R)]
+    # warm-up and the bit-identity check
+    one = [simulate(model, v, t, dt=dt) for t in tracks]
+    many = batch.simulate_batch(model, v, tracks, dt=dt, lanes=R)
+    worst = 0.0
+    for a, b in zip(one, many):
+        assert b.metadata["batch_lanes"] == R, b.metadata["batch_lanes"]
+        for ch in a.channels:
+            if not np.array_equal(a[ch], b[ch]):
+                worst = max(worst, float(np.max(np.abs(a[ch] - b[ch]))
+                                         / max(float(np.max(np.abs(a[ch]))), 1e-300)))
+    print(f"{R} crossings, batched vs one at a time: largest relative difference {worst:.1e}"
+          f" ({'bit-identical' if worst == 0 else 'differs'})")
+
+    # the kernels alone on ready plans
+    md = one[0].metadata
+    n, x0pos = md["n_steps"], md["start_position_m"]
+    sm = batch._simulate_module()
+    sim = sm._simulator(model, "rk4", dt, None)
+    lo, hi = track_range(model, x0pos, x0pos + v * dt * n)
+    smp = [make_samplers(sm.faded_irregularity(model, t, x0pos)[0], lo, hi, grid_step(t))
+           for t in tracks]
+    plans = [crossing.plan_for(sim, model, v, dt, x0pos, s) for s in smp]
+    p = model.parameter_vector(None)
+    bufs = (np.empty((model.nx, n)), np.empty((max(sim.nd, 1), n)),
+            np.empty(n + 1, dtype=np.int64), np.empty((sim.ny, n + 1)))
+    kern = batch.kernel(model, dt, R)
+    coefs = np.zeros(2 * R, dtype=np.uintp)
+    keep = []
+    for s in range(2):
+        for lane in range(R):
+            if smp[lane][s].profile is not None:
+                packed = np.ascontiguousarray(crossing._packed_coefficients(smp[lane][s])[1])
+                keep.append(packed)
+                coefs[s * R + lane] = packed.ctypes.data
+    P = np.ascontiguousarray(np.repeat(p[:, None], R, axis=1))
+    D = np.empty((R, max(kern.nd, 1), n))
+    Y = np.empty((R, kern.ny, n + 1))
+    n0 = np.empty(n + 1, dtype=np.int64)
+
+    def scalar_kernels():
+        for pl in plans:
+            crossing.run_crossing(sim, pl, np.zeros(model.nx), p, 0, *bufs)
+
+    def batch_kernel():
+        kern.run(plans[0], coefs, np.zeros((model.nx, R)), P, n, D, Y, n0)
+
+    ts, tb = [], []
+    for _ in range(args.repeats):
+        ts.append(_timed(scalar_kernels))
+        tb.append(_timed(batch_kernel))
+    ks, kb = min(ts), min(tb)
+    peak = dgemm_peak()
+    gf = lambda t: kern.flops * n * R / t / 1e9  # noqa: E731
+    print(f"flops per step and lane (step + outputs): {kern.flops}; "
+          f"vectorised lane loop: {kern.vectorised}; flags {' '.join(kern.flags)}")
+    print(f"single-core dgemm peak: {peak:.1f} GFLOP/s")
+    print(f"{'row':<34}{'one at a time':>15}{'batched':>12}{'ratio':>8}")
+    print(f"{'kernel, ' + str(R) + ' crossings [ms]':<34}{1e3 * ks:>15.1f}{1e3 * kb:>12.1f}"
+          f"{ks / kb:>8.2f}")
+    print(f"{'  per crossing [ms]':<34}{1e3 * ks / R:>15.2f}{1e3 * kb / R:>12.2f}")
+    print(f"{'  achieved GFLOP/s':<34}{gf(ks):>15.2f}{gf(kb):>12.2f}"
+          f"   ({100 * gf(ks) / peak:.0f} % / {100 * gf(kb) / peak:.0f} % of dgemm)")
+
+    # simulate() per new track vs simulate_batch of new tracks
+    seed = 1000
+    ts, tb = [], []
+    for _ in range(args.repeats):
+        new = [TrackIrregularity.from_psd("low", seed=seed + i) for i in range(R)]
+        seed += R
+        ts.append(_timed(lambda: [simulate(model, v, t, dt=dt) for t in new]))  # noqa: B023
+        new = [TrackIrregularity.from_psd("low", seed=seed + i) for i in range(R)]
+        seed += R
+        tb.append(_timed(lambda: batch.simulate_batch(model, v, new, dt=dt,  # noqa: B023
+                                                      lanes=R)))
+    ss, sb = min(ts), min(tb)
+    print(f"{'simulate, new track each [1/s]':<34}{R / ss:>15.1f}{R / sb:>12.1f}"
+          f"{ss / sb:>8.2f}")
+    print(f"{'  per crossing [ms]':<34}{1e3 * ss / R:>15.2f}{1e3 * sb / R:>12.2f}")
+    print(uptime())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
