@@ -136,22 +136,34 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
 
 def _mc_task(task):
     """Worker: one unseen crossing -> its :func:`crossing_failure` and comfort."""
-    from hldesign.execution import worker_cache
-    from hldesign.simulation import simulate
+    return _mc_crossings((*task[:3], [task[3]], *task[4:]))[0]
 
-    problem, variant, case, seed, design, dt = task[:6]
+
+def _mc_crossings(task):
+    """Worker: unseen crossings (a list of seeds), batched
+    (:func:`~hldesign.simulation.batch.simulate_batch`) -> one :func:`_mc_task` dict each."""
+    from hldesign.execution import worker_cache
+    from hldesign.simulation.batch import simulate_batch
+
+    problem, variant, case, seeds, design, dt = task[:6]
     given = task[6] if len(task) > 6 else None
     if given is not None:
         model = given
     else:
         key = ("verify-models", repr(sorted(problem.to_dict().items())))
         model = worker_cache(key, lambda: build_models(problem))[variant]
-    irr = realisation_irregularity(problem, case, int(seed),
-                                   wavelength_min=case.wavelength_min, model=model)
+    irrs = [realisation_irregularity(problem, case, int(seed),
+                                     wavelength_min=case.wavelength_min, model=model)
+            for seed in seeds]
     lim, com = default_channels(model, problem.limits, problem.comfort)
     kw = {} if problem.distance is None else {"distance": problem.distance}
-    r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=dt, fade_in=0.0,
-                 **kw)
+    runs = simulate_batch(model, case.speed_kmh / 3.6, irrs, parameters=design, dt=dt,
+                          fade_in=0.0, **kw)
+    return [_mc_outcome(model, problem, r, lim, com, dt) for r in runs]
+
+
+def _mc_outcome(model, problem, r, lim, com, dt):
+    """:func:`crossing_failure`, comfort, designer ratios and transients of one crossing."""
     out = crossing_failure(r, lim)
     out["comfort"] = _comfort(r, com, dt, problem.lateral_factor)
     out["designer"] = _designer_ratios(model, r, problem)
@@ -337,11 +349,14 @@ def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
                                     getattr(ex, "workers", 1) or 1, say, model)
         for ci, case in enumerate(stat.cases()):
             seeds = realisation_seeds(ci, n, root, stream=VERIFY_STREAM)
-            tasks = [(stat, case.variant, case, s, dict(design), dt, model) for s in seeds]
             from hldesign.design.progress import crossings_eta
+            from hldesign.simulation.batch import LANES
 
-            res = ex.map(_mc_task, tasks, progress=crossings_eta(progress,
-                                                                 f"verify {case.label}"))
+            tasks = [(stat, case.variant, case, list(seeds[i:i + LANES]), dict(design), dt,
+                      model) for i in range(0, len(seeds), LANES)]  # one batch per task
+            eta = crossings_eta(progress, f"verify {case.label}")
+            res = [r for rs in ex.map(_mc_crossings, tasks, progress=eta and (
+                lambda k, _t, eta=eta: eta(min(n, k * LANES), n))) for r in rs]
             lim, _ = default_channels(models[case.variant], stat.limits, stat.comfort)
             sp = _speed_summary(case, seeds, res, lim, stat.probability)
             out["speeds"].append(sp)

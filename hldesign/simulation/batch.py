@@ -83,6 +83,8 @@ def batch_flags(cc: str | None) -> tuple[tuple, str]:
     """
     target = _native_target(cc) if cc and os.environ.get("HLDESIGN_BATCH_NATIVE") != "0" else ""
     flags = _BASE_FLAGS + (("-march=native",) if target else ())
+    if "-mavx512f" in target.split():  # 8 lanes in one register (gcc's tuning prefers 4)
+        flags += ("-mprefer-vector-width=512",)
     return flags, target or platform.machine()
 
 
