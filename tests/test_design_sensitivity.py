@@ -59,3 +59,26 @@ def test_normalised_sensitivity_report_matches_differences(model):
     assert rep["comfort"]["d_ln"][name] == pytest.approx(fd_c, rel=1e-3, abs=1e-6)
     assert rep["peak_gap"]["gap_lateral_front_left"]["d_ln"][name] == pytest.approx(
         fd_g, rel=1e-3, abs=1e-6)
+
+
+def test_fused_kernel_and_schedule_paths_give_the_same_sensitivities(model, monkeypatch):
+    """The fused kernel (step, its Jacobian-vector products and the outputs in one
+    generated function) against the schedule path (separate loop and output pass)."""
+    from hldesign.design import sensitivity
+    from hldesign.simulation import crossing
+
+    irr = TrackIrregularity.from_psd(level="low", seed=5, wavelength_min=3.0)
+    args = (model, 1000 / 3.6, irr, 5e-4, PARS[:2], ["gap_vertical_front_left",
+                                                      "acc_carbody_vertical_front"])
+    fused = SensitivityRun(*args, distance=100.0)
+    assert fused._plan is not None and fused.schedule is None
+    with monkeypatch.context() as m:
+        m.setattr(crossing, "plan_for", lambda *a, **k: None)
+        sensitivity._SIM_CACHE.clear()
+        plain = SensitivityRun(*args, distance=100.0)
+    assert plain._plan is None
+    p = model.parameter_values.copy()
+    (Yf, dYf), (Yp, dYp) = fused.run(p), plain.run(p)
+    for a, b in ((Yf, Yp), (dYf, dYp)):
+        assert a.shape == b.shape
+        assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))

@@ -3,8 +3,12 @@
 :class:`SensitivityRun` augments the RK4 step of a model with its forward
 sensitivity equations, ``S_{k+1} = dF/dx S_k + dF/dp P`` (CasADi algorithmic
 differentiation of the step, :func:`casadi.jtimes`), so one pass of the
-compiled C loop of :mod:`hldesign.simulation.compiled` returns every output
-and its exact derivative with respect to the chosen parameters.  Derivatives
+compiled C loop returns every output and its exact derivative with respect to
+the chosen parameters: the fused crossing kernel (:mod:`hldesign.simulation.crossing`:
+stage inputs, the step with its Jacobian-vector products and the outputs with theirs in
+one generated function per step, only the current state kept), or on non-smooth tracks
+and without a compiler the input schedule and the loop of
+:mod:`hldesign.simulation.compiled`.  Derivatives
 are with respect to ``ln p`` (log-scaled parameters) or ``p / p0`` (linear).
 
 :func:`sensitivity_report` gives, at any design, ``d ln y / d ln p`` of the
@@ -20,10 +24,18 @@ import numpy as np
 from hldesign._cache import registered
 from hldesign.errors import ParameterError
 from hldesign.model.eds import set_run_speed
+from hldesign.simulation import crossing
 from hldesign.simulation.compiled import Simulator
 from hldesign.simulation.integrators import rk4_step
-from hldesign.simulation.schedule import build_schedule
+from hldesign.simulation.schedule import (
+    build_schedule,
+    grid_step,
+    knot_tolerance,
+    make_samplers,
+    track_range,
+)
 from hldesign.simulation.simulate import default_run
+from hldesign.simulation.speed_profile import as_profile
 from hldesign.simulation.stability import check_step, spectral_radius
 
 __all__ = ["SensitivityRun", "sensitivity_report"]
@@ -51,14 +63,18 @@ def _sens_simulator(model, dt, idx, log, p0, outputs, compile):
     V = ca.vertcat(S, P)
     arg = ca.vertcat(x, p)
     S_next = ca.jtimes(x_next, arg, V) if nth else ca.SX(nx, 0)
+    # one common-subexpression pass over the state, its sensitivities and the dropped
+    # span state: apart, ``dropped`` repeats the whole (un-shared) RK4 step
     fstep = ca.Function("hl_sens_step", [xa, U, p],
-                        [ca.cse(ca.vertcat(x_next, ca.vec(S_next))), dropped])
+                        ca.cse([ca.vertcat(x_next, ca.vec(S_next)), dropped]))
     rows = [model.output_names.index(n) for n in outputs]
     u = ca.SX.sym("u", model.nu)
     y = model.function("outputs")(x, u, p)[rows]
     dy = ca.jtimes(y, arg, V) if nth else ca.SX(len(rows), 0)
     fout = ca.Function("hl_sens_out", [xa, u, p], [ca.cse(ca.vertcat(y, ca.vec(dy)))])
-    sim = Simulator(fstep, fout, compile=compile)
+    # crossing=True: the fused kernel (stage inputs, step with its sensitivities and the
+    # outputs with theirs in one generated function per step, no stored state history)
+    sim = Simulator(fstep, fout, compile=compile, crossing=True, step_from_outputs=True)
     _SIM_CACHE[key] = (model, sim)
     if len(_SIM_CACHE) > 32:
         _SIM_CACHE.pop(next(iter(_SIM_CACHE)))
@@ -114,10 +130,16 @@ class SensitivityRun:
                               build_schedule(model, self.speed, 1e-6, 1,
                                              start + 0.5 * dist, None).u_start[:, 0])
         check_step(model, dt, rho)
-        self.schedule = build_schedule(model, self.speed, dt, self.n_steps, start, irregularity)
-        self.t = self.schedule.t
-        self._U = self.schedule.packed()
         self._sim = _sens_simulator(model, dt, self.idx, self.log, self.p0, self.outputs, compile)
+        self.t = dt * np.arange(self.n_steps + 1)
+        # the samplers of build_schedule's run: the fused kernel reads the same track
+        s_ends = as_profile(self.speed).motion(self.t[[0, -1]], "start", knot_tolerance(dt))[0]
+        samplers = make_samplers(irregularity, *track_range(model, *(start + s_ends)),
+                                 grid_step(irregularity))
+        self._plan = crossing.plan_for(self._sim, model, self.speed, dt, start, samplers)
+        self.schedule = None if self._plan is not None else build_schedule(
+            model, self.speed, dt, self.n_steps, start, irregularity, samplers=samplers)
+        self._U = None if self.schedule is None else self.schedule.packed()
         self.n_evaluations = 0
 
     def run(self, p):
@@ -129,11 +151,20 @@ class SensitivityRun:
         p = set_run_speed(self.model, np.asarray(p, dtype=float), self.speed)
         nx, nth, ny = self.model.nx, len(self.idx), len(self.outputs)
         x0 = np.zeros(nx * (1 + nth))
-        X, _ = self._sim.run(x0, self._U, p)
-        X = np.hstack([x0[:, None], X])
-        Ya = self._sim.evaluate_outputs(X, self.schedule.u_start, p)
+        if self._plan is not None:  # the fused kernel: outputs only, the current state kept
+            sim, N = self._sim, self.n_steps
+            X = np.lib.stride_tricks.as_strided(np.empty((x0.size, 1)), (x0.size, N), (8, 0))
+            Ya = np.empty((sim.ny, N + 1))
+            rc = crossing.run_crossing(sim, self._plan, x0, p, 0, X,
+                                       np.empty((max(sim.nd, 1), N)),
+                                       np.empty(N + 1, dtype=np.int64), Ya)
+        else:  # the schedule path (no compiler, non-smooth track)
+            X, _ = self._sim.run(x0, self._U, p)
+            X = np.hstack([x0[:, None], X])
+            Ya = self._sim.evaluate_outputs(X, self.schedule.u_start, p)
+            rc = 0
         self.n_evaluations += 1
-        if not np.all(np.isfinite(Ya)):
+        if rc or not np.all(np.isfinite(Ya)):
             raise ParameterError("non-finite trajectory: the design is unstable at this dt")
         Y = Ya[:ny]
         dY = Ya[ny:].reshape(nth, ny, -1).transpose(1, 2, 0)  # vec(dy) is column-major

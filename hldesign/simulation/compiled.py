@@ -278,14 +278,34 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
     return lib
 
 
-def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False) -> str:
+#: With ``step_from_outputs``: the step as the step-and-outputs Function, outputs dropped.
+_STEP_VIA_SO = r"""
+static int hl_step_so(const casadi_real** arg, casadi_real** res, casadi_int* iw,
+                      casadi_real* w, int mem) {
+  casadi_real y_[%(ny)d];
+  const casadi_real* a_[%(so_arg)d]; casadi_real* r_[%(so_res)d];
+  a_[0] = arg[0]; a_[1] = arg[1]; a_[2] = arg[2]; r_[0] = res[0]; r_[1] = res[1]; r_[2] = y_;
+  return %(so)s(a_, r_, iw, w, mem);
+}
+"""
+
+
+def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
+              step_from_outputs=False) -> str:
     """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver
-    (and, with ``fused``, the ``hl_cross`` crossing driver)."""
+    (and, with ``fused``, the ``hl_cross`` crossing driver).
+
+    ``step_from_outputs`` (with ``fused``): no separate step Function; the loops call the
+    step-and-outputs Function and drop its outputs (about half the C of a large step,
+    e.g. one with sensitivities, and half its compile time).
+    """
     both = _step_and_outputs(step, out, nu) if fused else None
+    light = bool(fused and step_from_outputs)
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
-        cg.add(step)
+        if not light:
+            cg.add(step)
         cg.add(out)
         if fused:
             cg.add(both)
@@ -303,10 +323,15 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
         sizes.update({"so": both.name(), "so_w": max(both.sz_w(), 1),
                       "so_iw": max(both.sz_iw(), 1), "so_arg": both.sz_arg(),
                       "so_res": both.sz_res()})
+    if light:
+        sizes.update({"step": "hl_step_so", "step_w": sizes["so_w"],
+                      "step_iw": sizes["so_iw"], "step_arg": sizes["so_arg"],
+                      "step_res": sizes["so_res"]})
     # CasADi's helper casadi_sq is an exported function: made static it is inlined instead
     # of called through the PLT (same arithmetic)
     source = source.replace("\ncasadi_real casadi_sq(", "\nstatic casadi_real casadi_sq(")
-    source = "#define _GNU_SOURCE\n" + source + _DRIVER % sizes
+    source = ("#define _GNU_SOURCE\n" + source + (_STEP_VIA_SO % sizes if light else "")
+              + _DRIVER % sizes)
     if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
         source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
@@ -336,11 +361,12 @@ def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Functi
     return ca.Function("step_out", [x, U, p], res, ["x", "U", "p"], ["x_next", "dropped", "y"])
 
 
-def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False):
+def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
+             step_from_outputs=False):
     cc = have_compiler()
     if cc is None:
         return None, "no C compiler found"
-    source = _generate(step, out, nx, nU, nd, nu, ny, fused)
+    source = _generate(step, out, nx, nU, nd, nu, ny, fused, step_from_outputs)
     symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if fused else ())
     try:
         lib = compile_cached(source, "hlsim", cc, symbols=symbols)
@@ -381,10 +407,14 @@ class Simulator:
         Also compile the fused crossing driver ``hl_cross``
         (:mod:`hldesign.simulation.crossing`; needs ``U = [u0; um; u1; shift]``):
         ``has_cross`` tells whether it is there.
+    step_from_outputs : bool
+        With ``crossing``: compile no separate step Function, every loop steps with the
+        step-and-outputs Function (half the C of a large step; for callers that always
+        ask for the outputs, e.g. the sensitivities).
     """
 
     def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
-                 crossing: bool = False):
+                 crossing: bool = False, step_from_outputs: bool = False):
         self.step = step
         self.outputs_fn = outputs
         self.nx = step.size1_in(0)
@@ -398,7 +428,7 @@ class Simulator:
         if compile is None or compile:
             fused = bool(crossing) and _fused(self.nU, self.nu)
             lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
-                                fused)
+                                fused, step_from_outputs)
             if lib is None and fused:  # keep the plain compiled loop without hl_cross
                 log.warning("fused crossing driver unavailable (%s); using the schedule", why)
                 fused = False
