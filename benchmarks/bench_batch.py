@@ -12,7 +12,10 @@ minimum over ``--repeats`` rounds, one-at-a-time and batched alternating in ever
   times steps times lanes, against a measured single-core peak (numpy dgemm, 2000 x 2000,
   BLAS pinned to one thread);
 * ``simulate``: ``simulate()`` per new track against ``simulate_batch`` of the same
-  number of new tracks (each round new seeds: no sampler reuse), crossings per second.
+  number of new tracks (each round new seeds: no sampler reuse), crossings per second;
+* ``--verify N``: ``design.verify.monte_carlo`` of the nominal design (default problem,
+  sample constraint, serial executor), ``N`` crossings per speed, tasks of one crossing
+  against tasks of ``--lanes`` (results checked identical).
 
 Both paths' results are checked bit-identical first.  Run
 ``python benchmarks/bench_batch.py [--repeats 7] [--lanes 8]`` (prints ``uptime``; the
@@ -52,10 +55,40 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def verify_rows(n: int, repeats: int, lanes: int) -> None:
+    """``monte_carlo`` of the nominal design (default problem, sample constraint, serial),
+    ``n`` unseen crossings per speed: tasks of one crossing (``batch.LANES = 1``, the code
+    before) against tasks of ``lanes``; the per-crossing results are checked equal."""
+    from hldesign.design import TuningProblem
+    from hldesign.design.verify import monte_carlo
+    from hldesign.simulation import batch
+
+    pr = TuningProblem(constraint="sample")
+    t = {1: [], lanes: []}
+    out = {}
+    for _ in range(repeats):
+        for k in (1, lanes):
+            batch.LANES = k
+            t0 = time.perf_counter()
+            out[k] = monte_carlo({}, pr, n=n, dt=1e-4, executor="serial")
+            t[k].append(time.perf_counter() - t0)
+    batch.LANES = lanes
+    same = all(a["worst_ratio"] == b["worst_ratio"] and a["comfort_mean"] == b["comfort_mean"]
+               for a, b in zip(out[1]["speeds"], out[lanes]["speeds"]))
+    m = n * len(out[1]["speeds"])
+    a, b = min(t[1]), min(t[lanes])
+    print(f"{'verify monte_carlo [crossings/s]':<34}{m / a:>15.1f}{m / b:>12.1f}{a / b:>8.2f}"
+          f"   ({m} crossings, {', '.join(s['label'] for s in out[1]['speeds'])}; "
+          f"results {'identical' if same else 'DIFFER'})")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--lanes", type=int, default=8)
+    ap.add_argument("--verify", type=int, default=0,
+                    help="also time monte_carlo with this many crossings per speed")
+    ap.add_argument("--repeats-verify", type=int, default=2)
     args = ap.parse_args(argv)
     R = args.lanes
 
@@ -146,6 +179,8 @@ def main(argv=None) -> int:
     print(f"{'simulate, new track each [1/s]':<34}{R / ss:>15.1f}{R / sb:>12.1f}"
           f"{ss / sb:>8.2f}")
     print(f"{'  per crossing [ms]':<34}{1e3 * ss / R:>15.2f}{1e3 * sb / R:>12.2f}")
+    if args.verify:
+        verify_rows(args.verify, args.repeats_verify, R)
     print(uptime())
     return 0
 

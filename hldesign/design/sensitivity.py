@@ -167,7 +167,7 @@ class SensitivityRun:
         if rc or not np.all(np.isfinite(Ya)):
             raise ParameterError("non-finite trajectory: the design is unstable at this dt")
         Y = Ya[:ny]
-        dY = Ya[ny:].reshape(nth, ny, -1).transpose(1, 2, 0)  # vec(dy) is column-major
+        dY = Ya[ny:].reshape(nth, ny, Ya.shape[1]).transpose(1, 2, 0)  # vec(dy): column-major
         return Y, dY
 
 
