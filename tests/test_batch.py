@@ -61,6 +61,16 @@ def test_every_lane_equals_its_crossing_one_at_a_time(small):
     assert not np.array_equal(got[0]["gap_vertical_front"], got[1]["gap_vertical_front"])
 
 
+def test_a_run_in_kernel_chunks_equals_one_call(small, monkeypatch):
+    tracks = _tracks([11, 12])
+    v = kmh(1500.0)
+    whole = batch.simulate_batch(small, v, tracks, distance=100.0, dt=2e-4, lanes=LANES)
+    monkeypatch.setattr(batch, "CHUNK_STEPS", 97)  # window shifts inside and at the cuts
+    cut = batch.simulate_batch(small, v, tracks, distance=100.0, dt=2e-4, lanes=LANES)
+    for a, b in zip(whole, cut):
+        _identical(a, b)
+
+
 def test_lanes_with_their_own_parameters(small):
     name = "primary.vertical_stiffness"
     k0 = small.parameter_values[small.parameter_index(name)]

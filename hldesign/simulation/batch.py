@@ -51,6 +51,8 @@ log = logging.getLogger(__name__)
 
 #: Crossings per batch (lanes of the compiled loop): 8 doubles fill one AVX-512 register.
 LANES = 8
+#: Steps per kernel call (between two interrupt checks: well under 2 s of 8 lanes).
+CHUNK_STEPS = 50000
 #: Compiled batch kernels: ``(id(model), dt, lanes) -> (weakref to model, BatchKernel)``.
 _KERNEL_CACHE: dict = registered("simulation.batch._KERNEL_CACHE")
 _BASE_FLAGS = ("-O3", "-fno-math-errno", "-ffp-contract=off")
@@ -409,7 +411,8 @@ class BatchKernel:
 
     def run(self, plan, coefs, x0, p, n_steps: int, D, Y, n0, first: int = 0,
             with_start: bool = True):
-        """Run steps ``first .. first + n_steps - 1`` of every lane.
+        """Run steps ``first .. first + n_steps - 1`` of every lane (a run in chunks: the
+        same arrays for every chunk, ``with_start`` only for the first).
 
         Parameters
         ----------
@@ -426,11 +429,13 @@ class BatchKernel:
         n_steps : int
             Steps.
         D : numpy.ndarray
-            ``(lanes, nd >= 1, >= n_steps)`` C-contiguous: dropped span states.
+            ``(lanes, nd >= 1, >= first + n_steps)`` C-contiguous: dropped span state
+            after each step of the run.
         Y : numpy.ndarray
-            ``(lanes, ny, >= n_steps + 1)`` C-contiguous: outputs.
+            ``(lanes, ny, >= first + n_steps + 1)`` C-contiguous: outputs at each time of
+            the run.
         n0 : numpy.ndarray
-            ``(n_steps + 1,)`` int64: window start spans.
+            ``(>= first + n_steps + 1,)`` int64: window start spans at each time.
         first : int
             First step.
         with_start : bool
@@ -452,17 +457,20 @@ class BatchKernel:
             if a.dtype != np.float64 or a.ndim != 3 or a.shape[0] != R \
                     or not a.flags.c_contiguous:
                 raise ValueError("BatchKernel.run: D or Y has the wrong layout")
-        if D.shape[2] < n_steps or Y.shape[2] < n_steps + int(with_start) or \
-                Y.shape[1] != self.ny or n0.dtype != np.int64 or n0.size < n_steps + 1:
+        first, n_steps = int(first), int(n_steps)
+        if D.shape[2] < first + n_steps or Y.shape[2] < first + n_steps + 1 or \
+                Y.shape[1] != self.ny or n0.dtype != np.int64 or \
+                not n0.flags.c_contiguous or n0.size < first + n_steps + 1:
             raise ValueError("BatchKernel.run: D, Y or n0 too small")
         st = _Plan.from_buffer_copy(plan.struct)
-        st.first, st.N = int(first), int(n_steps)
+        st.first, st.N = first, n_steps
         rc = np.zeros(R, dtype=np.int64)
+        y0 = first + (0 if with_start else 1)  # Y's column of the kernel's first output
         code = self._lib.hl_cross_batch(
             ctypes.byref(st), coefs.ctypes.data, x0.ctypes.data, p.ctypes.data,
-            D.ctypes.data, D.shape[1] * D.shape[2], D.shape[2], Y.ctypes.data,
-            Y.shape[1] * Y.shape[2], Y.shape[2], int(with_start), n0.ctypes.data,
-            rc.ctypes.data)
+            D.ctypes.data + 8 * first, D.shape[1] * D.shape[2], D.shape[2],
+            Y.ctypes.data + 8 * y0, Y.shape[1] * Y.shape[2], Y.shape[2], int(with_start),
+            n0.ctypes.data + 8 * first, rc.ctypes.data)
         if code:
             raise MemoryError("hl_cross_batch could not allocate its output buffer")
         return rc
@@ -667,9 +675,13 @@ def _run_group(model, speed, tracks, designs, seeds, common, lanes):
     n0 = np.empty(N + 1, dtype=np.int64)
     t_inputs = time.perf_counter() - t0
     t1 = time.perf_counter()
-    rc = kern.run(cplan, coefs, X, P, N, D, Y, n0)
+    rc = np.zeros(R, dtype=np.int64)
+    for a in range(0, N, CHUNK_STEPS):  # X carries the states from chunk to chunk
+        b = min(N, a + CHUNK_STEPS)
+        rc_a = kern.run(cplan, coefs, X, P, b - a, D, Y, n0, first=a, with_start=a == 0)
+        rc = np.where(rc == 0, rc_a, rc)
+        check_interrupt()
     t_int = time.perf_counter() - t1
-    check_interrupt()
     results = []
     rows = sm._midspan_rows(model)
     for j in range(m):
