@@ -72,7 +72,9 @@ def _native_target(cc: str) -> str:
         return ""
     for line in proc.stderr.splitlines():
         if "cc1" in line and "-march=" in line:
-            return " ".join(w for w in line.split() if w.startswith(("-m", "--param")))
+            words = line.split()
+            start = next(i for i, w in enumerate(words) if w.startswith("-march="))
+            return " ".join(words[start:])  # -march, -m flags, --param cache sizes, -mtune
     return ""
 
 
