@@ -50,6 +50,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=9)
     ap.add_argument("--n", default="0,1,2,4,8", help="numbers of parameters")
+    ap.add_argument("--fused", action="store_true",
+                    help="SensitivityRun(fused=True): the fused crossing kernel")
     args = ap.parse_args(argv)
 
     import importlib
@@ -84,7 +86,8 @@ def main(argv=None) -> int:
     flops = {}
     for k in (int(x) for x in args.n.split(",")):
         t0 = time.perf_counter()
-        run = SensitivityRun(model, v, irr, dt, PARAMETERS[:k], outs)
+        kw = {"fused": True} if args.fused else {}
+        run = SensitivityRun(model, v, irr, dt, PARAMETERS[:k], outs, **kw)
         try:
             run.run(p)
         except ValueError as exc:

@@ -70,13 +70,17 @@ def test_fused_kernel_and_schedule_paths_give_the_same_sensitivities(model, monk
     irr = TrackIrregularity.from_psd(level="low", seed=5, wavelength_min=3.0)
     args = (model, 1000 / 3.6, irr, 5e-4, PARS[:2], ["gap_vertical_front_left",
                                                       "acc_carbody_vertical_front"])
-    fused = SensitivityRun(*args, distance=100.0)
+    fused = SensitivityRun(*args, distance=100.0, fused=True)
     assert fused._plan is not None and fused.schedule is None
-    with monkeypatch.context() as m:
+    plain = SensitivityRun(*args, distance=100.0)
+    assert plain._plan is None and plain.schedule is not None
+    with monkeypatch.context() as m:  # fused, but a track the kernel cannot take
         m.setattr(crossing, "plan_for", lambda *a, **k: None)
         sensitivity._SIM_CACHE.clear()
-        plain = SensitivityRun(*args, distance=100.0)
-    assert plain._plan is None
+        fallback = SensitivityRun(*args, distance=100.0, fused=True)
+    assert fallback._plan is None
+    np.testing.assert_array_equal(fallback.run(model.parameter_values.copy())[1],
+                                  plain.run(model.parameter_values.copy())[1])
     p = model.parameter_values.copy()
     (Yf, dYf), (Yp, dYp) = fused.run(p), plain.run(p)
     for a, b in ((Yf, Yp), (dYf, dYp)):

@@ -4,11 +4,11 @@
 sensitivity equations, ``S_{k+1} = dF/dx S_k + dF/dp P`` (CasADi algorithmic
 differentiation of the step, :func:`casadi.jtimes`), so one pass of the
 compiled C loop returns every output and its exact derivative with respect to
-the chosen parameters: the fused crossing kernel (:mod:`hldesign.simulation.crossing`:
-stage inputs, the step with its Jacobian-vector products and the outputs with theirs in
-one generated function per step, only the current state kept), or on non-smooth tracks
-and without a compiler the input schedule and the loop of
-:mod:`hldesign.simulation.compiled`.  Derivatives
+the chosen parameters: the input schedule and the loop of
+:mod:`hldesign.simulation.compiled` (default), or with ``fused=True`` the fused crossing
+kernel (:mod:`hldesign.simulation.crossing`: stage inputs, the step with its
+Jacobian-vector products and the outputs with theirs in one generated function per step,
+only the current state kept).  Derivatives
 are with respect to ``ln p`` (log-scaled parameters) or ``p / p0`` (linear).
 
 :func:`sensitivity_report` gives, at any design, ``d ln y / d ln p`` of the
@@ -43,9 +43,9 @@ __all__ = ["SensitivityRun", "sensitivity_report"]
 _SIM_CACHE: dict = registered("design.sensitivity._SIM_CACHE")
 
 
-def _sens_simulator(model, dt, idx, log, p0, outputs, compile):
+def _sens_simulator(model, dt, idx, log, p0, outputs, compile, fused=False):
     key = (id(model), float(dt), tuple(idx), tuple(log), tuple(np.round(p0, 12)), tuple(outputs),
-           compile)
+           compile, bool(fused))
     hit = _SIM_CACHE.get(key)
     if hit is not None and hit[0] is model:
         return hit[1]
@@ -72,9 +72,10 @@ def _sens_simulator(model, dt, idx, log, p0, outputs, compile):
     y = model.function("outputs")(x, u, p)[rows]
     dy = ca.jtimes(y, arg, V) if nth else ca.SX(len(rows), 0)
     fout = ca.Function("hl_sens_out", [xa, u, p], [ca.cse(ca.vertcat(y, ca.vec(dy)))])
-    # crossing=True: the fused kernel (stage inputs, step with its sensitivities and the
-    # outputs with theirs in one generated function per step, no stored state history)
-    sim = Simulator(fstep, fout, compile=compile, crossing=True, step_from_outputs=True)
+    # fused: the fused kernel (stage inputs, step with its sensitivities and the outputs
+    # with theirs in one generated function per step, no stored state history)
+    sim = (Simulator(fstep, fout, compile=compile, crossing=True, step_from_outputs=True)
+           if fused else Simulator(fstep, fout, compile=compile))
     _SIM_CACHE[key] = (model, sim)
     if len(_SIM_CACHE) > 32:
         _SIM_CACHE.pop(next(iter(_SIM_CACHE)))
@@ -106,10 +107,17 @@ class SensitivityRun:
         Run length and start [m] (default :func:`default_run`).
     compile : bool, optional
         Compiled C loop (default when a compiler exists).
+    fused : bool
+        Run through the fused crossing kernel (:mod:`hldesign.simulation.crossing`): the
+        stage inputs in C, one generated function per step for the step, its
+        Jacobian-vector products and the outputs with theirs, only the current state
+        kept (no ``nx (1 + n) x N`` history).  4-17 % faster here (benchmarks/README.md),
+        the same numbers to 1e-12 but not bit for bit: the default, the input schedule
+        and the compiled loop, is what the tuning's regression results were made with.
     """
 
     def __init__(self, model, speed, irregularity, dt, parameters, outputs, log=None, p0=None,
-                 distance=None, start_position=None, compile=None):
+                 distance=None, start_position=None, compile=None, fused: bool = False):
         self.model = model
         self.speed = float(speed)
         self.dt = float(dt)
@@ -130,13 +138,15 @@ class SensitivityRun:
                               build_schedule(model, self.speed, 1e-6, 1,
                                              start + 0.5 * dist, None).u_start[:, 0])
         check_step(model, dt, rho)
-        self._sim = _sens_simulator(model, dt, self.idx, self.log, self.p0, self.outputs, compile)
+        self._sim = _sens_simulator(model, dt, self.idx, self.log, self.p0, self.outputs, compile,
+                                    fused)
         self.t = dt * np.arange(self.n_steps + 1)
         # the samplers of build_schedule's run: the fused kernel reads the same track
         s_ends = as_profile(self.speed).motion(self.t[[0, -1]], "start", knot_tolerance(dt))[0]
         samplers = make_samplers(irregularity, *track_range(model, *(start + s_ends)),
                                  grid_step(irregularity))
-        self._plan = crossing.plan_for(self._sim, model, self.speed, dt, start, samplers)
+        self._plan = (crossing.plan_for(self._sim, model, self.speed, dt, start, samplers)
+                      if fused else None)
         self.schedule = None if self._plan is not None else build_schedule(
             model, self.speed, dt, self.n_steps, start, irregularity, samplers=samplers)
         self._U = None if self.schedule is None else self.schedule.packed()
