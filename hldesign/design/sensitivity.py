@@ -111,7 +111,7 @@ class SensitivityRun:
         Run through the fused crossing kernel (:mod:`hldesign.simulation.crossing`): the
         stage inputs in C, one generated function per step for the step, its
         Jacobian-vector products and the outputs with theirs, only the current state
-        kept (no ``nx (1 + n) x N`` history).  4-17 % faster here (benchmarks/README.md),
+        kept (no ``nx (1 + n) x N`` history).  Up to ~20 % faster (benchmarks/README.md),
         the same numbers to 1e-12 but not bit for bit: the default, the input schedule
         and the compiled loop, is what the tuning's regression results were made with.
     """
