@@ -35,6 +35,11 @@ from hldesign.cli.common import (
 #: ``hldesign tune --help``; ``tests/test_robust_first_hour.py`` checks that the two agree).
 CONSTRAINTS = ("sample", "spectral", "path", "ks")
 
+#: The default design basis, ``hldesign.design.problem.DESIGN_BASIS`` spelled out for the
+#: same reason (``tests/test_cli_tune.py`` checks that the two agree): the guideway with
+#: EI x 6 (``kisilowski2020_stiff``) built to 0.25 x the German spectrum's amplitudes.
+DEFAULT_PARAMETERS, DEFAULT_TRACK_GAIN = "kisilowski2020_stiff", 0.25
+
 #: Clearance limits ``--vertical-limit`` / ``--lateral-limit`` accept [mm]: a 1:100 scaled
 #: rig's 0.02 mm up to 100 mm (8000 is metres typed as mm, or a typo).
 LIMIT_RANGE_MM = (1e-3, 100.0)
@@ -58,8 +63,10 @@ def register(subparsers):
     p.add_argument("--output-dir", default=None, metavar="DIR",
                    help="directory for the tuning result (JSON, tuned parameter set, figures; "
                         f"the same as the positional OUTPUT); {OUTPUT_DIR_HELP}")
-    p.add_argument("--parameters", default="kisilowski2020", metavar="NAME|FILE.toml",
-                   help="built-in parameter set or TOML file (default: kisilowski2020)")
+    p.add_argument("--parameters", default=DEFAULT_PARAMETERS, metavar="NAME|FILE.toml",
+                   help="built-in parameter set or TOML file (default: the design basis "
+                        f"{DEFAULT_PARAMETERS}, Table 2's guideway with EI x 6; the seed's "
+                        "set: kisilowski2020)")
     p.add_argument("--layout", choices=("3d", "vertical", "lateral"), default="3d",
                    help="model degrees of freedom (default: 3d)")
     p.add_argument("--magnets", choices=("linear", "ems", "eds"), default="linear",
@@ -136,10 +143,13 @@ def register(subparsers):
                    default=["random"], metavar="TRACK",
                    help="track types of the load cases: random, events, long-wave (default: "
                         "random)")
-    p.add_argument("--track-gain", type=float, default=1.0, metavar="G",
+    p.add_argument("--track-gain", type=float, default=DEFAULT_TRACK_GAIN, metavar="G",
                    help="amplitude factor on the German spectrum's profile and alignment "
                         "(PSD x G^2): the guideway's geometric quality relative to the "
-                        "published railway spectrum (default: 1)")
+                        f"published railway spectrum (default: the design basis's "
+                        f"{DEFAULT_TRACK_GAIN:g}, 0.95 mm r.m.s. vertical / 0.69 mm alignment on "
+                        "German low; the seed's basis: --parameters kisilowski2020 "
+                        "--track-gain 1)")
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -291,6 +301,9 @@ def run(args) -> int:
             print(line, file=sys.stderr, flush=True)
 
     pr = _problem(args)
+    from hldesign.design.problem import design_basis
+
+    say(design_basis(pr)["text"])
     models = build_models(pr)
     pr.limits = _limits(args, models[0])
     pr.variables = _variables(args, models[0])
@@ -439,7 +452,8 @@ def table(res) -> str:
     from hldesign.design.channels import objective_label
 
     title, unit = objective_label(res.problem.get("objective", "iso2631"))
-    lines = [res.message] + _bounds_lines(res)
+    lines = [res.message] + ([res.design_basis["text"]] if res.design_basis.get("text")
+                             else []) + _bounds_lines(res)
     lines.append(f"objective ({title}): {res.objective_initial:.4f} -> "
                  f"{res.objective_optimum:.4f} {unit} "
                  f"({100 * (res.objective_optimum / res.objective_initial - 1):+.1f} %)")

@@ -345,13 +345,15 @@ class DesignLimits:
       springs ``K = n k_s k_p / (k_s + k_p)`` (secondary in series with primary), the frames
       at ``+-x``.  Frames held still: checked against the modal analysis of the linearised
       3-D model (``tests/test_design_limits.py``);
-    * ``design.carbody_damping_min``: the damping ratio of each of those modes at least
-      this (:meth:`damping_ratios`: the secondary dampers ``C = n c_s`` on the same
-      frames-still model; within 3 % of the modal analysis), so the car body decays
+    * ``design.carbody_damping_min``: the damping ratio of each car-body mode at least
+      this, the modal damping ratio of the linearised model (:mod:`hldesign.design.modal`:
+      the modes ``hldesign linear`` gives, frames and guideway coupled, tracked by their
+      car-body shape, exact eigenvalue-sensitivity gradient), so the car body decays
       after a track event (ride / handling requirement, see ``docs/tuning.md``).
 
     Rows are ``value / limit <= 1`` (lower limits as ``limit / value <= 1``), in the
-    design variables' symbols, so their gradients are exact.
+    design variables' symbols (the damping ratios through a callback), so their gradients
+    are exact.
     """
 
     def __init__(self, nlp):
@@ -398,51 +400,33 @@ class DesignLimits:
                 out["sway"] = ca.sqrt(ky / mc) / two_pi
         return out
 
-    def damping_ratios(self, values, n_frames, x) -> dict:
-        """``{mode: damping ratio expression}`` of the car-body rigid modes (frames still).
+    def damping_ratios(self, values) -> dict:
+        """``{mode: damping ratio expression}`` of the car-body modes of the linearised
+        model (:class:`~hldesign.design.modal.CarbodyDamping`), in the design variables.
 
-        Bounce / pitch / yaw: ``zeta = C r^2 / (2 sqrt(K r^2 J))`` (``r = 1`` or the frame
-        offset ``x``, ``J`` the mass or inertia), ``C = n c_s``; the coupled sway-roll pair:
-        ``zeta_i = phi_i^T C' phi_i / (2 omega_i phi_i^T phi_i)`` on the undamped modes
-        ``phi_i`` of the mass-normalised ``K'`` (``C'`` likewise), the first-order
-        (light-coupling) result.
+        Only the design variables that are parameters of the model enter (none: the
+        ratios of the fixed design, constants); the modes are tracked from the start
+        design (``nlp.z_start`` when the NLP has one, else the nominal values).
         """
-        mc = values.get("vehicle.carbody_mass")
-        kz, ky = self._series("vertical", values, n_frames), self._series("lateral", values,
-                                                                           n_frames)
-        cz, cy = (self._sym(f"secondary.{a}_damping", values) for a in ("vertical", "lateral"))
-        out = {}
-        if not mc:
-            return out
-        if kz is not None and cz is not None:
-            out["bounce"] = n_frames * cz / (2 * ca.sqrt(kz * mc))
-            ip = values.get("vehicle.carbody_pitch_inertia")
-            if ip and x > 0:
-                out["pitch"] = n_frames * cz * x / (2 * ca.sqrt(kz * ip))
-        if ky is not None and cy is not None:
-            iy = values.get("vehicle.carbody_yaw_inertia")
-            if iy and x > 0:
-                out["yaw"] = n_frames * cy * x / (2 * ca.sqrt(ky * iy))
-            h = values.get("vehicle.carbody_cg_height", 0.0)
-            b = values.get("secondary.half_track", 0.0)
-            ir = values.get("vehicle.carbody_roll_inertia")
-            if ir and kz is not None and cz is not None and b > 0:
-                sq = math.sqrt(mc * ir)
-                a11, a12, a22 = ky / mc, ky * h / sq, (ky * h**2 + kz * b**2) / ir
-                c11, c12, c22 = (n_frames * cy / mc, n_frames * cy * h / sq,
-                                 n_frames * (cy * h**2 + cz * b**2) / ir)
-                tr, det = a11 + a22, a11 * a22 - a12**2
-                root = ca.sqrt(tr**2 / 4 - det)
-                for name, lam in (("sway-roll (lower)", tr / 2 - root),
-                                  ("roll-sway (upper)", tr / 2 + root)):
-                    v1, v2 = a12, lam - a11
-                    if name.startswith("roll"):
-                        v1, v2 = lam - a22, a12
-                    num = c11 * v1**2 + 2 * c12 * v1 * v2 + c22 * v2**2
-                    out[name] = num / (2 * ca.sqrt(lam) * (v1**2 + v2**2))
-            else:
-                out["sway"] = n_frames * cy / (2 * ca.sqrt(ky * mc))
-        return out
+        from hldesign.design.modal import CarbodyDamping
+
+        nlp = self.nlp
+        m = nlp.models[0]
+        names = [n for n in nlp.names if n in m.parameter_names]
+        start = None
+        if hasattr(nlp, "z_start") and hasattr(nlp, "values"):
+            start = {n: v for n, v in nlp.values(nlp.z_start).items() if n in names}
+        self.modal = CarbodyDamping(m, names, start)
+        if not self.modal.labels:
+            return {}
+        ref = np.array([abs(values[n]) or 1.0 for n in names])
+        if names:
+            s = ca.vertcat(*[nlp.p[nlp.names.index(n)] / r for n, r in zip(names, ref)])
+            self.callback = self.modal.callback(reference=ref)
+            zeta = self.callback(s)
+        else:
+            zeta = ca.DM(self.modal.evaluate(np.zeros(0))[0])
+        return {lab: zeta[i] for i, lab in enumerate(self.modal.labels)}
 
     def build(self) -> ConstraintBlock:
         """The designer-limit rows (static deflection, ride band, car-body damping) of the
@@ -480,7 +464,7 @@ class DesignLimits:
                                  "kind": "design", "limit": lim, "lower": True})
         if "carbody_damping_min" in data:
             lim = float(data["carbody_damping_min"])
-            for mode, z in self.damping_ratios(values, n_frames, x).items():
+            for mode, z in self.damping_ratios(values).items():
                 exprs.append(lim / z)
                 rows.append({"case": "modes", "channel": f"car-body {mode} damping >= min [-]",
                              "kind": "design", "limit": lim, "lower": True})

@@ -139,7 +139,8 @@ class TuningNLP:
         for run in self.runs_info:
             self.runs.reduce[run.index] = self.formulation.reduction(self, run)
         self._objective()
-        self.design = DesignLimits(self).build()
+        self.design_limits = DesignLimits(self)  # keeps the modal callback alive
+        self.design = self.design_limits.build()
         self.assemble()
         self.t_build = time.perf_counter() - t0
         self.say(f"built in {self.t_build:.1f} s: objective {self.J0:.5g} "

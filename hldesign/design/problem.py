@@ -19,8 +19,8 @@ from dataclasses import asdict, dataclass, field
 
 from hldesign.errors import ParameterError
 
-__all__ = ["OBJECTIVES", "DesignVariable", "LoadCase", "TuningProblem",
-           "default_variables"]
+__all__ = ["OBJECTIVES", "DESIGN_BASIS", "SEED_BASIS", "DesignVariable", "LoadCase",
+           "TuningProblem", "default_variables", "design_basis"]
 
 
 @dataclass
@@ -131,6 +131,17 @@ class LoadCase:
 #: :data:`LONG_WAVE_MAX`).
 TRACK_CASES = ("random", "events", "long-wave")
 LONG_WAVE_MAX = 1000.0
+
+#: The default design basis of ``hldesign tune`` (docs/tuning.md, "Design basis"): the
+#: guideway of ``kisilowski2020_stiff`` (Table 2's spans with EI x 6, the smallest factor of
+#: the scan that keeps the deck acceleration below 5 m/s^2 at 1000 and 2000 km/h) built to
+#: an assumed geometric tolerance of 0.25 x the German low-interference amplitudes (0.95 mm
+#: r.m.s. vertical, 0.69 mm alignment over 1-300 m): the basis on which a design exists
+#: that keeps the clearances with an attraction-only magnet.  ``TuningProblem()`` itself
+#: keeps the seed basis, as every library function defaults to the seed parameters.
+DESIGN_BASIS = {"parameters": "kisilowski2020_stiff", "track_gain": 0.25}
+#: The seed's basis (Table 1-2 on the published railway spectrum): no feasible design.
+SEED_BASIS = {"parameters": "kisilowski2020", "track_gain": 1.0}
 
 #: Comfort objectives (:attr:`TuningProblem.objective`).
 OBJECTIVES = ("iso2631", "sperling")
@@ -459,3 +470,47 @@ class TuningProblem:
         if self.variables is not None:
             d["variables"] = [asdict(v) for v in self.variables]
         return d
+
+
+def _band_rms(level: str, gain: float, lo: float, hi: float) -> tuple[float, float]:
+    """r.m.s. [m] of the German spectrum's profile and alignment over ``lo``-``hi`` [m]."""
+    import numpy as np
+
+    from hldesign.irregularity.spectra import track_spectra
+
+    w = np.geomspace(2 * math.pi / hi, 2 * math.pi / lo, 20001)
+    return tuple(float(gain * math.sqrt(np.trapezoid(s(w), w)))
+                 for s in track_spectra(f"german-{level}"))
+
+
+def design_basis(problem) -> dict:
+    """The design basis of ``problem``: parameter set, track quality, what it means.
+
+    Parameters
+    ----------
+    problem : TuningProblem
+
+    Returns
+    -------
+    dict
+        ``{"parameters", "track_gain", "level", "band_m", "rms_vertical_mm",
+        "rms_alignment_mm", "basis"}`` (``basis``: ``"default"`` for
+        :data:`DESIGN_BASIS`, ``"seed"`` for :data:`SEED_BASIS`, else ``"user"``) and
+        ``"text"``, the basis in one line.
+    """
+    name = getattr(problem.parameters, "name", problem.parameters)
+    name = str(name)
+    g = float(problem.track_gain)
+    lo, hi = float(problem.wavelength_min), float(problem.wavelength_max)
+    rv, ra = _band_rms(problem.level, g, lo, hi)
+    here = {"parameters": name, "track_gain": g}
+    basis = ("default" if here == DESIGN_BASIS else "seed" if here == SEED_BASIS
+             else "user")
+    what = {"default": "the default design basis", "seed": "the seed's basis",
+            "user": "a user basis"}[basis]
+    text = (f"design basis ({what}): parameter set {name}, track German {problem.level}-"
+            f"interference x {g:g} ({1e3 * rv:.2f} mm r.m.s. vertical, {1e3 * ra:.2f} mm "
+            f"alignment, {lo:g}-{hi:g} m)")
+    return {"parameters": name, "track_gain": g, "level": problem.level,
+            "band_m": [lo, hi], "rms_vertical_mm": 1e3 * rv, "rms_alignment_mm": 1e3 * ra,
+            "basis": basis, "text": text}

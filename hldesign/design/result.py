@@ -69,6 +69,9 @@ class TuningResult:
     carbody_modes : dict
         ``{"initial": [...], "optimum": [...]}`` car-body modes (frequency [Hz], damping
         ratio) of the linearised model, and ``"set_by"``: the active modal design limits.
+    design_basis : dict
+        The parameter set and track quality the design is for
+        (:func:`hldesign.design.problem.design_basis`; ``"text"``: in one line).
     iterations, timing : dict
         IPOPT history; timing and counts (also written to ``provenance.json``).
     problem, verification : dict
@@ -95,6 +98,7 @@ class TuningResult:
     explanations: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
     carbody_modes: dict = field(default_factory=dict)
+    design_basis: dict = field(default_factory=dict)
     histories: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -107,7 +111,8 @@ class TuningResult:
         keys = ["success", "feasible", "status", "message", "variables", "initial", "optimum",
                 "objective_initial", "objective_optimum", "case_comfort", "constraints",
                 "limit_multipliers", "bound_multipliers", "active_bounds", "explanations",
-                "warnings", "carbody_modes", "iterations", "problem", "verification"]
+                "warnings", "carbody_modes", "design_basis", "iterations", "problem",
+                "verification"]
         d = {k: getattr(self, k) for k in keys}
         d["timing"] = self.timing if provenance else _counts(self.timing)
         if not provenance:
@@ -176,9 +181,21 @@ def _message(nlp, state, viol, worst):
     what = (f"least violation: {worst} (phase 1 converged: a local minimum of the worst "
             "violation)" if proven else f"least violation found: {worst}, not proven minimal "
             f"(phase 1 stopped: {ph['status'] if ph else 'not run'})")
+    basis = _basis(nlp.problem)
+    hint = ""
+    if basis.get("basis") == "seed":
+        from hldesign.design.problem import DESIGN_BASIS
+
+        hint = (f" Design basis: the seed's ({basis['parameters']}, German "
+                f"{basis['level']}-interference track x {basis['track_gain']:g}, "
+                f"{basis['rms_vertical_mm']:.2f} mm r.m.s. vertical): on this track an "
+                "attraction-only magnet cannot hold the default clearances at these speeds "
+                "(docs/tuning.md, \"Design basis\"); the default basis "
+                f"(--parameters {DESIGN_BASIS['parameters']} --track-gain "
+                f"{DESIGN_BASIS['track_gain']:g}) has a feasible design.")
     return (f"no feasible design within the bounds: IPOPT reports {status}; returning the "
             f"least-violating design; {what}. Relax the limits, margin or probability, widen "
-            "the variable bounds, or add design variables.")
+            "the variable bounds, or add design variables." + hint)
 
 
 def _bounds(nlp, z, lam_x):
@@ -241,7 +258,19 @@ def build_result(nlp, state, t0) -> TuningResult:
                       zip(nlp.cases, nlp.comfort0, np.asarray(comf_opt).ravel())},
         constraints=constraints, limit_multipliers=limit_mult, bound_multipliers=bmult,
         active_bounds=active, iterations=nlp.history, timing=timing, problem=problem,
-        histories=histories, explanations=expl, warnings=warns, carbody_modes=modes)
+        histories=histories, explanations=expl, warnings=warns, carbody_modes=modes,
+        design_basis=_basis(nlp.problem))
+
+
+def _basis(problem) -> dict:
+    """:func:`~hldesign.design.problem.design_basis` (a report, never fatal)."""
+    from hldesign.design.problem import design_basis
+
+    try:
+        return design_basis(problem)
+    except Exception as exc:  # noqa: BLE001 - e.g. a level without a German spectrum
+        log.warning("no design-basis summary: %s", exc)
+        return {}
 
 
 def _explain(nlp, z, lam, lam_x, active, constraints):
