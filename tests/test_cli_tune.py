@@ -16,7 +16,10 @@ from hldesign.model import build_capsule_model
 from hldesign.simulation import simulate
 
 LIMIT_MM = 3.0
-ARGS = ["--parameters", "kisilowski2020", "--layout", "vertical", "--guideway", "rigid",
+# the seed's basis (parameter set and published spectrum) given explicitly: the command's
+# default basis is kisilowski2020_stiff at track gain 0.25 (test_the_default_basis_...)
+ARGS = ["--parameters", "kisilowski2020", "--track-gain", "1", "--layout", "vertical",
+        "--guideway", "rigid",
         "--constraint", "path", "--executor", "serial",
         "--speeds", "1000", "--seeds", "0", "--level", "high", "--distance", "300",
         "--variables", "primary.vertical_stiffness", "secondary.vertical_damping",
@@ -124,6 +127,10 @@ def test_cli_infeasible_limits_end_with_exit_1_and_the_least_violating_design(tm
     d = json.loads((out / "tuning_result.json").read_text())
     assert not d["feasible"] and "no feasible design" in d["message"]
     assert "least violation" in d["message"]
+    # on the seed's basis the message says so and names the basis that is buildable
+    assert d["design_basis"]["basis"] == "seed"
+    assert "Design basis: the seed's (kisilowski2020" in d["message"]
+    assert "--parameters kisilowski2020_stiff --track-gain 0.25" in d["message"]
 
 
 def test_cli_verify_states_the_level_it_shows(tmp_path, capsys):
@@ -148,3 +155,43 @@ def test_cli_verify_states_the_level_it_shows(tmp_path, capsys):
     assert mc["n"] == 5 and not mc["shown"]
     assert mc["speeds"][0]["p_upper95"] == pytest.approx(ub, rel=1e-9)
     assert {e["variable"] for e in d["explanations"]} == set(d["variables"])
+
+
+def test_the_default_basis_is_the_buildable_one_and_is_stated(run, capsys):
+    """``hldesign tune OUT --verify`` poses the default design basis (kisilowski2020_stiff,
+    track gain 0.25) and verifies at the specification level; the CLI's spelled-out
+    defaults agree with the library's; the output names the basis."""
+    from hldesign.cli.main import build_parser
+    from hldesign.cli.tune import DEFAULT_PARAMETERS, DEFAULT_TRACK_GAIN, _problem
+    from hldesign.design.problem import DESIGN_BASIS, SEED_BASIS, design_basis
+    from hldesign.irregularity.spectra import track_spectra
+
+    assert {"parameters": DEFAULT_PARAMETERS, "track_gain": DEFAULT_TRACK_GAIN} == DESIGN_BASIS
+    argv = ["tune", "out", "--verify"]
+    args = build_parser(argv).parse_args(argv)
+    assert args.verify_level == "spec" and args.verify_realisations is None
+    pr = _problem(args)
+    assert (pr.parameters, pr.track_gain) == ("kisilowski2020_stiff", 0.25)
+    assert all(c.track_gain == 0.25 for c in pr.cases())
+    b = design_basis(pr)
+    assert b["basis"] == "default" and "kisilowski2020_stiff" in b["text"]
+    # the tolerance it means: 0.25 x the German-low r.m.s. over 1-300 m (quadrature here)
+    from scipy.integrate import quad
+
+    for spec, key in zip(track_spectra("german-low"), ("rms_vertical_mm", "rms_alignment_mm")):
+        var = quad(lambda w, s=spec: float(s(np.array([w]))[0]), 2 * np.pi / 300,
+                   2 * np.pi, limit=200)[0]
+        assert b[key] == pytest.approx(0.25e3 * np.sqrt(var), rel=1e-4)
+    assert b["rms_vertical_mm"] == pytest.approx(0.95, abs=0.01)
+    # the seed's basis stays reachable, and a run says which basis it used
+    seed = _problem(build_parser(argv).parse_args(
+        [*argv, "--parameters", "kisilowski2020", "--track-gain", "1"]))
+    assert {"parameters": seed.parameters, "track_gain": seed.track_gain} == SEED_BASIS
+    _, out, d = run
+    assert d["design_basis"]["basis"] == "seed" and d["design_basis"]["track_gain"] == 1.0
+    from hldesign.cli.tune import table
+    from hldesign.design.result import TuningResult
+
+    res = TuningResult(**{k: d[k] for k in TuningResult.__dataclass_fields__
+                          if k in d and k != "histories"})
+    assert "design basis (the seed's basis): parameter set kisilowski2020" in table(res)

@@ -8,7 +8,11 @@
 * small tunes of every built-in formulation and the spectral prediction on a flexible
   guideway give the numbers of the code before the change, bit for bit
   (``tests/data/design_regression_84a7ad8.json``: recorded by :func:`_numbers` at commit
-  84a7ad8, the start of branch h24, on the development machine).
+  84a7ad8, the start of branch h24, on the development machine); the small tunes'
+  numbers re-recorded (``tests/data/design_regression_h20.json``, :func:`_tune_numbers`,
+  branch h20) when the car-body damping limit became the modal damping of the linearised
+  model (issue 20: that change of the numbers is the point; the spectral prediction is
+  unchanged).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from hldesign.design.registry import (
 from hldesign.errors import ParameterError
 
 DATA = pathlib.Path(__file__).parent / "data" / "design_regression_84a7ad8.json"
+DATA_TUNES = pathlib.Path(__file__).parent / "data" / "design_regression_h20.json"
 DESIGN = pathlib.Path(hldesign.__file__).parent / "design"
 
 
@@ -184,7 +189,7 @@ def _tune_numbers(constraint):
 
 @pytest.mark.parametrize("constraint", ["path", "ks", "sample", "spectral"])
 def test_small_tunes_give_the_optimum_of_before_bit_for_bit(constraint):
-    assert _tune_numbers(constraint) == json.loads(DATA.read_text())[constraint]
+    assert _tune_numbers(constraint) == json.loads(DATA_TUNES.read_text())[constraint]
 
 
 def test_flexible_spectral_prediction_is_bit_for_bit_as_before():

@@ -1,4 +1,6 @@
-"""Designer limits: car-body mode frequencies against the linear model's modal analysis."""
+"""Designer limits: car-body mode frequencies against the linear model's modal analysis;
+the car-body damping rows *are* the modal damping ratios of the linearised model (the
+modes ``hldesign linear`` prints), with an exact gradient, tracked by mode shape."""
 
 import casadi as ca
 import numpy as np
@@ -42,25 +44,112 @@ def test_carbody_frequencies_match_the_modal_analysis(factors):
     np.testing.assert_allclose(sorted(ours[k] for k in MODES), ref, rtol=0.03)
 
 
-@pytest.mark.parametrize("factors", [{}, {"secondary.vertical_damping": 0.2,
-                                          "secondary.lateral_damping": 0.2},
-                                     {"secondary.vertical_damping": 1.5,
-                                      "secondary.vertical_stiffness": 0.6,
-                                      "secondary.lateral_damping": 0.5}])
-def test_carbody_damping_ratios_match_the_modal_analysis(factors):
-    m = build_models(TuningProblem(guideway="rigid"))[0]
-    names = ["secondary.vertical_stiffness", "secondary.lateral_stiffness",
-             "secondary.vertical_damping", "secondary.lateral_damping"]
-    p0 = np.array([float(m.parameter_values[m.parameter_index(n)]) for n in names])
-    p = p0 * np.array([factors.get(n, 1.0) for n in names])
+
+DAMPING = ["primary.vertical_stiffness", "primary.vertical_damping",
+           "primary.lateral_stiffness", "primary.lateral_damping",
+           "secondary.vertical_stiffness", "secondary.vertical_damping",
+           "secondary.lateral_stiffness", "secondary.lateral_damping"]
+
+
+@pytest.fixture(scope="module")
+def stiff():
+    """The default basis's 3-D model on its flexible guideway (``hldesign linear``'s model)."""
+    return build_models(TuningProblem(parameters="kisilowski2020_stiff"))[0]
+
+
+def _rows(m, names=DAMPING):
+    """The damping rows of :class:`DesignLimits` as a Function of the design values."""
     nlp = _Stub(m, names)
     values = dict(zip(m.parameter_names, np.asarray(m.parameter_values, dtype=float)))
     lim = DesignLimits(nlp)
-    zeta, freq = lim.damping_ratios(values, 2, 9.0), lim.frequencies(values, 2, 9.0)
-    f = ca.Function("z", [nlp.p], [ca.vertcat(*zeta.values(), *(freq[k] for k in zeta))])
-    out = np.asarray(f(p)).ravel()
-    modes = [md for md in modal_analysis(linearize(m, parameters=dict(zip(names, p))))
-             if md.dominant.startswith("carbody")][:5]
-    for i, k in enumerate(zeta):  # the modal-analysis mode nearest in frequency
-        md = min(modes, key=lambda md: abs(md.frequency_hz - out[len(zeta) + i]))
-        assert out[i] == pytest.approx(md.damping_ratio, rel=0.03), k
+    zeta = lim.damping_ratios(values)
+    g = ca.vertcat(*zeta.values())
+    return lim, list(zeta), ca.Function("z", [nlp.p], [g, ca.jacobian(g, nlp.p)])
+
+
+def _p0(m, names=DAMPING):
+    return np.array([float(m.parameter_values[m.parameter_index(n)]) for n in names])
+
+
+def _modal_zetas(m, names, p):
+    modes = modal_analysis(linearize(m, parameters=dict(zip(names, p))))
+    return {md.dominant: md for md in modes if md.dominant.startswith("carbody")}
+
+
+@pytest.mark.parametrize("seed", [None, 0, 1])
+def test_damping_rows_are_the_modal_damping_of_the_linear_model(stiff, seed):
+    p0 = _p0(stiff)
+    p = p0 if seed is None else p0 * np.exp(np.random.default_rng(seed).uniform(-1, 1, 8))
+    lim, labels, f = _rows(stiff)
+    assert sorted(labels) == sorted(MODES)  # one row per car-body mode, named by its shape
+    zeta = np.asarray(f(p)[0]).ravel()
+    ref = _modal_zetas(stiff, DAMPING, p)
+    # the same five modes as linearize + modal_analysis (what `hldesign linear` prints)
+    np.testing.assert_allclose(np.sort(zeta), np.sort([md.damping_ratio for md in
+                                                        ref.values()]), rtol=0, atol=1e-6)
+    for k, z in zip(labels, zeta):  # the symmetric modes keep their dominant coordinate
+        if k in ("bounce", "pitch", "yaw"):
+            assert z == pytest.approx(ref[MODES[k]].damping_ratio, abs=1e-6), k
+
+
+def test_damping_gradient_matches_finite_differences(stiff):
+    p = _p0(stiff) * np.exp(np.random.default_rng(3).uniform(-0.8, 0.8, 8))
+    _, _, f = _rows(stiff)
+    J = np.asarray(f(p)[1])
+    fd = np.zeros_like(J)
+    for j in range(p.size):
+        h = 1e-6 * p[j]
+        a, b = p.copy(), p.copy()
+        a[j] += h
+        b[j] -= h
+        fd[:, j] = (np.asarray(f(a)[0]).ravel() - np.asarray(f(b)[0]).ravel()) / (2 * h)
+    scale = np.abs(fd * p).max()
+    assert scale > 0.05  # the secondary dampers move the ratios: the check bites
+    np.testing.assert_allclose(J * p, fd * p, rtol=0, atol=1e-6 * scale)
+
+
+def test_rows_follow_their_mode_when_the_frequencies_cross(stiff):
+    """Sweeping the lateral secondary stiffness moves the yaw mode through pitch and bounce
+    in frequency; each row stays with its mode (the one dominated by its coordinate)."""
+    lim, labels, f = _rows(stiff)
+    i = DAMPING.index("secondary.lateral_stiffness")
+    order = []
+    for fac in np.geomspace(0.3, 2.0, 15):  # one NLP's rows along a path: tracked
+        p = _p0(stiff)
+        p[i] *= fac
+        zeta = dict(zip(labels, np.asarray(f(p)[0]).ravel()))
+        ref = _modal_zetas(stiff, DAMPING, p)
+        for k in ("bounce", "pitch", "yaw"):
+            assert zeta[k] == pytest.approx(ref[MODES[k]].damping_ratio, abs=1e-9), (fac, k)
+        order.append(sorted(ref, key=lambda d: ref[d].frequency_hz).index("carbody_yaw"))
+    assert len(set(order)) >= 3  # yaw below pitch, between, above bounce: frequencies cross
+
+
+def test_tuned_car_body_modes_meet_the_damping_limit_in_the_linear_model():
+    """The ride optimum wants soft dampers; the modal limit holds them at 0.15 in the exact
+    linear model (the closed form with the frames held still was ~10 % optimistic)."""
+    from hldesign.design import tune
+
+    names = ["secondary.vertical_stiffness", "secondary.vertical_damping"]
+    pr = TuningProblem(layout="vertical", guideway="rigid", constraint="path",
+                       speeds_kmh=(1000.0,), seeds=(0,), distance=300.0, executor="serial",
+                       variables=[v for v in default_variables_of(names)])
+    res = tune(pr)
+    assert res.feasible
+    m = build_models(pr)[0]
+    zetas = [md.damping_ratio for md in
+             modal_analysis(linearize(m, parameters=res.optimum))
+             if md.dominant.startswith("carbody")]
+    assert len(zetas) == 2  # bounce and pitch of the planar model
+    assert min(zetas) >= 0.15 - 1e-6
+    assert min(zetas) == pytest.approx(0.15, abs=1e-5)  # the limit binds: the test bites
+    assert res.optimum["secondary.vertical_damping"] < res.initial["secondary.vertical_damping"]
+    active = [c["channel"] for c in res.active_constraints if "damping" in c["channel"]]
+    assert active and res.carbody_modes["set_by"]
+
+
+def default_variables_of(names):
+    from hldesign.design.problem import default_variables
+
+    m = build_models(TuningProblem(layout="vertical", guideway="rigid"))[0]
+    return [v for v in default_variables(m) if v.name in names]

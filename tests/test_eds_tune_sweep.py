@@ -83,6 +83,7 @@ def test_cli_tune_with_eds_magnets(tmp_path, tuned, capsys):
     out = tmp_path / "out"
     rc = main(["tune", str(out), "--parameters", str(toml), "--layout", "vertical",
                "--guideway", "rigid", "--magnets", "eds", "--constraint", "path",
+               "--track-gain", "1",
                "--executor", "serial", "--speeds", str(SPEED), "--seeds", "0", "--level",
                "high", "--distance", "300", "--variables", "primary.vertical_stiffness",
                "secondary.vertical_damping", "--vertical-limit", str(LIMIT * 1e3),

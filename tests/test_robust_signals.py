@@ -122,7 +122,8 @@ def test_identify_interrupted_leaves_no_json(tmp_path):
     assert not list(tmp_path.glob("p/*.png"))
 
 
-TUNE = ["tune", "--parameters", "kisilowski2020", "--layout", "vertical", "--guideway", "rigid",
+TUNE = ["tune", "--parameters", "kisilowski2020", "--track-gain", "1", "--layout", "vertical",
+        "--guideway", "rigid",
         "--constraint", "path", "--executor", "processes", "--workers", "2", "--speeds",
         "1000", "--seeds", "0", "1", "--level", "high", "--distance", "300", "--variables",
         "primary.vertical_stiffness", "secondary.vertical_damping", "--vertical-limit", "3",
