@@ -4,7 +4,9 @@ Default question (robust): at each speed, on track of the German spectrum over t
 modelled route, the probability that any gap reaches its clearance in one crossing
 stays below ``--probability``; constraint formulation ``sample`` (``--realisations``
 tracks per speed) or ``spectral``; ``--constraint path --seeds 0 1`` is the nominal
-problem on fixed realisations.  ``--verify`` runs unseen tracks per speed at
+problem on fixed realisations.  Default design basis (docs/tuning.md, "Design basis"):
+``--parameters kisilowski2020_stiff --track-gain 0.25``, named in the output; the seed's
+is ``--parameters kisilowski2020 --track-gain 1``.  ``--verify`` runs unseen tracks per speed at
 ``--verify-dt`` in parallel workers: ``--verify-level spec`` (default) the 2 996 per case
 that show P <= 1e-3 at 95 % confidence when none fails (ceil(-ln 0.05 / p)),
 ``--verify-level quick`` 200, ``--verify-realisations N`` exactly N; the work is
