@@ -153,3 +153,26 @@ def default_variables_of(names):
 
     m = build_models(TuningProblem(layout="vertical", guideway="rigid"))[0]
     return [v for v in default_variables(m) if v.name in names]
+
+
+def test_ems_damping_gradient_includes_the_equilibrium_shift():
+    """With EMS magnets A depends on the state: dA/dp carries dx0/dp = -A^-1 df/dp."""
+    from hldesign.design.modal import CarbodyDamping
+    from hldesign.design.problem import default_variables
+
+    m = build_models(TuningProblem(magnets="ems", guideway="rigid"))[0]
+    names = [v.name for v in default_variables(m)]
+    cd = CarbodyDamping(m, names)
+    assert cd.depends_on_state and sorted(cd.labels) == sorted(MODES)
+    p = _p0(m, names) * np.exp(np.random.default_rng(1).uniform(-0.5, 0.5, len(names)))
+    zeta, J = cd.evaluate(p)
+    fd = np.zeros_like(J)
+    for j in range(p.size):
+        h = 1e-6 * p[j]
+        a, b = p.copy(), p.copy()
+        a[j] += h
+        b[j] -= h
+        fd[:, j] = (cd.evaluate(a)[0] - cd.evaluate(b)[0]) / (2 * h)
+    scale = np.abs(fd * p).max()
+    assert scale > 0.05
+    np.testing.assert_allclose(J * p, fd * p, rtol=0, atol=1e-6 * scale)

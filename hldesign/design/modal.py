@@ -176,6 +176,9 @@ class CarbodyDamping:
     def evaluate(self, pvals):
         """``(zeta (n_modes,), dzeta/dp (n_modes x n_names))`` at the design ``pvals``
         (values of :attr:`names` [SI]); the tracked modes follow the matched shapes."""
+        from hldesign.interrupts import check_interrupt
+
+        check_interrupt()  # an interrupt ends the solve here too (the Hessian's evaluations)
         pvals = np.asarray(pvals, dtype=float).ravel()
         key = pvals.tobytes()
         if key == self._key:
