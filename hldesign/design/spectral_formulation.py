@@ -40,7 +40,8 @@ class SpectralFormulation(ConstraintFormulation):
             from hldesign.errors import ParameterError
 
             raise ParameterError(f"track_gain = {pr.track_gain:g}: the spectral formulation "
-                                 "uses the published spectrum; use constraint='sample'")
+                                 "uses the published spectrum (gain 1: --track-gain 1); "
+                                 "use constraint='sample' for another gain")
         return [RunSpec(c.variant, c.speed_kmh, s, f"{c.label}_r{j}", ci)
                 for ci, c in enumerate(nlp.cases)
                 for j, s in enumerate(realisation_seeds(ci, self.comfort_realisations,
