@@ -8,6 +8,8 @@
   designer limits), :mod:`hldesign.design.sample` (robust, sample-based; the default),
   :mod:`hldesign.design.spectral_formulation`; :mod:`hldesign.design.registry` - the
   formulations by name (the only place one is named);
+* :mod:`hldesign.design.modal` - the car-body damping ratios of the linearised model (the
+  designer limit ``carbody_damping_min``), exact gradient, modes tracked by shape;
 * :mod:`hldesign.design.runs` - the crossings with exact sensitivities (parallel);
 * :mod:`hldesign.design.cases` - models of the variants, the tracks of the cases (fade-in);
 * :mod:`hldesign.design.channels` - clearance / comfort channels, objective names;
