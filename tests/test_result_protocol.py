@@ -54,7 +54,9 @@ def test_a_real_tune_counts_the_iterations_of_its_rounds():
                            speeds_kmh=(1000.0,), seeds=(0,), distance=300.0,
                            executor="serial", max_rounds=1, max_iter=5))
     rounds = r.timing["rounds"]
-    assert r.nit == sum(rd["iterations"] for rd in rounds) and 0 < r.nit <= 5 * len(rounds)
+    assert r.nit == sum(rd["iterations"] for rd in rounds) > 0
+    # max_iter bounds the design rounds (a phase-1 feasibility restoration has its own limit)
+    assert all(0 < rd["iterations"] <= 5 for rd in rounds if rd["kind"] == "round")
     assert r.nfev == r.timing["n_evaluations"] > 0
     np.testing.assert_array_equal(r.x, [r.optimum[n] for n in r.variables])
     assert isinstance(r, SolverResult)
