@@ -235,6 +235,7 @@ def build_capsule_model(
     name: str | None = None,
     transverse_modes_per_span: int | None = None,
     active: str | None = None,
+    controller=None,
 ) -> Model:
     """Build the symbolic capsule-guideway model.
 
@@ -261,11 +262,16 @@ def build_capsule_model(
         Default: ``modes_per_span`` if the parameter set has the transverse fields,
         else 0.  0 gives laterally rigid spans (vertical bending only: the model
         before lateral flexibility, for comparisons).
-    active : {"skyhook", "groundhook", "open-loop"}, optional
+    active : {"skyhook", "groundhook", "open-loop", "lqg"}, optional
         Force actuators in parallel with the secondary suspension, per frame and
         direction, commanded by this law
         (:class:`~hldesign.model.components.actuator.SecondaryActuators`; gains and
         bandwidth from the set's ``[actuator]`` section).  Default: passive.
+        ``"lqg"``: the LQG controller ``controller`` (default: designed by
+        :func:`hldesign.linear.lqg.design_lqg` with its default weights on this
+        set, layout and primary, rigid guideway, 1000 km/h).
+    controller : LQGDesign, optional
+        The design of ``active="lqg"``.
 
     Returns
     -------
@@ -292,8 +298,12 @@ def build_capsule_model(
                "modes_per_span": modes_per_span, "transverse_modes_per_span": n_t}
     components = capsule_components(layout, guideway, magnets, modes_per_span, n_t)
     default_name = f"{ps.name}-{layout}-{guideway}-{magnets}"
+    if active == "lqg" and controller is None:
+        from hldesign.linear.lqg import design_lqg
+
+        controller = design_lqg(ps, layout=layout, magnets=magnets)
     if active is not None:
-        components.append(SecondaryActuators(active))
+        components.append(SecondaryActuators(active, controller=controller))
         options["active"] = active
         default_name += f"-{active}"
     return assemble_capsule_model(ps, layout, components, name=name or default_name,

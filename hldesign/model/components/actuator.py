@@ -46,7 +46,14 @@ The gains are model parameters like any other: the tuning can vary them beside
 the passive stiffness and damping.  Outputs per actuator:
 ``force_actuator_<dir>_<frame>`` [N] and ``power_actuator_<dir>_<frame>`` [W],
 the mechanical power the actuator delivers to the suspension,
-``-f d(delta)/dt`` (negative: it absorbs energy, as a damper does).
+``-f d(delta)/dt`` (negative: it absorbs energy, as a damper does), and
+``stroke_actuator_<dir>_<frame>`` [m], the secondary elongation (frame - car body)
+the actuator spans.
+
+**LQG** (``law="lqg"``, ``controller=`` an :class:`~hldesign.linear.lqg.LQGDesign`):
+the controller's states are model states
+(:class:`~hldesign.model.components.controllers.LQGController`); it reads the
+car-body accelerations above the frames and the strokes.
 """
 
 from __future__ import annotations
@@ -60,7 +67,7 @@ __all__ = ["SecondaryActuators", "ActuatorLaw", "CONTROL_LAWS", "ACTUATOR_DEFAUL
            "coil_count"]
 
 #: Control laws of :class:`SecondaryActuators`.
-CONTROL_LAWS = ("skyhook", "groundhook", "open-loop")
+CONTROL_LAWS = ("skyhook", "groundhook", "open-loop", "lqg")
 
 #: Values used when the parameter set has no ``[actuator]`` section: field -> (value, why).
 ACTUATOR_DEFAULTS = {
@@ -74,23 +81,38 @@ class SecondaryActuators(Component):
 
     Parameters
     ----------
-    law : {"skyhook", "groundhook", "open-loop"}
-        What commands the actuators.
+    law : {"skyhook", "groundhook", "open-loop", "lqg"}
+        What commands the actuators.  ``"lqg"`` needs ``controller``.
     directions : sequence of {"vertical", "lateral"}, optional
         Actuated directions (default: those of the layout).
     sampled : bool
         The law runs in a sampled controller (:meth:`controller_part`); the model
         takes the command as an input and outputs the law's measurements.
+    controller : LQGDesign, optional
+        The design of law ``"lqg"`` (:func:`hldesign.linear.lqg.design_lqg`), run by
+        :class:`~hldesign.model.components.controllers.LQGController`.
     """
 
-    def __init__(self, law: str = "skyhook", directions=None, sampled: bool = False):
+    def __init__(self, law: str = "skyhook", directions=None, sampled: bool = False,
+                 controller=None):
         if law not in CONTROL_LAWS:
             raise ParameterError(f"active = {law!r}: use one of {', '.join(CONTROL_LAWS)}")
         if sampled and law == "open-loop":
             raise ParameterError("active = 'open-loop' has no law to sample: use "
                                  "sampled=False (the command is an input)")
+        if law == "lqg" and sampled:
+            raise ParameterError("active = 'lqg' is not yet sampled in the model: use "
+                                 "LQGDesign.discrete() for the sampled controller")
+        if law == "lqg" and controller is None:
+            raise ParameterError("active = 'lqg' needs controller= (an LQGDesign from "
+                                 "hldesign.linear.lqg.design_lqg)")
         self.law = law
         self.sampled = bool(sampled)
+        self.controller = None
+        if law == "lqg":
+            from hldesign.model.components.controllers import LQGController
+
+            self.controller = LQGController(controller)
         self.directions = None if directions is None else tuple(directions)
         for d in self.directions or ():
             if d not in ("vertical", "lateral"):
@@ -131,6 +153,8 @@ class SecondaryActuators(Component):
 
     def _command(self, ctx: CapsuleContext, fname: str, direction: str, v_car, v_frame):
         tag = f"{direction}_{fname}"
+        if self.controller is not None:
+            return self.controller.command(ctx, tag)
         if self.law == "open-loop" or self.sampled:
             if self.sampled:
                 ctx.builder.add_output(f"velocity_carbody_{tag}", v_car, "m/s")
@@ -167,11 +191,17 @@ class SecondaryActuators(Component):
                 b.set_extra_rhs(f"actuator_force_{tag}", omega_a * (cmd - f))
                 b.force_along(delta, f)          # pulls frame and car body together
                 b.add_output(f"force_actuator_{tag}", f, "N")
+                b.add_output(f"stroke_actuator_{tag}", delta, "m")
                 b.add_output(f"power_actuator_{tag}", -f * b.rate(delta), "W")
                 per_amp = _amps_per_newton(ctx, self, direction)
                 if per_amp is not None:
                     b.add_output(f"current_actuator_{tag}", f * per_amp, "A")
                 self.outputs.append(tag)
+
+    def add_outputs(self, ctx: CapsuleContext, acc) -> None:
+        """The controller's state equations, which read accelerations (law ``"lqg"``)."""
+        if self.controller is not None:
+            self.controller.add_outputs(ctx, acc)
 
 
 def coil_count(ps, direction: str):
