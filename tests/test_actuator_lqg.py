@@ -169,3 +169,30 @@ def test_bad_weights_and_missing_controller_are_refused_in_one_line():
     # the model's default: designed with the default weights on the same set
     assert build_capsule_model(PS, layout="vertical", guideway="rigid",
                                active="lqg").nx == 22
+
+
+def test_the_tuning_sees_the_actuator_force_limit_and_names_the_controller(design):
+    """The sample formulation's designer groups carry actuator.force_limit per actuator
+    (from zero), and a problem with an LQG controller is JSON data and pickles (workers)."""
+    import json
+    import pickle
+
+    from hldesign.design import TuningProblem
+    from hldesign.design.sample import SampleFormulation
+
+    groups = dict(SampleFormulation()._designer_groups(_lqg_model(design)))
+    ch = groups["actuator force vertical"]
+    assert [c[0] for c in ch] == ["force_actuator_vertical_front",
+                                  "force_actuator_vertical_rear"]
+    assert all(c[2] == PS["actuator.force_limit"] and c[3] is False for c in ch)
+    passive = build_capsule_model(PS, layout="vertical", guideway="rigid")
+    assert not any(g.startswith("actuator") for g, _ in
+                   SampleFormulation()._designer_groups(passive))
+    pr = TuningProblem(layout="vertical", guideway="rigid", active="lqg", controller=design)
+    d = json.loads(json.dumps(pr.to_dict()))
+    assert d["controller"]["weights"] == {"comfort": 1.0, "stroke": 0.1, "gap": 0.1,
+                                          "force": 0.5}
+    other = design_lqg(PS, weights=LQGWeights(force=2.0))
+    assert other.summary()["digest"] != design.summary()["digest"]
+    again = pickle.loads(pickle.dumps(pr))
+    np.testing.assert_array_equal(again.controller.K, design.K)

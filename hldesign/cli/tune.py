@@ -140,6 +140,11 @@ def register(subparsers):
                    help="amplitude factor on the German spectrum's profile and alignment "
                         "(PSD x G^2): the guideway's geometric quality relative to the "
                         "published railway spectrum (default: 1)")
+    p.add_argument("--active", choices=("skyhook", "lqg"), default=None,
+                   help="co-design an active secondary: tune the best passive design, then "
+                        "the passive k/c with the skyhook gains (skyhook) or with LQG "
+                        "controllers of three force weights (lqg) under the same limits plus "
+                        "actuator.force_limit; report both (codesign.json)")
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -297,6 +302,8 @@ def run(args) -> int:
     check_budget(pr, models, len(pr.variables))
     ex = make_executor(args.executor, workers=args.workers)
     try:
+        if args.active:
+            return _codesign_and_write(args, pr, out, ex, say)
         return _tune_and_write(args, pr, out, ex, say)
     except KeyboardInterrupt:
         _abandon(ex)  # do not wait for the workers' running crossings: exit now
@@ -361,6 +368,93 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
         for f in files:
             print(f"wrote {f}")
     return rc
+
+
+def _codesign_and_write(args, pr, out, ex, say) -> int:
+    """``--active``: the co-design (:mod:`hldesign.design.codesign`), its comparison table
+    and files (``codesign.json``, ``passive/``, ``active/``)."""
+    import json
+
+    from hldesign.atomic import write_atomic
+    from hldesign.design import save_result
+    from hldesign.design.codesign import bandwidth_study, codesign, comparison
+
+    res = codesign(pr, args.active, progress=say, executor=ex)
+    cmp = comparison(res)
+    best = res.best_candidate
+    if best is not None and best["design"] is not None:
+        say("co-design: actuator bandwidth and delay study")
+        cmp["bandwidth"] = bandwidth_study(best["problem"], best["result"].optimum,
+                                           best["design"])
+    rc = 0 if best is not None else 1
+    if args.verify:
+        from hldesign.design.verify import monte_carlo
+
+        runs = [("passive", res.passive_problem, res.passive)]
+        if best is not None:
+            runs.append(("active", best["problem"], best["result"]))
+        for key, prob, r in runs:
+            say(f"co-design: Monte Carlo of the {key} design")
+            mc = monte_carlo(r.optimum, prob, n=args.verify_realisations, dt=args.verify_dt,
+                             executor=ex, progress=say, level=args.verify_level)
+            cmp[key]["monte_carlo"] = {
+                "n": mc.get("n"), "dt_s": args.verify_dt, "speeds": [
+                    {k: sp.get(k) for k in ("label", "crossings", "failures", "contacts",
+                                            "max_ratio", "max_ratio_channel", "comfort_mean",
+                                            "designer_max", "verdict")}
+                    for sp in mc["speeds"]]}
+            if key == "active" and mc.get("any_contact"):
+                rc = 1
+    print(codesign_table(cmp))
+    files = [write_atomic(out / "codesign.json", json.dumps(cmp, indent=1, default=str))]
+    files += save_result(res.passive, out / "passive", force=True, figures=False,
+                         parameters=args.parameters)
+    if best is not None:
+        files += save_result(best["result"], out / "active", force=True, figures=False,
+                             parameters=args.parameters)
+    for f in files:
+        print(f"wrote {f}")
+    return rc
+
+
+def codesign_table(cmp: dict) -> str:
+    """The co-design's closing table: best passive against best active."""
+    lines = [f"co-design ({cmp['controller']}): candidates"]
+    for c in cmp["candidates"]:
+        lines.append(f"  {c['label']:52s} objective {c['objective']:.4f}"
+                     + ("" if c["feasible"] else "  INFEASIBLE"))
+    designs = [("passive", cmp["passive"])] + ([("active", cmp["active"])]
+                                                if "active" in cmp else [])
+    for key, d in designs:
+        lines.append(f"{key}: ride objective {d['objective']:.4f}"
+                     + ("" if d["feasible"] else "  (infeasible)")
+                     + (f"  [{d['label']}]" if "label" in d else ""))
+        for g, c in d["constraints"].items():
+            lines.append(f"  {g:28s} peak {c['peak']:10.4g} of {c['limit']:10.4g}  "
+                         f"margin {100 * c['margin_fraction']:+6.1f} %")
+        for case, a in (d.get("actuator") or {}).items():
+            lines.append(f"  actuator {case:18s} peak force {a['force_peak_N']:8.0f} N, "
+                         f"peak power {a['power_peak_W']:8.0f} W, mean {a['power_mean_W']:+8.1f} W")
+        cl = d["closed_loop"]
+        line = f"  closed loop: slowest pole {cl['max_real_pole']:.3f} 1/s"
+        if "disk" in cl:
+            lo, hi = cl["gain_range"]
+            line += (f", disk margin {cl['disk']:.3f} (gain {cl['gain_margin'][0]:.2f}.."
+                     f"{cl['gain_margin'][1]:.2f}, phase +-{cl['phase_margin_deg']:.1f} deg), "
+                     f"stable for gains {lo:.2f}..{hi:.2f}")
+        lines.append(line)
+        for sp in (d.get("monte_carlo") or {}).get("speeds", []):
+            lines.append(f"  Monte Carlo {sp['label']}: {sp['failures']} / {sp['crossings']} "
+                         f"failed, worst peak/limit {sp['max_ratio']:.3f} "
+                         f"({sp['max_ratio_channel']}), ride {sp['comfort_mean']:.4f}")
+    if "active" in cmp:
+        lines.append(f"ride improvement over the best passive: "
+                     f"{100 * cmp['improvement']:.1f} %")
+    for row in cmp.get("bandwidth", []):
+        lines.append(f"  actuator {row['bandwidth_hz']:4g} Hz delay {1e3 * row['delay_s']:.1f} ms:"
+                     f" r.m.s. acc passive {row['passive']:.4f}, controller as designed "
+                     f"{row['fixed']:.4f}, redesigned {row['redesigned']:.4f} m/s^2")
+    return "\n".join(lines)
 
 
 def _bounds_lines(res):

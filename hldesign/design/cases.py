@@ -52,7 +52,8 @@ def build_models(problem, model=None):
                                        modes_per_span=problem.modes_per_span,
                                        transverse_modes_per_span=(
                                            problem.transverse_modes_per_span),
-                                       active=problem.active))
+                                       active=problem.active,
+                                       controller=problem.controller))
     return out
 
 

@@ -15,7 +15,7 @@ every sample within the limit) is ``constraint="path"``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 from hldesign.errors import ParameterError
 
@@ -339,7 +339,12 @@ class TuningProblem:
     active : str, optional
         Active secondary suspension of every case's model (``build_capsule_model(
         active=...)``: ``"skyhook"``, ``"groundhook"``); its gains
-        (``actuator.skyhook_vertical`` ...) can be design variables.
+        (``actuator.skyhook_vertical`` ...) can be design variables.  ``"lqg"``: the
+        controller :attr:`controller` (fixed numbers while k / c are tuned; the
+        co-design, :mod:`hldesign.design.codesign`, chooses its weights).
+    controller : LQGDesign, optional
+        The controller of ``active="lqg"`` (:func:`hldesign.linear.lqg.design_lqg`;
+        default: its default design on each variant's set).
     """
 
     parameters: object = "kisilowski2020"
@@ -390,6 +395,7 @@ class TuningProblem:
     multiplier_tol: float = 1e-9
     active_tol: float = 1e-3
     active: str | None = None
+    controller: object = None
 
     def __post_init__(self):
         if isinstance(self.comfort, str):  # comfort="sperling": shorthand for the objective
@@ -454,8 +460,11 @@ class TuningProblem:
 
     def to_dict(self) -> dict:
         """The problem as JSON-serialisable data (the parameter set by name)."""
-        d = asdict(self)
+        # an LQGDesign controller is named by its summary (weights, digest), not copied
+        d = asdict(self if self.controller is None else replace(self, controller=None))
         d["parameters"] = getattr(self.parameters, "name", self.parameters)
         if self.variables is not None:
             d["variables"] = [asdict(v) for v in self.variables]
+        if self.controller is not None:   # an LQGDesign: its weights and a digest
+            d["controller"] = self.controller.summary()
         return d

@@ -165,6 +165,7 @@ class SampleFormulation(ConstraintFormulation):
             cap = data["magnet_dynamic_force_fraction"] * static
             groups.append(("magnet force vertical",
                            [(n, {n: 1.0}, cap) for n in forces]))
+        groups += _actuator_groups(model)
         if force_capacity and data.get("magnet_force_capacity", 0.0) > 0.0:
             groups += _capacity_groups(model, [n for n in model.output_names if n in names],
                                        speed)
@@ -301,6 +302,21 @@ def _capacity_groups(model, names, speed=None):
             ch.append((f"magnet capacity {direction} {n}", comb, half, centre))
         if ch:
             groups.append((f"magnet capacity {direction}", ch))
+    return groups
+
+
+def _actuator_groups(model):
+    """Limit groups of the active secondary's forces (``actuator.force_limit`` [N] per
+    actuator, from zero: the actuators carry no static load), one per direction."""
+    ps = model.parameter_set
+    if ps is None or "actuator.force_limit" not in ps:
+        return []
+    groups = []
+    for kind in ("vertical", "lateral"):
+        ch = [(n, {n: 1.0}, float(ps["actuator.force_limit"]), False)
+              for n in model.output_names if n.startswith(f"force_actuator_{kind}_")]
+        if ch:
+            groups.append((f"actuator force {kind}", ch))
     return groups
 
 

@@ -50,7 +50,7 @@ feedback: ``xc' = (A - B K - L C) xc + L y``, ``u = -K xc`` (strictly proper);
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -119,8 +119,6 @@ class LQGDesign:
         LQR gain (``u = -K x``) and Kalman gain.
     P, S : numpy.ndarray
         Stabilising solutions of the control and filter Riccati equations.
-    parameters : dict
-        Parameter values the plant was linearised with.
     """
 
     weights: LQGWeights
@@ -143,7 +141,18 @@ class LQGDesign:
     L: np.ndarray
     P: np.ndarray
     S: np.ndarray
-    parameters: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """JSON data naming the design: weights, speed [m/s], rate [Hz], sizes, a digest."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for M in (self.A, self.B, self.Cy, self.K, self.L):
+            h.update(np.ascontiguousarray(M, dtype=float).tobytes())
+        return {"kind": "lqg", "weights": asdict(self.weights), "speed_m_s": self.speed,
+                "rate_hz": self.rate, "states": len(self.states),
+                "measured": list(self.measured), "commands": list(self.commands),
+                "digest": h.hexdigest()[:16]}
 
     @property
     def tags(self) -> list:
@@ -329,8 +338,7 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
     return LQGDesign(weights=weights, speed=float(speed), rate=float(controller_rate),
                      measured=measured, commands=commands, states=states, A=A, B=B, Bw=Bw,
                      Cy=Cy, Cz=Cz, Dz=Dz, Q=Q, R=R, W=Wn, V=Vn, K=np.asarray(K),
-                     L=np.asarray(L), P=np.asarray(P), S=np.asarray(S),
-                     parameters=dict(ps.values))
+                     L=np.asarray(L), P=np.asarray(P), S=np.asarray(S))
 
 
 def loop_margins(design: LQGDesign, plant=None, omega=None) -> dict:
