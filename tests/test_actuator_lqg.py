@@ -196,3 +196,20 @@ def test_the_tuning_sees_the_actuator_force_limit_and_names_the_controller(desig
     assert other.summary()["digest"] != design.summary()["digest"]
     again = pickle.loads(pickle.dumps(pr))
     np.testing.assert_array_equal(again.controller.K, design.K)
+
+
+def test_a_screened_candidate_is_feasible_only_without_failures_and_within_force():
+    from hldesign.design.codesign import _screened
+
+    def mc(failures, act):
+        return {"n": 5, "speeds": [{"label": "1000 km/h", "crossings": 5,
+                                    "failures": failures, "contacts": failures,
+                                    "max_ratio": 0.9, "max_ratio_channel": "gap",
+                                    "comfort_mean": 0.2,
+                                    "designer_max": {"actuator force vertical": act}}]}
+
+    assert _screened("a", None, None, {}, mc(0, 0.8))["feasible"]
+    assert not _screened("a", None, None, {}, mc(1, 0.8))["feasible"]
+    c = _screened("a", None, None, {}, mc(0, 1.02))
+    assert not c["feasible"] and c["actuator_ratio"] == pytest.approx(1.02)
+    assert c["objective"] == pytest.approx(0.2)

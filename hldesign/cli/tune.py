@@ -384,18 +384,18 @@ def _codesign_and_write(args, pr, out, ex, say) -> int:
     best = res.best_candidate
     if best is not None and best["design"] is not None:
         say("co-design: actuator bandwidth and delay study")
-        cmp["bandwidth"] = bandwidth_study(best["problem"], best["result"].optimum,
+        cmp["bandwidth"] = bandwidth_study(best["problem"], best["parameters"],
                                            best["design"])
     rc = 0 if best is not None else 1
     if args.verify:
         from hldesign.design.verify import monte_carlo
 
-        runs = [("passive", res.passive_problem, res.passive)]
+        runs = [("passive", res.passive_problem, res.passive.optimum)]
         if best is not None:
-            runs.append(("active", best["problem"], best["result"]))
-        for key, prob, r in runs:
+            runs.append(("active", best["problem"], best["parameters"]))
+        for key, prob, params in runs:
             say(f"co-design: Monte Carlo of the {key} design")
-            mc = monte_carlo(r.optimum, prob, n=args.verify_realisations, dt=args.verify_dt,
+            mc = monte_carlo(params, prob, n=args.verify_realisations, dt=args.verify_dt,
                              executor=ex, progress=say, level=args.verify_level)
             cmp[key]["monte_carlo"] = {
                 "n": mc.get("n"), "dt_s": args.verify_dt, "speeds": [
@@ -409,7 +409,7 @@ def _codesign_and_write(args, pr, out, ex, say) -> int:
     files = [write_atomic(out / "codesign.json", json.dumps(cmp, indent=1, default=str))]
     files += save_result(res.passive, out / "passive", force=True, figures=False,
                          parameters=args.parameters)
-    if best is not None:
+    if best is not None and best["result"] is not None:
         files += save_result(best["result"], out / "active", force=True, figures=False,
                              parameters=args.parameters)
     for f in files:
@@ -422,14 +422,25 @@ def codesign_table(cmp: dict) -> str:
     lines = [f"co-design ({cmp['controller']}): candidates"]
     for c in cmp["candidates"]:
         lines.append(f"  {c['label']:52s} objective {c['objective']:.4f}"
-                     + ("" if c["feasible"] else "  INFEASIBLE"))
+                     + ("" if c["feasible"] else "  INFEASIBLE")
+                     + ("" if c.get("actuator_ratio") is None
+                        else f"  actuator peak/limit {c['actuator_ratio']:.2f}")
+                     + ("" if not c.get("retune") else
+                        f"  (re-tune: {c['retune']['status']}, objective "
+                        f"{c['retune']['objective']:.4f}"
+                        + ("" if c["retune"]["feasible"] else ", infeasible") + ")"))
     designs = [("passive", cmp["passive"])] + ([("active", cmp["active"])]
                                                 if "active" in cmp else [])
     for key, d in designs:
-        lines.append(f"{key}: ride objective {d['objective']:.4f}"
+        lines.append(f"{key}: ride {d['objective']:.4f} ({cmp.get('objective_kind')})"
                      + ("" if d["feasible"] else "  (infeasible)")
                      + (f"  [{d['label']}]" if "label" in d else ""))
-        for g, c in d["constraints"].items():
+        for sp in (d.get("screen") or {}).get("speeds", []):
+            lines.append(f"  screen {sp['label']}: {sp['failures']} / {sp['crossings']} "
+                         f"failed, worst peak/limit {sp['max_ratio']:.3f}, ride "
+                         f"{sp['comfort_mean']:.4f}; " + ", ".join(
+                             f"{g} {v:.2f}" for g, v in (sp["designer_max"] or {}).items()))
+        for g, c in d.get("constraints", {}).items():
             lines.append(f"  {g:28s} peak {c['peak']:10.4g} of {c['limit']:10.4g}  "
                          f"margin {100 * c['margin_fraction']:+6.1f} %")
         for case, a in (d.get("actuator") or {}).items():

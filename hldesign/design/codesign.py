@@ -13,12 +13,13 @@ passive design, under the same constraints?":
    * ``"skyhook"``: one tune with the skyhook gains (``actuator.skyhook_<dir>``
      [N s/m]) as design variables beside the passive k / c (IPOPT sees their
      exact sensitivities);
-   * ``"lqg"``: per weight set (default: force weights 0.2, 0.5, 2), the LQG
+   * ``"lqg"``: per weight set (:data:`DEFAULT_LQG_CANDIDATES`) the LQG
      controller (:func:`hldesign.linear.lqg.design_lqg`) is designed on the
-     passive optimum, then the passive k / c are tuned with that controller's
-     numbers fixed.  The Riccati solution has no symbolic derivative here, so the
-     weights are chosen by this outer search (the design is a function of them),
-     not by IPOPT;
+     passive optimum and judged with the passive k / c on unseen realisations
+     (``screen_n``); then the passive k / c are re-tuned with the best one's
+     numbers fixed and the result judged on the same realisations.  The Riccati
+     solution has no symbolic derivative here, so the weights are chosen by
+     this outer search (the design is a function of them), not by IPOPT;
 
 3. the comparison on the same cases (:func:`comparison`): ride objective,
    gap and stroke margins, actuator peak force, actuator power (one simulated
@@ -40,10 +41,13 @@ import numpy as np
 from hldesign.errors import ParameterError
 
 __all__ = ["CodesignResult", "codesign", "comparison", "bandwidth_study",
-           "DEFAULT_FORCE_WEIGHTS"]
+           "DEFAULT_LQG_CANDIDATES"]
 
-#: Force weights of the default LQG candidates (comfort 1, stroke and gap 0.1).
-DEFAULT_FORCE_WEIGHTS = (0.2, 0.5, 2.0)
+#: ``(gap, force)`` weights of the default LQG candidates (comfort 1, stroke 0.1).  The
+#: passive optimum sits on its gap limit, so the candidates weight the gap 100 x the
+#: controller's default (measured at the vertical passive optimum, linear, 1000 km/h:
+#: gap r.m.s. -1 %, car-body acceleration -52 % with (10, 1)).
+DEFAULT_LQG_CANDIDATES = ((10.0, 0.5), (10.0, 1.0), (30.0, 1.0))
 
 
 @dataclass
@@ -62,6 +66,8 @@ class CodesignResult:
         Index of the feasible candidate of lowest objective (None: none feasible).
     timing : dict
         Wall times [s].
+    screen : dict
+        LQG: the passive optimum on the candidates' unseen realisations.
     """
 
     controller: str
@@ -70,6 +76,7 @@ class CodesignResult:
     candidates: list
     best: int | None
     timing: dict = field(default_factory=dict)
+    screen: dict = field(default_factory=dict)
 
     @property
     def best_candidate(self):
@@ -82,7 +89,10 @@ class CodesignResult:
         b = self.best_candidate
         if b is None:
             return math.nan
-        return 1.0 - b["result"].objective_optimum / self.passive.objective_optimum
+        if self.screen:       # LQG: both on the same unseen realisations
+            ref = float(np.mean([sp["comfort_mean"] for sp in self.screen["speeds"]]))
+            return 1.0 - b["objective"] / ref
+        return 1.0 - b["objective"] / self.passive.objective_optimum
 
 
 def _gain_variables(model):
@@ -97,8 +107,29 @@ def _gain_variables(model):
     return out
 
 
+def _mc_summary(mc) -> dict:
+    """What the co-design keeps of a :func:`~hldesign.design.verify.monte_carlo` run."""
+    return {"n": mc["n"], "wall_s": mc.get("wall_s"), "speeds": [
+        {k: sp.get(k) for k in ("label", "crossings", "failures", "contacts", "max_ratio",
+                                "max_ratio_channel", "comfort_mean", "designer_max")}
+        for sp in mc["speeds"]]}
+
+
+def _screened(label, problem, design, parameters, mc) -> dict:
+    """A candidate judged on unseen realisations: feasible when no crossing fails and no
+    actuator force reaches its limit; objective the mean ride over the cases."""
+    summ = _mc_summary(mc)
+    act = max((v for sp in summ["speeds"] for g, v in (sp["designer_max"] or {}).items()
+               if g.startswith("actuator force")), default=0.0)
+    ok = all(sp["failures"] == 0 for sp in summ["speeds"]) and act < 1.0
+    return {"label": label, "problem": problem, "design": design, "result": None,
+            "parameters": dict(parameters), "screen": summ, "actuator_ratio": act,
+            "feasible": bool(ok),
+            "objective": float(np.mean([sp["comfort_mean"] for sp in summ["speeds"]]))}
+
+
 def codesign(problem, controller: str = "lqg", weights=None, progress=None, executor=None,
-             passive=None) -> CodesignResult:
+             passive=None, screen_n: int = 20, retune: bool = True) -> CodesignResult:
     """Tune the best passive design and the active candidates (see the module notes).
 
     Parameters
@@ -108,13 +139,22 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
     controller : {"skyhook", "lqg"}
         The active law.
     weights : sequence of LQGWeights, optional
-        LQG candidates (default: force weights :data:`DEFAULT_FORCE_WEIGHTS`).
+        LQG candidates (default: :data:`DEFAULT_LQG_CANDIDATES`).
     progress : callable, optional
         ``progress(line)``.
     executor : Executor, optional
         Passed to :func:`hldesign.design.tune`.
     passive : TuningResult, optional
         A best passive design already tuned on the same problem.
+    screen_n : int
+        LQG: unseen realisations per case (verification stream, at the tuning's dt)
+        on which the passive optimum and each candidate are judged: a candidate is
+        feasible with no failed crossing and every actuator force below its limit;
+        the ride is the mean ISO 2631-1 objective over them (the same seeds for all).
+    retune : bool
+        LQG: re-tune the passive k / c with the best candidate's controller fixed
+        (IPOPT; the best feasible candidate, else the best one whose actuators stay
+        within their limit); kept as a further candidate, judged on the same screen.
 
     Returns
     -------
@@ -147,21 +187,50 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
         candidates.append({"label": "skyhook", "problem": pr, "design": None,
                            "result": tune(pr, start=start, progress=say, executor=executor)})
     else:
-        weights = list(weights) if weights else [LQGWeights(force=f)
-                                                 for f in DEFAULT_FORCE_WEIGHTS]
+        from hldesign.design.verify import monte_carlo
+
+        weights = list(weights) if weights else [LQGWeights(gap=g, force=f)
+                                                 for g, f in DEFAULT_LQG_CANDIDATES]
         speed = max(problem.speeds_kmh) / 3.6
+        say(f"co-design: the passive optimum on {screen_n} unseen realisations per case")
+        passive_mc = monte_carlo(start, base, n=screen_n, dt=problem.dt, executor=executor)
         for w in weights:
             d = design_lqg(ps, layout=problem.layout, weights=w, magnets=problem.magnets,
                            speed=speed, level=problem.level)
             pr = replace(problem, active="lqg", controller=d)
             label = (f"lqg comfort {w.comfort:g} stroke {w.stroke:g} gap {w.gap:g} "
                      f"force {w.force:g}")
-            say(f"co-design: {label}")
-            candidates.append({"label": label, "problem": pr, "design": d,
-                               "result": tune(pr, start=start, progress=say,
-                                              executor=executor)})
-    feas = [i for i, c in enumerate(candidates) if c["result"].feasible]
-    best = min(feas, key=lambda i: candidates[i]["result"].objective_optimum) if feas else None
+            say(f"co-design: {label} with the passive k / c on {screen_n} unseen "
+                "realisations per case")
+            mc = monte_carlo(start, pr, n=screen_n, dt=problem.dt, executor=executor)
+            candidates.append(_screened(label, pr, d, start, mc))
+        feas = [i for i, c in enumerate(candidates) if c["feasible"]]
+        # re-tune the best feasible one, else the best whose actuators stay in their limit
+        pool = feas or [i for i, c in enumerate(candidates) if c["actuator_ratio"] < 1.0]
+        if retune and pool:
+            i = min(pool, key=lambda j: candidates[j]["objective"])
+            c = candidates[i]
+            say(f"co-design: the passive k / c re-tuned with {c['label']}")
+            res = tune(c["problem"], start=start, progress=say, executor=executor)
+            c["retune"] = {"feasible": res.feasible, "objective": res.objective_optimum,
+                           "optimum": dict(res.optimum), "status": res.status}
+            if res.objective_optimum == res.objective_optimum:   # not nan
+                mc = monte_carlo(res.optimum, c["problem"], n=screen_n, dt=problem.dt,
+                                 executor=executor)
+                r2 = _screened(c["label"] + " re-tuned k/c", c["problem"], c["design"],
+                               dict(res.optimum), mc)
+                r2["result"] = res
+                candidates.append(r2)
+        feas = [i for i, c in enumerate(candidates) if c["feasible"]]
+        best = min(feas, key=lambda i: candidates[i]["objective"]) if feas else None
+        return CodesignResult(controller, passive, base, candidates, best,
+                              {"passive_s": t_passive, "total_s": time.perf_counter() - t0},
+                              screen=_mc_summary(passive_mc))
+    for c in candidates:
+        c.update(objective=c["result"].objective_optimum, feasible=c["result"].feasible,
+                 parameters=dict(c["result"].optimum))
+    feas = [i for i, c in enumerate(candidates) if c["feasible"]]
+    best = min(feas, key=lambda i: candidates[i]["objective"]) if feas else None
     return CodesignResult(controller, passive, base, candidates, best,
                           {"passive_s": t_passive, "total_s": time.perf_counter() - t0})
 
@@ -240,25 +309,39 @@ def comparison(result: CodesignResult, power: bool = True) -> dict:
         crossing per speed: peak force [N], peak and mean power [W]) and
         ``closed_loop`` (slowest pole [1/s], LQG loop margins).
     """
-    def one(pr, res, lqg):
-        d = {"objective": res.objective_optimum, "feasible": res.feasible,
-             "design": dict(res.optimum), "constraints": _constraint_summary(res),
-             "closed_loop": _closed_loop(pr, res.optimum, lqg),
-             "tune_s": res.timing.get("total")}
+    def one(pr, params, res, lqg, objective, screen=None, feasible=None):
+        feasible = (res.feasible if res is not None else True) if feasible is None \
+            else feasible
+        d = {"objective": objective, "feasible": bool(feasible),
+             "design": dict(params), "closed_loop": _closed_loop(pr, params, lqg)}
+        if res is not None:
+            d["constraints"] = _constraint_summary(res)
+            d["tune_objective"] = res.objective_optimum
+            d["tune_s"] = res.timing.get("total")
+        if screen is not None:
+            d["screen"] = screen
         if power and pr.active:
-            d["actuator"] = _crossing_power(pr, res.optimum)
+            d["actuator"] = _crossing_power(pr, params)
         if lqg is not None:
             d["controller"] = lqg.summary()
         return d
 
+    p_obj = (float(np.mean([sp["comfort_mean"] for sp in result.screen["speeds"]]))
+             if result.screen else result.passive.objective_optimum)
     out = {"controller": result.controller,
-           "passive": one(result.passive_problem, result.passive, None),
-           "candidates": [{"label": c["label"], "objective": c["result"].objective_optimum,
-                           "feasible": c["result"].feasible} for c in result.candidates],
+           "objective_kind": ("mean ISO 2631-1 ride over the screen's unseen realisations"
+                              if result.screen else "the tuning objective (ISO 2631-1)"),
+           "passive": one(result.passive_problem, result.passive.optimum, result.passive,
+                          None, p_obj, result.screen or None),
+           "candidates": [{"label": c["label"], "objective": c["objective"],
+                           "feasible": c["feasible"],
+                           "actuator_ratio": c.get("actuator_ratio"),
+                           "retune": c.get("retune")} for c in result.candidates],
            "improvement": result.improvement, "timing": dict(result.timing)}
     b = result.best_candidate
     if b is not None:
-        out["active"] = one(b["problem"], b["result"], b["design"])
+        out["active"] = one(b["problem"], b["parameters"], b["result"], b["design"],
+                            b["objective"], b.get("screen"), b["feasible"])
         out["active"]["label"] = b["label"]
     return out
 
