@@ -183,9 +183,15 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
         model = build_models(pr)[0]
         pr.variables = (list(problem.variables) if problem.variables
                         else default_variables(model)) + _gain_variables(model)
+        # the gains start on their lower bound: next to the (feasible) passive optimum
+        # (from the set's gains on top of it IPOPT restored feasibility at a worse
+        # point, measured: 0.2339 against the passive 0.2184 m/s^2)
+        start_sky = dict(start, **{v.name: v.lower for v in pr.variables
+                                   if v.name.startswith("actuator.skyhook_")})
         say("co-design: skyhook gains with the passive k / c")
         candidates.append({"label": "skyhook", "problem": pr, "design": None,
-                           "result": tune(pr, start=start, progress=say, executor=executor)})
+                           "result": tune(pr, start=start_sky, progress=say,
+                                          executor=executor)})
     else:
         from hldesign.design.verify import monte_carlo
 
