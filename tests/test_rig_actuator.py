@@ -200,3 +200,30 @@ def test_docs_state_the_computed_damping_ratios():
         if direction == "vertical":
             for s, lam in zip((f_b, f_p), passive):
                 same(s, abs(lam) / (2 * math.pi))
+
+
+def test_rig_logs_carry_optional_actuator_columns_and_old_logs_stay_valid(tmp_path):
+    """fa1/fa2 [N] and ia1/ia2 [A] round-trip through write/read; a log without them
+    reads as before; an implausible current is refused naming the column."""
+    from dataclasses import replace
+
+    from hldesign.errors import LogFormatError
+    from hldesign.rig.logs import COLUMNS, RigLog, read_rig_log, write_rig_log
+
+    n = 50
+    t = np.arange(n) * 1e-3
+    base = {c: 1e-4 * np.sin(2 * np.pi * 3 * t + i) for i, c in enumerate(COLUMNS[1:])}
+    log = RigLog(t=t, **base, sample_rate_hz=1000.0)
+    old = read_rig_log(write_rig_log(log, tmp_path / "old.csv"))
+    assert old.optional == {}
+    np.testing.assert_allclose(old.as_array(), log.as_array(), rtol=1e-8, atol=1e-15)
+    fa = 5.0 * np.cos(2 * np.pi * 3 * t)
+    act = replace(log, optional={"fa1": fa, "ia1": fa / (2 * 4.0)})
+    back = read_rig_log(write_rig_log(act, tmp_path / "active.csv"))
+    assert list(back.optional) == ["fa1", "ia1"]
+    np.testing.assert_allclose(back.column("fa1"), fa, rtol=1e-8)
+    np.testing.assert_allclose(back.column("ia1"), fa / 8.0, rtol=1e-8)
+    np.testing.assert_allclose(back.as_array(), log.as_array(), rtol=1e-8, atol=1e-15)
+    bad = replace(log, optional={"ia2": np.full(n, 500.0)})
+    with pytest.raises(LogFormatError, match="column 'ia2' = 500 A"):
+        read_rig_log(write_rig_log(bad, tmp_path / "bad.csv"))

@@ -19,6 +19,7 @@ from hldesign.errors import LogFormatError, OutputExistsError
 
 __all__ = [
     "COLUMNS",
+    "OPTIONAL_COLUMNS",
     "DIRECTIONS",
     "FORMAT_NAME",
     "FORMAT_VERSION",
@@ -34,6 +35,12 @@ FORMAT_NAME = "hldesign-rig-log"
 FORMAT_VERSION = "1"
 #: Columns of a rig log, in file order.
 COLUMNS = ("t", "zg1", "zg2", "zb1", "zb2", "F1", "F2", "ac")
+#: Optional columns (the active secondary, issue 21), after :data:`COLUMNS` in file order:
+#: name -> (unit, largest plausible magnitude at rig scale).  ``fa1`` / ``fa2``: the
+#: actuator (voice-coil) force command of unit 1 / 2 [N]; ``ia1`` / ``ia2``: the coil
+#: current command of one coil of unit 1 / 2 [A].  Logs without them stay valid.
+OPTIONAL_COLUMNS = {"fa1": ("N", 2000.0), "fa2": ("N", 2000.0),
+                    "ia1": ("A", 100.0), "ia2": ("A", 100.0)}
 #: Allowed values of the ``direction`` metadata.
 DIRECTIONS = ("vertical", "lateral")
 REQUIRED_METADATA = ("format", "direction", "sample_rate_hz")
@@ -80,6 +87,9 @@ class RigLog:
         Free text.
     path : pathlib.Path or None
         File the log was read from, if any.
+    optional : dict of str to numpy.ndarray
+        The :data:`OPTIONAL_COLUMNS` the log has (actuator commands [N], coil
+        currents [A]); empty for a log without them.
     """
 
     t: np.ndarray
@@ -97,6 +107,7 @@ class RigLog:
     speed_kmh_full_scale: float | None = None
     note: str = ""
     path: Path | None = None
+    optional: dict = field(default_factory=dict)
 
     @property
     def n_samples(self) -> int:
@@ -119,7 +130,9 @@ class RigLog:
         return self.path.name if self.path is not None else "<memory>"
 
     def column(self, name: str) -> np.ndarray:
-        """Return the column ``name`` (one of :data:`COLUMNS`)."""
+        """Return the column ``name`` (one of :data:`COLUMNS`, or an optional one it has)."""
+        if name in self.optional:
+            return np.asarray(self.optional[name], dtype=float)
         if name not in COLUMNS:
             raise KeyError(name)
         return np.asarray(getattr(self, name), dtype=float)
@@ -246,7 +259,7 @@ def read_rig_log(path) -> RigLog:
         if c in seen:
             raise _err(path, header_no, f"duplicate column {c!r}")
         seen.add(c)
-    unexpected = [c for c in header if c not in COLUMNS]
+    unexpected = [c for c in header if c not in COLUMNS and c not in OPTIONAL_COLUMNS]
     if unexpected:
         raise _err(path, header_no, f"unexpected column(s) {unexpected} "
                    f"(expected {','.join(COLUMNS)})")
@@ -302,7 +315,23 @@ def read_rig_log(path) -> RigLog:
         F1=cols["F1"], F2=cols["F2"], ac=cols["ac"], direction=direction,
         sample_rate_hz=rate, metadata=metadata, scale=scale,
         speed_kmh_full_scale=speed, note=metadata.get("note", ""), path=path,
+        optional=_optional_columns(path, row_lines, header, data),
     )
+
+
+def _optional_columns(path, row_lines, header, data) -> dict:
+    """The :data:`OPTIONAL_COLUMNS` of a log, each checked against its magnitude limit."""
+    out = {}
+    for name, (unit, limit) in OPTIONAL_COLUMNS.items():
+        if name not in header:
+            continue
+        col = data[:, header.index(name)]
+        k = int(np.argmax(np.abs(col)))
+        if abs(col[k]) > limit:
+            raise _err(path, row_lines[k], f"column {name!r} = {col[k]:g} {unit}: beyond "
+                       f"{limit:g} {unit}, not plausible at rig scale")
+        out[name] = col
+    return out
 
 
 def _is_float(text: str) -> bool:
@@ -379,8 +408,11 @@ def write_rig_log(log: RigLog, path, overwrite: bool = False) -> Path:
     for k, v in log.metadata.items():
         meta.setdefault(k, v)
     out = [f"# {k}: {v}" for k, v in meta.items()]
-    out.append(",".join(COLUMNS))
+    extra = [c for c in OPTIONAL_COLUMNS if c in log.optional]
+    out.append(",".join(COLUMNS + tuple(extra)))
     data = log.as_array()
+    if extra:
+        data = np.column_stack([data] + [log.column(c) for c in extra])
     for row in data:
         out.append(",".join(f"{v:.9g}" for v in row))
     from hldesign.atomic import write_atomic
