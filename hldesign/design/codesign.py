@@ -44,10 +44,10 @@ __all__ = ["CodesignResult", "codesign", "comparison", "bandwidth_study",
            "DEFAULT_LQG_CANDIDATES"]
 
 #: ``(gap, force)`` weights of the default LQG candidates (comfort 1, stroke 0.1).  The
-#: passive optimum sits on its gap limit, so the candidates weight the gap 100 x the
-#: controller's default (measured at the vertical passive optimum, linear, 1000 km/h:
-#: gap r.m.s. -1 %, car-body acceleration -52 % with (10, 1)).
-DEFAULT_LQG_CANDIDATES = ((10.0, 0.5), (10.0, 1.0), (30.0, 1.0))
+#: passive optimum sits on its gap limit, so the candidates weight the gap 100-1000 x
+#: the controller's default (measured at the vertical passive optimum, linear,
+#: 1000 km/h: gap r.m.s. -1 %, car-body acceleration -52 % with (10, 1)).
+DEFAULT_LQG_CANDIDATES = ((10.0, 0.5), (10.0, 1.0), (30.0, 0.5), (30.0, 1.0), (100.0, 0.5))
 
 
 @dataclass
