@@ -143,8 +143,8 @@ def register(subparsers):
     p.add_argument("--active", choices=("skyhook", "lqg"), default=None,
                    help="co-design an active secondary: tune the best passive design, then "
                         "the passive k/c with the skyhook gains (skyhook) or with LQG "
-                        "controllers of three force weights (lqg) under the same limits plus "
-                        "actuator.force_limit; report both (codesign.json)")
+                        "controllers of five (gap, force) weight pairs (lqg) under the same "
+                        "limits plus actuator.force_limit; report both (codesign.json)")
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
