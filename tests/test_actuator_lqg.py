@@ -166,9 +166,9 @@ def test_bad_weights_and_missing_controller_are_refused_in_one_line():
     from hldesign.model.components.actuator import SecondaryActuators
     with pytest.raises(ParameterError, match="needs controller="):
         SecondaryActuators("lqg")
-    # the model's default: designed with the default weights on the same set
-    assert build_capsule_model(PS, layout="vertical", guideway="rigid",
-                               active="lqg").nx == 22
+    # the model layer does not design controllers: the design is passed in
+    with pytest.raises(ParameterError, match="needs controller="):
+        build_capsule_model(PS, layout="vertical", guideway="rigid", active="lqg")
 
 
 def test_the_tuning_sees_the_actuator_force_limit_and_names_the_controller(design):

@@ -46,6 +46,11 @@ def build_models(problem, model=None):
         ps = load_parameter_set(problem.parameters)
         if var.get("overrides"):
             ps = ps.updated(dict(var["overrides"]))
+        controller = problem.controller
+        if problem.active == "lqg" and controller is None:  # the default weights' design
+            from hldesign.linear.lqg import design_lqg
+
+            controller = design_lqg(ps, layout=problem.layout, magnets=problem.magnets)
         out.append(build_capsule_model(ps, layout=problem.layout,
                                        guideway=var.get("guideway", problem.guideway),
                                        magnets=problem.magnets,
@@ -53,7 +58,7 @@ def build_models(problem, model=None):
                                        transverse_modes_per_span=(
                                            problem.transverse_modes_per_span),
                                        active=problem.active,
-                                       controller=problem.controller))
+                                       controller=controller))
     return out
 
 

@@ -267,11 +267,12 @@ def build_capsule_model(
         direction, commanded by this law
         (:class:`~hldesign.model.components.actuator.SecondaryActuators`; gains and
         bandwidth from the set's ``[actuator]`` section).  Default: passive.
-        ``"lqg"``: the LQG controller ``controller`` (default: designed by
-        :func:`hldesign.linear.lqg.design_lqg` with its default weights on this
-        set, layout and primary, rigid guideway, 1000 km/h).
+        ``"lqg"``: the LQG controller ``controller``.
     controller : LQGDesign, optional
-        The design of ``active="lqg"``.
+        The design of ``active="lqg"`` (required with it), e.g.
+        ``hldesign.linear.lqg.design_lqg(parameters, layout=..., magnets=...)``; a
+        :class:`~hldesign.design.TuningProblem` with ``active="lqg"`` and no controller
+        designs one with the default weights.
 
     Returns
     -------
@@ -299,9 +300,10 @@ def build_capsule_model(
     components = capsule_components(layout, guideway, magnets, modes_per_span, n_t)
     default_name = f"{ps.name}-{layout}-{guideway}-{magnets}"
     if active == "lqg" and controller is None:
-        from hldesign.linear.lqg import design_lqg
-
-        controller = design_lqg(ps, layout=layout, magnets=magnets)
+        # the model layer builds, it does not design: the synthesis is numerics (linear)
+        raise ParameterError("active='lqg' needs controller=hldesign.linear.lqg.design_lqg("
+                             "parameters, layout=..., magnets=...) (the model layer does not "
+                             "design controllers)")
     if active is not None:
         components.append(SecondaryActuators(active, controller=controller))
         options["active"] = active
