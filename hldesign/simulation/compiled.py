@@ -60,15 +60,23 @@ _FLAGS = ("-O2", "-fno-math-errno")
 LOCK_TIMEOUT_S = 600.0
 _DRIVER = r"""
 #include <string.h>
+static int hl_params(const casadi_real* p, casadi_real* pe) {
+  /* pe = [p; the parameter-only subexpressions of the step and output Functions] */
+  casadi_real w[%(pre_w)d]; casadi_int iw[%(pre_iw)d];
+  const casadi_real* arg[%(pre_arg)d]; casadi_real* res[%(pre_res)d];
+  arg[0] = p; res[0] = pe;
+  return %(pre)s(arg, res, iw, w, 0);
+}
 int hl_run(const casadi_real* x0, const casadi_real* U, const casadi_real* p, long long N,
            casadi_real* X, casadi_real* D) {
   casadi_real w[%(step_w)d]; casadi_int iw[%(step_iw)d];
   const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
-  casadi_real xa[%(nx)d];
+  casadi_real xa[%(nx)d], pe[%(npe)d];
   long long k;
+  if (hl_params(p, pe)) return 1;
   memcpy(xa, x0, sizeof(casadi_real) * %(nx)d);
   for (k = 0; k < N; ++k) {
-    arg[0] = xa; arg[1] = U + k * %(nU)d; arg[2] = p;
+    arg[0] = xa; arg[1] = U + k * %(nU)d; arg[2] = pe;
     res[0] = X + k * %(nx)d; res[1] = D + k * %(nd)d;
     if (%(step)s(arg, res, iw, w, 0)) return 1;
     memcpy(xa, X + k * %(nx)d, sizeof(casadi_real) * %(nx)d);
@@ -79,9 +87,11 @@ int hl_outputs(const casadi_real* X, const casadi_real* U, const casadi_real* p,
                casadi_real* Y) {
   casadi_real w[%(out_w)d]; casadi_int iw[%(out_iw)d];
   const casadi_real* arg[%(out_arg)d]; casadi_real* res[%(out_res)d];
+  casadi_real pe[%(npe)d];
   long long k;
+  if (hl_params(p, pe)) return 1;
   for (k = 0; k < N; ++k) {
-    arg[0] = X + k * %(nx)d; arg[1] = U + k * %(nu)d; arg[2] = p;
+    arg[0] = X + k * %(nx)d; arg[1] = U + k * %(nu)d; arg[2] = pe;
     res[0] = Y + k * %(ny)d;
     if (%(out)s(arg, res, iw, w, 0)) return 1;
   }
@@ -278,13 +288,24 @@ def compile_cached(source: str, prefix: str, cc: str | None = None,
     return lib
 
 
-def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False) -> str:
+def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
+              hoist=True) -> str:
     """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver
-    (and, with ``fused``, the ``hl_cross`` crossing driver)."""
+    (and, with ``fused``, the ``hl_cross`` crossing driver).
+
+    With ``hoist`` the parameter-only subexpressions of the Functions are hoisted out of
+    them (:func:`hoist_parameters`): every driver call evaluates them once, not every step
+    (without it ``hl_params`` only copies ``p``: the reference formulation).
+    """
     both = _step_and_outputs(step, out, nu) if fused else None
+    fns = [step, out] + ([both] if fused else [])
+    fns, pre = hoist_parameters(fns) if hoist else (fns, _identity_pre(fns[0]))
+    step, out = fns[0], fns[1]
+    both = fns[2] if fused else None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
+        cg.add(pre)
         cg.add(step)
         cg.add(out)
         if fused:
@@ -298,6 +319,9 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
         "step_arg": step.sz_arg(), "step_res": step.sz_res(),
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
+        "pre": pre.name(), "npe": max(pre.size1_out(0), 1),
+        "pre_w": max(pre.sz_w(), 1), "pre_iw": max(pre.sz_iw(), 1),
+        "pre_arg": pre.sz_arg(), "pre_res": pre.sz_res(),
     }
     if fused:
         sizes.update({"so": both.name(), "so_w": max(both.sz_w(), 1),
@@ -310,6 +334,66 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
     if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
         source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
+
+
+def _identity_pre(f: ca.Function) -> ca.Function:
+    p = ca.SX.sym("p", f.size1_in(2))
+    return ca.Function("hl_pre", [p], [p], ["p"], ["pe"])
+
+
+def hoist_parameters(fns):
+    """The parameter-only subexpressions of ``fns`` moved into one parameter Function.
+
+    Parameters
+    ----------
+    fns : sequence of casadi.Function
+        Functions ``(a, b, p) -> (...)`` of one model, the parameter vector ``p`` their
+        third input (e.g. the RK4 step ``(x, U, p)`` and the outputs ``(x, u, p)``).
+
+    Returns
+    -------
+    hoisted : list of casadi.Function
+        The same Functions (names, inputs, outputs) with ``p`` replaced by the
+        extended vector ``pe = [p; c]``: every subexpression that depends on ``p``
+        alone (masses, frequencies, the SC-EDS equilibrium's Newton iterations, ...)
+        is read from ``c`` instead of being evaluated at each call.
+    pre : casadi.Function
+        ``hl_pre: p -> pe`` (evaluated once per run).
+
+    Notes
+    -----
+    Each hoisted value is computed by the same operations from the same operands
+    (``casadi.extract_parametric``), only once, so the results are bit for bit those of
+    the original Functions.  Functions that are not all SX are returned unchanged, with
+    ``pre`` the identity.
+    """
+    fns = list(fns)
+    n_p = fns[0].size1_in(2)
+    p = ca.SX.sym("p", n_p)
+    if not all(f.is_a("SXFunction") for f in fns):
+        return fns, _identity_pre(fns[0])
+    args, outs = [], []
+    for f in fns:
+        a = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+        a[2] = p
+        args.append(a)
+        outs.append(f.call(a))
+    flat = [e for o in outs for e in o]
+    flat = ca.cse(flat)
+    ret, syms, parametric = ca.extract_parametric(flat, p)
+    c = ca.vertcat(*syms) if syms else ca.SX(0, 1)
+    pe = ca.vertcat(p, c)  # purely symbolic: the hoisted Functions' third input
+    hoisted, k = [], 0
+    for f, a in zip(fns, args):
+        n = f.n_out()
+        a = list(a)
+        a[2] = pe
+        hoisted.append(ca.Function(f.name(), a, ret[k:k + n],
+                                   f.name_in(), f.name_out()))
+        k += n
+    par = ca.vertcat(*parametric) if parametric else ca.SX(0, 1)
+    pre = ca.Function("hl_pre", [p], [ca.vertcat(p, par)], ["p"], ["pe"])
+    return hoisted, pre
 
 
 def _fused(nU: int, nu: int) -> bool:
@@ -336,11 +420,12 @@ def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Functi
     return ca.Function("step_out", [x, U, p], res, ["x", "U", "p"], ["x_next", "dropped", "y"])
 
 
-def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False):
+def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
+             hoist=True):
     cc = have_compiler()
     if cc is None:
         return None, "no C compiler found"
-    source = _generate(step, out, nx, nU, nd, nu, ny, fused)
+    source = _generate(step, out, nx, nU, nd, nu, ny, fused, hoist)
     symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if fused else ())
     try:
         lib = compile_cached(source, "hlsim", cc, symbols=symbols)
@@ -381,10 +466,15 @@ class Simulator:
         Also compile the fused crossing driver ``hl_cross``
         (:mod:`hldesign.simulation.crossing`; needs ``U = [u0; um; u1; shift]``):
         ``has_cross`` tells whether it is there.
+    hoist : bool or None
+        Evaluate the parameter-only subexpressions of the Functions once per call of the
+        compiled loop instead of at every step (:func:`hoist_parameters`; same numbers).
+        ``None`` (default): yes unless ``$HLDESIGN_NO_HOIST`` is set (the reference
+        formulation, for comparisons).  The virtual machine does not hoist.
     """
 
     def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
-                 crossing: bool = False):
+                 crossing: bool = False, hoist: bool | None = None):
         self.step = step
         self.outputs_fn = outputs
         self.nx = step.size1_in(0)
@@ -395,19 +485,23 @@ class Simulator:
         self._lib = None
         self.has_cross = False  # the fused crossing driver (hldesign.simulation.crossing)
         self.backend = "casadi-vm"
+        self.hoisted = False
+        if hoist is None:
+            hoist = not os.environ.get("HLDESIGN_NO_HOIST")
         if compile is None or compile:
             fused = bool(crossing) and _fused(self.nU, self.nu)
             lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
-                                fused)
+                                fused, hoist)
             if lib is None and fused:  # keep the plain compiled loop without hl_cross
                 log.warning("fused crossing driver unavailable (%s); using the schedule", why)
                 fused = False
                 lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu,
-                                    self.ny, False)
+                                    self.ny, False, hoist)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"
                 self.has_cross = fused
+                self.hoisted = bool(hoist)
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
             else:

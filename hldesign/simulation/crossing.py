@@ -132,6 +132,8 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   double c4[4] = {0.0, 0.0, 0.0, 0.0};
   double pos[2], vel[2], acc[2], xk, vk, ak, *xa = xb0, *xn = xb1, *tmp;
   ll win[2], n0, n1, j, i, col, col0 = 0, nb = 0, seg, seg_end, seg_next;
+  casadi_real pe[%(npe)d];  /* [p; its hoisted parameter-only subexpressions] */
+  if (hl_params(p, pe)) return 1;
   memset(U, 0, sizeof(U));
   memset(yb, 0, sizeof(yb));
   memset(d, 0, sizeof(d));
@@ -150,13 +152,13 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
     U[3 * %(nu)d] = (double)(n1 - n0);
     col = with_start ? j : j - 1;
     if (Y && col >= 0) {  /* the step and the outputs at its start (time first + j) */
-      args[0] = xa; args[1] = U; args[2] = p;
+      args[0] = xa; args[1] = U; args[2] = pe;
       ress[0] = xn; ress[1] = d; ress[2] = yb + nb * %(ny)d;
       if (%(so)s(args, ress, iws, ws, 0)) return 1;
       if (nb == 0) col0 = col;
       if (++nb == HL_BLOCK) { hl_flush(Y, ys, yc, col0, nb, yb, c4); nb = 0; }
     } else {
-      arg[0] = xa; arg[1] = U; arg[2] = p; res[0] = xn; res[1] = d;
+      arg[0] = xa; arg[1] = U; arg[2] = pe; res[0] = xn; res[1] = d;
       if (%(step)s(arg, res, iw, w, 0)) return 1;
     }
     for (i = 0; i < %(nx)d; ++i) X[i * xs + j * xc] = xn[i];
@@ -174,7 +176,7 @@ int hl_cross(const hl_plan* P, const double* x0, const double* p, double* X, ll 
   }
   col = with_start ? P->N : P->N - 1;
   if (Y && col >= 0) {  /* outputs at the last time */
-    argo[0] = xa; argo[1] = U; argo[2] = p; reso[0] = yb + nb * %(ny)d;
+    argo[0] = xa; argo[1] = U; argo[2] = pe; reso[0] = yb + nb * %(ny)d;
     if (%(out)s(argo, reso, iwo, wo, 0)) return 2;
     if (nb == 0) col0 = col;
     ++nb;

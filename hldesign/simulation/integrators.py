@@ -80,7 +80,9 @@ def rk4_step(model: Model, dt: float, substeps: int = 1) -> ca.Function:
         xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     dropped = xk[_dropped_indices(model)] if model.beam is not None else ca.SX(0, 1)
     x_next = _apply_shift(model, xk, shift)
-    return ca.Function("rk4_step", [x, U, model.p], [ca.cse(x_next), dropped],
+    # one elimination over both outputs: the dropped span state shares the stages
+    x_next, dropped = ca.cse([x_next, dropped])
+    return ca.Function("rk4_step", [x, U, model.p], [x_next, dropped],
                        ["x", "U", "p"], ["x_next", "dropped"])
 
 
