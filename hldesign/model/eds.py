@@ -191,13 +191,22 @@ def wheel_force(compression, compression_rate, stiffness, damping, smoothing):
     ``stiffness * eps * softplus(c / eps) + damping * sigma(c / eps) * dc/dt`` with
     ``c`` the compression [m] (air gap below the wheel-touch gap), ``eps`` the
     smoothing length [m]; ``-> stiffness * c`` in contact, ``-> 0`` off it.
+
+    Both use ``e = exp(-|x|)``, ``x = c / eps``: ``softplus(x) = max(x, 0) + log1p(e)``
+    and the logistic ``sigma(x) = 1 / (1 + exp(-x)) = 0.5 (1 + tanh(x / 2))`` as
+    ``1 / (1 + e)`` (``x >= 0``) or ``e / (1 + e)`` (``x < 0``): one exponential, no
+    ``tanh`` (the two forms of ``sigma`` agree to rounding, a few 1e-16 relative).
     """
     lib = _lib(compression)
     x = compression / smoothing
-    fmax = lib.fmax if lib.__name__ == "casadi" else lib.maximum
-    softplus = fmax(x, 0.0) + lib.log1p(lib.exp(-lib.fabs(x) if lib.__name__ == "casadi"
-                                                 else -lib.abs(x)))
-    sigma = 0.5 * (1.0 + lib.tanh(0.5 * x))
+    if lib.__name__ == "casadi":
+        e = lib.exp(-lib.fabs(x))
+        sigma = lib.if_else(x >= 0.0, 1.0, e) / (1.0 + e)
+        softplus = lib.fmax(x, 0.0) + lib.log1p(e)
+    else:
+        e = lib.exp(-lib.abs(x))
+        sigma = lib.where(x >= 0.0, 1.0, e) / (1.0 + e)
+        softplus = lib.maximum(x, 0.0) + lib.log1p(e)
     return stiffness * smoothing * softplus + damping * sigma * compression_rate
 
 
