@@ -18,19 +18,26 @@ German low-interference irregularity (seed 1), the default run at 2000 km/h (625
   krri2021_full's 3.23 m coil pitch (:data:`EDS_PITCH`): with Table 1's stiff primary the
   EDS circuits ring at 9e4 rad/s at 2000 km/h and the stable step is 20x shorter.
 
+With ``--reference`` every case is also built with the kernel of the reference formulation
+(``<case>/ref``: ``HLDESIGN_NO_HOIST=1``, the parameter-only subexpressions evaluated at every
+step, as before the hoisting; the same numbers bit for bit), timed in the same interleaved
+loop; ``--base`` names the row the ratios are taken to (default: the first).
+
 Per row: states, the step chosen (from the spectral radius), steps, wall and CPU time of
 ``simulate`` (minimum over ``--repeats``, the cases interleaved so the machine's load hits
 them alike), the ratio to ``plain``, and the peak Python heap of one run (``tracemalloc``,
 numpy arrays included).  The process's peak RSS is printed at the end (it is monotonic, so
 it is the largest case's, plus the compiled kernels).
 
-Run ``python benchmarks/bench_components.py [--repeats N] [--speed KMH] [--cases a,b]``.
+Run ``python benchmarks/bench_components.py [--repeats N] [--speed KMH] [--cases a,b]
+[--reference] [--base ROW]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import time
 import tracemalloc
@@ -68,16 +75,27 @@ CASES = {
 
 
 def _setup(name: str, speed_kmh: float):
-    n_t, magnets, over = CASES[name]
+    case, _, variant = name.partition("/")
+    n_t, magnets, over = CASES[case]
     ps = load_parameter_set("kisilowski2020", over)
     model = build_capsule_model(ps, layout="3d", magnets=magnets, transverse_modes_per_span=n_t)
     irr = TrackIrregularity.from_psd(level="low", seed=1)
-    res = simulate(model, kmh(speed_kmh), irr)  # compile / load the cached kernel
+    before = os.environ.get("HLDESIGN_NO_HOIST")
+    if variant == "ref":  # this model's simulator: the kernel without hoisting
+        os.environ["HLDESIGN_NO_HOIST"] = "1"
+    try:
+        res = simulate(model, kmh(speed_kmh), irr)  # compile / load the cached kernel
+    finally:
+        if before is None:
+            os.environ.pop("HLDESIGN_NO_HOIST", None)
+        else:
+            os.environ["HLDESIGN_NO_HOIST"] = before
     return model, irr, res
 
 
 def run_cases(names, speed_kmh: float, repeats: int) -> list:
-    """Time and memory of one default crossing per case name (:data:`CASES`).
+    """Time and memory of one default crossing per case name (:data:`CASES`; ``<case>/ref``:
+    the reference kernel without hoisting).
 
     Returns one dict per case: states, ``dt_s``, steps, ``wall_s`` / ``cpu_s`` (minimum over
     the repeats), ``integration_s`` (the fused kernel, minimum), ``peak_mb`` (tracemalloc) and the
@@ -108,24 +126,39 @@ def run_cases(names, speed_kmh: float, repeats: int) -> list:
     return rows
 
 
+def _load() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--speed", type=float, default=2000.0, help="speed [km/h]")
     ap.add_argument("--cases", default=",".join(CASES),
                     help=f"cases to time, comma-separated (first is the base; {', '.join(CASES)})")
+    ap.add_argument("--reference", action="store_true",
+                    help="also time every case with the reference kernel (no hoisting)")
+    ap.add_argument("--base", default=None, help="row the ratios are taken to (default: first)")
     a = ap.parse_args(argv)
     names = [n.strip() for n in a.cases.split(",")]
     unknown = [n for n in names if n not in CASES]
     if unknown:
         ap.error(f"--cases: unknown case {unknown[0]!r}; one of {', '.join(CASES)}")
+    if a.reference:
+        names = [v for n in names for v in (f"{n}/ref", n)]
+    base = a.base or names[0]
+    if base not in names:
+        ap.error(f"--base: {base!r} is not one of the rows {', '.join(names)}")
+    load0 = _load()
     rows = run_cases(names, a.speed, a.repeats)
-    base_w, base_c = rows[0]["wall_s"], rows[0]["cpu_s"]
-    print(f"{'case':>12} {'states':>6} {'dt [s]':>9} {'steps':>6} {'wall [s]':>9} "
+    b = rows[names.index(base)]
+    base_w, base_c = b["wall_s"], b["cpu_s"]
+    print(f"ratios to {base}; load average before / after: {load0} / {_load()}")
+    print(f"{'case':>16} {'states':>6} {'dt [s]':>9} {'steps':>6} {'wall [s]':>9} "
           f"{'cpu [s]':>8} {'kernel':>7} {'x wall':>7} {'x cpu':>6} {'heap MB':>8} "
           f"{'gap v mm':>8} {'gap l mm':>8}")
     for r in rows:
-        print(f"{r['case']:>12} {r['states']:>6} {r['dt_s']:>9.3g} {r['steps']:>6} "
+        print(f"{r['case']:>16} {r['states']:>6} {r['dt_s']:>9.3g} {r['steps']:>6} "
               f"{r['wall_s']:>9.3f} {r['cpu_s']:>8.3f} {r['integration_s']:>7.3f} "
               f"{r['wall_s'] / base_w:>7.2f} {r['cpu_s'] / base_c:>6.2f} {r['peak_mb']:>8.1f} "
               f"{r['gap_v_mm']:>8.3f} {r['gap_l_mm']:>8.3f}")
