@@ -51,7 +51,7 @@ from hldesign.errors import SolverError
 from hldesign.simulation import crossing, fill
 
 __all__ = ["CompileError", "Simulator", "cache_dir", "cache_key", "compile_cached",
-           "have_compiler"]
+           "have_compiler", "hoist_parameters"]
 
 log = logging.getLogger(__name__)
 
@@ -470,7 +470,8 @@ class Simulator:
         Evaluate the parameter-only subexpressions of the Functions once per call of the
         compiled loop instead of at every step (:func:`hoist_parameters`; same numbers).
         ``None`` (default): yes unless ``$HLDESIGN_NO_HOIST`` is set (the reference
-        formulation, for comparisons).  The virtual machine does not hoist.
+        formulation, for comparisons).  The virtual machine does not hoist;
+        ``hoisted`` tells whether the compiled code does.
     """
 
     def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
