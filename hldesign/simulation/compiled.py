@@ -51,7 +51,7 @@ from hldesign.errors import SolverError
 from hldesign.simulation import crossing, fill
 
 __all__ = ["CompileError", "Simulator", "cache_dir", "cache_key", "compile_cached",
-           "have_compiler"]
+           "have_compiler", "hoist_parameters"]
 
 log = logging.getLogger(__name__)
 
@@ -60,15 +60,23 @@ _FLAGS = ("-O2", "-fno-math-errno")
 LOCK_TIMEOUT_S = 600.0
 _DRIVER = r"""
 #include <string.h>
+static int hl_params(const casadi_real* p, casadi_real* pe) {
+  /* pe = [p; the parameter-only subexpressions of the step and output Functions] */
+  casadi_real w[%(pre_w)d]; casadi_int iw[%(pre_iw)d];
+  const casadi_real* arg[%(pre_arg)d]; casadi_real* res[%(pre_res)d];
+  arg[0] = p; res[0] = pe;
+  return %(pre)s(arg, res, iw, w, 0);
+}
 int hl_run(const casadi_real* x0, const casadi_real* U, const casadi_real* p, long long N,
            casadi_real* X, casadi_real* D) {
   casadi_real w[%(step_w)d]; casadi_int iw[%(step_iw)d];
   const casadi_real* arg[%(step_arg)d]; casadi_real* res[%(step_res)d];
-  casadi_real xa[%(nx)d];
+  casadi_real xa[%(nx)d], pe[%(npe)d];
   long long k;
+  if (hl_params(p, pe)) return 1;
   memcpy(xa, x0, sizeof(casadi_real) * %(nx)d);
   for (k = 0; k < N; ++k) {
-    arg[0] = xa; arg[1] = U + k * %(nU)d; arg[2] = p;
+    arg[0] = xa; arg[1] = U + k * %(nU)d; arg[2] = pe;
     res[0] = X + k * %(nx)d; res[1] = D + k * %(nd)d;
     if (%(step)s(arg, res, iw, w, 0)) return 1;
     memcpy(xa, X + k * %(nx)d, sizeof(casadi_real) * %(nx)d);
@@ -79,9 +87,11 @@ int hl_outputs(const casadi_real* X, const casadi_real* U, const casadi_real* p,
                casadi_real* Y) {
   casadi_real w[%(out_w)d]; casadi_int iw[%(out_iw)d];
   const casadi_real* arg[%(out_arg)d]; casadi_real* res[%(out_res)d];
+  casadi_real pe[%(npe)d];
   long long k;
+  if (hl_params(p, pe)) return 1;
   for (k = 0; k < N; ++k) {
-    arg[0] = X + k * %(nx)d; arg[1] = U + k * %(nu)d; arg[2] = p;
+    arg[0] = X + k * %(nx)d; arg[1] = U + k * %(nu)d; arg[2] = pe;
     res[0] = Y + k * %(ny)d;
     if (%(out)s(arg, res, iw, w, 0)) return 1;
   }
@@ -291,19 +301,28 @@ static int hl_step_so(const casadi_real** arg, casadi_real** res, casadi_int* iw
 
 
 def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
-              step_from_outputs=False) -> str:
+              step_from_outputs=False, hoist=True) -> str:
     """C source of the step and output Functions plus the ``hl_run``/``hl_outputs`` driver
     (and, with ``fused``, the ``hl_cross`` crossing driver).
 
     ``step_from_outputs`` (with ``fused``): no separate step Function; the loops call the
     step-and-outputs Function and drop its outputs (about half the C of a large step,
     e.g. one with sensitivities, and half its compile time).
+
+    With ``hoist`` the parameter-only subexpressions of the Functions are hoisted out of
+    them (:func:`hoist_parameters`): every driver call evaluates them once, not every step
+    (without it ``hl_params`` only copies ``p``: the reference formulation).
     """
     both = _step_and_outputs(step, out, nu) if fused else None
     light = bool(fused and step_from_outputs)
+    fns = [step, out] + ([both] if fused else [])
+    fns, pre = hoist_parameters(fns) if hoist else (fns, _identity_pre(fns[0]))
+    step, out = fns[0], fns[1]
+    both = fns[2] if fused else None
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hlsim.c", {"with_header": False, "casadi_real": "double",
                                           "casadi_int": "long long"})
+        cg.add(pre)
         if not light:
             cg.add(step)
         cg.add(out)
@@ -318,6 +337,9 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
         "step_arg": step.sz_arg(), "step_res": step.sz_res(),
         "out_w": max(out.sz_w(), 1), "out_iw": max(out.sz_iw(), 1),
         "out_arg": out.sz_arg(), "out_res": out.sz_res(),
+        "pre": pre.name(), "npe": max(pre.size1_out(0), 1),
+        "pre_w": max(pre.sz_w(), 1), "pre_iw": max(pre.sz_iw(), 1),
+        "pre_arg": pre.sz_arg(), "pre_res": pre.sz_res(),
     }
     if fused:
         sizes.update({"so": both.name(), "so_w": max(both.sz_w(), 1),
@@ -335,6 +357,66 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
     if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
         source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
+
+
+def _identity_pre(f: ca.Function) -> ca.Function:
+    p = ca.SX.sym("p", f.size1_in(2))
+    return ca.Function("hl_pre", [p], [p], ["p"], ["pe"])
+
+
+def hoist_parameters(fns):
+    """The parameter-only subexpressions of ``fns`` moved into one parameter Function.
+
+    Parameters
+    ----------
+    fns : sequence of casadi.Function
+        Functions ``(a, b, p) -> (...)`` of one model, the parameter vector ``p`` their
+        third input (e.g. the RK4 step ``(x, U, p)`` and the outputs ``(x, u, p)``).
+
+    Returns
+    -------
+    hoisted : list of casadi.Function
+        The same Functions (names, inputs, outputs) with ``p`` replaced by the
+        extended vector ``pe = [p; c]``: every subexpression that depends on ``p``
+        alone (masses, frequencies, the SC-EDS equilibrium's Newton iterations, ...)
+        is read from ``c`` instead of being evaluated at each call.
+    pre : casadi.Function
+        ``hl_pre: p -> pe`` (evaluated once per run).
+
+    Notes
+    -----
+    Each hoisted value is computed by the same operations from the same operands
+    (``casadi.extract_parametric``), only once, so the results are bit for bit those of
+    the original Functions.  Functions that are not all SX are returned unchanged, with
+    ``pre`` the identity.
+    """
+    fns = list(fns)
+    n_p = fns[0].size1_in(2)
+    p = ca.SX.sym("p", n_p)
+    if not all(f.is_a("SXFunction") for f in fns):
+        return fns, _identity_pre(fns[0])
+    args, outs = [], []
+    for f in fns:
+        a = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
+        a[2] = p
+        args.append(a)
+        outs.append(f.call(a))
+    flat = [e for o in outs for e in o]
+    flat = ca.cse(flat)
+    ret, syms, parametric = ca.extract_parametric(flat, p)
+    c = ca.vertcat(*syms) if syms else ca.SX(0, 1)
+    pe = ca.vertcat(p, c)  # purely symbolic: the hoisted Functions' third input
+    hoisted, k = [], 0
+    for f, a in zip(fns, args):
+        n = f.n_out()
+        a = list(a)
+        a[2] = pe
+        hoisted.append(ca.Function(f.name(), a, ret[k:k + n],
+                                   f.name_in(), f.name_out()))
+        k += n
+    par = ca.vertcat(*parametric) if parametric else ca.SX(0, 1)
+    pre = ca.Function("hl_pre", [p], [ca.vertcat(p, par)], ["p"], ["pe"])
+    return hoisted, pre
 
 
 def _fused(nU: int, nu: int) -> bool:
@@ -362,11 +444,11 @@ def _step_and_outputs(step: ca.Function, out: ca.Function, nu: int) -> ca.Functi
 
 
 def _compile(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=False,
-             step_from_outputs=False):
+             step_from_outputs=False, hoist=True):
     cc = have_compiler()
     if cc is None:
         return None, "no C compiler found"
-    source = _generate(step, out, nx, nU, nd, nu, ny, fused, step_from_outputs)
+    source = _generate(step, out, nx, nU, nd, nu, ny, fused, step_from_outputs, hoist)
     symbols = ("hl_run", "hl_outputs") + (("hl_cross",) if fused else ())
     try:
         lib = compile_cached(source, "hlsim", cc, symbols=symbols)
@@ -411,10 +493,17 @@ class Simulator:
         With ``crossing``: compile no separate step Function, every loop steps with the
         step-and-outputs Function (half the C of a large step; for callers that always
         ask for the outputs, e.g. the sensitivities).
+    hoist : bool or None
+        Evaluate the parameter-only subexpressions of the Functions once per call of the
+        compiled loop instead of at every step (:func:`hoist_parameters`; same numbers).
+        ``None`` (default): yes unless ``$HLDESIGN_NO_HOIST`` is set (the reference
+        formulation, for comparisons).  The virtual machine does not hoist;
+        ``hoisted`` tells whether the compiled code does.
     """
 
     def __init__(self, step: ca.Function, outputs: ca.Function, compile: bool | None = None,
-                 crossing: bool = False, step_from_outputs: bool = False):
+                 crossing: bool = False, step_from_outputs: bool = False,
+                 hoist: bool | None = None):
         self.step = step
         self.outputs_fn = outputs
         self.nx = step.size1_in(0)
@@ -425,19 +514,23 @@ class Simulator:
         self._lib = None
         self.has_cross = False  # the fused crossing driver (hldesign.simulation.crossing)
         self.backend = "casadi-vm"
+        self.hoisted = False
+        if hoist is None:
+            hoist = not os.environ.get("HLDESIGN_NO_HOIST")
         if compile is None or compile:
             fused = bool(crossing) and _fused(self.nU, self.nu)
             lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu, self.ny,
-                                fused, step_from_outputs)
+                                fused, step_from_outputs, hoist)
             if lib is None and fused:  # keep the plain compiled loop without hl_cross
                 log.warning("fused crossing driver unavailable (%s); using the schedule", why)
                 fused = False
                 lib, why = _compile(step, outputs, self.nx, self.nU, self.nd, self.nu,
-                                    self.ny, False)
+                                    self.ny, False, hoist=hoist)
             if lib is not None:
                 self._lib = lib
                 self.backend = "compiled-c"
                 self.has_cross = fused
+                self.hoisted = bool(hoist)
             elif compile:
                 warnings.warn(f"running uncompiled ({why})", stacklevel=2)
             else:
