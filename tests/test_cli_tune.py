@@ -135,9 +135,16 @@ def test_cli_infeasible_limits_end_with_exit_1_and_the_least_violating_design(tm
 
 def test_cli_verify_states_the_level_it_shows(tmp_path, capsys):
     out = tmp_path / "v"
-    rc = main(["tune", str(out), *ARGS, "--verify", "--verify-realisations", "5",
-               "--verify-other-tracks", "0"])
+    with_figures = [a for a in ARGS if a != "--no-figures"]
+    rc = main(["tune", str(out), *with_figures, "--verify", "--verify-realisations", "5",
+               "--verify-other-tracks", "0", "--format", "svg"])
     cap = capsys.readouterr()
+    # every figure in the chosen format (gap histories and the verification peaks)
+    figures = sorted(out.glob("*.svg"))
+    assert "verification_peaks.svg" in [f.name for f in figures]
+    assert any(f.name.startswith("gaps_") for f in figures)
+    assert all(f.read_bytes().startswith(b"<?xml") for f in figures)
+    assert not list(out.glob("*.png"))
     d = json.loads((out / "tuning_result.json").read_text())
     mc = d["verification"]["monte_carlo"]
     k = mc["speeds"][0]["failures"]

@@ -27,6 +27,7 @@ import sys
 from hldesign.cli.common import (
     DEFAULT_SEED,
     OUTPUT_DIR_HELP,
+    add_figure_options,
     add_speeds_option,
     add_transverse_modes_option,
     executor_choices,
@@ -161,6 +162,7 @@ def register(subparsers):
     p.add_argument("--verify-dt", metavar="S", type=float, default=1e-4,
                    help="RK4 step of the verification runs in s (default: 1e-4)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_figure_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--force", action="store_true",
                    help="replace an earlier run's files in a non-empty --output-dir (OUTPUT)")
@@ -363,7 +365,7 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
         interrupted = interrupted or signal_arrived()
         print(table(res))
         files = save_result(res, out, force=True, figures=not (args.no_figures or interrupted),
-                            parameters=args.parameters)
+                            parameters=args.parameters, fmt=args.figure_format, dpi=args.dpi)
         if interrupted:
             from hldesign.atomic import write_atomic
             from hldesign.cli.common import INCOMPLETE_MARKER
@@ -372,14 +374,14 @@ def _tune_and_write(args, pr, out, ex, say) -> int:
                                       "the verification was interrupted: the tuning result "
                                       "is complete, its verification is not\n"))
         elif args.verify and not args.no_figures and res.verification.get("monte_carlo"):
-            from hldesign.atomic import save_figure_atomic
             from hldesign.design.plots import peak_distribution_figure
             from hldesign.design.verify import spectral_overlay
+            from hldesign.plotting.style import save_figure
 
-            f = out / "verification_peaks.png"
+            f = out / f"verification_peaks.{args.figure_format}"
             pred = spectral_overlay(res.optimum, pr)
-            save_figure_atomic(peak_distribution_figure(res.verification["monte_carlo"], pred),
-                               f, dpi=100)
+            save_figure(peak_distribution_figure(res.verification["monte_carlo"], pred), f,
+                        args.dpi)
             files.append(f)
         for f in files:
             print(f"wrote {f}")

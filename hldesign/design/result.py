@@ -352,7 +352,7 @@ def tuned_parameter_set(result: TuningResult, parameters=None):
     return ps.updated(changes, name=f"{ps.name}_tuned")
 
 
-def _write_all(result, outdir, figures, parameters):
+def _write_all(result, outdir, figures, parameters, fmt="png", dpi=None):
     files = []
     target = outdir / RESULT_FILE
     write_atomic(target, json.dumps(result.to_dict(provenance=False), indent=2, sort_keys=True)
@@ -371,7 +371,7 @@ def _write_all(result, outdir, figures, parameters):
     if figures and result.histories:
         from hldesign.design.plots import save_gap_figures
 
-        files += save_gap_figures(result, outdir)
+        files += save_gap_figures(result, outdir, fmt, dpi)
     return files
 
 
@@ -385,8 +385,10 @@ def _version():
 
 
 def save_result(result: TuningResult, outdir, force: bool = False, figures: bool = True,
-                parameters=None) -> list:
+                parameters=None, fmt: str = "png", dpi: float | None = None) -> list:
     """Write the result, the tuned parameter set and the figures into ``outdir``.
+
+    The figures are written as ``fmt`` (png, svg or pdf) at ``dpi`` [dots per inch].
 
     Refuses to overwrite ``tuning_result.json`` without ``force``.  If writing fails
     (disk full, permissions changed during the run), the result goes to a new
@@ -399,7 +401,7 @@ def save_result(result: TuningResult, outdir, force: bool = False, figures: bool
         raise OutputExistsError(f"{target} exists; use --force (force=True) to overwrite")
     try:
         outdir.mkdir(parents=True, exist_ok=True)
-        return _write_all(result, outdir, figures, parameters)
+        return _write_all(result, outdir, figures, parameters, fmt, dpi)
     except OSError as exc:
         rescue = Path(tempfile.mkdtemp(prefix="hldesign-tune-"))
         _write_all(result, rescue, False, parameters)
