@@ -202,3 +202,22 @@ def test_the_default_basis_is_the_buildable_one_and_is_stated(run, capsys):
     res = TuningResult(**{k: d[k] for k in TuningResult.__dataclass_fields__
                           if k in d and k != "histories"})
     assert "design basis (the seed's basis): parameter set kisilowski2020" in table(res)
+
+
+def test_constraint_rows_are_printed_in_the_limits_units():
+    """Gaps, strokes and deflections in mm, forces in kN, named units as named: the
+    console's value, limit and dJ*/dlimit use the unit the limits are quoted in."""
+    from hldesign.cli.tune import _constraint_lines, _constraint_unit
+
+    assert _constraint_unit("gap_lateral_rear_left") == ("mm", 1e3)
+    assert _constraint_unit("secondary static deflection") == ("mm", 1e3)
+    assert _constraint_unit("force_vertical_front_left") == ("kN", 1e-3)
+    assert _constraint_unit("car-body bounce <= max [Hz]") == ("Hz", 1.0)
+
+    class Res:
+        constraints = [{"case": "v1000", "channel": "gap_lateral_front_left", "kind": "sample",
+                        "active": True, "peak": 1.9e-3, "effective_limit": 2e-3,
+                        "margin_fraction": 0.05, "d_objective_d_limit": -30.0}]
+
+    (line,) = _constraint_lines(Res, "m/s^2")
+    assert "1.9 of          2 mm" in line and "-0.03 m/s^2/(mm)" in line

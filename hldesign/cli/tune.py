@@ -496,15 +496,37 @@ def _bounds_lines(res):
     return lines
 
 
+#: Display unit of a constraint by its channel: (SI unit, shown unit, factor SI -> shown).
+_LENGTH, _FORCE = ("m", "mm", 1e3), ("N", "kN", 1e-3)
+
+
+def _constraint_unit(channel: str) -> tuple:
+    """``(shown unit, factor from SI)`` of a constraint row, from its channel name: the
+    ``[unit]`` the row names, else lengths (gaps, strokes, deflections) in mm and forces
+    in kN, the units the limits are quoted in."""
+    if channel.endswith("]") and "[" in channel:
+        return channel[channel.rindex("[") + 1:-1], 1.0
+    words = channel.replace("_", " ")
+    if any(w in words for w in ("gap", "stroke", "deflection", "displacement")):
+        return _LENGTH[1:]
+    if "force" in words:
+        return _FORCE[1:]
+    return "", 1.0
+
+
 def _constraint_lines(res, unit):
     lines = []
     for c in res.constraints:
         if c["kind"] == "path" and not c["active"]:
             continue
-        lines.append(f"  {c['case']:14s} {c['channel']:36s} {c['peak']:10.4g} of "
-                     f"{c['effective_limit']:10.4g}  margin {100 * c['margin_fraction']:+7.2f} %"
+        shown, f = _constraint_unit(c["channel"])
+        tail = "" if c["channel"].endswith("]") else f" {shown}"
+        per = f"({shown})" if shown and shown != "-" else "(limit)"
+        lines.append(f"  {c['case']:14s} {c['channel']:36s} {c['peak'] * f:10.4g} of "
+                     f"{c['effective_limit'] * f:10.4g}{tail}  margin "
+                     f"{100 * c['margin_fraction']:+7.2f} %"
                      f"  {'ACTIVE' if c['active'] else '      '}  dJ*/dlimit "
-                     f"{c['d_objective_d_limit']:.4g} {unit}/(limit unit)")
+                     f"{c['d_objective_d_limit'] / f:.4g} {unit}/{per}")
     return lines
 
 
