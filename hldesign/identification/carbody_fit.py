@@ -8,7 +8,9 @@ car-body acceleration ``ac`` are the outputs.  Unknowns:
 * the requested physical parameters (``k_secondary``, ``c_secondary``,
   ``loadcell_gain``, ``m_carbody``, ``friction_secondary``), shared by all logs;
 * per log, nuisance parameters entering linearly: the initial car-body state
-  (4) and the offsets of ``F1, F2, ac`` (3);
+  (4), the offsets of ``F1, F2, ac`` (3) and their linear drifts over the log (3:
+  a load cell or accelerometer warming up; slopes about the log's mid-time, so
+  the offsets stay the mean offsets);
 * per channel, the residual standard deviation (estimated: maximum likelihood
   with unknown variances, by reweighting until the weights settle).
 
@@ -55,6 +57,8 @@ ACCEPT_STEP_SE = 0.1
 #: Initial friction level [N] when none is given: a continuation from (almost) the linear
 #: model; from 0.1 N fits of 0.2 N logs ran into c -> 0 (measured, docs/identification.md).
 _DEFAULT_FRICTION = 0.01
+#: Linear nuisance parameters per log: initial state (4), offsets (3), drifts (3).
+N_LIN = 10
 
 
 @dataclass
@@ -94,6 +98,7 @@ class _Problem:
         self.meas = []
         self.smoothing = []
         self.lin_scale = []
+        self.tcentre = []
         for j, lg in enumerate(logs):
             if motion is not None:
                 s1, s2 = motion[j]
@@ -112,10 +117,15 @@ class _Problem:
             vs = max(float(np.std(inp.vs)), 1e-9)
             ts = max(float(np.std(inp.ud)), 1e-9)
             ws = max(float(np.std(inp.vd)), 1e-9)
-            self.lin_scale.append(np.array([zs, vs, ts, ws, 1e-2, 1e-2, 1e-2]))
+            tc = np.arange(inp.n) * lg.dt
+            tc = tc - tc.mean()  # drift about the mid-time: offsets stay the means
+            self.tcentre.append(tc)
+            dscale = 1e-2 / max(float(np.std(tc)), 1e-9)
+            self.lin_scale.append(np.array([zs, vs, ts, ws, 1e-2, 1e-2, 1e-2,
+                                            dscale, dscale, dscale]))
         self.theta0 = np.array([float(values[n]) for n in self.free])
         self.nf = len(self.free)
-        self.n_lin = 7
+        self.n_lin = N_LIN
         self.np = self.nf + self.n_lin * len(logs)
         self.evaluations = 0
 
@@ -139,13 +149,20 @@ class _Problem:
                              with_basis=True)
         return Fs + basis @ x0, basis
 
-    def _outputs(self, v, Fs, off):
+    def _outputs(self, v, Fs, off, j):
         g = v["loadcell_gain"]
+        tc = self.tcentre[j]
         y = np.empty((3, Fs.shape[1]))
-        y[0] = g * Fs[0] + off[0]
-        y[1] = g * Fs[1] + off[1]
-        y[2] = -(Fs[0] + Fs[1]) / v["m_carbody"] + off[2]
+        y[0] = g * Fs[0] + off[0] + off[3] * tc
+        y[1] = g * Fs[1] + off[1] + off[4] * tc
+        y[2] = -(Fs[0] + Fs[1]) / v["m_carbody"] + off[2] + off[5] * tc
         return y
+
+    def _offset_columns(self, J, j, base):
+        """Jacobian columns of the offsets and drifts of log ``j`` (in place)."""
+        for c in range(3):
+            J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+            J[:, c, base + 7 + c] = self.lin_scale[j][7 + c] * self.tcentre[j]
 
     def _friction_jacobian(self, j, v, x0, Fs, w):
         """Exact Jacobian of log ``j`` for the friction model (forward sensitivities)."""
@@ -169,14 +186,13 @@ class _Problem:
             J[:, 0, i] = g * d[0]
             J[:, 1, i] = g * d[1]
             J[:, 2, i] = -(d[0] + d[1]) / m
-        base = self.nf + 7 * j
+        base = self.nf + N_LIN * j
         for c in range(4):
             d = S[:, :, 3 + c] * self.lin_scale[j][c]
             J[:, 0, base + c] = g * d[0]
             J[:, 1, base + c] = g * d[1]
             J[:, 2, base + c] = -(d[0] + d[1]) / m
-        for c in range(3):
-            J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+        self._offset_columns(J, j, base)
         J *= w[None, :, None]
         return J.reshape(n * 3, self.np)
 
@@ -186,10 +202,10 @@ class _Problem:
         v = self.physical(q)
         rs, Js = [], []
         for j, inp in enumerate(self.inputs):
-            lin = q[self.nf + 7 * j: self.nf + 7 * (j + 1)] * self.lin_scale[j]
+            lin = q[self.nf + N_LIN * j: self.nf + N_LIN * (j + 1)] * self.lin_scale[j]
             x0, off = lin[:4], lin[4:]
             Fs, basis = self._forces(j, v, x0)
-            y = self._outputs(v, Fs, off)
+            y = self._outputs(v, Fs, off, j)
             R = (y - self.meas[j]) * w[:, None]
             rs.append(R.T.ravel())
             if not jac:
@@ -211,9 +227,9 @@ class _Problem:
                     qq[i] += sgn * h
                     vv = self.physical(qq)
                     Fh, _ = self._forces(j, vv, x0)
-                    cols.append(self._outputs(vv, Fh, off))
+                    cols.append(self._outputs(vv, Fh, off, j))
                 J[:, :, i] = ((cols[0] - cols[1]) / (2 * h)).T
-            base = self.nf + 7 * j
+            base = self.nf + N_LIN * j
             g = v["loadcell_gain"]
             for c in range(4):
                 if basis is not None:
@@ -226,8 +242,7 @@ class _Problem:
                 J[:, 0, base + c] = g * b[0] * self.lin_scale[j][c]
                 J[:, 1, base + c] = g * b[1] * self.lin_scale[j][c]
                 J[:, 2, base + c] = -(b[0] + b[1]) / v["m_carbody"] * self.lin_scale[j][c]
-            for c in range(3):
-                J[:, c, base + 4 + c] = self.lin_scale[j][4 + c]
+            self._offset_columns(J, j, base)
             J *= w[None, :, None]
             Js.append(J.reshape(n * 3, self.np))
         r = np.concatenate(rs)
@@ -431,9 +446,10 @@ def fit_carbody(logs, free, values: dict, unit_offset: float, carbody_length: fl
     est = q[:nf] * problem.theta0
     nuis = []
     for j in range(len(logs)):
-        lin = q[nf + 7 * j: nf + 7 * (j + 1)] * problem.lin_scale[j]
+        lin = q[nf + N_LIN * j: nf + N_LIN * (j + 1)] * problem.lin_scale[j]
         nuis.append({"initial_state": lin[:4].tolist(),
-                     "offsets": {c: float(lin[4 + i]) for i, c in enumerate(CHANNELS)}})
+                     "offsets": {c: float(lin[4 + i]) for i, c in enumerate(CHANNELS)},
+                     "drift_per_s": {c: float(lin[7 + i]) for i, c in enumerate(CHANNELS)}})
     fit = CarBodyFit(
         names=problem.free, estimates=est, cov_fisher=D @ Ai[:nf, :nf] @ D,
         cov_robust=D @ cov_r[:nf, :nf] @ D, residuals=res,
@@ -515,7 +531,7 @@ def friction_score(problem: _Problem, q, w, J, r, lags: int,
     m = v["m_carbody"]
     dvs = []
     for j, inp in enumerate(problem.inputs):
-        lin = q[problem.nf + 7 * j: problem.nf + 7 * (j + 1)] * problem.lin_scale[j]
+        lin = q[problem.nf + N_LIN * j: problem.nf + N_LIN * (j + 1)] * problem.lin_scale[j]
         _, dv = simulate(inp, m, m * problem.length**2 / 12.0, v["k_secondary"],
                          v["c_secondary"], x0=lin[:4], with_dv=True)
         dvs.append(dv)

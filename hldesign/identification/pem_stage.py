@@ -61,6 +61,20 @@ def _ci(est: dict, free, se) -> dict:
             for n, s in zip(free, se, strict=True)}
 
 
+def _without_drift(log, nuisance: dict):
+    """``log`` with the output-error fit's linear sensor drifts (about the mid-time)
+    removed from ``F1, F2, ac``: the refinement's offsets are constant."""
+    import dataclasses
+
+    drift = nuisance.get("drift_per_s") or {}
+    if not any(drift.values()):
+        return log
+    tc = np.arange(log.n_samples) * log.dt
+    tc = tc - tc.mean()
+    return dataclasses.replace(log, **{c: np.asarray(log.column(c), float) - drift[c] * tc
+                                       for c in CHANNELS if drift.get(c)})
+
+
 def eligible(free, logs) -> str | None:
     """``None`` if the stage applies to this request, else the reason it does not."""
     bad = [n for n in free if n not in PEM_FREE]
@@ -111,6 +125,7 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
         For ``diagnostics["prediction_error"]``.
     """
     t0 = time.perf_counter()
+    logs = [_without_drift(lg, fit.nuisance[j]) for j, lg in enumerate(logs)]
     offsets = [tuple(fit.nuisance[j]["offsets"][c] for c in CHANNELS) for j in range(len(logs))]
     sigmas = []
     for j in range(len(logs)):

@@ -75,6 +75,12 @@ class RigTruth:
         Smooth Coulomb friction level [N] and its velocity scale [m/s].
     offsets : tuple of float
         Load-cell offsets ``(F1, F2)`` [N].
+    drift : tuple of float
+        Linear sensor drift of the logged ``(F1, F2, ac)`` over the run
+        [N/s, N/s, m/s^3] (a load cell and accelerometer warming up; zero by
+        default).  It is added to the logged readings only; the controller's
+        force reading is without it (a slow force drift would only move the
+        platform, which is measured).
     """
 
     m_carbody: float = 10.0
@@ -96,6 +102,7 @@ class RigTruth:
     friction: float = 0.0
     friction_velocity: float = 1e-4
     offsets: tuple = (0.0, 0.0)
+    drift: tuple = (0.0, 0.0, 0.0)
 
     def to_dict(self) -> dict:
         """Plain ``dict`` of every field (for ``truth.json`` and reports)."""
@@ -370,10 +377,13 @@ def generate_log(truth: RigTruth, direction: str = "vertical", duration: float =
         "F2": F[1, sel] + nF[1, sel],
         "ac": ac[sel] + rng.normal(0, sig["ac"], n_log),
     }
+    t = np.arange(n_log) / (fc / D)
+    for col, rate_d in zip(("F1", "F2", "ac"), truth.drift):
+        if rate_d:
+            out[col] = out[col] + float(rate_d) * t
     rate = fc / D
     meta = {"format": "hldesign-rig-log 1", "direction": direction, "scale": "0.1",
             "sample_rate_hz": f"{rate:g}", "controller_rate_hz": f"{fc:g}",
             "speed_kmh_full_scale": "1000", "note": note}
-    t = np.arange(n_log) / rate
     return RigLog(t=t, zg1=zg1[sel], zg2=zg2[sel], direction=direction, sample_rate_hz=rate,
                   metadata=meta, scale=0.1, speed_kmh_full_scale=1000.0, note=note, **out)
