@@ -42,3 +42,30 @@ def test_disagreeing_refinement_on_a_fast_platform_covers_the_truth(fast_log):
         lo, hi = res.ci95[n]
         assert lo <= getattr(truth, n) <= hi, (n, res.estimates[n], res.ci95[n])
         assert lo <= oe[n] <= hi  # the envelope spans the output-error fit too
+
+
+@pytest.mark.slow
+def test_rejected_refinement_widens_the_output_error_stiffness(fast_log):
+    """A refinement that does not converge leaves the output-error estimates, whose
+    stiffness carries the platform-velocity bias: their k interval gets the output-error
+    structural floor (a whole sample interval of velocity timing), never the narrow
+    robust interval alone, and it covers the truth."""
+    truth, lg = fast_log
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pem_stage, "ACCEPTED_STATUS", ())  # every scoring outcome rejected
+        res = identify([lg], split_half=False)
+    pe = res.diagnostics["prediction_error"]
+    assert pe["outcome"] == "rejected"
+    fl = res.diagnostics["structural_floor"]
+    assert fl["timing_fraction_of_sample"] == 1.0
+    k = res.estimates["k_secondary"]
+    assert k == pe["output_error_estimates"]["k_secondary"]
+    f = fl["relative_half_width"]["k_secondary"]
+    zeta_b = res.estimates["c_secondary"] / (2 * k * truth.m_carbody) ** 0.5
+    assert f == pytest.approx(2 * zeta_b * (2 * k / truth.m_carbody) ** 0.5 * lg.dt, rel=1e-9)
+    lo, hi = res.ci95["k_secondary"]
+    assert lo <= k * (1 - f) * (1 + 1e-12) and hi >= k * (1 + f) * (1 - 1e-12)
+    assert "structural floor" in res.interval_kind["k_secondary"]
+    for n in PARAMS:
+        lo, hi = res.ci95[n]
+        assert lo <= getattr(truth, n) <= hi, (n, res.estimates[n], res.ci95[n])

@@ -2,10 +2,13 @@
 where the data determine them, instead of "not identified".
 
 Logs of the independent generator.  A damping ratio above 1 used to be read as friction
-absorbed into c and c and k were reported with the physical bounds.  Now the fit is
-probed with a friction refit; with no friction found, c and the load-cell gain are
-identified (within the acceptance, truth covered) and only k, which the damper masks, is
-reported as not identified.
+absorbed into c and c and k were reported with the physical bounds; then k alone was
+reported as not identified.  Now the fit is probed with a friction refit; with no
+friction found, the prediction-error refinement runs as on any adequate fit and c, k and
+the load-cell gain are estimated within the acceptance (c 5 %, k and gain 2 %) with the
+truth inside the reported interval (k's carries the structural floor that grows with the
+damping ratio).  The fit is flagged: above a bounce damping ratio 0.9 an almost viscous
+friction fits the data alike, so the intervals span a fit with friction.
 """
 
 import math
@@ -22,13 +25,19 @@ def test_overdamped_rig_identified(zeta, platform, seed):
     truth = RigTruth(c_secondary=zeta * math.sqrt(2 * 12500 * 10), platform=(platform,))
     res = identify([generate_log(truth, "vertical", duration=10.0, seed=seed)],
                    split_half=False)
-    assert res.adequate is True
+    assert res.adequate is False  # viscous vs almost viscous friction: ambiguous
+    assert "damping_ambiguity" in res.diagnostics
     assert res.diagnostics["overdamped"]["zeta"] == pytest.approx(zeta, rel=0.1)
-    for n, tol in (("c_secondary", 0.05), ("loadcell_gain", 0.02)):
+    assert res.diagnostics["prediction_error"]["outcome"] in ("accepted", "disagrees")
+    for n, tol in (("c_secondary", 0.05), ("k_secondary", 0.02), ("loadcell_gain", 0.02)):
         assert "not identified" not in res.interval_kind[n]
         assert res.estimates[n] == pytest.approx(getattr(truth, n), rel=tol), n
         lo, hi = res.ci95[n]
         assert lo <= getattr(truth, n) <= hi, (n, res.ci95[n])
-    assert res.interval_kind["k_secondary"] == "physical bounds (not identified)"
+    # the floor: 2 zeta_b omega_b tau with tau a quarter of the 1 ms sample interval
+    floor = res.diagnostics["structural_floor"]["relative_half_width"]["k_secondary"]
+    zeta_b = res.estimates["c_secondary"] / math.sqrt(2 * res.estimates["k_secondary"] * 10)
+    omega_b = math.sqrt(2 * res.estimates["k_secondary"] / 10)
+    assert floor == pytest.approx(2 * zeta_b * omega_b * 0.25e-3, rel=1e-9)
     lo, hi = res.ci95["k_secondary"]
-    assert lo <= truth.k_secondary <= hi
+    assert hi - lo >= 2 * floor * res.estimates["k_secondary"] * (1 - 1e-9)

@@ -333,20 +333,117 @@ def _friction_refit(logs, free, values, fixed, max_iter, fit, ci_r, se_r, lost, 
 
 def _overdamped_stiffness(checks, adequate, free, lost, diag, warns):
     """An adequate overdamped fit (bounce damping ratio above :data:`ZETA_LIMIT`, no
-    friction found by the probe): ``c_secondary`` and the gain are identified, but
-    ``k_secondary`` is not determined to a known accuracy (the damper masks the spring:
-    on noise-free logs of a 25 Hz platform at ratio 1.2 the fit reads k +9 %, at 0.4
-    +0.3 %), so it joins ``lost`` (reported with the physical bounds)."""
+    friction found by the probe) is reported like any other adequate fit: the damper
+    masks the spring, so the output-error stiffness carries a larger platform-velocity
+    bias (c x the velocity error; +5 % and -2 % on the overdamped rigs of the coverage
+    block 500), which the prediction-error refinement removes (within 1.5-1.8 % there)
+    and the stiffness interval's structural floor (:func:`_structural_floor`, which
+    grows with the damping ratio) covers.  Recorded in ``diag["overdamped"]`` (then
+    :func:`_damping_ambiguity` widens the intervals and the fit is flagged); ``lost`` is
+    returned unchanged (before issue 22's third round k was reported as not
+    identified)."""
     zeta = checks["plausibility"]["zeta"]
     if not (adequate and checks["plausibility"]["zeta_suspect"] and "k_secondary" in free):
         return lost
-    diag["overdamped"] = {"zeta": zeta, "limit": ZETA_LIMIT,
-                          "not_identified": ["k_secondary"]}
+    diag["overdamped"] = {"zeta": zeta, "limit": ZETA_LIMIT}
     warns.append(f"overdamped secondary (bounce damping ratio {zeta:.2f} > {ZETA_LIMIT:g}; no "
-                 "friction found): c_secondary and loadcell_gain are identified, "
-                 "k_secondary is not determined to a known accuracy (the damper masks the "
-                 "spring)")
-    return set(lost) | {"k_secondary"}
+                 "friction determined): the damper masks the spring, k_secondary's interval "
+                 "carries the structural floor of the platform-velocity reconstruction")
+    return lost
+
+
+def _damping_ambiguity(est, ci, se, free, fixed, diag, kinds, warns):
+    """Intervals of an overdamped-looking fit: viscous damping or friction?
+
+    A fitted bounce damping ratio above :data:`ZETA_LIMIT` is either a heavily damped
+    unit or a Coulomb friction ``F tanh(v / v0)`` whose velocity scale ``v0`` is
+    comparable with the relative velocities, which acts almost as the viscous damper
+    ``F / v0`` (a 0.2 N friction at 6.4e-4 m/s read as c +106 %, bounce ratio 1.13;
+    the friction-included fit lowered the weighted residual sum by 1.3 only: the data
+    cannot tell).  Both structures fit; the reported interval of every free parameter is
+    the envelope of both fits' robust intervals (the friction fit's from the probe,
+    ``diag["friction_fit"]``; without one, c's lower end is its physical bound 0),
+    clipped to the physical bounds, and the fit is flagged (the caller).  The estimates
+    stay those of the linear model (refined by the prediction-error fit).
+    """
+    se = np.array(se, float)
+    bounds = physical_bounds(fixed.k_secondary, fixed.m_carbody, gravity())
+    alt = (diag.get("friction_fit") or {}).get("ci95_robust") or {}
+    if "c_secondary" not in alt and "c_secondary" in free:
+        alt = {"c_secondary": (bounds["c_secondary"][0], ci["c_secondary"][1])}
+    widened = {}
+    for i, n in enumerate(free):
+        if n not in alt or kinds.get(n, "").startswith("physical"):
+            continue
+        lo, hi = min(ci[n][0], alt[n][0]), max(ci[n][1], alt[n][1])
+        if n in bounds:
+            lo, hi = max(lo, bounds[n][0]), min(hi, bounds[n][1])
+            lo, hi = min(lo, est[n]), max(hi, est[n])
+        if (lo, hi) != tuple(ci[n]):
+            widened[n] = (lo, hi)
+            ci[n] = (lo, hi)
+            se[i] = (hi - lo) / (2 * _Z95)
+            kinds[n] = kinds.get(n, "robust") + ", envelope with a friction fit (damping ambiguous)"
+    diag["damping_ambiguity"] = {"widened": widened,
+                                 "zeta": diag.get("overdamped", {}).get("zeta")}
+    warns.append("bounce damping ratio above 0.9: a heavy viscous damper and a friction "
+                 "whose velocity scale is comparable with the relative velocities (almost "
+                 "viscous) fit these data alike; the estimates are the viscous model's, "
+                 "the intervals span a fit with friction, and the fit is flagged")
+    return ci, se
+
+
+#: Timing uncertainty of the reconstructed platform velocity, as a fraction of the log's
+#: sample interval (see :func:`_structural_floor`): with the prediction-error refinement
+#: (which models the held command and its tick phase), and for output-error estimates
+#: (the smoothed displacement alone: the refinement rejected, not eligible or off).
+VELOCITY_TIMING_FRACTION = 0.25
+OUTPUT_ERROR_TIMING_FRACTION = 1.0
+
+
+def _structural_floor(est: dict, fixed, logs, fraction: float = VELOCITY_TIMING_FRACTION
+                      ) -> dict:
+    """Smallest credible relative half-width of the 95 % intervals [-], per parameter.
+
+    Both car-body models take the platform velocity at and between the samples from a
+    model of the platform motion (smoothed displacement, or a second-order servo
+    following a held command); neither knows where in a sample interval the true
+    platform's acceleration jumps.  Take that as a timing uncertainty ``tau`` of the
+    velocity of :data:`VELOCITY_TIMING_FRACTION` of the (longest) sample interval.
+    Through the damper it is a force error ``c tau a_rel``, in phase with the relative
+    displacement near the bounce/sway resonance ``omega_b = sqrt(2 k / m_carbody)``, so
+    it reads as stiffness: ``dk / k = c tau omega_b^2 / k = 2 zeta_b omega_b tau`` with
+    ``zeta_b = c / sqrt(2 k m_carbody)``.  The damping and the gain are not shifted to
+    first order (no floor).
+    """
+    k, c = est.get("k_secondary"), est.get("c_secondary", fixed.c_secondary)
+    if k is None or not (k > 0 and c > 0):
+        return {}
+    m = est.get("m_carbody", fixed.m_carbody)
+    omega_b = math.sqrt(2 * k / m)
+    zeta_b = c / math.sqrt(2 * k * m)
+    tau = fraction * max(lg.dt for lg in logs)
+    return {"k_secondary": 2 * zeta_b * omega_b * tau}
+
+
+def _apply_floor(est, ci, se, free, floor: dict, kinds, diag, fraction: float):
+    """Widen the intervals of ``free`` to at least ``floor`` (relative half-width)."""
+    se = np.array(se, float)
+    applied = {}
+    for i, n in enumerate(free):
+        f = floor.get(n)
+        if not f or kinds.get(n, "").startswith("physical"):
+            continue
+        lo, hi = min(ci[n][0], est[n] * (1 - f)), max(ci[n][1], est[n] * (1 + f))
+        if (lo, hi) != tuple(ci[n]):
+            applied[n] = {"relative_half_width": f, "before": tuple(ci[n])}
+            ci[n] = (lo, hi)
+            se[i] = (hi - lo) / (2 * _Z95)
+            kinds[n] = kinds.get(n, "robust") + ", structural floor"
+    diag["structural_floor"] = {"relative_half_width": floor,
+                                "timing_fraction_of_sample": fraction,
+                                "applied": applied}
+    return ci, se
 
 
 def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns,
@@ -498,6 +595,20 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
                      "stiffness bias on fast platforms: the refinement's estimates are "
                      "reported with the envelope of both fits' intervals")
     return est, dict(ci, **env), se2, cov2
+
+
+def _final_intervals(logs, free, fixed, est, ci, se, kinds, diag, warns, adequate):
+    """The damping ambiguity of an overdamped-looking fit (flags it) and the structural
+    floor (a quarter sample of velocity timing after the refinement, a whole sample for
+    output-error estimates); returns ``ci, se, adequate``."""
+    if "overdamped" in diag:  # viscous or (almost viscous) friction: both intervals
+        ci, se = _damping_ambiguity(est, dict(ci), se, free, fixed, diag, kinds, warns)
+        adequate = False
+    refined = diag["prediction_error"].get("outcome") in ("accepted", "disagrees")
+    fraction = VELOCITY_TIMING_FRACTION if refined else OUTPUT_ERROR_TIMING_FRACTION
+    ci, se = _apply_floor(est, dict(ci), se, free,
+                          _structural_floor(est, fixed, logs, fraction), kinds, diag, fraction)
+    return ci, se, adequate
 
 
 def _check(logs, free, fixed):
@@ -659,6 +770,8 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
                                              adequate and not lost, prediction_error,
                                              (ci_f, ci_model))
     adequate = adequate and not diag["prediction_error"].get("flagged", False)
+    ci_r, se_r, adequate = _final_intervals(logs, free, fixed, est, ci_r, se_r, kinds, diag,
+                                            warns, adequate)
     diag["warnings"] = warns
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))
