@@ -234,6 +234,15 @@ def test_identical_platform_readings_do_not_crash_identify():
         assert math.isfinite(res.estimates[n])
 
 
+def _floored(res, n, lo, hi):
+    """``(lo, hi)`` widened by the structural floor of ``n`` (identify_physical)."""
+    f = res.diagnostics["structural_floor"]["relative_half_width"].get(n)
+    if not f:
+        return lo, hi
+    e = res.estimates[n]
+    return min(lo, e * (1 - f)), max(hi, e * (1 + f))
+
+
 def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
     """Output error on this log: k +2.38 % (over the 2 % limit; docs).  The prediction-error
     fit is reported, k within 1.5 % and c, gain within their limits, truth covered."""
@@ -250,7 +259,7 @@ def test_fast_platform_stiffness_without_the_velocity_bias(fast_platform_log):
         assert lo <= t <= hi, (n, res.estimates[n], res.ci95[n])
         # reported: the envelope of the refinement's own and the output-error interval
         own, oe_ci = pe["ci95"][n], pe["output_error_ci95_robust"][n]
-        assert (lo, hi) == (min(own[0], oe_ci[0]), max(own[1], oe_ci[1]))
+        assert (lo, hi) == _floored(res, n, min(own[0], oe_ci[0]), max(own[1], oe_ci[1]))
         assert tuple(res.ci95_robust[n]) == tuple(own)
         assert res.stderr[n] == pytest.approx((hi - lo) / (2 * 1.959964), rel=1e-12)
     oe = pe["output_error_estimates"]["k_secondary"]
@@ -272,7 +281,7 @@ def test_refinement_that_disagrees_is_reported_with_the_envelope(fast_platform_l
     for n in PARAMS:
         lo, hi = res.ci95[n]
         own, oe = pe["ci95"][n], pe["output_error_ci95_robust"][n]
-        assert (lo, hi) == (min(own[0], oe[0]), max(own[1], oe[1]))
+        assert (lo, hi) == _floored(res, n, min(own[0], oe[0]), max(own[1], oe[1]))
         assert lo <= getattr(truth, n) <= hi
     assert any("disagree" in w for w in res.diagnostics["warnings"])
 
@@ -287,8 +296,8 @@ def test_refinement_at_another_optimum_is_not_used_and_flags(fast_platform_log,
     pe = res.diagnostics["prediction_error"]
     assert pe["outcome"] == "rejected" and "another optimum" in pe["rejected"]
     assert res.adequate is False
-    assert res.interval_kind["k_secondary"] == \
-        "robust, envelope with the rejected prediction-error fit"
+    assert res.interval_kind["k_secondary"].startswith(
+        "robust, envelope with the rejected prediction-error fit")
     assert res.estimates["k_secondary"] == pe["output_error_estimates"]["k_secondary"]
     for n in PARAMS:
         lo, hi = res.ci95[n]
@@ -323,7 +332,11 @@ def test_a_log_too_long_for_the_refinement_is_skipped_with_the_reason(fast_platf
     assert f"a log of {lg.n_samples} samples" in why and "split it" in why
     res = identify([lg], split_half=False)
     assert res.diagnostics["prediction_error"] == {"skipped": why}
-    assert res.interval_kind["k_secondary"] == "robust"
+    # output-error estimates: k's interval carries the output-error structural floor
+    assert res.interval_kind["k_secondary"] in ("robust", "robust, structural floor")
+    assert res.diagnostics["structural_floor"]["timing_fraction_of_sample"] == 1.0
+    lo, hi = res.ci95["k_secondary"]
+    assert (lo, hi) == _floored(res, "k_secondary", lo, hi)
 
 
 def test_fit_refuses_parameters_it_cannot_estimate(fast_platform_log):

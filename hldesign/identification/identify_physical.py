@@ -600,12 +600,15 @@ def _prediction_error(logs, free, fitted, fixed, fit, est, ci, se, cov, kinds, d
 def _final_intervals(logs, free, fixed, est, ci, se, kinds, diag, warns, adequate):
     """The damping ambiguity of an overdamped-looking fit (flags it) and the structural
     floor (a quarter sample of velocity timing after the refinement, a whole sample for
-    output-error estimates); returns ``ci, se, adequate``."""
+    output-error estimates and overdamped fits); returns ``ci, se, adequate``."""
     if "overdamped" in diag:  # viscous or (almost viscous) friction: both intervals
         ci, se = _damping_ambiguity(est, dict(ci), se, free, fixed, diag, kinds, warns)
         adequate = False
     refined = diag["prediction_error"].get("outcome") in ("accepted", "disagrees")
-    fraction = VELOCITY_TIMING_FRACTION if refined else OUTPUT_ERROR_TIMING_FRACTION
+    # an overdamped fit's refined k is still +3.3 / +7.2 % off at ratios 1.07 / 1.2
+    # (tests/test_ident_overdamped.py): the whole-sample timing applies there too
+    fraction = (VELOCITY_TIMING_FRACTION if refined and "overdamped" not in diag
+                else OUTPUT_ERROR_TIMING_FRACTION)
     ci, se = _apply_floor(est, dict(ci), se, free,
                           _structural_floor(est, fixed, logs, fraction), kinds, diag, fraction)
     return ci, se, adequate
