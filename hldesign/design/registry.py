@@ -25,16 +25,20 @@ in :mod:`hldesign.design`, ``tests/test_design_formulations.py``).
 
 from __future__ import annotations
 
+from hldesign._registry import ClassRegistry
 from hldesign.design.formulation import ConstraintFormulation, KSFormulation, PathFormulation
 from hldesign.design.sample import SampleFormulation
 from hldesign.design.spectral_formulation import SpectralFormulation
-from hldesign.errors import ParameterError
 
 __all__ = ["FORMULATIONS", "register_formulation", "unregister_formulation",
            "formulation_class", "formulation_names", "make_formulation"]
 
+_REGISTRY = ClassRegistry(
+    "formulation", "name", "constraint",
+    accepts=lambda cls: isinstance(cls, type) and issubclass(cls, ConstraintFormulation),
+    expected="a ConstraintFormulation subclass", reserved=(ConstraintFormulation.name,))
 #: ``{name: class}`` of the registered constraint formulations, in registration order.
-FORMULATIONS: dict = {}
+FORMULATIONS: dict = _REGISTRY.items
 
 
 def register_formulation(cls):
@@ -57,26 +61,17 @@ def register_formulation(cls):
         ``cls`` is not a formulation class, has no name of its own, or its name is
         taken by another class.
     """
-    if not (isinstance(cls, type) and issubclass(cls, ConstraintFormulation)):
-        raise ParameterError(f"{cls!r} is not a ConstraintFormulation subclass")
-    name = cls.__dict__.get("name")
-    if not isinstance(name, str) or not name or name == ConstraintFormulation.name:
-        raise ParameterError(f"formulation {cls.__name__}: set a class attribute name")
-    if FORMULATIONS.get(name, cls) is not cls:
-        raise ParameterError(f"formulation name {name!r} is taken by "
-                             f"{FORMULATIONS[name].__name__}")
-    FORMULATIONS[name] = cls
-    return cls
+    return _REGISTRY.register(cls)
 
 
 def unregister_formulation(name: str) -> None:
     """Remove the formulation registered under ``name`` (no error when there is none)."""
-    FORMULATIONS.pop(name, None)
+    _REGISTRY.unregister(name)
 
 
 def formulation_names() -> tuple:
     """Names of the registered formulations, in registration order."""
-    return tuple(FORMULATIONS)
+    return _REGISTRY.keys()
 
 
 def formulation_class(name: str) -> type:
@@ -87,11 +82,7 @@ def formulation_class(name: str) -> type:
     ParameterError
         No formulation has that name (the message lists the names).
     """
-    try:
-        return FORMULATIONS[name]
-    except (KeyError, TypeError):
-        raise ParameterError(f"constraint = {name!r} is not one of "
-                             f"{', '.join(FORMULATIONS)}") from None
+    return _REGISTRY.get(name)
 
 
 def make_formulation(name: str) -> ConstraintFormulation:

@@ -22,6 +22,7 @@ CLI lists them.  This module imports the backend modules; none of them imports i
 
 from __future__ import annotations
 
+from hldesign._registry import ClassRegistry
 from hldesign.errors import ParameterError
 from hldesign.executors.base import Executor
 from hldesign.executors.dask import DaskExecutor
@@ -31,8 +32,13 @@ from hldesign.executors.serial import SerialExecutor
 __all__ = ["EXECUTORS", "register_executor", "unregister_executor", "executor_class",
            "executor_kinds", "scheduler_executor"]
 
+_REGISTRY = ClassRegistry(
+    "executor", "kind", "executor",
+    accepts=lambda cls: (isinstance(cls, type) and issubclass(cls, Executor)
+                         and not getattr(cls, "__abstractmethods__", None)),
+    expected="a concrete Executor subclass")
 #: ``{kind: class}`` of the registered executor backends, in registration order.
-EXECUTORS: dict = {}
+EXECUTORS: dict = _REGISTRY.items
 
 
 def register_executor(cls):
@@ -55,26 +61,17 @@ def register_executor(cls):
         ``cls`` is not a concrete executor class, has no kind of its own, or its kind
         is taken by another class.
     """
-    if not (isinstance(cls, type) and issubclass(cls, Executor)) or \
-            getattr(cls, "__abstractmethods__", None):
-        raise ParameterError(f"{cls!r} is not a concrete Executor subclass")
-    kind = cls.__dict__.get("kind")
-    if not isinstance(kind, str) or not kind:
-        raise ParameterError(f"executor {cls.__name__}: set a class attribute kind")
-    if EXECUTORS.get(kind, cls) is not cls:
-        raise ParameterError(f"executor kind {kind!r} is taken by {EXECUTORS[kind].__name__}")
-    EXECUTORS[kind] = cls
-    return cls
+    return _REGISTRY.register(cls)
 
 
 def unregister_executor(kind: str) -> None:
     """Remove the backend registered under ``kind`` (no error when there is none)."""
-    EXECUTORS.pop(kind, None)
+    _REGISTRY.unregister(kind)
 
 
 def executor_kinds() -> tuple:
     """Kinds of the registered backends, in registration order."""
-    return tuple(EXECUTORS)
+    return _REGISTRY.keys()
 
 
 def executor_class(kind: str) -> type:
@@ -85,11 +82,7 @@ def executor_class(kind: str) -> type:
     ParameterError
         No backend has that kind (the message lists the kinds).
     """
-    try:
-        return EXECUTORS[kind]
-    except (KeyError, TypeError):
-        raise ParameterError(f"executor = {kind!r} is not one of "
-                             f"{', '.join(EXECUTORS)}") from None
+    return _REGISTRY.get(kind)
 
 
 def scheduler_executor() -> type:
