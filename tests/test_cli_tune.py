@@ -212,6 +212,7 @@ def test_constraint_rows_are_printed_in_the_limits_units():
     assert _constraint_unit("gap_lateral_rear_left") == ("mm", 1e3)
     assert _constraint_unit("secondary static deflection") == ("mm", 1e3)
     assert _constraint_unit("force_vertical_front_left") == ("kN", 1e-3)
+    assert _constraint_unit("magnet capacity lateral") == ("kN", 1e-3)
     assert _constraint_unit("car-body bounce <= max [Hz]") == ("Hz", 1.0)
 
     class Res:

@@ -509,7 +509,7 @@ def _constraint_unit(channel: str) -> tuple:
     words = channel.replace("_", " ")
     if any(w in words for w in ("gap", "stroke", "deflection", "displacement")):
         return _LENGTH[1:]
-    if "force" in words:
+    if "force" in words or "capacity" in words:  # magnet force demand against capacity
         return _FORCE[1:]
     return "", 1.0
 
