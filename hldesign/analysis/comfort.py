@@ -288,6 +288,15 @@ def iso2631_weighted_signal(
         shape[axis] = h.size
         y = _fft.irfft(spec * h.reshape(shape), n=nfft, axis=axis)
         return y[(slice(None),) * axis + (slice(0, n),)]
+    # a copy: sosfilt needs a writable array, the cached sections stay read-only
+    return _sig.sosfilt(_bilinear_sos(weighting, dt).copy(), x, axis=axis)
+
+
+@functools.lru_cache(maxsize=16)
+def _bilinear_sos(weighting: str, dt: float) -> np.ndarray:
+    """Second-order sections of ``weighting`` at sampling interval ``dt`` [s] (read-only;
+    built once per weighting and step: a Monte Carlo filters every channel of every
+    crossing with the same few)."""
     fs = 1.0 / dt
     sos = []
     for bs, as_, fc in _sections(weighting):
@@ -303,7 +312,9 @@ def iso2631_weighted_signal(
         bz = np.concatenate([np.zeros(3 - bz.size), bz])
         az = np.concatenate([np.zeros(3 - az.size), az])
         sos.append(np.concatenate([bz, az]) / az[0])
-    return _sig.sosfilt(np.array(sos), x, axis=axis)
+    out = np.array(sos)
+    out.setflags(write=False)
+    return out
 
 
 def iso2631_weighted_rms(
@@ -447,3 +458,4 @@ def sperling_wz(
 
 registered_function("analysis.comfort._response_on_grid", _response_on_grid)
 registered_function("analysis.comfort._sperling_band", _sperling_band)
+registered_function("analysis.comfort._bilinear_sos", _bilinear_sos)
