@@ -45,7 +45,9 @@ def test_verdict_states_the_level_shown():
 
 
 def test_verification_size_levels():
-    assert verification_size(1e-3, "spec") == 2996
+    # the zero-failure count (2 996) rounded up to whole hundreds: the acceptance's 3 000
+    assert verification_size(1e-3, "spec") == 3000 >= realisations_for(1e-3)
+    assert verification_size(1e-2, "spec") == 300 == realisations_for(1e-2)
     assert verification_size(1e-3, "quick") == 200
     assert verification_size(1e-3, "spec", n=17) == 17
     with pytest.raises(ParameterError):

@@ -7,7 +7,7 @@ tracks per speed) or ``spectral``; ``--constraint path --seeds 0 1`` is the nomi
 problem on fixed realisations.  Default design basis (docs/tuning.md, "Design basis"):
 ``--parameters kisilowski2020_stiff --track-gain 0.25``, named in the output; the seed's
 is ``--parameters kisilowski2020 --track-gain 1``.  ``--verify`` runs unseen tracks per speed at
-``--verify-dt`` in parallel workers: ``--verify-level spec`` (default) the 2 996 per case
+``--verify-dt`` in parallel workers: ``--verify-level spec`` (default) the 3 000 per case
 that show P <= 1e-3 at 95 % confidence when none fails (ceil(-ln 0.05 / p)),
 ``--verify-level quick`` 200, ``--verify-realisations N`` exactly N; the work is
 estimated (one timed crossing per case) before it starts, and the verdict names the
@@ -134,7 +134,7 @@ def register(subparsers):
                    help="Monte Carlo on unseen realisations (and CVODES vs RK4)")
     p.add_argument("--verify-level", choices=("spec", "quick"), default="spec",
                    help="--verify size: spec = ceil(-ln 0.05 / p) realisations per case "
-                        "(2 996 for p = 1e-3: 0 failures show P <= p at 95 %%), quick = 200 "
+                        "(3 000 for p = 1e-3: 0 failures show P <= p at 95 %%), quick = 200 "
                         "(default: spec)")
     p.add_argument("--verify-realisations", type=int, default=None, metavar="M",
                    help="unseen realisations per case for --verify (overrides "

@@ -4,7 +4,8 @@
   verification stream, full band, fine step, faded start) in parallel workers, at a
   *level*: ``"spec"`` runs the :func:`~hldesign.design.tail.realisations_for` crossings
   that show ``P(failure per crossing) <= probability`` at 95 % confidence when none
-  fails (2 996 for 1e-3), ``"quick"`` 200; a crossing *fails* by :func:`crossing_failure`
+  fails (2 996 for 1e-3, rounded up to whole hundreds: 3 000), ``"quick"`` 200; a
+  crossing *fails* by :func:`crossing_failure`
   (a gap reaches its clearance, a force-capacity ratio reaches 1, a flag channel is
   set).  Per case: failures, the one-sided 95 % Clopper-Pearson bound (the level
   shown), the verdict in words, and a peaks-over-threshold tail estimate of ``P``
@@ -36,6 +37,8 @@ __all__ = ["monte_carlo", "clopper_pearson", "verify", "crossing_failure",
 #: :data:`VERIFY_CONFIDENCE` by brute force; ``"quick"`` runs :data:`QUICK_REALISATIONS`.
 VERIFY_LEVELS = ("spec", "quick")
 QUICK_REALISATIONS = 200
+#: The spec level's count is rounded up to a multiple of this [crossings].
+SPEC_ROUND = 100
 VERIFY_CONFIDENCE = 0.95
 
 #: Output-name patterns (fnmatch) that make a crossing fail besides the gap limits:
@@ -90,8 +93,11 @@ def verification_size(probability: float, level: str = "spec", n: int | None = N
     if level not in VERIFY_LEVELS:
         raise ParameterError(f"verification level {level!r}: use one of "
                              f"{', '.join(VERIFY_LEVELS)}")
-    return realisations_for(probability, VERIFY_CONFIDENCE) if level == "spec" \
-        else QUICK_REALISATIONS
+    if level != "spec":
+        return QUICK_REALISATIONS
+    # the zero-failure count, rounded up to whole hundreds (2 996 -> 3 000 for p = 1e-3):
+    # the round figure a specification quotes, a reserve of under 100 crossings
+    return SPEC_ROUND * math.ceil(realisations_for(probability, VERIFY_CONFIDENCE) / SPEC_ROUND)
 
 
 def _n(x: int) -> str:
@@ -102,7 +108,7 @@ def verdict(k: int, n: int, probability: float, confidence: float = VERIFY_CONFI
     """What ``k`` failures in ``n`` crossings show about ``P <= probability``.
 
     Returns ``{"shown": bool, "upper": one-sided Clopper-Pearson bound, "text"}``;
-    the text names the level shown, e.g. ``"P <= 0.001 shown (0 of 2 996)"`` or
+    the text names the level shown, e.g. ``"P <= 0.001 shown (0 of 3 000)"`` or
     ``"P <= 0.015 shown (0 of 200); 0.001 not demonstrated - run --verify-level spec"``.
     """
     from hldesign.design.tail import realisations_for, upper_bound
