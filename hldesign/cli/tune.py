@@ -324,20 +324,10 @@ def run(args) -> int:
             return _codesign_and_write(args, pr, out, ex, say)
         return _tune_and_write(args, pr, out, ex, say)
     except KeyboardInterrupt:
-        _abandon(ex)  # do not wait for the workers' running crossings: exit now
+        ex.abandon()  # do not wait for the workers' running crossings: exit now
         raise
     finally:
         ex.close()
-
-
-def _abandon(ex) -> None:
-    """Stop a process pool at once (terminate its workers, drop queued tasks)."""
-    pool = getattr(ex, "_backend", None)
-    procs = getattr(pool, "_processes", None) or {}
-    for proc in list(procs.values()):
-        proc.terminate()
-    if pool is not None and hasattr(pool, "shutdown"):
-        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _tune_and_write(args, pr, out, ex, say) -> int:

@@ -84,7 +84,7 @@ class ProcessExecutor(Executor):
     def __init__(self, workers: int, *, warm: tuple | None = None, **options):
         super().__init__(workers, **options)
         self._warm = None if warm is None else (warm[0], tuple(warm[1]))
-        #: the pool (``cli/tune.py`` terminates its processes on an interrupt)
+        #: the pool (:meth:`abandon` / :meth:`close` terminate its processes)
         self._backend = _process_pool(self.workers, self._warm)
 
     @classmethod
