@@ -43,6 +43,8 @@ CHECK_BOUNDS = {
 }
 #: Fewest controller samples a ``rig simulate`` log has (a shorter one is not a run).
 MIN_LOG_SAMPLES = 10
+#: ``rig simulate --controller`` choices (:data:`hldesign.rig.active_control.RIG_CONTROLLERS`).
+RIG_CONTROLLER_CHOICES = ("none", "skyhook", "lqg")
 #: Largest irregularity gain ``rig simulate`` accepts before it checks the log [-].
 MAX_IRREGULARITY_GAIN = 1e3
 
@@ -159,11 +161,17 @@ def _scale(args) -> int:
     return 0
 
 
-def _simulate(args) -> int:
+def _split_actuator_items(items):
+    """``--set`` items -> ``(actuator overrides {"actuator.<field>": value}, the rest)``."""
+    items = list(items or [])
+    act = [i for i in items if i.strip().startswith("actuator.")]
+    return parse_assignments(act, "--set"), [i for i in items if i not in act]
+
+
+def _simulate_setup(args):
+    """Validated ``(out, rig parameters, actuator overrides)`` of ``rig simulate``."""
     from hldesign.resources import check_memory
     from hldesign.rig.from_set import rig_parameters_from_set
-    from hldesign.rig.hil import synthetic_log
-    from hldesign.rig.logs import check_magnitudes, write_rig_log
 
     out = _output_file(args, f"rig_{args.direction}_seed{args.seed}.csv")
     if out is None:
@@ -172,7 +180,11 @@ def _simulate(args) -> int:
     if gain > MAX_IRREGULARITY_GAIN:
         raise ParameterError(f"--irregularity-gain {gain:g}: at most "
                              f"{MAX_IRREGULARITY_GAIN:g} (the rig's platform stroke is +-5 mm)")
-    set_part, rig_part = rig_overrides(args.set, args.direction)
+    acts, rest = _split_actuator_items(args.set)
+    if acts and args.controller is None:
+        raise ParameterError(f"--set {', '.join(acts)}: actuator parameters need "
+                             "--controller none|skyhook|lqg")
+    set_part, rig_part = rig_overrides(rest, args.direction)
     params = rig_parameters_from_set(args.parameters, args.direction, set_overrides=set_part,
                                      **rig_part)
     if not (math.isfinite(args.duration) and args.duration > 0):
@@ -186,15 +198,41 @@ def _simulate(args) -> int:
     # ~40 float64 per controller sample: irregularities, plant history, channels, noise
     check_memory(40 * 8 * n_samples, f"a {args.duration:g} s rig run "
                  f"({n_samples:.3g} controller samples)", "use a shorter --duration")
-    log = synthetic_log(params, args.direction, duration=args.duration, seed=args.seed,
-                        irregularity_gain=args.irregularity_gain, delayed=args.delayed,
-                        note=f"hldesign rig simulate, seed {args.seed}, params "
-                             + json.dumps(params.canonical()))
+    return out, params, acts
+
+
+def _active_log(args, params, acts, note: str):
+    """The log of a ``--controller`` run (:mod:`hldesign.rig.active_control`)."""
+    from hldesign.rig.active_control import simulate_active_rig
+
+    run = simulate_active_rig(args.controller, args.direction, duration=args.duration,
+                              seed=args.seed, parameters=args.parameters, rig_params=params,
+                              overrides=acts, irregularity_gain=args.irregularity_gain,
+                              delayed=args.delayed)
+    print(f"controller {args.controller}: car-body acceleration {run.rms('ac'):.4g} m/s^2 "
+          f"r.m.s., coil force peak {np.max(np.abs(run.force)):.3g} N (limit "
+          f"{run.coils.force_limit:g} N), current peak {np.max(np.abs(run.current)):.3g} A "
+          f"(limit {run.coils.current_limit:g} A), {run.saturated} saturated ticks")
+    return run.to_log(args.seed, note)
+
+
+def _simulate(args) -> int:
+    from hldesign.rig.hil import synthetic_log
+    from hldesign.rig.logs import check_magnitudes, write_rig_log
+
+    out, params, acts = _simulate_setup(args)
+    note = f"hldesign rig simulate, seed {args.seed}, params " + json.dumps(params.canonical())
+    if args.controller is None:
+        log = synthetic_log(params, args.direction, duration=args.duration, seed=args.seed,
+                            irregularity_gain=args.irregularity_gain, delayed=args.delayed,
+                            note=note)
+    else:
+        log = _active_log(args, params, acts, note + f", controller {args.controller}")
     try:  # a log this command writes must pass its own `rig check` / read_rig_log
         check_magnitudes(log, what=str(out))
     except LogFormatError as exc:
-        raise ParameterError(f"--irregularity-gain {gain:g} makes a log that is not "
-                             f"plausible at rig scale, not written: {exc}") from None
+        raise ParameterError(f"--irregularity-gain {args.irregularity_gain:g} makes a log "
+                             f"that is not plausible at rig scale, not written: {exc}") from None
     write_rig_log(log, out, overwrite=args.force)
     print(f"wrote {out}: {log.n_samples} samples at {log.sample_rate_hz:g} Hz, "
           f"{args.direction}, seed {args.seed}")
@@ -278,11 +316,8 @@ def _codegen(args) -> int:
         raise ParameterError("no output directory: give OUT or --output-dir DIR")
     out = Path(args.out or args.output_dir)
     check_output_dir(out, args.force)
-    items = list(args.set or [])
-    act_items = [i for i in items if i.strip().startswith("actuator.")]
-    acts = parse_assignments(act_items, "--set")
-    set_part, rig_part = rig_overrides([i for i in items if i not in act_items],
-                                       args.direction)
+    acts, rest = _split_actuator_items(args.set)
+    set_part, rig_part = rig_overrides(rest, args.direction)
     params = rig_parameters_from_set(args.parameters, args.direction, set_overrides=set_part,
                                      **rig_part)
     rig = build_active_rig(args.parameters, args.direction, args.law, sampled=True,
@@ -341,7 +376,13 @@ def register(subparsers) -> None:
                    help="override a rig parameter in SI units, by its parameter-set name as "
                         "in the other commands (secondary.vertical_damping=200, "
                         "vehicle.carbody_mass=12, rig.loadcell_gain=1.02) or its rig name "
-                        "(c_secondary=200); repeatable")
+                        "(c_secondary=200), with --controller also an actuator one "
+                        "(actuator.current_limit=2); repeatable")
+    m.add_argument("--controller", choices=RIG_CONTROLLER_CHOICES, default=None,
+                   help="run the voice coils with this controller at the rig's tick: none "
+                        "(coils off), skyhook (the set's sampled law) or lqg (the full-scale "
+                        "design, similarity-scaled); coil current limited; the log gains "
+                        "fa1, fa2, ia1, ia2 (default: the rig without voice coils)")
     m.add_argument("--out", metavar="FILE", help="rig log file to write (CSV)")
     add_output_dir_option(m, what="rig log (rig_<direction>_seed<N>.csv)", force=False)
     m.add_argument("--force", action="store_true",
