@@ -320,12 +320,18 @@ def _codegen(args) -> int:
     set_part, rig_part = rig_overrides(rest, args.direction)
     params = rig_parameters_from_set(args.parameters, args.direction, set_overrides=set_part,
                                      **rig_part)
-    rig = build_active_rig(args.parameters, args.direction, args.law, sampled=True,
-                           rig_parameters=params, overrides=acts)
+    steps = None
+    if args.law == "lqg":
+        from hldesign.rig.active_control import lqg_codegen_steps
+
+        rig, steps = lqg_codegen_steps(params, args.direction, args.parameters, acts)
+    else:
+        rig = build_active_rig(args.parameters, args.direction, args.law, sampled=True,
+                               rig_parameters=params, overrides=acts)
     provenance = f"parameter set {args.parameters}" + (
         f" with {', '.join(args.set)}" if args.set else "") + f", {args.law} law"
     with staged_output_dir(out) as stage:
-        files = generate(rig, stage, provenance)
+        files = generate(rig, stage, provenance, steps)
     print(f"wrote {out}: " + ", ".join(f.name for f in files))
     print(f"  {args.direction}, {args.law}, controller period "
           f"{rig.controller_period:g} s; build with `make -C {out}`, see {out / 'README.md'}")
@@ -434,8 +440,11 @@ def register(subparsers) -> None:
                         f"{OUTPUT_DIR_HELP}")
     g.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
                    help="direction of the rig (default: vertical)")
-    g.add_argument("--law", choices=("skyhook", "groundhook"), default="skyhook",
-                   help="control law of the voice coils (default: skyhook)")
+    g.add_argument("--law", choices=("skyhook", "groundhook", "lqg"), default="skyhook",
+                   help="control law of the voice coils: the set's sampled skyhook or "
+                        "groundhook, or lqg (the full-scale design of krri2021_full "
+                        "similarity-scaled to the rig, discrete at its tick, coil current "
+                        "limited in C; default: skyhook)")
     g.add_argument("--parameters", default="krri2021_reduced", metavar="NAME|FILE.toml",
                    help="parameter set with an [actuator] section (default: krri2021_reduced)")
     g.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",

@@ -39,7 +39,7 @@ from hldesign.errors import ParameterError
 
 __all__ = ["RIG_CONTROLLERS", "LQG_STEP", "SKYHOOK_STEP", "PHI", "CoilLimits",
            "coil_limits", "coil_saturation", "ScaledLQG", "scale_lqg", "rig_lqg_design",
-           "lqg_step_function", "skyhook_step_function", "active_rig_plant",
+           "lqg_step_function", "skyhook_step_function", "lqg_codegen_steps", "active_rig_plant",
            "ActiveRigRun", "simulate_active_rig", "full_scale_comfort"]
 
 #: Controllers of :func:`simulate_active_rig`.
@@ -263,6 +263,24 @@ def skyhook_step_function(rig, coils: CoilLimits):
         *law.inputs[1][2], "A"])], outs, names,
         np.array([*law.parameter_values, coils.current_limit]),
         law.summary + ", coil current limited to +-p[-1] A")
+
+
+def lqg_codegen_steps(rig_params, direction: str = "vertical", parameters="krri2021_reduced",
+                      overrides=None, full_scale="krri2021_full", phi: float = PHI,
+                      weights=None, design=None):
+    """``(rig, steps)`` for :func:`hldesign.rig.codegen.generate` with the LQG controller.
+
+    ``rig`` the rig model whose controller is the virtual bogies only (the LQG runs
+    beside it), ``steps`` its bogie step and :func:`lqg_step_function`.
+    """
+    from hldesign.rig.codegen import bogie_step_function
+
+    coils = coil_limits(parameters, direction, overrides)
+    if design is None:
+        design = rig_lqg_design(rig_params, direction, full_scale, phi, weights)
+    lqg = scale_lqg(design, phi, 1.0 / rig_params.controller_period)
+    rig = active_rig_plant(rig_params, direction, parameters, overrides)
+    return rig, [bogie_step_function(rig), lqg_step_function(lqg, coils)]
 
 
 class _PlantSideActuators:

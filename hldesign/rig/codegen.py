@@ -207,13 +207,14 @@ def step_functions(rig: RigModel) -> list:
     return steps
 
 
-def generate(rig: RigModel, folder, provenance: str = "") -> list:
-    """Write the C of :func:`step_functions` into ``folder`` (an existing directory).
+def generate(rig: RigModel, folder, provenance: str = "", steps=None) -> list:
+    """Write the C of :func:`step_functions` (or ``steps``) into ``folder`` (an existing directory).
 
     Files: ``<step>.c``/``<step>.h`` (CasADi), ``hl_rig.h``/``hl_rig.c`` (the
     calling convention on static buffers), ``main.c`` (CSV test harness and timer),
     ``Makefile`` and ``README.md``.  The caller makes ``folder`` atomic
-    (:func:`hldesign.cli.common.staged_output_dir`).
+    (:func:`hldesign.cli.common.staged_output_dir`).  ``steps``: the bogie step first,
+    then the controller steps (e.g. :func:`hldesign.rig.active_control.lqg_step_function`).
 
     Returns
     -------
@@ -223,7 +224,7 @@ def generate(rig: RigModel, folder, provenance: str = "") -> list:
     from hldesign.rig.codegen_c import harness_c, makefile, readme, wrapper_c, wrapper_h
 
     folder = Path(folder)
-    steps = step_functions(rig)
+    steps = step_functions(rig) if steps is None else list(steps)
     written = []
     for s in steps:
         cg = ca.CodeGenerator(f"{s.name}.c", {"with_header": True, "casadi_real": "double"})

@@ -120,50 +120,90 @@ def _columns(vecs) -> list:
     return [e for _, elems, _ in vecs for e in elems]
 
 
-def harness_c(rig, steps) -> str:
-    """``main.c``: CSV harness (state carried over the rows) and ``--bench N`` timer."""
-    bogie, active = steps[0], (steps[1] if len(steps) > 1 else None)
-    ins = _columns(bogie.inputs[1:-1]) + (_columns(active.inputs[:-1]) if active else [])
-    outs = _columns(bogie.outputs) + (_columns(active.outputs) if active else [])
-    nx = len(bogie.inputs[0][1])
-    b_in = [n for n, _, _ in bogie.inputs[1:-1]]
+def state_input(step):
+    """Name of the state ``step`` carries from tick to tick (input ``n``, output ``n_next``)."""
+    first = step.inputs[0][0]
+    return first if f"{first}_next" in [n for n, _, _ in step.outputs] else None
+
+
+def csv_inputs(step) -> list:
+    """The inputs of ``step`` a harness row gives: all but the carried state and ``p``."""
+    st = state_input(step)
+    return [v for v in step.inputs[:-1] if v[0] != st]
+
+
+def harness_columns(steps):
+    """``(input columns, output columns)`` of the harness CSV files."""
+    ins = [c for s in steps for c in _columns(csv_inputs(s))]
+    outs = [c for s in steps for c in _columns(s.outputs)]
+    return ins, outs
+
+
+def _harness_declarations(steps) -> list:
     decl = []
     for s in steps:
+        k, st = short_name(s), state_input(s)
         for n, elems, _ in s.inputs[:-1] + s.outputs:
-            if not (s is bogie and n == "x"):
-                decl.append(f"    double {short_name(s)}_{n}[{len(elems)}];")
-    # per row: copy the CSV values into the step inputs, call, write the outputs
+            init = " = {0}" if n == st else ""
+            decl.append(f"    double {k}_{n}[{len(elems)}]{init};")
+    return decl
+
+
+def _harness_fill(steps) -> list:
+    """Copy the row's values ``v[...]`` into the step inputs."""
     fill, pos = [], 0
     for s in steps:
-        vecs = s.inputs[1:-1] if s is bogie else s.inputs[:-1]
-        for n, elems, _ in vecs:
+        for n, elems, _ in csv_inputs(s):
             for j in range(len(elems)):
                 fill.append(f"        {short_name(s)}_{n}[{j}] = v[{pos}];")
                 pos += 1
-    b_args = ", ".join(["x"] + [f"bogie_{n}" for n in b_in] + ["hl_rig_bogie_p_default"]
-                       + [f"bogie_{n}" for n, _, _ in bogie.outputs])
-    calls = [f"        if (hl_rig_bogie({b_args})) return fail(\"bogie step\");"]
-    if active:
-        a_args = ", ".join([f"active_{n}" for n, _, _ in active.inputs[:-1]]
-                           + ["hl_rig_active_p_default"]
-                           + [f"active_{n}" for n, _, _ in active.outputs])
-        calls.append(f"        if (hl_rig_active({a_args})) return fail(\"active step\");")
-    write = []
-    for s in steps:
-        for n, elems, _ in s.outputs:
-            for j in range(len(elems)):
-                write.append(f"{short_name(s)}_{n}[{j}]")
-    bench = [("bogie", b_args)] + ([("active", a_args)] if active else [])
-    src = [
+    return fill
+
+
+def _call_args(step) -> str:
+    k = short_name(step)
+    return ", ".join([f"{k}_{n}" for n, _, _ in step.inputs[:-1]] + [f"hl_rig_{k}_p_default"]
+                     + [f"{k}_{n}" for n, _, _ in step.outputs])
+
+
+def _carry(step, indent: str) -> list:
+    st = state_input(step)
+    if st is None:
+        return []
+    k = short_name(step)
+    return [f"{indent}memcpy({k}_{st}, {k}_{st}_next, sizeof {k}_{st});"]
+
+
+def _bench_block(step, fill) -> list:
+    """Time ``n`` calls of one step (mean, worst, calls over 1 us)."""
+    name = short_name(step)
+    return ["        {", "            double sum = 0.0, worst = 0.0, t0, dt;",
+            "            long over = 0;",
+            *[f"    {f}" for f in fill],
+            "            for (k = 0; k < n; k++) {",
+            "                t0 = now_ns();",
+            f"                if (hl_rig_{name}({_call_args(step)})) "
+            f"return fail(\"{name} step\");",
+            "                dt = now_ns() - t0;",
+            "                sum += dt; if (dt > worst) worst = dt;",
+            "                if (dt > 1000.0) over++;",
+            *_carry(step, "                "),
+            "            }",
+            f'            printf("{name} mean_ns %.1f max_ns %.1f calls %ld over_1us %ld\\n", '
+            "sum / (double)n, worst, n, over);", "        }"]
+
+
+def _harness_head(ins, outs, decl) -> list:
+    return [
         "/* main.c - test harness of the generated rig steps (hldesign rig codegen).",
         f" *   {HARNESS} IN.csv OUT.csv   one tick per row (see README.md)",
         f" *   {HARNESS} --bench N        time N calls of each step (mean, worst [ns], "
         "calls over 1 us)",
-        " * The bogie state starts at zero and is carried from row to row. */",
+        " * The states (bogies, controller) start at zero and are carried from row to row. */",
         "#define _POSIX_C_SOURCE 199309L",
         "#include <stdio.h>", "#include <stdlib.h>", "#include <string.h>",
         "#include <time.h>", '#include "hl_rig.h"', "",
-        f"#define N_IN {len(ins)}", f"#define N_OUT {len(outs)}", f"#define NX {nx}",
+        f"#define N_IN {len(ins)}", f"#define N_OUT {len(outs)}",
         "#define LINE 65536", "",
         f'static const char *IN_HEADER = "{",".join(ins)}";',
         f'static const char *OUT_HEADER = "{",".join(outs)}";', "",
@@ -173,7 +213,7 @@ def harness_c(rig, steps) -> str:
         "    clock_gettime(CLOCK_MONOTONIC, &t);",
         "    return 1e9 * (double)t.tv_sec + (double)t.tv_nsec;", "}", "",
         "int main(int argc, char **argv) {",
-        "    double x[NX] = {0}, v[N_IN];",
+        "    double v[N_IN];",
         *decl,
         "    static char line[LINE];",
         "    if (hl_rig_init()) return fail(\"hl_rig_init (work buffers)\");",
@@ -182,22 +222,10 @@ def harness_c(rig, steps) -> str:
         "        if (n < 1) return fail(\"--bench N (N >= 1)\");",
         "        for (k = 0; k < N_IN; k++) v[k] = 1e-3 * (double)(k + 1);",
     ]
-    for name, args in bench:
-        src += ["        {", "            double sum = 0.0, worst = 0.0, t0, dt;",
-                "            long over = 0;",
-                *[f"    {f}" for f in fill],
-                "            for (k = 0; k < n; k++) {",
-                "                t0 = now_ns();",
-                f"                if (hl_rig_{name}({args})) return fail(\"{name} step\");",
-                "                dt = now_ns() - t0;",
-                "                sum += dt; if (dt > worst) worst = dt;",
-                "                if (dt > 1000.0) over++;"]
-        if name == "bogie":
-            src.append("                memcpy(x, bogie_x_next, sizeof x);")
-        src += ["            }",
-                f'            printf("{name} mean_ns %.1f max_ns %.1f calls %ld over_1us %ld\\n", '
-                "sum / (double)n, worst, n, over);", "        }"]
-    src += [
+
+
+def _harness_csv(fill, calls, carry, write) -> list:
+    src = [
         "        return 0;", "    }",
         "    if (argc != 3) {",
         f'        fprintf(stderr, "usage: {HARNESS} IN.csv OUT.csv | {HARNESS} --bench N\\n");',
@@ -225,14 +253,28 @@ def harness_c(rig, steps) -> str:
         "row, N_IN);",
         "                fclose(in); fclose(out); return 2;", "            }",
         "            p = end + 1;", "        }",
-        *fill, *calls,
-        "        memcpy(x, bogie_x_next, sizeof x);",
+        *fill, *calls, *carry,
     ]
     fmt = ",".join(["%.17g"] * len(write))
-    src += [f'        fprintf(out, "{fmt}\\n", {", ".join(write)});', "    }",
-            "    fclose(in);", "    if (fclose(out)) return fail(\"writing the output CSV\");",
-            "    return 0;", "}", ""]
-    return "\n".join(src)
+    return src + [f'        fprintf(out, "{fmt}\\n", {", ".join(write)});', "    }",
+                  "    fclose(in);",
+                  "    if (fclose(out)) return fail(\"writing the output CSV\");",
+                  "    return 0;", "}", ""]
+
+
+def harness_c(rig, steps) -> str:
+    """``main.c``: CSV harness (states carried over the rows) and ``--bench N`` timer."""
+    ins, outs = harness_columns(steps)
+    fill = _harness_fill(steps)
+    calls = [f"        if (hl_rig_{short_name(s)}({_call_args(s)})) "
+             f"return fail(\"{short_name(s)} step\");" for s in steps]
+    carry = [line for s in steps for line in _carry(s, "        ")]
+    write = [f"{short_name(s)}_{n}[{j}]" for s in steps for n, elems, _ in s.outputs
+             for j in range(len(elems))]
+    src = _harness_head(ins, outs, _harness_declarations(steps))
+    for s in steps:
+        src += _bench_block(s, fill)
+    return "\n".join(src + _harness_csv(fill, calls, carry, write))
 
 
 def makefile(steps) -> str:
@@ -245,6 +287,7 @@ def makefile(steps) -> str:
 
 def readme(rig, steps, provenance: str = "") -> str:
     """``README.md`` of the generated folder: what each function computes and how to call it."""
+    ctl = "".join(f"`hl_rig_{short_name(st)}(...)`; " for st in steps[1:])
     lines = ["# Real-time steps of the rig's platform controller", "",
              f"Generated by hldesign {hldesign.__version__} (`hldesign rig codegen`)"
              + (f" from {provenance}" if provenance else "") + f"; direction "
@@ -257,9 +300,10 @@ def readme(rig, steps, provenance: str = "") -> str:
              "`#error`).",
              "* Each tick, in this order: read the load cells and the velocities at the start of "
              "the tick; `hl_rig_bogie(...)`; send `zb_cmd` to the platforms (held until the next "
-             "tick); `hl_rig_active(...)`; send `f_cmd` / `i_cmd` to the voice-coil amplifiers "
-             "(held until the next tick). Keep `x_next` as the next tick's `x` (start at zero: "
-             "bogies at rest, deviations from the static equilibrium).",
+             f"tick); {ctl}send `f_cmd` / `i_cmd` to the voice-coil amplifiers "
+             "(held until the next tick). Keep each `<state>_next` as the next tick's "
+             "`<state>` (`x`, the bogies; `xc`, the LQG controller's; start at zero: "
+             "at rest, deviations from the static equilibrium).",
              "* Arrays of `double` in SI units, sizes `HL_RIG_<STEP>_N_<VECTOR>`; outputs must "
              "not alias inputs; return 0 on success.",
              "* No allocation: the steps use static buffers of CasADi's work sizes "
@@ -278,9 +322,7 @@ def readme(rig, steps, provenance: str = "") -> str:
         for name, value, unit in zip(s.parameter_names, s.parameter_values, s.inputs[-1][2]):
             lines.append(f"| in `p` | `{name}` (default {float(value)!r}) | {unit} |")
         lines.append("")
-    b = steps[0]
-    ins = _columns(b.inputs[1:-1]) + (_columns(steps[1].inputs[:-1]) if len(steps) > 1 else [])
-    outs = _columns(b.outputs) + (_columns(steps[1].outputs) if len(steps) > 1 else [])
+    ins, outs = harness_columns(steps)
     lines += ["## Test harness", "", "```sh", "make            # or: cc " + " ".join(C_FLAGS)
               + " -o " + HARNESS + " " + " ".join(C_SOURCES + tuple(f"{s.name}.c"
                                                                   for s in steps)) + " -lm",
@@ -288,7 +330,8 @@ def readme(rig, steps, provenance: str = "") -> str:
               f"./{HARNESS} --bench 10000     # mean and worst time of each step [ns]", "```",
               "", "`in.csv`: a header line `" + ",".join(ins) + "`, then one row per tick.",
               "`out.csv`: `" + ",".join(outs) + "` (printed with 17 significant digits). The "
-              "bogie state starts at zero and is carried from row to row.",
+              "states (bogies, and the LQG controller's) start at zero and are carried from row "
+              "to row.",
               "`-ffp-contract=off` keeps the compiler from fusing multiply-adds, so the C rounds "
               "as CasADi does in Python (agreement to rounding).", ""]
     return "\n".join(lines)
