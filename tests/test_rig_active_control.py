@@ -116,8 +116,9 @@ def test_similarity_the_rig_shows_the_full_scale_comfort_improvement(rig_params,
     The full-scale input is the rig's irregularity / phi at rig time / sqrt(phi).  The
     relative improvement r = rms(a_active) / rms(a_passive) of the car body's centre.
     Tolerance 0.02 on r (4 % of r ~ 0.48): what remains between the two with a fast
-    (100 Hz) platform servo is the sampling (one tick read-to-command, zero-order hold:
-    a 1 ms delay moved the full-scale ride by < 1 %, docs/active.md), the Tustin
+    (100 Hz) platform servo is the sampling (read at the start of the tick, command
+    held: ~1.5 ticks, 4.7 ms full scale; a 1 ms delay added 0.5 % to the full-scale
+    ride, docs/active.md, so a few % at most), the Tustin
     controller (warping (w dt / 2)^2 / 3 < 1e-3 in the ride band), the bogies' RK4
     (O((w dt)^4) ~ 1e-5) and the residual platform lag (0.6 % on the passive r.m.s.).
     With the rig's own 20 Hz servo (6.3 Hz at full scale, in the ride band) the rig
