@@ -258,22 +258,50 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
     """
     import control
 
-    from hldesign.irregularity import GermanHighSpeedPSD
-    from hldesign.linear.linearize import linearize, rate_input
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
 
     weights = LQGWeights() if weights is None else weights
-    for name, value in (("speed", speed), ("controller_rate", controller_rate),
-                        ("acc_noise", acc_noise), ("stroke_noise", stroke_noise),
-                        ("wavelength_max", wavelength_max)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ParameterError(f"LQG design {name} = {value!r} must be > 0")
+    _check_positive(speed=speed, controller_rate=controller_rate, acc_noise=acc_noise,
+                    stroke_noise=stroke_noise, wavelength_max=wavelength_max)
     ps = load_parameter_set(parameters)
     if overrides:
         ps = ps.updated(dict(overrides))
     plant_model = build_capsule_model(ps, layout=layout, guideway="rigid", magnets=magnets,
                                       active="open-loop")
+    names = _plant_names(plant_model)
+    A, B, Bw, Cy, Cz, Dz, Wr = _augmented_plant(plant_model, names, speed, magnets, level,
+                                                wavelength_max)
+    Wz = _weight_matrix(ps, weights, names, len(names["commands"]))
+    Q = Cz.T @ Wz @ Cz
+    Q = 0.5 * (Q + Q.T)
+    R = Dz.T @ Wz @ Dz
+    Nqr = Cz.T @ Wz @ Dz
+    if np.any(np.abs(Nqr) > 1e-12 * max(1.0, np.abs(Q).max())):
+        raise ParameterError("LQG design: the weighted outputs feel the command directly")
+    K, P, _ = control.lqr(A, B, Q, R)
+    Vn = np.diag([acc_noise ** 2] * len(names["acc"])
+                 + [stroke_noise ** 2] * len(names["stroke"]))
+    Wn = np.diag(Wr)
+    L, S, _ = control.lqe(A, Bw, Cy, Wn, Vn)
+    states = list(plant_model.state_names) + [f"track_{r}" for r in names["irr"]]
+    return LQGDesign(weights=weights, speed=float(speed), rate=float(controller_rate),
+                     measured=names["measured"], commands=names["commands"], states=states,
+                     A=A, B=B, Bw=Bw, Cy=Cy, Cz=Cz, Dz=Dz, Q=Q, R=R, W=Wn, V=Vn,
+                     K=np.asarray(K), L=np.asarray(L), P=np.asarray(P), S=np.asarray(S))
+
+
+def _check_positive(**values) -> None:
+    """Refuse a design input that is not a finite number > 0 (one line naming it)."""
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ParameterError(f"LQG design {name} = {value!r} must be > 0")
+
+
+def _plant_names(plant_model) -> dict:
+    """Commands, irregularity inputs and the measured / weighted outputs of the plant."""
+    from hldesign.linear.linearize import rate_input
+
     outs = plant_model.output_names
     commands = [n for n in plant_model.input_names if n.startswith("actuator_command_")]
     tags = [c.removeprefix("actuator_command_") for c in commands]
@@ -282,10 +310,30 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
     acc = [f"acc_carbody_{t}" for t in tags]
     stroke = [f"stroke_actuator_{t}" for t in tags]
     gaps = [n for n in outs if n.startswith(("gap_vertical_", "gap_lateral_"))]
-    measured = acc + stroke
-    perf = acc + stroke + gaps
+    return {"commands": commands, "irr": irr, "acc": acc, "stroke": stroke, "gaps": gaps,
+            "measured": acc + stroke, "perf": acc + stroke + gaps}
+
+
+def _track_rates(irr, speed, level, wavelength_max):
+    """Per irregularity input the track model's pole ``a`` [1/s] and intensity ``W``."""
+    from hldesign.irregularity import GermanHighSpeedPSD
+
+    a, W = {}, {}
+    for kind, spec in (("vertical", "vertical"), ("lateral", "alignment")):
+        a[kind], W[kind] = _noise_intensity(GermanHighSpeedPSD(level, spec), speed,
+                                            wavelength_max)
+    ar = np.array([a["lateral" if n.startswith("irr_lateral_") else "vertical"] for n in irr])
+    Wr = np.array([W["lateral" if n.startswith("irr_lateral_") else "vertical"] for n in irr])
+    return ar, Wr
+
+
+def _augmented_plant(plant_model, names, speed, magnets, level, wavelength_max):
+    """The linearised plant with the track states: ``(A, B, Bw, Cy, Cz, Dz, W)``."""
+    from hldesign.linear.linearize import linearize, rate_input
+
+    commands, irr, measured = names["commands"], names["irr"], names["measured"]
     sysl = linearize(plant_model, inputs=commands + irr + [rate_input(n) for n in irr],
-                     outputs=perf, speed=speed if magnets == "eds" else None)
+                     outputs=names["perf"], speed=speed if magnets == "eds" else None)
     A0, B0, C0, D0 = (np.asarray(M, dtype=float) for M in (sysl.A, sysl.B, sysl.C, sysl.D))
     nx, nu, nr = A0.shape[0], len(commands), len(irr)
     Bu, Br, Brd = B0[:, :nu], B0[:, nu:nu + nr], B0[:, nu + nr:]
@@ -293,13 +341,7 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
     if np.any(np.abs(Drd) > 0) or np.any(np.abs(Du[:len(measured)]) > 0):
         raise ParameterError("LQG design: a measured or weighted output feels the "
                              "irregularity rate or the command directly")
-    # track models per direction
-    a, W = {}, {}
-    for kind, spec in (("vertical", "vertical"), ("lateral", "alignment")):
-        a[kind], W[kind] = _noise_intensity(GermanHighSpeedPSD(level, spec), speed,
-                                            wavelength_max)
-    ar = np.array([a["lateral" if n.startswith("irr_lateral_") else "vertical"] for n in irr])
-    Wr = np.array([W["lateral" if n.startswith("irr_lateral_") else "vertical"] for n in irr])
+    ar, Wr = _track_rates(irr, speed, level, wavelength_max)
     n = nx + nr
     A = np.zeros((n, n))
     A[:nx, :nx] = A0
@@ -309,8 +351,11 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
     Bw = np.vstack([Brd, np.eye(nr)])
     C = np.hstack([C0, Dr])
     ny = len(measured)
-    Cy, Cz, Dz = C[:ny], np.vstack([C, np.zeros((nu, n))]), np.vstack([Du, np.eye(nu)])
-    # normalised weights
+    return A, B, Bw, C[:ny], np.vstack([C, np.zeros((nu, n))]), np.vstack([Du, np.eye(nu)]), Wr
+
+
+def _weight_matrix(ps, weights, names, nu: int) -> np.ndarray:
+    """Diagonal weights of ``[acc, stroke, gap, command]``, each over its reference."""
     f_max = float(ps["actuator.force_limit"]) if "actuator.force_limit" in ps else 1e4
 
     def ref(name):
@@ -321,24 +366,10 @@ def design_lqg(parameters="kisilowski2020", layout: str = "vertical",
         key = f"magnets.nominal_{d}_gap"
         return float(ps[key]) if key in ps else 0.01
 
-    wz = ([weights.comfort] * len(acc) + [weights.stroke / ref(s) ** 2 for s in stroke]
-          + [weights.gap / ref(g) ** 2 for g in gaps] + [weights.force / f_max ** 2] * nu)
-    Wz = np.diag(wz)
-    Q = Cz.T @ Wz @ Cz
-    Q = 0.5 * (Q + Q.T)
-    R = Dz.T @ Wz @ Dz
-    Nqr = Cz.T @ Wz @ Dz
-    if np.any(np.abs(Nqr) > 1e-12 * max(1.0, np.abs(Q).max())):
-        raise ParameterError("LQG design: the weighted outputs feel the command directly")
-    K, P, _ = control.lqr(A, B, Q, R)
-    Vn = np.diag([acc_noise ** 2] * len(acc) + [stroke_noise ** 2] * len(stroke))
-    Wn = np.diag(Wr)
-    L, S, _ = control.lqe(A, Bw, Cy, Wn, Vn)
-    states = list(plant_model.state_names) + [f"track_{r}" for r in irr]
-    return LQGDesign(weights=weights, speed=float(speed), rate=float(controller_rate),
-                     measured=measured, commands=commands, states=states, A=A, B=B, Bw=Bw,
-                     Cy=Cy, Cz=Cz, Dz=Dz, Q=Q, R=R, W=Wn, V=Vn, K=np.asarray(K),
-                     L=np.asarray(L), P=np.asarray(P), S=np.asarray(S))
+    wz = ([weights.comfort] * len(names["acc"])
+          + [weights.stroke / ref(s) ** 2 for s in names["stroke"]]
+          + [weights.gap / ref(g) ** 2 for g in names["gaps"]] + [weights.force / f_max ** 2] * nu)
+    return np.diag(wz)
 
 
 def loop_margins(design: LQGDesign, plant=None, omega=None) -> dict:

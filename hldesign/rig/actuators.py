@@ -47,13 +47,7 @@ def rig_actuator_parameters(parameters="krri2021_reduced", direction: str = "ver
     if direction not in ("vertical", "lateral"):
         raise ParameterError(f"direction = {direction!r} must be 'vertical' or 'lateral'")
     ps = load_parameter_set(parameters)
-    given = {}
-    for k, v in dict(overrides or {}).items():
-        section, _, fld = k.partition(".")
-        if section != "actuator" or fld not in SCHEMA["actuator"]:
-            raise ParameterError(f"actuator parameter {k!r} = {v!r}: not a field of "
-                                 f"[actuator] ({', '.join(SCHEMA['actuator'])})")
-        given[k] = float(v)
+    given = _actuator_overrides(overrides)
 
     def has(key):
         return key in given or key in ps
@@ -76,6 +70,18 @@ def rig_actuator_parameters(parameters="krri2021_reduced", direction: str = "ver
     if has(coils) and has("actuator.force_constant"):
         out[coils] = float(int(round(value(coils))))
     return out
+
+
+def _actuator_overrides(overrides) -> dict:
+    """``{"actuator.<field>": float}``; a key that is no ``[actuator]`` field is refused."""
+    given = {}
+    for k, v in dict(overrides or {}).items():
+        section, _, fld = k.partition(".")
+        if section != "actuator" or fld not in SCHEMA["actuator"]:
+            raise ParameterError(f"actuator parameter {k!r} = {v!r}: not a field of "
+                                 f"[actuator] ({', '.join(SCHEMA['actuator'])})")
+        given[k] = float(v)
+    return given
 
 
 def voice_coil_force_limit(parameters="krri2021_reduced", direction: str = "vertical"):
