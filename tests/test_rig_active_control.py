@@ -222,3 +222,13 @@ def test_python_errors_name_the_field():
         act.simulate_active_rig("none", duration=-1.0)
     with pytest.raises(ParameterError, match="coils_vertical"):
         act.coil_limits("krri2021_full", "vertical")
+
+
+def test_cli_codegen_lqg_writes_the_lqg_step_with_its_calling_convention(tmp_path):
+    out = tmp_path / "gen"
+    assert main(["rig", "codegen", str(out), "--law", "lqg"]) == 0
+    header = (out / "hl_rig.h").read_text()
+    assert "int hl_rig_lqg(const double xc[HL_RIG_LQG_N_XC]" in header
+    assert "#define HL_RIG_LQG_N_MEAS 4" in header
+    readme = (out / "README.md").read_text()
+    assert "`hl_rig_lqg(...)`" in readme and "actuator.current_limit" in readme

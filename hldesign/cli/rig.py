@@ -365,7 +365,9 @@ def register(subparsers) -> None:
                        "integrated by RK4 at 1 kHz from the measured load-cell force, "
                        "platforms with a 20 Hz lag, physical car body) on the German "
                        "low-interference spectrum and write a rig log "
-                       "(hldesign-rig-log 1: docs/rig.md, Logs).")
+                       "(hldesign-rig-log 1: docs/rig.md, Logs); with --controller, with "
+                       "the voice coils and an active controller at the rig's tick "
+                       "(docs/active.md).")
     m.add_argument("--direction", choices=("vertical", "lateral"), default="vertical",
                    help="direction of the run (default: vertical)")
     m.add_argument("--duration", type=float, default=10.0, metavar="S",
