@@ -103,11 +103,11 @@ def test_the_amplifier_limits_the_coil_current_in_the_loop(rig_params, design):
     np.testing.assert_allclose(run.force, 2 * 4.0 * run.current, rtol=1e-15)
 
 
-def _ratio(rig_params, design, fac, irr):
+def _ratio(rig_params, design, fac, irr, controller="lqg"):
     p = rig_params.replace(platform_omega=rig_params.platform_omega * fac)
     acc = {c: act.simulate_active_rig(c, irregularity=irr, rig_params=p, design=design)
-           .rms("ac", start=1.0) for c in ("none", "lqg")}
-    return acc["lqg"] / acc["none"]
+           .rms("ac", start=1.0) for c in ("none", controller)}
+    return acc[controller] / acc["none"]
 
 
 def test_similarity_the_rig_shows_the_full_scale_comfort_improvement(rig_params, design):
@@ -128,14 +128,17 @@ def test_similarity_the_rig_shows_the_full_scale_comfort_improvement(rig_params,
     t, zg = irr[0], np.vstack(irr[1:])
     full = act._full_scale_set("krri2021_full", rig_params, "vertical", PHI)
     keep = t >= 1.0
-    acc = {p: act.full_scale_comfort(design, full, "vertical", t / math.sqrt(PHI), zg / PHI,
-                                     passive=p)[keep] for p in (True, False)}
-    r_full = math.sqrt(np.mean(acc[False] ** 2) / np.mean(acc[True] ** 2))
+    acc = {a: act.full_scale_comfort(full, "vertical", t / math.sqrt(PHI), zg / PHI, a,
+                                     design)[keep] for a in (None, "lqg", "skyhook")}
+    r_full = math.sqrt(np.mean(acc["lqg"] ** 2) / np.mean(acc[None] ** 2))
     assert r_full < 0.6                                  # the design does improve the ride
     gaps = [abs(_ratio(rig_params, design, fac, irr) - r_full) for fac in (1, 2, 5)]
     print(f"full-scale r = {r_full:.4f}; rig |r - r_full| at 20/40/100 Hz: {gaps}")
     assert gaps[2] <= 0.02
     assert gaps[0] > gaps[1] > gaps[2]
+    # the skyhook: the set's gains are the full-scale ones x phi^2.5, sampled on the rig
+    r_sky = math.sqrt(np.mean(acc["skyhook"] ** 2) / np.mean(acc[None] ** 2))
+    assert abs(_ratio(rig_params, design, 5, irr, "skyhook") - r_sky) <= 0.02
 
 
 @needs_cc

@@ -540,14 +540,15 @@ def _run_loop(mats, U, ctrl, n_channels, cmd_idx, coils):
     return Y, F, cur, sat
 
 
-def full_scale_comfort(design, full_set, direction: str, t_full, zg_full, passive=True):
+def full_scale_comfort(full_set, direction: str, t_full, zg_full, active=None, design=None):
     """Car-body acceleration [m/s^2] of the full-scale capsule model on a given input.
 
     The linearised model (:func:`hldesign.linear.linearize.linearize`) of
-    :func:`~hldesign.model.build_capsule_model` on a rigid guideway, with the LQG
-    controller ``design`` (``passive=False``) or without actuators, driven by the
-    irregularity ``zg_full`` ``(2, n)`` [m] under the front and rear frames held over
-    each step of ``t_full`` [s] (zero-order hold, exact discretisation).
+    :func:`~hldesign.model.build_capsule_model` on a rigid guideway, passive
+    (``active=None``, no actuators) or with the continuous ``"skyhook"`` of the set or
+    the LQG controller ``design`` (``"lqg"``), driven by the irregularity ``zg_full``
+    ``(2, n)`` [m] under the front and rear frames, held over each step of ``t_full``
+    [s] (zero-order hold, exact discretisation).
 
     Returns
     -------
@@ -559,7 +560,9 @@ def full_scale_comfort(design, full_set, direction: str, t_full, zg_full, passiv
     from hldesign.linear.linearize import linearize, rate_input
     from hldesign.model import build_capsule_model
 
-    kw = {} if passive else {"active": "lqg", "controller": design}
+    kw = {} if active is None else {"active": active}
+    if active == "lqg":
+        kw["controller"] = design
     model = build_capsule_model(full_set, layout=direction, guideway="rigid", **kw)
     irr = [f"irr_{direction}_front", f"irr_{direction}_rear"]
     rates = [rate_input(n) for n in irr if rate_input(n) in model.input_names]
