@@ -13,6 +13,7 @@ import numbers
 import platform
 import time
 import weakref
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -74,6 +75,101 @@ _VERSIONS_CACHE: dict = registered("simulation.simulate._VERSIONS_CACHE")
 #: Spectral radius per model: ``id(model) -> (weakref to it, {(parameters, speed, probe
 #: position): radius})``; a collected model's entry is dropped (weakref.finalize).
 _RADIUS_CACHE: dict = registered("simulation.simulate._RADIUS_CACHE")
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What one run of :func:`simulate` will do, checked (made by :func:`_prepare`).
+
+    Attributes
+    ----------
+    speed : float
+        Largest speed of the run [m/s] (the constant speed, or the profile's maximum).
+    profile : SpeedProfile
+        The speed profile (a constant one for a constant speed).
+    start_position : float
+        Car-body centre at ``t = 0`` [m].
+    dt : float
+        Time step [s].
+    n_steps : int
+        Number of steps.
+    spectral_radius : float
+        Spectral radius of the run's linearisation [1/s] (the step's stability check).
+    integrator : str
+        ``"rk4"`` or ``"cvodes"``.
+    fade_in : float
+        Fade-in length of the irregularity [m] (0: none).
+    record : str
+        ``"full"`` or ``"peaks"``.
+    chunk : int
+        Steps per block of a ``record="peaks"`` run.
+    keep_states : bool
+        Store the state history.
+    keep_channels : tuple of str
+        Outputs whose history a ``record="peaks"`` run keeps.
+    histories : bool
+        Keep any history (always ``True`` with ``record="full"``).
+    duration : float
+        Run length [s].
+    """
+
+    speed: float
+    profile: SpeedProfile
+    start_position: float
+    dt: float
+    n_steps: int
+    spectral_radius: float
+    integrator: str
+    fade_in: float
+    record: str
+    chunk: int
+    keep_states: bool
+    keep_channels: tuple
+    histories: bool
+    duration: float
+
+    #: The keys of the plan when it was a dict, for code that still reads it that way.
+    _LEGACY_KEYS = {"X0": "start_position", "rho": "spectral_radius"}
+
+    def __getitem__(self, key: str):
+        """Read-only compatibility: ``plan["dt"]`` is ``plan.dt`` (``"X0"``:
+        :attr:`start_position`, ``"rho"``: :attr:`spectral_radius`), for
+        :mod:`hldesign.simulation.batch`, which reads the plan by key."""
+        return getattr(self, self._LEGACY_KEYS.get(key, key))
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """What a run path (``_run_full``, ``_run_peaks``) hands to :func:`_result`.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Output times [s].
+    channels : dict
+        ``{output name: history}`` of the kept channels (SI units of the model's outputs).
+    statistics : dict or None
+        Per-channel statistics of a ``record="peaks"`` run.
+    spans : dict
+        ``{family: (mid-span history or None, peak per span)}`` (``{}`` on a rigid track).
+    states : numpy.ndarray or None
+        State history ``(nx, n_t)`` when kept.
+    timing : dict
+        ``{"inputs": s, "integration": s}`` wall times [s].
+    """
+
+    t: np.ndarray
+    channels: dict
+    statistics: dict | None
+    spans: dict
+    states: np.ndarray | None
+    timing: dict = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, run) -> RunOutput:
+        """``run`` itself, or the :class:`RunOutput` of a dict with its fields (the form
+        :mod:`hldesign.simulation.batch` builds)."""
+        return run if isinstance(run, cls) else cls(**run)
 
 
 def kmh(speed_kmh: float) -> float:
@@ -434,15 +530,15 @@ def _budget_and_simulator(model, plan, duration, track, compile):
     The budget assumes the fused kernel when it will be used; if compiling it
     fails, the schedule path's larger estimate is checked again.
     """
-    budget = (model, plan["profile"], plan["dt"], plan["rho"], plan["n_steps"], duration,
-              plan["record"], plan["keep_states"], plan["chunk"],
-              _sampler_bytes(model, track, plan["X0"], plan["profile"],
-                             plan["dt"] * plan["n_steps"],
-                             plan["dt"] * plan["chunk"] if plan["record"] == "peaks" else None),
-              len(plan["keep_channels"]), plan["histories"])
-    fused = _expect_fused(plan["integrator"], compile, track)
+    budget = (model, plan.profile, plan.dt, plan.spectral_radius, plan.n_steps, duration,
+              plan.record, plan.keep_states, plan.chunk,
+              _sampler_bytes(model, track, plan.start_position, plan.profile,
+                             plan.dt * plan.n_steps,
+                             plan.dt * plan.chunk if plan.record == "peaks" else None),
+              len(plan.keep_channels), plan.histories)
+    fused = _expect_fused(plan.integrator, compile, track)
     _check_budget(*budget, fused=fused)
-    sim = _simulator(model, plan["integrator"], plan["dt"], compile)
+    sim = _simulator(model, plan.integrator, plan.dt, compile)
     if fused and not sim.has_cross:  # the compile failed: the schedule path needs more
         _check_budget(*budget)
     return sim
@@ -507,7 +603,7 @@ def _outputs(sim, model, X, U0, p):
 
 def _samplers(model, plan, irregularity):
     """Track samplers covering the whole run (reused for the same track and range)."""
-    x_lo, x_hi = track_range(model, plan["X0"], _position(plan, plan["n_steps"]))
+    x_lo, x_hi = track_range(model, plan.start_position, _position(plan, plan.n_steps))
     return reusable_samplers(irregularity, x_lo, x_hi, grid_step(irregularity))
 
 
@@ -517,32 +613,32 @@ def _fused_plan(model, sim, plan, samplers, reuse: bool = False):
     ``reuse``: the samplers are the reused ones of :func:`_samplers`, so the plan may be
     kept for the next crossing with new parameters (:func:`.crossing.plan_for`).
     """
-    if plan["integrator"] != "rk4":
+    if plan.integrator != "rk4":
         return None
-    return crossing.plan_for(sim, model, plan["profile"], plan["dt"], plan["X0"], samplers,
+    return crossing.plan_for(sim, model, plan.profile, plan.dt, plan.start_position, samplers,
                              reuse=reuse)
 
 
 def _position(plan, step: int) -> float:
     """Car-body centre [m] at the end of step ``step`` (time ``dt * step``)."""
-    return plan["X0"] + float(plan["profile"].distance(plan["dt"] * step))
+    return plan.start_position + float(plan.profile.distance(plan.dt * step))
 
 
 def _motion_channels(plan, t):
     """The :data:`MOTION_CHANNELS` at the output times ``t`` [s]."""
     from hldesign.simulation.schedule import knot_tolerance
 
-    s, v, a = plan["profile"].motion(t, "start", knot_tolerance(plan["dt"]))
+    s, v, a = plan.profile.motion(t, "start", knot_tolerance(plan.dt))
     return {"speed": np.asarray(v, dtype=float), "distance": np.asarray(s, dtype=float),
             "acceleration_longitudinal": np.asarray(a, dtype=float)}
 
 
 def _chunk_full(plan, progress):
     """Steps per block of a ``record="full"`` run (one block unless progress is shown)."""
-    n_steps = plan["n_steps"]
-    if progress is None and plan["integrator"] == "rk4":
+    n_steps = plan.n_steps
+    if progress is None and plan.integrator == "rk4":
         return n_steps
-    return max(1, min(n_steps, 20000 if plan["integrator"] == "rk4" else 500))
+    return max(1, min(n_steps, 20000 if plan.integrator == "rk4" else 500))
 
 
 def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
@@ -554,7 +650,7 @@ def _span_results(model, p, plan, n0, X, D, x_last, mids=None):
     if model.beam is None:
         return {}
     n_t = n0.size
-    spans = SpanTrackers(model, p, plan["dt"], n_t,
+    spans = SpanTrackers(model, p, plan.dt, n_t,
                          model.beam.span_count * n_t <= MAX_SPAN_MATRIX)
     spans.add_times(0, n0, X, mids)
     spans.add_steps(0, n0[:-1], np.diff(n0).astype(float), D)
@@ -619,9 +715,9 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
     The state history is kept only if asked for (``keep_states``) or if the span
     deflections need it (a model without ``deflection_midspan_slot<s>`` outputs).
     """
-    n_steps, dt = plan["n_steps"], plan["dt"]
+    n_steps, dt = plan.n_steps, plan.dt
     chunk = _chunk_full(plan, progress)
-    X, history = _state_buffer(model, n_steps, plan["keep_states"])
+    X, history = _state_buffer(model, n_steps, plan.keep_states)
     X[:, 0] = x
     D = np.empty((max(sim.nd, 1), n_steps))
     Y = np.empty((sim.ny, n_steps + 1))
@@ -632,7 +728,7 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
         lo = 0 if a == 0 else 1
         rc = crossing.run_crossing(sim, cplan, X[:, a].copy(), p, a, X[:, a + 1:b + 1],
                                    D[:, a:b], n0[a:], Y[:, a + lo:b + 1], with_start=a == 0)
-        crossing.check_rc(rc, model, plan["integrator"], dt, dt * b)
+        crossing.check_rc(rc, model, plan.integrator, dt, dt * b)
         check_interrupt()
         if progress is not None:
             progress(b / n_steps)
@@ -642,9 +738,8 @@ def _run_fused_full(model, sim, p, plan, cplan, x, progress, t_inputs):
                           X[:, -1].copy(), _mids(rows, Y, model))
     names = model.output_names
     channels = {n: Y[i] for i, n in enumerate(names) if not _is_slot_output(n)}
-    return {"t": dt * np.arange(n_steps + 1), "channels": channels, "statistics": None,
-            "spans": spans, "states": X if history else None,
-            "timing": {"inputs": t_inputs, "integration": t_int}}
+    return RunOutput(dt * np.arange(n_steps + 1), channels, None, spans,
+                     X if history else None, {"inputs": t_inputs, "integration": t_int})
 
 
 def _run_full(model, sim, p, plan, irregularity, x, progress):
@@ -660,9 +755,9 @@ def _run_full(model, sim, p, plan, irregularity, x, progress):
 
 def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
     """Whole-history run on an input schedule (cvodes, no compiler, non-smooth tracks)."""
-    n_steps, dt = plan["n_steps"], plan["dt"]
+    n_steps, dt = plan.n_steps, plan.dt
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["profile"], dt, n_steps, plan["X0"], samplers=samplers)
+    sched = build_schedule(model, plan.profile, dt, n_steps, plan.start_position, samplers=samplers)
     t_inputs = time.perf_counter() - t0
     U = sched.packed()
     chunk = _chunk_full(plan, progress)
@@ -673,7 +768,7 @@ def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
     t_int = time.perf_counter()
     for a in range(0, n_steps, chunk):
         b = min(n_steps, a + chunk)
-        Xc, Dc = _advance(sim, x, U[:, a:b], p, model, plan["integrator"], sched.t[b], dt)
+        Xc, Dc = _advance(sim, x, U[:, a:b], p, model, plan.integrator, sched.t[b], dt)
         XT[a + 1:b + 1] = Xc.T
         Ds.append(Dc)
         x = Xc[:, -1]
@@ -692,22 +787,22 @@ def _run_full_schedule(model, sim, p, plan, samplers, x, progress):
         result = spans.finish(int(sched.n0[-1]), float(sched.position[-1]), X[:, -1])
     names = model.output_names
     channels = {n: Y[i] for i, n in enumerate(names) if not _is_slot_output(n)}
-    return {"t": sched.t, "channels": channels, "statistics": None, "spans": result,
-            "states": X, "timing": {"inputs": t_inputs, "integration": t_int}}
+    return RunOutput(sched.t, channels, None, result, X,
+                     {"inputs": t_inputs, "integration": t_int})
 
 
 class _Peaks:
     """What ``record="peaks"`` keeps of a run, fed block by block."""
 
     def __init__(self, model, p, plan):
-        n_steps, dt = plan["n_steps"], plan["dt"]
+        n_steps, dt = plan.n_steps, plan.dt
         names = [n for n in model.output_names if not _is_slot_output(n)]
         self.model, self.names = model, names
         self.rows = [model.output_names.index(n) for n in names]
-        extra = tuple(plan["keep_channels"])
+        extra = tuple(plan.keep_channels)
         self.keep = [i for i, n in zip(self.rows, names)
                      if n.startswith(PEAKS_KEEP_PREFIXES) or n in extra]
-        self.histories, self.dt, self.n_steps = plan["histories"], dt, n_steps
+        self.histories, self.dt, self.n_steps = plan.histories, dt, n_steps
         if not self.histories:  # statistics and span peaks only: nothing grows with the run
             self.keep = []
         self.stats = ChannelStatistics(names)
@@ -728,25 +823,25 @@ class _Peaks:
             self.spans.add_times(a + lo, n0[lo:], X, mids)
             self.spans.add_steps(a, n0[:-1], shift, D)
 
-    def finish(self, n0_last, position_last, x_last):
+    def finish(self, n0_last, position_last, x_last, timing) -> RunOutput:
+        """The run's :class:`RunOutput` (``timing``: its wall times [s])."""
         spans = {}
         if self.spans is not None:
             spans = {f: (None, peak) for f, (_, peak) in self.spans.finish(
                 int(n0_last), float(position_last), x_last).items()}
         channels = {self.model.output_names[i]: self.kept[j] for j, i in enumerate(self.keep)}
         t = self.t if self.histories else self.dt * np.array([0, self.n_steps])
-        return {"t": t, "channels": channels, "statistics": self.stats.to_dict(),
-                "spans": spans, "states": None}
+        return RunOutput(t, channels, self.stats.to_dict(), spans, None, timing)
 
 
 def _peaks_schedule_block(model, sim, p, plan, samplers, x, a, b):
     """One block on an input schedule: ``(x_end, n0, shift, X, Y, D, t_inputs)``."""
     t0 = time.perf_counter()
-    sched = build_schedule(model, plan["profile"], plan["dt"], b - a, plan["X0"],
+    sched = build_schedule(model, plan.profile, plan.dt, b - a, plan.start_position,
                            samplers=samplers, first_step=a)
     t_inputs = time.perf_counter() - t0
-    Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan["integrator"], sched.t[-1],
-                      plan["dt"])
+    Xc, Dc = _advance(sim, x, sched.packed(), p, model, plan.integrator, sched.t[-1],
+                      plan.dt)
     X = np.hstack([x.reshape(-1, 1), Xc]) if a == 0 else Xc
     lo = 0 if a == 0 else 1
     Y = _outputs(sim, model, X, sched.u_start[:, lo:], p)
@@ -761,7 +856,7 @@ class _FusedBlocks:
     """
 
     def __init__(self, model, sim, plan, cplan):
-        m = min(plan["chunk"], plan["n_steps"])
+        m = min(plan.chunk, plan.n_steps)
         self.model, self.sim, self.plan, self.cplan = model, sim, plan, cplan
         # the spans read the mid-span outputs: only the current state is kept
         self.X, self.history = _state_buffer(model, m, False)
@@ -774,7 +869,7 @@ class _FusedBlocks:
         X, Y, n0 = self.X[:, :m + 1], self.Y[:, :m + 1], self.n0[:m + 1]
         X[:, 0] = x
         rc = crossing.run_crossing(sim, self.cplan, x, p, a, X[:, 1:], self.D, n0, Y)
-        crossing.check_rc(rc, model, plan["integrator"], plan["dt"], plan["dt"] * b)
+        crossing.check_rc(rc, model, plan.integrator, plan.dt, plan.dt * b)
         check_interrupt()
         return (X[:, m].copy(), n0, np.diff(n0).astype(float),
                 X[:, lo:] if self.history else None, Y[:, lo:], self.D[: sim.nd, :m], 0.0)
@@ -792,8 +887,9 @@ class _BlockSamplers:
 
     def __init__(self, model, plan, irregularity):
         self.model, self.plan, self.irregularity = model, plan, irregularity
-        self.whole = plan["n_steps"] <= plan["chunk"]
-        self.x_lo, self.x_hi = track_range(model, plan["X0"], _position(plan, plan["n_steps"]))
+        self.whole = plan.n_steps <= plan.chunk
+        self.x_lo, self.x_hi = track_range(model, plan.start_position,
+                                           _position(plan, plan.n_steps))
         self.h = grid_step(irregularity)
 
     def __call__(self, a: int, b: int):
@@ -810,7 +906,7 @@ def _run_peaks(model, sim, p, plan, irregularity, x, progress):
     The track samplers are built per block (:class:`_BlockSamplers`): the memory of
     the run, but for the kept histories, does not grow with its length.
     """
-    n_steps, chunk = plan["n_steps"], plan["chunk"]
+    n_steps, chunk = plan.n_steps, plan.chunk
     blocks = _BlockSamplers(model, plan, irregularity)
     acc = _Peaks(model, p, plan)
     t_inputs, block = 0.0, None
@@ -835,9 +931,8 @@ def _run_peaks(model, sim, p, plan, irregularity, x, progress):
         if progress is not None:
             progress(b / n_steps)
     t_int = time.perf_counter() - t_int - t_inputs
-    out = acc.finish(n0[-1], _position(plan, n_steps), x)
-    out["timing"] = {"inputs": t_inputs, "integration": t_int}
-    return out
+    return acc.finish(n0[-1], _position(plan, n_steps), x,
+                      {"inputs": t_inputs, "integration": t_int})
 
 
 # ---------------------------------------------------------------------------
@@ -857,20 +952,20 @@ def _metadata(model, p, plan, sim, irregularity, seed, timing):
         "parameters": {n: float(v) for n, v in zip(model.parameter_names, p)},
         "structural": {k: v for k, v in (ps.flat().items() if ps else [])
                        if k not in model.parameter_names},
-        "speed_m_s": plan["speed"],
-        "speed_kmh": plan["speed"] * 3.6,
-        "speed_profile": None if plan["profile"].is_constant else plan["profile"].to_dict(),
-        "start_position_m": plan["X0"],
-        "duration_s": float(plan["dt"] * plan["n_steps"]),
-        "dt_s": plan["dt"],
-        "n_steps": int(plan["n_steps"]),
-        "spectral_radius_1_s": plan["rho"],
-        "integrator": plan["integrator"],
+        "speed_m_s": plan.speed,
+        "speed_kmh": plan.speed * 3.6,
+        "speed_profile": None if plan.profile.is_constant else plan.profile.to_dict(),
+        "start_position_m": plan.start_position,
+        "duration_s": float(plan.dt * plan.n_steps),
+        "dt_s": plan.dt,
+        "n_steps": int(plan.n_steps),
+        "spectral_radius_1_s": plan.spectral_radius,
+        "integrator": plan.integrator,
         "backend": sim.backend,
         "irregularity": irr_meta,
-        "fade_in_m": plan["fade_in"],
-        "fade_start_m": fade_start(model, plan["X0"]) if plan["fade_in"] else None,
-        "record": plan["record"],
+        "fade_in_m": plan.fade_in,
+        "fade_start_m": fade_start(model, plan.start_position) if plan.fade_in else None,
+        "record": plan.record,
         "seed": seed,
         "timing_s": timing,
         "versions": versions(),
@@ -994,7 +1089,8 @@ def simulate(model: Model, speed, irregularity=None, *, distance: float | None =
 def _prepare(model, speed, irregularity, *, distance, duration, start_position, dt,
              integrator, compile, parameters, x0, keep_states, fade_in, record, chunk_steps,
              keep_channels, histories, budget: bool = True):
-    """Checks and the run plan of :func:`simulate`: ``(p, plan, x0, track, simulator)``.
+    """Checks and the run plan of :func:`simulate`: ``(p, plan, x0, track, simulator)``
+    (``plan``: a :class:`RunPlan`).
 
     ``budget=False``: no memory check and no simulator (``None``; the caller checks).
     """
@@ -1011,28 +1107,29 @@ def _prepare(model, speed, irregularity, *, distance, duration, start_position, 
     track, faded = faded_irregularity(model, irregularity, X0, fade_in, x0)
     rho, dt = _choose_dt(model, p, profile, duration, X0, track, dt, integrator)
     n_steps = max(1, int(math.ceil(duration / dt - 1e-9)))
-    plan = {"speed": profile.max_speed, "profile": profile, "X0": X0, "dt": dt,
-            "n_steps": n_steps, "rho": rho, "integrator": integrator, "fade_in": faded,
-            "record": record, "chunk": int(chunk_steps), "keep_states": bool(keep_states),
-            "keep_channels": keep_channels, "histories": bool(histories) or record == "full",
-            "duration": duration}
+    plan = RunPlan(speed=profile.max_speed, profile=profile, start_position=X0, dt=dt,
+                   n_steps=n_steps, spectral_radius=rho, integrator=integrator,
+                   fade_in=faded, record=record, chunk=int(chunk_steps),
+                   keep_states=bool(keep_states), keep_channels=keep_channels,
+                   histories=bool(histories) or record == "full", duration=duration)
     sim = _budget_and_simulator(model, plan, duration, track, compile) if budget else None
     return p, plan, x, track, sim
 
 
 def _result(model, p, plan, sim, irregularity, seed, run, keep_states, record):
-    """The :class:`SimulationResult` of a run (``run``: what ``_run_full`` / ``_run_peaks``
-    return)."""
-    metadata = _metadata(model, p, plan, sim, irregularity, seed, run["timing"])
+    """The :class:`SimulationResult` of a run (``run``: the :class:`RunOutput` of
+    ``_run_full`` / ``_run_peaks``, or a dict of its fields)."""
+    run = RunOutput.of(run)
+    metadata = _metadata(model, p, plan, sim, irregularity, seed, run.timing)
     keep = keep_states and record == "full"
-    spans = run["spans"]
+    spans = run.spans
     none = (None, None)
-    units = {n: model.output_units[n] for n in (*run["channels"], *(run["statistics"] or {}))
+    units = {n: model.output_units[n] for n in (*run.channels, *(run.statistics or {}))
              if n in model.output_units}
-    run["channels"].update(_motion_channels(plan, run["t"]))
+    channels = {**run.channels, **_motion_channels(plan, run.t)}
     units.update(MOTION_CHANNELS)
     return SimulationResult(
-        t=run["t"], channels=run["channels"], units=units,
+        t=run.t, channels=channels, units=units,
         metadata=metadata, span_midspan_deflection=spans.get("vertical", none)[0],
         span_peak_deflection=spans.get("vertical", none)[1],
         span_midspan_lateral=spans.get("lateral", none)[0],
@@ -1041,6 +1138,6 @@ def _result(model, p, plan, sim, irregularity, seed, run, keep_states, record):
         span_peak_twist=spans.get("torsion", none)[1],
         span_peak_acceleration=spans.get("vertical_acceleration", none)[1],
         span_peak_lateral_acceleration=spans.get("lateral_acceleration", none)[1],
-        states=run["states"] if keep else None,
-        state_names=list(model.state_names) if keep else [], statistics=run["statistics"],
+        states=run.states if keep else None,
+        state_names=list(model.state_names) if keep else [], statistics=run.statistics,
     )
