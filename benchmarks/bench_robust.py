@@ -71,9 +71,9 @@ def spectral_cost(pr):
     from hldesign.design.cases import realisation_irregularity
 
     irr = realisation_irregularity(pr, replace(case, statistical=False, seed=1), 1, model=m)
-    simulate(m, case.speed_kmh / 3.6, irr, dt=pr.dt)
+    simulate(m, case.speed_kmh / 3.6, irr, dt=pr.question.dt)
     t = time.perf_counter()
-    simulate(m, case.speed_kmh / 3.6, irr, dt=pr.dt)
+    simulate(m, case.speed_kmh / 3.6, irr, dt=pr.question.dt)
     return {"build_s": build, "evaluation_s": ev, "simulation_s": time.perf_counter() - t}
 
 
@@ -88,11 +88,11 @@ def released_nominal():
            "secondary.lateral_stiffness": (0.5, 2.0), "secondary.lateral_damping": (0.2, 5.0)}
     pr = TuningProblem(constraint="path", design_limits=False)
     m = build_models(pr)[0]
-    pr.variables = []
+    variables = []
     for n, (lo, hi) in old.items():
         v = float(m.parameter_values[m.parameter_index(n)])
-        pr.variables.append(DesignVariable(n, lo * v, hi * v, v))
-    return pr
+        variables.append(DesignVariable(n, lo * v, hi * v, v))
+    return replace(pr, variables=variables)
 
 
 def main():

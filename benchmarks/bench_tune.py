@@ -51,10 +51,10 @@ def evaluate(z):
     design = {v.name: float(a * np.exp(zz)) for v, a, zz in zip(var, p0, z)}
     J, g = 0.0, []
     for c, irr in cases:
-        r = simulate(model, c.speed_kmh / 3.6, irr, dt=pr.dt, parameters=design)
+        r = simulate(model, c.speed_kmh / 3.6, irr, dt=pr.question.dt, parameters=design)
         c2 = 0.0
         for n, w in com.items():
-            c2 += np.mean(weighting_filter(w, pr.dt).apply(r[n]) ** 2) / 2
+            c2 += np.mean(weighting_filter(w, pr.question.dt).apply(r[n]) ** 2) / 2
         J += np.sqrt(c2) / len(cases)
         g.append(np.concatenate([1.0 - np.abs(r[n]) / lim[n] for n in lim]))
     return J, np.concatenate(g)

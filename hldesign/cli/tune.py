@@ -237,13 +237,14 @@ def check_budget(pr, models, n_var) -> None:
 
     m = models[0]
     _, dist = default_run(m)
-    dist = pr.distance or dist
-    n_cross = len(pr.speeds_kmh) * len(pr.variants) * (
-        pr.realisations if pr.statistical else max(1, len(pr.seeds)))
-    steps = sum(dist / (v / 3.6 * pr.dt) for v in pr.speeds_kmh) * n_cross / len(pr.speeds_kmh)
+    q = pr.question
+    dist = q.distance or dist
+    n_cross = len(q.speeds_kmh) * len(q.variants) * (
+        pr.formulation.realisations if pr.statistical else max(1, len(q.seeds)))
+    steps = sum(dist / (v / 3.6 * q.dt) for v in q.speeds_kmh) * n_cross / len(q.speeds_kmh)
     per_step = (m.nx + len(m.output_names)) * (1 + n_var) * 8 * 3  # states, outputs, copies
     check_memory(steps * per_step,
-                 f"tuning {n_cross} crossings over {dist:g} m at dt {pr.dt:g} s "
+                 f"tuning {n_cross} crossings over {dist:g} m at dt {q.dt:g} s "
                  f"({steps:.3g} steps x {m.nx} states x {1 + n_var} sensitivities)",
                  "use a larger --dt, a shorter --distance or fewer --realisations")
 
@@ -301,6 +302,8 @@ def _limits(args, model):
 
 
 def run(args) -> int:
+    from dataclasses import replace
+
     from hldesign.design.cases import build_models
     from hldesign.execution import make_executor
 
@@ -315,9 +318,8 @@ def run(args) -> int:
 
     say(design_basis(pr)["text"])
     models = build_models(pr)
-    pr.limits = _limits(args, models[0])
-    pr.variables = _variables(args, models[0])
-    check_budget(pr, models, len(pr.variables))
+    pr = replace(pr, limits=_limits(args, models[0]), variables=_variables(args, models[0]))
+    check_budget(pr, models, len(pr.question.variables))
     ex = make_executor(args.executor, workers=args.workers)
     try:
         if args.active:

@@ -39,25 +39,26 @@ def build_models(problem, model=None):
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
 
+    q = problem.question
     if model is not None:
-        return [model] * len(problem.variants)
+        return [model] * len(q.variants)
     out = []
-    for var in problem.variants:
-        ps = load_parameter_set(problem.parameters)
+    for var in q.variants:
+        ps = load_parameter_set(q.parameters)
         if var.get("overrides"):
             ps = ps.updated(dict(var["overrides"]))
-        controller = problem.controller
-        if problem.active == "lqg" and controller is None:  # the default weights' design
+        controller = q.controller
+        if q.active == "lqg" and controller is None:  # the default weights' design
             from hldesign.linear.lqg import design_lqg
 
-            controller = design_lqg(ps, layout=problem.layout, magnets=problem.magnets)
-        out.append(build_capsule_model(ps, layout=problem.layout,
-                                       guideway=var.get("guideway", problem.guideway),
-                                       magnets=problem.magnets,
-                                       modes_per_span=problem.modes_per_span,
+            controller = design_lqg(ps, layout=q.layout, magnets=q.magnets)
+        out.append(build_capsule_model(ps, layout=q.layout,
+                                       guideway=var.get("guideway", q.guideway),
+                                       magnets=q.magnets,
+                                       modes_per_span=q.modes_per_span,
                                        transverse_modes_per_span=(
-                                           problem.transverse_modes_per_span),
-                                       active=problem.active,
+                                           q.transverse_modes_per_span),
+                                       active=q.active,
                                        controller=controller))
     return out
 
@@ -88,7 +89,7 @@ def fade_in(irregularity, model, length: float):
 def case_irregularity(problem, case, dt=None, wavelength_min=None, model=None):
     """The track of a realisation case, band-limited to wavelengths >= 10 v dt.
 
-    ``wavelength_min`` overrides the band's lower end.  With ``problem.fade_length >
+    ``wavelength_min`` overrides the band's lower end.  With ``problem.question.fade_length >
     0`` and a ``model``, the profile is faded in (:func:`fade_in`).  A case without a
     seed is a perfect track (``None``).
     """
@@ -128,14 +129,14 @@ def realisation_irregularity(problem, case, seed: int, dt=None, wavelength_min=N
     """
     v = case.speed_kmh / 3.6
     lam = wavelength_min if wavelength_min is not None else max(
-        case.wavelength_min, 10.0 * v * (dt or problem.dt))
+        case.wavelength_min, 10.0 * v * (dt or problem.question.dt))
     irr = TrackIrregularity.from_psd(level=case.level, seed=int(seed), wavelength_min=lam,
                                      wavelength_max=case.wavelength_max,
                                      gain=getattr(case, "track_gain", 1.0))
     if getattr(case, "track", "random") == "events":
         irr = irr + track_events(model)
-    if model is not None and problem.start_position is None:
-        irr = fade_in(irr, model, problem.fade_length)
+    if model is not None and problem.question.start_position is None:
+        irr = fade_in(irr, model, problem.question.fade_length)
     return irr
 
 

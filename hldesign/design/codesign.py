@@ -175,18 +175,19 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
         say("co-design: the best passive design")
         passive = tune(base, progress=say, executor=executor)
     t_passive = time.perf_counter() - t0
-    ps = load_parameter_set(problem.parameters).updated(dict(passive.optimum))
+    ps = load_parameter_set(problem.question.parameters).updated(dict(passive.optimum))
     start = dict(passive.optimum)
     candidates = []
     if controller == "skyhook":
         pr = replace(problem, active="skyhook", controller=None, variables=None)
         model = build_models(pr)[0]
-        pr.variables = (list(problem.variables) if problem.variables
-                        else default_variables(model)) + _gain_variables(model)
+        pr = replace(pr, variables=(list(problem.question.variables)
+                                    if problem.question.variables
+                                    else default_variables(model)) + _gain_variables(model))
         # the gains start on their lower bound: next to the (feasible) passive optimum
         # (from the set's gains on top of it IPOPT restored feasibility at a worse
         # point, measured: 0.2339 against the passive 0.2184 m/s^2)
-        start_sky = dict(start, **{v.name: v.lower for v in pr.variables
+        start_sky = dict(start, **{v.name: v.lower for v in pr.question.variables
                                    if v.name.startswith("actuator.skyhook_")})
         say("co-design: skyhook gains with the passive k / c")
         candidates.append({"label": "skyhook", "problem": pr, "design": None,
@@ -197,18 +198,19 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
 
         weights = list(weights) if weights else [LQGWeights(gap=g, force=f)
                                                  for g, f in DEFAULT_LQG_CANDIDATES]
-        speed = max(problem.speeds_kmh) / 3.6
+        speed = max(problem.question.speeds_kmh) / 3.6
         say(f"co-design: the passive optimum on {screen_n} unseen realisations per case")
-        passive_mc = monte_carlo(start, base, n=screen_n, dt=problem.dt, executor=executor)
+        q = problem.question
+        passive_mc = monte_carlo(start, base, n=screen_n, dt=q.dt, executor=executor)
         for w in weights:
-            d = design_lqg(ps, layout=problem.layout, weights=w, magnets=problem.magnets,
-                           speed=speed, level=problem.level)
+            d = design_lqg(ps, layout=q.layout, weights=w, magnets=q.magnets,
+                           speed=speed, level=q.level)
             pr = replace(problem, active="lqg", controller=d)
             label = (f"lqg comfort {w.comfort:g} stroke {w.stroke:g} gap {w.gap:g} "
                      f"force {w.force:g}")
             say(f"co-design: {label} with the passive k / c on {screen_n} unseen "
                 "realisations per case")
-            mc = monte_carlo(start, pr, n=screen_n, dt=problem.dt, executor=executor)
+            mc = monte_carlo(start, pr, n=screen_n, dt=problem.question.dt, executor=executor)
             candidates.append(_screened(label, pr, d, start, mc))
         feas = [i for i, c in enumerate(candidates) if c["feasible"]]
         # re-tune the best feasible one, else the best whose actuators stay in their limit
@@ -221,7 +223,7 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
             c["retune"] = {"feasible": res.feasible, "objective": res.objective_optimum,
                            "optimum": dict(res.optimum), "status": res.status}
             if res.objective_optimum == res.objective_optimum:   # not nan
-                mc = monte_carlo(res.optimum, c["problem"], n=screen_n, dt=problem.dt,
+                mc = monte_carlo(res.optimum, c["problem"], n=screen_n, dt=problem.question.dt,
                                  executor=executor)
                 r2 = _screened(c["label"] + " re-tuned k/c", c["problem"], c["design"],
                                dict(res.optimum), mc)
@@ -270,8 +272,8 @@ def _crossing_power(problem, design, seed: int = 12345) -> dict:
         if case.variant != 0:
             continue
         irr = realisation_irregularity(problem, case, seed, model=model)
-        kw = {} if problem.distance is None else {"distance": problem.distance}
-        r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=problem.dt,
+        kw = {} if problem.question.distance is None else {"distance": problem.question.distance}
+        r = simulate(model, case.speed_kmh / 3.6, irr, parameters=design, dt=problem.question.dt,
                      **kw)
         p = np.array([r[n] for n in names])
         f = np.array([r[n.replace("power_", "force_")] for n in names])
@@ -288,14 +290,15 @@ def _closed_loop(problem, design, lqg) -> dict:
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
 
-    ps = load_parameter_set(problem.parameters).updated(dict(design))
-    m = build_capsule_model(ps, layout=problem.layout, guideway="rigid",
-                            magnets=problem.magnets, active=problem.active, controller=lqg)
+    ps = load_parameter_set(problem.question.parameters).updated(dict(design))
+    q = problem.question
+    m = build_capsule_model(ps, layout=q.layout, guideway="rigid",
+                            magnets=q.magnets, active=q.active, controller=lqg)
     ev = np.linalg.eigvals(np.asarray(linearize(m).A))
     out = {"max_real_pole": float(np.max(ev.real)), "stable": bool(np.all(ev.real < 0))}
     if lqg is not None:
-        plant_model = build_capsule_model(ps, layout=problem.layout, guideway="rigid",
-                                          magnets=problem.magnets, active="open-loop")
+        plant_model = build_capsule_model(ps, layout=problem.question.layout, guideway="rigid",
+                                          magnets=problem.question.magnets, active="open-loop")
         plant = linearize(plant_model, inputs=list(lqg.commands), outputs=list(lqg.measured))
         lm = loop_margins(lqg, plant=plant)
         out.update({k: lm[k] for k in ("disk", "gain_margin", "phase_margin_deg",
@@ -326,7 +329,7 @@ def comparison(result: CodesignResult, power: bool = True) -> dict:
             d["tune_s"] = res.timing.get("total")
         if screen is not None:
             d["screen"] = screen
-        if power and pr.active:
+        if power and pr.question.active:
             d["actuator"] = _crossing_power(pr, params)
         if lqg is not None:
             d["controller"] = lqg.summary()
@@ -356,8 +359,8 @@ def bandwidth_study(problem, design: dict, lqg, bandwidths=(10.0, 20.0, 25.0, 50
                     speed: float | None = None) -> list:
     """Ride of an LQG design against the actuator bandwidth and a one-tick delay.
 
-    Linear stochastic response (German spectrum of ``problem.level``, rigid
-    guideway, ``problem.layout``) of the car-body accelerations above the frames
+    Linear stochastic response (German spectrum of ``problem.question.level``, rigid
+    guideway, ``problem.question.layout``) of the car-body accelerations above the frames
     at ``speed`` [m/s] (default the problem's highest): the passive design, the
     controller ``lqg`` as designed (mismatched when the actuator differs) and the
     controller redesigned for that actuator, each with and without a delay of one
@@ -374,8 +377,8 @@ def bandwidth_study(problem, design: dict, lqg, bandwidths=(10.0, 20.0, 25.0, 50
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
 
-    speed = max(problem.speeds_kmh) / 3.6 if speed is None else float(speed)
-    ps0 = load_parameter_set(problem.parameters).updated(dict(design))
+    speed = max(problem.question.speeds_kmh) / 3.6 if speed is None else float(speed)
+    ps0 = load_parameter_set(problem.question.parameters).updated(dict(design))
 
     def rms(m):
         worst = 0.0
@@ -386,7 +389,8 @@ def bandwidth_study(problem, design: dict, lqg, bandwidths=(10.0, 20.0, 25.0, 50
                 worst = max(worst, max(r.rms.values()))
         return worst
 
-    kw = {"layout": problem.layout, "guideway": "rigid", "magnets": problem.magnets}
+    q = problem.question
+    kw = {"layout": q.layout, "guideway": "rigid", "magnets": q.magnets}
     rows = []
     for bw in bandwidths:
         for delay in (0.0, 1.0 / lqg.rate):
@@ -396,8 +400,8 @@ def bandwidth_study(problem, design: dict, lqg, bandwidths=(10.0, 20.0, 25.0, 50
             ps = ps0.updated(ch)
             fixed = build_capsule_model(ps, active="lqg", controller=lqg, **kw)
             stable = bool(np.max(np.linalg.eigvals(np.asarray(linearize(fixed).A)).real) < 0)
-            red = design_lqg(ps, layout=problem.layout, weights=lqg.weights,
-                             magnets=problem.magnets, speed=lqg.speed, level=problem.level,
+            red = design_lqg(ps, layout=q.layout, weights=lqg.weights,
+                             magnets=q.magnets, speed=lqg.speed, level=q.level,
                              controller_rate=lqg.rate)
             rows.append({"bandwidth_hz": bw, "delay_s": delay,
                          "fixed": rms(fixed) if stable else math.inf, "stable_fixed": stable,

@@ -75,7 +75,7 @@ def explain_variables(nlp, z, lam_g, lam_x, active_bounds: dict) -> tuple[list, 
         if J is not None and lam_g.size == J.shape[0]:
             contrib = lam_g * J[:, j]
             agg = {}  # rows of one channel and case (samples, realisations) together
-            for i in np.flatnonzero(np.abs(lam_g) >= nlp.problem.multiplier_tol):
+            for i in np.flatnonzero(np.abs(lam_g) >= nlp.problem.solver.multiplier_tol):
                 key = (rows[i].get("case"), rows[i].get("channel"))
                 agg[key] = agg.get(key, 0.0) + float(contrib[i])
             total = sum(abs(v) for v in agg.values()) + abs(lam_x[j]) + 1e-300

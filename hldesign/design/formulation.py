@@ -125,9 +125,9 @@ def row_entry(nlp, row, value, lam, bound, extra=None) -> dict:
     if row.get("lower"):  # a lower limit L / value <= 1, reported as the value itself
         g = value / L
         value = L / g if g > 0 else float("inf")
-        margin, active = value - L, bool(g >= 1 - nlp.problem.active_tol)
+        margin, active = value - L, bool(g >= 1 - nlp.problem.solver.active_tol)
     else:
-        margin, active = eff - value, bool(value >= eff * (1 - nlp.problem.active_tol))
+        margin, active = eff - value, bool(value >= eff * (1 - nlp.problem.solver.active_tol))
     d = {"case": row["case"], "channel": row["channel"], "kind": row["kind"],
          "peak": float(value), "limit": L, "effective_limit": eff, "margin": margin,
          "margin_fraction": margin / L, "active": active,
@@ -234,10 +234,10 @@ class PathFormulation(ConstraintFormulation):
 
     def _screen(self, nlp, z, previous=None):
         sel = []
-        bound = 1.0 - nlp.problem.margin
+        bound = 1.0 - nlp.problem.question.margin
         for ri, run in enumerate(nlp.runs_info):
             g = np.abs(run.callback.evaluate(z)[0][:run.n_limits] / run.limits[:, None])
-            keep = g >= nlp.problem.screen_fraction * bound
+            keep = g >= nlp.problem.formulation.screen_fraction * bound
             keep |= g >= g.max(axis=1, keepdims=True) * 0.999  # every channel's peak
             keep[:, 1:] |= keep[:, :-1].copy()  # a peak moves by a sample between iterates
             keep[:, :-1] |= keep[:, 1:].copy()
@@ -248,7 +248,7 @@ class PathFormulation(ConstraintFormulation):
         return sel
 
     def build(self, nlp):
-        bound = 1.0 - nlp.problem.margin
+        bound = 1.0 - nlp.problem.question.margin
         blocks = []
         for ri, run in enumerate(nlp.runs_info):
             rows = self.selection[ri]
@@ -268,7 +268,7 @@ class PathFormulation(ConstraintFormulation):
         return changed
 
     def violation(self, nlp, z):
-        bound = 1.0 - nlp.problem.margin
+        bound = 1.0 - nlp.problem.question.margin
         worst = -1.0
         for run in nlp.runs_info:
             g = np.abs(run.callback.evaluate(z)[0][:run.n_limits] / run.limits[:, None])
@@ -276,7 +276,7 @@ class PathFormulation(ConstraintFormulation):
         return max(worst, nlp.block_violation(z, kinds=("design",)))
 
     def report(self, nlp, z, lam):
-        bound = 1.0 - nlp.problem.margin
+        bound = 1.0 - nlp.problem.question.margin
         lam_ch = {}
         other = []
         for r, lm in zip(nlp.block.rows, np.abs(lam)):
@@ -315,8 +315,8 @@ class KSFormulation(PathFormulation):
         pass
 
     def build(self, nlp):
-        rho = nlp.problem.ks_rho
-        bound = 1.0 - nlp.problem.margin
+        rho = nlp.problem.formulation.ks_rho
+        bound = 1.0 - nlp.problem.question.margin
         blocks = []
         for run in nlp.runs_info:
             nl = run.n_limits
@@ -433,7 +433,7 @@ class DesignLimits:
         parameter set's ``[design]`` section."""
         nlp = self.nlp
         m = nlp.models[0]
-        data = _design_section(m.parameter_set) if nlp.problem.design_limits else {}
+        data = _design_section(m.parameter_set) if nlp.problem.question.design_limits else {}
         values = dict(zip(m.parameter_names, np.asarray(m.parameter_values, dtype=float)))
         offsets = {}
         for c in m.magnets:
@@ -441,8 +441,8 @@ class DesignLimits:
         n_frames = max(1, len(offsets))
         x = float(np.mean([abs(np.mean(v)) for v in offsets.values()])) if offsets else 0.0
         exprs, rows = [], []
-        if nlp.problem.max_static_deflection is not None:
-            data["secondary_static_deflection"] = nlp.problem.max_static_deflection
+        if nlp.problem.question.max_static_deflection is not None:
+            data["secondary_static_deflection"] = nlp.problem.question.max_static_deflection
         ks = self._sym("secondary.vertical_stiffness", values)
         mc, g = values.get("vehicle.carbody_mass"), values.get("environment.gravity", 9.81)
         if "secondary_static_deflection" in data and ks is not None and mc:

@@ -79,7 +79,7 @@ class TuningNLP:
                           for k, v in (ipopt_options or {}).items()}
         self.executor = executor
         self.cases = problem.cases()
-        self.formulation = make_formulation(problem.constraint)
+        self.formulation = make_formulation(problem.formulation.name)
         self._set_variables(start)
         self.history = {"obj": [], "inf_pr": [], "inf_du": [], "round": []}
         self.rounds = []
@@ -88,7 +88,7 @@ class TuningNLP:
 
     # ---- variables ------------------------------------------------------------------
     def _set_variables(self, start):
-        variables = self.problem.variables or default_variables(self.models[0])
+        variables = self.problem.question.variables or default_variables(self.models[0])
         if not variables:
             raise ParameterError("no design variables")
         m0 = self.models[0]
@@ -127,7 +127,7 @@ class TuningNLP:
         outputs = {g: list(lim) + list(com) + self.formulation.extra_outputs(self, m)
                    for g, (m, (lim, com)) in enumerate(zip(self.models, chans))}
         self.say(f"{len(specs)} crossings of {len(self.cases)} load case(s), "
-                 f"{self.problem.constraint} formulation"
+                 f"{self.problem.formulation.name} formulation"
                  + (f", {self.executor.workers} workers" if self.executor else ""))
         self.runs = RunSet(pr, self.models, specs, self.names, self.log, self.p0, outputs,
                            executor=self.executor)
@@ -150,8 +150,8 @@ class TuningNLP:
     def channels(self, m) -> tuple:
         """``({clearance output: limit [m]}, {comfort output: weighting})`` of model ``m``
         under the problem's limits, comfort channels and objective."""
-        lim, com = default_channels(m, self.problem.limits, self.problem.comfort)
-        return lim, comfort_weightings(com, self.problem.objective)
+        lim, com = default_channels(m, self.problem.question.limits, self.problem.question.comfort)
+        return lim, comfort_weightings(com, self.problem.question.objective)
 
     def _run_info(self, i, spec, ch, outputs):
         lim, com = ch
@@ -167,7 +167,7 @@ class TuningNLP:
 
     def _objective(self):
         pr = self.problem
-        sperling = pr.objective == "sperling"
+        sperling = pr.question.objective == "sperling"
         wsum = sum(c.weight for c in self.cases)
         per_case = [[r for r in self.runs_info if r.case_index == ci]
                     for ci in range(len(self.cases))]
@@ -189,17 +189,17 @@ class TuningNLP:
         self.J0, self.comfort0 = float(J0), np.asarray(c0).ravel()
         from hldesign.design.channels import objective_label
 
-        self.unit = objective_label(pr.objective)[1]
+        self.unit = objective_label(pr.question.objective)[1]
 
     def _comfort(self, run, sperling):
         pr, com, nl, Y = self.problem, run.comfort, run.n_limits, run.Y
         n_pts = max(1, sum(1 for w in com.values() if w not in ("Wd", "Bw"))) if com else 1
         c2, rows = 0, []
         for j, (_nm, wname) in enumerate(com.items()):
-            filt = weighting_filter(wname, pr.dt)
+            filt = weighting_filter(wname, pr.question.dt)
             r = filt.weighted_rms_expr(Y[nl + j, :])
             # ISO: k_lat on Wd channels; Sperling: B_w already carries its factor 1.25
-            a_j = (pr.lateral_factor**2 if wname == "Wd" else 1.0) / n_pts
+            a_j = (pr.question.lateral_factor**2 if wname == "Wd" else 1.0) / n_pts
             c2 = c2 + a_j * r**2
             rows.append((nl + j, filt, a_j))
         # Sperling (r.m.s. form): Wz = (sqrt(2) * 100 a_B[m/s^2])^0.3 = (2e4 a_B^2)^0.15
@@ -207,7 +207,7 @@ class TuningNLP:
 
     def _acceleration_block(self):
         pr = self.problem
-        if pr.max_acceleration is None:
+        if pr.question.max_acceleration is None:
             return None
         parts = []
         for run in self.runs_info:
@@ -215,9 +215,9 @@ class TuningNLP:
                 acc = ca.vec(run.Y[run.n_limits:run.n_limits + len(run.comfort), :])
                 n = acc.numel()
                 parts.append(ConstraintBlock(
-                    acc / pr.max_acceleration, -np.ones(n), np.ones(n),
+                    acc / pr.question.max_acceleration, -np.ones(n), np.ones(n),
                     [{"case": run.label, "channel": "comfort acceleration", "kind": "acc",
-                      "limit": pr.max_acceleration}] * n))
+                      "limit": pr.question.max_acceleration}] * n))
         return ConstraintBlock.join(parts)
 
     def assemble(self) -> None:
@@ -240,7 +240,7 @@ class TuningNLP:
         whose :attr:`~hldesign.design.formulation.ConstraintFormulation.margin_in_bounds`,
         1 otherwise."""
         f = self.formulation
-        return 1.0 - self.problem.margin if f.margin_in_bounds and row["kind"] == f.name \
+        return 1.0 - self.problem.question.margin if f.margin_in_bounds and row["kind"] == f.name \
             else 1.0
 
     def block_values(self, z) -> np.ndarray:
@@ -276,17 +276,17 @@ class TuningNLP:
 
     def _options(self, phase1=False):
         pr = self.problem
-        opts = {"ipopt.max_iter": pr.max_iter, "ipopt.tol": 1e-6,
+        opts = {"ipopt.max_iter": pr.solver.max_iter, "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
                 "ipopt.mu_strategy": "adaptive", "ipopt.nlp_scaling_method": "none",
                 "ipopt.print_level": 5 if self.verbose else 0, "print_time": False,
                 "ipopt.sb": "yes"}
         lbfgs = {"ipopt.hessian_approximation": "limited-memory",
                  "ipopt.limited_memory_max_history": 10}
-        use_gn = (pr.hessian == "gauss-newton" and bool(self.gn_terms) and not phase1
+        use_gn = (pr.solver.hessian == "gauss-newton" and bool(self.gn_terms) and not phase1
                   and not self.gn_failed and "ipopt.hessian_approximation" not in self.user_opts)
         if phase1:
-            opts.update({**lbfgs, "ipopt.max_iter": max(3 * pr.max_iter, 200)})
+            opts.update({**lbfgs, "ipopt.max_iter": max(3 * pr.solver.max_iter, 200)})
         elif use_gn:
             hess = GaussNewtonHessian("tune_hess_gn", len(self.names), int(self.block.g.numel()),
                                       self.gn_terms, self.J0, self.exact_curvature)

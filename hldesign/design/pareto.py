@@ -46,7 +46,7 @@ def pareto_sweep(problem, factors=(0.6, 0.8, 1.0, 1.2), which: str = "lateral", 
         "seconds"}``.
     """
     models = build_models(problem, model)
-    lim, _ = default_channels(models[0], problem.limits, problem.comfort)
+    lim, _ = default_channels(models[0], problem.question.limits, problem.question.comfort)
     out = {"which": which, "factors": [], "limits_m": [], "objective": [], "feasible": [],
            "optimum": [], "status": [], "seconds": []}
     start = None

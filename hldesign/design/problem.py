@@ -14,13 +14,15 @@ every sample within the limit) is ``constraint="path"``.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass, field, replace
 
 from hldesign.errors import ParameterError
 
 __all__ = ["OBJECTIVES", "DESIGN_BASIS", "SEED_BASIS", "DesignVariable", "LoadCase",
-           "TuningProblem", "default_variables", "design_basis"]
+           "TuningProblem", "DesignQuestion", "FormulationSettings", "SolverOptions",
+           "ExecutionSpec", "default_variables", "design_basis"]
 
 
 @dataclass
@@ -201,13 +203,14 @@ def default_variables(model) -> list[DesignVariable]:
     return out
 
 
-@dataclass
-class TuningProblem:
-    """What to tune, against which cases and limits.
+@dataclass(frozen=True)
+class DesignQuestion:
+    """The design question: parameter set, load cases, design variables, limits, objective.
 
-    The constraint formulations are classes of :mod:`hldesign.design.formulation`
-    selected by :attr:`constraint`; the numerical tolerances are the named fields at
-    the end (``feasibility_tol`` ...).
+    One part of a :class:`TuningProblem` (:attr:`TuningProblem.question`); the flat
+    keywords of ``TuningProblem(...)`` that are not formulation settings, solver options
+    or the execution spec land here.  Add a field of the question here (and its name to
+    :data:`_FLAT_ORDER`, the order of :meth:`TuningProblem.to_dict`).
 
     Attributes
     ----------
@@ -268,29 +271,9 @@ class TuningProblem:
     lateral_factor : float
         ``k_lat`` of ISO 2631-1 eq. 2 (1.0 for comfort, 1.4 for health); not used
         by ``"sperling"`` (``B_w`` carries the lateral factor 1.25).
-    constraint : str
-        ``"sample"`` (default): robust, sample-based
-        (:class:`~hldesign.design.sample.SampleFormulation`): ``realisations`` tracks per
-        speed, a conservative smooth peak over time per realisation and a Gumbel
-        quantile over realisations, bounding P(any gap reaches its clearance per
-        crossing) by ``probability``; ``"spectral"``: the same question from the gap
-        spectra (needs :mod:`hldesign.design.spectral`); ``"path"``:
-        ``-lim <= gap_k <= lim`` at every sample of the ``seeds`` realisations (the
-        nominal problem, exact for those tracks only); ``"ks"``: one
-        Kreisselmeier-Steinhauser aggregate per channel and case of those.
-    realisations : int
-        ``"sample"``: track realisations per speed and variant.
-    comfort_realisations : int
-        ``"sample"``: how many of them the comfort objective averages.
     probability : float
         Admissible probability that any gap reaches its clearance in one crossing of
         the route (``"sample"`` / ``"spectral"``).
-    confidence : float
-        ``"sample"``: the quantile estimate from ``realisations`` tracks covers the true
-        quantile with this probability (one-sided Gumbel tolerance factor; 0.5: a
-        median-unbiased estimate).
-    sample_seed : int
-        ``"sample"``: root of the realisations' seeds (verification uses another root).
     route_length : float, optional
         Route of the statistical cases [m] (default: the modelled guideway).
     track_cases : tuple of str
@@ -303,11 +286,6 @@ class TuningProblem:
     force_capacity : bool
         With ``design_limits``: apply ``design.magnet_force_capacity`` (magnet force
         demand <= capacity per set and direction) when the set has it.
-    executor, workers : str, int
-        Where the per-realisation simulations run (:func:`hldesign.execution.make_executor`;
-        ``"processes"`` only when the models are built from the problem).
-    ks_rho : float
-        KS sharpness (on the gap normalised by its limit).
     limits : dict, optional
         ``{output name: limit [m]}``; default every ``gap_vertical_*`` with
         ``magnets.vertical_clearance`` and ``gap_lateral_*`` with
@@ -323,30 +301,6 @@ class TuningProblem:
         ``(m_c g / 2) / k_s`` (needs ``secondary.vertical_stiffness``).
     max_acceleration : float, optional
         Bound [m/s²] on ``|a|`` of every comfort channel at every sample.
-    max_iter : int
-        IPOPT iteration limit (per constraint-generation round).
-    hessian : str
-        ``"gauss-newton"`` (default): IPOPT gets the Gauss-Newton Hessian of the
-        comfort objective from the exact output sensitivities (constraint curvature
-        neglected); ``"limited-memory"``: IPOPT's L-BFGS (crawls towards bounds
-        along directions of small curvature: measured 60+ iterations on the
-        default problem).
-    screen_fraction : float
-        Path constraints: samples with ``|gap| >= screen_fraction (1 - margin) lim``
-        (and every channel's peak, with neighbours) enter the NLP; every sample is
-        checked after each solve and the NLP re-solved with the new rows until all hold.
-    max_rounds : int
-        Limit of constraint-generation rounds.
-    max_seconds : float
-        Wall-time budget of the solve [s]: no new round starts after it.
-    feasibility_tol : float
-        A design is feasible when its worst scaled violation is at most this.
-    phase1_tol : float
-        Phase 1 found a feasible point when its slack is at most this.
-    multiplier_tol : float
-        Bound multipliers below this are reported as inactive.
-    active_tol : float
-        A constraint is reported active when within this fraction of its bound.
     active : str, optional
         Active secondary suspension of every case's model (``build_capsule_model(
         active=...)``: ``"skyhook"``, ``"groundhook"``); its gains
@@ -379,32 +333,15 @@ class TuningProblem:
     fade_length: float = 50.0
     objective: str = "iso2631"
     lateral_factor: float = 1.0
-    constraint: str = "sample"
-    ks_rho: float = 200.0
-    realisations: int = 10
-    comfort_realisations: int = 2
     probability: float = 1e-3
-    confidence: float = 0.5
-    sample_seed: int = 0
     route_length: float | None = None
     track_cases: tuple = ("random",)
     design_limits: bool = True
     force_capacity: bool = True
-    executor: str = "serial"
-    workers: int | None = None
     limits: dict | None = None
     comfort: dict | None = None
     max_static_deflection: float | None = None
     max_acceleration: float | None = None
-    max_iter: int = 60
-    hessian: str = "gauss-newton"
-    screen_fraction: float = 0.25
-    max_rounds: int = 8
-    max_seconds: float = 300.0
-    feasibility_tol: float = 1e-6
-    phase1_tol: float = 1e-7
-    multiplier_tol: float = 1e-9
-    active_tol: float = 1e-3
     active: str | None = None
     controller: object = None
 
@@ -413,72 +350,303 @@ class TuningProblem:
             if self.comfort not in OBJECTIVES:
                 raise ParameterError(f"comfort = {self.comfort!r} is not a channel dict or one "
                                      f"of {', '.join(OBJECTIVES)}")
-            self.objective, self.comfort = self.comfort, None
+            object.__setattr__(self, "objective", self.comfort)
+            object.__setattr__(self, "comfort", None)
         if self.objective not in OBJECTIVES:
             raise ParameterError(f"objective = {self.objective!r} is not one of "
                                  f"{', '.join(OBJECTIVES)}")
-        if self.hessian not in ("gauss-newton", "limited-memory"):
-            raise ParameterError(f"hessian = {self.hessian!r} is not one of gauss-newton, "
-                                 "limited-memory")
-        self.formulation_class.check_problem(self)
-        if not (0.0 < self.probability < 0.5):
-            raise ParameterError(f"probability = {self.probability!r} must be in (0, 0.5)")
+        _check_question(self)
+        if not self.variants:
+            object.__setattr__(self, "variants", [{}])
+
+
+def _check_question(q: DesignQuestion) -> None:
+    """Refuse out-of-range numbers of a design question (one-line ``ParameterError``)."""
+    if not (0.0 < q.probability < 0.5):
+        raise ParameterError(f"probability = {q.probability!r} must be in (0, 0.5)")
+    if not (0.0 <= q.margin < 1.0):
+        raise ParameterError(f"margin = {q.margin!r} must be in [0, 1)")
+    if not (isinstance(q.track_gain, (int, float)) and 0.0 < q.track_gain <= 10.0):
+        raise ParameterError(f"track_gain = {q.track_gain!r} must be in (0, 10] (an "
+                             "amplitude factor on the track spectrum)")
+    if not q.speeds_kmh or any(not (s > 0) for s in q.speeds_kmh):
+        raise ParameterError("speeds_kmh must be positive speeds [km/h]")
+
+
+@dataclass(frozen=True)
+class FormulationSettings:
+    """The constraint formulation and its settings (:attr:`TuningProblem.formulation`).
+
+    ``name`` selects the class from the formulation registry
+    (:mod:`hldesign.design.registry`); the other fields are the settings the built-in
+    formulations read (each says which).  A new formulation's own setting is a field
+    here (and its name in :data:`_FLAT_ORDER`).
+
+    Attributes
+    ----------
+    name : str
+        ``"sample"`` (default): robust, sample-based
+        (:class:`~hldesign.design.sample.SampleFormulation`): ``realisations`` tracks per
+        speed, a conservative smooth peak over time per realisation and a Gumbel
+        quantile over realisations, bounding P(any gap reaches its clearance per
+        crossing) by ``probability``; ``"spectral"``: the same question from the gap
+        spectra (needs :mod:`hldesign.design.spectral`); ``"path"``:
+        ``-lim <= gap_k <= lim`` at every sample of the ``seeds`` realisations (the
+        nominal problem, exact for those tracks only); ``"ks"``: one
+        Kreisselmeier-Steinhauser aggregate per channel and case of those.
+        (Flat keyword ``constraint``.)
+    ks_rho : float
+        KS sharpness (on the gap normalised by its limit).
+    realisations : int
+        ``"sample"``: track realisations per speed and variant.
+    comfort_realisations : int
+        ``"sample"``: how many of them the comfort objective averages.
+    confidence : float
+        ``"sample"``: the quantile estimate from ``realisations`` tracks covers the true
+        quantile with this probability (one-sided Gumbel tolerance factor; 0.5: a
+        median-unbiased estimate).
+    sample_seed : int
+        ``"sample"``: root of the realisations' seeds (verification uses another root).
+    screen_fraction : float
+        Path constraints: samples with ``|gap| >= screen_fraction (1 - margin) lim``
+        (and every channel's peak, with neighbours) enter the NLP; every sample is
+        checked after each solve and the NLP re-solved with the new rows until all hold.
+    """
+
+    name: str = "sample"
+    ks_rho: float = 200.0
+    realisations: int = 10
+    comfort_realisations: int = 2
+    confidence: float = 0.5
+    sample_seed: int = 0
+    screen_fraction: float = 0.25
+
+    def __post_init__(self):
+        self.cls  # noqa: B018 - an unknown name is refused here (the registry's message)
         if not (0.5 <= self.confidence < 1.0):
             raise ParameterError(f"confidence = {self.confidence!r} must be in [0.5, 1)")
         if int(self.realisations) < 3:
             raise ParameterError(f"realisations = {self.realisations!r}: need >= 3 to "
                                  "estimate the spread of the peaks")
-        if not (0.0 <= self.margin < 1.0):
-            raise ParameterError(f"margin = {self.margin!r} must be in [0, 1)")
-        if not (isinstance(self.track_gain, (int, float)) and 0.0 < self.track_gain <= 10.0):
-            raise ParameterError(f"track_gain = {self.track_gain!r} must be in (0, 10] (an "
-                                 "amplitude factor on the track spectrum)")
-        if not self.speeds_kmh or any(not (s > 0) for s in self.speeds_kmh):
-            raise ParameterError("speeds_kmh must be positive speeds [km/h]")
-        if not self.variants:
-            self.variants = [{}]
+
+    @property
+    def cls(self) -> type:
+        """The registered class of :attr:`name` (a :class:`~hldesign.errors.ParameterError`
+        for an unknown name)."""
+        from hldesign.design.registry import formulation_class
+
+        return formulation_class(self.name)
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """IPOPT and the rounds around it (:attr:`TuningProblem.solver`).
+
+    A new solver option is a field here (and its name in :data:`_FLAT_ORDER`), read as
+    ``nlp.problem.solver.<name>`` in :mod:`hldesign.design.nlp` / :mod:`~hldesign.design.tune`.
+
+    Attributes
+    ----------
+    max_iter : int
+        IPOPT iteration limit (per constraint-generation round).
+    hessian : str
+        ``"gauss-newton"`` (default): IPOPT gets the Gauss-Newton Hessian of the
+        comfort objective from the exact output sensitivities (constraint curvature
+        neglected); ``"limited-memory"``: IPOPT's L-BFGS (crawls towards bounds
+        along directions of small curvature: measured 60+ iterations on the
+        default problem).
+    max_rounds : int
+        Limit of constraint-generation rounds.
+    max_seconds : float
+        Wall-time budget of the solve [s]: no new round starts after it.
+    feasibility_tol : float
+        A design is feasible when its worst scaled violation is at most this.
+    phase1_tol : float
+        Phase 1 found a feasible point when its slack is at most this.
+    multiplier_tol : float
+        Bound multipliers below this are reported as inactive.
+    active_tol : float
+        A constraint is reported active when within this fraction of its bound.
+    """
+
+    max_iter: int = 60
+    hessian: str = "gauss-newton"
+    max_rounds: int = 8
+    max_seconds: float = 300.0
+    feasibility_tol: float = 1e-6
+    phase1_tol: float = 1e-7
+    multiplier_tol: float = 1e-9
+    active_tol: float = 1e-3
+
+    def __post_init__(self):
+        if self.hessian not in ("gauss-newton", "limited-memory"):
+            raise ParameterError(f"hessian = {self.hessian!r} is not one of gauss-newton, "
+                                 "limited-memory")
+
+
+@dataclass(frozen=True)
+class ExecutionSpec:
+    """Where the crossings of the NLP run (:attr:`TuningProblem.execution`).
+
+    Attributes
+    ----------
+    kind : str
+        Executor backend (flat keyword ``executor``).
+    workers : int, optional
+        Number of workers.
+        Where the per-realisation simulations run (:func:`hldesign.execution.make_executor`;
+        ``"processes"`` only when the models are built from the problem).
+    """
+
+    kind: str = "serial"
+    workers: int | None = None
+
+
+#: The flat keywords of :class:`TuningProblem`, in the order of :meth:`TuningProblem.to_dict`
+#: (the order of the fields when the problem was one flat record).
+_FLAT_ORDER = (
+    "parameters", "layout", "guideway", "magnets", "modes_per_span",
+    "transverse_modes_per_span", "variables", "speeds_kmh", "seeds", "level",
+    "track_gain", "variants", "margin", "dt", "wavelength_min", "wavelength_max",
+    "distance", "start_position", "fade_length", "objective", "lateral_factor",
+    "constraint", "ks_rho", "realisations", "comfort_realisations", "probability",
+    "confidence", "sample_seed", "route_length", "track_cases", "design_limits",
+    "force_capacity", "executor", "workers", "limits", "comfort",
+    "max_static_deflection", "max_acceleration", "max_iter", "hessian",
+    "screen_fraction", "max_rounds", "max_seconds", "feasibility_tol", "phase1_tol",
+    "multiplier_tol", "active_tol", "active", "controller",
+)
+#: ``{flat keyword: (part, field)}``; the part's field has the flat name but for these.
+_RENAMED = {"constraint": "name", "executor": "kind"}
+_PARTS = {"question": DesignQuestion, "formulation": FormulationSettings,
+          "solver": SolverOptions, "execution": ExecutionSpec}
+_FLAT = {flat: (part, _RENAMED.get(flat, flat)) for part, cls in _PARTS.items()
+         for flat in _FLAT_ORDER if _RENAMED.get(flat, flat) in cls.__dataclass_fields__}
+assert set(_FLAT) == set(_FLAT_ORDER), "every flat keyword belongs to one part"
+
+
+@dataclass(frozen=True, init=False)
+class TuningProblem:
+    """What to tune, against which cases and limits: four frozen parts.
+
+    * :attr:`question` (:class:`DesignQuestion`): parameter set, load cases, design
+      variables and bounds, limits and clearances, objective;
+    * :attr:`formulation` (:class:`FormulationSettings`): the constraint formulation of
+      the registry and its settings;
+    * :attr:`solver` (:class:`SolverOptions`): IPOPT tolerances, iterations, rounds;
+    * :attr:`execution` (:class:`ExecutionSpec`): executor kind and workers.
+
+    The flat constructor of the one-record problem keeps working:
+    ``TuningProblem(constraint="sample", feasibility_tol=1e-6, **DESIGN_BASIS)`` routes
+    each keyword to its part (an unknown one is a
+    :class:`~hldesign.errors.ParameterError`), and flat keywords given with parts
+    replace those fields of the parts, so ``dataclasses.replace(problem, hessian=...)``
+    works too.  Reading a flat name (``problem.max_iter``) is a read-only compatibility
+    alias of the part's field (``problem.solver.max_iter``); the package itself reads
+    the parts.
+
+    Parameters
+    ----------
+    question : DesignQuestion, optional
+        Default: ``DesignQuestion()``.
+    formulation : FormulationSettings, optional
+        Default: ``FormulationSettings()`` (``"sample"``).
+    solver : SolverOptions, optional
+        Default: ``SolverOptions()``.
+    execution : ExecutionSpec, optional
+        Default: ``ExecutionSpec()`` (serial).
+    **flat
+        Fields of the parts by their flat names (:data:`_FLAT_ORDER`; ``constraint`` is
+        ``formulation.name``, ``executor`` is ``execution.kind``).
+
+    Raises
+    ------
+    ParameterError
+        An unknown keyword, or a value a part or the formulation class refuses.
+    """
+
+    question: DesignQuestion
+    formulation: FormulationSettings
+    solver: SolverOptions
+    execution: ExecutionSpec
+
+    def __init__(self, *, question: DesignQuestion | None = None,
+                 formulation: FormulationSettings | None = None,
+                 solver: SolverOptions | None = None,
+                 execution: ExecutionSpec | None = None, **flat):
+        given = {"question": question, "formulation": formulation, "solver": solver,
+                 "execution": execution}
+        routed = _route(flat)
+        for part, cls in _PARTS.items():
+            base, changes = given[part], routed[part]
+            value = cls(**changes) if base is None else replace(base, **changes) \
+                if changes else base
+            object.__setattr__(self, part, value)
+        self.formulation.cls.check_problem(self)
+
+    def __getattr__(self, name):
+        # read-only flat aliases (only called when normal lookup fails)
+        where = _FLAT.get(name)
+        if where is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(object.__getattribute__(self, where[0]), where[1])
 
     @property
     def formulation_class(self) -> type:
-        """The class of :attr:`constraint` (:mod:`hldesign.design.registry`; a
-        :class:`~hldesign.errors.ParameterError` for an unknown name)."""
-        from hldesign.design.registry import formulation_class
-
-        return formulation_class(self.constraint)
+        """The class of the formulation (:attr:`FormulationSettings.cls`)."""
+        return self.formulation.cls
 
     @property
     def statistical(self) -> bool:
         """The load cases are spectra, not the seeds' realisations (the formulation's
         :attr:`~hldesign.design.formulation.ConstraintFormulation.statistical`)."""
-        return bool(self.formulation_class.statistical)
+        return bool(self.formulation.cls.statistical)
 
     def cases(self) -> list[LoadCase]:
         """All load cases: variants x speeds (x seeds for the nominal problem)."""
-        band = {"level": self.level, "track_gain": float(self.track_gain),
-                "wavelength_min": self.wavelength_min,
-                "wavelength_max": self.wavelength_max, "route_length": self.route_length}
+        q = self.question
+        band = {"level": q.level, "track_gain": float(q.track_gain),
+                "wavelength_min": q.wavelength_min,
+                "wavelength_max": q.wavelength_max, "route_length": q.route_length}
         if self.statistical:
             out = []
-            for kind in self.track_cases:
-                b = dict(band, wavelength_max=max(LONG_WAVE_MAX, self.wavelength_max)) \
+            for kind in q.track_cases:
+                b = dict(band, wavelength_max=max(LONG_WAVE_MAX, q.wavelength_max)) \
                     if kind == "long-wave" else band
                 out += [LoadCase(float(v), None, variant=g, statistical=True, track=kind, **b)
-                        for g in range(len(self.variants)) for v in self.speeds_kmh]
+                        for g in range(len(q.variants)) for v in q.speeds_kmh]
             return out
-        seeds = list(self.seeds) if self.seeds else [None]
+        seeds = list(q.seeds) if q.seeds else [None]
         return [LoadCase(float(v), s, variant=g, **band)
-                for g in range(len(self.variants)) for v in self.speeds_kmh for s in seeds]
+                for g in range(len(q.variants)) for v in q.speeds_kmh for s in seeds]
 
     def to_dict(self) -> dict:
-        """The problem as JSON-serialisable data (the parameter set by name)."""
-        # an LQGDesign controller is named by its summary (weights, digest), not copied
-        d = asdict(self if self.controller is None else replace(self, controller=None))
-        d["parameters"] = getattr(self.parameters, "name", self.parameters)
-        if self.variables is not None:
-            d["variables"] = [asdict(v) for v in self.variables]
-        if self.controller is not None:   # an LQGDesign: its weights and a digest
-            d["controller"] = self.controller.summary()
+        """The problem as JSON-serialisable data: the flat keywords in :data:`_FLAT_ORDER`
+        (the parameter set by name, the controller by its summary)."""
+        d = {}
+        for flat in _FLAT_ORDER:
+            part, name = _FLAT[flat]
+            value = getattr(getattr(self, part), name)
+            d[flat] = value if flat in ("parameters", "controller") else copy.deepcopy(value)
+        q = self.question
+        d["parameters"] = getattr(q.parameters, "name", q.parameters)
+        if q.variables is not None:
+            d["variables"] = [asdict(v) for v in q.variables]
+        if q.controller is not None:   # an LQGDesign: its weights and a digest
+            d["controller"] = q.controller.summary()
         return d
+
+
+def _route(flat: dict) -> dict:
+    """``{part: {field: value}}`` of flat keywords; an unknown one is refused."""
+    routed = {part: {} for part in _PARTS}
+    for key, value in flat.items():
+        where = _FLAT.get(key)
+        if where is None:
+            raise ParameterError(f"TuningProblem: unknown field {key!r} (the fields are "
+                                 f"{', '.join(_FLAT_ORDER)})")
+        routed[where[0]][where[1]] = value
+    return routed
 
 
 def _band_rms(level: str, gain: float, lo: float, hi: float) -> tuple[float, float]:
@@ -507,19 +675,20 @@ def design_basis(problem) -> dict:
         :data:`DESIGN_BASIS`, ``"seed"`` for :data:`SEED_BASIS`, else ``"user"``) and
         ``"text"``, the basis in one line.
     """
-    name = getattr(problem.parameters, "name", problem.parameters)
+    q = problem.question
+    name = getattr(q.parameters, "name", q.parameters)
     name = str(name)
-    g = float(problem.track_gain)
-    lo, hi = float(problem.wavelength_min), float(problem.wavelength_max)
-    rv, ra = _band_rms(problem.level, g, lo, hi)
+    g = float(q.track_gain)
+    lo, hi = float(q.wavelength_min), float(q.wavelength_max)
+    rv, ra = _band_rms(q.level, g, lo, hi)
     here = {"parameters": name, "track_gain": g}
     basis = ("default" if here == DESIGN_BASIS else "seed" if here == SEED_BASIS
              else "user")
     what = {"default": "the default design basis", "seed": "the seed's basis",
             "user": "a user basis"}[basis]
-    text = (f"design basis ({what}): parameter set {name}, track German {problem.level}-"
+    text = (f"design basis ({what}): parameter set {name}, track German {q.level}-"
             f"interference x {g:g} ({1e3 * rv:.2f} mm r.m.s. vertical, {1e3 * ra:.2f} mm "
             f"alignment, {lo:g}-{hi:g} m)")
-    return {"parameters": name, "track_gain": g, "level": problem.level,
+    return {"parameters": name, "track_gain": g, "level": q.level,
             "band_m": [lo, hi], "rms_vertical_mm": 1e3 * rv, "rms_alignment_mm": 1e3 * ra,
             "basis": basis, "text": text}

@@ -232,7 +232,7 @@ def _bounds(nlp, z, lam_x):
         elif abs(z[j] - nlp.ubz[j]) < 1e-6:
             active[n] = "upper"
     mult = {n: float(nlp.J0 * lam_x[j]) for j, n in enumerate(nlp.names)
-            if abs(lam_x[j]) > nlp.problem.multiplier_tol}
+            if abs(lam_x[j]) > nlp.problem.solver.multiplier_tol}
     return active, mult
 
 

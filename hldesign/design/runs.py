@@ -51,8 +51,8 @@ def _build_run(problem, model, spec: RunSpec, names, outputs, log, p0):
     case = problem.cases()[spec.case_index]
     irr = None if spec.seed is None else realisation_irregularity(problem, case, spec.seed,
                                                                   model=model)
-    return SensitivityRun(model, spec.speed_kmh / 3.6, irr, problem.dt, names, outputs,
-                          log=log, p0=p0, distance=problem.distance)
+    return SensitivityRun(model, spec.speed_kmh / 3.6, irr, problem.question.dt, names, outputs,
+                          log=log, p0=p0, distance=problem.question.distance)
 
 
 def _sensitivity_task(task):
@@ -128,12 +128,12 @@ class RunSet:
         from hldesign.simulation.simulate import default_run
 
         _, dist = default_run(self.models[spec.variant])
-        dist = dist if self.problem.distance is None else self.problem.distance
-        return max(1, int(np.ceil(dist / (spec.speed_kmh / 3.6 * self.problem.dt) - 1e-9)))
+        dist = dist if self.problem.question.distance is None else self.problem.question.distance
+        return max(1, int(np.ceil(dist / (spec.speed_kmh / 3.6 * self.problem.question.dt) - 1e-9)))
 
     def times(self, i) -> np.ndarray:
         """Time samples [s] of run ``i``."""
-        return np.arange(self.n_steps[i] + 1) * self.problem.dt
+        return np.arange(self.n_steps[i] + 1) * self.problem.question.dt
 
     @property
     def n_evaluations(self) -> int:

@@ -107,11 +107,11 @@ class SampleFormulation(ConstraintFormulation):
     smoothing = 1e-4  # of |second difference| (scaled units): keeps the bound differentiable
 
     def run_specs(self, nlp):
-        pr = nlp.problem
-        self.comfort_runs = max(1, min(pr.comfort_realisations, pr.realisations))
+        fs = nlp.problem.formulation
+        self.comfort_runs = max(1, min(fs.comfort_realisations, fs.realisations))
         specs = []
         for ci, case in enumerate(nlp.cases):
-            for j, seed in enumerate(realisation_seeds(ci, pr.realisations, pr.sample_seed)):
+            for j, seed in enumerate(realisation_seeds(ci, fs.realisations, fs.sample_seed)):
                 specs.append(RunSpec(case.variant, case.speed_kmh, seed,
                                      f"{case.label}_r{j}", ci))
         return specs
@@ -128,8 +128,8 @@ class SampleFormulation(ConstraintFormulation):
         other = [n for n in lim if not n.startswith(("gap_vertical", "gap_lateral"))]
         if other:
             groups.append(("gap", [(n, {n: 1.0}, lim[n]) for n in other]))
-        if nlp.problem.design_limits:
-            groups += self._designer_groups(model, nlp.problem.force_capacity, speed)
+        if nlp.problem.question.design_limits:
+            groups += self._designer_groups(model, nlp.problem.question.force_capacity, speed)
         return groups
 
     def _designer_groups(self, model, force_capacity=True, speed=None):
@@ -190,9 +190,10 @@ class SampleFormulation(ConstraintFormulation):
                 lim, _ = nlp.channels(m)
                 self.groups[key] = self._groups(nlp, m, lim, case.speed_kmh / 3.6)
         n_gap = max(sum(g.startswith("gap") for g, _c in v) for v in self.groups.values())
-        self.p_group = pr.probability / max(1, n_gap)  # P(any gap) <= p: union bound
-        self.k = quantile_factor(pr.realisations, self.p_group, pr.confidence)
-        self.k_design = quantile_factor(pr.realisations, pr.probability, pr.confidence)
+        self.p_group = pr.question.probability / max(1, n_gap)  # P(any gap) <= p: union bound
+        fs = pr.formulation
+        self.k = quantile_factor(fs.realisations, self.p_group, fs.confidence)
+        self.k_design = quantile_factor(fs.realisations, pr.question.probability, fs.confidence)
         self._specs, self.rows = self._row_specs(nlp)
 
     def reduction(self, nlp, run):
@@ -200,7 +201,7 @@ class SampleFormulation(ConstraintFormulation):
         kept for the first ``comfort_runs`` crossings of each case only."""
         rank = sum(r.case_index == run.case_index for r in nlp.runs_info[:run.index + 1])
         chans = [sp["channels"] for sp in self._specs if run.index in sp["runs"]]
-        return (_run_peaks, (chans, nlp.problem.ks_rho, self.smoothing),
+        return (_run_peaks, (chans, nlp.problem.formulation.ks_rho, self.smoothing),
                 rank <= self.comfort_runs)
 
     def _band_margin(self, nlp, case, group, channels):
@@ -208,7 +209,7 @@ class SampleFormulation(ConstraintFormulation):
             return 0.0
         pr = nlp.problem
         m = nlp.models[case.variant]
-        lam_tune = max(case.wavelength_min, 10.0 * case.speed_kmh / 3.6 * pr.dt)
+        lam_tune = max(case.wavelength_min, 10.0 * case.speed_kmh / 3.6 * pr.question.dt)
         direction = "alignment" if "lateral" in group else "vertical"
         length = max((c.length for c in m.magnets), default=0.0)
         sigma = case.track_gain * omitted_band_sigma(case.level, direction, case.wavelength_min,
@@ -225,7 +226,7 @@ class SampleFormulation(ConstraintFormulation):
             for group, channels in self.groups[case.variant, case.speed_kmh]:
                 chans = [([(outs.index(o), c) for o, c in ch[1].items()], ch[2],
                           ch[3] if len(ch) > 3 else "force" in group) for ch in channels]
-                bound = 1.0 - pr.margin if group.startswith("gap") else 1.0
+                bound = 1.0 - pr.question.margin if group.startswith("gap") else 1.0
                 band = self._band_margin(nlp, case, group, channels)
                 gap = group.startswith("gap")
                 specs.append({"runs": runs, "channels": chans, "offset": band,
@@ -263,7 +264,7 @@ class SampleFormulation(ConstraintFormulation):
             out.append(row_entry(nlp, r, gv * bound * L, lm, bound, {
                 "quantile": float(gv * bound), "peak_initial": float(g0v * bound * L),
                 "probability": self.p_group if r["channel"].startswith("gap") else
-                nlp.problem.probability, "realisation_peaks": [float(x) for x in peaks],
+                nlp.problem.question.probability, "realisation_peaks": [float(x) for x in peaks],
                 "mean_peak_fraction": mean, "std_peak_fraction": std,
                 "max_sampled_peak": float(np.max(peaks)) * L,
                 "multiplier": float(lm), "d_objective_d_limit": -nlp.J0 * float(lm) / L}))

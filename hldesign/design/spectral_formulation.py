@@ -36,22 +36,22 @@ class SpectralFormulation(ConstraintFormulation):
 
     def run_specs(self, nlp):
         pr = nlp.problem
-        if pr.track_gain != 1.0:
+        if pr.question.track_gain != 1.0:
             from hldesign.errors import ParameterError
 
-            raise ParameterError(f"track_gain = {pr.track_gain:g}: the spectral formulation "
-                                 "uses the published spectrum (gain 1: --track-gain 1); "
-                                 "use constraint='sample' for another gain")
+            raise ParameterError(f"track_gain = {pr.question.track_gain:g}: the spectral "
+                                 "formulation uses the published spectrum (gain 1: "
+                                 "--track-gain 1); use constraint='sample' for another gain")
         return [RunSpec(c.variant, c.speed_kmh, s, f"{c.label}_r{j}", ci)
                 for ci, c in enumerate(nlp.cases)
                 for j, s in enumerate(realisation_seeds(ci, self.comfort_realisations,
-                                                        pr.sample_seed))]
+                                                        pr.formulation.sample_seed))]
 
     def build(self, nlp):
         from hldesign.design.spectral import spectral_peak_function
 
         pr = nlp.problem
-        bound = 1.0 - pr.margin
+        bound = 1.0 - pr.question.margin
         exprs, rows = [], []
         self.functions = []
         for case in nlp.cases:
@@ -59,7 +59,7 @@ class SpectralFormulation(ConstraintFormulation):
             lim, _ = nlp.channels(m)
             n_ch = len(lim)
             f, chans = spectral_peak_function(m, case, nlp.names,
-                                              probability=pr.probability / max(1, n_ch))
+                                              probability=pr.question.probability / max(1, n_ch))
             peaks = f(nlp.p)
             for i, ch in enumerate(chans):
                 if ch not in lim:

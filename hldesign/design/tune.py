@@ -61,7 +61,7 @@ def tune(problem: TuningProblem | None = None, model=None, ipopt_options=None,
     progress : callable, optional
         ``progress(line: str)``: one line per build step and per IPOPT round.
     executor : Executor, optional
-        Workers for the crossings (default from ``problem.executor`` / ``workers``).
+        Workers for the crossings (default from ``problem.execution.kind`` / ``workers``).
 
     Returns
     -------
@@ -73,8 +73,8 @@ def tune(problem: TuningProblem | None = None, model=None, ipopt_options=None,
     t0 = time.perf_counter()
     models = build_models(problem, model)
     own = None
-    if executor is None and model is None and problem.executor != "serial":
-        executor = own = make_executor(problem.executor, workers=problem.workers)
+    if executor is None and model is None and problem.execution.kind != "serial":
+        executor = own = make_executor(problem.execution.kind, workers=problem.execution.workers)
     try:
         nlp = TuningNLP(problem, models, ipopt_options, verbose, start, progress,
                         executor).build()
@@ -94,10 +94,10 @@ def _solve(nlp: TuningNLP) -> dict:
     z, lam_x0, last, prev_viol = nlp.z_start, None, None, np.inf
     state = {"status": "not run", "success": False, "lam_g": np.zeros(nlp.block.lbg.size),
              "lam_x": np.zeros(len(nlp.names)), "infeasible_subset": False, "phase1": None}
-    for rnd in range(pr.max_rounds):
+    for rnd in range(pr.solver.max_rounds):
         check_interrupt()
-        if rnd and time.perf_counter() - t1 > pr.max_seconds:
-            nlp.say(f"time budget of {pr.max_seconds:g} s used: no further round")
+        if rnd and time.perf_counter() - t1 > pr.solver.max_seconds:
+            nlp.say(f"time budget of {pr.solver.max_seconds:g} s used: no further round")
             break
         last = nlp.solve_round(z, lam_x0)
         z, lam_x0 = last["z"], last["lam_x"]
@@ -107,10 +107,10 @@ def _solve(nlp: TuningNLP) -> dict:
             state["infeasible_subset"] = last["status"] == "Infeasible_Problem_Detected"
             break
         if last["status"] == "Maximum_Iterations_Exceeded" and not nlp.gn_failed \
-                and pr.hessian == "gauss-newton":
+                and pr.solver.hessian == "gauss-newton":
             nlp.gn_failed = True  # curved active constraints: the GN model lacks them
             nlp.say("  (iteration limit with the Gauss-Newton Hessian: continuing with L-BFGS)")
-        feasible = last["worst_violation"] <= pr.feasibility_tol
+        feasible = last["worst_violation"] <= pr.solver.feasibility_tol
         if not feasible and not nlp.formulation.generates_rows \
                 and last["worst_violation"] > 0.9 * prev_viol:
             nlp.say("  (no progress towards feasibility in this round: stopping the rounds)")
@@ -125,7 +125,7 @@ def _solve(nlp: TuningNLP) -> dict:
             nlp.assemble()
             state["lam_g"] = np.zeros(nlp.block.lbg.size)
     state["z"] = z
-    state["feasible"] = nlp.violation(z) <= pr.feasibility_tol
+    state["feasible"] = nlp.violation(z) <= pr.solver.feasibility_tol
     state["t_solve"] = time.perf_counter() - t1
     return state
 
@@ -143,26 +143,26 @@ def _least_violating(nlp: TuningNLP, state: dict) -> None:
         check_interrupt()
         ph = nlp.phase1(z)
         z = ph["z"]
-        if nlp.violation(z) <= ph["slack"] + pr.feasibility_tol or \
+        if nlp.violation(z) <= ph["slack"] + pr.solver.feasibility_tol or \
                 not nlp.formulation.refine(nlp, z):
             break
         nlp.assemble()
     state["phase1"] = ph
     seen = [nlp.z_start] + [r["z"] for r in nlp.rounds if "z" in r]
     best = min(seen, key=nlp.violation)
-    if nlp.violation(best) < nlp.violation(z) - pr.multiplier_tol:
+    if nlp.violation(best) < nlp.violation(z) - pr.solver.multiplier_tol:
         nlp.say(f"phase 1 ended worse than a design seen before: returning that one "
                 f"(worst violation {nlp.violation(best):+.4f} of the limit)")
         z = best
         ph["status"] += " (worse than an earlier design, not used)"
     state.update(z=z, lam_g=np.zeros(nlp.block.lbg.size), lam_x=np.zeros(len(nlp.names)))
-    if ph["slack"] <= pr.phase1_tol and nlp.violation(z) <= pr.feasibility_tol:
+    if ph["slack"] <= pr.solver.phase1_tol and nlp.violation(z) <= pr.solver.feasibility_tol:
         check_interrupt()
         rec = nlp.solve_round(z)
-        if rec["worst_violation"] <= pr.feasibility_tol:
+        if rec["worst_violation"] <= pr.solver.feasibility_tol:
             state.update(z=rec["z"], lam_g=rec["lam_g"], lam_x=rec["lam_x"], phase1=None,
                          status=rec["status"], success=rec["success"])
-    state["feasible"] = nlp.violation(state["z"]) <= pr.feasibility_tol
+    state["feasible"] = nlp.violation(state["z"]) <= pr.solver.feasibility_tol
 
 
 def verify(result, problem=None, model=None, **kwargs):

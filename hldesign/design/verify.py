@@ -161,8 +161,8 @@ def _mc_crossings(task):
     irrs = [realisation_irregularity(problem, case, int(seed),
                                      wavelength_min=case.wavelength_min, model=model)
             for seed in seeds]
-    lim, com = default_channels(model, problem.limits, problem.comfort)
-    kw = {} if problem.distance is None else {"distance": problem.distance}
+    lim, com = default_channels(model, problem.question.limits, problem.question.comfort)
+    kw = {} if problem.question.distance is None else {"distance": problem.question.distance}
     runs = simulate_batch(model, case.speed_kmh / 3.6, irrs, parameters=design, dt=dt,
                           fade_in=0.0, **kw)
     return [_mc_outcome(model, problem, r, lim, com, dt) for r in runs]
@@ -171,7 +171,7 @@ def _mc_crossings(task):
 def _mc_outcome(model, problem, r, lim, com, dt):
     """:func:`crossing_failure`, comfort, designer ratios and transients of one crossing."""
     out = crossing_failure(r, lim)
-    out["comfort"] = _comfort(r, com, dt, problem.lateral_factor)
+    out["comfort"] = _comfort(r, com, dt, problem.question.lateral_factor)
     out["designer"] = _designer_ratios(model, r, problem)
     cap = {g: v for g, v in out["designer"].items()
            if g.startswith(("magnet force", "magnet capacity"))}
@@ -185,13 +185,13 @@ def _mc_outcome(model, problem, r, lim, com, dt):
 
 def _designer_ratios(model, r, problem) -> dict:
     """Peak / limit of the ``[design]`` groups (secondary strokes, magnet force)."""
-    if not problem.design_limits:
+    if not problem.question.design_limits:
         return {}
     from hldesign.design.sample import SampleFormulation
 
     out = {}
     speed = (getattr(r, "metadata", None) or {}).get("speed_m_s")  # SC-EDS capacity at it
-    for group, chans in SampleFormulation()._designer_groups(model, problem.force_capacity,
+    for group, chans in SampleFormulation()._designer_groups(model, problem.question.force_capacity,
                                                              speed):
         # a channel is (name, combination, limit) or, for a capacity band, (..., centre)
         out[group] = max(
@@ -310,7 +310,7 @@ def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
     problem : TuningProblem
         Its statistical cases (speed, spectrum, band, variant) are verified; the full
         band ``wavelength_min .. wavelength_max`` is used, faded in at the start.
-        ``problem.probability`` is the level to show.
+        ``problem.question.probability`` is the level to show.
     n : int, optional
         Realisations per case (verification seed stream, disjoint from tuning's);
         default from ``level``.
@@ -342,12 +342,13 @@ def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
     from hldesign.execution import make_executor
 
     stat = replace(problem, constraint="sample") if not problem.statistical else problem
-    n = verification_size(stat.probability, level, n)
+    n = verification_size(stat.question.probability, level, n)
     models = build_models(stat, model)
     say = progress or (lambda _line: None)
     ex = make_executor("serial" if model is not None else (executor or "serial"))
+    p_fail = stat.question.probability
     out = {"dt_s": dt, "n": n, "level": level if n == verification_size(
-        stat.probability, level) else f"{n} realisations", "probability": stat.probability,
+        p_fail, level) else f"{n} realisations", "probability": p_fail,
         "confidence": VERIFY_CONFIDENCE, "speeds": [], "stream": VERIFY_STREAM, "root": root}
     t0 = time.perf_counter()
     try:
@@ -363,8 +364,9 @@ def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
             eta = crossings_eta(progress, f"verify {case.label}")
             res = [r for rs in ex.map(_mc_crossings, tasks, progress=eta and (
                 lambda k, _t, eta=eta: eta(min(n, k * LANES), n))) for r in rs]
-            lim, _ = default_channels(models[case.variant], stat.limits, stat.comfort)
-            sp = _speed_summary(case, seeds, res, lim, stat.probability)
+            lim, _ = default_channels(models[case.variant], stat.question.limits,
+                                      stat.question.comfort)
+            sp = _speed_summary(case, seeds, res, lim, p_fail)
             out["speeds"].append(sp)
             lo, hi = sp["p_contact_ci95"]
             tail = sp.get("tail")
@@ -383,7 +385,7 @@ def monte_carlo(design: dict, problem, n: int | None = None, dt: float = 1e-4,
     out["shown"] = bool(out["speeds"]) and all(s["shown"] for s in out["speeds"])
     worst = max(out["speeds"], key=lambda s: s["p_upper95"]) if out["speeds"] else None
     if out["shown"]:
-        out["verdict"] = (f"P(failure per crossing) ≤ {stat.probability:g} shown at "
+        out["verdict"] = (f"P(failure per crossing) ≤ {stat.question.probability:g} shown at "
                           f"{100 * VERIFY_CONFIDENCE:g} % confidence in every case ("
                           + ", ".join(f"{s['failures']} of {_n(s['crossings'])}"
                                       for s in out["speeds"]) + ")")
@@ -398,10 +400,10 @@ def _margins(problem, m, v, irr, design, label, seed, dt=None, kind="", say=None
     from hldesign.analysis import check_clearance
     from hldesign.simulation import simulate
 
-    lim, _ = default_channels(m, problem.limits, problem.comfort)
-    kw = {} if problem.distance is None else {"distance": problem.distance}
+    lim, _ = default_channels(m, problem.question.limits, problem.question.comfort)
+    kw = {} if problem.question.distance is None else {"distance": problem.question.distance}
     r = simulate(m, v / 3.6, irr, parameters=design, dt=dt, fade_in=0.0, **kw)
-    eff = {n: (1 - problem.margin) * L for n, L in lim.items()}
+    eff = {n: (1 - problem.question.margin) * L for n, L in lim.items()}
     rep = check_clearance(r.t, {n: r[n] for n in lim}, eff)
     worst = min(((eff[n] - float(np.max(np.abs(r[n])))) / lim[n], n) for n in lim)
     if say:
@@ -409,7 +411,7 @@ def _margins(problem, m, v, irr, design, label, seed, dt=None, kind="", say=None
             f"{100 * worst[0]:+.2f} % of the limit ({worst[1]})")
     return {"case": label, "speed_kmh": v, "seed": seed, "dt_s": r.metadata["dt_s"],
             "worst_channel": worst[1], "worst_margin_fraction": worst[0],
-            "physical_margin_fraction": worst[0] + problem.margin,
+            "physical_margin_fraction": worst[0] + problem.question.margin,
             "peaks_mm": {n: 1e3 * float(np.max(np.abs(r[n]))) for n in lim},
             "contact": bool(rep.any_contact)}
 
@@ -425,7 +427,7 @@ def _cvodes(problem, models, design, distance, say):
         case = replace(case, seed=realisation_seeds(0, 1, 0, stream=VERIFY_STREAM)[0],
                        statistical=False)
     irr = case_irregularity(problem, case, model=m)
-    lim, _ = default_channels(m, problem.limits, problem.comfort)
+    lim, _ = default_channels(m, problem.question.limits, problem.question.comfort)
     ra = simulate(m, case.speed_kmh / 3.6, irr, parameters=design, distance=distance,
                   fade_in=0.0)
     rc = simulate(m, case.speed_kmh / 3.6, irr, parameters=design, distance=distance,
@@ -455,7 +457,7 @@ def other_tracks(design, problem, tracks=("events", "long-wave"), n: int = 50, d
     from dataclasses import replace
 
     say = progress or (lambda _line: None)
-    kinds = [t for t in tracks if t not in problem.track_cases]
+    kinds = [t for t in tracks if t not in problem.question.track_cases]
     if not kinds or n <= 0:
         return {}
     pr = replace(problem, track_cases=tuple(kinds))
@@ -499,7 +501,7 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
     say = progress or (lambda _line: None)
     models = build_models(problem, model)
     design = result.optimum
-    fine = fine_dt if fine_dt is not None else problem.dt / 4
+    fine = fine_dt if fine_dt is not None else problem.question.dt / 4
     out = {"in_sample": [], "out_of_sample_band": [], "out_of_sample": [], "cvodes": {}}
     if not problem.statistical:
         first_seed = problem.cases()[0].seed
@@ -515,11 +517,12 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
                 unseen = replace(case, seed=int(s))
                 out["out_of_sample_band"].append(_margins(
                     problem, m, case.speed_kmh, case_irregularity(problem, unseen, model=m),
-                    design, label, s, dt=problem.dt, kind="unseen seed, tuning band", say=say))
+                    design, label, s, dt=problem.question.dt, kind="unseen seed, tuning band",
+                    say=say))
                 irr = fade_in(TrackIrregularity.from_psd(
-                    level=case.level, seed=int(s), wavelength_min=problem.wavelength_min,
-                    wavelength_max=problem.wavelength_max, gain=case.track_gain), m,
-                    problem.fade_length)
+                    level=case.level, seed=int(s), wavelength_min=problem.question.wavelength_min,
+                    wavelength_max=problem.question.wavelength_max, gain=case.track_gain), m,
+                    problem.question.fade_length)
                 out["out_of_sample"].append(_margins(problem, m, case.speed_kmh, irr, design,
                                                      label, s, kind="unseen seed, full band",
                                                      say=say))
@@ -539,8 +542,8 @@ def verify(result, problem=None, model=None, seeds=(100, 101), cvodes_distance: 
             + out["out_of_sample_band"]]
     out["worst_out_of_sample_physical_fraction"] = min(phys) if phys else float("nan")
     excess = max(0.0, -min(phys)) if phys else 0.0
-    out["margin_hint"] = float(problem.margin if excess == 0.0 else min(
-        0.9, math.ceil(100 * (problem.margin + excess)) / 100 + 0.02))
+    out["margin_hint"] = float(problem.question.margin if excess == 0.0 else min(
+        0.9, math.ceil(100 * (problem.question.margin + excess)) / 100 + 0.02))
     result.verification = out
     return out
 
@@ -564,7 +567,7 @@ def spectral_overlay(design: dict, problem, ratios=None) -> dict | None:
     out = {}
     for case in stat.cases():
         m = models[case.variant]
-        lim, _ = default_channels(m, stat.limits, stat.comfort)
+        lim, _ = default_channels(m, stat.question.limits, stat.question.comfort)
         p = np.zeros_like(x)
         for ch, L in lim.items():
             p = p + np.asarray(predicted_exceedance(m, case, dict(design), ch, x * L))
