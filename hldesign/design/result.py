@@ -16,7 +16,7 @@ import math
 import os
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -198,10 +198,10 @@ def _jsonable(o):
 
 
 def _message(nlp, state, viol, worst):
-    status = state["status"]
-    ph = state["phase1"]
-    if state["feasible"]:
-        return (f"optimal design found ({status})" if state["success"] else
+    status = state.status
+    ph = state.phase1
+    if state.feasible:
+        return (f"optimal design found ({status})" if state.success else
                 f"IPOPT stopped with {status}; the returned design is feasible")
     proven = ph is not None and ph["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     what = (f"least violation: {worst} (phase 1 converged: a local minimum of the worst "
@@ -237,10 +237,12 @@ def _bounds(nlp, z, lam_x):
 
 
 def build_result(nlp, state, t0) -> TuningResult:
-    """The :class:`TuningResult` of a solved :class:`~hldesign.design.nlp.TuningNLP`."""
-    z = state["z"]
+    """The :class:`TuningResult` of a solved :class:`~hldesign.design.nlp.TuningNLP`
+    (``state``: its :class:`~hldesign.design.tune.SolveState`; ``t0``: the start time of
+    the tune, :func:`time.perf_counter` [s])."""
+    z = state.z
     Jopt, comf_opt = nlp.fJ(z)
-    lam = state["lam_g"] if len(state["lam_g"]) == nlp.block.lbg.size else \
+    lam = state.lam_g if len(state.lam_g) == nlp.block.lbg.size else \
         np.zeros(nlp.block.lbg.size)
     constraints = nlp.formulation.report(nlp, z, lam)
     limit_mult = {}
@@ -253,11 +255,11 @@ def build_result(nlp, state, t0) -> TuningResult:
     worst = max(over, key=lambda c: -c["margin_fraction"], default=None)
     worst_txt = (f"{100 * -worst['margin_fraction']:.2f} % of the limit over "
                  f"({worst['case']} {worst['channel']})" if worst else f"{viol:.3g}")
-    status = state["status"] + (f"; phase 1: {state['phase1']['status']}"
-                                if state["phase1"] else "")
-    state = dict(state, status=status)
-    active, bmult = _bounds(nlp, z, state["lam_x"])
-    expl, warns, modes = _explain(nlp, z, lam, state["lam_x"], active, constraints)
+    status = state.status + (f"; phase 1: {state.phase1['status']}"
+                             if state.phase1 else "")
+    state = replace(state, status=status)
+    active, bmult = _bounds(nlp, z, state.lam_x)
+    expl, warns, modes = _explain(nlp, z, lam, state.lam_x, active, constraints)
     histories = {}
     kept = [ri for ri in range(len(nlp.runs_info))
             if nlp.runs.reduce[ri] is None or nlp.runs.reduce[ri][2]]
@@ -268,15 +270,15 @@ def build_result(nlp, state, t0) -> TuningResult:
                                 "initial": run.callback.evaluate(nlp.z_start)[0][:nl],
                                 "optimum": run.callback.evaluate(z)[0][:nl],
                                 "limits": list(map(float, run.limits))}
-    timing = {"build": nlp.t_build, "solve": state["t_solve"],
+    timing = {"build": nlp.t_build, "solve": state.t_solve,
               "total": time.perf_counter() - t0, "n_evaluations": nlp.runs.n_evaluations,
               "n_crossings": len(nlp.runs.specs), "n_constraints": int(nlp.block.g.numel()),
               "rounds": [{k: v for k, v in r.items() if k not in ("z", "lam_g", "lam_x")}
-                         for r in nlp.rounds], "phase1": state["phase1"] is not None}
+                         for r in nlp.rounds], "phase1": state.phase1 is not None}
     problem = {**nlp.problem.to_dict(), "variables": [asdict(v) for v in nlp.variables]}
     return TuningResult(
-        success=bool(state["success"]) and state["phase1"] is None,
-        feasible=bool(state["feasible"]), status=status,
+        success=bool(state.success) and state.phase1 is None,
+        feasible=bool(state.feasible), status=status,
         message=_message(nlp, state, viol, worst_txt), variables=list(nlp.names),
         initial=nlp.values(nlp.z_start), optimum=nlp.values(z),
         objective_initial=nlp.J0, objective_optimum=float(Jopt),

@@ -20,6 +20,7 @@ for the formulations.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -79,90 +80,136 @@ def tune(problem: TuningProblem | None = None, model=None, ipopt_options=None,
         nlp = TuningNLP(problem, models, ipopt_options, verbose, start, progress,
                         executor).build()
         state = _solve(nlp)
-        if not state["feasible"]:
-            _least_violating(nlp, state)
+        if not state.feasible:
+            state = _least_violating(nlp, state)
         return build_result(nlp, state, t0)
     finally:
         if own is not None:
             own.close()
 
 
-def _solve(nlp: TuningNLP) -> dict:
+@dataclass(frozen=True)
+class SolveState:
+    """Where the IPOPT rounds (and phase 1) left the NLP: what :func:`build_result` reads.
+
+    Attributes
+    ----------
+    z : numpy.ndarray
+        The design in the NLP's scaled variables.
+    status : str
+        IPOPT's status of the last round.
+    success : bool
+        IPOPT reported success in the last round.
+    lam_g, lam_x : numpy.ndarray
+        Constraint and bound multipliers of the last round (zeros after a change of rows).
+    feasible : bool
+        Worst scaled violation at ``z`` within ``solver.feasibility_tol``.
+    infeasible_subset : bool
+        IPOPT proved the constrained subset infeasible.
+    phase1 : dict or None
+        Phase 1's record (:meth:`~hldesign.design.nlp.TuningNLP.phase1`) when its point is
+        the answer, else ``None``.
+    t_solve : float
+        Wall time of the rounds [s].
+    """
+
+    z: np.ndarray
+    status: str
+    success: bool
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    feasible: bool
+    infeasible_subset: bool = False
+    phase1: dict | None = None
+    t_solve: float = 0.0
+
+
+def _solve(nlp: TuningNLP) -> SolveState:
     """IPOPT rounds with constraint generation; the state of the last round."""
-    pr = nlp.problem
+    sv = nlp.problem.solver
     t1 = time.perf_counter()
     z, lam_x0, last, prev_viol = nlp.z_start, None, None, np.inf
-    state = {"status": "not run", "success": False, "lam_g": np.zeros(nlp.block.lbg.size),
-             "lam_x": np.zeros(len(nlp.names)), "infeasible_subset": False, "phase1": None}
-    for rnd in range(pr.solver.max_rounds):
+    status, success, infeasible_subset = "not run", False, False
+    lam_g, lam_x = np.zeros(nlp.block.lbg.size), np.zeros(len(nlp.names))
+    for rnd in range(sv.max_rounds):
         check_interrupt()
-        if rnd and time.perf_counter() - t1 > pr.solver.max_seconds:
-            nlp.say(f"time budget of {pr.solver.max_seconds:g} s used: no further round")
+        if rnd and time.perf_counter() - t1 > sv.max_seconds:
+            nlp.say(f"time budget of {sv.max_seconds:g} s used: no further round")
             break
         last = nlp.solve_round(z, lam_x0)
         z, lam_x0 = last["z"], last["lam_x"]
-        state.update(status=last["status"], success=last["success"], lam_g=last["lam_g"],
-                     lam_x=last["lam_x"])
-        if last["status"] in INFEASIBLE_STATUSES:
-            state["infeasible_subset"] = last["status"] == "Infeasible_Problem_Detected"
+        status, success, lam_g, lam_x = (last["status"], last["success"], last["lam_g"],
+                                         last["lam_x"])
+        if status in INFEASIBLE_STATUSES:
+            infeasible_subset = status == "Infeasible_Problem_Detected"
             break
-        if last["status"] == "Maximum_Iterations_Exceeded" and not nlp.gn_failed \
-                and pr.solver.hessian == "gauss-newton":
-            nlp.gn_failed = True  # curved active constraints: the GN model lacks them
-            nlp.say("  (iteration limit with the Gauss-Newton Hessian: continuing with L-BFGS)")
-        feasible = last["worst_violation"] <= pr.solver.feasibility_tol
+        _maybe_drop_gauss_newton(nlp, status)
+        feasible = last["worst_violation"] <= sv.feasibility_tol
         if not feasible and not nlp.formulation.generates_rows \
                 and last["worst_violation"] > 0.9 * prev_viol:
             nlp.say("  (no progress towards feasibility in this round: stopping the rounds)")
             break
         prev_viol = last["worst_violation"]
-        changed = nlp.formulation.refine(nlp, z) if not (feasible and last["success"]) else False
-        if feasible and last["success"]:
+        if feasible and success:
             break
-        if not changed and last["status"] != "Maximum_Iterations_Exceeded":
+        changed = nlp.formulation.refine(nlp, z)
+        if not changed and status != "Maximum_Iterations_Exceeded":
             break
         if changed:
             nlp.assemble()
-            state["lam_g"] = np.zeros(nlp.block.lbg.size)
-    state["z"] = z
-    state["feasible"] = nlp.violation(z) <= pr.solver.feasibility_tol
-    state["t_solve"] = time.perf_counter() - t1
-    return state
+            lam_g = np.zeros(nlp.block.lbg.size)
+    return SolveState(z=z, status=status, success=success, lam_g=lam_g, lam_x=lam_x,
+                      feasible=nlp.violation(z) <= sv.feasibility_tol,
+                      infeasible_subset=infeasible_subset, t_solve=time.perf_counter() - t1)
 
 
-def _least_violating(nlp: TuningNLP, state: dict) -> None:
-    """Phase 1 (with constraint generation); keep the best design seen; re-solve if feasible."""
-    pr = nlp.problem
-    nlp.say("no feasible design yet: phase 1 (minimise the worst violation)"
-            + (" - IPOPT proved the constrained subset infeasible"
-               if state["infeasible_subset"] else ""))
-    z = state["z"]
+def _maybe_drop_gauss_newton(nlp: TuningNLP, status: str) -> None:
+    """After an iteration limit with the Gauss-Newton Hessian, continue with L-BFGS."""
+    if status == "Maximum_Iterations_Exceeded" and not nlp.gn_failed \
+            and nlp.problem.solver.hessian == "gauss-newton":
+        nlp.gn_failed = True  # curved active constraints: the GN model lacks them
+        nlp.say("  (iteration limit with the Gauss-Newton Hessian: continuing with L-BFGS)")
+
+
+def _phase1(nlp: TuningNLP, z) -> dict:
+    """Phase 1 with constraint generation (up to three passes): its last record."""
+    tol = nlp.problem.solver.feasibility_tol
     if nlp.formulation.refine(nlp, z):
         nlp.assemble()
     for _ in range(3):
         check_interrupt()
         ph = nlp.phase1(z)
         z = ph["z"]
-        if nlp.violation(z) <= ph["slack"] + pr.solver.feasibility_tol or \
-                not nlp.formulation.refine(nlp, z):
+        if nlp.violation(z) <= ph["slack"] + tol or not nlp.formulation.refine(nlp, z):
             break
         nlp.assemble()
-    state["phase1"] = ph
+    return ph
+
+
+def _least_violating(nlp: TuningNLP, state: SolveState) -> SolveState:
+    """Phase 1 (with constraint generation); keep the best design seen; re-solve if feasible."""
+    sv = nlp.problem.solver
+    nlp.say("no feasible design yet: phase 1 (minimise the worst violation)"
+            + (" - IPOPT proved the constrained subset infeasible"
+               if state.infeasible_subset else ""))
+    ph = _phase1(nlp, state.z)
+    z = ph["z"]
     seen = [nlp.z_start] + [r["z"] for r in nlp.rounds if "z" in r]
     best = min(seen, key=nlp.violation)
-    if nlp.violation(best) < nlp.violation(z) - pr.solver.multiplier_tol:
+    if nlp.violation(best) < nlp.violation(z) - sv.multiplier_tol:
         nlp.say(f"phase 1 ended worse than a design seen before: returning that one "
                 f"(worst violation {nlp.violation(best):+.4f} of the limit)")
         z = best
         ph["status"] += " (worse than an earlier design, not used)"
-    state.update(z=z, lam_g=np.zeros(nlp.block.lbg.size), lam_x=np.zeros(len(nlp.names)))
-    if ph["slack"] <= pr.solver.phase1_tol and nlp.violation(z) <= pr.solver.feasibility_tol:
+    state = replace(state, z=z, phase1=ph, lam_g=np.zeros(nlp.block.lbg.size),
+                    lam_x=np.zeros(len(nlp.names)))
+    if ph["slack"] <= sv.phase1_tol and nlp.violation(z) <= sv.feasibility_tol:
         check_interrupt()
         rec = nlp.solve_round(z)
-        if rec["worst_violation"] <= pr.solver.feasibility_tol:
-            state.update(z=rec["z"], lam_g=rec["lam_g"], lam_x=rec["lam_x"], phase1=None,
-                         status=rec["status"], success=rec["success"])
-    state["feasible"] = nlp.violation(state["z"]) <= pr.solver.feasibility_tol
+        if rec["worst_violation"] <= sv.feasibility_tol:
+            state = replace(state, z=rec["z"], lam_g=rec["lam_g"], lam_x=rec["lam_x"],
+                            phase1=None, status=rec["status"], success=rec["success"])
+    return replace(state, feasible=nlp.violation(state.z) <= sv.feasibility_tol)
 
 
 def verify(result, problem=None, model=None, **kwargs):
