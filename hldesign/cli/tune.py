@@ -170,9 +170,40 @@ def register(subparsers):
 
 
 def _check(args):
-    from hldesign.design.result import check_writable
+    """Refuse bad options (one-line :class:`~hldesign.errors.HLDesignError`), apply the
+    memory limit; the writable output directory."""
     from hldesign.errors import HLDesignError
 
+    _check_bounds(args)
+    for ok, msg in _value_checks(args):
+        if not ok:
+            raise HLDesignError(msg)
+    if args.executor != "serial" and args.workers is not None:
+        from hldesign.execution import check_local_workers
+
+        check_local_workers(args.workers, "--workers")
+    if args.memory_limit is not None:
+        from hldesign.resources import set_memory_limit
+
+        set_memory_limit(args.memory_limit)
+    return _check_output(args)
+
+
+def _check_bounds(args) -> None:
+    """The options' whole ranges (:data:`TUNE_BOUNDS`: 1e300, nan, 170 digits)."""
+    from hldesign.errors import HLDesignError
+
+    for opt, (lo, hi) in TUNE_BOUNDS.items():
+        v = getattr(args, opt)
+        values = v if isinstance(v, list) else [v]
+        for x in values:
+            if x is not None and not (lo <= x <= hi):   # False for nan
+                raise HLDesignError(f"--{opt.replace('_', '-')} {fmt(x)}: must lie in "
+                                    f"{fmt(lo)}..{fmt(hi)}")
+
+
+def _value_checks(args) -> list:
+    """``[(ok, message)]`` of the options' values, in the order they are refused."""
     checks = [(0.0 <= args.margin < 1.0, f"--margin {args.margin:g}: must be in [0, 1)"),
               (args.dt > 0, f"--dt {args.dt:g}: must be > 0 s"),
               (args.max_iter >= 1, f"--max-iter {args.max_iter}: must be >= 1"),
@@ -187,13 +218,6 @@ def _check(args):
               (all(v > 0 for v in args.speeds), "--speeds: speeds must be > 0 km/h"),
               (args.distance is None or args.distance > 0,
                f"--distance {args.distance}: must be > 0 m")]
-    for opt, (lo, hi) in TUNE_BOUNDS.items():   # whole ranges: 1e300, nan, 170 digits
-        v = getattr(args, opt)
-        values = v if isinstance(v, list) else [v]
-        for x in values:
-            if x is not None and not (lo <= x <= hi):   # False for nan
-                raise HLDesignError(f"--{opt.replace('_', '-')} {fmt(x)}: must lie in "
-                                    f"{fmt(lo)}..{fmt(hi)}")
     lo, hi = LIMIT_RANGE_MM
     for opt in ("vertical_limit", "lateral_limit"):
         v = getattr(args, opt)
@@ -210,17 +234,14 @@ def _check(args):
         seen = [n for i, n in enumerate(args.variables) if n in args.variables[:i]]
         checks.append((not seen, f"--variables: {seen[0] if seen else ''} given twice; "
                                  "give each design variable once"))
-    for ok, msg in checks:
-        if not ok:
-            raise HLDesignError(msg)
-    if args.executor != "serial" and args.workers is not None:
-        from hldesign.execution import check_local_workers
+    return checks
 
-        check_local_workers(args.workers, "--workers")
-    if args.memory_limit is not None:
-        from hldesign.resources import set_memory_limit
 
-        set_memory_limit(args.memory_limit)
+def _check_output(args):
+    """The one output directory (OUTPUT or ``--output-dir``), checked writable."""
+    from hldesign.design.result import check_writable
+    from hldesign.errors import HLDesignError
+
     if args.output and args.output_dir and args.output != args.output_dir:
         raise HLDesignError(f"two output directories: {args.output!r} and --output-dir "
                             f"{args.output_dir!r}; give one")

@@ -160,11 +160,7 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
     -------
     CodesignResult
     """
-    from hldesign.design.cases import build_models
-    from hldesign.design.problem import default_variables
     from hldesign.design.tune import tune
-    from hldesign.linear.lqg import LQGWeights, design_lqg
-    from hldesign.parameters import load_parameter_set
 
     if controller not in ("skyhook", "lqg"):
         raise ParameterError(f"--active {controller!r}: use skyhook or lqg")
@@ -175,65 +171,13 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
         say("co-design: the best passive design")
         passive = tune(base, progress=say, executor=executor)
     t_passive = time.perf_counter() - t0
-    ps = load_parameter_set(problem.question.parameters).updated(dict(passive.optimum))
-    start = dict(passive.optimum)
-    candidates = []
-    if controller == "skyhook":
-        pr = replace(problem, active="skyhook", controller=None, variables=None)
-        model = build_models(pr)[0]
-        pr = replace(pr, variables=(list(problem.question.variables)
-                                    if problem.question.variables
-                                    else default_variables(model)) + _gain_variables(model))
-        # the gains start on their lower bound: next to the (feasible) passive optimum
-        # (from the set's gains on top of it IPOPT restored feasibility at a worse
-        # point, measured: 0.2339 against the passive 0.2184 m/s^2)
-        start_sky = dict(start, **{v.name: v.lower for v in pr.question.variables
-                                   if v.name.startswith("actuator.skyhook_")})
-        say("co-design: skyhook gains with the passive k / c")
-        candidates.append({"label": "skyhook", "problem": pr, "design": None,
-                           "result": tune(pr, start=start_sky, progress=say,
-                                          executor=executor)})
-    else:
-        from hldesign.design.verify import monte_carlo
-
-        weights = list(weights) if weights else [LQGWeights(gap=g, force=f)
-                                                 for g, f in DEFAULT_LQG_CANDIDATES]
-        speed = max(problem.question.speeds_kmh) / 3.6
-        say(f"co-design: the passive optimum on {screen_n} unseen realisations per case")
-        q = problem.question
-        passive_mc = monte_carlo(start, base, n=screen_n, dt=q.dt, executor=executor)
-        for w in weights:
-            d = design_lqg(ps, layout=q.layout, weights=w, magnets=q.magnets,
-                           speed=speed, level=q.level)
-            pr = replace(problem, active="lqg", controller=d)
-            label = (f"lqg comfort {w.comfort:g} stroke {w.stroke:g} gap {w.gap:g} "
-                     f"force {w.force:g}")
-            say(f"co-design: {label} with the passive k / c on {screen_n} unseen "
-                "realisations per case")
-            mc = monte_carlo(start, pr, n=screen_n, dt=problem.question.dt, executor=executor)
-            candidates.append(_screened(label, pr, d, start, mc))
-        feas = [i for i, c in enumerate(candidates) if c["feasible"]]
-        # re-tune the best feasible one, else the best whose actuators stay in their limit
-        pool = feas or [i for i, c in enumerate(candidates) if c["actuator_ratio"] < 1.0]
-        if retune and pool:
-            i = min(pool, key=lambda j: candidates[j]["objective"])
-            c = candidates[i]
-            say(f"co-design: the passive k / c re-tuned with {c['label']}")
-            res = tune(c["problem"], start=start, progress=say, executor=executor)
-            c["retune"] = {"feasible": res.feasible, "objective": res.objective_optimum,
-                           "optimum": dict(res.optimum), "status": res.status}
-            if res.objective_optimum == res.objective_optimum:   # not nan
-                mc = monte_carlo(res.optimum, c["problem"], n=screen_n, dt=problem.question.dt,
-                                 executor=executor)
-                r2 = _screened(c["label"] + " re-tuned k/c", c["problem"], c["design"],
-                               dict(res.optimum), mc)
-                r2["result"] = res
-                candidates.append(r2)
-        feas = [i for i, c in enumerate(candidates) if c["feasible"]]
-        best = min(feas, key=lambda i: candidates[i]["objective"]) if feas else None
+    if controller == "lqg":
+        candidates, best, passive_mc = _lqg_candidates(problem, base, passive, weights, say,
+                                                       executor, screen_n, retune)
         return CodesignResult(controller, passive, base, candidates, best,
                               {"passive_s": t_passive, "total_s": time.perf_counter() - t0},
                               screen=_mc_summary(passive_mc))
+    candidates = [_skyhook_candidate(problem, passive, say, executor)]
     for c in candidates:
         c.update(objective=c["result"].objective_optimum, feasible=c["result"].feasible,
                  parameters=dict(c["result"].optimum))
@@ -241,6 +185,82 @@ def codesign(problem, controller: str = "lqg", weights=None, progress=None, exec
     best = min(feas, key=lambda i: candidates[i]["objective"]) if feas else None
     return CodesignResult(controller, passive, base, candidates, best,
                           {"passive_s": t_passive, "total_s": time.perf_counter() - t0})
+
+
+def _skyhook_candidate(problem, passive, say, executor) -> dict:
+    """The skyhook candidate: its gains tuned together with the passive k / c."""
+    from hldesign.design.cases import build_models
+    from hldesign.design.problem import default_variables
+    from hldesign.design.tune import tune
+
+    pr = replace(problem, active="skyhook", controller=None, variables=None)
+    model = build_models(pr)[0]
+    pr = replace(pr, variables=(list(problem.question.variables)
+                                if problem.question.variables
+                                else default_variables(model)) + _gain_variables(model))
+    # the gains start on their lower bound: next to the (feasible) passive optimum
+    # (from the set's gains on top of it IPOPT restored feasibility at a worse
+    # point, measured: 0.2339 against the passive 0.2184 m/s^2)
+    start_sky = dict(passive.optimum, **{v.name: v.lower for v in pr.question.variables
+                                         if v.name.startswith("actuator.skyhook_")})
+    say("co-design: skyhook gains with the passive k / c")
+    return {"label": "skyhook", "problem": pr, "design": None,
+            "result": tune(pr, start=start_sky, progress=say, executor=executor)}
+
+
+def _lqg_candidates(problem, base, passive, weights, say, executor, screen_n, retune):
+    """``(candidates, best index or None, the passive optimum's screen)`` of LQG."""
+    from hldesign.design.verify import monte_carlo
+    from hldesign.linear.lqg import LQGWeights, design_lqg
+    from hldesign.parameters import load_parameter_set
+
+    q = problem.question
+    ps = load_parameter_set(q.parameters).updated(dict(passive.optimum))
+    start = dict(passive.optimum)
+    weights = list(weights) if weights else [LQGWeights(gap=g, force=f)
+                                             for g, f in DEFAULT_LQG_CANDIDATES]
+    speed = max(q.speeds_kmh) / 3.6
+    say(f"co-design: the passive optimum on {screen_n} unseen realisations per case")
+    passive_mc = monte_carlo(start, base, n=screen_n, dt=q.dt, executor=executor)
+    candidates = []
+    for w in weights:
+        d = design_lqg(ps, layout=q.layout, weights=w, magnets=q.magnets,
+                       speed=speed, level=q.level)
+        pr = replace(problem, active="lqg", controller=d)
+        label = (f"lqg comfort {w.comfort:g} stroke {w.stroke:g} gap {w.gap:g} "
+                 f"force {w.force:g}")
+        say(f"co-design: {label} with the passive k / c on {screen_n} unseen "
+            "realisations per case")
+        mc = monte_carlo(start, pr, n=screen_n, dt=q.dt, executor=executor)
+        candidates.append(_screened(label, pr, d, start, mc))
+    if retune:
+        _retune_best(candidates, start, say, executor, screen_n, q.dt)
+    feas = [i for i, c in enumerate(candidates) if c["feasible"]]
+    best = min(feas, key=lambda i: candidates[i]["objective"]) if feas else None
+    return candidates, best, passive_mc
+
+
+def _retune_best(candidates, start, say, executor, screen_n, dt) -> None:
+    """Re-tune the passive k / c with the best feasible candidate's controller (else the
+    best whose actuators stay in their limit); append it, screened, to ``candidates``."""
+    from hldesign.design.tune import tune
+    from hldesign.design.verify import monte_carlo
+
+    feas = [i for i, c in enumerate(candidates) if c["feasible"]]
+    pool = feas or [i for i, c in enumerate(candidates) if c["actuator_ratio"] < 1.0]
+    if not pool:
+        return
+    c = candidates[min(pool, key=lambda j: candidates[j]["objective"])]
+    say(f"co-design: the passive k / c re-tuned with {c['label']}")
+    res = tune(c["problem"], start=start, progress=say, executor=executor)
+    c["retune"] = {"feasible": res.feasible, "objective": res.objective_optimum,
+                   "optimum": dict(res.optimum), "status": res.status}
+    if res.objective_optimum == res.objective_optimum:   # not nan
+        mc = monte_carlo(res.optimum, c["problem"], n=screen_n, dt=dt, executor=executor)
+        r2 = _screened(c["label"] + " re-tuned k/c", c["problem"], c["design"],
+                       dict(res.optimum), mc)
+        r2["result"] = res
+        candidates.append(r2)
 
 
 def _constraint_summary(res) -> dict:

@@ -451,17 +451,7 @@ class DesignLimits:
             rows.append({"case": "static", "channel": "secondary static deflection",
                          "kind": "design", "limit": lim})
         if "carbody_frequency_min" in data or "carbody_frequency_max" in data:
-            for mode, f in self.frequencies(values, n_frames, x).items():
-                if "carbody_frequency_max" in data:
-                    lim = float(data["carbody_frequency_max"])
-                    exprs.append(f / lim)
-                    rows.append({"case": "modes", "channel": f"car-body {mode} <= max [Hz]",
-                                 "kind": "design", "limit": lim})
-                if "carbody_frequency_min" in data:
-                    lim = float(data["carbody_frequency_min"])
-                    exprs.append(lim / f)
-                    rows.append({"case": "modes", "channel": f"car-body {mode} >= min [Hz]",
-                                 "kind": "design", "limit": lim, "lower": True})
+            _append_frequency_rows(data, self.frequencies(values, n_frames, x), exprs, rows)
         if "carbody_damping_min" in data:
             lim = float(data["carbody_damping_min"])
             for mode, z in self.damping_ratios(values).items():
@@ -472,6 +462,22 @@ class DesignLimits:
             return ConstraintBlock.join([])
         n = len(exprs)
         return ConstraintBlock(ca.vertcat(*exprs), -np.inf * np.ones(n), np.ones(n), rows)
+
+
+def _append_frequency_rows(data, frequencies, exprs, rows) -> None:
+    """Append the ride-band rows ``f / f_max <= 1`` and ``f_min / f <= 1`` of each car-body
+    mode (``frequencies``: ``{mode: f [Hz]}``) to ``exprs`` / ``rows``."""
+    for mode, f in frequencies.items():
+        if "carbody_frequency_max" in data:
+            lim = float(data["carbody_frequency_max"])
+            exprs.append(f / lim)
+            rows.append({"case": "modes", "channel": f"car-body {mode} <= max [Hz]",
+                         "kind": "design", "limit": lim})
+        if "carbody_frequency_min" in data:
+            lim = float(data["carbody_frequency_min"])
+            exprs.append(lim / f)
+            rows.append({"case": "modes", "channel": f"car-body {mode} >= min [Hz]",
+                         "kind": "design", "limit": lim, "lower": True})
 
 
 def _design_section(ps) -> dict:
