@@ -1,7 +1,8 @@
 """Optimal design: tune suspension stiffness and damping against the clearance limits.
 
-* :mod:`hldesign.design.problem` - :class:`TuningProblem`, :class:`DesignVariable`,
-  :class:`LoadCase` (what the user poses);
+* :mod:`hldesign.design.problem` - :class:`TuningProblem` (its parts
+  :class:`DesignQuestion`, :class:`FormulationSettings`, :class:`SolverOptions`,
+  :class:`ExecutionSpec`), :class:`DesignVariable`, :class:`LoadCase` (what the user poses);
 * :mod:`hldesign.design.tune` - :func:`tune`: rounds, phase 1, the result;
 * :mod:`hldesign.design.nlp` - :class:`TuningNLP` (variables, objective, IPOPT);
 * :mod:`hldesign.design.formulation` - the formulation base (:class:`RunInfo`, path, KS,
@@ -23,11 +24,21 @@
 """
 
 from hldesign.design.comfort_filter import WeightingFilter, weighting_filter
-from hldesign.design.problem import DesignVariable, LoadCase, TuningProblem, default_variables
+from hldesign.design.problem import (
+    DesignQuestion,
+    DesignVariable,
+    ExecutionSpec,
+    FormulationSettings,
+    LoadCase,
+    SolverOptions,
+    TuningProblem,
+    default_variables,
+)
 from hldesign.design.result import TuningResult, save_result
 from hldesign.design.sensitivity import SensitivityRun, sensitivity_report
 from hldesign.design.tune import tune, verify
 
-__all__ = ["DesignVariable", "LoadCase", "TuningProblem", "TuningResult", "SensitivityRun",
+__all__ = ["DesignQuestion", "DesignVariable", "ExecutionSpec", "FormulationSettings",
+           "LoadCase", "SolverOptions", "TuningProblem", "TuningResult", "SensitivityRun",
            "WeightingFilter", "default_variables", "save_result", "sensitivity_report", "tune",
            "verify", "weighting_filter"]
