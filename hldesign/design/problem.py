@@ -491,11 +491,11 @@ class ExecutionSpec:
     Attributes
     ----------
     kind : str
-        Executor backend (flat keyword ``executor``).
+        Executor backend of the per-realisation simulations
+        (:func:`hldesign.execution.make_executor`; ``"processes"`` only when the models
+        are built from the problem). (Flat keyword ``executor``.)
     workers : int, optional
-        Number of workers.
-        Where the per-realisation simulations run (:func:`hldesign.execution.make_executor`;
-        ``"processes"`` only when the models are built from the problem).
+        Number of workers (default: the backend's).
     """
 
     kind: str = "serial"
