@@ -30,6 +30,27 @@ _SUFFIX = {"": 1, "B": 1, "K": 1024, "M": 1024**2, "G": 1024**3, "T": 1024**4}
 def parse_bytes(text: str | int | float, name: str = "memory limit") -> int:
     """Parse ``"8G"``, ``"512M"``, ``"1e9"`` or a number into bytes.
 
+    Hand-written rather than :func:`dask.utils.parse_bytes`, for two reasons: dask reads
+    ``"8G"`` and ``"8GB"`` as 8e9 bytes (powers of 1000; only ``"8GiB"`` is 2**33) while
+    ``--memory-limit`` and ``HLDESIGN_MEMORY_LIMIT`` have always meant powers of 1024 for
+    ``K``/``M``/``G``/``T``, so existing limits would shrink by 7 %; and importing
+    ``dask.utils`` takes ~0.3 s (``python -X importtime``, 281-372 ms on a loaded
+    2-core machine) against ~25 ms for the whole ``hldesign.cli.main``, paid by every command
+    that reads a limit.
+
+    Parameters
+    ----------
+    text : str or int or float
+        The size: a number of bytes or a number with a suffix ``K``/``M``/``G``/``T``
+        (optionally ``iB``/``B``), powers of 1024.
+    name : str
+        The field named in the error message.
+
+    Returns
+    -------
+    int
+        The size [bytes].
+
     Raises
     ------
     ParameterError
@@ -51,23 +72,15 @@ def parse_bytes(text: str | int | float, name: str = "memory limit") -> int:
 
 
 def _available_bytes() -> int:
-    """Memory available to new work [bytes] (psutil, which dask.distributed brings)."""
-    try:
-        import psutil
+    """Memory available to new work on this machine [bytes] (:func:`psutil.virtual_memory`).
 
+    4 GiB is assumed where psutil cannot read the figure on this platform.
+    """
+    import psutil
+
+    try:
         return int(psutil.virtual_memory().available)
-    except Exception:  # psutil missing or unable to read: the kernel's own figure
-        pass
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
+    except (OSError, RuntimeError, NotImplementedError):  # no figure on this platform
         return 4 * 1024**3
 
 

@@ -95,6 +95,22 @@ def test_unreachable_scheduler_exits_2_with_one_line(hl, tmp_path, monkeypatch):
     assert not (tmp_path / "s.zarr").exists()
 
 
+@pytest.mark.parametrize("scheduler", [[], ["--scheduler", "tcp://127.0.0.1:9"]])
+def test_dask_without_the_distributed_extra_names_the_extra(hl, tmp_path, monkeypatch,
+                                                             scheduler):
+    # a None entry in sys.modules makes ``import distributed`` raise ImportError, as on an
+    # install without the [distributed] extra
+    for name in [m for m in sys.modules if m == "distributed" or m.startswith("distributed.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    code, out, err = hl("--speeds", "1000", "--tracks", "none", *SMALL, "--executor", "dask",
+                        *scheduler, "--store", tmp_path / "s.zarr")
+    assert code == 2 and out == ""
+    line = one_line_error(err)
+    assert "install hldesign[distributed]" in line and "executor = 'dask'" in line, line
+    assert not (tmp_path / "s.zarr").exists()
+
+
 def test_contact_exit_codes_resume_and_netcdf(hl, tmp_path):
     store, nc = tmp_path / "s.zarr", tmp_path / "s.nc"
     args = ["--speeds", "900", "2000", "--tracks", "none", "fra-5", "--realisations", "2",

@@ -29,7 +29,8 @@ from hldesign.executors.worker import (
     die_with_parent,
 )
 
-__all__ = ["DaskExecutor", "check_scheduler_address", "CONNECT_TIMEOUT_S"]
+__all__ = ["DaskExecutor", "check_scheduler_address", "CONNECT_TIMEOUT_S", "MISSING_EXTRA_TEXT",
+           "require_distributed"]
 
 KILLED_LIMIT_TEXT = "distributed.scheduler.allowed-failures + 1"
 
@@ -57,10 +58,12 @@ def check_scheduler_address(scheduler: str, timeout: float = CONNECT_TIMEOUT_S) 
     Raises
     ------
     ParameterError
-        The address does not parse (``notaurl``: no port) or nothing listens there.
+        The address does not parse (``notaurl``: no port) or nothing listens there, or
+        ``distributed`` is not installed (the ``[distributed]`` extra).
     """
     import socket
 
+    require_distributed()
     from distributed.comm.addressing import parse_address, parse_host_port
 
     text = str(scheduler)
@@ -77,6 +80,24 @@ def check_scheduler_address(scheduler: str, timeout: float = CONNECT_TIMEOUT_S) 
         except OSError as exc:
             raise ParameterError(f"cannot reach the Dask scheduler at {text!r} within "
                                  f"{timeout:g} s ({exc.strerror or exc})") from None
+
+
+MISSING_EXTRA_TEXT = ("executor = 'dask' needs dask.distributed, not installed: "
+                      "install hldesign[distributed] (pip install 'hldesign[distributed]')")
+
+
+def require_distributed() -> None:
+    """Import ``distributed`` or refuse with the extra to install.
+
+    Raises
+    ------
+    ParameterError
+        ``distributed`` is not importable (the ``[distributed]`` extra is not installed).
+    """
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ParameterError(MISSING_EXTRA_TEXT) from None
 
 
 class DaskExecutor(Executor):
@@ -109,11 +130,7 @@ class DaskExecutor(Executor):
               timeout: float | None = None, warm: tuple | None = None) -> DaskExecutor:
         """Connect to ``scheduler`` (time-out ``timeout`` s, default
         :data:`CONNECT_TIMEOUT_S`) or start a LocalCluster of ``workers``; then warm."""
-        try:
-            import distributed  # noqa: F401
-        except ImportError as exc:  # pragma: no cover - dask is a dependency
-            raise ParameterError("executor = 'dask' needs dask.distributed: "
-                                 "pip install 'dask[distributed]'") from exc
+        require_distributed()
         if scheduler is not None:
             ex = _connect(str(scheduler),
                           float(CONNECT_TIMEOUT_S if timeout is None else timeout))
