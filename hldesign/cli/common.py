@@ -33,7 +33,6 @@ import contextlib
 import math
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -349,14 +348,10 @@ def violation_exit_code(violated: bool, fail: bool) -> int:
 
 
 def stderr_progress(quiet: bool = False, prefix: str = ""):
-    """The CLI's ``progress(done, total, message)``: one ``[done/total] message`` line on stderr."""
-    if quiet:
-        return None
+    """The CLI's ``progress(done, total, message)`` (:func:`hldesign.cli.progress.counts`)."""
+    from hldesign.cli.progress import counts
 
-    def progress(done: int, total: int, message: str) -> None:
-        print(f"{prefix}[{done}/{total}] {message}", file=sys.stderr, flush=True)
-
-    return progress
+    return counts(quiet, prefix)
 
 
 # --------------------------------------------------------------------------

@@ -237,8 +237,10 @@ def run(args) -> int:
         fixed = fixed.replace(**fix)
     total = sum(lg.n_samples for lg in logs)
     if total > 200_000:
-        print(f"identify: {len(logs)} log(s), {total} samples; this may take a while",
-              file=sys.stderr)
+        from hldesign.cli.progress import lines
+
+        lines(args.quiet)(f"identify: {len(logs)} log(s), {total} samples; this may take a "
+                          "while")
     with interruptible():
         res = identify(logs, free=free, fixed=fixed, solver=args.solver, model=args.model,
                        max_iter=args.max_iter, split_half=not args.no_split_half,

@@ -334,39 +334,60 @@ def main(argv: list[str] | None = None, *, program: bool = False) -> int:
     state = {"prog": _guess_prog(argv), "args": None, "program": program}
     try:
         return _run(argv, state)
-    except KeyboardInterrupt:
-        return _interrupted(state["prog"])
-    except UsageError as exc:
+    except BaseException as exc:
+        code = _exit_code(exc, state)
+        if code is None:
+            raise
+        return code
+    finally:
+        _after_command(state, previous)
+
+
+def _exit_code(exc: BaseException, state: dict) -> int | None:
+    """The exit code of a command that raised ``exc``, its one line printed; None: re-raise."""
+    from hldesign import interrupts
+
+    prog = state["prog"]
+    if isinstance(exc, KeyboardInterrupt):
+        return _interrupted(prog)
+    if isinstance(exc, UsageError):
         print(f"{exc.prog}: error: {plain_message(exc)}", file=sys.stderr)
         return 2
-    except HLDesignError as exc:
+    if isinstance(exc, HLDesignError):
         if interrupts.interrupted():  # e.g. "IPOPT stopped: User_Requested_Stop"
-            return _interrupted(state["prog"])
-        print(f"{state['prog']}: error: {plain_message(exc)}", file=sys.stderr)
+            return _interrupted(prog)
+        print(f"{prog}: error: {plain_message(exc)}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # output piped into head & co.
+    if isinstance(exc, BrokenPipeError):  # output piped into head & co.
         return 0
-    except MemoryError:
-        print(f"{state['prog']}: error: out of memory; lower the problem size or set "
+    if isinstance(exc, MemoryError):
+        print(f"{prog}: error: out of memory; lower the problem size or set "
               "--memory-limit so that the work is refused before it allocates", file=sys.stderr)
         return 2
-    except Exception as exc:  # a bug: one line, the traceback on request
-        if interrupts.interrupted():  # RuntimeError: Error in Function::call ... (CasADi)
-            return _interrupted(state["prog"])
-        if os.environ.get("HLDESIGN_DEBUG"):
-            raise
-        return _internal_error(state["prog"], exc)
-    finally:
-        if getattr(state["args"], "memory_limit", None) is not None:
-            from hldesign.resources import set_memory_limit
+    if not isinstance(exc, Exception):
+        return None  # SystemExit & co.
+    if interrupts.interrupted():  # RuntimeError: Error in Function::call ... (CasADi)
+        return _interrupted(prog)
+    if os.environ.get("HLDESIGN_DEBUG"):
+        return None  # the traceback on request
+    return _internal_error(prog, exc)  # a bug: one line
 
-            set_memory_limit(None)
-        logging.getLogger("hldesign").setLevel(logging.NOTSET)
-        if program:   # the exit code is decided: the program ignores signals from now on
-            _ignore_signals()
-        else:
-            for sig, old in previous.items():
-                signal.signal(sig, old)
+
+def _after_command(state: dict, previous: dict) -> None:
+    """Undo the command's process-wide settings; the program then ignores signals."""
+    from hldesign.cli.progress import close_all
+
+    close_all()  # a bar an error or interrupt left on the terminal
+    if getattr(state["args"], "memory_limit", None) is not None:
+        from hldesign.resources import set_memory_limit
+
+        set_memory_limit(None)
+    logging.getLogger("hldesign").setLevel(logging.NOTSET)
+    if state["program"]:   # the exit code is decided: the program ignores signals from now on
+        _ignore_signals()
+    else:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 #: The :class:`~hldesign.cli.exit_deadline.ExitDeadline` of the running program (set by

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from hldesign.cli import progress as cli_progress
 from hldesign.cli.common import (
     add_dt_option,
     add_fail_on_contact_option,
@@ -24,7 +25,6 @@ from hldesign.cli.common import (
     parse_assignments,
     parse_speed_list,
     staged_output_dir,
-    stderr_progress,
     violation_exit_code,
 )
 
@@ -123,7 +123,7 @@ def run_clearance(args) -> int:
     make_irregularity(args.irregularity, args.seed)
     out = Path(args.output_dir)
     check_output_dir(out, args.force)
-    progress = stderr_progress(args.quiet)
+    progress = cli_progress.counts(args.quiet, desc="clearance study", unit="step")
     with staged_output_dir(out) as stage:
         study = run_clearance_study(parameters=ps, speeds_kmh=args.speeds,
                                     guideway=args.guideway, magnets=args.magnets,

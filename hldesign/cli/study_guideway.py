@@ -12,10 +12,10 @@ tunes the variants whose deck holds until one is feasible
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
+from hldesign.cli import progress as cli_progress
 from hldesign.cli.common import (
     EXIT_OK,
     EXIT_VIOLATION,
@@ -97,9 +97,7 @@ def run_guideway(args) -> int:
     out = check_output_dir(Path(args.output_dir), args.force)
     out.mkdir(parents=True, exist_ok=True)
 
-    def say(msg):
-        if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
+    say = cli_progress.lines(args.quiet)
 
     tune_options = {"realisations": args.tune_realisations, "max_seconds": args.tune_max_seconds,
                     "executor": args.executor, "workers": args.workers}

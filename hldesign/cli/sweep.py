@@ -12,6 +12,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from hldesign.cli import progress as cli_progress
 from hldesign.cli.common import (
     DEFAULT_SEED,
     add_output_dir_option,
@@ -167,18 +168,6 @@ def definition_from_args(args):
     return base.validated()
 
 
-def _progress(quiet: bool):
-    if quiet:
-        return None
-
-    def show(done, total, rate, eta):
-        eta_s = "-" if eta == float("inf") else f"{eta:.0f} s"
-        print(f"sweep: {done}/{total} tasks ({100 * done / max(total, 1):.0f} %), "
-              f"{rate:.2f} crossings/s, ETA {eta_s}", file=sys.stderr, flush=True)
-
-    return show
-
-
 def _batch(text: str):
     """``--batch`` as a positive integer or ``"auto"``."""
     if str(text).strip().lower() == "auto":
@@ -278,7 +267,7 @@ def run(args) -> int:
         raise ParameterError(f"--store {store}: cannot create folder {store.parent} "
                              f"({exc.strerror})") from None
     out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
-                    scheduler=args.scheduler, progress=_progress(args.quiet),
+                    scheduler=args.scheduler, progress=cli_progress.rates(args.quiet, desc="sweep"),
                     force=args.force, plan=plan, flush_every=args.commit_every,
                     batch_size=batch)
     print(f"sweep '{d.name}': {out.n_run} crossings run, {out.n_skipped} already in "

@@ -22,8 +22,6 @@ feasible design or contact in verification, 2 bad input / refused, 130 interrupt
 
 from __future__ import annotations
 
-import sys
-
 from hldesign.cli.common import (
     DEFAULT_SEED,
     OUTPUT_DIR_HELP,
@@ -306,9 +304,9 @@ def run(args) -> int:
 
     out = _check(args)
 
-    def say(line):
-        if not args.quiet:
-            print(line, file=sys.stderr, flush=True)
+    from hldesign.cli.progress import lines
+
+    say = lines(args.quiet)
 
     pr = _problem(args)
     from hldesign.design.problem import design_basis

@@ -30,7 +30,7 @@ from hldesign.executors.worker import (
 )
 
 __all__ = ["DaskExecutor", "check_scheduler_address", "CONNECT_TIMEOUT_S", "MISSING_EXTRA_TEXT",
-           "require_distributed"]
+           "require_distributed", "dask_log_level"]
 
 KILLED_LIMIT_TEXT = "distributed.scheduler.allowed-failures + 1"
 
@@ -131,6 +131,9 @@ class DaskExecutor(Executor):
         """Connect to ``scheduler`` (time-out ``timeout`` s, default
         :data:`CONNECT_TIMEOUT_S`) or start a LocalCluster of ``workers``; then warm."""
         require_distributed()
+        # importing distributed set its loggers to INFO (its dask config), and in this
+        # process they reach the root handler (the CLI's): ~30 nanny / scheduler lines
+        logging.getLogger("distributed").setLevel(dask_log_level())
         if scheduler is not None:
             ex = _connect(str(scheduler),
                           float(CONNECT_TIMEOUT_S if timeout is None else timeout))
@@ -219,6 +222,22 @@ def _connect(scheduler: str, timeout: float):
     return DaskExecutor(client, n or 1)
 
 
+def dask_log_level() -> int:
+    """The level of Dask's own log lines for a LocalCluster this process starts.
+
+    ``logging.ERROR`` (quiet: no ``distributed.nanny`` / ``distributed.scheduler`` INFO
+    lines) unless the ``hldesign`` logger shows INFO (the CLI's ``--verbose``); then
+    ``logging.INFO``, Dask's start-up and worker lines included.
+
+    Returns
+    -------
+    int
+        A :mod:`logging` level, passed as ``LocalCluster(silence_logs=...)``.
+    """
+    verbose = logging.getLogger("hldesign").getEffectiveLevel() <= logging.INFO
+    return logging.INFO if verbose else logging.ERROR
+
+
 def _local_cluster(n: int):
     from distributed import Client, LocalCluster
 
@@ -230,7 +249,7 @@ def _local_cluster(n: int):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=":0",
                                    env=dict(SINGLE_THREAD_ENV, **{DIE_WITH_PARENT_ENV: "1"}),
-                                   silence_logs=logging.ERROR)
+                                   silence_logs=dask_log_level())
         client = Client(cluster, set_as_default=False)
         client.run(die_with_parent)   # the workers die with this driver (kill -9 included)
     except BaseException as exc:      # an interrupt while the workers start: stop them
