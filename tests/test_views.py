@@ -81,16 +81,15 @@ def test_peaks_record_becomes_scalar_statistics():
 
 
 def test_plot_draws_the_gaps_in_mm_with_the_clearance_lines(run):
-    import matplotlib
+    from hldesign.plotting import style
 
-    matplotlib.use("Agg")
     fig = run.plot()
     ax = fig.axes[0]
     assert "[mm]" in ax.get_ylabel()
-    limits = sorted(line.get_ydata()[0] for line in ax.lines if line.get_linestyle() == ":")
+    limits = sorted(line.get_ydata()[0] for line in style.limit_lines(ax))
     clearance_mm = 1e3 * load_parameter_set("kisilowski2020")["magnets.vertical_clearance"]
     assert limits == pytest.approx([-clearance_mm, clearance_mm])
-    traces = [line for line in ax.lines if line.get_linestyle() != ":"]
+    traces = [line for line in ax.lines if line.get_gid() != "limit"]
     peak_mm = max(np.max(np.abs(line.get_ydata())) for line in traces)
     worst = max(run.peak(n) for n in run.channels if n.startswith("gap_vertical_"))
     assert peak_mm == pytest.approx(1e3 * worst)
@@ -100,6 +99,34 @@ def test_plot_draws_the_gaps_in_mm_with_the_clearance_lines(run):
         run.plot("no_such_channel")
     with pytest.raises(hldesign.errors.HLDesignError, match="x = 'speed'"):
         run.plot(x="speed")
+
+
+def test_plot_is_in_the_project_figure_style(run, tmp_path):
+    import matplotlib
+
+    from hldesign.plotting import style
+
+    before = dict(matplotlib.rcParams)
+    fig = run.plot()
+    assert style.missing_units(fig) == []
+    ax = fig.axes[0]
+    traces = [line for line in ax.lines if line.get_gid() != "limit"]
+    # every trace distinguishable (colour or line style), none hidden under another's style
+    looks = {(line.get_color(), line.get_linestyle()) for line in traces}
+    assert len(looks) == len(traces) >= 2
+    # the legend sits outside the data (right of the axes), and names the clearance
+    legend = ax.get_legend()
+    assert legend is not None
+    fig.canvas.draw()
+    assert legend.get_window_extent().x0 >= ax.get_window_extent().x1
+    assert any("clearance" in t.get_text() and "mm" in t.get_text() for t in legend.get_texts())
+    # the style's fonts are in force for this figure only, not left in the user's rcParams
+    assert ax.title.get_fontsize() == style.FONT["title"]
+    assert {k: matplotlib.rcParams[k] for k in style.RC if k in before} == \
+        {k: before[k] for k in style.RC if k in before}
+    for fmt, magic in (("svg", b"<?xml"), ("pdf", b"%PDF")):
+        path = style.save_figure(fig, tmp_path / f"run.{fmt}")
+        assert path.read_bytes()[:5].startswith(magic[:4])
 
 
 def test_model_and_parameter_set_reprs_are_concise():
