@@ -60,8 +60,8 @@ def _limit():
     resource.setrlimit(resource.RLIMIT_AS, (MEM_CAP, MEM_CAP))
 
 
-def cases(tmp: Path) -> list[dict]:
-    """The corpus: dicts with ``name``, ``kind``, ``argv``, ``want`` (exit codes)."""
+def _fixtures(tmp: Path) -> dict:
+    """The command prefixes and the hostile files the cases use, by name."""
     sim = ["simulate", "--set", "guideway.span_count=3", "--speeds", "1000"]
     stu = ["study", "clearance", "--set", "guideway.span_count=3", "--no-figures", "--quiet",
            "--output-dir", str(tmp / "study")]
@@ -88,11 +88,13 @@ def cases(tmp: Path) -> list[dict]:
     garbage_profile = tmp / "profile.csv"
     garbage_profile.write_text("t,v\n0,abc\n1,2\n")
 
-    c = []
+    return dict(tmp=tmp, sim=sim, stu=stu, tune=tune, sweep=sweep, rsim=rsim, rchk=rchk,
+                ident=ident, binary=binary, empty=empty, binlog=binlog, folder=folder,
+                loop=loop, ro=ro, garbage_profile=garbage_profile)
 
-    def add(kind, name, argv, want=R, **kw):
-        c.append(dict(kind=kind, name=name, argv=argv, want=want, **kw))
 
+def _absurd_cases(add, *, tmp, sim, stu, tune, sweep, rsim, rchk, ident, **_) -> None:
+    """The cases of one kind: absurd numbers."""
     # --- absurd numbers ------------------------------------------------------------
     add("absurd", "simulate --speeds 1e308", sim[:3] + ["--speeds", "1e308"])
     add("absurd", "simulate --modes 1000000000", sim + ["--modes", "1000000000"])
@@ -122,6 +124,10 @@ def cases(tmp: Path) -> list[dict]:
     add("absurd", "rig check --peak-force 1e300", rchk + ["--peak-force", "1e300"])
     add("absurd", "identify --max-iter 1e12", ident + ["--max-iter", "1000000000000"])
     add("absurd", "--memory-limit 0", ["--memory-limit", "0", "linear"])
+
+
+def _unit_cases(add, *, sim, tune, sweep, rsim, rchk, **_) -> None:
+    """The cases of one kind: units: mm for m, m for mm."""
     # --- units: mm for m, m for mm --------------------------------------------------
     add("units", "simulate clearance 8 (mm for m)",
         sim + ["--set", "magnets.vertical_clearance=8"])
@@ -136,6 +142,10 @@ def cases(tmp: Path) -> list[dict]:
     add("units", "rig check --stroke 10 (mm for m)", rchk + ["--stroke", "10"])
     add("units", "rig simulate unit offset 900 (mm for m)",
         rsim + ["--set", "unit_offset=900"])
+
+
+def _type_cases(add, *, tmp, sim, stu, tune, sweep, rsim, ident, **_) -> None:
+    """The cases of one kind: wrong types."""
     # --- wrong types ---------------------------------------------------------------
     add("types", "simulate --speeds fast", sim[:3] + ["--speeds", "fast"])
     add("types", "simulate --modes three", sim + ["--modes", "three"])
@@ -151,6 +161,11 @@ def cases(tmp: Path) -> list[dict]:
     add("types", "rig scale --factor 0,1", ["rig", "scale", "--factor", "0,1"])
     add("types", "identify --fix c_secondary=abc", ident + ["--fix", "c_secondary=abc"])
     add("types", "--memory-limit lots", ["--memory-limit", "lots", "linear"])
+
+
+def _file_cases(add, *, tmp, sim, tune, sweep, binary, empty, binlog, folder,
+                garbage_profile, **_) -> None:
+    """The cases of one kind: missing and garbage files."""
     # --- missing and garbage files ------------------------------------------------------
     add("files", "simulate --parameters missing", sim + ["--parameters", str(tmp / "no.toml")])
     add("files", "simulate --parameters binary", sim + ["--parameters", str(binary)])
@@ -169,6 +184,10 @@ def cases(tmp: Path) -> list[dict]:
     add("files", "identify empty log", ["identify", str(empty)])
     add("files", "identify binary log", ["identify", str(binlog)])
     add("files", "identify missing log", ["identify", str(tmp / "none.csv")])
+
+
+def _loop_cases(add, *, tmp, sim, stu, tune, sweep, rsim, rchk, ident, loop, **_) -> None:
+    """The cases of one kind: symlink loops."""
     # --- symlink loops -------------------------------------------------------------------
     add("loop", "simulate --parameters loop", sim + ["--parameters", str(loop)])
     add("loop", "simulate --out loop", sim + ["--out", str(tmp / "loop-a")])
@@ -184,6 +203,10 @@ def cases(tmp: Path) -> list[dict]:
     add("loop", "rig scale --out loop", ["rig", "scale", "--out", str(loop)])
     add("loop", "rig simulate --out loop", rsim[:4] + ["--out", str(loop)])
     add("loop", "rig check --json loop", rchk + ["--json", str(loop)])
+
+
+def _readonly_cases(add, *, sim, stu, tune, sweep, rsim, rchk, ident, ro, **_) -> None:
+    """The cases of one kind: read-only output folder."""
     # --- read-only output folder -----------------------------------------------------
     ro_kw = dict(unprivileged=True)
     add("readonly", "simulate --out read-only", sim + ["--out", str(ro / "r.npz")], **ro_kw)
@@ -204,6 +227,11 @@ def cases(tmp: Path) -> list[dict]:
     add("readonly", "identify --json read-only", ident + ["--json", str(ro / "i.json")],
         **ro_kw)
     add("readonly", "identify --plots read-only", ident + ["--plots", str(ro / "p")], **ro_kw)
+
+
+def _duplicate_cases(add, *, tmp, sim, stu, tune, sweep, rsim, rchk, ident, folder, loop,
+                     **_) -> None:
+    """The cases of one kind: duplicated options."""
     # --- duplicated options --------------------------------------------------------
     # One value given twice: the last wins (docs/cli.md), and neither may be absurd; the
     # cases give a good value first and a bad one last (each must be refused, cheaply).
@@ -250,8 +278,23 @@ def cases(tmp: Path) -> list[dict]:
     add("dup", "sweep --vary twice", sweep + ["--vary", "guideway.span_length=20,25",
                                               "--vary", "guideway.span_count=3,4"])
     add("dup", "study --speeds 1000 1000", stu + ["--speeds", "1000", "1000"])
-    return c
 
+def cases(tmp: Path) -> list[dict]:
+    """The corpus: dicts with ``name``, ``kind``, ``argv``, ``want`` (exit codes)."""
+    fx = _fixtures(tmp)
+    c = []
+
+    def add(kind, name, argv, want=R, **kw):
+        c.append(dict(kind=kind, name=name, argv=argv, want=want, **kw))
+
+    _absurd_cases(add, **fx)
+    _unit_cases(add, **fx)
+    _type_cases(add, **fx)
+    _file_cases(add, **fx)
+    _loop_cases(add, **fx)
+    _readonly_cases(add, **fx)
+    _duplicate_cases(add, **fx)
+    return c
 
 def classify(case, rc, err, timed_out) -> str:
     """The category of one run (see the module docstring)."""

@@ -140,6 +140,79 @@ def _contact_intervals(t: np.ndarray, g: np.ndarray) -> tuple[float | None, floa
     return first, dur
 
 
+def _check_times(t) -> np.ndarray:
+    """``t`` as a 1-D, finite, strictly increasing float array of >= 2 times [s]."""
+    ta = np.asarray(t, dtype=float)
+    if ta.ndim != 1 or ta.size < 2:
+        raise ParameterError(
+            f"t must be a 1-D array of at least 2 times in s, got shape {ta.shape}"
+        )
+    if not np.all(np.isfinite(ta)):
+        raise ParameterError("t contains NaN or infinite values")
+    if np.any(np.diff(ta) <= 0):
+        k = int(np.argmax(np.diff(ta) <= 0))
+        raise ParameterError(
+            f"t must be strictly increasing; t[{k}]={_plain(ta[k])} s, "
+            f"t[{k + 1}]={_plain(ta[k + 1])} s"
+        )
+    return ta
+
+
+def _channel_limit(name, limits) -> float:
+    """The clearance of channel ``name`` [m]: present, a number, finite and > 0."""
+    if name not in limits:
+        raise ParameterError(
+            f"no clearance limit for channel {name!r}; limits has {sorted(limits)}"
+        )
+    try:
+        lim = float(limits[name])
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"limit of channel {_plain(name)} must be a number in m, got {_plain(limits[name])}"
+        ) from None
+    if not math.isfinite(lim) or lim <= 0.0:
+        raise ParameterError(f"limit of channel {_plain(name)} must be > 0 m, "
+                             f"got {_plain(limits[name])}")
+    return lim
+
+
+def _channel_excursion(name, x, shape) -> np.ndarray:
+    """The excursion of channel ``name`` [m]: the shape of ``t``, finite."""
+    xa = np.asarray(x, dtype=float)
+    if xa.shape != shape:
+        raise ParameterError(
+            f"excursion of channel {name!r} has shape {xa.shape}, t has {shape}"
+        )
+    if not np.all(np.isfinite(xa)):
+        raise ParameterError(f"excursion of channel {name!r} contains NaN or infinite values")
+    return xa
+
+
+def _channel_clearance(name, ta, xa, lim: float, margin_fraction: float) -> ChannelClearance:
+    """Peak, usage, margin and contact intervals of one checked channel."""
+    ax = np.abs(xa)
+    k = int(np.argmax(ax))
+    peak = float(ax[k])
+    usage = peak / lim
+    margin = 100.0 * (1.0 - usage)
+    contact = peak >= lim
+    first, dur = _contact_intervals(ta, ax - lim)
+    return ChannelClearance(
+        name=str(name),
+        peak=peak,
+        peak_signed=float(xa[k]),
+        peak_time=float(ta[k]),
+        limit=lim,
+        usage=usage,
+        margin_percent=margin,
+        required_margin_percent=100.0 * float(margin_fraction),
+        margin_ok=bool((not contact) and usage <= 1.0 - margin_fraction),
+        contact=bool(contact),
+        first_contact_time=first,
+        contact_duration=dur,
+    )
+
+
 def check_clearance(
     t,
     excursions: Mapping[str, np.ndarray],
@@ -174,19 +247,7 @@ def check_clearance(
         ``excursions``, length mismatch, NaN, non-increasing ``t``, invalid
         ``margin_fraction``.
     """
-    ta = np.asarray(t, dtype=float)
-    if ta.ndim != 1 or ta.size < 2:
-        raise ParameterError(
-            f"t must be a 1-D array of at least 2 times in s, got shape {ta.shape}"
-        )
-    if not np.all(np.isfinite(ta)):
-        raise ParameterError("t contains NaN or infinite values")
-    if np.any(np.diff(ta) <= 0):
-        k = int(np.argmax(np.diff(ta) <= 0))
-        raise ParameterError(
-            f"t must be strictly increasing; t[{k}]={_plain(ta[k])} s, "
-            f"t[{k + 1}]={_plain(ta[k + 1])} s"
-        )
+    ta = _check_times(t)
     if not isinstance(margin_fraction, (int, float)) or not 0.0 <= margin_fraction < 1.0:
         raise ParameterError(f"margin_fraction must be in [0, 1), got {_plain(margin_fraction)}")
     if not excursions:
@@ -194,45 +255,7 @@ def check_clearance(
 
     out: dict[str, ChannelClearance] = {}
     for name, x in excursions.items():
-        if name not in limits:
-            raise ParameterError(
-                f"no clearance limit for channel {name!r}; limits has {sorted(limits)}"
-            )
-        try:
-            lim = float(limits[name])
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"limit of channel {_plain(name)} must be a number in m, got {_plain(limits[name])}"
-            ) from None
-        if not math.isfinite(lim) or lim <= 0.0:
-            raise ParameterError(f"limit of channel {_plain(name)} must be > 0 m, "
-                                 f"got {_plain(limits[name])}")
-        xa = np.asarray(x, dtype=float)
-        if xa.shape != ta.shape:
-            raise ParameterError(
-                f"excursion of channel {name!r} has shape {xa.shape}, t has {ta.shape}"
-            )
-        if not np.all(np.isfinite(xa)):
-            raise ParameterError(f"excursion of channel {name!r} contains NaN or infinite values")
-        ax = np.abs(xa)
-        k = int(np.argmax(ax))
-        peak = float(ax[k])
-        usage = peak / lim
-        margin = 100.0 * (1.0 - usage)
-        contact = peak >= lim
-        first, dur = _contact_intervals(ta, ax - lim)
-        out[name] = ChannelClearance(
-            name=str(name),
-            peak=peak,
-            peak_signed=float(xa[k]),
-            peak_time=float(ta[k]),
-            limit=lim,
-            usage=usage,
-            margin_percent=margin,
-            required_margin_percent=100.0 * float(margin_fraction),
-            margin_ok=bool((not contact) and usage <= 1.0 - margin_fraction),
-            contact=bool(contact),
-            first_contact_time=first,
-            contact_duration=dur,
-        )
+        lim = _channel_limit(name, limits)
+        xa = _channel_excursion(name, x, ta.shape)
+        out[name] = _channel_clearance(name, ta, xa, lim, margin_fraction)
     return ClearanceReport(channels=out)

@@ -232,6 +232,57 @@ class ForceReport:
         return "\n".join(lines)
 
 
+def _magnet_force_range(result, name: str, direction: str, mset: str):
+    """(min, max) of the magnet force ``name`` [N], the landing-wheel force taken out of a
+    vertical history; None when the result holds neither history nor statistics."""
+    rng = _range(result, name)
+    if rng is None:
+        return None
+    wheel = f"force_wheel_{mset}"
+    if direction == "vertical" and wheel in result.channels and name in result.channels:
+        f = np.asarray(result.channels[name]) - np.asarray(result.channels[wheel])
+        return float(f.min()), float(f.max())
+    return rng
+
+
+def _vertical_entry(cap, lo: float, hi: float) -> dict:
+    """Vertical force range ``[lo, hi]`` [N] against the capacity, with the unloading."""
+    low, high = cap.vertical
+    F0 = cap.static_load
+    unloading = (F0 - lo) / (F0 - low)
+    return {"min_N": lo, "max_N": hi, "low_N": low, "high_N": high,
+            "peak_over_capacity": hi / high, "unloading": float(unloading),
+            "usage": float(max(hi / high, unloading)),
+            "sign_change": bool(lo < low),
+            "exceeded": bool(hi > high or lo < low)}
+
+
+def _lateral_entry(cap, lo: float, hi: float) -> dict | None:
+    """Lateral force range ``[lo, hi]`` [N] against the capacity (None: no lateral one)."""
+    if cap.lateral is None:
+        return None
+    low, high = cap.lateral
+    usage = max(hi / high, lo / low)
+    return {"min_N": lo, "max_N": hi, "low_N": low, "high_N": high,
+            "peak_over_capacity": float(usage), "usage": float(usage),
+            "sign_change": bool(lo < low) and cap.law == "ems",
+            "exceeded": bool(usage > 1.0)}
+
+
+def _coil_extremes(result, values: dict, names: list) -> dict:
+    """Peak coil current [A] and voltage [V] against the EMS limits, where both exist."""
+    extra = {}
+    for kind, limit_name in (("current", "ems.max_current"), ("voltage", "ems.max_voltage")):
+        limit = values.get(limit_name)
+        chans = [c for c in names if c.startswith(f"{kind}_")]
+        if limit is None or not chans:
+            continue
+        peak = max(result.peak(c) for c in chans)
+        extra[kind] = {"peak": float(peak), "limit": float(limit),
+                       "exceeded": bool(peak > limit)}
+    return extra
+
+
 def force_report(result) -> ForceReport:
     """Force demand of a :class:`~hldesign.simulation.SimulationResult` against capacity.
 
@@ -260,40 +311,12 @@ def force_report(result) -> ForceReport:
             if not name.startswith(prefix):
                 continue
             mset = name[len(prefix):]
-            rng = _range(result, name)
+            rng = _magnet_force_range(result, name, direction, mset)
             if rng is None:
                 continue
-            lo, hi = rng
-            wheel = f"force_wheel_{mset}"
-            if direction == "vertical" and wheel in result.channels and name in result.channels:
-                f = np.asarray(result.channels[name]) - np.asarray(result.channels[wheel])
-                lo, hi = float(f.min()), float(f.max())
-            if direction == "vertical":
-                low, high = cap.vertical
-                F0 = cap.static_load
-                unloading = (F0 - lo) / (F0 - low)
-                entry = {"min_N": lo, "max_N": hi, "low_N": low, "high_N": high,
-                         "peak_over_capacity": hi / high, "unloading": float(unloading),
-                         "usage": float(max(hi / high, unloading)),
-                         "sign_change": bool(lo < low),
-                         "exceeded": bool(hi > high or lo < low)}
-            else:
-                if cap.lateral is None:
-                    continue
-                low, high = cap.lateral
-                usage = max(hi / high, lo / low)
-                entry = {"min_N": lo, "max_N": hi, "low_N": low, "high_N": high,
-                         "peak_over_capacity": float(usage), "usage": float(usage),
-                         "sign_change": bool(lo < low) and cap.law == "ems",
-                         "exceeded": bool(usage > 1.0)}
-            sets.setdefault(mset, {})[direction] = entry
-    extra = {}
-    for kind, limit_name in (("current", "ems.max_current"), ("voltage", "ems.max_voltage")):
-        limit = values.get(limit_name)
-        chans = [c for c in names if c.startswith(f"{kind}_")]
-        if limit is None or not chans:
-            continue
-        peak = max(result.peak(c) for c in chans)
-        extra[kind] = {"peak": float(peak), "limit": float(limit),
-                       "exceeded": bool(peak > limit)}
+            entry = (_vertical_entry(cap, *rng) if direction == "vertical" else
+                     _lateral_entry(cap, *rng))
+            if entry is not None:
+                sets.setdefault(mset, {})[direction] = entry
+    extra = _coil_extremes(result, values, names)
     return ForceReport(cap, sets, extra)

@@ -265,6 +265,50 @@ class SpectralPeak:
     index: int
 
 
+def _check_spectrum(f, amplitude) -> tuple[np.ndarray, np.ndarray]:
+    """``f`` [Hz] and ``amplitude`` as equal-length, finite 1-D arrays, ``f`` increasing."""
+    fa = np.asarray(f, dtype=float)
+    ya = np.asarray(amplitude, dtype=float)
+    if fa.ndim != 1 or ya.ndim != 1 or fa.shape != ya.shape:
+        raise ParameterError(
+            f"f and amplitude must be 1-D arrays of equal length, got shapes "
+            f"{fa.shape} and {ya.shape}"
+        )
+    if fa.size < 3:
+        raise ParameterError(f"spectrum is too short: {fa.size} bins, need at least 3")
+    if not (np.all(np.isfinite(fa)) and np.all(np.isfinite(ya))):
+        raise ParameterError("f and amplitude must not contain NaN or infinite values")
+    if np.any(np.diff(fa) <= 0):
+        raise ParameterError("f must be strictly increasing")
+    return fa, ya
+
+
+def _interpolated_peak(fa: np.ndarray, ya: np.ndarray, k: int) -> SpectralPeak:
+    """The parabola through bins ``k-1, k, k+1``: its vertex (see :func:`spectral_peaks`)."""
+    a, b, c = ya[k - 1], ya[k], ya[k + 1]
+    den = a - 2.0 * b + c
+    p = 0.0 if den == 0.0 else 0.5 * (a - c) / den
+    p = float(np.clip(p, -0.5, 0.5))
+    step = fa[k + 1] - fa[k] if p >= 0 else fa[k] - fa[k - 1]
+    return SpectralPeak(frequency_hz=float(fa[k] + p * step),
+                        amplitude=float(b - 0.25 * (a - c) * p), index=int(k))
+
+
+def _separated(candidates: list, n: int, min_separation_hz: float | None) -> list:
+    """The first ``n`` of ``candidates`` (largest first) at least ``min_separation_hz``
+    [Hz] from every larger one accepted."""
+    out: list[SpectralPeak] = []
+    for pk in candidates:
+        if min_separation_hz is not None and any(
+            abs(pk.frequency_hz - q.frequency_hz) < min_separation_hz for q in out
+        ):
+            continue
+        out.append(pk)
+        if len(out) == n:
+            break
+    return out
+
+
 def spectral_peaks(
     f,
     amplitude,
@@ -304,19 +348,7 @@ def spectral_peaks(
     ``p = (y0 - y2) / (2 (y0 - 2 y1 + y2))`` bins, ``|p| <= 1/2``, and the peak
     value is ``y1 - (y0 - y2) p / 4``.
     """
-    fa = np.asarray(f, dtype=float)
-    ya = np.asarray(amplitude, dtype=float)
-    if fa.ndim != 1 or ya.ndim != 1 or fa.shape != ya.shape:
-        raise ParameterError(
-            f"f and amplitude must be 1-D arrays of equal length, got shapes "
-            f"{fa.shape} and {ya.shape}"
-        )
-    if fa.size < 3:
-        raise ParameterError(f"spectrum is too short: {fa.size} bins, need at least 3")
-    if not (np.all(np.isfinite(fa)) and np.all(np.isfinite(ya))):
-        raise ParameterError("f and amplitude must not contain NaN or infinite values")
-    if np.any(np.diff(fa) <= 0):
-        raise ParameterError("f must be strictly increasing")
+    fa, ya = _check_spectrum(f, amplitude)
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError(f"n must be an integer >= 1, got {_plain(n)}")
     if fmax is None:
@@ -330,30 +362,6 @@ def spectral_peaks(
     is_max = ((y1 > y0) & (y1 >= y2)) | ((y1 >= y0) & (y1 > y2))
     idx = np.nonzero(is_max)[0] + 1
     idx = idx[(fa[idx] >= fmin) & (fa[idx] <= fmax)]
-
-    candidates = []
-    for k in idx:
-        a, b, c = ya[k - 1], ya[k], ya[k + 1]
-        den = a - 2.0 * b + c
-        p = 0.0 if den == 0.0 else 0.5 * (a - c) / den
-        p = float(np.clip(p, -0.5, 0.5))
-        step = fa[k + 1] - fa[k] if p >= 0 else fa[k] - fa[k - 1]
-        candidates.append(
-            SpectralPeak(
-                frequency_hz=float(fa[k] + p * step),
-                amplitude=float(b - 0.25 * (a - c) * p),
-                index=int(k),
-            )
-        )
+    candidates = [_interpolated_peak(fa, ya, k) for k in idx]
     candidates.sort(key=lambda pk: pk.amplitude, reverse=True)
-
-    out: list[SpectralPeak] = []
-    for pk in candidates:
-        if min_separation_hz is not None and any(
-            abs(pk.frequency_hz - q.frequency_hz) < min_separation_hz for q in out
-        ):
-            continue
-        out.append(pk)
-        if len(out) == n:
-            break
-    return out
+    return _separated(candidates, n, min_separation_hz)

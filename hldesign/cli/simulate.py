@@ -98,6 +98,81 @@ def _check_outputs(args) -> None:
         prepare_output_dir(args.output_dir, args.force)
 
 
+def _speed_profile(args):
+    """The ``--speed-profile`` (its top speed put into ``args.speeds``), or None."""
+    if args.speed_profile is None:
+        return None
+    from hldesign.simulation.speed_profile import SpeedProfile
+
+    if args.speeds:
+        raise ParameterError("give either --speeds or --speed-profile, not both")
+    profile = SpeedProfile.from_spec(args.speed_profile)
+    args.speeds = [profile.max_speed * 3.6]
+    return profile
+
+
+def _simulate_one(args, model, irr, x0, speed: float, profile):
+    """One crossing at ``speed`` [km/h] (or along ``profile``): (result, what in words)."""
+    from hldesign.simulation import kmh, simulate
+    from hldesign.study.clearance import initial_state
+
+    if profile is None:
+        if "run.speed" in model.parameter_names:  # SC-EDS: the start at this speed
+            x0 = initial_state(model, irr, speed=kmh(speed))
+        res = simulate(model, kmh(speed), irr, dt=args.dt, integrator=args.integrator,
+                       seed=args.seed, x0=x0)
+        return res, f"{speed:g} km/h"
+    gaps = [n for n in model.output_names if n.startswith(("gap_vertical_",
+                                                            "gap_lateral_"))]
+    res = simulate(model, profile, irr, dt=args.dt, integrator=args.integrator,
+                   seed=args.seed, x0=x0, record="peaks", keep_channels=gaps)
+    what = (f"speed profile {args.speed_profile} (up to {speed:.4g} km/h, "
+            f"{res['distance'][-1]:.6g} m in {res.t[-1]:.4g} s)")
+    return res, what
+
+
+def _print_guideway(res) -> None:
+    """The guideway's peak deflections and deck acceleration (reported, not gated)."""
+    if res.span_peak_deflection is not None:
+        print(f"peak guideway deflection {res.span_peak_deflection.max() * 1e3:.3f} mm")
+    if res.span_peak_lateral is not None:
+        print(f"peak guideway lateral deflection {res.span_peak_lateral.max() * 1e3:.3f} mm, "
+              f"twist {res.span_peak_twist.max() * 1e3:.4f} mrad")
+    if res.span_peak_acceleration is not None:
+        print(res.deck_acceleration().line())  # reported; the exit code is the vehicle's
+
+
+def _report_one(args, res, what: str) -> bool:
+    """Print one crossing's clearance, guideway and force tables; True on a violation."""
+    from hldesign.study.summary import clearance_report
+
+    rep = clearance_report(res)
+    md = res.metadata
+    print(f"{md['model']}: {what}, {md['n_steps']} steps of {md['dt_s']:.3g} s "
+          f"({md['integrator']}, {md['backend']}), irregularity {args.irregularity} "
+          f"(seed {args.seed})")
+    print(rep.table())
+    w = rep.worst
+    print(f"{'CONTACT' if rep.any_contact else 'no contact'}; worst {w.name} "
+          f"{w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm (margin {w.margin_percent:.1f} %)")
+    _print_guideway(res)
+    forces = res.force_demand()
+    print(forces.table())
+    if forces.capacity is not None:
+        print("MAGNET FORCE BEYOND CAPACITY" if forces.any_exceedance else
+              "magnet forces within capacity")
+    return bool(rep.any_contact) or forces.any_exceedance
+
+
+def _save_one(args, res, speed: float, profile) -> None:
+    """``--out`` / ``--output-dir``: the result's file(s), named on stderr."""
+    if args.out is not None:
+        print(f"wrote {_save(res, args.out, args.force)}", file=sys.stderr)
+    if args.output_dir is not None:
+        name = "result_profile.npz" if profile is not None else f"result_{speed:g}kmh.npz"
+        print(f"wrote {_save(res, args.output_dir / name, True)}", file=sys.stderr)
+
+
 def run(args) -> int:
     """Simulate, print the clearance table, optionally save.
 
@@ -106,18 +181,9 @@ def run(args) -> int:
     """
     from hldesign.model import build_capsule_model
     from hldesign.parameters import load_parameter_set
-    from hldesign.simulation import kmh, simulate
     from hldesign.study.clearance import initial_state, make_irregularity
-    from hldesign.study.summary import clearance_report
 
-    profile = None
-    if args.speed_profile is not None:
-        from hldesign.simulation.speed_profile import SpeedProfile
-
-        if args.speeds:
-            raise ParameterError("give either --speeds or --speed-profile, not both")
-        profile = SpeedProfile.from_spec(args.speed_profile)
-        args.speeds = [profile.max_speed * 3.6]
+    profile = _speed_profile(args)
     if not args.speeds:
         raise ParameterError("give the speed(s) in km/h: --speeds KMH [KMH ...] "
                              "(or --speed-profile SPEC)")
@@ -130,46 +196,9 @@ def run(args) -> int:
     x0 = initial_state(model, irr)
     contact = False
     for i, speed in enumerate(args.speeds):
-        if profile is None:
-            if "run.speed" in model.parameter_names:  # SC-EDS: the start at this speed
-                x0 = initial_state(model, irr, speed=kmh(speed))
-            res = simulate(model, kmh(speed), irr, dt=args.dt, integrator=args.integrator,
-                           seed=args.seed, x0=x0)
-            what = f"{speed:g} km/h"
-        else:
-            gaps = [n for n in model.output_names if n.startswith(("gap_vertical_",
-                                                                    "gap_lateral_"))]
-            res = simulate(model, profile, irr, dt=args.dt, integrator=args.integrator,
-                           seed=args.seed, x0=x0, record="peaks", keep_channels=gaps)
-            what = (f"speed profile {args.speed_profile} (up to {speed:.4g} km/h, "
-                    f"{res['distance'][-1]:.6g} m in {res.t[-1]:.4g} s)")
-        rep = clearance_report(res)
-        md = res.metadata
+        res, what = _simulate_one(args, model, irr, x0, speed, profile)
         if i:
             print()
-        print(f"{md['model']}: {what}, {md['n_steps']} steps of {md['dt_s']:.3g} s "
-              f"({md['integrator']}, {md['backend']}), irregularity {args.irregularity} "
-              f"(seed {args.seed})")
-        print(rep.table())
-        w = rep.worst
-        print(f"{'CONTACT' if rep.any_contact else 'no contact'}; worst {w.name} "
-              f"{w.peak * 1e3:.3f} mm of {w.limit * 1e3:g} mm (margin {w.margin_percent:.1f} %)")
-        if res.span_peak_deflection is not None:
-            print(f"peak guideway deflection {res.span_peak_deflection.max() * 1e3:.3f} mm")
-        if res.span_peak_lateral is not None:
-            print(f"peak guideway lateral deflection {res.span_peak_lateral.max() * 1e3:.3f} mm, "
-                  f"twist {res.span_peak_twist.max() * 1e3:.4f} mrad")
-        if res.span_peak_acceleration is not None:
-            print(res.deck_acceleration().line())  # reported; the exit code is the vehicle's
-        forces = res.force_demand()
-        print(forces.table())
-        if forces.capacity is not None:
-            print("MAGNET FORCE BEYOND CAPACITY" if forces.any_exceedance else
-                  "magnet forces within capacity")
-        contact |= bool(rep.any_contact) or forces.any_exceedance
-        if args.out is not None:
-            print(f"wrote {_save(res, args.out, args.force)}", file=sys.stderr)
-        if args.output_dir is not None:
-            name = "result_profile.npz" if profile is not None else f"result_{speed:g}kmh.npz"
-            print(f"wrote {_save(res, args.output_dir / name, True)}", file=sys.stderr)
+        contact |= _report_one(args, res, what)
+        _save_one(args, res, speed, profile)
     return violation_exit_code(contact, args.fail_on_contact)

@@ -127,21 +127,32 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def definition_from_args(args):
-    """The sweep definition from the file / preset and the command-line options."""
+def _base_definition(args):
+    """The definition before the command-line options: the file, the preset or ``--speeds``."""
     from hldesign.sweep import SweepDefinition, load_sweep_file
     from hldesign.sweep.presets import preset
 
     if args.file is not None and args.preset is not None:
         raise ParameterError("give a sweep file or --preset, not both")
     if args.file is not None:
-        base = load_sweep_file(args.file)
-    elif args.preset is not None:
-        base = preset(args.preset, realisations=args.realisations or 20)
-    else:
-        if not args.speeds:
-            raise ParameterError("give --speeds (km/h), a sweep file or --preset")
-        base = SweepDefinition(speeds_kmh=_floats(args.speeds, "--speeds"))
+        return load_sweep_file(args.file)
+    if args.preset is not None:
+        return preset(args.preset, realisations=args.realisations or 20)
+    if not args.speeds:
+        raise ParameterError("give --speeds (km/h), a sweep file or --preset")
+    return SweepDefinition(speeds_kmh=_floats(args.speeds, "--speeds"))
+
+
+#: command-line options copied into the definition as they are (option, field)
+_PLAIN_OPTIONS = (("realisations", "realisations"), ("seed", "seed"),
+                  ("parameters", "parameters"), ("modes", "modes"),
+                  ("transverse_modes", "transverse_modes"), ("magnets", "magnets"),
+                  ("guideway", "guideway"), ("distance", "distance"), ("dt", "dt"),
+                  ("components", "components"))
+
+
+def _option_changes(args, base) -> dict:
+    """The definition's fields the command-line options set."""
     changes: dict = {}
     if args.speeds:
         changes["speeds_kmh"] = _floats(args.speeds, "--speeds")
@@ -154,13 +165,16 @@ def definition_from_args(args):
         changes["vary"], changes["values"] = _vary(args.vary[0])
     if args.set:
         changes["overrides"] = dict(base.overrides) | parse_assignments(args.set, "--set")
-    for opt, attr in (("realisations", "realisations"), ("seed", "seed"),
-                      ("parameters", "parameters"), ("modes", "modes"),
-                      ("transverse_modes", "transverse_modes"), ("magnets", "magnets"),
-                      ("guideway", "guideway"), ("distance", "distance"), ("dt", "dt"),
-                      ("components", "components")):
+    for opt, attr in _PLAIN_OPTIONS:
         if getattr(args, opt) is not None:
             changes[attr] = getattr(args, opt)
+    return changes
+
+
+def definition_from_args(args):
+    """The sweep definition from the file / preset and the command-line options."""
+    base = _base_definition(args)
+    changes = _option_changes(args, base)
     if changes:
         where = "command line" if base.source == "command line" else \
             f"{base.source} + command line"
@@ -227,12 +241,8 @@ def _summary(ds) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
-    """Run ``hldesign sweep``; returns the exit code."""
-    from hldesign.resources import format_bytes
-    from hldesign.sweep import plan_sweep, run_sweep
-    from hldesign.sweep.envelope import envelope_table
-
+def _check_run_options(args):
+    """Refuse bad run options before any work; returns the ``--batch`` size."""
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers}: must be >= 1")
     if args.scheduler is not None:   # a bad address is refused before the plan is printed
@@ -248,28 +258,34 @@ def run(args) -> int:
         raise ParameterError(f"--commit-every {args.commit_every}: must be >= 1")
     if not 0 < args.p_max < 1:
         raise ParameterError(f"--p-max {args.p_max}: must lie in (0, 1)")
-    definition = definition_from_args(args)
-    if args.netcdf is not None:
-        refuse_existing_file(args.netcdf, args.force)
-    plan = plan_sweep(definition)
+    return batch
+
+
+def _print_plan(plan) -> None:
+    from hldesign.resources import format_bytes
+
     d = plan.definition
-    if args.dry_run or not args.quiet:
-        print(f"sweep '{d.name}': {d.n_tasks} crossings ({' x '.join(map(str, d.shape))} "
-              f"speed x track x {d.vary_dim} x realisation); store "
-              f"~{format_bytes(plan.store_bytes)}; up to {plan.steps} steps, "
-              f"~{format_bytes(plan.task_bytes)} per crossing", file=sys.stderr)
-    if args.dry_run:
-        return 0
+    print(f"sweep '{d.name}': {d.n_tasks} crossings ({' x '.join(map(str, d.shape))} "
+          f"speed x track x {d.vary_dim} x realisation); store "
+          f"~{format_bytes(plan.store_bytes)}; up to {plan.steps} steps, "
+          f"~{format_bytes(plan.task_bytes)} per crossing", file=sys.stderr)
+
+
+def _made_store(args) -> Path:
+    """The store's path, its folder created."""
     store = _store(args)
     try:
         store.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ParameterError(f"--store {store}: cannot create folder {store.parent} "
                              f"({exc.strerror})") from None
-    out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
-                    scheduler=args.scheduler, progress=cli_progress.rates(args.quiet, desc="sweep"),
-                    force=args.force, plan=plan, flush_every=args.commit_every,
-                    batch_size=batch)
+    return store
+
+
+def _report(args, d, out) -> int:
+    """The outcome on stderr, the tables on stdout, the netCDF; returns the exit code."""
+    from hldesign.sweep.envelope import envelope_table
+
     print(f"sweep '{d.name}': {out.n_run} crossings run, {out.n_skipped} already in "
           f"{out.store}; {out.n_contact} in contact, {out.n_failed} failed "
           f"({out.seconds:.1f} s)", file=sys.stderr)
@@ -286,3 +302,25 @@ def run(args) -> int:
     if out.n_failed or (out.n_contact and not args.no_fail_on_contact):
         return 1
     return 0
+
+
+def run(args) -> int:
+    """Run ``hldesign sweep``; returns the exit code."""
+    from hldesign.sweep import plan_sweep, run_sweep
+
+    batch = _check_run_options(args)
+    definition = definition_from_args(args)
+    if args.netcdf is not None:
+        refuse_existing_file(args.netcdf, args.force)
+    plan = plan_sweep(definition)
+    d = plan.definition
+    if args.dry_run or not args.quiet:
+        _print_plan(plan)
+    if args.dry_run:
+        return 0
+    store = _made_store(args)
+    out = run_sweep(d, store, executor=_executor(args), workers=args.workers,
+                    scheduler=args.scheduler, progress=cli_progress.rates(args.quiet, desc="sweep"),
+                    force=args.force, plan=plan, flush_every=args.commit_every,
+                    batch_size=batch)
+    return _report(args, d, out)

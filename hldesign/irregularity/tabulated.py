@@ -129,35 +129,15 @@ class TabulatedProfile(_PiecewiseLinear):
         last_line = 0
         for lineno, raw in enumerate(text.splitlines(), start=1):
             last_line = lineno
-            line = raw.split("#", 1)[0].strip()
-            if not line:
+            row = _csv_row(p, lineno, raw)
+            if row is None:
                 continue
-            cells = [c.strip() for c in line.split(",")] if "," in line else line.split()
-            if len(cells) != 2:
-                raise ParameterError(
-                    f"{p}, line {lineno}: expected 2 columns (x, z), got {len(cells)}: {raw!r}"
-                )
-            values = []
-            for cell in cells:
-                try:
-                    values.append(float(cell))
-                except ValueError:
-                    values.append(None)
+            cells, values = row
             if header_allowed and all(v is None for v in values):
                 header_allowed = False
                 continue
             header_allowed = False
-            for col, (cell, v) in enumerate(zip(cells, values, strict=True), start=1):
-                name = "x" if col == 1 else "z"
-                if v is None:
-                    raise ParameterError(
-                        f"{p}, line {lineno}: non-numeric {name} value {cell!r} (column {col})"
-                    )
-                if not math.isfinite(v):
-                    raise ParameterError(
-                        f"{p}, line {lineno}: {name} value {cell!r} is not finite (column {col})"
-                    )
-            xv, zv = values
+            xv, zv = _checked_numbers(p, lineno, cells, values)
             if xs and xv <= xs[-1]:
                 raise ParameterError(
                     f"{p}, line {lineno}: x = {xv!r} m does not increase "
@@ -214,3 +194,38 @@ class TabulatedProfile(_PiecewiseLinear):
     def __repr__(self) -> str:
         src = f", source={self.source!r}" if self.source else ""
         return f"TabulatedProfile(n={self._xk.size}, outside={self.outside!r}{src})"
+
+
+def _csv_row(p: Path, lineno: int, raw: str):
+    """``(cells, numbers)`` of one line of a profile file (a number is None where the cell
+    is not one), or None for a blank or comment line."""
+    line = raw.split("#", 1)[0].strip()
+    if not line:
+        return None
+    cells = [c.strip() for c in line.split(",")] if "," in line else line.split()
+    if len(cells) != 2:
+        raise ParameterError(
+            f"{p}, line {lineno}: expected 2 columns (x, z), got {len(cells)}: {raw!r}"
+        )
+    values = []
+    for cell in cells:
+        try:
+            values.append(float(cell))
+        except ValueError:
+            values.append(None)
+    return cells, values
+
+
+def _checked_numbers(p: Path, lineno: int, cells: list, values: list) -> list:
+    """``values`` of a data row, each a finite number (else the error naming the cell)."""
+    for col, (cell, v) in enumerate(zip(cells, values, strict=True), start=1):
+        name = "x" if col == 1 else "z"
+        if v is None:
+            raise ParameterError(
+                f"{p}, line {lineno}: non-numeric {name} value {cell!r} (column {col})"
+            )
+        if not math.isfinite(v):
+            raise ParameterError(
+                f"{p}, line {lineno}: {name} value {cell!r} is not finite (column {col})"
+            )
+    return values

@@ -130,6 +130,29 @@ def _check_range(where: str, dotted: str, spec: FieldSpec, value: float) -> None
             "physical and would overflow the equilibrium or the step size")
 
 
+def _validate_section(section: str, fields: Mapping, table, where: str) -> dict[str, float]:
+    """The checked values of one section: a table of known keys, the required ones present."""
+    if not isinstance(table, Mapping):
+        raise ParameterError(f"{where}: [{section}] must be a table, not {table!r}")
+    for key in table:
+        if key not in fields:
+            raise ParameterError(
+                f"{where}: unknown key {section}.{key} = {table[key]!r}; known keys of "
+                f"[{section}]: {', '.join(fields)}"
+            )
+    checked = {}
+    for key, spec in fields.items():
+        dotted = f"{section}.{key}"
+        if key not in table:
+            if spec.required:
+                raise ParameterError(
+                    f"{where}: missing key {dotted} ({spec.description}, {spec.unit})"
+                )
+            continue
+        checked[key] = _check_value(where, dotted, spec, table[key])
+    return checked
+
+
 def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
     if not isinstance(raw, Mapping):
         raise ParameterError(f"{where}: a parameter set must be a table of sections")
@@ -145,26 +168,7 @@ def _validate(raw: Mapping, where: str) -> dict[str, dict[str, float]]:
             if section in OPTIONAL_SECTIONS:
                 continue
             raise ParameterError(f"{where}: missing section [{section}]")
-        table = raw[section]
-        if not isinstance(table, Mapping):
-            raise ParameterError(f"{where}: [{section}] must be a table, not {table!r}")
-        for key in table:
-            if key not in fields:
-                raise ParameterError(
-                    f"{where}: unknown key {section}.{key} = {table[key]!r}; known keys of "
-                    f"[{section}]: {', '.join(fields)}"
-                )
-        checked = {}
-        for key, spec in fields.items():
-            dotted = f"{section}.{key}"
-            if key not in table:
-                if spec.required:
-                    raise ParameterError(
-                        f"{where}: missing key {dotted} ({spec.description}, {spec.unit})"
-                    )
-                continue
-            checked[key] = _check_value(where, dotted, spec, table[key])
-        values[section] = checked
+        values[section] = _validate_section(section, fields, raw[section], where)
     _cross_checks(values, where)
     return values
 
