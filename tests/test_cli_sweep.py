@@ -111,6 +111,24 @@ def test_dask_without_the_distributed_extra_names_the_extra(hl, tmp_path, monkey
     assert not (tmp_path / "s.zarr").exists()
 
 
+def test_default_executor_without_the_distributed_extra_is_processes(monkeypatch):
+    import argparse
+    import importlib.util
+
+    from hldesign.cli import sweep as cli_sweep
+
+    args = argparse.Namespace(scheduler=None, executor=None, workers=None)
+    real = importlib.util.find_spec
+    assert cli_sweep._executor(args) == ("dask" if real("distributed") else "processes")
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "distributed" else real(name, *a))
+    assert cli_sweep._executor(args) == "processes"
+    args.workers = 1
+    assert cli_sweep._executor(args) == "serial"
+    args.scheduler = "tcp://127.0.0.1:8786"
+    assert cli_sweep._executor(args) == "dask"   # then refused naming the extra
+
+
 def test_contact_exit_codes_resume_and_netcdf(hl, tmp_path):
     store, nc = tmp_path / "s.zarr", tmp_path / "s.nc"
     args = ["--speeds", "900", "2000", "--tracks", "none", "fra-5", "--realisations", "2",

@@ -92,8 +92,9 @@ def register(subparsers) -> None:
                    help="cosines per synthesised track profile (default 2000)")
     e = p.add_argument_group("execution and output")
     e.add_argument("--executor", choices=executor_choices(),
-                   help="where crossings run (default: dask LocalCluster; serial with "
-                        "--workers 1; dask with --scheduler)")
+                   help="where crossings run (default: dask LocalCluster, local processes "
+                        "without the [distributed] extra; serial with --workers 1; dask "
+                        "with --scheduler)")
     e.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: one per core)")
     e.add_argument("--batch", default="auto", metavar="N|auto",
@@ -214,11 +215,17 @@ def _store(args) -> Path:
 
 
 def _executor(args):
+    """``--executor``; by default Dask, or local processes where the ``[distributed]`` extra
+    is not installed (same records: the executors give bit-identical crossings)."""
     if args.scheduler:
         return "dask"
     if args.executor:
         return args.executor
-    return "serial" if args.workers == 1 else "dask"
+    if args.workers == 1:
+        return "serial"
+    import importlib.util
+
+    return "dask" if importlib.util.find_spec("distributed") is not None else "processes"
 
 
 def _summary(ds) -> str:
