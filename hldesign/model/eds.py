@@ -80,6 +80,10 @@ SPEED_INPUT = "speed"
 #: Smoothing length of the landing-wheel contact as a fraction of the nominal gap [-].
 WHEEL_SMOOTHING = 0.002
 
+#: ``exp(-a)`` is exactly 0 in double precision for every ``a`` at or beyond this [-]
+#: (``exp(-745.14)`` rounds below half the smallest subnormal, 2**-1075).
+_EXP_ZERO = 746.0
+
 
 def _lib(x):
     try:
@@ -196,11 +200,16 @@ def wheel_force(compression, compression_rate, stiffness, damping, smoothing):
     and the logistic ``sigma(x) = 1 / (1 + exp(-x)) = 0.5 (1 + tanh(x / 2))`` as
     ``1 / (1 + e)`` (``x >= 0``) or ``e / (1 + e)`` (``x < 0``): one exponential, no
     ``tanh`` (the two forms of ``sigma`` agree to rounding, a few 1e-16 relative).
+    Symbolically, ``e`` is 0 without evaluating the exponential where it is exactly 0
+    (``|x| >= 746``, far off the wheels): the same numbers, without the library's slow
+    underflow path (taken at every stage while the wheels are clear).
     """
     lib = _lib(compression)
     x = compression / smoothing
     if lib.__name__ == "casadi":
-        e = lib.exp(-lib.fabs(x))
+        ax = lib.fabs(x)
+        live = ax < _EXP_ZERO
+        e = lib.if_else(live, lib.exp(lib.if_else(live, -ax, 0.0)), 0.0)
         sigma = lib.if_else(x >= 0.0, 1.0, e) / (1.0 + e)
         softplus = lib.fmax(x, 0.0) + lib.log1p(e)
     else:
