@@ -22,7 +22,11 @@ right -).  Each set presses its static load
 ``F0 = g (m_c / 2 + m_f) / n_sides`` [N] on the guideway.
 
 A new magnet model is a new element class with ``declare(ctx, static_load)`` and
-``add(ctx, mset, gap, gap_rate)``; nothing else changes.
+``add(ctx, mset, primary, gap, gap_rate) -> (force, energy)`` (its force along the gap
+[N] and the energy it stores [J], ``None`` if it is not conservative); the magnet set
+applies the force (to the frame, and to the guideway: along the gap, or through the
+guideway's per-frame assembly, :attr:`~.track.RigidGuideway.assembles_loads`); nothing
+else changes.
 """
 
 from __future__ import annotations
@@ -54,9 +58,9 @@ class LinearLevitation:
         """No parameters of its own (it uses ``primary.vertical_*``)."""
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
-        """Add the element along ``gap`` [m]; return its dynamic force [N]."""
-        force, _ = ctx.builder.spring_damper(gap, primary.kv, primary.cv, gap_rate)
-        return force
+        """Dynamic force [N] along ``gap`` [m] and the spring's energy [J]."""
+        return (primary.kv * gap + primary.cv * gap_rate,
+                0.5 * primary.kv * gap**2)
 
 
 class EmsLevitation:
@@ -82,7 +86,8 @@ class EmsLevitation:
         self.k_current = 2.0 * math.pi * self.f_c * l0  # current-loop gain [V/A]
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
-        """Add coil state, controller and force along ``gap`` [m]; return the dynamic force [N]."""
+        """Add coil state and controller; return the dynamic force [N] along ``gap`` [m] and
+        ``None`` (not conservative)."""
         b, sname = ctx.builder, mset.name
         static = primary.static_load
         i0, k_current = self.i0, self.k_current
@@ -95,7 +100,6 @@ class EmsLevitation:
         delta = ca.fmax(self.gap0 + gap, floor)
         delta_rate = ca.if_else(self.gap0 + gap > floor, gap_rate, 0.0)
         force = ems_force(i, delta, self.turns, self.area) - static
-        b.force_along(gap, force)
         ind = ems_inductance(delta, self.turns, self.area)
         gap_ref = b.input(f"gap_reference_{sname}")
         i_ref = ca.fmax(i0 * (1.0 + self.kp * (gap - gap_ref) + self.kd * gap_rate), 0.0)
@@ -105,7 +109,7 @@ class EmsLevitation:
                         (k_current * (i_ref - i) + i * ind / delta * delta_rate) / ind)
         b.add_output(f"current_{sname}", i, "A")
         b.add_output(f"voltage_{sname}", voltage, "V")
-        return force
+        return force, None
 
 
 def _eds_common(ctx: CapsuleContext, static_load):
@@ -176,7 +180,8 @@ class EdsLevitation:
         return u
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
-        """Add circuit states, lift, drag, wheels along ``gap`` [m]; return the force [N]."""
+        """Add circuit states, lift, drag, wheels; return the force [N] along ``gap`` [m] and
+        ``None`` (not conservative)."""
         b, sname = ctx.builder, mset.name
         static = primary.static_load
         F_c, k = eds_lift_constants(static, primary.kv, self.v_d, self.v_c)
@@ -199,11 +204,10 @@ class EdsLevitation:
         lift = -F_c * g * jr
         wheel = wheel_force(self.wheel_open - u, -u_rate, self.k_w, self.c_w, self.eps)
         force = lift + wheel - static
-        b.force_along(gap, force)
         primary.drag.setdefault(sname, []).append(F_c * g * ji)
         b.add_output(f"airgap_vertical_{sname}", self.gap0 + u, "m")
         b.add_output(f"force_wheel_{sname}", wheel, "N")
-        return force
+        return force, None
 
 
 class EdsGuidance:
@@ -222,7 +226,8 @@ class EdsGuidance:
         self.v, _v_ref, self.v_c, self.v_d, self.k = _eds_common(ctx, static_load)
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
-        """Add the circuit states and the guidance force along ``gap`` [m]; return it [N]."""
+        """Add the circuit states; return the guidance force [N] along ``gap`` [m] and
+        ``None`` (not conservative)."""
         b, sname = ctx.builder, mset.name
         k_inf = primary.kl / speed_factor(self.v_d, self.v_c)
         w, wc = self.k * self.v, self.k * self.v_c
@@ -231,9 +236,8 @@ class EdsGuidance:
         b.set_extra_rhs(f"eds_guidance_re_{sname}", -wc * jr - w * ji - gap_rate)
         b.set_extra_rhs(f"eds_guidance_im_{sname}", w * jr - wc * ji + w * gap)
         force = -k_inf * jr  # along the gap: steady state k_inf s(v) gap (a spring)
-        b.force_along(gap, force)
         primary.drag.setdefault(sname, []).append(k_inf * self.k * gap * ji)
-        return force
+        return force, None
 
 
 class LinearGuidance:
@@ -243,9 +247,9 @@ class LinearGuidance:
         """No parameters of its own (it uses ``primary.lateral_*``)."""
 
     def add(self, ctx: CapsuleContext, mset: MagnetSet, primary: MagnetSets, gap, gap_rate):
-        """Add the element along ``gap`` [m]; return its force [N]."""
-        force, _ = ctx.builder.spring_damper(gap, primary.kl, primary.cl, gap_rate)
-        return force
+        """Force [N] along ``gap`` [m] and the spring's energy [J]."""
+        return (primary.kl * gap + primary.cl * gap_rate,
+                0.5 * primary.kl * gap**2)
 
 
 class MagnetSets(Component):
@@ -298,6 +302,14 @@ class MagnetSets(Component):
                                              vin, lin))
             if mset.name in self.drag:
                 ctx.builder.add_output(f"drag_{mset.name}", sum(self.drag[mset.name]), "N")
+        ctx.port("guideway").apply_loads(ctx)
+
+    def _apply(self, ctx: CapsuleContext, element, mset: MagnetSet, gap, gap_rate, along):
+        """The element's force [N] at ``gap`` [m], ``gap_rate`` [m/s], applied along
+        ``along`` (the gap, or its frame side when the guideway assembles its loads)."""
+        force, energy = element.add(ctx, mset, self, gap, gap_rate)
+        ctx.builder.force_along(along, force, energy)
+        return force
 
     @staticmethod
     def _irregularity(ctx: CapsuleContext, direction: str, sname: str):
@@ -311,10 +323,17 @@ class MagnetSets(Component):
         b, sname = ctx.builder, mset.name
         vin, r = self._irregularity(ctx, "vertical", sname)
         z_mag = ctx.port("frames").vertical_at(mset.frame, mset.sign * self.h_m)
-        w_bar = ctx.port("guideway").track_vertical(ctx, mset, self.static_load)
+        guideway = ctx.port("guideway")
+        w_bar = guideway.track_vertical(ctx, mset, self.static_load)
         gap = w_bar + r - z_mag  # change of the air gap (magnet under the rail)
-        gap_rate = b.rate(gap)
-        force = self.levitation.add(ctx, mset, self, gap, gap_rate)
+        if guideway.assembles_loads:  # the frame side here, the track side per frame
+            along = r - z_mag
+            gap_rate = guideway.track_rate(ctx, mset, "vertical") + b.rate(along)
+        else:
+            along, gap_rate = gap, b.rate(gap)
+        force = self._apply(ctx, self.levitation, mset, gap, gap_rate, along)
+        if guideway.assembles_loads:
+            guideway.load(ctx, mset, "vertical", force)
         b.add_output(f"gap_vertical_{sname}", gap, "m")
         b.add_output(f"gap_rate_vertical_{sname}", gap_rate, "m/s")
         b.add_output(f"force_vertical_{sname}", self.static_load + force, "N")
@@ -323,10 +342,19 @@ class MagnetSets(Component):
     def _lateral(self, ctx: CapsuleContext, mset: MagnetSet) -> str:
         b, sname = ctx.builder, mset.name
         lin, r = self._irregularity(ctx, "lateral", sname)
-        track = ctx.port("guideway").track_lateral(ctx, mset) + r
-        gap = mset.gap_sign * (ctx.port("frames").lateral(mset.frame) - track)
-        gap_rate = b.rate(gap)
-        force = self.guidance.add(ctx, mset, self, gap, gap_rate)
+        guideway = ctx.port("guideway")
+        y_frame = ctx.port("frames").lateral(mset.frame)
+        track = guideway.track_lateral(ctx, mset) + r
+        gap = mset.gap_sign * (y_frame - track)
+        if guideway.assembles_loads:  # the frame side here, the track side per frame
+            along = mset.gap_sign * (y_frame - r)
+            gap_rate = b.rate(along) - mset.gap_sign * guideway.track_rate(ctx, mset,
+                                                                          "lateral")
+        else:
+            along, gap_rate = gap, b.rate(gap)
+        force = self._apply(ctx, self.guidance, mset, gap, gap_rate, along)
+        if guideway.assembles_loads:
+            guideway.load(ctx, mset, "lateral", -mset.gap_sign * force)
         b.add_output(f"gap_lateral_{sname}", gap, "m")
         b.add_output(f"gap_rate_lateral_{sname}", gap_rate, "m/s")
         b.add_output(f"force_lateral_{sname}", force, "N")

@@ -34,6 +34,10 @@ __all__ = ["RigidGuideway", "FlexibleGuideway"]
 class RigidGuideway(Component):
     """A rigid, straight guideway: zero deflection everywhere."""
 
+    #: Whether the guideway takes the magnet forces on its modes itself, summed per frame
+    #: (:meth:`load`, :meth:`apply_loads`), instead of through each set's gap.
+    assembles_loads = False
+
     def add_coordinates(self, ctx: CapsuleContext) -> None:
         """Register as the ``"guideway"`` port (no coordinates)."""
         ctx.provide("guideway", self)
@@ -53,6 +57,20 @@ class RigidGuideway(Component):
     def track_lateral(self, ctx: CapsuleContext, mset: MagnetSet):
         """Lateral deflection of the track beside ``mset`` [m], positive left: zero."""
         return ca.SX(0)
+
+    def track_rate(self, ctx: CapsuleContext, mset: MagnetSet, direction: str):
+        """Rate [m/s] of :meth:`track_vertical` / :meth:`track_lateral` (``direction``
+        ``"vertical"`` / ``"lateral"``) when :attr:`assembles_loads`: zero here."""
+        return ca.SX(0)
+
+    def load(self, ctx: CapsuleContext, mset: MagnetSet, direction: str, force) -> None:
+        """Take ``force`` [N] along the track of ``mset`` (with :attr:`assembles_loads`):
+        the generalised force ``-force d track / dq`` on the guideway's coordinates,
+        ``track`` the expression :meth:`track_vertical` / :meth:`track_lateral` returned.
+        Nothing here (rigid)."""
+
+    def apply_loads(self, ctx: CapsuleContext) -> None:
+        """Add the loads taken by :meth:`load` to the model (after every magnet set)."""
 
 
 class FlexibleGuideway(RigidGuideway):
@@ -101,6 +119,9 @@ class FlexibleGuideway(RigidGuideway):
         self.slot_q = []
         self.family_q = {}
         self.shapes = {}
+        self._frame_means = {}  # (family, frame) -> (mean, rate), with assembles_loads
+        self._loads = {}        # (frame, family) -> forces along that mean [N]
+        self._potentials = {}   # frame -> energies of its static loads [J]
 
     def families(self, ctx: CapsuleContext) -> list:
         """``[(family, modes per span), ...]`` of this layout, in state order."""
@@ -129,14 +150,70 @@ class FlexibleGuideway(RigidGuideway):
         self.slot_q = self.family_q.get("vertical", [])
         ctx.load_points = [(fname, x_off, l_m) for fname, x_off in ctx.frames]
 
+    @property
+    def assembles_loads(self) -> bool:
+        """Whether the magnet forces reach the span modes summed per frame (the 3-D guideway).
+
+        With lateral bending or torsion modes every magnet set's track is a combination
+        of its frame's means ``w_bar``, ``v_bar``, ``theta_bar`` (:meth:`_terms`); these
+        means and their rates are built once per frame, and the forces of the frame's
+        sets are summed along each mean (:meth:`load`, :meth:`apply_loads`) instead of
+        being applied mode by mode through each set's gap.  Same equations, fewer
+        operations; the rounding differs from the per-set assembly, which the
+        vertical-only guideway keeps (its results stay bit for bit those before).
+        """
+        return any(f in self.family_q for f in ("lateral", "torsion"))
+
     def _mean(self, family: str, mset: MagnetSet):
+        """Mean deflection of ``family`` under ``mset``'s frame, a new expression (or None)."""
         rows = self.family_q.get(family)
         supports = self.shapes.get("supports", {}).get(family)
         return mean_deflection(rows, self.shapes, mset.frame, supports) if rows else None
 
+    def _frame_mean(self, ctx: CapsuleContext, family: str, frame: str):
+        """``(mean, rate)`` of ``family`` under ``frame``'s magnets [m or rad, per s], built
+        once per frame (``(None, None)`` without that family)."""
+        key = (family, frame)
+        if key not in self._frame_means:
+            rows = self.family_q.get(family)
+            supports = self.shapes.get("supports", {}).get(family)
+            mean = mean_deflection(rows, self.shapes, frame, supports) if rows else None
+            self._frame_means[key] = ((mean, ctx.builder.rate(mean)) if mean is not None
+                                      else (None, None))
+        return self._frame_means[key]
+
+    def _terms(self, ctx: CapsuleContext, mset: MagnetSet, direction: str) -> list:
+        """``[(family, coefficient or None for 1)]``: the track of ``mset`` as a combination
+        of its frame's means, ``w_bar + sign b theta_bar`` (vertical) or
+        ``v_bar - h_g theta_bar`` (lateral)."""
+        fams = self.family_q
+        if direction == "vertical":
+            terms = [("vertical", None)] if "vertical" in fams else []
+            if "torsion" in fams and mset.sign:
+                terms.append(("torsion", mset.sign * ctx.P("magnets.half_track")))
+        else:
+            terms = [("lateral", None)] if "lateral" in fams else []
+            if terms and "torsion" in fams:
+                terms.append(("torsion", -ctx.P("guideway.guidance_height")))
+        return terms
+
+    def _combine(self, ctx: CapsuleContext, mset: MagnetSet, direction: str, which: int):
+        """The track (``which`` 0) or its rate (1) of ``mset`` from its frame's means."""
+        out = None
+        for fam, coef in self._terms(ctx, mset, direction):
+            part = self._frame_mean(ctx, fam, mset.frame)[which]
+            part = part if coef is None else coef * part
+            out = part if out is None else out + part
+        return ca.SX(0) if out is None else out
+
     def track_vertical(self, ctx: CapsuleContext, mset: MagnetSet, static_load):
         """Mean track height under ``mset`` [m], ``w_bar +- b theta_bar``; its
         ``static_load`` [N] loads the span there."""
+        if self.assembles_loads:
+            z = self._combine(ctx, mset, "vertical", 0)
+            self.load(ctx, mset, "vertical", static_load)
+            self._potentials.setdefault(mset.frame, []).append(static_load * z)
+            return z
         z = self._mean("vertical", mset)
         twist = self._mean("torsion", mset)
         if twist is not None and mset.sign:
@@ -147,6 +224,8 @@ class FlexibleGuideway(RigidGuideway):
     def track_lateral(self, ctx: CapsuleContext, mset: MagnetSet):
         """Mean lateral displacement of the guidance-rail line beside ``mset`` [m],
         ``v_bar - h_g theta_bar`` (positive left; zero on laterally rigid spans)."""
+        if self.assembles_loads:
+            return self._combine(ctx, mset, "lateral", 0)
         y = self._mean("lateral", mset)
         if y is None:
             return ca.SX(0)
@@ -154,6 +233,28 @@ class FlexibleGuideway(RigidGuideway):
         if twist is not None:
             y = y - ctx.P("guideway.guidance_height") * twist
         return y
+
+    def track_rate(self, ctx: CapsuleContext, mset: MagnetSet, direction: str):
+        """Rate [m/s] of the track of ``mset`` (:meth:`track_vertical` / :meth:`track_lateral`)
+        from its frame's mean rates (with :attr:`assembles_loads`)."""
+        return self._combine(ctx, mset, direction, 1)
+
+    def load(self, ctx: CapsuleContext, mset: MagnetSet, direction: str, force) -> None:
+        """Take ``force`` [N] along the track of ``mset``: its share along each of the
+        frame's means (the coefficient of :meth:`_terms` times ``force``) is kept for
+        :meth:`apply_loads`."""
+        for fam, coef in self._terms(ctx, mset, direction):
+            self._loads.setdefault((mset.frame, fam), []).append(
+                force if coef is None else coef * force)
+
+    def apply_loads(self, ctx: CapsuleContext) -> None:
+        """One force element per frame and family: the sum of the loads along the mean,
+        storing the frame's static-load energy (on its first element)."""
+        for (frame, fam), forces in self._loads.items():
+            potential = sum(self._potentials.pop(frame, []))
+            ctx.builder.force_along(self._frame_mean(ctx, fam, frame)[0], sum(forces),
+                                    potential)
+        self._loads = {}
 
     def add_outputs(self, ctx: CapsuleContext, acc) -> None:
         """Mid-span deflection [m] (and lateral deflection [m], twist [rad]) of every slot,
