@@ -201,8 +201,9 @@ def wheel_force(compression, compression_rate, stiffness, damping, smoothing):
     ``1 / (1 + e)`` (``x >= 0``) or ``e / (1 + e)`` (``x < 0``): one exponential, no
     ``tanh`` (the two forms of ``sigma`` agree to rounding, a few 1e-16 relative).
     Symbolically, ``e`` is 0 without evaluating the exponential where it is exactly 0
-    (``|x| >= 746``, far off the wheels): the same numbers, without the library's slow
-    underflow path (taken at every stage while the wheels are clear).
+    (``|x| >= 746``, far off the wheels), and ``max(x, 0)`` is a selection: the same
+    numbers, without the library's slow underflow path (taken at every stage while the
+    wheels are clear) and without a call of ``fmax``.
     """
     lib = _lib(compression)
     x = compression / smoothing
@@ -211,7 +212,7 @@ def wheel_force(compression, compression_rate, stiffness, damping, smoothing):
         live = ax < _EXP_ZERO
         e = lib.if_else(live, lib.exp(lib.if_else(live, -ax, 0.0)), 0.0)
         sigma = lib.if_else(x >= 0.0, 1.0, e) / (1.0 + e)
-        softplus = lib.fmax(x, 0.0) + lib.log1p(e)
+        softplus = lib.if_else(x > 0.0, x, 0.0) + lib.log1p(e)  # max(x, 0): no libm call
     else:
         e = lib.exp(-lib.abs(x))
         sigma = lib.where(x >= 0.0, 1.0, e) / (1.0 + e)
