@@ -37,6 +37,7 @@ import hashlib
 import logging
 import os
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -349,14 +350,19 @@ def _generate(step: ca.Function, out: ca.Function, nx, nU, nd, nu, ny, fused=Fal
         sizes.update({"step": "hl_step_so", "step_w": sizes["so_w"],
                       "step_iw": sizes["so_iw"], "step_arg": sizes["so_arg"],
                       "step_res": sizes["so_res"]})
-    # CasADi's helper casadi_sq is an exported function: made static it is inlined instead
-    # of called through the PLT (same arithmetic)
-    source = source.replace("\ncasadi_real casadi_sq(", "\nstatic casadi_real casadi_sq(")
+    source = _static_helpers(source)
     source = ("#define _GNU_SOURCE\n" + source + (_STEP_VIA_SO % sizes if light else "")
               + _DRIVER % sizes)
     if fused:  # the crossing driver (stage inputs in C): U = [u0; um; u1; shift]
         source += fill.SOURCE.replace("\nint hl_", "\nstatic int hl_") + crossing.DRIVER % sizes
     return source
+
+
+def _static_helpers(source: str) -> str:
+    """CasADi's scalar helpers (``casadi_sq``, ``casadi_fabs``, ``casadi_fmax``,
+    ``casadi_log1p``, ...) made static: exported, they are called through the PLT; static,
+    they are inlined (the same arithmetic)."""
+    return re.sub(r"\ncasadi_real (casadi_\w+)\(", r"\nstatic casadi_real \1(", source)
 
 
 def _identity_pre(f: ca.Function) -> ca.Function:
