@@ -155,11 +155,31 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
     measured = rig.measured_outputs
     xdot, ysym = _plant(rig, list(CHANNELS) + measured + outputs)
     xp, xc = x[:nxp], x[nxp:]
+    y0 = _start_readings(rig, ysym, xp, xc, w, list(CHANNELS) + measured + outputs)
+    # 1. controller: one RK4 step with the start-of-tick readings and zg held
+    uc = _controller_inputs(rig, y0, zg, nF)
+    y0 = y0[len(CHANNELS) + len(measured):]
+    xc_next = controller_step(rig, xc, uc)
+    # 2. plant with the new commands held (the controller's outputs after its step)
+    commands = rig.command_inputs
+    ucmd = controller_outputs(rig, commands, xc_next, uc)
+    u = _plant_inputs(rig, dict(zip(commands, ca.vertsplit(ucmd))), w)
+    xp_next = _plant_step(rig, xdot, xp, u, method, substeps)
+    x_next = ca.vertcat(xp_next, xc_next)
+    return {"x": x, "zg": zg, "nF": nF, "w": w, "p": rig.p, "x_next": x_next,
+            "y": y0, "uc": uc, "commands": ucmd}
+
+
+def _start_readings(rig: RigModel, ysym, xp, xc, w, names):
+    """The plant outputs ``ysym`` (named ``names``) at the start of the tick.
+
+    The platform commands are the bogies of the controller state ``xc``; the laws'
+    commands held over the last tick are no state, so a reading must not depend on them
+    (a clear error names the outputs that do).
+    """
+    pl, ct = rig.plant, rig.controller
     commands = rig.command_inputs
     platform = [f"platform_command_{f}" for f in FRAMES]
-    # the readings at the start of the tick: the platform commands are the bogies of
-    # the state; the laws' commands held over the last tick are no state, so a reading
-    # must not depend on them
     held = ca.SX.sym("held", len(commands))
     cmd0 = dict(zip(commands, ca.vertsplit(held)))
     cmd0.update(zip(platform, ca.vertsplit(controller_outputs(
@@ -167,48 +187,46 @@ def tick_expressions(rig: RigModel, method: str = "exact", substeps: int = 10,
     y0 = ca.substitute(ysym, ca.vertcat(pl.x, pl.u),
                        ca.vertcat(xp, _plant_inputs(rig, cmd0, w)))
     if ca.depends_on(y0, held):
-        names = list(CHANNELS) + measured + outputs
         bad = [n for i, n in enumerate(names) if ca.depends_on(y0[i], held)]
         raise ValueError(f"plant output(s) {bad} depend on an actuator command input "
                          "directly: the loop cannot read them (no state holds the command)")
-    y0 = ca.substitute(y0, held, ca.DM.zeros(held.numel()))
-    # 1. controller: one RK4 step with the start-of-tick readings and zg held
+    return ca.substitute(y0, held, ca.DM.zeros(held.numel()))
+
+
+def _controller_inputs(rig: RigModel, y0, zg, nF):
+    """The controller's inputs over the tick: track ``zg`` [m], the measured forces
+    (plant ``F1``, ``F2`` plus the noise ``nF`` [N]) and the laws' measurements (the
+    readings ``y0`` after the log channels)."""
     d = rig.direction
     cu = {f"irr_{d}_{f}": zg[i] for i, f in enumerate(FRAMES)}
     cu.update({f"force_measured_{f}": y0[CHANNELS.index(f"F{i + 1}")] + nF[i]
                for i, f in enumerate(FRAMES)})
-    cu.update({n: y0[len(CHANNELS) + i] for i, n in enumerate(measured)})
-    y0 = y0[len(CHANNELS) + len(measured):]
-    uc = ca.vertcat(*[cu[n] for n in ct.input_names])
-    xc_next = controller_step(rig, xc, uc)
-    # 2. plant with the new commands held (the controller's outputs after its step)
-    ucmd = controller_outputs(rig, commands, xc_next, uc)
-    u = _plant_inputs(rig, dict(zip(commands, ca.vertsplit(ucmd))), w)
+    cu.update({n: y0[len(CHANNELS) + i] for i, n in enumerate(rig.measured_outputs)})
+    return ca.vertcat(*[cu[n] for n in rig.controller.input_names])
+
+
+def _plant_step(rig: RigModel, xdot, xp, u, method: str, substeps: int):
+    """Plant state after one tick with the inputs ``u`` held: the zero-order-hold
+    exponential (``"exact"``, affine plants) or ``substeps`` RK4 steps."""
+    pl = rig.plant
     dt = rig.controller_period
-    if method == "exact":
-        xu = ca.vertcat(pl.x, pl.u)
-        if not is_affine(xdot, xu):
-            raise ValueError("method='exact' needs a plant affine in its states and inputs "
-                             "(this one is not, e.g. friction): use method='rk4'")
-        A = ca.jacobian(xdot, pl.x)
-        B = ca.jacobian(xdot, pl.u)
-        e = ca.substitute(xdot, xu, ca.DM.zeros(xu.numel()))
-        nu = pl.u.numel()
-        M = ca.SX.zeros(nxp + nu + 1, nxp + nu + 1)
-        M[:nxp, :nxp] = A * dt
-        M[:nxp, nxp:nxp + nu] = B * dt
-        M[:nxp, nxp + nu] = e * dt
-        E = expm_taylor(M)
-        xp_next = ca.mtimes(E[:nxp, :nxp], xp) + ca.mtimes(E[:nxp, nxp:nxp + nu], u) \
-            + E[:nxp, nxp + nu]
-    else:
+    if method != "exact":
         def fp(s):
             return ca.substitute(xdot, ca.vertcat(pl.x, pl.u), ca.vertcat(s, u))
 
-        xp_next = _rk4(fp, xp, dt / substeps, substeps)
-    x_next = ca.vertcat(xp_next, xc_next)
-    return {"x": x, "zg": zg, "nF": nF, "w": w, "p": rig.p, "x_next": x_next,
-            "y": y0, "uc": uc, "commands": ucmd}
+        return _rk4(fp, xp, dt / substeps, substeps)
+    xu = ca.vertcat(pl.x, pl.u)
+    if not is_affine(xdot, xu):
+        raise ValueError("method='exact' needs a plant affine in its states and inputs "
+                         "(this one is not, e.g. friction): use method='rk4'")
+    nxp, nu = pl.nx, pl.u.numel()
+    M = ca.SX.zeros(nxp + nu + 1, nxp + nu + 1)
+    M[:nxp, :nxp] = ca.jacobian(xdot, pl.x) * dt
+    M[:nxp, nxp:nxp + nu] = ca.jacobian(xdot, pl.u) * dt
+    M[:nxp, nxp + nu] = ca.substitute(xdot, xu, ca.DM.zeros(xu.numel())) * dt
+    E = expm_taylor(M)
+    return ca.mtimes(E[:nxp, :nxp], xp) + ca.mtimes(E[:nxp, nxp:nxp + nu], u) \
+        + E[:nxp, nxp + nu]
 
 
 def controller_step(rig: RigModel, xc, uc):
