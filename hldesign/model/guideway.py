@@ -373,29 +373,51 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
     L = ps["guideway.span_length"]
     n_spans = int(ps["guideway.span_count"])
     n_slots = int(math.floor(extent / L)) + 2
-    n_shape = max(n for _, n in families)
-    terms = {fam: (family_modal_mass(fam, L, P), family_frequencies(fam, L, P, n))
-             for fam, n in families}
-    zeta = P("guideway.damping_ratio")
     on_bearings = [fam for fam, _ in families if has_bearings(ps, fam)]
-    bearings = bool(on_bearings)
+    shapes = _shape_inputs(builder, groups, n_slots, max(n for _, n in families),
+                           bool(on_bearings))
+    n_cols = sum(n for _, n in families) + 2 * len(on_bearings)
+    q_index = np.zeros((n_slots, n_cols), dtype=int)
+    slot_q, supports = _add_span_modes(builder, P, ps, families, on_bearings, q_index)
+    if on_bearings:
+        shapes["supports"] = supports
+    nominal = ps.flat()
+    omega_nom, fam_cols, num_cols = _column_labels(families, on_bearings, L, nominal)
+    beam = BeamWindow(n_slots, max(n for _, n in families), L, n_spans, rear_extent,
+                      q_index, omega_nom, nominal["guideway.damping_ratio"],
+                      mode_family=tuple(fam_cols), mode_number=tuple(num_cols),
+                      bearings=bool(on_bearings), bearing_families=tuple(on_bearings))
+    return beam, slot_q, shapes
+
+
+def _shape_inputs(builder, groups, n_slots: int, n_shape: int, bearings: bool) -> dict:
+    """The shape-function inputs ``shape_<group>_s<slot>_m<k>`` (and ``_r0`` / ``_r1`` on
+    elastic bearings) with their rates, keyed ``(group, slot, k - 1)`` / ``(.., "r0")``."""
     shapes = {}
     for group in groups:
         for s in range(n_slots):
-            for k in range(n_shape):
-                name = f"shape_{group}_s{s}_m{k + 1}"
-                shapes[group, s, k] = builder.input(name)
-                builder.set_rate(name, builder.input(f"{name}_rate"))
+            names = [(k, f"shape_{group}_s{s}_m{k + 1}") for k in range(n_shape)]
             if bearings:  # magnet means of 1 and x / L on the span (elastic bearings)
-                for r in RIGID_SHAPES:
-                    name = f"shape_{group}_s{s}_{r}"
-                    shapes[group, s, r] = builder.input(name)
-                    builder.set_rate(name, builder.input(f"{name}_rate"))
-    n_cols = sum(n for _, n in families) + 2 * len(on_bearings)
-    q_index = np.zeros((n_slots, n_cols), dtype=int)
+                names += [(r, f"shape_{group}_s{s}_{r}") for r in RIGID_SHAPES]
+            for key, name in names:
+                shapes[group, s, key] = builder.input(name)
+                builder.set_rate(name, builder.input(f"{name}_rate"))
+    return shapes
+
+
+def _add_span_modes(builder, P, ps, families, on_bearings, q_index):
+    """The modal coordinates of every window slot, family by family (in ``q_index``).
+
+    Returns ``slot_q`` (per family, slot and mode; on bearings the bending coordinates
+    ``q_n``) and ``supports`` (per family on bearings, each slot's ``(u_s, u_d)``).
+    """
+    L = ps["guideway.span_length"]
+    terms = {fam: (family_modal_mass(fam, L, P), family_frequencies(fam, L, P, n))
+             for fam, n in families}
+    zeta = P("guideway.damping_ratio")
     slot_q = {fam: [] for fam, _ in families}
     supports = {fam: [] for fam in on_bearings}
-    for s in range(n_slots):
+    for s in range(q_index.shape[0]):
         col = 0
         for fam, n in families:
             modal_mass, omegas = terms[fam]
@@ -417,26 +439,25 @@ def add_beam_families(builder, P, ps, families, groups, extent, rear_extent):
                 supports[fam].append(pair)
                 col += 2
             slot_q[fam].append(row)
-    if bearings:
-        shapes["supports"] = supports
-    nominal = ps.flat()
-    omega_nom = np.concatenate([family_frequencies(fam, L, nominal.__getitem__, n)
+    return slot_q, supports
+
+
+def _column_labels(families, on_bearings, span_length, nominal):
+    """Nominal circular frequency [rad/s], family and mode number of each column of a
+    slot (a family's two support coordinates follow its sine modes: 0 rad/s, mode 0)."""
+    omega_nom = np.concatenate([family_frequencies(fam, span_length, nominal.__getitem__, n)
                                 for fam, n in families])
     fam_cols = [fam for fam, n in families for _ in range(n)]
     num_cols = [k + 1 for _, n in families for k in range(n)]
     end = 0
-    for fam, n in families:  # a family's two support coordinates follow its sine modes
+    for fam, n in families:
         end += n
         if fam in on_bearings:
             fam_cols[end:end] = [fam, fam]
             num_cols[end:end] = [0, 0]
             omega_nom = np.concatenate([omega_nom[:end], np.zeros(2), omega_nom[end:]])
             end += 2
-    beam = BeamWindow(n_slots, n_shape, L, n_spans, rear_extent, q_index, omega_nom,
-                      nominal["guideway.damping_ratio"], mode_family=tuple(fam_cols),
-                      mode_number=tuple(num_cols), bearings=bearings,
-                      bearing_families=tuple(on_bearings))
-    return beam, slot_q, shapes
+    return omega_nom, fam_cols, num_cols
 
 
 #: Suffixes of the rigid-shape inputs of a span on elastic bearings (means of 1, x / L).
