@@ -21,7 +21,18 @@ German low-interference irregularity (seed 1), the default run at 2000 km/h (625
 With ``--reference`` every case is also built with the kernel of the reference formulation
 (``<case>/ref``: ``HLDESIGN_NO_HOIST=1``, the parameter-only subexpressions evaluated at every
 step, as before the hoisting; the same numbers bit for bit), timed in the same interleaved
-loop; ``--base`` names the row the ratios are taken to (default: the first).
+loop; with ``--per-set`` every case with transverse modes also as ``<case>/perset``: the
+3-D guideway's magnet forces and track rates assembled set by set through each gap, as
+before the per-frame assembly (``FlexibleGuideway.assembles_loads`` off while the model is
+built; the same equations, other rounding); ``--base`` names the row the ratios are taken
+to (default: the first).  ``--alone`` also times every row in a block of its own repeats
+(one model crossing again and again, as a tuning or a sweep does) and reports the page
+faults per crossing: glibc returns freed heap to the system when more than twice the
+largest freed block is free, and a crossing that frees more than that each time pays
+fresh pages on the next (the interleaved loop mixes the heap states of the rows).
+
+BLAS and OpenMP run one thread, as in the command line and the executors' workers
+(``hldesign.cli.main``, ``executors.worker.SINGLE_THREAD_ENV``), unless the variables are set.
 
 Per row: states, the step chosen (from the spectral radius), steps, wall and CPU time of
 ``simulate`` (minimum over ``--repeats``, the cases interleaved so the machine's load hits
@@ -30,22 +41,26 @@ numpy arrays included).  The process's peak RSS is printed at the end (it is mon
 it is the largest case's, plus the compiled kernels).
 
 Run ``python benchmarks/bench_components.py [--repeats N] [--speed KMH] [--cases a,b]
-[--reference] [--base ROW]``.
+[--reference] [--per-set] [--alone] [--base ROW]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import resource
 import time
 import tracemalloc
 
-from hldesign.irregularity import TrackIrregularity
-from hldesign.model import build_capsule_model
-from hldesign.parameters import load_parameter_set
-from hldesign.simulation import kmh, simulate
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")  # before numpy: as hldesign.cli.main does
+
+from hldesign.irregularity import TrackIrregularity  # noqa: E402
+from hldesign.model import build_capsule_model  # noqa: E402
+from hldesign.parameters import load_parameter_set  # noqa: E402
+from hldesign.simulation import kmh, simulate  # noqa: E402
 
 #: The ``[eds]`` section the EDS tests add to the seed-000 set (tests/test_eds_speed_profile.py).
 EDS = {"eds.design_speed": 1000 / 3.6, "eds.characteristic_speed": 10.0, "eds.wheel_gap": 0.002,
@@ -74,11 +89,26 @@ CASES = {
 }
 
 
+@contextlib.contextmanager
+def _per_set_assembly():
+    """Models built inside assemble the 3-D guideway's loads set by set (as before)."""
+    from hldesign.model.components.track import FlexibleGuideway
+
+    saved = FlexibleGuideway.assembles_loads
+    FlexibleGuideway.assembles_loads = property(lambda self: False)
+    try:
+        yield
+    finally:
+        FlexibleGuideway.assembles_loads = saved
+
+
 def _setup(name: str, speed_kmh: float):
     case, _, variant = name.partition("/")
     n_t, magnets, over = CASES[case]
     ps = load_parameter_set("kisilowski2020", over)
-    model = build_capsule_model(ps, layout="3d", magnets=magnets, transverse_modes_per_span=n_t)
+    with _per_set_assembly() if variant == "perset" else contextlib.nullcontext():
+        model = build_capsule_model(ps, layout="3d", magnets=magnets,
+                                    transverse_modes_per_span=n_t)
     irr = TrackIrregularity.from_psd(level="low", seed=1)
     before = os.environ.get("HLDESIGN_NO_HOIST")
     if variant == "ref":  # this model's simulator: the kernel without hoisting
@@ -93,26 +123,47 @@ def _setup(name: str, speed_kmh: float):
     return model, irr, res
 
 
-def run_cases(names, speed_kmh: float, repeats: int) -> list:
+def _timed(model, irr, speed_kmh: float, best: list) -> None:
+    """One crossing; ``best`` = [wall, CPU, kernel] minima [s] updated."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = simulate(model, kmh(speed_kmh), irr)
+    best[0] = min(best[0], time.perf_counter() - t0)
+    best[1] = min(best[1], time.process_time() - c0)
+    best[2] = min(best[2], r.metadata.get("timing_s", {}).get("integration", math.nan))
+
+
+def run_alone(setups, speed_kmh: float, repeats: int) -> list:
+    """Per setup, ``(wall, CPU [s] minima, page faults per crossing)`` over ``repeats``
+    crossings of that model in a row (after one unmeasured)."""
+    out = []
+    for model, irr, _ in setups:
+        simulate(model, kmh(speed_kmh), irr)
+        best = [math.inf, math.inf, math.inf]
+        f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(repeats):
+            _timed(model, irr, speed_kmh, best)
+        faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / repeats
+        out.append((best[0], best[1], faults))
+    return out
+
+
+def run_cases(names, speed_kmh: float, repeats: int, alone: bool = False) -> list:
     """Time and memory of one default crossing per case name (:data:`CASES`; ``<case>/ref``:
-    the reference kernel without hoisting).
+    the reference kernel without hoisting; ``<case>/perset``: the per-set assembly).
 
     Returns one dict per case: states, ``dt_s``, steps, ``wall_s`` / ``cpu_s`` (minimum over
     the repeats), ``integration_s`` (the fused kernel, minimum), ``peak_mb`` (tracemalloc) and the
-    peak gaps [m] (so a case that blew up or touched is visible).
+    peak gaps [m] (so a case that blew up or touched is visible); with ``alone`` also
+    ``alone_wall_s``, ``alone_cpu_s`` and ``faults`` (:func:`run_alone`).
     """
     setups = [_setup(n, speed_kmh) for n in names]
     best = [[math.inf, math.inf, math.inf] for _ in names]
     for _ in range(repeats):
         for j, (model, irr, _) in enumerate(setups):
-            t0, c0 = time.perf_counter(), time.process_time()
-            r = simulate(model, kmh(speed_kmh), irr)
-            best[j][0] = min(best[j][0], time.perf_counter() - t0)
-            best[j][1] = min(best[j][1], time.process_time() - c0)
-            best[j][2] = min(best[j][2], r.metadata.get("timing_s", {}).get("integration",
-                                                                            math.nan))
+            _timed(model, irr, speed_kmh, best[j])
+    blocks = run_alone(setups, speed_kmh, repeats) if alone else [None] * len(names)
     rows = []
-    for n, (model, irr, res), (wall, cpu, kernel) in zip(names, setups, best):
+    for n, (model, irr, res), (wall, cpu, kernel), block in zip(names, setups, best, blocks):
         tracemalloc.start()
         simulate(model, kmh(speed_kmh), irr)
         peak = tracemalloc.get_traced_memory()[1]
@@ -123,6 +174,8 @@ def run_cases(names, speed_kmh: float, repeats: int) -> list:
                      "steps": int(res.metadata["n_steps"]), "wall_s": wall, "cpu_s": cpu,
                      "integration_s": kernel, "peak_mb": peak / 1e6,
                      "gap_v_mm": 1e3 * gaps["vertical"], "gap_l_mm": 1e3 * gaps["lateral"]})
+        if block is not None:
+            rows[-1].update(alone_wall_s=block[0], alone_cpu_s=block[1], faults=block[2])
     return rows
 
 
@@ -130,7 +183,7 @@ def _load() -> str:
     return " ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def main(argv=None) -> int:
+def _parse(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--speed", type=float, default=2000.0, help="speed [km/h]")
@@ -138,30 +191,49 @@ def main(argv=None) -> int:
                     help=f"cases to time, comma-separated (first is the base; {', '.join(CASES)})")
     ap.add_argument("--reference", action="store_true",
                     help="also time every case with the reference kernel (no hoisting)")
+    ap.add_argument("--per-set", action="store_true",
+                    help="also time the 3-D cases with the per-set load assembly")
+    ap.add_argument("--alone", action="store_true",
+                    help="also time every row in a block of its own (page faults)")
     ap.add_argument("--base", default=None, help="row the ratios are taken to (default: first)")
     a = ap.parse_args(argv)
     names = [n.strip() for n in a.cases.split(",")]
     unknown = [n for n in names if n not in CASES]
     if unknown:
         ap.error(f"--cases: unknown case {unknown[0]!r}; one of {', '.join(CASES)}")
-    if a.reference:
-        names = [v for n in names for v in (f"{n}/ref", n)]
+    names = [v for n in names
+             for v in ([f"{n}/perset"] if a.per_set and CASES[n][0] else [])
+             + ([f"{n}/ref"] if a.reference else []) + [n]]
     base = a.base or names[0]
     if base not in names:
         ap.error(f"--base: {base!r} is not one of the rows {', '.join(names)}")
-    load0 = _load()
-    rows = run_cases(names, a.speed, a.repeats)
-    b = rows[names.index(base)]
-    base_w, base_c = b["wall_s"], b["cpu_s"]
-    print(f"ratios to {base}; load average before / after: {load0} / {_load()}")
-    print(f"{'case':>16} {'states':>6} {'dt [s]':>9} {'steps':>6} {'wall [s]':>9} "
-          f"{'cpu [s]':>8} {'kernel':>7} {'x wall':>7} {'x cpu':>6} {'heap MB':>8} "
-          f"{'gap v mm':>8} {'gap l mm':>8}")
+    return a, names, base
+
+
+def _print(rows, base_row, alone: bool) -> None:
+    base_w, base_c = base_row["wall_s"], base_row["cpu_s"]
+    print(f"{'case':>18} {'states':>6} {'dt [s]':>9} {'steps':>6} {'wall ms':>8} "
+          f"{'cpu ms':>7} {'kernel':>7} {'x wall':>7} {'x cpu':>6} {'heap MB':>8} "
+          f"{'gap v mm':>8} {'gap l mm':>8}" + ("  alone: wall ms, cpu ms, x cpu, faults"
+                                               if alone else ""))
     for r in rows:
-        print(f"{r['case']:>16} {r['states']:>6} {r['dt_s']:>9.3g} {r['steps']:>6} "
-              f"{r['wall_s']:>9.3f} {r['cpu_s']:>8.3f} {r['integration_s']:>7.3f} "
-              f"{r['wall_s'] / base_w:>7.2f} {r['cpu_s'] / base_c:>6.2f} {r['peak_mb']:>8.1f} "
-              f"{r['gap_v_mm']:>8.3f} {r['gap_l_mm']:>8.3f}")
+        line = (f"{r['case']:>18} {r['states']:>6} {r['dt_s']:>9.3g} {r['steps']:>6} "
+                f"{1e3 * r['wall_s']:>8.2f} {1e3 * r['cpu_s']:>7.2f} "
+                f"{1e3 * r['integration_s']:>7.2f} {r['wall_s'] / base_w:>7.2f} "
+                f"{r['cpu_s'] / base_c:>6.2f} {r['peak_mb']:>8.1f} "
+                f"{r['gap_v_mm']:>8.3f} {r['gap_l_mm']:>8.3f}")
+        if alone:
+            line += (f"  {1e3 * r['alone_wall_s']:>7.2f} {1e3 * r['alone_cpu_s']:>7.2f} "
+                     f"{r['alone_cpu_s'] / base_row['alone_cpu_s']:>5.2f} {r['faults']:>6.0f}")
+        print(line)
+
+
+def main(argv=None) -> int:
+    a, names, base = _parse(argv)
+    load0 = _load()
+    rows = run_cases(names, a.speed, a.repeats, a.alone)
+    print(f"ratios to {base}; load average before / after: {load0} / {_load()}")
+    _print(rows, rows[names.index(base)], a.alone)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS of the process: {rss:.0f} MB")
     return 0
