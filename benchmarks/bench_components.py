@@ -25,11 +25,12 @@ loop; with ``--per-set`` every case with transverse modes also as ``<case>/perse
 3-D guideway's magnet forces and track rates assembled set by set through each gap, as
 before the per-frame assembly (``FlexibleGuideway.assembles_loads`` off while the model is
 built; the same equations, other rounding); ``--base`` names the row the ratios are taken
-to (default: the first).  ``--alone`` also times every row in a block of its own repeats
-(one model crossing again and again, as a tuning or a sweep does) and reports the page
-faults per crossing: glibc returns freed heap to the system when more than twice the
-largest freed block is free, and a crossing that frees more than that each time pays
-fresh pages on the next (the interleaved loop mixes the heap states of the rows).
+to (default: the first).  ``--alone`` also times every row in a fresh process of
+its own (one model crossing again and again, as a tuning or a sweep does: one
+unmeasured crossing, then ``--repeats``) and reports the page faults per crossing: glibc
+returns freed heap to the system when more than twice the largest freed block is free,
+and a crossing that frees more than that each time pays fresh pages on the next (in the
+interleaved loop the rows share one heap, whose history hides this).
 
 BLAS and OpenMP run one thread, as in the command line and the executors' workers
 (``hldesign.cli.main``, ``executors.worker.SINGLE_THREAD_ENV``), unless the variables are set.
@@ -51,6 +52,8 @@ import contextlib
 import math
 import os
 import resource
+import subprocess
+import sys
 import time
 import tracemalloc
 
@@ -132,18 +135,28 @@ def _timed(model, irr, speed_kmh: float, best: list) -> None:
     best[2] = min(best[2], r.metadata.get("timing_s", {}).get("integration", math.nan))
 
 
-def run_alone(setups, speed_kmh: float, repeats: int) -> list:
-    """Per setup, ``(wall, CPU [s] minima, page faults per crossing)`` over ``repeats``
-    crossings of that model in a row (after one unmeasured)."""
+def _one(name: str, speed_kmh: float, repeats: int) -> None:
+    """Print ``wall cpu faults``: minima [s] and page faults per crossing of ``repeats``
+    crossings of row ``name`` in a row (this process: after one unmeasured)."""
+    model, irr, _ = _setup(name, speed_kmh)
+    simulate(model, kmh(speed_kmh), irr)
+    best = [math.inf, math.inf, math.inf]
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(repeats):
+        _timed(model, irr, speed_kmh, best)
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / repeats
+    print(best[0], best[1], faults)
+
+
+def run_alone(names, speed_kmh: float, repeats: int) -> list:
+    """Per row, ``(wall, CPU [s] minima, page faults per crossing)`` of :func:`_one` in a
+    fresh process."""
     out = []
-    for model, irr, _ in setups:
-        simulate(model, kmh(speed_kmh), irr)
-        best = [math.inf, math.inf, math.inf]
-        f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        for _ in range(repeats):
-            _timed(model, irr, speed_kmh, best)
-        faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / repeats
-        out.append((best[0], best[1], faults))
+    for name in names:
+        proc = subprocess.run([sys.executable, __file__, "--one", name, "--repeats",
+                               str(repeats), "--speed", str(speed_kmh)],
+                              capture_output=True, text=True, check=True)
+        out.append(tuple(float(v) for v in proc.stdout.split()[-3:]))
     return out
 
 
@@ -161,7 +174,7 @@ def run_cases(names, speed_kmh: float, repeats: int, alone: bool = False) -> lis
     for _ in range(repeats):
         for j, (model, irr, _) in enumerate(setups):
             _timed(model, irr, speed_kmh, best[j])
-    blocks = run_alone(setups, speed_kmh, repeats) if alone else [None] * len(names)
+    blocks = run_alone(names, speed_kmh, repeats) if alone else [None] * len(names)
     rows = []
     for n, (model, irr, res), (wall, cpu, kernel), block in zip(names, setups, best, blocks):
         tracemalloc.start()
@@ -196,7 +209,10 @@ def _parse(argv):
     ap.add_argument("--alone", action="store_true",
                     help="also time every row in a block of its own (page faults)")
     ap.add_argument("--base", default=None, help="row the ratios are taken to (default: first)")
+    ap.add_argument("--one", default=None, help=argparse.SUPPRESS)  # run_alone's child
     a = ap.parse_args(argv)
+    if a.one:
+        return a, [a.one], a.one
     names = [n.strip() for n in a.cases.split(",")]
     unknown = [n for n in names if n not in CASES]
     if unknown:
@@ -230,6 +246,9 @@ def _print(rows, base_row, alone: bool) -> None:
 
 def main(argv=None) -> int:
     a, names, base = _parse(argv)
+    if a.one:
+        _one(a.one, a.speed, a.repeats)
+        return 0
     load0 = _load()
     rows = run_cases(names, a.speed, a.repeats, a.alone)
     print(f"ratios to {base}; load average before / after: {load0} / {_load()}")
