@@ -127,14 +127,7 @@ def main(argv=None) -> int:
     bufs = (np.empty((model.nx, n)), np.empty((max(sim.nd, 1), n)),
             np.empty(n + 1, dtype=np.int64), np.empty((sim.ny, n + 1)))
     kern = batch.kernel(model, dt, R)
-    coefs = np.zeros(2 * R, dtype=np.uintp)
-    keep = []
-    for s in range(2):
-        for lane in range(R):
-            if smp[lane][s].profile is not None:
-                packed = np.ascontiguousarray(crossing._packed_coefficients(smp[lane][s])[1])
-                keep.append(packed)
-                coefs[s * R + lane] = packed.ctypes.data
+    coefs, keep = batch.interleaved_coefficients(smp, R)
     P = np.ascontiguousarray(np.repeat(p[:, None], R, axis=1))
     D = np.empty((R, max(kern.nd, 1), n))
     Y = np.empty((R, kern.ny, n + 1))

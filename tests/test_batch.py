@@ -37,8 +37,9 @@ def _identical(a, b):
     np.testing.assert_array_equal(a.t, b.t)
     for name in a.channels:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
-    for field in ("span_midspan_deflection", "span_peak_deflection", "span_peak_lateral",
-                  "span_peak_twist", "span_peak_acceleration"):
+    for field in ("span_midspan_deflection", "span_peak_deflection", "span_midspan_lateral",
+                  "span_peak_lateral", "span_midspan_twist", "span_peak_twist",
+                  "span_peak_acceleration", "span_peak_lateral_acceleration"):
         fa, fb = getattr(a, field), getattr(b, field)
         assert (fa is None) == (fb is None), field
         if fa is not None:

@@ -17,7 +17,8 @@ formulation) through one compiled loop, ``hl_cross_batch``, that advances
   profile, the beam window and the mode-shape (and rigid-span) means of every magnet
   group, the knot interval of every magnet end on the track grid; only the spline
   averages of the track (their coefficients differ per realisation) are evaluated
-  per lane.
+  per lane, on coefficients interleaved over the lanes (one contiguous read per
+  knot interval, which the compiler vectorises too).
 
 The numbers are those of :func:`~hldesign.simulation.simulate` run one at a time
 (the same operations in the same order; ``tests/test_batch.py`` checks it bit for
@@ -44,8 +45,8 @@ import numpy as np
 from hldesign._cache import registered, registered_function, trim
 from hldesign.errors import ParameterError
 
-__all__ = ["LANES", "BatchKernel", "batch_flags", "flops_per_step", "lane_function",
-           "simulate_batch"]
+__all__ = ["LANES", "BatchKernel", "batch_flags", "flops_per_step", "interleaved_coefficients",
+           "lane_function", "simulate_batch"]
 
 log = logging.getLogger(__name__)
 
@@ -158,25 +159,27 @@ static void hlb_broadcast(double* u, ll npts, ll bs, const ll* rows, ll nrows) {
 }
 
 static void hlb_track(ll npts, const double* X, const double* V, ll ngrid, const double* grid,
-                      const double* const* coef, ll ntask, const double* par, const ll* rows,
+                      const double* coef, ll ntask, const double* par, const ll* rows,
                       ll bs, double* u) {
-  /* hl_track of every lane (the coefficients of lane l at coef[l], 12 per interval:
-     spline 4 | antiderivative 5 | slope 3); the knot intervals are shared */
+  /* hl_track of every lane; the coefficients interleaved over the lanes (12 per interval:
+     spline 4 | antiderivative 5 | slope 3; coefficient c of interval k, lane l at
+     (k * 12 + c) * HL_R + l), so the knot intervals are shared and the lanes' reads are
+     one contiguous block */
   knots g = {grid, ngrid, grid[0], (double)(ngrid - 1) / (grid[ngrid - 1] - grid[0])};
+  const ll os = HL_R, ks = 12 * HL_R;
   ll t, j, l;
   for (j = 0; j < npts; ++j) {
     for (t = 0; t < ntask; ++t) {
       double offset = par[2 * t], len = par[2 * t + 1];
-      double* mean = u + j * bs + rows[2 * t] * HL_R;
-      double* rate = u + j * bs + rows[2 * t + 1] * HL_R;
+      double* restrict mean = u + j * bs + rows[2 * t] * HL_R;
+      double* restrict rate = u + j * bs + rows[2 * t + 1] * HL_R;
       double x = X[j] + offset;
       if (len <= 0) {
         ll k = interval(&g, x);
         double s = x - grid[k];
         for (l = 0; l < HL_R; ++l) {
-          const double* c = coef[l];
-          mean[l] = ppoly(c, 4, 1, 12, k, s);
-          rate[l] = V[j] * ppoly(c + 9, 3, 1, 12, k, s);
+          mean[l] = ppoly(coef + l, 4, os, ks, k, s);
+          rate[l] = V[j] * ppoly(coef + 9 * HL_R + l, 3, os, ks, k, s);
         }
         continue;
       }
@@ -184,9 +187,10 @@ static void hlb_track(ll npts, const double* X, const double* V, ll ngrid, const
       ll ka = interval(&g, xa), kb = interval(&g, xb);
       double sa = xa - grid[ka], sb = xb - grid[kb];
       for (l = 0; l < HL_R; ++l) {
-        const double* c = coef[l];
-        mean[l] = (ppoly(c + 4, 5, 1, 12, kb, sb) - ppoly(c + 4, 5, 1, 12, ka, sa)) / len;
-        rate[l] = V[j] * (ppoly(c, 4, 1, 12, kb, sb) - ppoly(c, 4, 1, 12, ka, sa)) / len;
+        const double* c = coef + l;
+        mean[l] = (ppoly(c + 4 * HL_R, 5, os, ks, kb, sb)
+                   - ppoly(c + 4 * HL_R, 5, os, ks, ka, sa)) / len;
+        rate[l] = V[j] * (ppoly(c, 4, os, ks, kb, sb) - ppoly(c, 4, os, ks, ka, sa)) / len;
       }
     }
   }
@@ -209,7 +213,7 @@ static void hlb_inputs(const hl_plan* P, const double* const* coef, ll npts, con
   }
   for (s = 0; s < 2; ++s)
     if (P->ntrack[s])
-      hlb_track(npts, X, V, P->ngrid[s], P->grid[s], coef + s * HL_R, P->ntrack[s],
+      hlb_track(npts, X, V, P->ngrid[s], P->grid[s], coef[s], P->ntrack[s],
                 P->tpar[s], P->trows[s], bs, u);
   for (j = 0; j < npts; ++j)
     for (i = 0; i < P->ncopy; ++i) {
@@ -422,8 +426,9 @@ class BatchKernel:
             The shared geometry (:class:`~hldesign.simulation.crossing.CrossingPlan` of
             lane 0; its track coefficients are not read).
         coefs : numpy.ndarray
-            ``(2 * lanes,)`` addresses of each lane's packed track coefficients
-            (vertical lanes, then lateral; 0 where a profile is zero).
+            ``(2,)`` addresses of the lanes' track coefficients, vertical then lateral,
+            interleaved over the lanes (:func:`interleaved_coefficients`; 0 where the
+            profiles are zero).
         x0 : numpy.ndarray
             ``(nx, lanes)`` C-contiguous start states; overwritten with the last states.
         p : numpy.ndarray
@@ -505,28 +510,69 @@ def kernel(model, dt: float, lanes: int = LANES) -> BatchKernel:
 
 def _shareable(model, plans, samplers) -> bool:
     """Whether crossings with these plans and samplers can run as lanes of one batch."""
-    keys = ("dt", "n_steps", "X0", "integrator", "record")
     first = plans[0]
     if first["integrator"] != "rk4" or first["record"] != "full" or first["keep_states"]:
         return False
     if model.beam is not None and _simulate_module()._midspan_rows(model) is None:
         return False
-    for plan in plans[1:]:
-        if any(plan[k] != first[k] for k in keys) or \
-                plan["profile"].to_dict() != first["profile"].to_dict():
-            return False
+    return _same_runs(plans) and all(_same_grids([smp[s] for smp in samplers])
+                                     for s in range(2))
+
+
+def _same_runs(plans) -> bool:
+    """Whether the plans share the step, run length, start, integrator and speed profile."""
+    keys = ("dt", "n_steps", "X0", "integrator", "record")
+    first = plans[0]
+    profile = first["profile"].to_dict()
+    return all(all(plan[k] == first[k] for k in keys) and plan["profile"].to_dict() == profile
+               for plan in plans[1:])
+
+
+def _same_grids(samplers) -> bool:
+    """Whether one side's samplers are all zero, or all smooth splines on the same grid."""
+    ref = samplers[0]
+    if any((smp.profile is None) != (ref.profile is None) for smp in samplers):
+        return False
+    if ref.profile is None:
+        return True
+    if not all(smp.smooth and getattr(smp, "_spline", None) is not None for smp in samplers):
+        return False
+    return all(np.array_equal(smp._spline.x, ref._spline.x) for smp in samplers)
+
+
+def interleaved_coefficients(samplers, lanes: int):
+    """``(coefs, keep)``: the track coefficients of the lanes in the batch kernel's layout.
+
+    Parameters
+    ----------
+    samplers : sequence of (TrackSampler, TrackSampler)
+        ``(vertical, lateral)`` samplers of each lane (``lanes`` of them), smooth splines
+        on one grid per side, or zero on that side in every lane.
+    lanes : int
+        Lanes of the kernel.
+
+    Returns
+    -------
+    coefs : numpy.ndarray
+        ``(2,)`` addresses (uintp) of the vertical and lateral blocks (0 for a zero side).
+    keep : list of numpy.ndarray
+        The blocks, ``(intervals, 12, lanes)`` C-contiguous (coefficient ``c`` of interval
+        ``k`` of lane ``l`` at ``(k * 12 + c) * lanes + l``); hold them while the kernel runs.
+    """
+    from hldesign.simulation import crossing
+
+    coefs = np.zeros(2, dtype=np.uintp)
+    keep = []
     for s in range(2):
-        ref = samplers[0][s]
-        for smp in samplers:
-            if (smp[s].profile is None) != (ref.profile is None):
-                return False
-            if smp[s].profile is None:
-                continue
-            if not smp[s].smooth or getattr(smp[s], "_spline", None) is None:
-                return False
-            if not np.array_equal(smp[s]._spline.x, ref._spline.x):
-                return False
-    return True
+        if samplers[0][s].profile is None:
+            continue
+        first = crossing._packed_coefficients(samplers[0][s])[1]
+        block = np.empty(first.shape + (lanes,))
+        for lane, smp in enumerate(samplers[:lanes]):
+            block[:, :, lane] = crossing._packed_coefficients(smp[s])[1]
+        keep.append(block)
+        coefs[s] = block.ctypes.data
+    return coefs, keep
 
 
 def simulate_batch(model, speed, irregularities, *, parameters=None, dt: float | None = None,
@@ -570,10 +616,29 @@ def simulate_batch(model, speed, irregularities, *, parameters=None, dt: float |
     ParameterError, StepSizeError, ResourceLimitError, SolverError
         As :func:`~hldesign.simulation.simulate`, for the first crossing that raises it.
     """
-    from hldesign.simulation.simulate import simulate
-
     irregularities = list(irregularities)
     n = len(irregularities)
+    designs, seeds = _check_batch_arguments(n, parameters, seeds, lanes)
+    common = {"distance": distance, "start_position": start_position, "dt": dt,
+              "fade_in": fade_in, "x0": x0}
+    out: list = [None] * n
+    for lo in range(0, n, lanes):
+        idx = list(range(lo, min(n, lo + lanes)))
+        done = None
+        if len(idx) >= 2:
+            done = _run_group(model, speed, [irregularities[i] for i in idx],
+                              [designs[i] for i in idx], [seeds[i] for i in idx], common,
+                              lanes)
+        if done is None:
+            done = [_alone(model, speed, irregularities[i], designs[i], seeds[i], common)
+                    for i in idx]
+        for i, r in zip(idx, done):
+            out[i] = r
+    return out
+
+
+def _check_batch_arguments(n: int, parameters, seeds, lanes):
+    """``(designs, seeds)``, one per crossing, or a one-line :class:`ParameterError`."""
     if isinstance(parameters, dict) or parameters is None:
         designs = [parameters] * n
     else:
@@ -585,30 +650,16 @@ def simulate_batch(model, speed, irregularities, *, parameters=None, dt: float |
         raise ParameterError(f"seeds: {len(seeds)} seeds for {n} tracks")
     if isinstance(lanes, bool) or not isinstance(lanes, int) or not 1 <= lanes <= 64:
         raise ParameterError(f"lanes = {lanes!r} must be an integer in 1..64")
-    common = {"distance": distance, "start_position": start_position, "dt": dt,
-              "fade_in": fade_in, "x0": x0}
-    out: list = [None] * n
+    return designs, seeds
 
-    def alone(i):
-        r = simulate(model, speed, irregularities[i], parameters=designs[i],
-                             seed=seeds[i], **common)
-        r.metadata["batch_lanes"] = 1
-        return r
 
-    for lo in range(0, n, lanes):
-        idx = list(range(lo, min(n, lo + lanes)))
-        if len(idx) < 2:
-            out[idx[0]] = alone(idx[0])
-            continue
-        done = _run_group(model, speed, [irregularities[i] for i in idx],
-                          [designs[i] for i in idx], [seeds[i] for i in idx], common, lanes)
-        if done is None:
-            for i in idx:
-                out[i] = alone(i)
-        else:
-            for i, r in zip(idx, done):
-                out[i] = r
-    return out
+def _alone(model, speed, irregularity, design, seed, common):
+    """One crossing through :func:`~hldesign.simulation.simulate` (``batch_lanes`` 1)."""
+    from hldesign.simulation.simulate import simulate
+
+    r = simulate(model, speed, irregularity, parameters=design, seed=seed, **common)
+    r.metadata["batch_lanes"] = 1
+    return r
 
 
 def _simulate_module():
@@ -620,86 +671,142 @@ def _simulate_module():
 
 def _run_group(model, speed, tracks, designs, seeds, common, lanes):
     """Up to ``lanes`` crossings through one kernel call, or ``None`` (run them alone)."""
-    from hldesign.interrupts import check_interrupt
-    from hldesign.resources import check_memory
+    t0 = time.perf_counter()
+    preps = _prepare_lanes(model, speed, tracks, designs, common)
+    ready = _group_kernel(model, preps, lanes)
+    if ready is None:
+        return None
+    kern, sim, cplan, samplers = ready
+    pad = list(range(len(tracks))) + [0] * (lanes - len(tracks))  # unused lanes: lane 0
+    coefs, keep = interleaved_coefficients([samplers[i] for i in pad], lanes)
+    N = preps[0][1]["n_steps"]
+    X = np.ascontiguousarray(np.stack([preps[i][2] for i in pad], axis=1), dtype=float)
+    P = np.ascontiguousarray(np.stack([preps[i][0] for i in pad], axis=1), dtype=float)
+    D = np.empty((lanes, max(kern.nd, 1), N))
+    Y = np.empty((lanes, kern.ny, N + 1))
+    n0 = np.empty(N + 1, dtype=np.int64)
+    t1 = time.perf_counter()
+    rc = _integrate(kern, cplan, coefs, X, P, D, Y, n0)
+    del keep
+    timing = {"inputs": (t1 - t0) / len(tracks),
+              "integration": (time.perf_counter() - t1) / len(tracks)}
+    return _lane_results(model, sim, preps, tracks, seeds, (rc, X, D[:, : kern.nd], Y, n0),
+                         timing, lanes)
+
+
+def _prepare_lanes(model, speed, tracks, designs, common):
+    """``simulate``'s checks and run plan of each crossing (``(p, plan, x0, track, None)``)."""
+    sm = _simulate_module()
+    return [sm._prepare(model, speed, trk, distance=common["distance"], duration=None,
+                        start_position=common["start_position"], dt=common["dt"],
+                        integrator="rk4", compile=None, parameters=d, x0=common["x0"],
+                        keep_states=False, fade_in=common["fade_in"], record="full",
+                        chunk_steps=20000, keep_channels=(), histories=True, budget=False)
+            for trk, d in zip(tracks, designs)]
+
+
+def _group_kernel(model, preps, lanes):
+    """``(kernel, simulator, crossing plan of lane 0, samplers)`` of a group, or ``None``
+    when its crossings cannot share a kernel call (memory refused: an error)."""
     from hldesign.simulation import crossing
 
     sm = _simulate_module()
-
-    t0 = time.perf_counter()
-    preps = [sm._prepare(model, speed, trk, distance=common["distance"], duration=None,
-                         start_position=common["start_position"], dt=common["dt"],
-                         integrator="rk4", compile=None, parameters=d, x0=common["x0"],
-                         keep_states=False, fade_in=common["fade_in"], record="full",
-                         chunk_steps=20000, keep_channels=(), histories=True, budget=False)
-             for trk, d in zip(tracks, designs)]
     plans = [pr[1] for pr in preps]
-    plan0 = plans[0]
     if not crossing.enabled() or not all(crossing.smooth_track(pr[3]) for pr in preps):
         return None
-    one = sm._estimate_bytes(model, plan0["n_steps"], "full", False, plan0["chunk"],
-                             sm._sampler_bytes(model, preps[0][3], plan0["X0"],
-                                               plan0["profile"],
-                                               plan0["dt"] * plan0["n_steps"]), fused=True)
-    check_memory(lanes * one, f"a batch of {lanes} crossings ({plan0['n_steps']:.3g} steps)",
-                 "use fewer lanes or a shorter run")
-    kern = kernel(model, plan0["dt"], lanes)
+    _check_group_memory(model, preps[0], lanes)
+    kern = kernel(model, plans[0]["dt"], lanes)
     if not kern.ok:
         log.info("batch kernel unavailable (%s); crossings run one at a time", kern.why)
         return None
-    sim = sm._simulator(model, "rk4", plan0["dt"], None)
+    sim = sm._simulator(model, "rk4", plans[0]["dt"], None)
     if not getattr(sim, "has_cross", False):
         return None
     samplers = [sm._samplers(model, plan, pr[3]) for plan, pr in zip(plans, preps)]
     if not _shareable(model, plans, samplers):
         return None
+    plan0 = plans[0]
     cplan = crossing.plan_for(sim, model, plan0["profile"], plan0["dt"], plan0["X0"],
                               samplers[0])
-    if cplan is None:
-        return None
-    R, m = lanes, len(tracks)
-    pad = list(range(m)) + [0] * (R - m)  # unused lanes repeat lane 0
-    keep = []
-    coefs = np.zeros(2 * R, dtype=np.uintp)
-    for s in range(2):
-        for l_, i in enumerate(pad):
-            smp = samplers[i][s]
-            if smp.profile is not None:
-                _, packed = crossing._packed_coefficients(smp)
-                packed = np.ascontiguousarray(packed, dtype=float)
-                keep.append(packed)
-                coefs[s * R + l_] = packed.ctypes.data
-    N = plan0["n_steps"]
-    X = np.ascontiguousarray(np.stack([preps[i][2] for i in pad], axis=1), dtype=float)
-    P = np.ascontiguousarray(np.stack([preps[i][0] for i in pad], axis=1), dtype=float)
-    D = np.empty((R, max(kern.nd, 1), N))
-    Y = np.empty((R, kern.ny, N + 1))
-    n0 = np.empty(N + 1, dtype=np.int64)
-    t_inputs = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    rc = np.zeros(R, dtype=np.int64)
-    for a in range(0, N, CHUNK_STEPS):  # X carries the states from chunk to chunk
+    return None if cplan is None else (kern, sim, cplan, samplers)
+
+
+def _check_group_memory(model, prep, lanes: int) -> None:
+    """Refuse a batch whose histories would not fit the memory budget."""
+    from hldesign.resources import check_memory
+
+    sm = _simulate_module()
+    plan0 = prep[1]
+    one = sm._estimate_bytes(model, plan0["n_steps"], "full", False, plan0["chunk"],
+                             sm._sampler_bytes(model, prep[3], plan0["X0"], plan0["profile"],
+                                               plan0["dt"] * plan0["n_steps"]), fused=True)
+    check_memory(lanes * one, f"a batch of {lanes} crossings ({plan0['n_steps']:.3g} steps)",
+                 "use fewer lanes or a shorter run")
+
+
+def _integrate(kern, cplan, coefs, X, P, D, Y, n0):
+    """The whole run in kernel calls of :data:`CHUNK_STEPS` (``X`` carries the states);
+    each lane's return code (its first failure)."""
+    from hldesign.interrupts import check_interrupt
+
+    N = D.shape[2]
+    rc = np.zeros(kern.lanes, dtype=np.int64)
+    for a in range(0, N, CHUNK_STEPS):
         b = min(N, a + CHUNK_STEPS)
         rc_a = kern.run(cplan, coefs, X, P, b - a, D, Y, n0, first=a, with_start=a == 0)
         rc = np.where(rc == 0, rc_a, rc)
         check_interrupt()
-    t_int = time.perf_counter() - t1
-    results = []
-    rows = sm._midspan_rows(model)
+    return rc
+
+
+def _lane_results(model, sim, preps, tracks, seeds, arrays, timing, lanes):
+    """The :class:`SimulationResult` of every used lane from the kernel's arrays
+    ``(rc, X, D, Y, n0)`` (the failure of the first failed lane raised)."""
+    from hldesign.simulation import crossing
+
+    sm = _simulate_module()
+    rc, X, D, Y, n0 = arrays
+    m = len(tracks)
     for j in range(m):
-        p, plan, _x, track, _ = preps[j]
-        crossing.check_rc(int(rc[j]), model, "rk4", plan["dt"], plan["dt"] * N)
-        spans = sm._span_results(model, p, plan, n0, None, D[j, : kern.nd],
-                                 X[:, j].copy(), sm._mids(rows, Y[j], model))
-        names = model.output_names
-        channels = {nm: Y[j, i] for i, nm in enumerate(names) if not sm._is_slot_output(nm)}
-        run = {"t": plan["dt"] * np.arange(N + 1), "channels": channels, "statistics": None,
-               "spans": spans, "states": None,
-               "timing": {"inputs": t_inputs / m, "integration": t_int / m}}
+        plan = preps[j][1]
+        crossing.check_rc(int(rc[j]), model, "rk4", plan["dt"], plan["dt"] * plan["n_steps"])
+    spans = _lane_spans(model, preps, X, D, Y, n0)
+    names = model.output_names
+    slot = [sm._is_slot_output(nm) for nm in names]
+    results = []
+    for j in range(m):
+        p, plan, _x, _track, _ = preps[j]
+        channels = {nm: Y[j, i] for i, nm in enumerate(names) if not slot[i]}
+        run = {"t": plan["dt"] * np.arange(plan["n_steps"] + 1), "channels": channels,
+               "statistics": None, "spans": spans[j], "states": None, "timing": dict(timing)}
         r = sm._result(model, p, plan, sim, tracks[j], seeds[j], run, False, "full")
-        r.metadata["batch_lanes"] = R
+        r.metadata["batch_lanes"] = lanes
         results.append(r)
     return results
+
+
+def _lane_spans(model, preps, X, D, Y, n0):
+    """Each used lane's ``{family: (full, peak)}`` span values: fed together
+    (:class:`~hldesign.simulation.spans.LaneSpanTrackers`) when the lanes share their
+    parameters, else one lane at a time (the same numbers either way)."""
+    from hldesign.simulation.spans import MAX_SPAN_MATRIX, LaneSpanTrackers
+
+    sm = _simulate_module()
+    m = len(preps)
+    p, plan = preps[0][0], preps[0][1]
+    rows = sm._midspan_rows(model)
+    shared = all(np.array_equal(pr[0], p) for pr in preps[1:])
+    if model.beam is None or not shared or not LaneSpanTrackers.supports(model, n0):
+        return [sm._span_results(model, pr[0], pr[1], n0, None, D[j], X[:, j].copy(),
+                                 sm._mids(rows, Y[j], model)) for j, pr in enumerate(preps)]
+    n_t = n0.size
+    lanes = LaneSpanTrackers(model, p, plan["dt"], n_t,
+                             model.beam.span_count * n_t <= MAX_SPAN_MATRIX, m)
+    slot_rows = dict(rows)
+    slot_rows.update(sm._acceleration_rows(model))
+    lanes.add_times(n0, {key: Y[:m, r_k] for key, r_k in slot_rows.items()})
+    lanes.add_steps(n0, D[:m])
+    return lanes.finish(int(n0[-1]), sm._position(plan, n_t - 1), X[:, :m])
 
 
 registered_function("simulation.batch._native_target", _native_target)

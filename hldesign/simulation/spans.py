@@ -23,7 +23,8 @@ from hldesign.model.guideway import (
     midspan_factor,
 )
 
-__all__ = ["SpanTracker", "BearingSpanTracker", "SpanTrackers", "MAX_SPAN_MATRIX",
+__all__ = ["SpanTracker", "BearingSpanTracker", "SpanTrackers", "LaneSpanTrackers",
+           "MAX_SPAN_MATRIX",
            "MIDSPAN_PREFIX", "ACCELERATION_KEYS", "acceleration_key", "acceleration_outputs"]
 
 #: Prefix of the per-slot mid-span outputs of each mode family.
@@ -421,3 +422,131 @@ class SpanTrackers:
     def finish(self, n0_last: int, position_last: float, x_last) -> dict:
         """``{key: (full, peak)}`` (see :meth:`SpanTracker.finish`)."""
         return {f: tr.finish(n0_last, position_last, x_last) for f, tr in self.trackers.items()}
+
+
+class LaneSpanTrackers:
+    """:class:`SpanTrackers` of ``lanes`` crossings that share a parameter vector and a
+    window schedule (the lanes of a batch), fed together.
+
+    Every lane's numbers are those of its own :class:`SpanTrackers` bit for bit: the
+    element-wise operations are the same, the mode sums are the same BLAS
+    matrix-vector products (one stacked ``matmul`` call per drop instead of one call
+    per lane), the minima are exact.  Only plain :class:`SpanTracker` families
+    (no elastic bearings) and a non-decreasing window start are fed this way
+    (:meth:`supports`).
+
+    Parameters
+    ----------
+    model, p, dt, n_t, keep_full
+        As :class:`SpanTrackers` (``p``: the parameter vector every lane shares).
+    lanes : int
+        Number of crossings.
+    """
+
+    def __init__(self, model, p, dt: float, n_t: int, keep_full: bool, lanes: int) -> None:
+        self.template = SpanTrackers(model, p, dt, n_t, False)
+        self.lanes = int(lanes)
+        self.full, self.peak = {}, {}
+        for key, tr in self.template.trackers.items():
+            keep = keep_full and tr.quantity == "deflection"
+            self.full[key] = np.zeros((self.lanes, tr.n_spans, n_t)) if keep else None
+            self.peak[key] = np.zeros((self.lanes, tr.n_spans))
+
+    @staticmethod
+    def supports(model, n0) -> bool:
+        """Whether lanes of ``model`` with window starts ``n0`` can be fed together."""
+        n0 = np.asarray(n0)
+        return (model.beam is not None and not model.beam.bearing_families
+                and bool(n0.size) and bool(np.all(n0[1:] >= n0[:-1])))
+
+    def add_times(self, n0, mids: dict) -> None:
+        """Record every output time of the run.
+
+        Parameters
+        ----------
+        n0 : numpy.ndarray
+            Window start span at every output time (shared by the lanes).
+        mids : dict
+            ``{key: (lanes, n_slots, n_t) array}``: each lane's mid-span value [m, rad
+            or m/s^2] of every window slot (the model's per-slot outputs).
+        """
+        cuts = np.flatnonzero(n0[1:] != n0[:-1]) + 1
+        starts = np.concatenate([[0], cuts])
+        ends = np.concatenate([cuts, [n0.size]])
+        first = n0[starts].tolist()
+        for key, tr in self.template.trackers.items():
+            full, peak = self.full[key], self.peak[key]
+            for s in range(tr.beam.n_slots):
+                mid = mids[key][:, s]
+                lows = np.minimum.reduceat(tr._low(mid), starts, axis=1)
+                for i, (a, b, j0) in enumerate(zip(starts.tolist(), ends.tolist(), first)):
+                    j = j0 + s
+                    if not 0 <= j < tr.n_spans:
+                        continue
+                    if full is not None:
+                        full[:, j, a:b] = mid[:, a:b]
+                    low = lows[:, i]
+                    peak[:, j] = np.where(low < peak[:, j], low, peak[:, j])
+
+    def add_steps(self, n0, D) -> None:
+        """Free vibration of the spans dropped after each step.
+
+        Parameters
+        ----------
+        n0 : numpy.ndarray
+            Window start span at every output time (shared by the lanes).
+        D : numpy.ndarray
+            ``(lanes, 2 n_coords, steps)`` dropped modal state of each lane after each
+            step (as :meth:`SpanTracker.add_steps`).
+        """
+        moved = np.flatnonzero(n0[1:] != n0[:-1]).tolist()
+        for key, tr in self.template.trackers.items():
+            nc = tr.beam.n_coords
+            for k in (k for k in moved if 0 <= n0[k] < tr.n_spans):
+                q0, v0 = tr._released(D[:, tr.cols, k], D[:, nc + tr.cols, k])
+                self._release(key, tr, int(n0[k]), k + 1, q0, v0)
+
+    def _release(self, key, tr, j: int, start: int, q0, v0, history: bool = True) -> None:
+        """Span ``j`` of every lane released at output time ``start`` with ``(q0, v0)``
+        (``(lanes, modes)``): its history to the end of the run (``history``, if kept)
+        and its peak."""
+        full, peak = self.full[key], self.peak[key]
+        b = (v0 + tr.zeta * tr.omega * q0) / tr.wd
+        if history and full is not None:
+            ec, es = tr._history_table(tr.n_t - start)
+            full[:, j, start:] = (np.matmul((tr.factors * q0)[:, None, :], ec)
+                                  + np.matmul((tr.factors * b)[:, None, :], es))[:, 0]
+        env, cos, sin = tr._peak_trig
+        q = env * (q0[:, :, None] * cos + b[:, :, None] * sin)
+        low = tr._low(tr.factors @ q).min(axis=1)
+        peak[:, j] = np.where(low < peak[:, j], low, peak[:, j])
+
+    def finish(self, n0_last: int, position_last: float, x_last) -> list:
+        """Close the run (:meth:`SpanTracker.finish` of every lane).
+
+        Parameters
+        ----------
+        n0_last : int
+            Window start span at the last time.
+        position_last : float
+            Car-body centre [m] at the last time.
+        x_last : numpy.ndarray
+            ``(nx, lanes)`` last states.
+
+        Returns
+        -------
+        list of dict
+            Per lane ``{key: (full, peak)}`` as :meth:`SpanTrackers.finish`.
+        """
+        for key, tr in self.template.trackers.items():
+            beam = tr.beam
+            rear_end = position_last - beam.rear_extent
+            for s in range(beam.n_slots):
+                j = n0_last + s
+                if 0 <= j < tr.n_spans and (j + 1) * beam.span_length <= rear_end:
+                    qi = beam.q_index[s, tr.cols]
+                    q0, v0 = tr._released(x_last[qi].T, x_last[qi + tr.model.n_q].T)
+                    self._release(key, tr, j, 0, q0, v0, history=False)
+        return [{key: (None if self.full[key] is None else self.full[key][lane],
+                       -self.peak[key][lane]) for key in self.template.trackers}
+                for lane in range(self.lanes)]
