@@ -804,7 +804,7 @@ def _lane_spans(model, preps, X, D, Y, n0):
                              model.beam.span_count * n_t <= MAX_SPAN_MATRIX, m)
     slot_rows = dict(rows)
     slot_rows.update(sm._acceleration_rows(model))
-    lanes.add_times(n0, {key: Y[:m, r_k] for key, r_k in slot_rows.items()})
+    lanes.add_times(n0, {key: [Y[:m, r] for r in r_k] for key, r_k in slot_rows.items()})
     lanes.add_steps(n0, D[:m])
     return lanes.finish(int(n0[-1]), sm._position(plan, n_t - 1), X[:, :m])
 

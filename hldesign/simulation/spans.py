@@ -449,7 +449,10 @@ class LaneSpanTrackers:
         self.full, self.peak = {}, {}
         for key, tr in self.template.trackers.items():
             keep = keep_full and tr.quantity == "deflection"
-            self.full[key] = np.zeros((self.lanes, tr.n_spans, n_t)) if keep else None
+            # one array per lane (as each lane's own tracker holds it: the allocator
+            # recycles arrays of this size, a single (lanes, ...) block would be new pages)
+            self.full[key] = [np.zeros((tr.n_spans, n_t)) for _ in range(self.lanes)] \
+                if keep else None
             self.peak[key] = np.zeros((self.lanes, tr.n_spans))
 
     @staticmethod
@@ -467,8 +470,8 @@ class LaneSpanTrackers:
         n0 : numpy.ndarray
             Window start span at every output time (shared by the lanes).
         mids : dict
-            ``{key: (lanes, n_slots, n_t) array}``: each lane's mid-span value [m, rad
-            or m/s^2] of every window slot (the model's per-slot outputs).
+            ``{key: [(lanes, n_t) array of each window slot]}``: each lane's mid-span
+            value [m, rad or m/s^2] of the slot (the model's per-slot outputs).
         """
         cuts = np.flatnonzero(n0[1:] != n0[:-1]) + 1
         starts = np.concatenate([[0], cuts])
@@ -477,14 +480,15 @@ class LaneSpanTrackers:
         for key, tr in self.template.trackers.items():
             full, peak = self.full[key], self.peak[key]
             for s in range(tr.beam.n_slots):
-                mid = mids[key][:, s]
+                mid = mids[key][s]
                 lows = np.minimum.reduceat(tr._low(mid), starts, axis=1)
                 for i, (a, b, j0) in enumerate(zip(starts.tolist(), ends.tolist(), first)):
                     j = j0 + s
                     if not 0 <= j < tr.n_spans:
                         continue
                     if full is not None:
-                        full[:, j, a:b] = mid[:, a:b]
+                        for lane, f in enumerate(full):
+                            f[j, a:b] = mid[lane, a:b]
                     low = lows[:, i]
                     peak[:, j] = np.where(low < peak[:, j], low, peak[:, j])
 
@@ -499,27 +503,35 @@ class LaneSpanTrackers:
             ``(lanes, 2 n_coords, steps)`` dropped modal state of each lane after each
             step (as :meth:`SpanTracker.add_steps`).
         """
-        moved = np.flatnonzero(n0[1:] != n0[:-1]).tolist()
+        moved = np.flatnonzero(n0[1:] != n0[:-1])
         for key, tr in self.template.trackers.items():
             nc = tr.beam.n_coords
-            for k in (k for k in moved if 0 <= n0[k] < tr.n_spans):
-                q0, v0 = tr._released(D[:, tr.cols, k], D[:, nc + tr.cols, k])
-                self._release(key, tr, int(n0[k]), k + 1, q0, v0)
+            k = moved[(n0[moved] >= 0) & (n0[moved] < tr.n_spans)]
+            if k.size == 0:
+                continue
+            q0 = np.moveaxis(D[:, tr.cols][:, :, k], 2, 0)  # (drops, lanes, modes)
+            v0 = np.moveaxis(D[:, nc + tr.cols][:, :, k], 2, 0)
+            q0, v0 = tr._released(q0, v0)
+            self._release(key, tr, n0[k].tolist(), (k + 1).tolist(), q0, v0)
 
-    def _release(self, key, tr, j: int, start: int, q0, v0, history: bool = True) -> None:
-        """Span ``j`` of every lane released at output time ``start`` with ``(q0, v0)``
-        (``(lanes, modes)``): its history to the end of the run (``history``, if kept)
-        and its peak."""
+    def _release(self, key, tr, spans, starts, q0, v0, history: bool = True) -> None:
+        """Spans ``spans`` (distinct) of every lane released at output times ``starts``
+        with ``(q0, v0)`` (``(spans, lanes, modes)``): their histories to the end of the
+        run (``history``, if kept) and their peaks."""
         full, peak = self.full[key], self.peak[key]
         b = (v0 + tr.zeta * tr.omega * q0) / tr.wd
         if history and full is not None:
-            ec, es = tr._history_table(tr.n_t - start)
-            full[:, j, start:] = (np.matmul((tr.factors * q0)[:, None, :], ec)
-                                  + np.matmul((tr.factors * b)[:, None, :], es))[:, 0]
+            fq, fb = tr.factors * q0, tr.factors * b
+            for d, (j, start) in enumerate(zip(spans, starts)):
+                ec, es = tr._history_table(tr.n_t - start)
+                for lane, f in enumerate(full):  # the products and sum of _history
+                    row = f[j, start:]
+                    np.matmul(fq[d, lane], ec, out=row)
+                    row += fb[d, lane] @ es
         env, cos, sin = tr._peak_trig
-        q = env * (q0[:, :, None] * cos + b[:, :, None] * sin)
-        low = tr._low(tr.factors @ q).min(axis=1)
-        peak[:, j] = np.where(low < peak[:, j], low, peak[:, j])
+        q = env * (q0[..., None] * cos + b[..., None] * sin)
+        low = tr._low(tr.factors @ q).min(axis=-1).T  # (lanes, spans)
+        peak[:, spans] = np.where(low < peak[:, spans], low, peak[:, spans])
 
     def finish(self, n0_last: int, position_last: float, x_last) -> list:
         """Close the run (:meth:`SpanTracker.finish` of every lane).
@@ -546,7 +558,7 @@ class LaneSpanTrackers:
                 if 0 <= j < tr.n_spans and (j + 1) * beam.span_length <= rear_end:
                     qi = beam.q_index[s, tr.cols]
                     q0, v0 = tr._released(x_last[qi].T, x_last[qi + tr.model.n_q].T)
-                    self._release(key, tr, j, 0, q0, v0, history=False)
+                    self._release(key, tr, [j], [0], q0[None], v0[None], history=False)
         return [{key: (None if self.full[key] is None else self.full[key][lane],
                        -self.peak[key][lane]) for key in self.template.trackers}
                 for lane in range(self.lanes)]
