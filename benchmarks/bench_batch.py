@@ -12,7 +12,8 @@ minimum over ``--repeats`` rounds, one-at-a-time and batched alternating in ever
   times steps times lanes, against a measured single-core peak (numpy dgemm, 2000 x 2000,
   BLAS pinned to one thread);
 * ``simulate``: ``simulate()`` per new track against ``simulate_batch`` of the same
-  number of new tracks (each round new seeds: no sampler reuse), crossings per second;
+  number of new tracks (each round new seeds: no sampler reuse), crossings per second
+  of wall clock and of the process's CPU time (the machine is shared);
 * ``--verify N``: ``design.verify.monte_carlo`` of the nominal design (default problem,
   sample constraint, serial executor), ``N`` crossings per speed, tasks of one crossing
   against tasks of ``--lanes`` (results checked identical).
@@ -31,6 +32,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import functools  # noqa: E402
 import subprocess  # noqa: E402
 import time  # noqa: E402
 
@@ -82,26 +84,18 @@ def verify_rows(n: int, repeats: int, lanes: int) -> None:
           f"results {'identical' if same else 'DIFFER'})")
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--lanes", type=int, default=8)
-    ap.add_argument("--verify", type=int, default=0,
-                    help="also time monte_carlo with this many crossings per speed")
-    ap.add_argument("--repeats-verify", type=int, default=2)
-    args = ap.parse_args(argv)
-    R = args.lanes
+def _timed_cpu(fn) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds of ``fn()`` (the process's CPU time: less sensitive to the
+    other engineers' load than the wall clock)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t0, time.process_time() - c0
 
-    from hldesign.irregularity import TrackIrregularity
-    from hldesign.model import build_capsule_model
-    from hldesign.simulation import batch, crossing, kmh, simulate
-    from hldesign.simulation.schedule import grid_step, make_samplers, track_range
 
-    print(uptime())
-    model = build_capsule_model("kisilowski2020")
-    v, dt = kmh(2000.0), 1e-4
-    tracks = [TrackIrregularity.from_psd("low", seed=10 + i) for i in range(R)]
-    # warm-up and the bit-identity check
+def identity_row(model, v, dt, tracks, R):
+    """Both paths on the same tracks: the largest relative difference of every channel."""
+    from hldesign.simulation import batch, simulate
+
     one = [simulate(model, v, t, dt=dt) for t in tracks]
     many = batch.simulate_batch(model, v, tracks, dt=dt, lanes=R)
     worst = 0.0
@@ -113,9 +107,14 @@ def main(argv=None) -> int:
                                          / max(float(np.max(np.abs(a[ch]))), 1e-300)))
     print(f"{R} crossings, batched vs one at a time: largest relative difference {worst:.1e}"
           f" ({'bit-identical' if worst == 0 else 'differs'})")
+    return one[0].metadata
 
-    # the kernels alone on ready plans
-    md = one[0].metadata
+
+def _ready_plans(model, v, dt, tracks, md):
+    """Crossing plans, samplers and parameters of the tracks (the kernels' inputs)."""
+    from hldesign.simulation import batch, crossing
+    from hldesign.simulation.schedule import grid_step, make_samplers, track_range
+
     n, x0pos = md["n_steps"], md["start_position_m"]
     sm = batch._simulate_module()
     sim = sm._simulator(model, "rk4", dt, None)
@@ -123,7 +122,15 @@ def main(argv=None) -> int:
     smp = [make_samplers(sm.faded_irregularity(model, t, x0pos)[0], lo, hi, grid_step(t))
            for t in tracks]
     plans = [crossing.plan_for(sim, model, v, dt, x0pos, s) for s in smp]
-    p = model.parameter_vector(None)
+    return sim, smp, plans, model.parameter_vector(None)
+
+
+def kernel_rows(model, v, dt, tracks, md, R, repeats):
+    """The compiled loops alone on ready plans, and their achieved GFLOP/s."""
+    from hldesign.simulation import batch, crossing
+
+    n = md["n_steps"]
+    sim, smp, plans, p = _ready_plans(model, v, dt, tracks, md)
     bufs = (np.empty((model.nx, n)), np.empty((max(sim.nd, 1), n)),
             np.empty(n + 1, dtype=np.int64), np.empty((sim.ny, n + 1)))
     kern = batch.kernel(model, dt, R)
@@ -141,7 +148,7 @@ def main(argv=None) -> int:
         kern.run(plans[0], coefs, np.zeros((model.nx, R)), P, n, D, Y, n0)
 
     ts, tb = [], []
-    for _ in range(args.repeats):
+    for _ in range(repeats):
         ts.append(_timed(scalar_kernels))
         tb.append(_timed(batch_kernel))
     ks, kb = min(ts), min(tb)
@@ -156,22 +163,58 @@ def main(argv=None) -> int:
     print(f"{'  per crossing [ms]':<34}{1e3 * ks / R:>15.2f}{1e3 * kb / R:>12.2f}")
     print(f"{'  achieved GFLOP/s':<34}{gf(ks):>15.2f}{gf(kb):>12.2f}"
           f"   ({100 * gf(ks) / peak:.0f} % / {100 * gf(kb) / peak:.0f} % of dgemm)")
+    del keep
 
-    # simulate() per new track vs simulate_batch of new tracks
+
+def _one_at_a_time(model, v, tracks, dt):
+    from hldesign.simulation import simulate
+
+    return [simulate(model, v, x, dt=dt) for x in tracks]
+
+
+def simulate_rows(model, v, dt, R, repeats):
+    """``simulate()`` per new track against ``simulate_batch`` of as many new tracks
+    (new seeds every round: no sampler reuse), wall clock and process CPU time."""
+    from hldesign.irregularity import TrackIrregularity
+    from hldesign.simulation import batch
+
     seed = 1000
-    ts, tb = [], []
-    for _ in range(args.repeats):
+    t = {"one": [], "batch": []}
+    for _ in range(repeats):
         new = [TrackIrregularity.from_psd("low", seed=seed + i) for i in range(R)]
-        seed += R
-        ts.append(_timed(lambda: [simulate(model, v, t, dt=dt) for t in new]))  # noqa: B023
-        new = [TrackIrregularity.from_psd("low", seed=seed + i) for i in range(R)]
-        seed += R
-        tb.append(_timed(lambda: batch.simulate_batch(model, v, new, dt=dt,  # noqa: B023
-                                                      lanes=R)))
-    ss, sb = min(ts), min(tb)
-    print(f"{'simulate, new track each [1/s]':<34}{R / ss:>15.1f}{R / sb:>12.1f}"
-          f"{ss / sb:>8.2f}")
-    print(f"{'  per crossing [ms]':<34}{1e3 * ss / R:>15.2f}{1e3 * sb / R:>12.2f}")
+        t["one"].append(_timed_cpu(functools.partial(_one_at_a_time, model, v, new, dt)))
+        new = [TrackIrregularity.from_psd("low", seed=seed + R + i) for i in range(R)]
+        t["batch"].append(_timed_cpu(functools.partial(batch.simulate_batch, model, v, new,
+                                                       dt=dt, lanes=R)))
+        seed += 2 * R
+    for k, label in ((0, "wall"), (1, "CPU")):
+        ss, sb = min(x[k] for x in t["one"]), min(x[k] for x in t["batch"])
+        print(f"{'simulate, new track [1/s, ' + label + ']':<34}{R / ss:>15.1f}{R / sb:>12.1f}"
+              f"{ss / sb:>8.2f}")
+        print(f"{'  per crossing [ms]':<34}{1e3 * ss / R:>15.2f}{1e3 * sb / R:>12.2f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--lanes", type=int, default=8)
+    ap.add_argument("--verify", type=int, default=0,
+                    help="also time monte_carlo with this many crossings per speed")
+    ap.add_argument("--repeats-verify", type=int, default=2)
+    args = ap.parse_args(argv)
+    R = args.lanes
+
+    from hldesign.irregularity import TrackIrregularity
+    from hldesign.model import build_capsule_model
+    from hldesign.simulation import kmh
+
+    print(uptime())
+    model = build_capsule_model("kisilowski2020")
+    v, dt = kmh(2000.0), 1e-4
+    tracks = [TrackIrregularity.from_psd("low", seed=10 + i) for i in range(R)]
+    md = identity_row(model, v, dt, tracks, R)  # warm-up and the bit-identity check
+    kernel_rows(model, v, dt, tracks, md, R, args.repeats)
+    simulate_rows(model, v, dt, R, args.repeats)
     if args.verify:
         verify_rows(args.verify, args.repeats_verify, R)
     print(uptime())
