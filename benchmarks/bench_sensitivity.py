@@ -46,32 +46,15 @@ def _flops(fn) -> int | None:
     return sum(fn.instruction_id(k) not in free for k in range(fn.n_instructions()))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=9)
-    ap.add_argument("--n", default="0,1,2,4,8", help="numbers of parameters")
-    ap.add_argument("--fused", action="store_true",
-                    help="SensitivityRun(fused=True): the fused crossing kernel")
-    args = ap.parse_args(argv)
-
+def _plain_rows(model, v, dt, irr, p):
+    """The plain crossing, as the fused kernel and as the step loop on a schedule:
+    ``({row: callable}, steps)``."""
     import importlib
 
-    from hldesign.design import SensitivityRun
-    from hldesign.design.channels import default_channels
-    from hldesign.irregularity import TrackIrregularity
-    from hldesign.model import build_capsule_model
-    from hldesign.simulation import crossing, kmh
+    from hldesign.simulation import crossing
     from hldesign.simulation.schedule import build_schedule, grid_step, make_samplers, track_range
 
     sm = importlib.import_module("hldesign.simulation.simulate")
-    print(uptime())
-    model = build_capsule_model("kisilowski2020")
-    v, dt = kmh(2000.0), 5e-4
-    irr = TrackIrregularity.from_psd("low", seed=1)
-    lim, com = default_channels(model, None, None)
-    outs = list(lim) + list(com)
-    p = np.array(model.parameter_values, dtype=float)
-
     start, dist = sm.default_run(model)
     n = int(np.ceil(dist / (v * dt) - 1e-9))
     sim = sm._simulator(model, "rk4", dt, None)
@@ -83,31 +66,69 @@ def main(argv=None) -> int:
     timed = {"plain kernel": lambda: crossing.run_crossing(sim, plan, np.zeros(model.nx), p,
                                                            0, *bufs),
              "plain step loop": lambda: sim.run(np.zeros(model.nx), U, p)}
-    flops = {}
-    for k in (int(x) for x in args.n.split(",")):
-        t0 = time.perf_counter()
-        kw = {"fused": True} if args.fused else {}
-        run = SensitivityRun(model, v, irr, dt, PARAMETERS[:k], outs, **kw)
-        try:
-            run.run(p)
-        except ValueError as exc:
-            print(f"n = {k}: skipped ({exc})")
-            continue
-        build = time.perf_counter() - t0
-        s = run._sim
-        so = (_flops(s.step), _flops(s.outputs_fn))
-        flops[f"n = {k}"] = so
-        fused = getattr(run, "_plan", None) is not None
-        print(f"n = {k}: built and first run in {build:.1f} s; flops per step {so[0]}, "
-              f"per output time {so[1]}; path "
-              f"{'fused kernel' if fused else 'schedule + loop + outputs'}", flush=True)
-        timed[f"n = {k}"] = (lambda r=run: r.run(p))
+    return timed, n
+
+
+def _sensitivity_row(model, v, irr, dt, k, outs, p, fused: bool):
+    """A :class:`SensitivityRun` with ``k`` parameters, built and run once (printed), or
+    ``None`` if it cannot be built."""
+    from hldesign.design import SensitivityRun
+
+    t0 = time.perf_counter()
+    run = SensitivityRun(model, v, irr, dt, PARAMETERS[:k], outs,
+                         **({"fused": True} if fused else {}))
+    try:
+        run.run(p)
+    except ValueError as exc:
+        print(f"n = {k}: skipped ({exc})")
+        return None
+    build = time.perf_counter() - t0
+    s = run._sim
+    so = (_flops(s.step), _flops(s.outputs_fn))
+    path = "fused kernel" if getattr(run, "_plan", None) is not None \
+        else "schedule + loop + outputs"
+    print(f"n = {k}: built and first run in {build:.1f} s; flops per step {so[0]}, "
+          f"per output time {so[1]}; path {path}", flush=True)
+    return run
+
+
+def _best_cpu(timed: dict, repeats: int) -> dict:
+    """Minimum CPU time of each row over ``repeats`` rounds (the rows alternate)."""
     best = dict.fromkeys(timed, float("inf"))
-    for _ in range(args.repeats):
+    for _ in range(repeats):
         for name, fn in timed.items():
             t0 = time.process_time()
             fn()
             best[name] = min(best[name], time.process_time() - t0)
+    return best
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--n", default="0,1,2,4,8", help="numbers of parameters")
+    ap.add_argument("--fused", action="store_true",
+                    help="SensitivityRun(fused=True): the fused crossing kernel")
+    args = ap.parse_args(argv)
+
+    from hldesign.design.channels import default_channels
+    from hldesign.irregularity import TrackIrregularity
+    from hldesign.model import build_capsule_model
+    from hldesign.simulation import kmh
+
+    print(uptime())
+    model = build_capsule_model("kisilowski2020")
+    v, dt = kmh(2000.0), 5e-4
+    irr = TrackIrregularity.from_psd("low", seed=1)
+    lim, com = default_channels(model, None, None)
+    outs = list(lim) + list(com)
+    p = np.array(model.parameter_values, dtype=float)
+    timed, n = _plain_rows(model, v, dt, irr, p)
+    for k in (int(x) for x in args.n.split(",")):
+        run = _sensitivity_row(model, v, irr, dt, k, outs, p, args.fused)
+        if run is not None:
+            timed[f"n = {k}"] = (lambda r=run: r.run(p))
+    best = _best_cpu(timed, args.repeats)
     base = best["plain kernel"]
     print(f"{n} steps of {dt:g} s, {len(outs)} outputs; CPU time, min of {args.repeats}")
     print(f"{'row':<18}{'ms':>9}{'/ plain':>9}{'target':>8}")

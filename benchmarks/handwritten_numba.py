@@ -91,70 +91,76 @@ def _shapes(X, n0, c, out):
 
 
 @numba.njit(cache=True)
-def _rhs(x, u, c, xdot):
-    """x' = f(x, u): u = [irregularities (16), shapes (12), shape rates (12)]."""
-    q = x[:N_Q]
-    qd = x[N_Q:]
-    Q = np.zeros(N_Q)
+def _deck_under_frame(i, q, qd, u):
+    """Mean deflection under frame ``i``'s magnets and its rate (window slots 0, 1)."""
+    w = 0.0
+    wd = 0.0
+    for j in range(N_SHAPE // 2):
+        psi = u[N_IRR + i * 6 + j]
+        psid = u[N_IRR + N_SHAPE + i * 6 + j]
+        w += q[11 + j] * psi
+        wd += qd[11 + j] * psi + q[11 + j] * psid
+    return w, wd
+
+
+@numba.njit(cache=True)
+def _primary(i, side, w, wd, q, qd, u, c, Q):
+    """Levitation and guidance forces of one magnet side of frame ``i`` into ``Q``."""
     hm = c[C_HM]
+    iz = 5 + 3 * i
+    iy = iz + 1
+    ip = iz + 2
+    sg = 1.0 if side == 0 else -1.0
+    a = 4 * (2 * i + side)
+    F0 = c[C_G] * (0.5 * c[C_MC] + c[C_MF]) / 2.0
+    # primary levitation
+    gap = w + u[a] - (q[iz] + sg * hm * q[ip])
+    gapd = wd + u[a + 1] - (qd[iz] + sg * hm * qd[ip])
+    f = 0.5 * c[C_KPV] * gap + 0.5 * c[C_CPV] * gapd
+    Q[iz] += f
+    Q[ip] += f * sg * hm
+    for j in range(N_SHAPE // 2):
+        Q[11 + j] -= (f + F0) * u[N_IRR + i * 6 + j]
+    # primary guidance
+    gl = sg * (q[iy] - u[a + 2])
+    gld = sg * (qd[iy] - u[a + 3])
+    fl = 0.5 * c[C_KPL] * gl + 0.5 * c[C_CPL] * gld
+    Q[iy] -= fl * sg
+
+
+@numba.njit(cache=True)
+def _secondary(i, side, q, qd, c, Q):
+    """Secondary vertical and lateral forces of one side of frame ``i`` into ``Q``."""
     bs = c[C_BS]
     hcg = c[C_HCG]
-    kpv = 0.5 * c[C_KPV]
-    cpv = 0.5 * c[C_CPV]
-    kpl = 0.5 * c[C_KPL]
-    cpl = 0.5 * c[C_CPL]
-    ksv = 0.5 * c[C_KSV]
-    csv = 0.5 * c[C_CSV]
-    ksl = 0.5 * c[C_KSL]
-    csl = 0.5 * c[C_CSL]
-    F0 = c[C_G] * (0.5 * c[C_MC] + c[C_MF]) / 2.0
-    for i in range(2):
-        x_off = c[C_XF] if i == 0 else -c[C_XF]
-        iz = 5 + 3 * i
-        iy = iz + 1
-        ip = iz + 2
-        # mean deflection under the frame's magnets and its rate (slots 0, 1)
-        w = 0.0
-        wd = 0.0
-        for j in range(N_SHAPE // 2):
-            psi = u[N_IRR + i * 6 + j]
-            psid = u[N_IRR + N_SHAPE + i * 6 + j]
-            w += q[11 + j] * psi
-            wd += qd[11 + j] * psi + q[11 + j] * psid
-        for side in range(2):
-            sg = 1.0 if side == 0 else -1.0
-            a = 4 * (2 * i + side)
-            # primary levitation
-            gap = w + u[a] - (q[iz] + sg * hm * q[ip])
-            gapd = wd + u[a + 1] - (qd[iz] + sg * hm * qd[ip])
-            f = kpv * gap + cpv * gapd
-            Q[iz] += f
-            Q[ip] += f * sg * hm
-            for j in range(N_SHAPE // 2):
-                Q[11 + j] -= (f + F0) * u[N_IRR + i * 6 + j]
-            # primary guidance
-            gl = sg * (q[iy] - u[a + 2])
-            gld = sg * (qd[iy] - u[a + 3])
-            fl = kpl * gl + cpl * gld
-            Q[iy] -= fl * sg
-            # secondary vertical
-            d = (q[iz] + sg * bs * q[ip]) - (q[0] - x_off * q[1] + sg * bs * q[4])
-            dd = (qd[iz] + sg * bs * qd[ip]) - (qd[0] - x_off * qd[1] + sg * bs * qd[4])
-            fs = ksv * d + csv * dd
-            Q[iz] -= fs
-            Q[ip] -= fs * sg * bs
-            Q[0] += fs
-            Q[1] -= fs * x_off
-            Q[4] += fs * sg * bs
-            # secondary lateral
-            d = q[iy] - (q[2] + x_off * q[3] + hcg * q[4])
-            dd = qd[iy] - (qd[2] + x_off * qd[3] + hcg * qd[4])
-            fs = ksl * d + csl * dd
-            Q[iy] -= fs
-            Q[2] += fs
-            Q[3] += fs * x_off
-            Q[4] += fs * hcg
-    # beam modes: modal mass m_g L / 2
+    x_off = c[C_XF] if i == 0 else -c[C_XF]
+    iz = 5 + 3 * i
+    iy = iz + 1
+    ip = iz + 2
+    sg = 1.0 if side == 0 else -1.0
+    # secondary vertical
+    d = (q[iz] + sg * bs * q[ip]) - (q[0] - x_off * q[1] + sg * bs * q[4])
+    dd = (qd[iz] + sg * bs * qd[ip]) - (qd[0] - x_off * qd[1] + sg * bs * qd[4])
+    fs = 0.5 * c[C_KSV] * d + 0.5 * c[C_CSV] * dd
+    Q[iz] -= fs
+    Q[ip] -= fs * sg * bs
+    Q[0] += fs
+    Q[1] -= fs * x_off
+    Q[4] += fs * sg * bs
+    # secondary lateral
+    d = q[iy] - (q[2] + x_off * q[3] + hcg * q[4])
+    dd = qd[iy] - (qd[2] + x_off * qd[3] + hcg * qd[4])
+    fs = 0.5 * c[C_KSL] * d + 0.5 * c[C_CSL] * dd
+    Q[iy] -= fs
+    Q[2] += fs
+    Q[3] += fs * x_off
+    Q[4] += fs * hcg
+
+
+@numba.njit(cache=True)
+def _beam_modes(q, qd, c, Q):
+    """Modal stiffness and damping of the window's span modes (modal mass m_g L / 2), and
+    the division of their forces by that mass."""
     L = c[C_L]
     mm = 0.5 * c[C_MG] * L
     cw = math.sqrt(c[C_EI] / c[C_MG])
@@ -165,6 +171,11 @@ def _rhs(x, u, c, xdot):
             j = 11 + 3 * s + k
             Q[j] -= mm * (om * om * q[j] + 2.0 * zeta * om * qd[j])
             Q[j] /= mm
+
+
+@numba.njit(cache=True)
+def _accelerations(Q, qd, c, xdot):
+    """``xdot = [qd; M^-1 Q]`` (the rigid bodies' masses and inertias)."""
     Q[0] /= c[C_MC]
     Q[1] /= c[C_JP]
     Q[2] /= c[C_MC]
@@ -177,6 +188,21 @@ def _rhs(x, u, c, xdot):
     for j in range(N_Q):
         xdot[j] = qd[j]
         xdot[N_Q + j] = Q[j]
+
+
+@numba.njit(cache=True)
+def _rhs(x, u, c, xdot):
+    """x' = f(x, u): u = [irregularities (16), shapes (12), shape rates (12)]."""
+    q = x[:N_Q]
+    qd = x[N_Q:]
+    Q = np.zeros(N_Q)
+    for i in range(2):
+        w, wd = _deck_under_frame(i, q, qd, u)
+        for side in range(2):
+            _primary(i, side, w, wd, q, qd, u, c, Q)
+            _secondary(i, side, q, qd, c, Q)
+    _beam_modes(q, qd, c, Q)
+    _accelerations(Q, qd, c, xdot)
 
 
 @numba.njit(cache=True)
