@@ -147,3 +147,39 @@ def test_the_cache_key_names_the_cpu_target(monkeypatch):
     monkeypatch.setenv("HLDESIGN_BATCH_NATIVE", "0")
     flags0, _ = batch.batch_flags(cc)
     assert "-march=native" not in flags0 and "-ffp-contract=off" in flags0
+
+
+def test_realisations_synthesised_together_equal_each_alone():
+    from hldesign.irregularity.harmonic import evaluated_together, harmonic_parts
+
+    tracks = _tracks(range(5))
+    faded = [t.faded(10.0, 30.0) for t in tracks]
+    x = -20.0 + 0.05 * np.arange(9000)  # two chirp blocks
+    alone = [(t.vertical(x), t.lateral(x), t.vertical.derivative(x), t.lateral.derivative(x))
+             for t in faded]
+    parts = [h for t in faded for h in harmonic_parts(t.vertical) + harmonic_parts(t.lateral)]
+    assert len(parts) == 10
+    with evaluated_together([p for t in faded for p in (t.vertical, t.lateral)]) as group:
+        together = [(t.vertical(x), t.lateral(x), t.vertical.derivative(x),
+                     t.lateral.derivative(x)) for t in faded]
+        assert not group.ready  # every value computed for a sibling was taken
+    for a, b in zip(alone, together):
+        for u, w in zip(a, b):
+            np.testing.assert_array_equal(u, w)
+    assert all(h._group is None for h in parts)  # the block left nothing behind
+
+
+def test_interleaved_coefficients_layout(small):
+    from hldesign.simulation import crossing
+    from hldesign.simulation.schedule import make_samplers
+
+    samplers = [make_samplers(t, 0.0, 50.0, 0.05) for t in _tracks([1, 2, 3])]
+    coefs, keep = batch.interleaved_coefficients(samplers, 3)
+    assert coefs.shape == (2,) and all(int(c) == b.ctypes.data for c, b in zip(coefs, keep))
+    for s in range(2):
+        for lane, smp in enumerate(samplers):
+            packed = crossing._packed_coefficients(smp[s])[1]
+            flat = keep[s].ravel()
+            k, c = 7, 10  # coefficient c of interval k of this lane
+            assert flat[(k * 12 + c) * 3 + lane] == packed[k, c]
+            np.testing.assert_array_equal(keep[s][:, :, lane], packed)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -19,7 +20,7 @@ from hldesign.irregularity._checks import (
 from hldesign.irregularity.profile import Profile
 from hldesign.irregularity.spectra import Spectrum, get_psd, psd_from_dict
 
-__all__ = ["HarmonicProfile", "synthesize"]
+__all__ = ["HarmonicProfile", "evaluated_together", "harmonic_parts", "synthesize"]
 
 #: Upper bound on the number of (point x component) phase values held in memory
 #: at once by :meth:`HarmonicProfile.__call__` (2**21 doubles = 16 MiB).
@@ -80,8 +81,8 @@ class _Bluestein:
             f = (pre, post)
         self._factors[key] = f
         trim(self._factors, 8)
-        a = self._fft.fft(c * f[0], self._size)
-        return (self._fft.ifft(a * self._b)[:m] * f[1]).real
+        a = self._fft.fft(c * f[0], self._size)  # c: (n,) or (rows, n), one FFT per row
+        return (self._fft.ifft(a * self._b)[..., :m] * f[1]).real
 
 
 #: Recent Bluestein plans, keyed by (components, points, theta): realisations of one
@@ -124,6 +125,88 @@ def _uniform_step(flat: np.ndarray, min_points: int = _UNIFORM_MIN_POINTS) -> fl
     if np.max(np.abs(flat - ideal)) <= 1e-13 * scale + 1e-300:
         return float(dx)
     return None
+
+
+def _czt_rows(profiles, x0: float, dx: float, n: int, derivative: bool) -> np.ndarray:
+    """``(len(profiles), n)`` values (or slopes) of profiles on one wavenumber comb with
+    the same number of components at ``x0 + j dx``: one FFT per block and profile, the
+    profiles as rows of one transform (the numbers of each profile alone)."""
+    w0, dw = profiles[0]._comb
+    c = np.stack([p._comb_coefficients(derivative) for p in profiles])
+    out = np.empty((len(profiles), n), dtype=float)
+    block = min(n, _CZT_BLOCK)
+    chirp = _bluestein(profiles[0].n_components, block, dw * dx)
+    for j0 in range(0, n, block):
+        m = min(block, n - j0)
+        out[:, j0:j0 + m] = chirp.comb_block(c, w0, dw, x0 + dx * j0, dx, m)
+    return out
+
+
+class _Group:
+    """Harmonic profiles evaluated together (:func:`evaluated_together`): the first one
+    sampled on a grid samples every member on its comb there that has not been sampled
+    there yet; the others take theirs (a member sampled again computes alone)."""
+
+    def __init__(self, members) -> None:
+        self.members = list(members)
+        self.ready: dict = {}
+        self.taken: set = set()
+
+    def values(self, profile, key) -> np.ndarray:
+        mine = (id(profile), key)
+        hit = self.ready.pop(mine, None)
+        if hit is None:
+            same = [p for p in self.members
+                    if (p is profile or (id(p), key) not in self.taken)
+                    and p._comb == profile._comb and p.n_components == profile.n_components]
+            if mine in self.taken:
+                same = [profile]
+            rows = _czt_rows(same, *key)
+            for p, row in zip(same, rows):
+                if p is not profile:
+                    self.ready[(id(p), key)] = row
+            hit = rows[same.index(profile)]
+        self.taken.add(mine)
+        return hit
+
+
+def harmonic_parts(profile) -> list:
+    """The :class:`HarmonicProfile` terms of a profile (through faded, scaled and summed
+    profiles), or ``[]``."""
+    if isinstance(profile, HarmonicProfile):
+        return [profile]
+    if hasattr(profile, "terms"):
+        return [h for t in profile.terms for h in harmonic_parts(t)]
+    inner = getattr(profile, "profile", None) or getattr(profile, "base", None)
+    return harmonic_parts(inner) if isinstance(inner, Profile) else []
+
+
+@contextlib.contextmanager
+def evaluated_together(profiles):
+    """Within the block, harmonic profiles on a wavenumber comb are sampled together.
+
+    The realisations of one spectrum (the lanes of a batch) share their comb: the first
+    of them sampled on a uniform grid (chirp z-transform) samples all of them there, one
+    FFT over their rows per block, and each of the others takes its values when it is
+    sampled on that grid -- the numbers each computes alone, bit for bit.
+
+    Parameters
+    ----------
+    profiles : iterable of Profile
+        Profiles (faded, scaled and summed ones are searched for their harmonic terms).
+    """
+    members = [h for p in profiles for h in harmonic_parts(p)
+               if h._comb is not None and getattr(h, "_group", None) is None]
+    group = _Group(members)
+    for h in members:
+        h._group = group
+    try:
+        yield group
+    finally:
+        for h in members:
+            h._group = None
+        group.ready.clear()
+        group.taken.clear()
 
 
 class HarmonicProfile(Profile):
@@ -180,6 +263,7 @@ class HarmonicProfile(Profile):
         self.phases = p
         self.synthesis = dict(synthesis) if synthesis is not None else None
         self._comb = _uniform_comb(w)
+        self._group = None  # set by evaluated_together()
 
     @property
     def n_components(self) -> int:
@@ -252,17 +336,15 @@ class HarmonicProfile(Profile):
         # w = exp(i dW dx), a chirp z-transform (Bluestein: FFTs of ~N + M points), so the
         # cost is O((N + M) log(N + M)) instead of O(N M).  Blocks of _CZT_BLOCK points keep
         # the chirp phases small (rounding ~1e-13 of sum |a_i|).
-        w0, dw = self._comb
+        group = getattr(self, "_group", None)  # (an object unpickled from before: None)
+        if group is not None:
+            return group.values(self, (x0, dx, n, derivative))
+        return _czt_rows([self], x0, dx, n, derivative)[0]
+
+    def _comb_coefficients(self, derivative: bool) -> np.ndarray:
+        """``c_i`` of the chirp z-transform: ``a_i exp(i phi_i)`` (times ``i Omega_i``)."""
         c = self.amplitudes * np.exp(1j * self.phases)
-        if derivative:
-            c = c * (1j * self.wavenumbers)
-        out = np.empty(n, dtype=float)
-        block = min(n, _CZT_BLOCK)
-        chirp = _bluestein(self.n_components, block, dw * dx)
-        for j0 in range(0, n, block):
-            m = min(block, n - j0)
-            out[j0:j0 + m] = chirp.comb_block(c, w0, dw, x0 + dx * j0, dx, m)
-        return out
+        return c * (1j * self.wavenumbers) if derivative else c
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Deviation [m] at positions ``x`` [m] (any shape)."""

@@ -722,13 +722,25 @@ def _group_kernel(model, preps, lanes):
     sim = sm._simulator(model, "rk4", plans[0]["dt"], None)
     if not getattr(sim, "has_cross", False):
         return None
-    samplers = [sm._samplers(model, plan, pr[3]) for plan, pr in zip(plans, preps)]
+    samplers = _lane_samplers(model, plans, [pr[3] for pr in preps])
     if not _shareable(model, plans, samplers):
         return None
     plan0 = plans[0]
     cplan = crossing.plan_for(sim, model, plan0["profile"], plan0["dt"], plan0["X0"],
                               samplers[0])
     return None if cplan is None else (kern, sim, cplan, samplers)
+
+
+def _lane_samplers(model, plans, tracks):
+    """Each lane's track samplers (:func:`~hldesign.simulation.simulate._samplers`), the
+    realisations of one spectrum synthesised together
+    (:func:`~hldesign.irregularity.harmonic.evaluated_together`: the same numbers)."""
+    from hldesign.irregularity.harmonic import evaluated_together
+
+    sm = _simulate_module()
+    profiles = [getattr(t, side, None) for t in tracks for side in ("vertical", "lateral")]
+    with evaluated_together([p for p in profiles if p is not None]):
+        return [sm._samplers(model, plan, t) for plan, t in zip(plans, tracks)]
 
 
 def _check_group_memory(model, prep, lanes: int) -> None:
