@@ -6,6 +6,8 @@ modal state the integrator dropped.  :class:`SpanTracker` collects the mid-span
 deflection of every real span (optionally the whole ``(n_spans, n_t)``
 history) and its largest downward value including the free vibration, from
 consecutive pieces of a run, so a long run never needs its whole history.
+:class:`LaneSpanTrackers` does the same for the lanes of a batch
+(:mod:`hldesign.simulation.batch`) together, with the numbers of each lane alone.
 """
 
 from __future__ import annotations
