@@ -227,21 +227,21 @@ static void hlb_inputs(const hl_plan* P, const double* const* coef, ll npts, con
     for (j = 0; j < npts; ++j) for (l = 0; l < HL_R; ++l) u[j * bs + P->vrow * HL_R + l] = V[j];
 }
 
-static void hlb_flush(double* Y, ll yl, ll ys, ll col0, ll nb, const double* yb, double* chk) {
-  /* nb times of lane-major outputs yb -> Y of each lane; finiteness chains per lane */
+static void hlb_flush(double* const* Y, ll ys, ll col0, ll nb, const double* yb, double* chk) {
+  /* nb times of lane-major outputs yb -> Y[l] of each lane; finiteness chains per lane */
   ll i, b, l;
   for (l = 0; l < HL_R; ++l)
     for (i = 0; i < %(ny_true)d; ++i)
-      for (b = 0; b < nb; ++b) Y[l * yl + i * ys + col0 + b] = yb[(b * %(ny)d + i) * HL_R + l];
+      for (b = 0; b < nb; ++b) Y[l][i * ys + col0 + b] = yb[(b * %(ny)d + i) * HL_R + l];
   for (b = 0; b < nb * %(ny)d; ++b)
     for (l = 0; l < HL_R; ++l) chk[l] += yb[b * HL_R + l] * 0.0;
 }
 
 int hl_cross_batch(const hl_plan* P, const double* const* coef, double* x, const double* p,
-                   double* D, ll dl, ll ds, double* Y, ll yl, ll ys, ll with_start, ll* n0out,
+                   double* D, ll dl, ll ds, double* const* Y, ll ys, ll with_start, ll* n0out,
                    ll* rc) {
   /* hl_cross of crossing.py for HL_R lanes: x (%(nx)d x HL_R, in: the start state, out:
-     the last), p (parameters x HL_R), D[l * dl + i * ds + j], Y[l * yl + i * ys + col],
+     the last), p (parameters x HL_R), D[l * dl + i * ds + j], Y[l][i * ys + col],
      rc[l]: 0 or the failure code of hl_cross (3 blow-up, 4 non-finite output) */
   double U[(3 * %(nu)d + 1) * HL_R], xb0[%(nx)d * HL_R], xb1[%(nx)d * HL_R];
   double d[%(nd)d * HL_R], chk[HL_R];
@@ -270,7 +270,7 @@ int hl_cross_batch(const hl_plan* P, const double* const* coef, double* x, const
     hl_lanes_step(xa, U, p, xn, d, yb + nb * %(ny)d * HL_R);
     if (Y && col >= 0) {
       if (nb == 0) col0 = col;
-      if (++nb == HLB_BLOCK) { hlb_flush(Y, yl, ys, col0, nb, yb, chk); nb = 0; }
+      if (++nb == HLB_BLOCK) { hlb_flush(Y, ys, col0, nb, yb, chk); nb = 0; }
     }
     for (l = 0; l < HL_R; ++l)
       for (i = 0; i < %(nd_true)d; ++i) D[l * dl + i * ds + j] = d[i * HL_R + l];
@@ -291,7 +291,7 @@ int hl_cross_batch(const hl_plan* P, const double* const* coef, double* x, const
     if (nb == 0) col0 = col;
     ++nb;
   }
-  if (Y && nb) hlb_flush(Y, yl, ys, col0, nb, yb, chk);
+  if (Y && nb) hlb_flush(Y, ys, col0, nb, yb, chk);
   free(yb);
   memcpy(x, xa, sizeof(xb0));
   for (l = 0; l < HL_R; ++l) {
@@ -384,7 +384,7 @@ class BatchKernel:
         f = self._lib.hl_cross_batch
         f.restype = ctypes.c_int
         vp, ll = ctypes.c_void_p, ctypes.c_longlong
-        f.argtypes = [vp, vp, vp, vp, vp, ll, ll, vp, ll, ll, ll, vp, vp]
+        f.argtypes = [vp, vp, vp, vp, vp, ll, ll, vp, ll, ll, vp, vp]
         self.ok = True
 
     def _scalar_lanes(self, both, out):
@@ -438,9 +438,9 @@ class BatchKernel:
         D : numpy.ndarray
             ``(lanes, nd >= 1, >= first + n_steps)`` C-contiguous: dropped span state
             after each step of the run.
-        Y : numpy.ndarray
-            ``(lanes, ny, >= first + n_steps + 1)`` C-contiguous: outputs at each time of
-            the run.
+        Y : numpy.ndarray or sequence of numpy.ndarray
+            Outputs at each time of the run: one ``(ny, >= first + n_steps + 1)``
+            C-contiguous array per lane, all of one shape (or a ``(lanes, ny, ...)`` array).
         n0 : numpy.ndarray
             ``(>= first + n_steps + 1,)`` int64: window start spans at each time.
         first : int
@@ -456,31 +456,38 @@ class BatchKernel:
         """
         from hldesign.simulation.crossing import _Plan
 
-        R = self.lanes
-        for a, shape in ((x0, (self.nx, R)), (p, (self.np, R))):
-            if a.dtype != np.float64 or a.shape != shape or not a.flags.c_contiguous:
-                raise ValueError(f"BatchKernel.run: an array is not {shape} C-contiguous")
-        for a in (D, Y):
-            if a.dtype != np.float64 or a.ndim != 3 or a.shape[0] != R \
-                    or not a.flags.c_contiguous:
-                raise ValueError("BatchKernel.run: D or Y has the wrong layout")
         first, n_steps = int(first), int(n_steps)
-        if D.shape[2] < first + n_steps or Y.shape[2] < first + n_steps + 1 or \
-                Y.shape[1] != self.ny or n0.dtype != np.int64 or \
-                not n0.flags.c_contiguous or n0.size < first + n_steps + 1:
-            raise ValueError("BatchKernel.run: D, Y or n0 too small")
+        self._check_run_arrays(x0, p, D, Y, n0, first + n_steps)
         st = _Plan.from_buffer_copy(plan.struct)
         st.first, st.N = first, n_steps
-        rc = np.zeros(R, dtype=np.int64)
+        rc = np.zeros(self.lanes, dtype=np.int64)
         y0 = first + (0 if with_start else 1)  # Y's column of the kernel's first output
+        rows = np.array([y.ctypes.data + 8 * y0 for y in Y], dtype=np.uintp)
         code = self._lib.hl_cross_batch(
             ctypes.byref(st), coefs.ctypes.data, x0.ctypes.data, p.ctypes.data,
             D.ctypes.data + 8 * first, D.shape[1] * D.shape[2], D.shape[2],
-            Y.ctypes.data + 8 * y0, Y.shape[1] * Y.shape[2], Y.shape[2], int(with_start),
+            rows.ctypes.data, Y[0].shape[1], int(with_start),
             n0.ctypes.data + 8 * first, rc.ctypes.data)
         if code:
             raise MemoryError("hl_cross_batch could not allocate its output buffer")
         return rc
+
+    def _check_run_arrays(self, x0, p, D, Y, n0, end: int) -> None:
+        """Refuse arrays of :meth:`run` with the wrong type, layout or size (``end``: the
+        last step of the call)."""
+        R = self.lanes
+        for a, shape in ((x0, (self.nx, R)), (p, (self.np, R))):
+            if a.dtype != np.float64 or a.shape != shape or not a.flags.c_contiguous:
+                raise ValueError(f"BatchKernel.run: an array is not {shape} C-contiguous")
+        if D.dtype != np.float64 or D.ndim != 3 or D.shape[0] != R or \
+                not D.flags.c_contiguous or D.shape[2] < end:
+            raise ValueError("BatchKernel.run: D has the wrong layout or is too small")
+        if len(Y) != R or any(y.dtype != np.float64 or y.shape != Y[0].shape or
+                              not y.flags.c_contiguous for y in Y) or \
+                Y[0].shape[0] != self.ny or Y[0].shape[1] < end + 1:
+            raise ValueError("BatchKernel.run: Y has the wrong layout or is too small")
+        if n0.dtype != np.int64 or not n0.flags.c_contiguous or n0.size < end + 1:
+            raise ValueError("BatchKernel.run: n0 has the wrong type or is too small")
 
 
 def _drop_function(source: str, head: str) -> str:
@@ -683,7 +690,9 @@ def _run_group(model, speed, tracks, designs, seeds, common, lanes):
     X = np.ascontiguousarray(np.stack([preps[i][2] for i in pad], axis=1), dtype=float)
     P = np.ascontiguousarray(np.stack([preps[i][0] for i in pad], axis=1), dtype=float)
     D = np.empty((lanes, max(kern.nd, 1), N))
-    Y = np.empty((lanes, kern.ny, N + 1))
+    # one block per lane, as one crossing alone allocates it: the allocator can recycle
+    # blocks of this size, one (lanes, ny, N + 1) block would be fresh pages every time
+    Y = [np.empty((kern.ny, N + 1)) for _ in range(lanes)]
     n0 = np.empty(N + 1, dtype=np.int64)
     t1 = time.perf_counter()
     rc = _integrate(kern, cplan, coefs, X, P, D, Y, n0)
@@ -788,7 +797,7 @@ def _lane_results(model, sim, preps, tracks, seeds, arrays, timing, lanes):
     results = []
     for j in range(m):
         p, plan, _x, _track, _ = preps[j]
-        channels = {nm: Y[j, i] for i, nm in enumerate(names) if not slot[i]}
+        channels = {nm: Y[j][i] for i, nm in enumerate(names) if not slot[i]}
         run = {"t": plan["dt"] * np.arange(plan["n_steps"] + 1), "channels": channels,
                "statistics": None, "spans": spans[j], "states": None, "timing": dict(timing)}
         r = sm._result(model, p, plan, sim, tracks[j], seeds[j], run, False, "full")
@@ -816,7 +825,8 @@ def _lane_spans(model, preps, X, D, Y, n0):
                              model.beam.span_count * n_t <= MAX_SPAN_MATRIX, m)
     slot_rows = dict(rows)
     slot_rows.update(sm._acceleration_rows(model))
-    lanes.add_times(n0, {key: [Y[:m, r] for r in r_k] for key, r_k in slot_rows.items()})
+    lanes.add_times(n0, {key: [[y[r] for y in Y[:m]] for r in r_k]
+                         for key, r_k in slot_rows.items()})
     lanes.add_steps(n0, D[:m])
     return lanes.finish(int(n0[-1]), sm._position(plan, n_t - 1), X[:, :m])
 

@@ -472,8 +472,8 @@ class LaneSpanTrackers:
         n0 : numpy.ndarray
             Window start span at every output time (shared by the lanes).
         mids : dict
-            ``{key: [(lanes, n_t) array of each window slot]}``: each lane's mid-span
-            value [m, rad or m/s^2] of the slot (the model's per-slot outputs).
+            ``{key: [[(n_t,) array of each lane] for each window slot]}``: the lanes'
+            mid-span values [m, rad or m/s^2] of the slot (the model's per-slot outputs).
         """
         cuts = np.flatnonzero(n0[1:] != n0[:-1]) + 1
         starts = np.concatenate([[0], cuts])
@@ -483,14 +483,14 @@ class LaneSpanTrackers:
             full, peak = self.full[key], self.peak[key]
             for s in range(tr.beam.n_slots):
                 mid = mids[key][s]
-                lows = np.minimum.reduceat(tr._low(mid), starts, axis=1)
+                lows = np.array([np.minimum.reduceat(tr._low(m), starts) for m in mid])
                 for i, (a, b, j0) in enumerate(zip(starts.tolist(), ends.tolist(), first)):
                     j = j0 + s
                     if not 0 <= j < tr.n_spans:
                         continue
                     if full is not None:
                         for lane, f in enumerate(full):
-                            f[j, a:b] = mid[lane, a:b]
+                            f[j, a:b] = mid[lane][a:b]
                     low = lows[:, i]
                     peak[:, j] = np.where(low < peak[:, j], low, peak[:, j])
 
