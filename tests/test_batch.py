@@ -183,3 +183,18 @@ def test_interleaved_coefficients_layout(small):
             k, c = 7, 10  # coefficient c of interval k of this lane
             assert flat[(k * 12 + c) * 3 + lane] == packed[k, c]
             np.testing.assert_array_equal(keep[s][:, :, lane], packed)
+
+
+def test_lanes_with_their_own_start_states(small):
+    # a sweep's crossings start at rest on their own track: one start state per lane
+    tracks = _tracks([4, 5, 6])
+    v = kmh(1200.0)
+    starts = [None, np.zeros(small.nx), np.zeros(small.nx)]
+    starts[2][0] = 1e-4  # the first state nudged
+    got = batch.simulate_batch(small, v, tracks, x0=starts, distance=100.0, dt=2e-4,
+                               lanes=LANES)
+    assert all(r.metadata["batch_lanes"] == LANES for r in got)
+    for trk, x0, r in zip(tracks, starts, got):
+        _identical(simulate(small, v, trk, x0=x0, distance=100.0, dt=2e-4), r)
+    with pytest.raises(ParameterError, match="x0: 2 start states for 3 tracks"):
+        batch.simulate_batch(small, v, tracks, x0=starts[:2], distance=100.0, dt=2e-4)

@@ -605,8 +605,11 @@ def simulate_batch(model, speed, irregularities, *, parameters=None, dt: float |
         Parameter overrides for every crossing, or one dict (or ``None``) per crossing.
     dt : float, optional
         RK4 step [s] (default per crossing, as :func:`simulate` chooses it).
-    distance, start_position, fade_in, x0
+    distance, start_position, fade_in
         As :func:`~hldesign.simulation.simulate` (the same for every crossing).
+    x0 : array_like or sequence, optional
+        As :func:`~hldesign.simulation.simulate`: one start state for every crossing, or
+        a list of one per crossing (each a 1-D state or ``None``).
     seeds : sequence of int, optional
         Recorded in each result's metadata.
     lanes : int
@@ -626,19 +629,20 @@ def simulate_batch(model, speed, irregularities, *, parameters=None, dt: float |
     irregularities = list(irregularities)
     n = len(irregularities)
     designs, seeds = _check_batch_arguments(n, parameters, seeds, lanes)
+    starts = _per_crossing_x0(x0, n)
     common = {"distance": distance, "start_position": start_position, "dt": dt,
-              "fade_in": fade_in, "x0": x0}
+              "fade_in": fade_in}
     out: list = [None] * n
     for lo in range(0, n, lanes):
         idx = list(range(lo, min(n, lo + lanes)))
         done = None
         if len(idx) >= 2:
             done = _run_group(model, speed, [irregularities[i] for i in idx],
-                              [designs[i] for i in idx], [seeds[i] for i in idx], common,
-                              lanes)
+                              [designs[i] for i in idx], [seeds[i] for i in idx],
+                              [starts[i] for i in idx], common, lanes)
         if done is None:
-            done = [_alone(model, speed, irregularities[i], designs[i], seeds[i], common)
-                    for i in idx]
+            done = [_alone(model, speed, irregularities[i], designs[i], seeds[i], starts[i],
+                           common) for i in idx]
         for i, r in zip(idx, done):
             out[i] = r
     return out
@@ -660,11 +664,21 @@ def _check_batch_arguments(n: int, parameters, seeds, lanes):
     return designs, seeds
 
 
-def _alone(model, speed, irregularity, design, seed, common):
+def _per_crossing_x0(x0, n: int) -> list:
+    """One start state (or ``None``) per crossing from ``simulate_batch``'s ``x0``."""
+    if isinstance(x0, (list, tuple)) and x0 and \
+            all(e is None or np.ndim(e) == 1 for e in x0):
+        if len(x0) != n:
+            raise ParameterError(f"x0: {len(x0)} start states for {n} tracks")
+        return list(x0)
+    return [x0] * n
+
+
+def _alone(model, speed, irregularity, design, seed, x0, common):
     """One crossing through :func:`~hldesign.simulation.simulate` (``batch_lanes`` 1)."""
     from hldesign.simulation.simulate import simulate
 
-    r = simulate(model, speed, irregularity, parameters=design, seed=seed, **common)
+    r = simulate(model, speed, irregularity, parameters=design, seed=seed, x0=x0, **common)
     r.metadata["batch_lanes"] = 1
     return r
 
@@ -676,10 +690,10 @@ def _simulate_module():
     return importlib.import_module("hldesign.simulation.simulate")
 
 
-def _run_group(model, speed, tracks, designs, seeds, common, lanes):
+def _run_group(model, speed, tracks, designs, seeds, starts, common, lanes):
     """Up to ``lanes`` crossings through one kernel call, or ``None`` (run them alone)."""
     t0 = time.perf_counter()
-    preps = _prepare_lanes(model, speed, tracks, designs, common)
+    preps = _prepare_lanes(model, speed, tracks, designs, starts, common)
     ready = _group_kernel(model, preps, lanes)
     if ready is None:
         return None
@@ -703,15 +717,15 @@ def _run_group(model, speed, tracks, designs, seeds, common, lanes):
                          timing, lanes)
 
 
-def _prepare_lanes(model, speed, tracks, designs, common):
+def _prepare_lanes(model, speed, tracks, designs, starts, common):
     """``simulate``'s checks and run plan of each crossing (``(p, plan, x0, track, None)``)."""
     sm = _simulate_module()
     return [sm._prepare(model, speed, trk, distance=common["distance"], duration=None,
                         start_position=common["start_position"], dt=common["dt"],
-                        integrator="rk4", compile=None, parameters=d, x0=common["x0"],
+                        integrator="rk4", compile=None, parameters=d, x0=x0,
                         keep_states=False, fade_in=common["fade_in"], record="full",
                         chunk_steps=20000, keep_channels=(), histories=True, budget=False)
-            for trk, d in zip(tracks, designs)]
+            for trk, d, x0 in zip(tracks, designs, starts)]
 
 
 def _group_kernel(model, preps, lanes):
