@@ -198,3 +198,26 @@ def test_lanes_with_their_own_start_states(small):
         _identical(simulate(small, v, trk, x0=x0, distance=100.0, dt=2e-4), r)
     with pytest.raises(ParameterError, match="x0: 2 start states for 3 tracks"):
         batch.simulate_batch(small, v, tracks, x0=starts[:2], distance=100.0, dt=2e-4)
+
+
+def test_sweep_tasks_batched_give_the_records_of_one_at_a_time(monkeypatch):
+    from hldesign.sweep import SweepDefinition, plan_sweep
+    from hldesign.sweep.task import run_task, run_tasks
+
+    d = SweepDefinition(speeds_kmh=(1200.0,), tracks=("german-low",), realisations=3,
+                        seed=40, name="batched", distance=80.0, dt=2e-4, components=200,
+                        modes=2).validated()
+    tasks = plan_sweep(d).tasks
+    assert run_tasks.batched is True
+    lanes = []
+    real = batch._lane_results
+    monkeypatch.setattr(batch, "_lane_results",
+                        lambda *a: lanes.append(len(a[2])) or real(*a))
+    many, one = run_tasks(tasks), [run_task(t) for t in tasks]
+    assert lanes == [3]  # the three crossings ran as lanes of one kernel call
+    for a, b in zip(one, many):
+        assert (a["index"], a["status"], a["error"]) == (b["index"], b["status"], b["error"])
+        for k, va in a["values"].items():
+            if k != "task_seconds":
+                np.testing.assert_array_equal(va, b["values"][k], err_msg=k)
+    assert len({r["values"]["peak_deflection"] for r in many}) == 3  # three tracks

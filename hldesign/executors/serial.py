@@ -40,9 +40,17 @@ class SerialExecutor(Executor):
 
     def as_completed(self, fn: Callable, items: Iterable,
                      batch_size: int | str | None = None) -> Iterator[tuple[int, Any]]:
-        """Yield ``(index, fn(item))`` in order, computed here (``batch_size`` ignored)."""
-        for i, item in enumerate(items):
-            yield i, fn(item)
+        """Yield ``(index, fn(item))`` in order, computed here (``batch_size`` ignored; a
+        ``batched`` function gets the items in groups of its ``batch_items``, default 8)."""
+        from hldesign.executors.worker import is_batched
+
+        if not is_batched(fn):
+            for i, item in enumerate(items):
+                yield i, fn(item)
+            return
+        items, lanes = list(items), max(1, int(getattr(fn, "batch_items", 8)))
+        for lo in range(0, len(items), lanes):
+            yield from enumerate(fn(items[lo:lo + lanes]), start=lo)
 
     def worker_pids(self) -> list[int]:
         """This process."""

@@ -25,7 +25,8 @@ from typing import Any
 
 from hldesign._cache import registered
 
-__all__ = ["SINGLE_THREAD_ENV", "DIE_WITH_PARENT_ENV", "worker_cache", "die_with_parent"]
+__all__ = ["SINGLE_THREAD_ENV", "DIE_WITH_PARENT_ENV", "worker_cache", "die_with_parent",
+           "is_batched"]
 
 #: Environment that pins BLAS / OpenMP pools to one thread in worker processes.
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -158,13 +159,21 @@ def _tune_malloc() -> bool:
 
 
 def _run_batch(fn: Callable, items: list) -> tuple[list, float]:
-    """Worker side of a batch: ``([fn(x) for x in items], seconds)``."""
+    """Worker side of a batch: ``([fn(x) for x in items], seconds)``; a function marked
+    ``batched`` (:func:`is_batched`) takes the whole batch: ``fn(items)``."""
     _tune_malloc()
     if os.environ.get(DIE_WITH_PARENT_ENV):    # a LocalCluster's worker (restarted ones too)
         die_with_parent()
     t0 = time.perf_counter()
-    out = [fn(x) for x in items]
+    out = list(fn(items)) if is_batched(fn) else [fn(x) for x in items]
     return out, time.perf_counter() - t0
+
+
+def is_batched(fn: Callable) -> bool:
+    """Whether ``fn`` maps a list of items to the list of their values (attribute
+    ``fn.batched = True``: e.g. crossings run as lanes of one compiled loop), rather
+    than one item to its value."""
+    return getattr(fn, "batched", False) is True
 
 
 @contextlib.contextmanager

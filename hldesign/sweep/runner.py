@@ -347,7 +347,7 @@ def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush: tuple,
     if not todo:
         return 0
     flush_every, flush_seconds = flush
-    from hldesign.sweep.task import run_task
+    from hldesign.sweep.task import run_tasks
 
     meter = _Progress(len(todo), progress)
     buffer: list = []
@@ -355,7 +355,7 @@ def _execute(st: SweepStore, todo: list, ex: Executor, progress, flush: tuple,
     last = time.perf_counter()
     try:
         with interruptible():
-            for _, rec in ex.as_completed(run_task, todo, batch_size=batch_size):
+            for _, rec in ex.as_completed(run_tasks, todo, batch_size=batch_size):
                 if rec["index"] in seen:        # never twice (defensive)
                     continue
                 seen.add(rec["index"])

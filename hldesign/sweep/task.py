@@ -30,11 +30,12 @@ from hldesign.model.eds import RUN_SPEED
 from hldesign.parameters import load_parameter_set
 from hldesign.parameters.parameter_set import ParameterSet
 from hldesign.simulation import kmh, simulate
+from hldesign.simulation.batch import LANES
 from hldesign.simulation.equilibrium import static_equilibrium
 from hldesign.simulation.simulate import default_run
 from hldesign.sweep.definition import make_irregularity
 
-__all__ = ["Task", "run_task", "warm_worker", "build_model", "load_sweep_parameters",
+__all__ = ["Task", "run_task", "run_tasks", "warm_worker", "build_model", "load_sweep_parameters",
            "parameters_key", "VARIABLES", "STATUS"]
 
 #: Task status codes stored per record.
@@ -259,17 +260,75 @@ def run_task(task: Task) -> dict:
                        x0=x0, seed=task.seed)
         values = _clearance(res, task.magnets) | _comfort(res)
     except HLDesignError as exc:
-        values = {k: (np.full(len(task.magnets), np.nan) if per else np.nan)
-                  for k, (per, *_rest) in VARIABLES.items()}
-        values.update(task_seconds=time.perf_counter() - t0, n_steps=-1)
-        return {"index": task.index, "status": STATUS["failed"], "error": str(exc),
-                "values": values}
+        return _failed(task, exc, time.perf_counter() - t0)
+    return _record(task, res, values, time.perf_counter() - t0)
+
+
+def _failed(task: Task, exc, seconds: float) -> dict:
+    """The record of a crossing that failed: NaN values and the one-line message."""
+    values = {k: (np.full(len(task.magnets), np.nan) if per else np.nan)
+              for k, (per, *_rest) in VARIABLES.items()}
+    values.update(task_seconds=seconds, n_steps=-1)
+    return {"index": task.index, "status": STATUS["failed"], "error": str(exc),
+            "values": values}
+
+
+def _record(task: Task, res, values: dict, seconds: float) -> dict:
+    """The record of a finished crossing (``values``: its clearance and comfort)."""
     peak = res.span_peak_deflection
     values["peak_deflection"] = float(np.max(peak)) if peak is not None else np.nan
     values["dt"] = float(res.metadata["dt_s"])
     values["n_steps"] = int(res.metadata["n_steps"])
-    values["task_seconds"] = time.perf_counter() - t0
+    values["task_seconds"] = seconds
     return {"index": task.index, "status": STATUS["done"], "error": None, "values": values}
+
+
+def run_tasks(tasks: list) -> list:
+    """:func:`run_task` of every task, the crossings of one model, speed, run and step
+    batched (:func:`~hldesign.simulation.batch.simulate_batch`: the same records).
+
+    Marked ``batched``: an executor hands it a whole batch of tasks at once.  A group
+    with a failing crossing runs again one task at a time (each failure its own record).
+
+    Returns
+    -------
+    list of dict
+        The records, in the order of ``tasks`` (``task_seconds``: the group's time shared).
+    """
+    groups: dict = {}
+    for i, t in enumerate(tasks):
+        key = (t.parameters_key, t.model_options, t.speed_kmh, t.distance, t.dt, t.start)
+        groups.setdefault(key, []).append(i)
+    out: list = [None] * len(tasks)
+    for idx in groups.values():
+        for i, rec in zip(idx, _run_group([tasks[i] for i in idx])):
+            out[i] = rec
+    return out
+
+
+run_tasks.batched = True
+run_tasks.batch_items = LANES  # the serial executor's group size
+
+
+def _run_group(tasks: list) -> list:
+    """Records of tasks that differ only in their track and seed (one batch)."""
+    from hldesign.simulation.batch import simulate_batch
+
+    if len(tasks) < 2:
+        return [run_task(t) for t in tasks]
+    t0 = time.perf_counter()
+    task = tasks[0]
+    model = _model(task)
+    try:
+        irrs = [_irregularity(t) for t in tasks]
+        starts = [_initial_state(t, model) for t in tasks]
+        runs = simulate_batch(model, kmh(task.speed_kmh), irrs, distance=task.distance,
+                              dt=task.dt, x0=starts, seeds=[t.seed for t in tasks])
+        values = [_clearance(r, t.magnets) | _comfort(r) for r, t in zip(runs, tasks)]
+    except HLDesignError:
+        return [run_task(t) for t in tasks]
+    share = (time.perf_counter() - t0) / len(tasks)
+    return [_record(t, r, v, share) for t, r, v in zip(tasks, runs, values)]
 
 
 def warm_worker(task: Task) -> None:
