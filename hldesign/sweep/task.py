@@ -332,15 +332,17 @@ def _run_group(tasks: list) -> list:
 
 
 def warm_worker(task: Task) -> None:
-    """Warm a worker for a sweep: :func:`run_task` of ``task``, its record dropped.
+    """Warm a worker for a sweep: the crossing of ``task`` run, its record dropped.
 
     Imports the simulation and analysis code, builds the model into
     :func:`~hldesign.execution.worker_cache`, compiles it or reads it from the compile
     cache, and runs one crossing (the first-call costs of the fused kernel and the
     analysis), so that the worker's first real task runs at the warm rate.  The
-    record is computed again when the task itself runs (the same numbers).
+    record is computed again when the task itself runs (the same numbers).  The crossing
+    runs twice as two lanes of the batch kernel (:func:`run_tasks`), which loads (or
+    compiles) that kernel too.
     """
-    run_task(task)
+    run_tasks([task, task])
 
 
 def load_sweep_parameters(definition, value: float | None):
