@@ -37,8 +37,9 @@ def _identical(a, b):
     np.testing.assert_array_equal(a.t, b.t)
     for name in a.channels:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
-    for field in ("span_midspan_deflection", "span_peak_deflection", "span_peak_lateral",
-                  "span_peak_twist", "span_peak_acceleration"):
+    for field in ("span_midspan_deflection", "span_peak_deflection", "span_midspan_lateral",
+                  "span_peak_lateral", "span_midspan_twist", "span_peak_twist",
+                  "span_peak_acceleration", "span_peak_lateral_acceleration"):
         fa, fb = getattr(a, field), getattr(b, field)
         assert (fa is None) == (fb is None), field
         if fa is not None:
@@ -146,3 +147,77 @@ def test_the_cache_key_names_the_cpu_target(monkeypatch):
     monkeypatch.setenv("HLDESIGN_BATCH_NATIVE", "0")
     flags0, _ = batch.batch_flags(cc)
     assert "-march=native" not in flags0 and "-ffp-contract=off" in flags0
+
+
+def test_realisations_synthesised_together_equal_each_alone():
+    from hldesign.irregularity.harmonic import evaluated_together, harmonic_parts
+
+    tracks = _tracks(range(5))
+    faded = [t.faded(10.0, 30.0) for t in tracks]
+    x = -20.0 + 0.05 * np.arange(9000)  # two chirp blocks
+    alone = [(t.vertical(x), t.lateral(x), t.vertical.derivative(x), t.lateral.derivative(x))
+             for t in faded]
+    parts = [h for t in faded for h in harmonic_parts(t.vertical) + harmonic_parts(t.lateral)]
+    assert len(parts) == 10
+    with evaluated_together([p for t in faded for p in (t.vertical, t.lateral)]) as group:
+        together = [(t.vertical(x), t.lateral(x), t.vertical.derivative(x),
+                     t.lateral.derivative(x)) for t in faded]
+        assert not group.ready  # every value computed for a sibling was taken
+    for a, b in zip(alone, together):
+        for u, w in zip(a, b):
+            np.testing.assert_array_equal(u, w)
+    assert all(h._group is None for h in parts)  # the block left nothing behind
+
+
+def test_interleaved_coefficients_layout(small):
+    from hldesign.simulation import crossing
+    from hldesign.simulation.schedule import make_samplers
+
+    samplers = [make_samplers(t, 0.0, 50.0, 0.05) for t in _tracks([1, 2, 3])]
+    coefs, keep = batch.interleaved_coefficients(samplers, 3)
+    assert coefs.shape == (2,) and all(int(c) == b.ctypes.data for c, b in zip(coefs, keep))
+    for s in range(2):
+        for lane, smp in enumerate(samplers):
+            packed = crossing._packed_coefficients(smp[s])[1]
+            flat = keep[s].ravel()
+            k, c = 7, 10  # coefficient c of interval k of this lane
+            assert flat[(k * 12 + c) * 3 + lane] == packed[k, c]
+            np.testing.assert_array_equal(keep[s][:, :, lane], packed)
+
+
+def test_lanes_with_their_own_start_states(small):
+    # a sweep's crossings start at rest on their own track: one start state per lane
+    tracks = _tracks([4, 5, 6])
+    v = kmh(1200.0)
+    starts = [None, np.zeros(small.nx), np.zeros(small.nx)]
+    starts[2][0] = 1e-4  # the first state nudged
+    got = batch.simulate_batch(small, v, tracks, x0=starts, distance=100.0, dt=2e-4,
+                               lanes=LANES)
+    assert all(r.metadata["batch_lanes"] == LANES for r in got)
+    for trk, x0, r in zip(tracks, starts, got):
+        _identical(simulate(small, v, trk, x0=x0, distance=100.0, dt=2e-4), r)
+    with pytest.raises(ParameterError, match="x0: 2 start states for 3 tracks"):
+        batch.simulate_batch(small, v, tracks, x0=starts[:2], distance=100.0, dt=2e-4)
+
+
+def test_sweep_tasks_batched_give_the_records_of_one_at_a_time(monkeypatch):
+    from hldesign.sweep import SweepDefinition, plan_sweep
+    from hldesign.sweep.task import run_task, run_tasks
+
+    d = SweepDefinition(speeds_kmh=(1200.0,), tracks=("german-low",), realisations=3,
+                        seed=40, name="batched", distance=80.0, dt=2e-4, components=200,
+                        modes=2).validated()
+    tasks = plan_sweep(d).tasks
+    assert run_tasks.batched is True
+    lanes = []
+    real = batch._lane_results
+    monkeypatch.setattr(batch, "_lane_results",
+                        lambda *a: lanes.append(len(a[2])) or real(*a))
+    many, one = run_tasks(tasks), [run_task(t) for t in tasks]
+    assert lanes == [3]  # the three crossings ran as lanes of one kernel call
+    for a, b in zip(one, many):
+        assert (a["index"], a["status"], a["error"]) == (b["index"], b["status"], b["error"])
+        for k, va in a["values"].items():
+            if k != "task_seconds":
+                np.testing.assert_array_equal(va, b["values"][k], err_msg=k)
+    assert len({r["values"]["peak_deflection"] for r in many}) == 3  # three tracks
