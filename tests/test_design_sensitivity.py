@@ -44,9 +44,11 @@ def test_trajectory_sensitivities_match_central_differences(model):
 def test_normalised_sensitivity_report_matches_differences(model):
     irr = TrackIrregularity.from_psd(level="low", seed=6, wavelength_min=3.0)
     v, dt, dist = 1000 / 3.6, 5e-4, 200.0
-    rep = sensitivity_report(model, v, irr, dt=dt, distance=dist)
-    assert set(PARS) <= set(rep["parameters"])
     name = "primary.lateral_stiffness"
+    # the report's sensitivities of the compared parameter do not depend on which others
+    # are carried beside it (each is its own forward sensitivity); the default list (every
+    # non-zero parameter) is checked on a smaller model below
+    rep = sensitivity_report(model, v, irr, dt=dt, distance=dist, parameters=PARS + [name])
     h = 1e-4
     vals = []
     for sgn in (1, -1):
@@ -59,6 +61,21 @@ def test_normalised_sensitivity_report_matches_differences(model):
     assert rep["comfort"]["d_ln"][name] == pytest.approx(fd_c, rel=1e-3, abs=1e-6)
     assert rep["peak_gap"]["gap_lateral_front_left"]["d_ln"][name] == pytest.approx(
         fd_g, rel=1e-3, abs=1e-6)
+
+
+def test_default_report_carries_every_non_zero_parameter():
+    # on the rigid-guideway model (18 parameters): generating ~27 sensitivities of the
+    # flexible model costs most of a minute, whatever the distance
+    model = build_capsule_model("kisilowski2020", guideway="rigid")
+    irr = TrackIrregularity.from_psd(level="low", seed=6, wavelength_min=3.0)
+    rep = sensitivity_report(model, 1000 / 3.6, irr, dt=5e-4, distance=20.0)
+    p = model.parameter_values
+    expected = [n for n, v in zip(model.parameter_names, p) if v != 0.0]
+    assert rep["parameters"] == expected and set(PARS) <= set(expected)
+    # a zero parameter has no logarithmic sensitivity and is left out
+    assert all(p[model.parameter_index(n)] != 0.0 for n in rep["parameters"])
+    for n in PARS:
+        assert np.isfinite(rep["comfort"]["d_ln"][n])
 
 
 def test_fused_kernel_and_schedule_paths_give_the_same_sensitivities(model, monkeypatch):
