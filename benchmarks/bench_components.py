@@ -148,19 +148,22 @@ def _one(name: str, speed_kmh: float, repeats: int) -> None:
     print(best[0], best[1], faults)
 
 
-def run_alone(names, speed_kmh: float, repeats: int) -> list:
+def run_alone(names, speed_kmh: float, repeats: int, keep_heap: bool = False) -> list:
     """Per row, ``(wall, CPU [s] minima, page faults per crossing)`` of :func:`_one` in a
-    fresh process."""
+    fresh process; ``keep_heap``: with glibc's thresholds set as the command line and the
+    workers set them (:func:`hldesign._malloc._tune_malloc`)."""
     out = []
     for name in names:
         proc = subprocess.run([sys.executable, __file__, "--one", name, "--repeats",
-                               str(repeats), "--speed", str(speed_kmh)],
+                               str(repeats), "--speed", str(speed_kmh)]
+                              + (["--keep-heap"] if keep_heap else []),
                               capture_output=True, text=True, check=True)
         out.append(tuple(float(v) for v in proc.stdout.split()[-3:]))
     return out
 
 
-def run_cases(names, speed_kmh: float, repeats: int, alone: bool = False) -> list:
+def run_cases(names, speed_kmh: float, repeats: int, alone: bool = False,
+              keep_heap: bool = False) -> list:
     """Time and memory of one default crossing per case name (:data:`CASES`; ``<case>/ref``:
     the reference kernel without hoisting; ``<case>/perset``: the per-set assembly).
 
@@ -174,7 +177,8 @@ def run_cases(names, speed_kmh: float, repeats: int, alone: bool = False) -> lis
     for _ in range(repeats):
         for j, (model, irr, _) in enumerate(setups):
             _timed(model, irr, speed_kmh, best[j])
-    blocks = run_alone(names, speed_kmh, repeats) if alone else [None] * len(names)
+    blocks = (run_alone(names, speed_kmh, repeats, keep_heap) if alone
+              else [None] * len(names))
     rows = []
     for n, (model, irr, res), (wall, cpu, kernel), block in zip(names, setups, best, blocks):
         tracemalloc.start()
@@ -209,6 +213,8 @@ def _parse(argv):
     ap.add_argument("--alone", action="store_true",
                     help="also time every row in a block of its own (page faults)")
     ap.add_argument("--base", default=None, help="row the ratios are taken to (default: first)")
+    ap.add_argument("--keep-heap", action="store_true",
+                    help="--alone processes keep freed heap as `hldesign` and its workers do")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)  # run_alone's child
     a = ap.parse_args(argv)
     if a.one:
@@ -247,10 +253,14 @@ def _print(rows, base_row, alone: bool) -> None:
 def main(argv=None) -> int:
     a, names, base = _parse(argv)
     if a.one:
+        if a.keep_heap:
+            from hldesign._malloc import _tune_malloc
+
+            _tune_malloc(always=True)
         _one(a.one, a.speed, a.repeats)
         return 0
     load0 = _load()
-    rows = run_cases(names, a.speed, a.repeats, a.alone)
+    rows = run_cases(names, a.speed, a.repeats, a.alone, a.keep_heap)
     print(f"ratios to {base}; load average before / after: {load0} / {_load()}")
     _print(rows, rows[names.index(base)], a.alone)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -75,7 +75,7 @@ def _keep_nanny_malloc() -> None:
     """Run on the workers before any batch: leave MALLOC_TRIM_THRESHOLD_ as the nanny set it."""
     import hldesign.executors.worker
 
-    hldesign.executors.worker._MALLOC_TUNED = False
+    hldesign._malloc._MALLOC_TUNED = False
 
 
 def dask_rates(w: int, n: int, folder: Path, targets=()) -> dict:

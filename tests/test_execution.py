@@ -79,7 +79,7 @@ def procs2():
 def malloc_tuned(_):
     import hldesign.executors.worker
 
-    return os.getpid(), hldesign.executors.worker._MALLOC_TUNED    # set before the batch ran
+    return os.getpid(), hldesign._malloc._MALLOC_TUNED    # set before the batch ran
 
 
 @pytest.mark.parametrize("kind, batch", [("serial", "auto"), ("processes", "auto"),
@@ -150,6 +150,16 @@ def test_automatic_batch_size_follows_the_measured_task_time():
 def test_dask_workers_get_glibc_dynamic_allocation_back(dask2):
     """The nanny's fixed MALLOC_TRIM_THRESHOLD_ is undone in the workers, not here."""
     tuned = dask2.map(malloc_tuned, range(4), batch_size=1)
+    assert all(t for _, t in tuned)
+    assert os.getpid() not in {p for p, _ in tuned}
+
+
+@pytest.mark.skipif(not hasattr(os, "confstr") or not os.confstr("CS_GNU_LIBC_VERSION"),
+                    reason="glibc only")
+def test_process_workers_keep_freed_heap_for_the_next_crossing(procs2):
+    """Local process workers set glibc's thresholds too (no nanny variable there): a
+    crossing that frees ~15 MB would otherwise fault it back in on the next one."""
+    tuned = procs2.map(malloc_tuned, range(4), batch_size=1)
     assert all(t for _, t in tuned)
     assert os.getpid() not in {p for p, _ in tuned}
 

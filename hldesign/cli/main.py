@@ -413,6 +413,9 @@ def entry() -> int:
     from hldesign.cli.exit_deadline import ExitDeadline
 
     _deadline = ExitDeadline(lambda: f"{_guess_prog(sys.argv[1:])}: interrupted").start()
+    from hldesign._malloc import _tune_malloc
+
+    _tune_malloc(always=True)     # a command crosses repeatedly: keep freed heap (glibc)
     code = main(program=True)
     if code != 130:
         _deadline.stop()

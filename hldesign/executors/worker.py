@@ -6,8 +6,8 @@
   items, timed on the worker);
 * worker processes run with one BLAS / OpenMP thread (:data:`SINGLE_THREAD_ENV`, set
   in their environment before they start), leave Ctrl-C to the driver and die with it
-  (:func:`die_with_parent`); Dask workers get glibc's dynamic allocation back
-  (:func:`_tune_malloc`).
+  (:func:`die_with_parent`); every worker keeps a crossing's freed heap for the next
+  one (glibc thresholds, :func:`hldesign._malloc._tune_malloc`).
 
 Only the standard library is imported here.
 """
@@ -24,6 +24,7 @@ from collections.abc import Callable
 from typing import Any
 
 from hldesign._cache import registered
+from hldesign._malloc import _tune_malloc
 
 __all__ = ["SINGLE_THREAD_ENV", "DIE_WITH_PARENT_ENV", "worker_cache", "die_with_parent",
            "is_batched"]
@@ -102,6 +103,7 @@ def _pin_threads() -> None:
     os.environ.update(SINGLE_THREAD_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
+    _tune_malloc(always=True)
 
 
 def _getpid(_=None) -> int:
@@ -114,48 +116,6 @@ def _start_worker(warm) -> None:
     _pin_threads()
     if warm is not None:
         warm[0](*warm[1])
-
-
-#: glibc ``mallopt`` parameters, and the values :func:`_tune_malloc` sets [bytes].
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-MALLOC_MMAP_THRESHOLD = 32 << 20
-MALLOC_TRIM_THRESHOLD = 64 << 20
-
-#: ``None`` until :func:`_tune_malloc` ran in this process, then whether it changed glibc.
-_MALLOC_TUNED: bool | None = None
-
-
-def _tune_malloc() -> bool:
-    """Undo a fixed ``MALLOC_TRIM_THRESHOLD_`` in this (worker) process, once.
-
-    Dask nannies start workers with ``MALLOC_TRIM_THRESHOLD_=65536``
-    (``distributed.nanny.pre-spawn-environ``).  Any fixed threshold switches off
-    glibc's dynamic mmap threshold, so every array above 128 KiB becomes a fresh
-    ``mmap`` with its page faults: measured, a sweep task took 30-32 ms in such
-    a process instead of 20-21 ms.  This sets the thresholds to the ceiling the
-    dynamic rule reaches by itself (mmap above 32 MiB, trim above 64 MiB of free
-    heap top), which gives the 20 ms back and still returns memory to the OS.
-    Nothing is changed when the variable is unset or the C library is not glibc.
-
-    Returns
-    -------
-    bool
-        Whether the thresholds were changed (now or earlier in this process).
-    """
-    global _MALLOC_TUNED
-    if _MALLOC_TUNED is None:
-        _MALLOC_TUNED = False
-        if os.environ.get("MALLOC_TRIM_THRESHOLD_"):
-            try:
-                import ctypes
-
-                libc = ctypes.CDLL(None)
-                _MALLOC_TUNED = bool(libc.mallopt(_M_MMAP_THRESHOLD, MALLOC_MMAP_THRESHOLD)
-                                     and libc.mallopt(_M_TRIM_THRESHOLD,
-                                                      MALLOC_TRIM_THRESHOLD))
-            except (OSError, AttributeError):
-                pass
-    return _MALLOC_TUNED
 
 
 def _run_batch(fn: Callable, items: list) -> tuple[list, float]:
