@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from hldesign.errors import HLDesignError, SolverError
-from hldesign.simulation import compiled
+from hldesign.simulation import ccache, compiled
 
-pytestmark = pytest.mark.skipif(compiled.have_compiler() is None, reason="no C compiler")
+pytestmark = pytest.mark.skipif(ccache.have_compiler() is None, reason="no C compiler")
 
 SOURCE = """
 double hl_probe(double x) { return 3.0 * x + 1.0; }
@@ -29,7 +29,7 @@ double hl_other(double x) { return x * x; }
 
 def _counting_compiler(tmp_path: Path, delay: float = 0.5) -> tuple[Path, Path]:
     """A ``cc`` wrapper that logs each compile and sleeps (widens any race window)."""
-    real = compiled.have_compiler()
+    real = ccache.have_compiler()
     log = tmp_path / "compiles.log"
     cc = tmp_path / "cc-wrapper"
     cc.write_text("#!/bin/sh\n"
@@ -44,7 +44,7 @@ def _worker(args):
     cache, cc, barrier = args
     os.environ["HLDESIGN_CACHE"] = cache
     barrier.wait(timeout=60)
-    lib = compiled.compile_cached(SOURCE, "hltest", cc=cc, symbols=("hl_probe", "hl_other"))
+    lib = ccache.compile_cached(SOURCE, "hltest", cc=cc, symbols=("hl_probe", "hl_other"))
     f = ctypes.CDLL(str(lib)).hl_probe
     f.restype, f.argtypes = ctypes.c_double, [ctypes.c_double]
     return str(lib), f(2.0)
@@ -78,30 +78,30 @@ def _has_symbol_in_fresh_process(lib: Path, name: str) -> bool:
 def test_a_broken_cached_library_is_rebuilt(tmp_path, monkeypatch):
     monkeypatch.setenv("HLDESIGN_CACHE", str(tmp_path / "cache"))
     cc, log = _counting_compiler(tmp_path, delay=0)
-    lib = compiled.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
-    other = compiled.compile_cached("double hl_zzz(double x) { return x; }", "hlx", cc=str(cc))
+    lib = ccache.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
+    other = ccache.compile_cached("double hl_zzz(double x) { return x; }", "hlx", cc=str(cc))
     # a library without the symbol under the cache name (what racing writers produced)
     bad = lib.with_name("bad.so")
     bad.write_bytes(other.read_bytes())
     os.replace(bad, lib)
     assert not _has_symbol_in_fresh_process(lib, "hl_probe")
-    again = compiled.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
+    again = ccache.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
     assert again == lib and len(log.read_text().split()) == 3
     assert _has_symbol_in_fresh_process(lib, "hl_probe")
     # garbage is rebuilt too
     bad.write_bytes(b"not a library")
     os.replace(bad, lib)
-    compiled.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
+    ccache.compile_cached(SOURCE, "hltest", cc=str(cc), symbols=("hl_probe",))
     assert len(log.read_text().split()) == 4
     assert _has_symbol_in_fresh_process(lib, "hl_probe")
 
 
 def test_the_key_depends_on_compiler_version_and_flags(tmp_path, monkeypatch):
-    cc = compiled.have_compiler()
-    k = compiled.cache_key(SOURCE, cc)
-    assert k == compiled.cache_key(SOURCE, cc)
-    assert k != compiled.cache_key(SOURCE, cc, flags=("-O3",))
-    assert k != compiled.cache_key(SOURCE + " ", cc)
+    cc = ccache.have_compiler()
+    k = ccache.cache_key(SOURCE, cc)
+    assert k == ccache.cache_key(SOURCE, cc)
+    assert k != ccache.cache_key(SOURCE, cc, flags=("-O3",))
+    assert k != ccache.cache_key(SOURCE + " ", cc)
     # the same compiler path after an upgrade: a new key (an old library is not reused)
     fake = tmp_path / "cc"
 
@@ -109,30 +109,30 @@ def test_the_key_depends_on_compiler_version_and_flags(tmp_path, monkeypatch):
         fake.write_text(f'#!/bin/sh\ncase "$1" in --version) echo "fakecc {v}";; '
                         f'*) exec "{cc}" "$@";; esac\n')
         fake.chmod(0o755)
-        compiled._compiler_version.cache_clear()
-        return compiled.cache_key(SOURCE, str(fake))
+        ccache._compiler_version.cache_clear()
+        return ccache.cache_key(SOURCE, str(fake))
 
     k1, k2 = version("12.2"), version("13.1")
     assert k1 != k2 and version("12.2") == k1
-    assert compiled._compiler_version(str(fake)) == "fakecc 12.2"
+    assert ccache._compiler_version(str(fake)) == "fakecc 12.2"
     # and another machine type
-    monkeypatch.setattr(compiled.platform, "machine", lambda: "riscv64")
+    monkeypatch.setattr(ccache.platform, "machine", lambda: "riscv64")
     assert version("12.2") != k1
 
 
 def test_compiler_failures_are_one_line_errors(tmp_path, monkeypatch):
     monkeypatch.setenv("HLDESIGN_CACHE", str(tmp_path))
-    with pytest.raises(compiled.CompileError) as err:
-        compiled.compile_cached("this is not C;", "hlbad", symbols=("x",))
+    with pytest.raises(ccache.CompileError) as err:
+        ccache.compile_cached("this is not C;", "hlbad", symbols=("x",))
     assert isinstance(err.value, SolverError) and isinstance(err.value, HLDesignError)
     assert "\n" not in str(err.value) and "hlbad_" in str(err.value)
-    with pytest.raises(compiled.CompileError, match="lacks symbol"):
-        compiled.compile_cached(SOURCE, "hlsym", symbols=("hl_missing",))
+    with pytest.raises(ccache.CompileError, match="lacks symbol"):
+        ccache.compile_cached(SOURCE, "hlsym", symbols=("hl_missing",))
     # nothing half-written is published
     assert not list(tmp_path.glob("*.so"))
-    monkeypatch.setattr(compiled, "have_compiler", lambda: None)
-    with pytest.raises(compiled.CompileError, match="no C compiler"):
-        compiled.compile_cached(SOURCE, "hltest")
+    monkeypatch.setattr(ccache, "have_compiler", lambda: None)
+    with pytest.raises(ccache.CompileError, match="no C compiler"):
+        ccache.compile_cached(SOURCE, "hltest")
 
 
 def test_simulator_falls_back_to_the_virtual_machine_when_the_build_fails(tmp_path,

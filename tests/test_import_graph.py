@@ -7,7 +7,7 @@ imports inside functions) is an edge from its module to the hldesign module it n
 an edge).
 
 * Nothing imported at import time (module level) closes a cycle, anywhere in the package.
-* Counting the deferred imports (inside functions) too, the only cycles are the three
+* Counting the deferred imports (inside functions) too, the only cycles are the ones
   listed in :data:`KNOWN_DEFERRED_CYCLES`, in packages another branch is rewriting; a
   new cycle fails, and so does a listed one that is gone (then remove it from the list).
   ``hldesign.design`` (``tests/test_design_formulations.py``), ``hldesign.executors``,
@@ -24,15 +24,9 @@ import hldesign
 PACKAGE = Path(hldesign.__file__).resolve().parent
 
 #: Cycles that close only through imports inside functions (run when called, after every
-#: module is loaded): ``model.components.track`` asks ``model.capsule`` for the transverse
-#: mode count; ``simulation.fill`` compiles through ``simulation.compiled`` and
-#: ``simulation.crossing`` reads ``simulation.schedule``; the identification estimators
+#: module is loaded): the identification estimators
 #: call back into ``identify`` / ``identify_physical``.
 KNOWN_DEFERRED_CYCLES = {
-    frozenset({"hldesign.model.capsule", "hldesign.model.components",
-               "hldesign.model.components.track"}),
-    frozenset({"hldesign.simulation.compiled", "hldesign.simulation.crossing",
-               "hldesign.simulation.fill", "hldesign.simulation.schedule"}),
     frozenset({"hldesign.identification.carbody_estimator", "hldesign.identification.identify",
                "hldesign.identification.identify_physical",
                "hldesign.identification.loop_estimator", "hldesign.identification.registry"}),

@@ -4,7 +4,7 @@ The schedule needs, at every half step, the mean of each beam mode shape over
 each magnet group and of each track profile over each magnet, with their rates
 (:mod:`hldesign.simulation.schedule`).  The numpy version makes ~40 passes over
 the arrays per input; this module does the same arithmetic in one C loop per
-input (compiled once per cache, :func:`hldesign.simulation.compiled.compile_cached`),
+input (compiled once per cache, :func:`hldesign.simulation.ccache.compile_cached`),
 which makes the schedule cheaper than the integration itself.  The formulas are
 those of :func:`hldesign.model.guideway.magnet_mode_shape`,
 :func:`~hldesign.model.guideway.magnet_mode_shape_slope` and of scipy's piecewise
@@ -223,7 +223,7 @@ def library():
         return _LIB[0]
     lib = None
     if not os.environ.get("HLDESIGN_NO_COMPILED_FILL"):
-        from hldesign.simulation.compiled import compile_cached, have_compiler
+        from hldesign.simulation.ccache import compile_cached, have_compiler
 
         if have_compiler():
             try:

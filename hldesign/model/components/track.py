@@ -26,6 +26,7 @@ from hldesign.model.guideway import (
     mean_deflection,
     midspan_deflection,
 )
+from hldesign.model.transverse import resolve_transverse_modes
 
 __all__ = ["RigidGuideway", "FlexibleGuideway"]
 
@@ -125,8 +126,6 @@ class FlexibleGuideway(RigidGuideway):
 
     def families(self, ctx: CapsuleContext) -> list:
         """``[(family, modes per span), ...]`` of this layout, in state order."""
-        from hldesign.model.capsule import resolve_transverse_modes
-
         n_t = resolve_transverse_modes(ctx.ps, "flexible", self.modes_per_span,
                                        self.transverse_modes)
         fams = []
