@@ -157,6 +157,157 @@ def _parse_float(path, lineno, key, text) -> float:
     return value
 
 
+def _read_text(path: Path) -> str:
+    """The file's text, or a :class:`LogFormatError` naming why it cannot be read."""
+    try:
+        return path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is accepted
+    except FileNotFoundError:
+        raise _err(path, None, "no such rig log file") from None
+    except IsADirectoryError:
+        raise _err(path, None, "is a directory, not a rig log file") from None
+    except UnicodeDecodeError as exc:
+        raise _err(path, None, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:  # a symlink loop, no permission, an I/O error
+        raise _err(path, None, f"cannot read it ({exc.strerror or exc})") from None
+
+
+def _read_metadata(path, lines) -> tuple[dict, dict, int]:
+    """``(metadata, line number per key, index of the first non-metadata line)``."""
+    metadata: dict[str, str] = {}
+    meta_lines: dict[str, int] = {}
+    i = 0
+    while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
+        raw = lines[i]
+        lineno = i + 1
+        i += 1
+        body = raw[1:].strip() if raw.strip() else ""
+        if not body:
+            continue
+        if ":" not in body:
+            raise _err(path, lineno, f"metadata line is not 'key: value': {raw!r}")
+        key, value = body.split(":", 1)
+        key, value = key.strip(), value.strip()
+        if not key:
+            raise _err(path, lineno, f"metadata line without key: {raw!r}")
+        if key in metadata:
+            raise _err(path, lineno, f"duplicate metadata key {key!r}")
+        metadata[key] = value
+        meta_lines[key] = lineno
+    return metadata, meta_lines, i
+
+
+def _check_format(path, metadata, meta_lines, missing_line) -> None:
+    """The format line and the required keys; ``missing_line`` is reported for a missing key."""
+    if "format" not in metadata:
+        raise _err(path, 1, f"missing format version line '# format: {FORMAT_NAME} 1'")
+    fmt = metadata["format"].split()
+    if len(fmt) != 2 or fmt[0] != FORMAT_NAME:
+        raise _err(path, meta_lines["format"], f"unknown format {metadata['format']!r} "
+                   f"(expected '{FORMAT_NAME} {FORMAT_VERSION}')")
+    if fmt[1] != FORMAT_VERSION:
+        raise _err(path, meta_lines["format"], f"unsupported format version {fmt[1]!r} "
+                   f"(this reader knows version {FORMAT_VERSION})")
+    for key in REQUIRED_METADATA:
+        if key not in metadata:
+            raise _err(path, missing_line, f"missing required metadata {key!r}")
+    if metadata["direction"] not in DIRECTIONS:
+        raise _err(path, meta_lines["direction"],
+                   f"bad direction {metadata['direction']!r} (expected 'vertical' or 'lateral')")
+
+
+def _positive_rate(path, metadata, meta_lines, key) -> float:
+    """Metadata ``key`` as a rate > 0 [Hz]."""
+    rate = _parse_float(path, meta_lines[key], key, metadata[key])
+    if rate <= 0:
+        raise _err(path, meta_lines[key], f"{key} must be > 0, got {rate}")
+    return rate
+
+
+def _read_numbers(path, metadata, meta_lines) -> tuple[float, float | None, float | None]:
+    """``(sample rate [Hz], scale or None, full-scale speed [km/h] or None)``, checked."""
+    rate = _positive_rate(path, metadata, meta_lines, "sample_rate_hz")
+    if "controller_rate_hz" in metadata:
+        _positive_rate(path, metadata, meta_lines, "controller_rate_hz")
+    scale = None
+    if "scale" in metadata:
+        scale = _parse_float(path, meta_lines["scale"], "scale", metadata["scale"])
+        if not 0 < scale <= 1:
+            raise _err(path, meta_lines["scale"], f"scale must be in (0, 1], got {scale}")
+    speed = None
+    if "speed_kmh_full_scale" in metadata:
+        speed = _parse_float(path, meta_lines["speed_kmh_full_scale"],
+                             "speed_kmh_full_scale", metadata["speed_kmh_full_scale"])
+    return rate, scale, speed
+
+
+def _read_header(path, lines, i) -> list[str]:
+    """The column header at line index ``i``, checked against the format's columns."""
+    if i >= len(lines):
+        raise _err(path, i, "missing column header line")
+    header_no = i + 1
+    header = [c.strip() for c in lines[i].split(",")]
+    seen = set()
+    for c in header:
+        if c in seen:
+            raise _err(path, header_no, f"duplicate column {c!r}")
+        seen.add(c)
+    unexpected = [c for c in header if c not in COLUMNS and c not in OPTIONAL_COLUMNS]
+    if unexpected:
+        raise _err(path, header_no, f"unexpected column(s) {unexpected} "
+                   f"(expected {','.join(COLUMNS)})")
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise _err(path, header_no, f"missing column(s) {missing}")
+    return header
+
+
+def _parse_row(path, lineno, raw, header) -> list[float]:
+    """One data row as finite numbers, one per header column."""
+    if raw.startswith("#"):
+        raise _err(path, lineno, "metadata line after the column header")
+    cells = raw.split(",")
+    if len(cells) != len(header):
+        raise _err(path, lineno, f"expected {len(header)} cells, found {len(cells)}")
+    try:
+        values = [float(c) for c in cells]
+    except ValueError:
+        bad = next(c for c in cells if not _is_float(c))
+        col = header[cells.index(bad)]
+        raise _err(path, lineno, f"non-numeric cell {bad.strip()!r} in column {col!r}") \
+            from None
+    for c, v in zip(header, values, strict=True):
+        if not math.isfinite(v):
+            raise _err(path, lineno, f"non-finite value {v} in column {c!r}")
+    return values
+
+
+def _read_rows(path, lines, first, header, header_no) -> tuple[np.ndarray, list[int]]:
+    """The data rows from line index ``first`` on, and their line numbers."""
+    rows = []
+    row_lines = []
+    for j in range(first, len(lines)):
+        if not lines[j].strip():
+            continue
+        rows.append(_parse_row(path, j + 1, lines[j], header))
+        row_lines.append(j + 1)
+    if len(rows) < MIN_ROWS:
+        raise _err(path, row_lines[-1] if row_lines else header_no,
+                   f"too few rows: {len(rows)} (need at least {MIN_ROWS})")
+    return np.asarray(rows, dtype=float), row_lines
+
+
+def _check_time_grid(path, t, rate, row_lines) -> None:
+    """``t`` [s] must be uniform at ``rate`` [Hz] within :data:`TIME_TOLERANCE`."""
+    dt = 1.0 / rate
+    expected = t[0] + dt * np.arange(t.size)
+    dev = np.abs(t - expected)
+    bad = np.nonzero(dev > TIME_TOLERANCE * dt + 1e-12 * np.abs(expected))[0]
+    if bad.size:
+        k = int(bad[0])
+        raise _err(path, row_lines[k], f"time not uniform with sample_rate_hz={rate:g}: "
+                   f"t={t[k]!r}, expected {expected[k]:.9g}")
+
+
 def read_rig_log(path) -> RigLog:
     """Read a rig log and check it against the format specification.
 
@@ -176,143 +327,19 @@ def read_rig_log(path) -> RigLog:
         For a missing or malformed file; the message names the file and line.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is accepted
-    except FileNotFoundError:
-        raise _err(path, None, "no such rig log file") from None
-    except IsADirectoryError:
-        raise _err(path, None, "is a directory, not a rig log file") from None
-    except UnicodeDecodeError as exc:
-        raise _err(path, None, f"not UTF-8 text ({exc.reason})") from None
-    except OSError as exc:  # a symlink loop, no permission, an I/O error
-        raise _err(path, None, f"cannot read it ({exc.strerror or exc})") from None
-    lines = text.splitlines()
-
-    metadata: dict[str, str] = {}
-    meta_lines: dict[str, int] = {}
-    i = 0
-    while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
-        raw = lines[i]
-        lineno = i + 1
-        i += 1
-        if not raw.strip():
-            continue
-        body = raw[1:].strip()
-        if not body:
-            continue
-        if ":" not in body:
-            raise _err(path, lineno, f"metadata line is not 'key: value': {raw!r}")
-        key, value = body.split(":", 1)
-        key, value = key.strip(), value.strip()
-        if not key:
-            raise _err(path, lineno, f"metadata line without key: {raw!r}")
-        if key in metadata:
-            raise _err(path, lineno, f"duplicate metadata key {key!r}")
-        metadata[key] = value
-        meta_lines[key] = lineno
-
-    if "format" not in metadata:
-        raise _err(path, 1, f"missing format version line '# format: {FORMAT_NAME} 1'")
-    fmt = metadata["format"].split()
-    if len(fmt) != 2 or fmt[0] != FORMAT_NAME:
-        raise _err(path, meta_lines["format"], f"unknown format {metadata['format']!r} "
-                   f"(expected '{FORMAT_NAME} {FORMAT_VERSION}')")
-    if fmt[1] != FORMAT_VERSION:
-        raise _err(path, meta_lines["format"], f"unsupported format version {fmt[1]!r} "
-                   f"(this reader knows version {FORMAT_VERSION})")
-    for key in REQUIRED_METADATA:
-        if key not in metadata:
-            raise _err(path, i + 1 if i < len(lines) else None,
-                       f"missing required metadata {key!r}")
-    direction = metadata["direction"]
-    if direction not in DIRECTIONS:
-        raise _err(path, meta_lines["direction"],
-                   f"bad direction {direction!r} (expected 'vertical' or 'lateral')")
-    rate = _parse_float(path, meta_lines["sample_rate_hz"], "sample_rate_hz",
-                        metadata["sample_rate_hz"])
-    if rate <= 0:
-        raise _err(path, meta_lines["sample_rate_hz"], f"sample_rate_hz must be > 0, got {rate}")
-    if "controller_rate_hz" in metadata:
-        crate = _parse_float(path, meta_lines["controller_rate_hz"], "controller_rate_hz",
-                             metadata["controller_rate_hz"])
-        if crate <= 0:
-            raise _err(path, meta_lines["controller_rate_hz"],
-                       f"controller_rate_hz must be > 0, got {crate}")
-    scale = None
-    if "scale" in metadata:
-        scale = _parse_float(path, meta_lines["scale"], "scale", metadata["scale"])
-        if not 0 < scale <= 1:
-            raise _err(path, meta_lines["scale"], f"scale must be in (0, 1], got {scale}")
-    speed = None
-    if "speed_kmh_full_scale" in metadata:
-        speed = _parse_float(path, meta_lines["speed_kmh_full_scale"],
-                             "speed_kmh_full_scale", metadata["speed_kmh_full_scale"])
-
-    # header
-    if i >= len(lines):
-        raise _err(path, i, "missing column header line")
+    lines = _read_text(path).splitlines()
+    metadata, meta_lines, i = _read_metadata(path, lines)
+    _check_format(path, metadata, meta_lines, i + 1 if i < len(lines) else None)
+    rate, scale, speed = _read_numbers(path, metadata, meta_lines)
+    header = _read_header(path, lines, i)
     header_no = i + 1
-    header = [c.strip() for c in lines[i].split(",")]
-    i += 1
-    seen = set()
-    for c in header:
-        if c in seen:
-            raise _err(path, header_no, f"duplicate column {c!r}")
-        seen.add(c)
-    unexpected = [c for c in header if c not in COLUMNS and c not in OPTIONAL_COLUMNS]
-    if unexpected:
-        raise _err(path, header_no, f"unexpected column(s) {unexpected} "
-                   f"(expected {','.join(COLUMNS)})")
-    missing = [c for c in COLUMNS if c not in header]
-    if missing:
-        raise _err(path, header_no, f"missing column(s) {missing}")
-
-    ncol = len(header)
-    rows = []
-    row_lines = []
-    for j in range(i, len(lines)):
-        raw = lines[j]
-        lineno = j + 1
-        if not raw.strip():
-            continue
-        if raw.startswith("#"):
-            raise _err(path, lineno, "metadata line after the column header")
-        cells = raw.split(",")
-        if len(cells) != ncol:
-            raise _err(path, lineno, f"expected {ncol} cells, found {len(cells)}")
-        try:
-            values = [float(c) for c in cells]
-        except ValueError:
-            bad = next(c for c in cells if not _is_float(c))
-            col = header[cells.index(bad)]
-            raise _err(path, lineno, f"non-numeric cell {bad.strip()!r} in column {col!r}") \
-                from None
-        for c, v in zip(header, values, strict=True):
-            if not math.isfinite(v):
-                raise _err(path, lineno, f"non-finite value {v} in column {c!r}")
-        rows.append(values)
-        row_lines.append(lineno)
-    if len(rows) < MIN_ROWS:
-        raise _err(path, row_lines[-1] if row_lines else header_no,
-                   f"too few rows: {len(rows)} (need at least {MIN_ROWS})")
-    data = np.asarray(rows, dtype=float)
+    data, row_lines = _read_rows(path, lines, i + 1, header, header_no)
     cols = {c: data[:, header.index(c)] for c in COLUMNS}
-
-    # time grid
-    t = cols["t"]
-    dt = 1.0 / rate
-    expected = t[0] + dt * np.arange(t.size)
-    dev = np.abs(t - expected)
-    bad = np.nonzero(dev > TIME_TOLERANCE * dt + 1e-12 * np.abs(expected))[0]
-    if bad.size:
-        k = int(bad[0])
-        raise _err(path, row_lines[k], f"time not uniform with sample_rate_hz={rate:g}: "
-                   f"t={t[k]!r}, expected {expected[k]:.9g}")
-
+    _check_time_grid(path, cols["t"], rate, row_lines)
     _check_units(path, header_no, cols, scale)
     return RigLog(
-        t=t, zg1=cols["zg1"], zg2=cols["zg2"], zb1=cols["zb1"], zb2=cols["zb2"],
-        F1=cols["F1"], F2=cols["F2"], ac=cols["ac"], direction=direction,
+        t=cols["t"], zg1=cols["zg1"], zg2=cols["zg2"], zb1=cols["zb1"], zb2=cols["zb2"],
+        F1=cols["F1"], F2=cols["F2"], ac=cols["ac"], direction=metadata["direction"],
         sample_rate_hz=rate, metadata=metadata, scale=scale,
         speed_kmh_full_scale=speed, note=metadata.get("note", ""), path=path,
         optional=_optional_columns(path, row_lines, header, data),
