@@ -64,6 +64,108 @@ def _row(name, params, ex, F=None):
     }
 
 
+def _print_table(rows, res_a, t_opt) -> None:
+    """The predicted standard errors of the four excitations and the A-optimal design."""
+    base = rows[0]["stderr"]["c_secondary"]
+    print("Predicted standard errors (Cramer-Rao), vertical rig, c = 125 N s/m, 10 s, "
+          "free c, k, gain")
+    hdr = (f"{'excitation':<34} {'se(c) Ns/m':>11} {'x better':>9} {'se(k) N/m':>10} "
+           f"{'se(gain)':>9} {'zb mm':>6} {'leg N':>6} {'rms N':>6} {'ok':>3}")
+    print(hdr)
+    for r in rows:
+        se = r["stderr"]
+        print(f"{r['name']:<34} {se['c_secondary']:>11.3e} "
+              f"{base / se['c_secondary']:>9.1f} {se['k_secondary']:>10.3e} "
+              f"{se['loadcell_gain']:>9.2e} {r['max_zb_mm']:>6.3f} "
+              f"{r['max_leg_force_N']:>6.1f} {r['max_rms_leg_force_N']:>6.1f} "
+              f"{'yes' if r['limits_ok'] else 'NO':>3}")
+    dom = int(np.argmax(res_a.platform_amplitudes))
+    print(f"A-optimal: {res_a.frequencies[dom]:.2f} Hz carries "
+          f"{res_a.platform_amplitudes[dom] * 1e3:.3f} mm of platform amplitude "
+          f"(command {res_a.amplitudes[dom] * 1e3:.2f} mm); IPOPT {res_a.status}, "
+          f"{res_a.rounds} cutting-plane rounds, scale-back {res_a.scale_back:.4f}; "
+          f"design time {t_opt:.1f} s")
+
+
+def _monte_carlo(params, res_a, n) -> dict:
+    """Monte Carlo of the A-optimal design: ``n`` fresh-noise fits, sd of c vs predicted."""
+    t1 = time.perf_counter()
+    est = monte_carlo(params, res_a.excitation, n_runs=n, free=FREE, seed=1000)
+    t_mc = time.perf_counter() - t1
+    se_pred = res_a.stderr["c_secondary"]
+    c = est[:, 0]
+    s_emp = float(np.std(c, ddof=1))
+    from scipy.stats import chi2
+
+    lo, hi = (np.sqrt(chi2.ppf(q, n - 1) / (n - 1)) for q in (0.005, 0.995))
+    print(f"Monte Carlo ({n} fresh-noise logs, identify gauss-newton, {t_mc:.1f} s): "
+          f"mean c = {c.mean():.6f} (truth {params.c_secondary:g}), empirical sd "
+          f"{s_emp:.3e} vs predicted {se_pred:.3e}: ratio {s_emp / se_pred:.3f} "
+          f"(99 % band for n = {n}: [{lo:.2f}, {hi:.2f}])")
+    return {"runs": n, "estimates": est.tolist(), "mean_c": float(c.mean()),
+            "sd_c": s_emp, "predicted_se_c": se_pred,
+            "ratio": s_emp / se_pred, "band99": [float(lo), float(hi)], "time_s": t_mc}
+
+
+def _robustness(params, seed_ex, res_a) -> list:
+    """The c = 125 design at other damping values against the German input at its max gain."""
+    robust = []
+    for cval in (60.0, 125.0, 200.0, 300.0):
+        pc = params.replace(c_secondary=cval)
+        g = largest_scale(pc, seed_ex)
+        se_g = standard_errors(fisher_information(pc, seed_ex.scaled(g), FREE), FREE)
+        s = min(1.0, largest_scale(pc, res_a.excitation))
+        se_o = standard_errors(fisher_information(pc, res_a.excitation.scaled(s), FREE), FREE)
+        robust.append({"c_true": cval, "german_gain_max": g,
+                       "se_c_german_max": se_g["c_secondary"],
+                       "optimised_scale_needed": s, "se_c_optimised": se_o["c_secondary"]})
+    print("Robustness of the c = 125 design (German at its own max gain vs the design, "
+          "scaled down if the limits need it):")
+    for r in robust:
+        print(f"  c = {r['c_true']:>5g}: German {r['se_c_german_max']:.3e}, design "
+              f"{r['se_c_optimised']:.3e} (x{r['se_c_german_max'] / r['se_c_optimised']:.0f}), "
+              f"scale {r['optimised_scale_needed']:.3f}")
+    return robust
+
+
+def _figure(params, excitations, rows, s_emp, png) -> None:
+    """Platform spectra of the excitations and the predicted 95 % half-widths of c."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hldesign.rig.hil import simulate_hil
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    dt = params.controller_period
+    for ex, lab in excitations:
+        zb = simulate_hil(params, ex.t, ex.zg1, ex.zg2)["zb1"]
+        f = np.fft.rfftfreq(zb.size, dt)
+        A = 2 * np.abs(np.fft.rfft(zb * np.hanning(zb.size))) / (0.5 * zb.size)
+        ax1.semilogy(f, A * 1e3, label=lab, lw=1)
+    ax1.set_xlim(0, 30)
+    ax1.set_ylim(1e-6, 10)
+    ax1.axvline(20, color="k", ls=":", lw=0.8)
+    ax1.set_xlabel("frequency [Hz]")
+    ax1.set_ylabel("platform zb amplitude spectrum [mm]")
+    ax1.set_title("excitations (simulated platform motion)")
+    ax1.legend(fontsize=8)
+    half = [1.96 * r["stderr"]["c_secondary"] for r in rows] + [1.96 * s_emp]
+    ax2.bar(range(len(half)), half, color=["C0", "C1", "C2", "C3", "k"])
+    for i, h in enumerate(half):
+        ax2.annotate(f"±{h:.2g}", (i, h), textcoords="offset points", xytext=(-14, 3),
+                     fontsize=8)
+    ax2.set_xticks(range(len(half)))
+    ax2.set_xticklabels(["(a) seed", "(b) German max", "(c) A-opt", "(c') D-opt",
+                         "MC of (c)"])
+    ax2.set_yscale("log")
+    ax2.set_ylabel("half-width of the 95 % CI of c_secondary [N s/m]")
+    ax2.set_title(f"c_secondary = {params.c_secondary:g} N s/m: predicted 95 % intervals")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("outdir", nargs="?", default="out/seed001_experiment_design")
@@ -88,99 +190,14 @@ def main(argv=None) -> int:
             _row(f"(b) German low, gain {gmax:.3g}", params, german_max),
             _row("(c) A-optimal multisine", params, res_a.excitation, res_a.fisher),
             _row("(c') D-optimal multisine", params, res_d.excitation, res_d.fisher)]
-    base = rows[0]["stderr"]["c_secondary"]
-
-    print("Predicted standard errors (Cramer-Rao), vertical rig, c = 125 N s/m, 10 s, "
-          "free c, k, gain")
-    hdr = (f"{'excitation':<34} {'se(c) Ns/m':>11} {'x better':>9} {'se(k) N/m':>10} "
-           f"{'se(gain)':>9} {'zb mm':>6} {'leg N':>6} {'rms N':>6} {'ok':>3}")
-    print(hdr)
-    for r in rows:
-        se = r["stderr"]
-        print(f"{r['name']:<34} {se['c_secondary']:>11.3e} "
-              f"{base / se['c_secondary']:>9.1f} {se['k_secondary']:>10.3e} "
-              f"{se['loadcell_gain']:>9.2e} {r['max_zb_mm']:>6.3f} "
-              f"{r['max_leg_force_N']:>6.1f} {r['max_rms_leg_force_N']:>6.1f} "
-              f"{'yes' if r['limits_ok'] else 'NO':>3}")
-    dom = int(np.argmax(res_a.platform_amplitudes))
-    print(f"A-optimal: {res_a.frequencies[dom]:.2f} Hz carries "
-          f"{res_a.platform_amplitudes[dom] * 1e3:.3f} mm of platform amplitude "
-          f"(command {res_a.amplitudes[dom] * 1e3:.2f} mm); IPOPT {res_a.status}, "
-          f"{res_a.rounds} cutting-plane rounds, scale-back {res_a.scale_back:.4f}; "
-          f"design time {t_opt:.1f} s")
-
-    # Monte Carlo of the A-optimal design
-    t1 = time.perf_counter()
-    est = monte_carlo(params, res_a.excitation, n_runs=args.runs, free=FREE, seed=1000)
-    t_mc = time.perf_counter() - t1
-    se_pred = res_a.stderr["c_secondary"]
-    c = est[:, 0]
-    s_emp = float(np.std(c, ddof=1))
-    n = args.runs
-    from scipy.stats import chi2
-
-    lo, hi = (np.sqrt(chi2.ppf(q, n - 1) / (n - 1)) for q in (0.005, 0.995))
-    print(f"Monte Carlo ({n} fresh-noise logs, identify gauss-newton, {t_mc:.1f} s): "
-          f"mean c = {c.mean():.6f} (truth {params.c_secondary:g}), empirical sd "
-          f"{s_emp:.3e} vs predicted {se_pred:.3e}: ratio {s_emp / se_pred:.3f} "
-          f"(99 % band for n = {n}: [{lo:.2f}, {hi:.2f}])")
-
-    # robustness: the design is local; evaluate at other damping values
-    robust = []
-    for cval in (60.0, 125.0, 200.0, 300.0):
-        pc = params.replace(c_secondary=cval)
-        g = largest_scale(pc, seed_ex)
-        se_g = standard_errors(fisher_information(pc, seed_ex.scaled(g), FREE), FREE)
-        s = min(1.0, largest_scale(pc, res_a.excitation))
-        se_o = standard_errors(fisher_information(pc, res_a.excitation.scaled(s), FREE), FREE)
-        robust.append({"c_true": cval, "german_gain_max": g,
-                       "se_c_german_max": se_g["c_secondary"],
-                       "optimised_scale_needed": s, "se_c_optimised": se_o["c_secondary"]})
-    print("Robustness of the c = 125 design (German at its own max gain vs the design, "
-          "scaled down if the limits need it):")
-    for r in robust:
-        print(f"  c = {r['c_true']:>5g}: German {r['se_c_german_max']:.3e}, design "
-              f"{r['se_c_optimised']:.3e} (x{r['se_c_german_max'] / r['se_c_optimised']:.0f}), "
-              f"scale {r['optimised_scale_needed']:.3f}")
-
-    # figure
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
-    dt = params.controller_period
-    for ex, lab in ((seed_ex, "(a) seed"), (german_max, "(b) German max gain"),
-                    (res_a.excitation, "(c) A-optimal"), (res_d.excitation, "(c') D-optimal")):
-        from hldesign.rig.hil import simulate_hil
-
-        zb = simulate_hil(params, ex.t, ex.zg1, ex.zg2)["zb1"]
-        f = np.fft.rfftfreq(zb.size, dt)
-        A = 2 * np.abs(np.fft.rfft(zb * np.hanning(zb.size))) / (0.5 * zb.size)
-        ax1.semilogy(f, A * 1e3, label=lab, lw=1)
-    ax1.set_xlim(0, 30)
-    ax1.set_ylim(1e-6, 10)
-    ax1.axvline(20, color="k", ls=":", lw=0.8)
-    ax1.set_xlabel("frequency [Hz]")
-    ax1.set_ylabel("platform zb amplitude spectrum [mm]")
-    ax1.set_title("excitations (simulated platform motion)")
-    ax1.legend(fontsize=8)
-    half = [1.96 * r["stderr"]["c_secondary"] for r in rows] + [1.96 * s_emp]
-    ax2.bar(range(len(half)), half, color=["C0", "C1", "C2", "C3", "k"])
-    for i, h in enumerate(half):
-        ax2.annotate(f"±{h:.2g}", (i, h), textcoords="offset points", xytext=(-14, 3),
-                     fontsize=8)
-    ax2.set_xticks(range(len(half)))
-    ax2.set_xticklabels(["(a) seed", "(b) German max", "(c) A-opt", "(c') D-opt",
-                         "MC of (c)"])
-    ax2.set_yscale("log")
-    ax2.set_ylabel("half-width of the 95 % CI of c_secondary [N s/m]")
-    ax2.set_title(f"c_secondary = {params.c_secondary:g} N s/m: predicted 95 % intervals")
-    fig.tight_layout()
+    _print_table(rows, res_a, t_opt)
+    mc = _monte_carlo(params, res_a, args.runs)
+    t_mc = mc.pop("time_s")
+    robust = _robustness(params, seed_ex, res_a)
     png = out / "experiment_design.png"
-    fig.savefig(png, dpi=120)
-
+    _figure(params, ((seed_ex, "(a) seed"), (german_max, "(b) German max gain"),
+                     (res_a.excitation, "(c) A-optimal"), (res_d.excitation, "(c') D-optimal")),
+            rows, mc["sd_c"], png)
     payload = {
         "parameters": params.canonical(), "free": list(FREE), "duration_s": 10.0,
         "rows": rows,
@@ -193,9 +210,7 @@ def main(argv=None) -> int:
                       "scale_back": res_a.scale_back},
         "d_optimal": {"frequencies_hz": res_d.frequencies.tolist(),
                       "platform_amplitudes_m": res_d.platform_amplitudes.tolist()},
-        "monte_carlo": {"runs": n, "estimates": est.tolist(), "mean_c": float(c.mean()),
-                        "sd_c": s_emp, "predicted_se_c": se_pred,
-                        "ratio": s_emp / se_pred, "band99": [float(lo), float(hi)]},
+        "monte_carlo": mc,
         "robustness": robust,
         "timing_s": {"design": t_opt, "monte_carlo": t_mc},
     }

@@ -402,158 +402,30 @@ def optimise_multisine(params: RigParameters, free=DEFAULT_FREE, criterion: str 
     -------
     DesignResult
     """
-    if criterion not in ("A", "D"):
-        raise ParameterError(f"optimise_multisine: criterion must be 'A' or 'D', got {criterion!r}")
-    free = tuple(free)
-    if target not in free:
-        raise ParameterError(f"optimise_multisine: target {target!r} not among free {free}")
-    if not 0 < f_min < f_max:
-        raise ParameterError("optimise_multisine: need 0 < f_min < f_max")
+    free = _check_design_request(criterion, free, target, f_min, f_max)
     limits = limits or PlatformLimits()
     geometry = geometry or StewartGeometry()
     dt = params.controller_period
     freqs = np.arange(f_min, f_max + 1e-9, df)
     phases = schroeder_phases(freqs.size)
-    Yk, dYk = _basis(params, freqs, phases, duration, dt, ramp, free)
+    Yk, zb_amp, Gm = _normalised_basis(params, free, freqs, phases, duration, dt, ramp, sigma)
     K, p = freqs.size, len(free)
     n = Yk.shape[-1]
-
-    # normalise each component to unit steady-state platform amplitude
-    zb_amp = np.array([np.max(np.abs(Yk[k, 0, n // 4: 3 * n // 4])) for k in range(K)])
-    Yk /= zb_amp[:, None, None]
-    dYk /= zb_amp[:, None, None, None]
-    theta = np.array([getattr(params, nm) for nm in free])
-    w = _weights(sigma)
-    D = (dYk * w[None, None, :, None]).reshape(K, p, -1) * theta[None, :, None]
-    Gm = np.einsum("kim,ljm->ijkl", D, D)  # (p, p, K, K): F_ij = a^T Gm[i, j] a
-
-    axis = _axis(direction)
-    static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
-    M = actuator_forces(geometry, np.zeros(6), np.eye(6))  # M[j] = leg forces per unit wrench j
-    Jac0 = jacobian(geometry, np.zeros(6))
-    leg_static = static * M[2]
-    leg_axis = M[axis]          # per unit actuator force along the axis
-    ext_axis = Jac0[:, axis]    # leg extension per unit platform displacement
-    # unique legs (the symmetric platform has equal legs in z)
-    legs_f = np.unique(np.round(np.column_stack([leg_static, leg_axis]), 12), axis=0)
-    legs_e = np.unique(np.round(np.abs(ext_axis), 12))
-    # a leg's extension never exceeds the platform displacement along one axis: with
-    # |e| * workspace <= stroke the stroke rows are implied by the workspace rows
-    legs_e = legs_e[legs_e * limits.workspace > limits.stroke]
-
-    # per-platform linear maps in a: zb_k(t), F_k(t) (true force)
-    Z = [Yk[:, i, :].T for i in range(2)]                       # (n, K)
-    Fz = [Yk[:, 2 + i, :].T / params.loadcell_gain for i in range(2)]
-    platforms = [0, 1]
-    if np.allclose(Z[0], Z[1], rtol=0, atol=1e-12 * np.abs(Z[0]).max()) and \
-            np.allclose(Fz[0], Fz[1], rtol=0, atol=1e-12 * np.abs(Fz[0]).max()):
-        platforms = [0]  # same command under both bogies: identical platforms
-
+    rows = _LimitRows(params, Yk, limits, geometry, direction, static_load, margin)
     ti = free.index(target)
-    wl, sl = limits.workspace * margin, limits.stroke * margin
-    pl, cl = limits.force_peak * margin, limits.force_continuous * margin
-
-    def rows_for(samples):
-        g_rows, lb, ub = [], [], []
-        for i in platforms:
-            Zs, Fs = Z[i][samples], Fz[i][samples]
-            g_rows.append(Zs)
-            lb.append(np.full(len(samples), -wl))
-            ub.append(np.full(len(samples), wl))
-            for e_ in legs_e:
-                g_rows.append(e_ * Zs)
-                lb.append(np.full(len(samples), -sl))
-                ub.append(np.full(len(samples), sl))
-            for s0, m1 in legs_f:  # leg force = s0 + m1 * (-F)
-                g_rows.append(-m1 * Fs)
-                lb.append(np.full(len(samples), -pl - s0))
-                ub.append(np.full(len(samples), pl - s0))
-        return np.vstack(g_rows), np.concatenate(lb), np.concatenate(ub)
-
-    # r.m.s. (mean over samples) per platform and unique leg: quadratic in a (below)
-    rms_ub = [cl**2] * (len(platforms) * len(legs_f))
-
     # single-sine scan with the linearised limits: the best component starts IPOPT
     # (the problem is not convex in a; the scan picks the basin)
-    A_all, lb_all, ub_all = rows_for(np.arange(n))
-    crit1 = np.full(K, np.inf)
-    for k in range(K):
-        col = A_all[:, k]
-        with np.errstate(divide="ignore"):
-            s_lim = np.where(col > 0, ub_all / col, np.where(col < 0, lb_all / col, np.inf))
-        sk = float(np.min(s_lim))
-        Fk = Gm[:, :, k, k] * sk**2
-        try:
-            crit1[k] = (np.linalg.inv(Fk)[ti, ti] if criterion == "A"
-                        else -np.linalg.slogdet(Fk)[1])
-        except np.linalg.LinAlgError:
-            continue
-        if criterion == "A" and not crit1[k] > 0:
-            crit1[k] = np.inf
+    A_all, lb_all, ub_all = rows(np.arange(n))
+    crit1 = _single_sine_scan(A_all, lb_all, ub_all, Gm, ti, criterion)
     kbest = int(np.argmin(crit1))
     # IPOPT works on the n_components best single-sine frequencies of the scan
     keep = np.sort(np.argsort(crit1)[:min(n_components, K)])
-    a = ca.MX.sym("a", keep.size)
-    Gk = Gm[:, :, keep][:, :, :, keep]
-    Fq = ca.vertcat(*[ca.horzcat(*[ca.bilin(ca.DM(Gk[i, j]), a, a) for j in range(p)])
-                      for i in range(p)])
-    if criterion == "A":
-        e = np.zeros(p)
-        e[ti] = 1.0
-        obj = ca.log(ca.mtimes(ca.DM(e).T, ca.solve(Fq, ca.DM(e))))
-    else:
-        obj = -ca.log(ca.det(Fq))
-    rms_g = []
-    for i in platforms:
-        Q = Fz[i][:, keep].T @ Fz[i][:, keep] / n
-        mF = Fz[i][:, keep].mean(axis=0)
-        for s0, m1 in legs_f:
-            rms_g.append(s0**2 - 2 * s0 * m1 * ca.dot(ca.DM(mF), a)
-                         + m1**2 * ca.bilin(ca.DM(Q), a, a))
+    a, obj = _design_objective(Gm, keep, p, ti, criterion)
+    rms_g = rows.rms_constraints(keep, a, n)
     A_all = A_all[:, keep]
-    col = A_all[:, int(np.flatnonzero(keep == kbest)[0])]
-    with np.errstate(divide="ignore"):
-        sb = float(np.min(np.where(col > 0, ub_all / col,
-                                   np.where(col < 0, lb_all / col, np.inf))))
-    a0 = np.full(keep.size, 1e-3 * sb)
-    a0[keep == kbest] = 0.9 * sb
-
-    samples = np.arange(0, n, subsample)
-    status, rounds = "", 0
-    aopt = a0
-    for _ in range(max_rounds):
-        rounds += 1
-        A, lb, ub = rows_for(samples)
-        g = ca.vertcat(ca.mtimes(ca.DM(A[:, keep]), a), *rms_g)
-        nlp = {"x": a, "f": obj, "g": g}
-        solver = ca.nlpsol("oed", "ipopt", nlp, {
-            "ipopt.print_level": print_level, "print_time": False, "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 500, "ipopt.sb": "yes"})
-        sol = solver(x0=aopt, lbx=0, ubx=np.inf,
-                     lbg=np.concatenate([lb, np.full(len(rms_ub), -np.inf)]),
-                     ubg=np.concatenate([ub, rms_ub]))
-        status = solver.stats()["return_status"]
-        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            raise SolverError(f"optimise_multisine: IPOPT {status}")
-        aopt = np.maximum(np.array(sol["x"]).ravel(), 0.0)
-        # full-rate violations of the linearised limits: add the worst sample of each
-        # contiguous run of violating samples (the local peaks), then re-solve
-        v = (A_all @ aopt).reshape(-1, n)
-        over = ((v > ub_all.reshape(-1, n) * (1 + 1e-7) + 1e-15)
-                | (v < lb_all.reshape(-1, n) * (1 + 1e-7) - 1e-15))
-        excess = np.maximum(v - ub_all.reshape(-1, n), lb_all.reshape(-1, n) - v)
-        new = []
-        for r in range(over.shape[0]):
-            idx = np.flatnonzero(over[r])
-            if idx.size == 0:
-                continue
-            runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-            new.extend(int(run[np.argmax(excess[r, run])]) for run in runs)
-        new = np.setdiff1d(np.unique(new), samples)
-        if new.size == 0:
-            break
-        samples = np.union1d(samples, new)
-
+    a0 = _start_amplitudes(A_all, lb_all, ub_all, keep, kbest)
+    aopt, status, rounds = _solve_rounds(rows, a, obj, rms_g, A_all, lb_all, ub_all, keep, a0,
+                                         n, subsample, max_rounds, print_level)
     afull = np.zeros(K)
     afull[keep] = aopt
     aopt = afull
@@ -574,6 +446,189 @@ def optimise_multisine(params: RigParameters, free=DEFAULT_FREE, criterion: str 
     return DesignResult(ex, F, standard_errors(F, free), criterion, target, freqs,
                         np.array(ex.info["amplitudes"]), aopt * scale_back, scale_back,
                         status, rounds, reps)
+
+
+def _check_design_request(criterion, free, target, f_min, f_max) -> tuple:
+    """Checked ``free`` (a tuple) of :func:`optimise_multisine`."""
+    if criterion not in ("A", "D"):
+        raise ParameterError(f"optimise_multisine: criterion must be 'A' or 'D', got {criterion!r}")
+    free = tuple(free)
+    if target not in free:
+        raise ParameterError(f"optimise_multisine: target {target!r} not among free {free}")
+    if not 0 < f_min < f_max:
+        raise ParameterError("optimise_multisine: need 0 < f_min < f_max")
+    return free
+
+
+def _normalised_basis(params, free, freqs, phases, duration, dt, ramp, sigma):
+    """Grid responses normalised to unit steady-state platform amplitude: ``(Yk, the
+    amplitudes divided out [m per unit command], Gm)`` with ``F_ij = a^T Gm[i, j] a``."""
+    Yk, dYk = _basis(params, freqs, phases, duration, dt, ramp, free)
+    K, p = freqs.size, len(free)
+    n = Yk.shape[-1]
+    zb_amp = np.array([np.max(np.abs(Yk[k, 0, n // 4: 3 * n // 4])) for k in range(K)])
+    Yk /= zb_amp[:, None, None]
+    dYk /= zb_amp[:, None, None, None]
+    theta = np.array([getattr(params, nm) for nm in free])
+    w = _weights(sigma)
+    D = (dYk * w[None, None, :, None]).reshape(K, p, -1) * theta[None, :, None]
+    Gm = np.einsum("kim,ljm->ijkl", D, D)  # (p, p, K, K): F_ij = a^T Gm[i, j] a
+    return Yk, zb_amp, Gm
+
+
+class _LimitRows:
+    """The platform limits as rows linear in the amplitudes ``a`` (workspace, leg stroke,
+    leg peak force per sample) and the r.m.s. leg forces, quadratic in ``a``."""
+
+    def __init__(self, params, Yk, limits, geometry, direction, static_load, margin):
+        axis = _axis(direction)
+        static = 0.5 * gravity() * params.m_carbody if static_load is None else static_load
+        M = actuator_forces(geometry, np.zeros(6), np.eye(6))  # M[j]: leg forces per wrench j
+        Jac0 = jacobian(geometry, np.zeros(6))
+        leg_static = static * M[2]
+        leg_axis = M[axis]          # per unit actuator force along the axis
+        ext_axis = Jac0[:, axis]    # leg extension per unit platform displacement
+        # unique legs (the symmetric platform has equal legs in z)
+        self.legs_f = np.unique(np.round(np.column_stack([leg_static, leg_axis]), 12), axis=0)
+        legs_e = np.unique(np.round(np.abs(ext_axis), 12))
+        # a leg's extension never exceeds the platform displacement along one axis: with
+        # |e| * workspace <= stroke the stroke rows are implied by the workspace rows
+        self.legs_e = legs_e[legs_e * limits.workspace > limits.stroke]
+        # per-platform linear maps in a: zb_k(t), F_k(t) (true force)
+        self.Z = [Yk[:, i, :].T for i in range(2)]                       # (n, K)
+        self.Fz = [Yk[:, 2 + i, :].T / params.loadcell_gain for i in range(2)]
+        Z, Fz = self.Z, self.Fz
+        self.platforms = [0, 1]
+        if np.allclose(Z[0], Z[1], rtol=0, atol=1e-12 * np.abs(Z[0]).max()) and \
+                np.allclose(Fz[0], Fz[1], rtol=0, atol=1e-12 * np.abs(Fz[0]).max()):
+            self.platforms = [0]  # same command under both bogies: identical platforms
+        self.wl, self.sl = limits.workspace * margin, limits.stroke * margin
+        self.pl, self.cl = limits.force_peak * margin, limits.force_continuous * margin
+        # r.m.s. (mean over samples) per platform and unique leg: quadratic in a
+        self.rms_ub = [self.cl**2] * (len(self.platforms) * len(self.legs_f))
+
+    def __call__(self, samples):
+        """``(A, lb, ub)``: ``lb <= A a <= ub`` at ``samples``."""
+        g_rows, lb, ub = [], [], []
+        for i in self.platforms:
+            Zs, Fs = self.Z[i][samples], self.Fz[i][samples]
+            g_rows.append(Zs)
+            lb.append(np.full(len(samples), -self.wl))
+            ub.append(np.full(len(samples), self.wl))
+            for e_ in self.legs_e:
+                g_rows.append(e_ * Zs)
+                lb.append(np.full(len(samples), -self.sl))
+                ub.append(np.full(len(samples), self.sl))
+            for s0, m1 in self.legs_f:  # leg force = s0 + m1 * (-F)
+                g_rows.append(-m1 * Fs)
+                lb.append(np.full(len(samples), -self.pl - s0))
+                ub.append(np.full(len(samples), self.pl - s0))
+        return np.vstack(g_rows), np.concatenate(lb), np.concatenate(ub)
+
+    def rms_constraints(self, keep, a, n):
+        """Mean-square leg force per platform and unique leg [N^2], CasADi in ``a``."""
+        rms_g = []
+        for i in self.platforms:
+            Q = self.Fz[i][:, keep].T @ self.Fz[i][:, keep] / n
+            mF = self.Fz[i][:, keep].mean(axis=0)
+            for s0, m1 in self.legs_f:
+                rms_g.append(s0**2 - 2 * s0 * m1 * ca.dot(ca.DM(mF), a)
+                             + m1**2 * ca.bilin(ca.DM(Q), a, a))
+        return rms_g
+
+
+def _largest_single(col, lb_all, ub_all) -> float:
+    """Largest amplitude of one component within the linearised limits ``col a``."""
+    with np.errstate(divide="ignore"):
+        return float(np.min(np.where(col > 0, ub_all / col,
+                                     np.where(col < 0, lb_all / col, np.inf))))
+
+
+def _single_sine_scan(A_all, lb_all, ub_all, Gm, ti, criterion) -> np.ndarray:
+    """Criterion of each grid component alone at its largest admissible amplitude."""
+    K = Gm.shape[2]
+    crit1 = np.full(K, np.inf)
+    for k in range(K):
+        sk = _largest_single(A_all[:, k], lb_all, ub_all)
+        Fk = Gm[:, :, k, k] * sk**2
+        try:
+            crit1[k] = (np.linalg.inv(Fk)[ti, ti] if criterion == "A"
+                        else -np.linalg.slogdet(Fk)[1])
+        except np.linalg.LinAlgError:
+            continue
+        if criterion == "A" and not crit1[k] > 0:
+            crit1[k] = np.inf
+    return crit1
+
+
+def _design_objective(Gm, keep, p, ti, criterion):
+    """``(a, objective)``: the CasADi amplitudes of the ``keep`` components and the A
+    (log variance of the target) or D (-log det) criterion of their Fisher matrix."""
+    a = ca.MX.sym("a", keep.size)
+    Gk = Gm[:, :, keep][:, :, :, keep]
+    Fq = ca.vertcat(*[ca.horzcat(*[ca.bilin(ca.DM(Gk[i, j]), a, a) for j in range(p)])
+                      for i in range(p)])
+    if criterion == "A":
+        e = np.zeros(p)
+        e[ti] = 1.0
+        return a, ca.log(ca.mtimes(ca.DM(e).T, ca.solve(Fq, ca.DM(e))))
+    return a, -ca.log(ca.det(Fq))
+
+
+def _start_amplitudes(A_all, lb_all, ub_all, keep, kbest) -> np.ndarray:
+    """IPOPT's start: the scan's best component at 0.9 of its limit, the others tiny."""
+    sb = _largest_single(A_all[:, int(np.flatnonzero(keep == kbest)[0])], lb_all, ub_all)
+    a0 = np.full(keep.size, 1e-3 * sb)
+    a0[keep == kbest] = 0.9 * sb
+    return a0
+
+
+def _violating_peaks(A_all, aopt, lb_all, ub_all, n) -> list:
+    """The worst sample of each contiguous run of full-rate limit violations."""
+    v = (A_all @ aopt).reshape(-1, n)
+    over = ((v > ub_all.reshape(-1, n) * (1 + 1e-7) + 1e-15)
+            | (v < lb_all.reshape(-1, n) * (1 + 1e-7) - 1e-15))
+    excess = np.maximum(v - ub_all.reshape(-1, n), lb_all.reshape(-1, n) - v)
+    new = []
+    for r in range(over.shape[0]):
+        idx = np.flatnonzero(over[r])
+        if idx.size == 0:
+            continue
+        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+        new.extend(int(run[np.argmax(excess[r, run])]) for run in runs)
+    return new
+
+
+def _solve_rounds(rows, a, obj, rms_g, A_all, lb_all, ub_all, keep, a0, n, subsample,
+                  max_rounds, print_level):
+    """IPOPT on the limits at sampled instants, adding the violated peaks of the full-rate
+    check and re-solving until none is left; returns ``(amplitudes, status, rounds)``."""
+    samples = np.arange(0, n, subsample)
+    status, rounds = "", 0
+    aopt = a0
+    for _ in range(max_rounds):
+        rounds += 1
+        A, lb, ub = rows(samples)
+        g = ca.vertcat(ca.mtimes(ca.DM(A[:, keep]), a), *rms_g)
+        nlp = {"x": a, "f": obj, "g": g}
+        solver = ca.nlpsol("oed", "ipopt", nlp, {
+            "ipopt.print_level": print_level, "print_time": False, "ipopt.tol": 1e-9,
+            "ipopt.max_iter": 500, "ipopt.sb": "yes"})
+        sol = solver(x0=aopt, lbx=0, ubx=np.inf,
+                     lbg=np.concatenate([lb, np.full(len(rows.rms_ub), -np.inf)]),
+                     ubg=np.concatenate([ub, rows.rms_ub]))
+        status = solver.stats()["return_status"]
+        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            raise SolverError(f"optimise_multisine: IPOPT {status}")
+        aopt = np.maximum(np.array(sol["x"]).ravel(), 0.0)
+        # full-rate violations of the linearised limits: add the worst sample of each
+        # contiguous run of violating samples (the local peaks), then re-solve
+        new = np.setdiff1d(np.unique(_violating_peaks(A_all, aopt, lb_all, ub_all, n)),
+                           samples)
+        if new.size == 0:
+            break
+        samples = np.union1d(samples, new)
+    return aopt, status, rounds
 
 
 # ----------------------------------------------------------------------------
