@@ -97,17 +97,23 @@ def _check_outputs(args, log_names) -> None:
                                     f"e.g. {args.json / 'fit.json'}")
         refuse_existing_file(args.json, args.force)
     if args.plots is not None:
-        refuse_dangling_link(args.plots, "--plots")
-        if args.plots.exists() and not args.plots.is_dir():
-            raise OutputExistsError(f"--plots {args.plots}: exists and is not a directory")
-        for name in log_names:
-            target = args.plots / f"{Path(name).stem}_fit.{_figure_format(args)}"
-            if target.exists() and not args.force:
-                raise OutputExistsError(f"--plots: {target} exists; refusing to overwrite "
-                                        "it (use --force)")
-        parent = args.plots if args.plots.exists() else args.plots.parent
-        if not os.access(parent if str(parent) else ".", os.W_OK):
-            raise ParameterError(f"--plots {args.plots}: {parent} is not writable")
+        _check_plots(args, log_names)
+
+
+def _check_plots(args, log_names) -> None:
+    """``--plots DIR``: a directory (or to be made) that is writable and holds none of the
+    plot files (unless ``--force``)."""
+    refuse_dangling_link(args.plots, "--plots")
+    if args.plots.exists() and not args.plots.is_dir():
+        raise OutputExistsError(f"--plots {args.plots}: exists and is not a directory")
+    for name in log_names:
+        target = args.plots / f"{Path(name).stem}_fit.{_figure_format(args)}"
+        if target.exists() and not args.force:
+            raise OutputExistsError(f"--plots: {target} exists; refusing to overwrite "
+                                    "it (use --force)")
+    parent = args.plots if args.plots.exists() else args.plots.parent
+    if not os.access(parent if str(parent) else ".", os.W_OK):
+        raise ParameterError(f"--plots {args.plots}: {parent} is not writable")
 
 
 def _check_excited(log) -> None:

@@ -799,12 +799,8 @@ def _check_loop_logs(logs, fixed: RigParameters) -> None:
                 f"period {fixed.controller_period} s the model assumes")
 
 
-def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
-                   solver, compile) -> IdentificationResult:
-    """:func:`identify` with ``model="loop"`` (output error of the whole HIL loop)."""
-    import time
-
-    t_start = time.perf_counter()
+def _loop_request(logs, free, fixed, sigma, solver):
+    """Checked ``(direction, free, fixed, sigma)`` of a loop-model request."""
     direction, free = _check_request(logs, free)
     extra = [n for n in free if n in EXTRA_NAMES]
     if extra:
@@ -817,35 +813,44 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
             raise ParameterError(f"identify: sigma[{c!r}] must be positive, got {sig[c]!r}")
     if solver not in SOLVERS:
         raise ParameterError(f"identify: unknown solver {solver!r}; expected one of {SOLVERS}")
-    theta0 = _initial(free, fixed, initial)
+    return direction, free, fixed, sig
+
+
+def _solve_loop(logs, free, fixed, theta0, sig, max_iter, tol, solver, compile) -> dict:
+    """The loop model's output-error solve by ``solver``: optimum (scaled by ``theta0``),
+    stacked weighted residuals, Gauss-Newton information, status, iterations, backend,
+    evaluations and (IPOPT) the problem."""
     if solver == "ipopt":
         problem = _CasadiProblem(logs, free, fixed, theta0, sig, compile=compile)
-        backend = problem.backend
         with interruptible():
             qopt, status, iters = _solve_ipopt(problem, max_iter, tol)
         check_interrupt()
-        f_opt, _, H_opt = (np.array(v) for v in problem.gn(qopt))
-        fisher = np.atleast_2d(H_opt)
+        _, _, H_opt = (np.array(v) for v in problem.gn(qopt))
         rv = np.concatenate([np.asarray(R).T.ravel() for R in
                              (problem.residuals(qopt) if len(logs) > 1
                               else [problem.residuals(qopt)])])
-        evaluations = problem.evaluations + 1
-    else:
-        rj0 = _residual_jacobian(logs, free, fixed, theta0, sig)
-        calls = [0]
+        return {"q": qopt, "rv": rv, "fisher": np.atleast_2d(H_opt), "status": status,
+                "iterations": iters, "backend": problem.backend,
+                "evaluations": problem.evaluations + 1, "problem": problem}
+    rj0 = _residual_jacobian(logs, free, fixed, theta0, sig)
+    calls = [0]
 
-        def rj(q):
-            calls[0] += 1
-            return rj0(q)
+    def rj(q):
+        calls[0] += 1
+        return rj0(q)
 
-        qopt, rv, Jv, status, iters = _gauss_newton(rj, len(free), max_iter=max_iter, tol=tol)
-        fisher = Jv.T @ Jv
-        backend = "numpy"
-        evaluations = calls[0]
+    qopt, rv, Jv, status, iters = _gauss_newton(rj, len(free), max_iter=max_iter, tol=tol)
+    return {"q": qopt, "rv": rv, "fisher": Jv.T @ Jv, "status": status, "iterations": iters,
+            "backend": "numpy", "evaluations": calls[0], "problem": None}
+
+
+def _check_loop_status(sol: dict, free, solver) -> None:
+    """Refuse a solve that did not converge (IPOPT's tiny-step stop only at the optimum)."""
+    status, qopt = sol["status"], sol["q"]
     if status == _TINY_STEP:
         # IPOPT stops like this on very informative logs when it sits at the optimum to
         # machine precision; accept only if a Gauss-Newton step from there is negligible
-        _, grad, hess = (np.array(v) for v in problem.gn(qopt))
+        _, grad, hess = (np.array(v) for v in sol["problem"].gn(qopt))
         step = np.linalg.lstsq(np.atleast_2d(hess), -np.ravel(grad), rcond=None)[0]
         if np.max(np.abs(step)) > 1e-6 * max(1.0, float(np.max(np.abs(qopt)))):
             raise SolverError(f"identify: ipopt stopped ({status}) away from the optimum "
@@ -854,7 +859,10 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
     elif status not in _CONVERGED:
         raise SolverError(f"identify: {solver} did not converge ({status}) "
                           f"for free={list(free)}")
-    nf = len(free)
+
+
+def _check_identifiable(fisher, free) -> None:
+    """Refuse a Fisher matrix with a zero or a near-singular direction."""
     d = np.sqrt(np.diag(fisher))
     if np.any(d == 0):
         zero = [free[i] for i in np.nonzero(d == 0)[0]]
@@ -867,19 +875,10 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
         raise IdentifiabilityError(
             f"identify: near-singular Fisher matrix (condition {cond:.2e}); the data cannot "
             f"separate {list(free)} (weakest direction {combo}); fix some of them")
-    m = rv.size
-    chi2 = float(rv @ rv / max(m - nf, 1))
-    cov_q = np.linalg.inv(fisher) * (chi2 if scale_covariance else 1.0)
-    D = np.diag(theta0)
-    cov = D @ cov_q @ D
-    est_v = qopt * theta0
-    se = np.sqrt(np.diag(cov))
-    corr = cov / np.outer(se, se)
-    estimates = {n: float(v) for n, v in zip(free, est_v, strict=True)}
-    stderr = {n: float(v) for n, v in zip(free, se, strict=True)}
-    ci95 = {n: (estimates[n] - 1.959964 * stderr[n], estimates[n] + 1.959964 * stderr[n])
-            for n in free}
-    # per-channel residuals (unweighted)
+
+
+def _channel_ratios(logs, rv) -> dict:
+    """Residual r.m.s. / noise per channel from the stacked weighted residuals ``rv``."""
     R = []
     off = 0
     for log in logs:
@@ -887,7 +886,34 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
         R.append(rv[off:off + 5 * n].reshape(n, 5))
         off += 5 * n
     R = np.vstack(R)
-    ratio = {c: float(np.sqrt(np.mean(R[:, j] ** 2))) for j, c in enumerate(OUTPUTS)}
+    return {c: float(np.sqrt(np.mean(R[:, j] ** 2))) for j, c in enumerate(OUTPUTS)}
+
+
+def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter, tol,
+                   solver, compile) -> IdentificationResult:
+    """:func:`identify` with ``model="loop"`` (output error of the whole HIL loop)."""
+    import time
+
+    t_start = time.perf_counter()
+    direction, free, fixed, sig = _loop_request(logs, free, fixed, sigma, solver)
+    theta0 = _initial(free, fixed, initial)
+    sol = _solve_loop(logs, free, fixed, theta0, sig, max_iter, tol, solver, compile)
+    _check_loop_status(sol, free, solver)
+    fisher, rv = sol["fisher"], sol["rv"]
+    _check_identifiable(fisher, free)
+    nf = len(free)
+    chi2 = float(rv @ rv / max(rv.size - nf, 1))
+    cov_q = np.linalg.inv(fisher) * (chi2 if scale_covariance else 1.0)
+    D = np.diag(theta0)
+    cov = D @ cov_q @ D
+    est_v = sol["q"] * theta0
+    se = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(se, se)
+    estimates = {n: float(v) for n, v in zip(free, est_v, strict=True)}
+    stderr = {n: float(v) for n, v in zip(free, se, strict=True)}
+    ci95 = {n: (estimates[n] - 1.959964 * stderr[n], estimates[n] + 1.959964 * stderr[n])
+            for n in free}
+    ratio = _channel_ratios(logs, rv)
     rms = {c: ratio[c] * sig[c] for c in OUTPUTS}
     files = [str(log.path) if log.path else "<memory>" for log in logs]
     hashes = {str(log.path): _sha256(log.path) for log in logs
@@ -895,8 +921,8 @@ def _identify_loop(logs, free, fixed, initial, sigma, scale_covariance, max_iter
     return IdentificationResult(
         names=free, estimates=estimates, stderr=stderr, ci95=ci95, correlation=corr,
         covariance=cov, residual_rms=rms, residual_ratio=ratio, sigma=sig, fixed=fixed,
-        chi2_reduced=chi2, status=status, iterations=iters, solver=solver, backend=backend,
-        evaluations=evaluations,
+        chi2_reduced=chi2, status=sol["status"], iterations=sol["iterations"], solver=solver,
+        backend=sol["backend"], evaluations=sol["evaluations"],
         direction=direction, files=files, hashes=hashes, covariance_scaled=scale_covariance,
         fit_time_s=time.perf_counter() - t_start)
 

@@ -460,6 +460,32 @@ def _split_half_verdict(logs, free, values, geometry, max_iter, fit, diag, warns
     return False
 
 
+def _newton_gain_interval(logs, free, fixed, est, ci, se, idx, lost, adequate, kinds, diag,
+                          warns) -> None:
+    """Newton's-law load-cell gain (``diag["newton_gain"]``, always) and, for a fit flagged
+    inadequate, the reported gain and interval from it (``est``, ``ci``, ``se`` in place;
+    see :func:`_honest_intervals`)."""
+    ng = newton_gain(logs, fixed.m_carbody)
+    diag["newton_gain"] = ng
+    if not ("loadcell_gain" in free and not adequate and math.isfinite(ng["estimate"])):
+        return
+    diag["model_loadcell_gain"] = {"estimate": est["loadcell_gain"],
+                                   "ci95": ci["loadcell_gain"]}
+    lo, hi = ng["ci95"]
+    kinds["loadcell_gain"] = "newton"
+    if not lost:  # the secondary model is still a candidate: span both intervals
+        lo, hi = min(lo, ci["loadcell_gain"][0]), max(hi, ci["loadcell_gain"][1])
+        kinds["loadcell_gain"] = "newton, envelope with the model fit"
+    est["loadcell_gain"] = ng["estimate"]
+    ci["loadcell_gain"] = (lo, hi)
+    se[idx["loadcell_gain"]] = (hi - lo) / (2 * _Z95)
+    warns.append(f"loadcell_gain reported from Newton's law on the car body "
+                 f"(F1 + F2 against m_carbody * ac, {NEWTON_BAND[0]:g}-"
+                 f"{NEWTON_BAND[1]:g} Hz; no model of the secondary): "
+                 f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}, reported 95 % "
+                 f"[{lo:.5g}, {hi:.5g}] ({kinds['loadcell_gain']})")
+
+
 def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, diag, warns):
     """Reported estimates and intervals of a flagged fit.
 
@@ -479,24 +505,8 @@ def _honest_intervals(logs, free, fixed, est, ci, se, lost, adequate, kinds, dia
     est, ci, se = dict(est), dict(ci), np.array(se, float)
     idx = {n: i for i, n in enumerate(free)}
     if "m_carbody" not in free:
-        ng = newton_gain(logs, fixed.m_carbody)
-        diag["newton_gain"] = ng
-        if "loadcell_gain" in free and not adequate and math.isfinite(ng["estimate"]):
-            diag["model_loadcell_gain"] = {"estimate": est["loadcell_gain"],
-                                           "ci95": ci["loadcell_gain"]}
-            lo, hi = ng["ci95"]
-            kinds["loadcell_gain"] = "newton"
-            if not lost:  # the secondary model is still a candidate: span both intervals
-                lo, hi = min(lo, ci["loadcell_gain"][0]), max(hi, ci["loadcell_gain"][1])
-                kinds["loadcell_gain"] = "newton, envelope with the model fit"
-            est["loadcell_gain"] = ng["estimate"]
-            ci["loadcell_gain"] = (lo, hi)
-            se[idx["loadcell_gain"]] = (hi - lo) / (2 * _Z95)
-            warns.append(f"loadcell_gain reported from Newton's law on the car body "
-                         f"(F1 + F2 against m_carbody * ac, {NEWTON_BAND[0]:g}-"
-                         f"{NEWTON_BAND[1]:g} Hz; no model of the secondary): "
-                         f"{ng['estimate']:.5g} +- {ng['stderr']:.2g}, reported 95 % "
-                         f"[{lo:.5g}, {hi:.5g}] ({kinds['loadcell_gain']})")
+        _newton_gain_interval(logs, free, fixed, est, ci, se, idx, lost, adequate, kinds,
+                              diag, warns)
     bounds = physical_bounds(fixed.k_secondary, fixed.m_carbody, gravity())
     nid = {}
     for n in sorted(lost):
@@ -668,22 +678,10 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         ``model="carbody"``, ``adequate``, ``diagnostics``, Fisher and robust
         intervals; ``ci95``/``stderr`` are the robust ones.
     """
-    from hldesign.identification.identify import IdentificationResult, _sha256
-
     t0 = time.perf_counter()
     direction, free = _check(logs, free, fixed)
     fixed = fixed or RigParameters.design(direction)
-    values = {n: getattr(fixed, n) for n in ("m_carbody", "k_secondary", "c_secondary",
-                                             "loadcell_gain")}
-    values["friction_secondary"] = 0.0
-    if isinstance(initial, RigParameters):
-        initial = {n: initial.canonical()[n] for n in free if n in initial.canonical()}
-    for n, v in dict(initial or {}).items():
-        if n not in values:
-            raise ParameterError(f"identify: unknown parameter name in initial: {n!r}")
-        if not (math.isfinite(float(v)) and float(v) > 0):
-            raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
-        values[n] = float(v)
+    values = _start_values(fixed, free, initial)
     opts = (_friction_fit_options(max_iter) if "friction_secondary" in free
             else {"max_iter": max_iter, "max_evaluations": LINEAR_MAX_EVALUATIONS})
     fit = fit_carbody(logs, free, values, fixed.unit_offset, fixed.carbody_length, **opts)
@@ -696,14 +694,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
         raise IdentifiabilityError(f"identify: the logs cannot separate {list(free)} "
                                    "(near-singular information matrix); fix some of them")
     # a singular fit of a stuck/implausible secondary is reported (flagged), not refused
-    with np.errstate(invalid="ignore"):
-        se_f = np.sqrt(np.abs(np.diag(fit.cov_fisher)))
-        shift = (np.zeros(len(free)) if fit.input_sensitivity is None
-                 else np.asarray(fit.input_sensitivity))
-        se_r = np.sqrt(np.abs(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
-                       + shift**2)
-    ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
-    ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
+    shift, se_r, ci_f, ci_r = _output_error_intervals(fit, free, est)
     fitted_values["c_effective"] = checks["motion"]["c_effective"]
     per_log, warns = _adequacy(fit, logs, fitted_values)
     diag = {"per_log": per_log, "hac_lags": fit.hac_lags,
@@ -712,51 +703,13 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
             "colour_limit": COLOUR_LIMIT,
             "input_sensitivity": dict(zip(free, map(float, shift), strict=True))}
     adequate = all(c["ok"] for d in per_log for c in d["colour"].values())
-    if fit.status == ITERATION_LIMIT:  # reported, flagged, never passed off as a fit
-        adequate = False
-        limit = (f"--max-iter {max_iter} (or its budget of {LINEAR_MAX_EVALUATIONS} model "
-                 "evaluations)" if "friction_secondary" not in free else
-                 f"the friction fit's limit ({min(max_iter, FRICTION_MAX_ITER)} iterations, "
-                 f"{FRICTION_MAX_EVALUATIONS} evaluations)")
-        warns.append(f"Levenberg-Marquardt reached {limit} without converging "
-                     f"for free={list(free)}: the estimates are its last iterate, not a fit; "
-                     "raise --max-iter or fix some parameters")
-    if fit.friction_score is not None:
-        fs = dict(fit.friction_score, limit=FRICTION_T_LIMIT,
-                  ok=bool(abs(fit.friction_score["t"]) <= FRICTION_T_LIMIT))
-        diag["friction_test"] = fs
-        if not fs["ok"]:
-            adequate = False
-            warns.append(f"residuals carry a friction signature (score t = {fs['t']:.1f}, "
-                         f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
-                         "has friction; refit with --free friction_secondary (intervals "
-                         "reported are the robust ones)")
-    diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
-    diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
-                                    "limit": ZETA_MAX, "probe_above": ZETA_LIMIT,
-                                    "ok": checks["plausibility"]["zeta_ok"]}
-    if checks["reasons"]:
-        adequate = False
-        warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
-                       else "") for r in checks["reasons"]]
-    t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
-    # a suggestive friction score, or an overdamped secondary (friction absorbed into c?)
-    probe = adequate and (t < -FRICTION_T_PROBE or checks["plausibility"]["zeta_suspect"])
-    friction_suspect = (not adequate or probe) and "friction_secondary" not in free
-    # stuck: no relative motion, or a joint far stiffer than any credible spring (a fitted
-    # k far *below* the design is a damper absorbing a sliding friction: refit that)
-    stuck = (not checks["motion"]["ok"]
-             or checks["plausibility"]["stiffness_ratio"] > STIFFNESS_FACTOR)
-    lost = set(checks["not_identified"]) & set(free)
+    adequate = _solver_verdicts(fit, free, max_iter, diag, warns) and adequate
+    adequate = _checks_verdict(checks, free, diag, warns) and adequate
     kinds = {n: "robust" for n in free}
     ci_model = dict(ci_r)  # the linear fit's own robust intervals (JSON ci95_robust)
-    if friction_suspect and friction_refit:
-        ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,
-                                                  ci_r, se_r, lost, stuck, diag, warns, probe)
-        adequate = adequate and not found
-        if found:
-            kinds.update({n: "robust, envelope with the friction fit" for n in free
-                          if ci_r[n] != ci_model[n]})
+    ci_r, se_r, lost, adequate = _friction_stage(logs, free, values, fixed, max_iter, fit,
+                                                 checks, ci_r, se_r, adequate, friction_refit,
+                                                 kinds, ci_model, diag, warns)
     lost = _overdamped_stiffness(checks, adequate, free, lost, diag, warns)
     if split_half and adequate:
         adequate = _split_half_verdict(logs, free, values, fixed, max_iter, fit, diag, warns,
@@ -776,6 +729,107 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     ci_r, se_r, adequate = _final_intervals(logs, free, fixed, est, ci_r, se_r, kinds, diag,
                                             warns, adequate)
     diag["warnings"] = warns
+    return _carbody_result(logs, free, fixed, fit, direction, est, ci_r, se_r, cov, ci_f,
+                           ci_model, kinds, adequate, diag, t0)
+
+
+def _start_values(fixed: RigParameters, free, initial) -> dict:
+    """Parameter values the fit starts from: ``fixed``'s, friction 0, ``initial`` over them."""
+    values = {n: getattr(fixed, n) for n in ("m_carbody", "k_secondary", "c_secondary",
+                                             "loadcell_gain")}
+    values["friction_secondary"] = 0.0
+    if isinstance(initial, RigParameters):
+        initial = {n: initial.canonical()[n] for n in free if n in initial.canonical()}
+    for n, v in dict(initial or {}).items():
+        if n not in values:
+            raise ParameterError(f"identify: unknown parameter name in initial: {n!r}")
+        if not (math.isfinite(float(v)) and float(v) > 0):
+            raise ParameterError(f"identify: initial {n} must be positive and finite, got {v}")
+        values[n] = float(v)
+    return values
+
+
+def _output_error_intervals(fit, free, est):
+    """``(input-sensitivity shift, robust SE, Fisher ci95, robust ci95)`` of the fit; the
+    robust SE is the sandwich (never below Fisher) plus the smoother-prior shift."""
+    with np.errstate(invalid="ignore"):
+        se_f = np.sqrt(np.abs(np.diag(fit.cov_fisher)))
+        shift = (np.zeros(len(free)) if fit.input_sensitivity is None
+                 else np.asarray(fit.input_sensitivity))
+        se_r = np.sqrt(np.abs(np.maximum(np.diag(fit.cov_robust), np.diag(fit.cov_fisher)))
+                       + shift**2)
+    ci_f = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_f, strict=True)}
+    ci_r = {n: (est[n] - _Z95 * s, est[n] + _Z95 * s) for n, s in zip(free, se_r, strict=True)}
+    return shift, se_r, ci_f, ci_r
+
+
+def _solver_verdicts(fit, free, max_iter, diag, warns) -> bool:
+    """False (with a warning) for an iteration-limited fit or a friction score beyond
+    :data:`FRICTION_T_LIMIT`; records ``diag["friction_test"]``."""
+    ok = True
+    if fit.status == ITERATION_LIMIT:  # reported, flagged, never passed off as a fit
+        ok = False
+        limit = (f"--max-iter {max_iter} (or its budget of {LINEAR_MAX_EVALUATIONS} model "
+                 "evaluations)" if "friction_secondary" not in free else
+                 f"the friction fit's limit ({min(max_iter, FRICTION_MAX_ITER)} iterations, "
+                 f"{FRICTION_MAX_EVALUATIONS} evaluations)")
+        warns.append(f"Levenberg-Marquardt reached {limit} without converging "
+                     f"for free={list(free)}: the estimates are its last iterate, not a fit; "
+                     "raise --max-iter or fix some parameters")
+    if fit.friction_score is not None:
+        fs = dict(fit.friction_score, limit=FRICTION_T_LIMIT,
+                  ok=bool(abs(fit.friction_score["t"]) <= FRICTION_T_LIMIT))
+        diag["friction_test"] = fs
+        if not fs["ok"]:
+            ok = False
+            warns.append(f"residuals carry a friction signature (score t = {fs['t']:.1f}, "
+                         f"about {fs['friction_estimate_N']:.2g} N per unit): the secondary "
+                         "has friction; refit with --free friction_secondary (intervals "
+                         "reported are the robust ones)")
+    return ok
+
+
+def _checks_verdict(checks, free, diag, warns) -> bool:
+    """Record the secondary's plausibility checks; False (with their reasons) if any failed."""
+    diag["secondary_checks"] = {k: v for k, v in checks.items() if k != "reasons"}
+    diag["bounce_damping_ratio"] = {"value": checks["plausibility"]["zeta"],
+                                    "limit": ZETA_MAX, "probe_above": ZETA_LIMIT,
+                                    "ok": checks["plausibility"]["zeta_ok"]}
+    if checks["reasons"]:
+        warns += [r + (" (try --free friction_secondary)" if "friction_secondary" not in free
+                       else "") for r in checks["reasons"]]
+        return False
+    return True
+
+
+def _friction_stage(logs, free, values, fixed, max_iter, fit, checks, ci_r, se_r, adequate,
+                    friction_refit, kinds, ci_model, diag, warns):
+    """The friction refit of a flagged or friction-suspect fit (:func:`_friction_refit`);
+    returns ``ci_r, se_r, lost, adequate``."""
+    t = fit.friction_score["t"] if fit.friction_score is not None else 0.0
+    # a suggestive friction score, or an overdamped secondary (friction absorbed into c?)
+    probe = adequate and (t < -FRICTION_T_PROBE or checks["plausibility"]["zeta_suspect"])
+    friction_suspect = (not adequate or probe) and "friction_secondary" not in free
+    # stuck: no relative motion, or a joint far stiffer than any credible spring (a fitted
+    # k far *below* the design is a damper absorbing a sliding friction: refit that)
+    stuck = (not checks["motion"]["ok"]
+             or checks["plausibility"]["stiffness_ratio"] > STIFFNESS_FACTOR)
+    lost = set(checks["not_identified"]) & set(free)
+    if friction_suspect and friction_refit:
+        ci_r, se_r, lost, found = _friction_refit(logs, free, values, fixed, max_iter, fit,
+                                                  ci_r, se_r, lost, stuck, diag, warns, probe)
+        adequate = adequate and not found
+        if found:
+            kinds.update({n: "robust, envelope with the friction fit" for n in free
+                          if ci_r[n] != ci_model[n]})
+    return ci_r, se_r, lost, adequate
+
+
+def _carbody_result(logs, free, fixed, fit, direction, est, ci_r, se_r, cov, ci_f, ci_model,
+                    kinds, adequate, diag, t0):
+    """The :class:`~hldesign.identification.identify.IdentificationResult` of the fit."""
+    from hldesign.identification.identify import IdentificationResult, _sha256
+
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))
     R = np.hstack(fit.residuals)
