@@ -4,9 +4,10 @@ where the data determine them, instead of "not identified".
 Logs of the independent generator.  A damping ratio above 1 used to be read as friction
 absorbed into c and c and k were reported with the physical bounds; then k alone was
 reported as not identified.  Now the fit is probed with a friction refit; with no
-friction found, the prediction-error refinement runs as on any adequate fit and c, k and
-the load-cell gain are estimated within the acceptance (c 5 %, k and gain 2 %) with the
-truth inside the reported interval (k's carries the structural floor that grows with the
+friction found, the prediction-error refinement runs as on any adequate fit (started also
+from the stiffness the output-error bias points to) and c, k and the load-cell gain are
+estimated within the acceptance (c 5 %, k and gain 2 %) with the truth inside the
+reported interval (k's carries the structural floor that grows with the
 damping ratio).  The fit is flagged: above a bounce damping ratio 0.9 an almost viscous
 friction fits the data alike, so the intervals span a fit with friction.
 """
@@ -19,19 +20,26 @@ from hldesign.identification.identify import identify
 from hldesign.rig.generator import RigTruth, generate_log
 
 
-@pytest.mark.parametrize("zeta, platform, seed, k_tol", [(1.2, (25.0, 0.7), 5, 0.10),
-                                                         (1.07, (30.0, 0.6), 6, 0.05)])
+@pytest.mark.parametrize("zeta, platform, seed, k_tol", [(1.2, (25.0, 0.7), 5, 0.02),
+                                                         (1.07, (30.0, 0.6), 6, 0.02)])
 def test_overdamped_rig_identified(zeta, platform, seed, k_tol):
-    """The refined k is +7.2 % (ratio 1.2) and +3.3 % (1.07) off (measured; the damper
-    masks the spring): outside the 2 % acceptance, so k is asserted only to those
-    measured sizes and, above all, to be covered by its (whole-sample) floor."""
+    """The refined k was +7.2 % (ratio 1.2) and +3.3 % (1.07) off while the refinement
+    started from the output-error k alone (+12 % on the 1.07 rig): its platform then
+    converged to a basin of its own (damping ratio ~2).  Started also from the k the
+    output-error bias scale points to (``pem_stage.stiffness_starts``), the likelihood
+    picks the true servo (30.7 Hz / 0.62 against 30 / 0.6) and k is within the 2 %
+    acceptance (measured -0.09 % / -0.37 %), covered by its (whole-sample) floor."""
     truth = RigTruth(c_secondary=zeta * math.sqrt(2 * 12500 * 10), platform=(platform,))
     res = identify([generate_log(truth, "vertical", duration=10.0, seed=seed)],
                    split_half=False)
     assert res.adequate is False  # viscous vs almost viscous friction: ambiguous
     assert "damping_ambiguity" in res.diagnostics
     assert res.diagnostics["overdamped"]["zeta"] == pytest.approx(zeta, rel=0.1)
-    assert res.diagnostics["prediction_error"]["outcome"] in ("accepted", "disagrees")
+    pe = res.diagnostics["prediction_error"]
+    assert pe["outcome"] in ("accepted", "disagrees")
+    # the refinement's servo is the true one's, not the damping-ratio-2 basin
+    assert pe["platform"][0]["platform_zeta"] < 1.0
+    assert pe["platform"][0]["platform_hz"] == pytest.approx(platform[0], rel=0.1)
     for n, tol in (("c_secondary", 0.05), ("k_secondary", k_tol), ("loadcell_gain", 0.02)):
         assert "not identified" not in res.interval_kind[n]
         if tol is not None:

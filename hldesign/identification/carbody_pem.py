@@ -346,11 +346,13 @@ def _hac(s: np.ndarray, lags: int) -> np.ndarray:
     return B
 
 
-def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
-    """Initial vectors: physical values, offsets/noise from the output-error fit, jerk
-    intensities from the smoother; the platform from the :data:`STARTS` best grid points
-    (of the bounce mode's likelihood)."""
-    q = np.r_[np.ones(problem.nf), np.zeros(_NN * len(problem.logs))]
+def _start(problem: _Problem, offsets, sigmas, physical=None) -> np.ndarray:
+    """Initial vectors: physical values (``physical``: relative to the starting values,
+    default 1), offsets/noise from the output-error fit, jerk intensities from the
+    smoother; the platform from the :data:`STARTS` best grid points (of the bounce mode's
+    likelihood at those physical values)."""
+    q = np.r_[np.ones(problem.nf) if physical is None else np.asarray(physical, float),
+              np.zeros(_NN * len(problem.logs))]
     per_log = []
     for j, L in enumerate(problem.logs):
         b = problem.nf + _NN * j
@@ -387,7 +389,7 @@ def _start(problem: _Problem, offsets, sigmas) -> np.ndarray:
 
 def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length: float,
                     offsets=None, sigmas=None, max_iter: int = 60,
-                    hac_lags: int = 20) -> PEMFit:
+                    hac_lags: int = 20, stiffness_starts=(1.0,)) -> PEMFit:
     """Maximum-likelihood (prediction-error) fit of the car body on a commanded platform.
 
     Parameters
@@ -409,6 +411,12 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
         Iteration limit of the scoring.
     hac_lags : int
         Bartlett window of the sandwich covariance [samples].
+    stiffness_starts : sequence of float
+        Starting ``k_secondary`` values relative to ``values``' (default ``(1.0,)``); each
+        gets its own platform start grid and all are explored, the best continued.  An
+        output-error stiffness known to be biased (overdamped secondaries,
+        :mod:`hldesign.identification.pem_stage`) otherwise starts the platform in a
+        basin of its own (damping ratio ~2, k +3-7 %).
 
     Returns
     -------
@@ -419,7 +427,12 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
         raise ValueError(f"fit_carbody_pem: cannot estimate {bad}; free names: {PEM_FREE}")
     problem = _Problem(logs, free, values, unit_offset, carbody_length)
     try:
-        starts = _start(problem, offsets, sigmas)
+        starts = []
+        for factor in stiffness_starts:
+            phys = np.ones(problem.nf)
+            if "k_secondary" in problem.free:
+                phys[problem.free.index("k_secondary")] = float(factor)
+            starts += _start(problem, offsets, sigmas, phys)
         problem.set_bounds(starts[0])
     except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError) as exc:
         raise PEMError(f"prediction-error fit: no admissible start point ({exc})") from exc
@@ -462,25 +475,7 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
         return q, total, info, scores, CONVERGED, 0
     for it in range(1, max_iter + 1):
         iterations = it
-        free = ~held
-        Iff = info[np.ix_(free, free)]
-        D = np.diag(np.maximum(np.diag(Iff), 1e-12 * np.max(np.diag(Iff))))
-        accepted = False
-        step = np.zeros_like(q)
-        for _ in range(12):
-            try:
-                step[free] = np.linalg.solve(Iff + lam * D, -grad[free])
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            step = np.clip(q + np.clip(step, -problem.max_step, problem.max_step),
-                           problem.lower, problem.upper) - q
-            qn = q + step
-            fn = problem.nll(qn)
-            if fn < total:
-                accepted = True
-                break
-            lam *= 4.0
+        accepted, step, qn, fn, lam = _damped_step(problem, q, total, grad, info, ~held, lam)
         if not accepted:  # no decrease along any damped step
             if not problem.central:  # the forward-difference gradient's error? refine it
                 problem.central = True
@@ -506,6 +501,30 @@ def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
             status = CONVERGED
             break
     return q, total, info, scores, status, iterations
+
+
+def _damped_step(problem: _Problem, q, total: float, grad, info, free, lam: float):
+    """Levenberg-damped scoring step on the ``free`` coordinates, boxed and limited per
+    coordinate, the damping raised until the likelihood decreases (at most 12 tries).
+    Returns ``(accepted, step, new point, its cost, damping)``."""
+    Iff = info[np.ix_(free, free)]
+    D = np.diag(np.maximum(np.diag(Iff), 1e-12 * np.max(np.diag(Iff))))
+    step = np.zeros_like(q)
+    qn, fn = q, total
+    for _ in range(12):
+        try:
+            step[free] = np.linalg.solve(Iff + lam * D, -grad[free])
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        step = np.clip(q + np.clip(step, -problem.max_step, problem.max_step),
+                       problem.lower, problem.upper) - q
+        qn = q + step
+        fn = problem.nll(qn)
+        if fn < total:
+            return True, step, qn, fn, lam
+        lam *= 4.0
+    return False, step, qn, fn, lam
 
 
 def _phase_search(problem: _Problem, q, total: float):

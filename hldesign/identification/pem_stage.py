@@ -36,7 +36,8 @@ from hldesign.identification.carbody_pem import (
 )
 from hldesign.identification.status import CONVERGED, NO_DECREASE
 
-__all__ = ["AGREE_SE", "MAX_RELATIVE_SHIFT", "prediction_error_stage", "eligible"]
+__all__ = ["AGREE_SE", "MAX_RELATIVE_SHIFT", "prediction_error_stage", "eligible",
+           "stiffness_starts"]
 
 #: The refined estimate is used when it lies within this many robust standard errors of
 #: the output-error fit's (the two differ by the velocity bias, ~1 of those; more means
@@ -94,6 +95,58 @@ def eligible(free, logs) -> str | None:
     return None
 
 
+#: Fitted bounce damping ratio above which the output-error stiffness is a biased start
+#: (:func:`stiffness_starts`; the plausibility checks probe the same ratio).
+OVERDAMPED_START_ZETA = 0.9
+
+
+def stiffness_starts(fitted: dict, logs) -> tuple:
+    """Starting ``k_secondary`` of the refinement relative to the output-error estimate.
+
+    ``(1.0,)`` unless the fitted bounce damping ratio ``zeta_b = c / sqrt(2 k m)`` exceeds
+    :data:`OVERDAMPED_START_ZETA`.  Then the output-error k carries the platform-velocity
+    bias through the large damper (``c tau a_rel``, read as stiffness ``dk/k ~ 2 zeta_b
+    omega_b tau``, +3-9 % measured), and started from it the refinement's platform ends in
+    a basin of its own (damping ratio 2.1-2.4, k +3-7 %) while from the true k it
+    converges to the true servo with k -0.4 % (issue 22, rig ratio 1.07 / 30 Hz).  So
+    it also starts at ``1 - d`` and ``1 - 2 d`` with ``d = zeta_b omega_b T`` (half the
+    whole-sample structural floor, ``T`` the longest sample interval); the likelihood
+    chooses among them.
+
+    Parameters
+    ----------
+    fitted : dict
+        Output-error ``k_secondary`` [N/m], ``c_secondary`` [N s/m], ``m_carbody`` [kg].
+    logs : list of RigLog
+        The fitted logs (their sample intervals [s]).
+
+    Returns
+    -------
+    tuple of float
+        Relative starting stiffnesses [-], the output-error one first.
+    """
+    k, c, m = (float(fitted.get(n, 0.0)) for n in ("k_secondary", "c_secondary",
+                                                    "m_carbody"))
+    if not (k > 0 and m > 0 and c > 0):
+        return (1.0,)
+    zeta = c / math.sqrt(2.0 * k * m)
+    if zeta <= OVERDAMPED_START_ZETA:
+        return (1.0,)
+    d = zeta * math.sqrt(2.0 * k / m) * max(lg.dt for lg in logs)
+    return (1.0, 1.0 - d, 1.0 - 2.0 * d)
+
+
+def _shift_limits(free, starts) -> dict:
+    """Largest relative move from the output-error estimate read as its bias, per name:
+    :data:`MAX_RELATIVE_SHIFT`, and for ``k_secondary`` of an overdamped fit (more than one
+    of :func:`stiffness_starts`) at least the stiffness bias scale the starts span
+    (``1.5 x 2 d``: ``2 d`` is the whole-sample floor; +12.4 % measured at ``2 d`` = 10.6 %)."""
+    out = {n: MAX_RELATIVE_SHIFT for n in free}
+    if len(starts) > 1 and "k_secondary" in out:
+        out["k_secondary"] = max(MAX_RELATIVE_SHIFT, 1.5 * (1.0 - starts[-1]))
+    return out
+
+
 def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter: int):
     """Run the refinement; return ``(outcome, estimates, se, cov, record)``.
 
@@ -136,8 +189,10 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     values = {n: float(fitted[n]) for n in free}
     values["m_carbody"] = float(fitted["m_carbody"])
     try:
+        starts = stiffness_starts(fitted, logs)
         pem = fit_carbody_pem(logs, free, values, fixed.unit_offset, fixed.carbody_length,
-                              offsets=offsets, sigmas=sigmas, max_iter=max_iter)
+                              offsets=offsets, sigmas=sigmas, max_iter=max_iter,
+                              stiffness_starts=starts)
     except (PEMError, np.linalg.LinAlgError, ValueError, OverflowError,
             FloatingPointError) as exc:  # never a crash of identify: the stage is rejected
         est = {n: float(fitted[n]) for n in free}
@@ -174,12 +229,13 @@ def prediction_error_stage(logs, free, fitted: dict, fixed, fit, se_oe, max_iter
     worst = max(abs(v) for v in shift.values())
     rel = {n: est[n] / float(fitted[n]) - 1.0 for n in free}
     record["relative_shift"] = rel
-    record["max_relative_shift"] = MAX_RELATIVE_SHIFT
-    big = max(rel, key=lambda n: abs(rel[n]))
-    if abs(rel[big]) > MAX_RELATIVE_SHIFT:
+    limit = _shift_limits(free, starts)
+    record["max_relative_shift"] = limit
+    big = max(rel, key=lambda n: abs(rel[n]) / limit[n])
+    if abs(rel[big]) > limit[big]:
         record["rejected"] = (f"it moved {big} by {100 * rel[big]:+.1f} % ({worst:.1f} "
                               f"output-error standard errors; limit "
-                              f"{100 * MAX_RELATIVE_SHIFT:g} %): the platform model found "
+                              f"{100 * limit[big]:.3g} %): the platform model found "
                               "another optimum")
         return "rejected", est, se, cov, record
     if worst > AGREE_SE:
