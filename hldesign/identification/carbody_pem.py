@@ -427,15 +427,37 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
         raise ValueError(f"fit_carbody_pem: cannot estimate {bad}; free names: {PEM_FREE}")
     problem = _Problem(logs, free, values, unit_offset, carbody_length)
     try:
-        starts = []
-        for factor in stiffness_starts:
-            phys = np.ones(problem.nf)
-            if "k_secondary" in problem.free:
-                phys[problem.free.index("k_secondary")] = float(factor)
-            starts += _start(problem, offsets, sigmas, phys)
+        starts = _all_starts(problem, offsets, sigmas, stiffness_starts)
         problem.set_bounds(starts[0])
     except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError) as exc:
         raise PEMError(f"prediction-error fit: no admissible start point ({exc})") from exc
+    best, iterations = _explore(problem, starts)
+    q, total, info, scores, status, _ = best
+    for _ in range(PHASE_ROUNDS):  # scoring with the phases held, then a phase search
+        q_phase, moved = _phase_search(problem, q, total)
+        if moved or status != CONVERGED:
+            total, grad, info, scores = problem.derivatives(q_phase)
+            q, total, info, scores, status, more = _scoring(
+                problem, q_phase, total, grad, info, scores, max(max_iter - iterations, 5))
+            iterations += more
+        if not moved:
+            break
+    return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+
+
+def _all_starts(problem: _Problem, offsets, sigmas, stiffness_starts) -> list:
+    """The start vectors of :func:`_start` for each relative starting stiffness."""
+    starts = []
+    for factor in stiffness_starts:
+        phys = np.ones(problem.nf)
+        if "k_secondary" in problem.free:
+            phys[problem.free.index("k_secondary")] = float(factor)
+        starts += _start(problem, offsets, sigmas, phys)
+    return starts
+
+
+def _explore(problem: _Problem, starts):
+    """:data:`EXPLORE_ITER` scoring iterations from each start; ``(best run, iterations)``."""
     best, iterations = None, 0
     for q0 in starts:  # a few iterations from each start, then the best one on
         try:
@@ -448,17 +470,7 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
             best = run
     if best is None:
         raise PEMError("prediction-error fit: no admissible start point")
-    q, total, info, scores, status, _ = best
-    for _ in range(PHASE_ROUNDS):  # scoring with the phases held, then a phase search
-        q_phase, moved = _phase_search(problem, q, total)
-        if moved or status != CONVERGED:
-            total, grad, info, scores = problem.derivatives(q_phase)
-            q, total, info, scores, status, more = _scoring(
-                problem, q_phase, total, grad, info, scores, max(max_iter - iterations, 5))
-            iterations += more
-        if not moved:
-            break
-    return _result(problem, q, total, info, scores, status, iterations, hac_lags)
+    return best, iterations
 
 
 def _scoring(problem: _Problem, q, total, grad, info, scores, max_iter: int):
