@@ -432,14 +432,18 @@ def fit_carbody_pem(logs, free, values: dict, unit_offset: float, carbody_length
     except (np.linalg.LinAlgError, ValueError, OverflowError, FloatingPointError) as exc:
         raise PEMError(f"prediction-error fit: no admissible start point ({exc})") from exc
     best, iterations = _explore(problem, starts)
+    # the iteration budget is that of one stiffness start's exploration (extra starts of an
+    # overdamped fit would otherwise leave the best one 5 iterations: rig 612 stopped so)
+    used = iterations // len(stiffness_starts)
     q, total, info, scores, status, _ = best
     for _ in range(PHASE_ROUNDS):  # scoring with the phases held, then a phase search
         q_phase, moved = _phase_search(problem, q, total)
         if moved or status != CONVERGED:
             total, grad, info, scores = problem.derivatives(q_phase)
             q, total, info, scores, status, more = _scoring(
-                problem, q_phase, total, grad, info, scores, max(max_iter - iterations, 5))
+                problem, q_phase, total, grad, info, scores, max(max_iter - used, 5))
             iterations += more
+            used += more
         if not moved:
             break
     return _result(problem, q, total, info, scores, status, iterations, hac_lags)
