@@ -44,14 +44,14 @@ def test_free_help_lists_the_valid_names(capsys):
 
 
 def test_interrupt_during_the_fit_exits_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
-    import hldesign.identification.identify as ident
     import hldesign.identification.lm as lm
+    import hldesign.identification.loop_fit as loop_fit
 
     def interrupted():
         raise KeyboardInterrupt
 
     monkeypatch.setattr(lm, "check_interrupt", interrupted)  # car-body fit (shared LM)
-    monkeypatch.setattr(ident, "check_interrupt", interrupted)  # loop stage of --model auto
+    monkeypatch.setattr(loop_fit, "check_interrupt", interrupted)  # loop stage of --model auto
     out = tmp_path / "fit.json"
     assert main(["identify", LOG, "--json", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err

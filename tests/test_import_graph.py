@@ -7,9 +7,8 @@ imports inside functions) is an edge from its module to the hldesign module it n
 an edge).
 
 * Nothing imported at import time (module level) closes a cycle, anywhere in the package.
-* Counting the deferred imports (inside functions) too, the only cycles are the ones
-  listed in :data:`KNOWN_DEFERRED_CYCLES`, in packages another branch is rewriting; a
-  new cycle fails, and so does a listed one that is gone (then remove it from the list).
+* Counting the deferred imports (inside functions) too, there is no cycle either
+  (:data:`KNOWN_DEFERRED_CYCLES` is empty): a new one fails.
   ``hldesign.design`` (``tests/test_design_formulations.py``), ``hldesign.executors``,
   ``hldesign.study`` and ``hldesign.sweep`` have none.
 """
@@ -24,13 +23,8 @@ import hldesign
 PACKAGE = Path(hldesign.__file__).resolve().parent
 
 #: Cycles that close only through imports inside functions (run when called, after every
-#: module is loaded): the identification estimators
-#: call back into ``identify`` / ``identify_physical``.
-KNOWN_DEFERRED_CYCLES = {
-    frozenset({"hldesign.identification.carbody_estimator", "hldesign.identification.identify",
-               "hldesign.identification.identify_physical",
-               "hldesign.identification.loop_estimator", "hldesign.identification.registry"}),
-}
+#: module is loaded): none left.
+KNOWN_DEFERRED_CYCLES: set = set()
 
 
 def package_files() -> dict:

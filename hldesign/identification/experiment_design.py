@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from hldesign.errors import ParameterError, SolverError
-from hldesign.identification.identify import DEFAULT_FREE
+from hldesign.identification.result import DEFAULT_FREE
 from hldesign.rig.hil import (
     NOISE_SIGMA,
     OUTPUTS,

@@ -625,7 +625,7 @@ def _final_intervals(logs, free, fixed, est, ci, se, kinds, diag, warns, adequat
 
 
 def _check(logs, free, fixed):
-    from hldesign.identification.identify import _check_request
+    from hldesign.identification.result import _check_request
 
     direction, free = _check_request(logs, free)
     bad = [n for n in free if n not in CARBODY_FREE]
@@ -689,7 +689,7 @@ def identify_carbody(logs, free, fixed: RigParameters | None = None, initial=Non
     fitted_values = dict(values, **est)
     checks = _secondary_checks(fit, logs, fitted_values, fixed, "friction_secondary" in free)
     if not fit.jacobian_rank_ok and not checks["reasons"]:
-        from hldesign.identification.identify import IdentifiabilityError
+        from hldesign.identification.result import IdentifiabilityError
 
         raise IdentifiabilityError(f"identify: the logs cannot separate {list(free)} "
                                    "(near-singular information matrix); fix some of them")
@@ -828,7 +828,7 @@ def _friction_stage(logs, free, values, fixed, max_iter, fit, checks, ci_r, se_r
 def _carbody_result(logs, free, fixed, fit, direction, est, ci_r, se_r, cov, ci_f, ci_model,
                     kinds, adequate, diag, t0):
     """The :class:`~hldesign.identification.identify.IdentificationResult` of the fit."""
-    from hldesign.identification.identify import IdentificationResult, _sha256
+    from hldesign.identification.result import IdentificationResult, _sha256
 
     sd = np.sqrt(np.diag(cov))
     corr = cov / np.outer(sd, sd) if np.all(sd > 0) else np.eye(len(free))

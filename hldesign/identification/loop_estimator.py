@@ -1,7 +1,7 @@
 """The loop-model estimator (``model="loop"``): the whole HIL loop driven by ``zg``.
 
 Output error of the hardware-in-the-loop rig as the example logs were generated,
-IPOPT or numpy Gauss–Newton (:func:`hldesign.identification.identify._identify_loop`).
+IPOPT or numpy Gauss–Newton (:func:`hldesign.identification.loop_fit._identify_loop`).
 ``model="auto"`` tries it first and reports it when it explains every channel
 to the spec sensor noise (:data:`LOOP_ACCEPT_RATIO`).
 """
@@ -35,11 +35,8 @@ class LoopEstimator(Estimator):
     def eligible(self, logs, free, fixed) -> tuple[bool, str]:
         """Eligible unless a name is the car-body model's only, or the logs are not at the
         controller rate (the reason is the error :meth:`fit` would raise)."""
-        from hldesign.identification.identify import (
-            EXTRA_NAMES,
-            _check_loop_logs,
-            _check_request,
-        )
+        from hldesign.identification.loop_fit import _check_loop_logs
+        from hldesign.identification.result import EXTRA_NAMES, _check_request
         from hldesign.rig.parameters import RigParameters
 
         extra = [n for n in free if n in EXTRA_NAMES]
@@ -53,8 +50,8 @@ class LoopEstimator(Estimator):
         return True, ""
 
     def fit(self, logs, free, fixed, options: FitOptions):
-        """The loop fit (:func:`hldesign.identification.identify._identify_loop`)."""
-        from hldesign.identification.identify import _identify_loop
+        """The loop fit (:func:`hldesign.identification.loop_fit._identify_loop`)."""
+        from hldesign.identification.loop_fit import _identify_loop
 
         o = options
         return _identify_loop(logs, free, fixed, o.initial, o.sigma, o.scale_covariance,

@@ -127,7 +127,7 @@ def select(logs, free, fixed, options: FitOptions):
 
 def _refusals() -> tuple:
     """The errors that pass ``auto`` to the next estimator (not interrupts, not I/O)."""
-    from hldesign.identification.identify import IdentifiabilityError
+    from hldesign.identification.result import IdentifiabilityError
 
     return (ParameterError, SolverError, IdentifiabilityError)
 
