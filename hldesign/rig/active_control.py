@@ -509,14 +509,9 @@ def simulate_active_rig(controller: str = "lqg", direction: str = "vertical", *,
 
 
 def _check_stiffness(rig, p) -> None:
-    from hldesign.model.rig_loop import EXACT_NORM_LIMIT, exact_step_norm
+    from hldesign.rig.hil import _check_stiffness as check
 
-    norm = exact_step_norm(rig, p)
-    if norm > EXACT_NORM_LIMIT:
-        raise ParameterError(
-            f"simulate_active_rig: the plant is too stiff for the exact step over one "
-            f"controller period (spectral radius of A dt = {norm:.3g} > "
-            f"{EXACT_NORM_LIMIT:g}); use a shorter controller period")
+    check(rig, p, caller="simulate_active_rig")
 
 
 def _run_loop(mats, U, ctrl, n_channels, cmd_idx, coils):

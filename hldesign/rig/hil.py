@@ -236,11 +236,13 @@ def _linear_run(Phi, Gam, Gn, U, W, d=None):
     return X
 
 
-def _check_stiffness(rig, pj) -> None:
+def _check_stiffness(rig, pj, caller: str = "simulate_hil") -> None:
+    """Refuse a plant too stiff for the exact step over one controller period
+    (the message names ``caller``)."""
     norm = exact_step_norm(rig, pj)
     if norm > EXACT_NORM_LIMIT:
         raise ParameterError(
-            f"simulate_hil: the plant is too stiff for the exact step over one controller "
+            f"{caller}: the plant is too stiff for the exact step over one controller "
             f"period (spectral radius of A dt = {norm:.3g} > {EXACT_NORM_LIMIT:g}); use a "
             "shorter controller period")
 

@@ -7,22 +7,8 @@ over the horizon in C and is called once through :mod:`ctypes`.  (A
 of per-call bookkeeping.)  Without a C compiler the same Functions run in the
 CasADi virtual machine (``mapaccum`` / ``map``).
 
-The on-disk cache is shared by every process of the machine (sweep workers,
-parallel test runs, several users of one home directory), so a library is
-published only complete and checked:
-
-* the cache key hashes the generated source, the compiler flags, the
-  compiler's path and ``--version`` and the platform (machine, system);
-* one compile per key at a time: a :class:`filelock.FileLock` next to the
-  library; a process that waited for it finds the library and loads it;
-* the source and the library are written under unique temporary names,
-  the library is loaded and its symbols are checked, and only then is it
-  renamed (atomically) to its cache name;
-* the size and SHA-256 of each library are recorded beside it (``.sum``) when
-  it is written and compared before it is loaded: a damaged (e.g. truncated)
-  library is rebuilt instead of mapped (a truncated ``.so`` kills the process
-  with SIGBUS when it is loaded);
-* a cached library that cannot be loaded or lacks a symbol is rebuilt.
+The libraries come from the on-disk cache of :mod:`hldesign.simulation.ccache` (shared by
+every process of the machine, published only complete and checked).
 
 Compiler failures raise :class:`CompileError` (an
 :class:`~hldesign.errors.SolverError`, i.e. one line on the command line);
