@@ -246,8 +246,8 @@ def _kernels():
     except ImportError:
         from hldesign.errors import ParameterError
 
-        raise ParameterError("friction_secondary needs numba (pip install numba; it is in "
-                             "the 'test' and 'bench' extras)") from None
+        raise ParameterError("friction_secondary needs numba, not installed: install "
+                             "hldesign[rig] (pip install 'hldesign[rig]')") from None
     return friction_kernels
 
 

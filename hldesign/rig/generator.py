@@ -189,9 +189,17 @@ def german_irregularity(direction: str, n: int, dt: float, seed: int, gain: floa
 
 
 def _kernel():
-    """The compiled tick loop (:func:`hldesign.rig.generator_kernels.run`; numba, lazily)."""
-    from hldesign.rig.generator_kernels import run
+    """The compiled tick loop (:func:`hldesign.rig.generator_kernels.run`; numba, lazily),
+    with a one-line error naming the extra without numba."""
+    try:
+        from hldesign.rig.generator_kernels import run
+    except ImportError as exc:
+        if getattr(exc, "name", None) != "numba":
+            raise
+        from hldesign.errors import ParameterError
 
+        raise ParameterError("the rig-log generator needs numba, not installed: install "
+                             "hldesign[rig] (pip install 'hldesign[rig]')") from None
     return run
 
 
