@@ -19,6 +19,12 @@ def without_numba(monkeypatch):
                           "hldesign.identification.friction_kernels")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "numba", None)
+    # ``from package import module`` finds a loaded module as the package's attribute
+    import hldesign.identification
+    import hldesign.rig
+
+    monkeypatch.delattr(hldesign.identification, "friction_kernels", raising=False)
+    monkeypatch.delattr(hldesign.rig, "generator_kernels", raising=False)
 
 
 def test_the_log_generator_names_the_rig_extra(without_numba, monkeypatch):
