@@ -71,9 +71,8 @@ def test_default_report_carries_every_non_zero_parameter():
     rep = sensitivity_report(model, 1000 / 3.6, irr, dt=5e-4, distance=20.0)
     p = model.parameter_values
     expected = [n for n, v in zip(model.parameter_names, p) if v != 0.0]
-    assert rep["parameters"] == expected and set(PARS) <= set(expected)
     # a zero parameter has no logarithmic sensitivity and is left out
-    assert all(p[model.parameter_index(n)] != 0.0 for n in rep["parameters"])
+    assert rep["parameters"] == expected and set(PARS) <= set(expected)
     for n in PARS:
         assert np.isfinite(rep["comfort"]["d_ln"][n])
 

@@ -31,38 +31,16 @@ from hldesign.identification.loop_estimator import (  # noqa: F401  (their old h
     AUTO_LOOP_MAX_ITER,
     LOOP_ACCEPT_RATIO,
 )
-from hldesign.identification.loop_fit import (  # noqa: F401  (their old home)
-    CHUNK,
-    SOLVERS,
-    _build,
-    _CasadiProblem,
-    _channel_ratios,
+from hldesign.identification.loop_fit import (
     _check_columns,
-    _check_identifiable,
-    _check_loop_logs,
-    _check_loop_status,
-    _chunk_function,
-    _gauss_newton,
-    _identify_loop,
-    _initial,
-    _loop_request,
-    _residual_jacobian,
-    _solve_ipopt,
-    _solve_loop,
-    objective_function,
+    objective_function,  # noqa: F401  (public here)
 )
 from hldesign.identification.registry import AUTO, get_estimator, model_names, select
-from hldesign.identification.result import (  # noqa: F401  (their old home)
-    _CONVERGED,
-    _TINY_STEP,
+from hldesign.identification.result import (
     DEFAULT_FREE,
-    EXTRA_NAMES,
-    MAX_CONDITION,
+    EXTRA_NAMES,  # noqa: F401  (the names the command line lists)
     IdentifiabilityError,
     IdentificationResult,
-    _check_request,
-    _jsonable,
-    _sha256,
 )
 from hldesign.rig.logs import RigLog
 from hldesign.rig.parameters import RigParameters
