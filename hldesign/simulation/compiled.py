@@ -30,13 +30,8 @@ import numpy as np
 
 from hldesign.errors import SolverError
 from hldesign.simulation import crossing, fill
-from hldesign.simulation.ccache import (  # noqa: F401  (the cache's names, as before)
-    _FLAGS,
-    LOCK_TIMEOUT_S,
+from hldesign.simulation.ccache import (  # noqa: F401  (public here too, as before)
     CompileError,
-    _check_library,
-    _compiler_version,
-    _find_compiler,
     cache_dir,
     cache_key,
     compile_cached,
